@@ -1,0 +1,71 @@
+"""The ``sglib`` command line: argparse subcommands, one small function each.
+
+To add a command, write ``_cmd_<group>_<name>(args) -> int`` and register it in
+:func:`build_parser` (keep heavy imports inside the command so ``sglib --help`` stays fast).
+Bad input raises :class:`~sglib.errors.InputError`; :func:`main` prints it on one line
+to stderr and returns 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from sglib import __version__
+from sglib.errors import InputError
+
+
+def _cmd_data_summary(args: argparse.Namespace) -> int:
+    """Counts of a ROAD annotation file and its sample windows (sglib.road.summarize)."""
+    from sglib import road
+
+    ann = road.load_annotations(args.road_root, skip_bad_boxes=args.skip_bad_boxes)
+    windows = road.make_windows(ann, downsample=args.downsample, seq_len=args.seq_len, stride=args.stride)
+    summary = road.summarize(ann, windows)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        for key, value in summary.items():
+            print(f"{key}: {json.dumps(value)}")
+    return 0
+
+
+def _add_data_commands(commands) -> None:
+    data = commands.add_parser("data", help="inspect a ROAD dataset")
+    data_commands = data.add_subparsers(dest="data_command", required=True, metavar="COMMAND")
+    summary = data_commands.add_parser(
+        "summary", help="frames, boxes, samples and label counts of a ROAD annotation file")
+    summary.add_argument("--road-root", required=True, metavar="DIR",
+                         help="ROAD root folder (holding road_trainval_v1.0.json) or the JSON file itself")
+    summary.add_argument("--downsample", type=int, default=5, metavar="D", help="keep every d-th frame (default 5)")
+    summary.add_argument("--seq-len", type=int, default=5, metavar="N", help="frames per sample window (default 5)")
+    summary.add_argument("--stride", type=int, default=None, metavar="S",
+                         help="kept frames between window starts (default: seq-len, no overlap)")
+    summary.add_argument("--skip-bad-boxes", action="store_true",
+                         help="skip and count malformed boxes instead of failing")
+    summary.add_argument("--json", action="store_true", help="print one JSON object")
+    summary.set_defaults(func=_cmd_data_summary)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sglib",
+        description="Explainable action prediction through self-supervision on scene graphs.")
+    parser.add_argument("--version", action="version", version=f"sglib {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_data_commands(commands)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one sglib command; returns the exit status (2 for bad input or usage)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exit_request:  # --help, --version, usage errors
+        return exit_request.code if isinstance(exit_request.code, int) else 0
+    try:
+        return args.func(args)
+    except InputError as error:
+        print(f"sglib: error: {error}", file=sys.stderr)
+        return 2

@@ -1,0 +1,102 @@
+"""Multi-relational graph convolutions (paper, Encoder Architecture: MR-GCN).
+
+The paper bases its MR-GCN on graph isomorphism networks (GIN, Xu et al. 2019);
+:class:`MultiRelationalGINConv` is that layer. :class:`RGCN` and :class:`RGAT` wrap
+PyG's ``RGCNConv`` / ``RGATConv`` behind the same ``forward(x, edge_index, edge_type)``
+for ablations; :func:`make_conv` picks one by name.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+from torch_geometric.nn import RGATConv, RGCNConv
+from torch_geometric.utils import scatter
+
+CONVS = ("mrgin", "rgcn", "rgat")
+
+
+class MultiRelationalGINConv(nn.Module):
+    r"""GIN layer with relation-specific messages.
+
+    .. math::
+        \mathbf{h}_i' = \mathrm{MLP}\Big( (1 + \epsilon)\, \mathbf{W}_0 \mathbf{h}_i
+            + \sum_{r=1}^{R} \sum_{j \in \mathcal{N}_r(i)} \mathbf{W}_r \mathbf{h}_j \Big),
+        \qquad \mathrm{MLP} = \mathrm{Linear} \to \mathrm{BN} \to \mathrm{ReLU} \to \mathrm{Linear}
+
+    where :math:`\mathcal{N}_r(i)` are the sources of edges of relation :math:`r` into
+    :math:`i` (sum aggregation, as GIN needs for injectivity) and :math:`\epsilon` is
+    learnt when ``train_eps``. With one relation and :math:`\mathbf{W}_0 = \mathbf{W}_1`
+    this is GIN applied to :math:`\mathbf{W}\mathbf{h}`.
+
+    Relation-batched: all nodes are transformed once by the stacked weights
+    ``[W_0 | W_1 | ... | W_R]`` into an ``(N, R + 1, out)`` tensor; each edge gathers the
+    row of its (source, relation) pair, and messages are scatter-added onto targets.
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        num_relations: int,
+        eps: float = 0.0,
+        train_eps: bool = True,
+        batch_norm: bool = True,
+    ):
+        super().__init__()
+        self.in_channels, self.out_channels, self.num_relations = in_channels, out_channels, num_relations
+        self.lin = nn.Linear(in_channels, (num_relations + 1) * out_channels, bias=False)
+        self.mlp = nn.Sequential(
+            nn.Linear(out_channels, out_channels),
+            nn.BatchNorm1d(out_channels) if batch_norm else nn.Identity(),
+            nn.ReLU(),
+            nn.Linear(out_channels, out_channels),
+        )
+        if train_eps:
+            self.eps = nn.Parameter(torch.tensor(float(eps)))
+        else:
+            self.register_buffer("eps", torch.tensor(float(eps)))
+
+    def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
+        n, r1 = x.shape[0], self.num_relations + 1
+        h = self.lin(x).view(n, r1, self.out_channels)
+        src, dst = edge_index
+        messages = h.reshape(n * r1, self.out_channels)[src * r1 + edge_type + 1]
+        aggregated = scatter(messages, dst, dim=0, dim_size=n, reduce="sum")
+        return self.mlp((1 + self.eps) * h[:, 0] + aggregated)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.in_channels}, {self.out_channels}, num_relations={self.num_relations})"
+
+
+class RGCN(nn.Module):
+    """PyG ``RGCNConv`` (Schlichtkrull et al. 2018, mean aggregation) for ablations."""
+
+    def __init__(self, in_channels: int, out_channels: int, num_relations: int):
+        super().__init__()
+        self.conv = RGCNConv(in_channels, out_channels, num_relations)
+
+    def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
+        return self.conv(x, edge_index, edge_type)
+
+
+class RGAT(nn.Module):
+    """PyG ``RGATConv`` (Busbridge et al. 2019), the paper's suggested future work."""
+
+    def __init__(self, in_channels: int, out_channels: int, num_relations: int):
+        super().__init__()
+        self.conv = RGATConv(in_channels, out_channels, num_relations)
+
+    def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
+        return self.conv(x, edge_index, edge_type)
+
+
+def make_conv(name: str, in_channels: int, out_channels: int, num_relations: int) -> nn.Module:
+    """Build the conv layer named ``name`` (one of :data:`CONVS`)."""
+    if name == "mrgin":
+        return MultiRelationalGINConv(in_channels, out_channels, num_relations)
+    if name == "rgcn":
+        return RGCN(in_channels, out_channels, num_relations)
+    if name == "rgat":
+        return RGAT(in_channels, out_channels, num_relations)
+    raise ValueError(f"unknown conv {name!r}; expected one of {CONVS}")

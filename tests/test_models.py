@@ -1,0 +1,322 @@
+"""Encoder f_theta and its layers (paper, Encoder Architecture), and the decoders."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import pytest
+import torch
+from torch_geometric.utils import scatter
+
+from sglib.batch import SequenceBatch
+from sglib.losses import info_nce
+from sglib.models import (
+    CONVS,
+    POOLINGS,
+    TEMPORALS,
+    ActionDecoder,
+    LSTMAttention,
+    LSTMLast,
+    LSTMMean,
+    MultiRelationalGINConv,
+    ProjectionHead,
+    SAGPool,
+    SceneGraphEncoder,
+    split_sequences,
+    topk_per_graph,
+)
+
+F_IN = 6
+
+
+def make_batch(num_sequences=3, seq_len=4, max_agents=4, seed=0, agents=None, extra_relation=False):
+    """Random sequences: per graph an ego (first) + k agents, ego<->agent edges both ways with
+    type = agent proximity; with ``extra_relation``, agent i -> agent i+1 edges of type 3."""
+    gen = torch.Generator().manual_seed(seed)
+    xs, edges, types, graph_ids, ego, prox = [], [], [], [], [], []
+    offset = 0
+    for g in range(num_sequences * seq_len):
+        k = agents if agents is not None else int(torch.randint(0, max_agents + 1, (1,), generator=gen))
+        p = torch.randint(0, 3, (k,), generator=gen)
+        xs.append(torch.randn(k + 1, F_IN, generator=gen))
+        graph_ids.append(torch.full((k + 1,), g))
+        ego.append(torch.tensor([True] + [False] * k))
+        prox.append(torch.cat([torch.tensor([-1]), p]))
+        for i in range(k):
+            a = offset + 1 + i
+            edges += [(offset, a), (a, offset)]
+            types += [int(p[i])] * 2
+            if extra_relation and i + 1 < k:
+                edges.append((a, a + 1))
+                types.append(3)
+        offset += k + 1
+    edge_index = torch.tensor(edges, dtype=torch.long).reshape(-1, 2).T
+    edge_type = torch.tensor(types, dtype=torch.long)
+    order = torch.randperm(edge_type.numel(), generator=gen)  # edges in no particular order
+    batch = SequenceBatch(
+        x=torch.cat(xs),
+        edge_index=edge_index[:, order].contiguous(),
+        edge_type=edge_type[order],
+        batch=torch.cat(graph_ids),
+        is_ego=torch.cat(ego),
+        proximity=torch.cat(prox),
+        num_sequences=num_sequences,
+        seq_len=seq_len,
+        y=torch.arange(num_sequences) % 7,
+        index=torch.arange(num_sequences),
+    )
+    batch.validate()
+    return batch
+
+
+# --- MultiRelationalGINConv -------------------------------------------------------------
+
+
+def test_gin_equation_by_hand():
+    conv = MultiRelationalGINConv(2, 2, num_relations=2, eps=0.5, batch_norm=False)
+    eye, swap = torch.eye(2), torch.tensor([[0.0, 1.0], [1.0, 0.0]])
+    with torch.no_grad():
+        conv.lin.weight.copy_(torch.cat([eye, 2 * eye, swap]))  # W_0 = I, W_1 = 2I, W_2 = swap
+        conv.mlp[0].weight.copy_(eye)
+        conv.mlp[0].bias.copy_(torch.tensor([-1.0, 0.0]))
+        conv.mlp[3].weight.copy_(torch.tensor([[1.0, -1.0], [0.0, 1.0]]))
+        conv.mlp[3].bias.copy_(torch.tensor([0.5, 0.0]))
+    x = torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    edge_index = torch.tensor([[1, 2, 0], [0, 0, 2]])  # 1->0 (rel 0), 2->0 (rel 1), 0->2 (rel 0)
+    edge_type = torch.tensor([0, 1, 0])
+    # Inner sums (1 + eps) W_0 h_i + sum_j W_r h_j:
+    #   node 0: 1.5*(1,0) + 2*(0,1) + swap(1,1) = (2.5, 3)
+    #   node 1: 1.5*(0,1)                       = (0, 1.5)
+    #   node 2: 1.5*(1,1) + 2*(1,0)             = (3.5, 1.5)
+    # Linear(I, bias (-1,0)) + ReLU: (1.5, 3), (0, 1.5), (2.5, 1.5)
+    # Linear([[1,-1],[0,1]], bias (0.5, 0)):
+    expected = torch.tensor([[-1.0, 3.0], [-1.0, 1.5], [1.5, 1.5]])
+    torch.testing.assert_close(conv(x, edge_index, edge_type), expected)
+
+
+def test_relation_batched_conv_matches_per_relation_loop():
+    torch.manual_seed(0)
+    b = make_batch(num_sequences=4, extra_relation=True)
+    conv = MultiRelationalGINConv(F_IN, 8, num_relations=4).eval()
+    with torch.no_grad():
+        conv.eps.fill_(0.3)
+    w = conv.lin.weight.view(5, 8, F_IN)  # W_0 .. W_4 as (out, in)
+    src, dst = b.edge_index
+    ref = 1.3 * b.x @ w[0].T
+    for r in range(4):
+        mask = b.edge_type == r
+        ref = ref + scatter(b.x[src[mask]] @ w[r + 1].T, dst[mask], dim=0, dim_size=b.num_nodes, reduce="sum")
+    torch.testing.assert_close(conv(b.x, b.edge_index, b.edge_type), conv.mlp(ref))
+
+
+def test_gin_sums_neighbours():
+    """Sum aggregation (GIN) separates one neighbour from two identical ones; mean would not."""
+    conv = MultiRelationalGINConv(1, 4, num_relations=1, batch_norm=False)
+    x = torch.ones(5, 1)
+    edge_index = torch.tensor([[1, 3, 4], [0, 2, 2]])  # node 0 has one neighbour, node 2 has two
+    out = conv(x, edge_index, torch.zeros(3, dtype=torch.long))
+    assert not torch.allclose(out[0], out[2])
+
+
+# --- SAGPool ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("ratio", [0.2, 0.5, 0.8, 1.0])
+def test_sagpool_keeps_top_ceil_ratio_per_graph(ratio):
+    torch.manual_seed(1)
+    b = make_batch(num_sequences=5, max_agents=7)
+    pool = SAGPool(F_IN, ratio)
+    out = pool(b.x, b.edge_index, b.batch, b.num_graphs)
+    assert out.scores.shape == (b.num_nodes,)
+    sizes = torch.bincount(b.batch, minlength=b.num_graphs)
+    kept = torch.bincount(out.batch, minlength=b.num_graphs)
+    assert kept.tolist() == [math.ceil(ratio * int(n)) for n in sizes]
+    torch.testing.assert_close(out.batch, b.batch[out.perm])
+    torch.testing.assert_close(out.x, b.x[out.perm] * out.scores[out.perm].unsqueeze(-1))
+    is_kept = torch.zeros(b.num_nodes, dtype=torch.bool)
+    is_kept[out.perm] = True
+    for g in range(b.num_graphs):
+        in_g = b.batch == g
+        dropped = out.scores[in_g & ~is_kept]
+        if dropped.numel():
+            assert out.scores[in_g & is_kept].min() >= dropped.max()
+
+
+def test_topk_ignores_float_noise_in_ratio():
+    score = torch.arange(10.0)
+    perm = topk_per_graph(score, torch.zeros(10, dtype=torch.long), 1, 0.3)  # 0.3 * 10 = 3.0000000000000004
+    assert perm.tolist() == [9, 8, 7]
+
+
+def test_sagpool_is_registered_and_trained():
+    enc = SceneGraphEncoder(F_IN)
+    assert any(k.startswith("pool.score.") for k in enc.state_dict())
+    enc(make_batch()).context.sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in enc.pool.parameters())
+
+
+# --- Temporal attention -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("layer", [LSTMAttention, LSTMMean, LSTMLast])
+def test_temporal_weights_are_a_distribution(layer):
+    torch.manual_seed(2)
+    temporal = layer(16, 20)
+    x = torch.randn(7, 5, 16)
+    out = temporal(x)
+    assert out.context.shape == (7, 20) and out.weights.shape == (7, 5)
+    assert out.state[0].shape == (1, 7, 20) and out.state[1].shape == (1, 7, 20)
+    assert (out.weights >= 0).all()
+    torch.testing.assert_close(out.weights.sum(1), torch.ones(7))
+    outputs, _ = temporal.lstm(x)
+    torch.testing.assert_close(out.context, (out.weights.unsqueeze(-1) * outputs).sum(1))
+
+
+def test_fixed_temporal_weights():
+    x = torch.randn(3, 4, 8)
+    assert torch.allclose(LSTMMean(8, 5)(x).weights, torch.full((3, 4), 0.25))
+    assert LSTMLast(8, 5)(x).weights.tolist() == [[0.0, 0.0, 0.0, 1.0]] * 3
+
+
+def test_attention_uses_final_hidden_state():
+    """e_t = v^T tanh(W_o o_t + W_h h_T): the weights depend on the inputs, not uniform."""
+    torch.manual_seed(3)
+    weights = LSTMAttention(8, 20)(torch.randn(4, 5, 8)).weights
+    assert not torch.allclose(weights, torch.full_like(weights, 0.2))
+
+
+# --- Encoder ------------------------------------------------------------------------------
+
+
+def _encode_one_by_one(enc, b):
+    parts = split_sequences(b)
+    outs = [enc(part) for part in parts]
+    offsets = torch.cumsum(torch.tensor([0] + [p.num_nodes for p in parts[:-1]]), 0)
+    return dict(
+        context=torch.cat([o.context for o in outs]),
+        h=torch.cat([o.state[0] for o in outs], dim=1),
+        c=torch.cat([o.state[1] for o in outs], dim=1),
+        temporal_weights=torch.cat([o.temporal_weights for o in outs]),
+        node_scores=torch.cat([o.node_scores for o in outs]),
+        kept=torch.cat([o.kept + off for o, off in zip(outs, offsets)]),
+        frame_embeddings=torch.cat([o.frame_embeddings for o in outs]),
+    )
+
+
+@pytest.mark.parametrize("conv", CONVS)
+def test_batched_encoder_equals_one_sequence_at_a_time(conv):
+    torch.manual_seed(4)
+    b = make_batch(num_sequences=6, seq_len=5)
+    enc = SceneGraphEncoder(F_IN, conv=conv).eval()
+    with torch.no_grad():
+        out = enc(b)
+        ref = _encode_one_by_one(enc, b)
+    assert out.context.shape == (6, 20) and out.frame_embeddings.shape == (6, 5, 64)
+    for name, value in dict(
+        context=out.context,
+        h=out.state[0],
+        c=out.state[1],
+        temporal_weights=out.temporal_weights,
+        node_scores=out.node_scores,
+        frame_embeddings=out.frame_embeddings,
+    ).items():
+        torch.testing.assert_close(value, ref[name], atol=1e-5, rtol=1e-5, msg=name)
+    assert torch.equal(out.kept, ref["kept"])
+
+
+def test_split_sequences_round_trip():
+    b = make_batch(num_sequences=4, extra_relation=True)
+    parts = split_sequences(b)
+    assert len(parts) == 4
+    for s, part in enumerate(parts):
+        part.validate()
+        assert part.num_sequences == 1 and part.y.tolist() == [b.y[s].item()]
+    assert sum(p.num_nodes for p in parts) == b.num_nodes
+    assert sum(p.edge_type.numel() for p in parts) == b.edge_type.numel()
+    torch.testing.assert_close(torch.cat([p.x for p in parts]), b.x)
+
+
+def test_ego_only_graphs():
+    enc = SceneGraphEncoder(F_IN)
+    only_ego = make_batch(num_sequences=2, seq_len=3, agents=0)
+    assert only_ego.edge_index.shape == (2, 0)
+    out = enc(only_ego)
+    assert out.context.shape == (2, 20) and out.node_scores.shape == (6,) and out.kept.numel() == 6
+    out.context.sum().backward()
+    mixed = make_batch(num_sequences=3, max_agents=2, seed=5)
+    assert (torch.bincount(mixed.batch) == 1).any()
+    assert torch.isfinite(enc.eval()(mixed).context).all()
+
+
+def test_extra_relations():
+    b = make_batch(extra_relation=True)
+    out = SceneGraphEncoder(F_IN, num_relations=4)(b)
+    assert torch.isfinite(out.context).all()
+
+
+def test_state_dict_round_trip():
+    torch.manual_seed(6)
+    b = make_batch(num_sequences=4)
+    enc = SceneGraphEncoder(F_IN, dropout=0.1)
+    enc(b).context.sum().backward()  # one step of training so BN stats and eps move off defaults
+    with torch.no_grad():
+        for p in enc.parameters():
+            p.add_(0.01 * torch.randn_like(p))
+    enc.eval()
+    buffer = io.BytesIO()
+    torch.save(enc.state_dict(), buffer)
+    buffer.seek(0)
+    torch.manual_seed(7)
+    loaded = SceneGraphEncoder(F_IN, dropout=0.1)
+    loaded.load_state_dict(torch.load(buffer))
+    loaded.eval()
+    with torch.no_grad():
+        a, c = enc(b), loaded(b)
+    assert torch.equal(a.context, c.context)
+    assert torch.equal(a.node_scores, c.node_scores)
+    assert torch.equal(a.kept, c.kept)
+    assert torch.equal(a.temporal_weights, c.temporal_weights)
+
+
+@pytest.mark.parametrize("temporal", TEMPORALS)
+@pytest.mark.parametrize("pooling", POOLINGS)
+@pytest.mark.parametrize("conv", CONVS)
+def test_all_options_forward_backward(conv, pooling, temporal):
+    torch.manual_seed(8)
+    enc = SceneGraphEncoder(F_IN, conv=conv, pooling=pooling, temporal=temporal, dropout=0.2)
+    head = ProjectionHead()
+    z1 = head(enc(make_batch(seed=1)).context)
+    z2 = head(enc(make_batch(seed=2)).context)
+    loss = info_nce(z1, z2)
+    loss.backward()
+    assert torch.isfinite(loss)
+    # RGATConv's cardinality-preserving parameters (w, l1, b1, l2, b2) only act when mod is set.
+    mod_only = {"w", "l1", "b1", "l2", "b2"} if conv == "rgat" else set()
+    for name, p in list(enc.named_parameters()) + list(head.named_parameters()):
+        if name.split(".")[-1] in mod_only:
+            continue
+        assert p.grad is not None and torch.isfinite(p.grad).all(), name
+
+
+def test_unknown_options_raise():
+    for kwargs in (dict(conv="gcn"), dict(pooling="topk"), dict(temporal="gru")):
+        with pytest.raises(ValueError):
+            SceneGraphEncoder(F_IN, **kwargs)
+
+
+# --- Heads --------------------------------------------------------------------------------
+
+
+def test_projection_head_shape():
+    assert ProjectionHead(20, 64, 32)(torch.randn(5, 20)).shape == (5, 32)
+
+
+def test_action_decoder_starts_from_encoder_state():
+    torch.manual_seed(9)
+    enc, dec = SceneGraphEncoder(F_IN).eval(), ActionDecoder(20, 7)
+    out = enc(make_batch(num_sequences=3))
+    logits = dec(out.context, out.state)
+    assert logits.shape == (3, 7)
+    zero_state = (torch.zeros_like(out.state[0]), torch.zeros_like(out.state[1]))
+    assert not torch.allclose(logits, dec(out.context, zero_state))

@@ -1,0 +1,144 @@
+"""Lightning modules, sampling, checkpoints and cached runs on the hand-written ROAD fixture."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from sglib import experiments, results
+from sglib.config import profile_config
+from sglib.dataset import load_sequences
+from sglib.train import (
+    ActionPrediction,
+    ContrastivePretraining,
+    class_weights,
+    make_trainer,
+    train_loader,
+)
+
+FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
+
+
+@pytest.fixture()
+def workspace(tmp_path, monkeypatch):
+    root = tmp_path / "road"
+    shutil.copytree(FIXTURE, root)
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
+    config = profile_config("smoke", data={"road_root": str(root)}, pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    return config, load_sequences(config)
+
+
+def _module(config, ds, mode="pf"):
+    return ActionPrediction(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), mode, 0.02, 1e-5)
+
+
+def test_class_weights_are_inverse_frequency():
+    labels = np.array([0, 0, 0, 1, 2, 2])
+    weights = class_weights(labels, 3)
+    np.testing.assert_allclose(weights, [1 / 3, 1 / 3, 1 / 3, 1.0, 0.5, 0.5])
+    # each class carries the same total weight
+    totals = np.bincount(labels, weights=weights)
+    np.testing.assert_allclose(totals, 1.0)
+
+
+def test_class_weighted_sampling_balances_classes(workspace):
+    config, ds = workspace
+    # a synthetic imbalanced label vector over many copies of the fixture's windows
+    ds.labels = torch.tensor([0] * 90 + [1] * 9 + [2] * 1)
+    ds.frames = ds.frames[torch.zeros(100, dtype=torch.long)]
+    indices = np.arange(100)
+    loader = train_loader(ds, indices, batch_size=100, seed=0, weighted=True)
+    drawn = torch.cat([batch.y for _ in range(40) for batch in loader])
+    shares = torch.bincount(drawn, minlength=3).float() / len(drawn)
+    assert torch.allclose(shares, torch.full((3,), 1 / 3), atol=0.03), shares
+    plain = torch.cat([batch.y for _ in range(40) for batch in train_loader(ds, indices, 100, seed=0, weighted=False)])
+    assert torch.bincount(plain, minlength=3)[0] / len(plain) > 0.85
+
+
+def test_sampling_is_seeded(workspace):
+    config, ds = workspace
+    indices = np.arange(len(ds))
+    first = [b.index.tolist() for b in train_loader(ds, indices, 2, seed=3, weighted=True)]
+    second = [b.index.tolist() for b in train_loader(ds, indices, 2, seed=3, weighted=True)]
+    assert first == second
+
+
+def test_url_encoder_stays_frozen(workspace, tmp_path):
+    config, ds = workspace
+    module = _module(config, ds, "url")
+    before = {k: v.clone() for k, v in module.encoder.state_dict().items()}
+    decoder_before = {k: v.clone() for k, v in module.decoder.state_dict().items()}
+    trainer = make_trainer(config.override(), tmp_path / "url", max_epochs=3)
+    trainer.fit(module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=True))
+    after = module.encoder.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before), "URL must not change encoder weights or buffers"
+    assert not all(torch.equal(decoder_before[k], v) for k, v in module.decoder.state_dict().items())
+    assert not module.encoder.training or not any(p.requires_grad for p in module.encoder.parameters())
+
+
+def test_pf_fine_tunes_the_encoder(workspace, tmp_path):
+    config, ds = workspace
+    module = _module(config, ds, "pf")
+    before = {k: v.clone() for k, v in module.encoder.named_parameters()}
+    make_trainer(config, tmp_path / "pf", max_epochs=2).fit(module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=True))
+    assert any(not torch.equal(before[k], v) for k, v in module.encoder.named_parameters())
+
+
+@pytest.mark.parametrize("kind", ["pretrain", "downstream"])
+def test_checkpoint_round_trip_gives_identical_outputs(workspace, tmp_path, kind):
+    config, ds = workspace
+    if kind == "pretrain":
+        module = ContrastivePretraining(ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain))
+        cls = ContrastivePretraining
+    else:
+        module, cls = _module(config, ds), ActionPrediction
+    folder = tmp_path / kind
+    make_trainer(config, folder, max_epochs=1).fit(module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=False))
+    loaded = cls.load_from_checkpoint(folder / "model.ckpt", map_location="cpu")
+    batch = ds.collate(list(range(len(ds))))
+    module.eval()
+    loaded.eval()
+    with torch.no_grad():
+        a, b = module.encoder(batch), loaded.encoder(batch)
+    assert torch.equal(a.context, b.context)
+    assert torch.equal(a.node_scores, b.node_scores), "SAGPool scores must survive save/load"
+    assert torch.equal(a.kept, b.kept)
+    assert torch.equal(a.temporal_weights, b.temporal_weights)
+    if kind == "downstream":
+        with torch.no_grad():
+            assert torch.equal(module(batch)[0], loaded(batch)[0])
+
+
+def test_runs_are_cached_and_deterministic(workspace):
+    config, ds = workspace
+    runs = experiments.paper_runs(config, ds)
+    metrics = {m: results.load_metrics(r) for m, r in runs.items()}
+    stamp = (results.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns
+    assert experiments.paper_runs(config, ds) == runs
+    assert (results.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns == stamp, "a cache hit must not retrain"
+    forced = experiments.paper_runs(config, ds, force=True)
+    for mode, run in forced.items():
+        again = results.load_metrics(run)
+        if mode != "pretrain":
+            assert again["f1"] == metrics[mode]["f1"]
+        assert again["history"] == metrics[mode]["history"], f"{mode}: same seed must give the same losses"
+    for name in ("config.json", "predictions.npz", "embeddings.npz", "attention.npz", "model.ckpt", "environment.json"):
+        assert (results.run_dir(runs["pf"]) / name).is_file()
+    env = json.loads((results.run_dir(runs["pf"]) / "environment.json").read_text())
+    assert env["seed"] == config.seed and env["packages"]["torch"].startswith("2.13.0")
+
+
+def test_interrupted_run_is_not_trusted(workspace):
+    config, ds = workspace
+    name = experiments.pretrain(config, ds)
+    key = results.load_config(name)["key"]
+    assert results.is_complete(name, key)
+    (results.run_dir(name) / results.MARKER).unlink()
+    assert not results.is_complete(name, key)
