@@ -46,6 +46,55 @@ def _add_data_commands(commands) -> None:
                          help="skip and count malformed boxes instead of failing")
     summary.add_argument("--json", action="store_true", help="print one JSON object")
     summary.set_defaults(func=_cmd_data_summary)
+    build = data_commands.add_parser("build", help="generate the embedded synthetic dataset (mini-ROAD) into the cache")
+    build.add_argument("--profile", choices=("paper", "smoke"), default="paper")
+    build.add_argument("--seed", type=int, default=0)
+    build.set_defaults(func=_cmd_data_build)
+
+
+def _cmd_data_build(args: argparse.Namespace) -> int:
+    """Build (or find cached) mini-ROAD and print its root folder."""
+    from sglib.synth import ensure_dataset
+
+    print(ensure_dataset(args.profile, args.seed))
+    return 0
+
+
+def _parse_assignment(text: str) -> tuple[str, object]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.isidentifier():
+        raise InputError(f"parameter {text!r} is not NAME=VALUE")
+    try:
+        return name, json.loads(value)
+    except ValueError:
+        return name, value
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    """Run the numbered notebooks in order with papermill (sglib.reproduce)."""
+    from sglib import reproduce
+
+    extra = dict(_parse_assignment(p) for p in args.parameter)
+    try:
+        reproduce.run(args.profile, only=args.only, start_from=args.start_from, road_root=args.road_root,
+                      force=args.force, extra=extra, cell_timeout=args.cell_timeout)
+    except reproduce.NotebookFailed as failure:
+        print(f"sglib: {failure}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _add_reproduce_command(commands) -> None:
+    parser = commands.add_parser("reproduce", help="regenerate every table and figure (papermill over notebooks/)")
+    parser.add_argument("--profile", choices=("paper", "smoke"), default="paper")
+    parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks (name or number, e.g. 07_umap or 07)")
+    parser.add_argument("--from", dest="start_from", metavar="NAME", help="run from this notebook on")
+    parser.add_argument("--road-root", metavar="DIR", help="run on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser.add_argument("--force", action="store_true", help="retrain even when cached results exist")
+    parser.add_argument("-p", "--parameter", action="append", default=[], metavar="NAME=VALUE",
+                        help="extra notebook parameter (JSON value); unknown names are rejected")
+    parser.add_argument("--cell-timeout", type=int, default=3600, metavar="SECONDS", help="per-cell execution timeout")
+    parser.set_defaults(func=_cmd_reproduce)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sglib {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_data_commands(commands)
+    _add_reproduce_command(commands)
     return parser
 
 

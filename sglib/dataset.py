@@ -8,6 +8,7 @@ to its video and frames (paper, Data Preprocessing).
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -101,12 +102,33 @@ def _cache_file(kind: str, key: str, suffix: str) -> Path:
     return paths.cache_dir() / kind / f"{key}{suffix}"
 
 
+def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
+    """The parsed annotations of a data config and the fingerprint of their file.
+
+    Parsing ROAD-sized JSON takes seconds; the parsed tables are cached (pickle of our
+    own arrays) under a key of the file's path, size and modification time.
+    """
+    root = dataset_root(data)
+    path = root / road.ANNOTATION_FILE if root.is_dir() else root
+    source = file_fingerprint(path) if path.is_file() else None
+    if source is None:
+        return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
+    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 1}), ".pkl")
+    if cache.is_file():
+        with open(cache, "rb") as handle:
+            return pickle.load(handle), source
+    ann = road.load_annotations(path, skip_bad_boxes=data.skip_bad_boxes)
+    with atomic_path(cache) as tmp:
+        with open(tmp, "wb") as handle:
+            pickle.dump(ann, handle, protocol=pickle.HIGHEST_PROTOCOL)
+    return ann, source
+
+
 def load_sequences(config: Config) -> SequenceDataset:
     """Load (or build and cache) the sequence dataset of ``config``."""
-    ann = road.load_annotations(dataset_root(config.data), skip_bad_boxes=config.data.skip_bad_boxes)
+    ann, source = load_annotations(config.data)
     d = config.data
     windows = road.make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
-    source = file_fingerprint(ann.path)
     key = stable_hash(
         {
             "source": source,
@@ -122,7 +144,7 @@ def load_sequences(config: Config) -> SequenceDataset:
     else:
         rows = np.unique(windows.rows)
         backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
-        rid_cache = _cache_file("depth", stable_hash({"source": source, "backend": backend.name}), ".npz")
+        rid_cache = _cache_file("depth", stable_hash({"source": source, "backend": backend.name, "weights": d.dpt_weights if backend.name == "dpt" else None}), ".npz")
         rid = depth.box_rids(ann, rows, backend, rid_cache)
         proximity = np.where(np.isnan(rid), -1, proximity_from_rid(np.nan_to_num(rid)))
         store = build_scene_graphs(ann, rows, proximity, config.graph.relations)

@@ -34,7 +34,8 @@ def median_in_boxes(rid_map: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
     A box covers every pixel it overlaps, and at least one pixel. Edges within
     ``_EDGE_TOLERANCE`` pixels of a pixel boundary snap to it, so that a float32 box edge
-    on a boundary (e.g. 0.7 * 100 = 70.000002) does not take in the next row or column.
+    on a boundary (float32 0.7 * 100 = 69.9999988) does not take in the row or column
+    beside it.
     """
     height, width = rid_map.shape
     boxes = np.asarray(boxes, dtype=np.float64)
@@ -65,9 +66,14 @@ class GroundDepth:
         self.horizon = horizon
 
     def rid_map(self, ann, row: int) -> np.ndarray:
-        """The flat-ground RID map at the frame's image size (zero above the horizon)."""
+        """The flat-ground RID map at the frame's image size (zero above the horizon).
+
+        A pixel row takes the RID of its bottom edge, as a box takes that of its ``ymax``:
+        the last row is 1, and a box whose ``ymax`` lies on a row boundary has the RID of
+        the map on its bottom row.
+        """
         height, width = load_rgb(ann, row).shape[:2]
-        rows = (np.arange(height, dtype=np.float32) + 0.5) / height
+        rows = np.arange(1, height + 1, dtype=np.float32) / height
         column = np.clip((rows - self.horizon) / (1.0 - self.horizon), 0.0, 1.0)
         return np.repeat(column[:, None], width, axis=1)
 
@@ -109,6 +115,11 @@ class FileDepth:
         stored = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if stored is None:
             raise InputError(f"{path}: missing or unreadable depth map for {_frame_label(ann, row)}")
+        if stored.dtype != np.uint16 or stored.ndim != 2:
+            raise InputError(
+                f"{path}: depth map for {_frame_label(ann, row)} is {stored.dtype} with shape {stored.shape},"
+                " not a single-channel uint16 PNG (RID * 65535)"
+            )
         return stored.astype(np.float32) / 65535.0
 
     def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
@@ -131,8 +142,11 @@ class DptDepth:
         folder = Path(weights).expanduser()
         if not (folder / "config.json").is_file():
             raise InputError(f"{folder}: no DPT weights here (expected config.json and model weights)")
-        self.model = DPTForDepthEstimation.from_pretrained(folder, local_files_only=True).to(device).eval()
-        self.processor = DPTImageProcessor.from_pretrained(folder, local_files_only=True)
+        try:
+            self.model = DPTForDepthEstimation.from_pretrained(folder, local_files_only=True).to(device).eval()
+            self.processor = DPTImageProcessor.from_pretrained(folder, local_files_only=True)
+        except (OSError, ValueError) as error:
+            raise InputError(f"{folder}: cannot load DPT weights ({str(error).splitlines()[0]})") from None
         self.batch_size = batch_size
         self.device = device
 
@@ -154,13 +168,16 @@ class DptDepth:
         return self.rid_maps([load_rgb(ann, row)])[0]
 
     def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
+        """Box RIDs per row; frames without boxes need neither their image nor the model."""
         ptr = ann.frames.box_ptr
-        out: list[np.ndarray] = []
-        for start in range(0, len(rows), self.batch_size):
-            chunk = rows[start : start + self.batch_size]
-            images = [load_rgb(ann, r) for r in chunk]
-            for r, rid_map in zip(chunk, self.rid_maps(images)):
-                out.append(median_in_boxes(rid_map, ann.boxes.box[ptr[r] : ptr[r + 1]]))
+        rows = np.asarray(rows)
+        out = [np.empty(0, dtype=np.float32) for _ in rows]
+        with_boxes = np.flatnonzero(ptr[rows + 1] > ptr[rows])
+        for start in range(0, len(with_boxes), self.batch_size):
+            chunk = with_boxes[start : start + self.batch_size]
+            images = [load_rgb(ann, rows[i]) for i in chunk]
+            for i, rid_map in zip(chunk, self.rid_maps(images)):
+                out[i] = median_in_boxes(rid_map, ann.boxes.box[ptr[rows[i]] : ptr[rows[i] + 1]])
         return out
 
 

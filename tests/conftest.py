@@ -1,0 +1,27 @@
+"""Shared fixtures: the hand-made ROAD file of tests/fixtures/road_mini (see its README)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from sglib.road import ANNOTATION_FILE, load_annotations
+
+ROAD_MINI = Path(__file__).parent / "fixtures" / "road_mini"
+
+
+@pytest.fixture(scope="session")
+def road_ann():
+    """The parsed road_mini annotations (shared: do not modify)."""
+    return load_annotations(ROAD_MINI)
+
+
+@pytest.fixture
+def road_copy(tmp_path) -> Path:
+    """A fresh ROAD root under tmp_path holding a copy of road_mini's JSON."""
+    root = tmp_path / "road"
+    root.mkdir()
+    shutil.copy(ROAD_MINI / ANNOTATION_FILE, root / ANNOTATION_FILE)
+    return root

@@ -1,0 +1,447 @@
+"""sglib.proximity and sglib.depth: thresholds, box medians, the three backends, caching."""
+
+from __future__ import annotations
+
+import socket
+from fractions import Fraction
+
+import cv2
+import numpy as np
+import pytest
+
+from sglib import depth
+from sglib.depth import (
+    DptDepth,
+    FileDepth,
+    GroundDepth,
+    box_rids,
+    make_backend,
+    median_in_boxes,
+    normalise_rid,
+)
+from sglib.errors import InputError
+from sglib.proximity import NEAR, NEAR_COLLISION, VISIBLE, proximity_from_rid
+from sglib.road import load_annotations
+
+A, B = 0, 1  # video indices of road_mini's videos A and B (its README; names sort in that order)
+
+
+def row_of(ann, video: int, frame: int) -> int:
+    rows = np.flatnonzero((ann.frames.video == video) & (ann.frames.frame == frame))
+    assert len(rows) == 1, (video, frame)
+    return int(rows[0])
+
+
+def boxes_of(ann, row: int) -> np.ndarray:
+    ptr = ann.frames.box_ptr
+    return ann.boxes.box[ptr[row] : ptr[row + 1]]
+
+
+def box_rows_with_boxes(ann) -> np.ndarray:
+    return np.flatnonzero(np.diff(ann.frames.box_ptr) > 0)
+
+
+def reference_median(rid_map: np.ndarray, box_px) -> float:
+    """Median over the pixels a box overlaps with positive area; box in exact pixel units."""
+    height, width = rid_map.shape
+    x0, y0, x1, y1 = (Fraction(float(v)) for v in box_px)
+    cols = [c for c in range(width) if c < x1 and c + 1 > x0]
+    rows = [r for r in range(height) if r < y1 and r + 1 > y0]
+    return float(np.median([rid_map[r, c] for r in rows for c in cols]))
+
+
+def normalised(box_px, height: int, width: int) -> list[float]:
+    x0, y0, x1, y1 = (Fraction(float(v)) for v in box_px)
+    return [float(x0 / width), float(y0 / height), float(x1 / width), float(y1 / height)]
+
+
+def write_png(path, rid_map: np.ndarray) -> np.ndarray:
+    """Store a RID map as uint16 = RID * 65535; return the RID map as read back."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stored = np.round(np.clip(rid_map, 0, 1) * 65535).astype(np.uint16)
+    assert cv2.imwrite(str(path), stored)
+    return stored.astype(np.float32) / 65535.0
+
+
+def write_jpg(path, height: int, width: int, seed: int) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    image = np.random.default_rng(seed).integers(0, 256, (height, width, 3), dtype=np.uint8)
+    assert cv2.imwrite(str(path), image)
+
+
+# --- proximity thresholds -------------------------------------------------------------------
+
+@pytest.mark.parametrize(
+    "rid, expected",
+    [(0.0, VISIBLE), (0.1, VISIBLE), (0.15, VISIBLE), (0.150001, NEAR), (0.2, NEAR), (0.30, NEAR),
+     (0.300001, NEAR_COLLISION), (0.31, NEAR_COLLISION), (0.5, NEAR_COLLISION), (1.0, NEAR_COLLISION)],
+)
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_proximity_at_and_around_the_paper_thresholds(rid, expected, dtype):
+    assert proximity_from_rid(np.array([rid], dtype=dtype)).tolist() == [expected]
+
+
+def test_proximity_of_integers_scalars_and_arrays():
+    assert proximity_from_rid(np.array([0, 1])).tolist() == [VISIBLE, NEAR_COLLISION]
+    assert int(proximity_from_rid(0.15)) == VISIBLE
+    out = proximity_from_rid(np.float32([[0.15, 0.16], [0.30, 0.31]]))
+    assert out.dtype == np.int64 and out.tolist() == [[VISIBLE, NEAR], [NEAR, NEAR_COLLISION]]
+
+
+# --- median in boxes -----------------------------------------------------------------------
+
+BOXES_PX = [
+    (0, 0, 20, 12),  # the whole map
+    (0, 0, 5, 4),  # touching the top-left border
+    (15, 8, 20, 12),  # touching the bottom-right border
+    (3.5, 2.25, 9.5, 7.75),  # edges inside pixels
+    (4, 3, 5, 4),  # exactly one pixel
+    (6.2, 5.3, 6.4, 5.6),  # smaller than a pixel, inside one
+    (6.9, 5.95, 7.1, 6.05),  # smaller than a pixel, across a corner: 4 pixels
+    (19.7, 11.8, 20, 12),  # smaller than a pixel, in the bottom-right corner
+    (0, 11.5, 0.25, 12),  # smaller than a pixel, in the bottom-left corner
+    (2, 0, 18, 1),  # one row on the top border
+]
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_median_in_boxes_matches_np_median(dtype):
+    height, width = 12, 20
+    rid_map = np.random.default_rng(0).random((height, width)).astype(np.float32)
+    boxes = np.array([normalised(b, height, width) for b in BOXES_PX], dtype=dtype)
+    expected = [reference_median(rid_map, b) for b in BOXES_PX]
+    got = median_in_boxes(rid_map, boxes)
+    assert got.dtype == np.float32 and got.shape == (len(BOXES_PX),)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-7)
+
+
+def test_median_of_a_single_pixel_is_that_pixel():
+    rid_map = np.arange(12 * 20, dtype=np.float32).reshape(12, 20)
+    assert median_in_boxes(rid_map, np.array([normalised((4, 3, 5, 4), 12, 20)]))[0] == rid_map[3, 4]
+    # a box smaller than a pixel on a pixel corner takes the 4 pixels around it
+    got = median_in_boxes(rid_map, np.array([normalised((6.9, 5.95, 7.1, 6.05), 12, 20)]))[0]
+    assert got == np.median(rid_map[5:7, 6:8])
+
+
+def test_float32_box_edges_on_pixel_boundaries_take_no_extra_pixel():
+    """ROAD-sized images: float32 k/960 * 960 is not always k (e.g. 0.7 * 100 = 69.99999881)."""
+    height, width = 960, 100
+    rid_map = np.arange(height * width, dtype=np.float32).reshape(height, width)
+    r = np.arange(height)
+    c = r % width
+    boxes = np.stack([c / width, r / height, (c + 1) / width, (r + 1) / height], axis=1).astype(np.float32)
+    np.testing.assert_array_equal(median_in_boxes(rid_map, boxes), rid_map[r, c])
+
+
+def test_median_of_no_boxes_is_empty():
+    out = median_in_boxes(np.zeros((4, 4), np.float32), np.zeros((0, 4), np.float32))
+    assert out.shape == (0,)
+
+
+# --- normalise -----------------------------------------------------------------------------
+
+def test_normalise_rid_maps_to_unit_range():
+    raw = np.random.default_rng(1).normal(5.0, 3.0, (16, 24))
+    out = normalise_rid(raw)
+    assert out.dtype == np.float32 and out.shape == raw.shape
+    assert out.min() == 0.0 and out.max() == 1.0
+    np.testing.assert_allclose(out, (raw - raw.min()) / (raw.max() - raw.min()), atol=1e-6)
+    assert out.flat[raw.argmin()] == 0.0 and out.flat[raw.argmax()] == 1.0
+
+
+def test_normalise_constant_map_is_zero():
+    out = normalise_rid(np.full((5, 7), 3.25, dtype=np.float64))
+    assert out.dtype == np.float32 and out.shape == (5, 7) and not out.any()
+
+
+# --- FileDepth -----------------------------------------------------------------------------
+
+def depth_png(ann, video: int, frame: int):
+    return ann.root / "depth" / ann.videos[video] / f"{frame:05d}.png"
+
+
+def test_file_depth_box_rids(road_copy):
+    ann = load_annotations(road_copy)
+    height, width = 24, 32
+    rows = box_rows_with_boxes(ann)
+    rng = np.random.default_rng(2)
+    maps = {}
+    for r in rows:
+        video, frame = int(ann.frames.video[r]), int(ann.frames.frame[r])
+        maps[r] = write_png(depth_png(ann, video, frame), rng.random((height, width)))
+    backend = FileDepth()
+    assert backend.depth_path(ann, rows[0]) == depth_png(ann, A, 1)
+    r0 = rows[0]
+    np.testing.assert_array_equal(backend.rid_map(ann, r0), maps[r0])
+    assert backend.rid_map(ann, r0).dtype == np.float32
+    got = backend.frame_rids(ann, rows)
+    assert len(got) == len(rows)
+    for r, values in zip(rows, got):
+        boxes = boxes_of(ann, r)
+        expected = [
+            reference_median(maps[r], (b[0] * width, b[1] * height, b[2] * width, b[3] * height)) for b in boxes
+        ]
+        np.testing.assert_allclose(values, expected, atol=1e-6)
+    rid = box_rids(ann, rows, backend)
+    assert not np.isnan(rid).any()  # every box sits on a frame with boxes
+    np.testing.assert_array_equal(rid, np.concatenate(got))
+
+
+def test_file_depth_box_rids_on_a_constant_map(road_copy):
+    ann = load_annotations(road_copy)
+    row = row_of(ann, A, 6)
+    stored = write_png(depth_png(ann, A, 6), np.full((10, 10), 0.25))
+    np.testing.assert_array_equal(FileDepth().frame_rids(ann, [row])[0], [stored[0, 0]] * 2)
+
+
+def test_file_depth_frame_without_boxes_needs_no_png(road_copy):
+    ann = load_annotations(road_copy)
+    (values,) = FileDepth().frame_rids(ann, [row_of(ann, A, 16)])
+    assert values.shape == (0,)
+
+
+def test_file_depth_missing_png_names_file_video_and_frame(road_copy):
+    ann = load_annotations(road_copy)
+    (road_copy / "depth" / ann.videos[A]).mkdir(parents=True)
+    with pytest.raises(InputError) as error:
+        FileDepth().frame_rids(ann, [row_of(ann, A, 6)])
+    message = str(error.value)
+    assert str(depth_png(ann, A, 6)) in message
+    assert f"video {ann.videos[A]} frame 6" in message
+
+
+def test_file_depth_rejects_an_8_bit_png(road_copy):
+    ann = load_annotations(road_copy)
+    path = depth_png(ann, A, 6)
+    path.parent.mkdir(parents=True)
+    cv2.imwrite(str(path), np.full((8, 8), 200, dtype=np.uint8))
+    with pytest.raises(InputError, match="uint16") as error:
+        FileDepth().rid_map(ann, row_of(ann, A, 6))
+    assert str(path) in str(error.value)
+
+
+# --- GroundDepth ---------------------------------------------------------------------------
+
+def test_ground_depth_from_box_bottom_edges(road_ann):
+    rows = box_rows_with_boxes(road_ann)
+    got = dict(zip(rows, GroundDepth().frame_rids(road_ann, rows)))
+    # A01b1 ymax 0.6, A06b1 0.61 / A06b2 0.7, A11b1 1.0, A21b1 0.6 / A21b2 0.12 (above the horizon)
+    np.testing.assert_allclose(got[row_of(road_ann, A, 1)], [0.2], atol=1e-6)
+    np.testing.assert_allclose(got[row_of(road_ann, A, 6)], [0.22, 0.4], atol=1e-6)
+    np.testing.assert_allclose(got[row_of(road_ann, A, 11)], [1.0], atol=1e-6)
+    np.testing.assert_allclose(got[row_of(road_ann, A, 21)], [0.2, 0.0], atol=1e-6)
+    for r, values in got.items():
+        ymax = boxes_of(road_ann, r)[:, 3]
+        np.testing.assert_allclose(values, np.clip((ymax - 0.5) / 0.5, 0, 1), atol=1e-6)
+    low = GroundDepth(horizon=0.1).frame_rids(road_ann, [row_of(road_ann, A, 21)])[0]
+    np.testing.assert_allclose(low, [(0.6 - 0.1) / 0.9, (0.12 - 0.1) / 0.9], atol=1e-6)
+
+
+def test_ground_rid_map_needs_an_image(road_copy):
+    ann = load_annotations(road_copy)
+    height, width = 30, 40
+    row = row_of(ann, A, 1)
+    write_jpg(ann.image_path(row), height, width, seed=0)
+    rid_map = GroundDepth().rid_map(ann, row)
+    assert rid_map.shape == (height, width)
+    assert not rid_map[: height // 2].any()  # zero above the horizon
+    assert rid_map[-1].tolist() == [1.0] * width  # one at the bottom
+    assert (np.diff(rid_map[:, 0]) >= 0).all() and (rid_map == rid_map[:, :1]).all()
+    # a box whose bottom edge is on a row boundary reads the map on its bottom row
+    (box,) = boxes_of(ann, row)  # ymax 0.6 = 18 / 30
+    assert rid_map[17, 0] == pytest.approx(GroundDepth().frame_rids(ann, [row])[0][0], abs=1e-6)
+
+
+def test_ground_rid_map_missing_image_names_the_file(road_copy):
+    ann = load_annotations(road_copy)
+    row = row_of(ann, A, 6)
+    with pytest.raises(InputError) as error:
+        GroundDepth().rid_map(ann, row)
+    assert str(ann.image_path(row)) in str(error.value)
+    assert f"video {ann.videos[A]} frame 6" in str(error.value)
+
+
+# --- DptDepth with a tiny random model -----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def tiny_dpt(tmp_path_factory):
+    """A randomly initialised, tiny DPT saved like a downloaded checkpoint (never downloaded)."""
+    import torch
+    from transformers import DPTConfig, DPTForDepthEstimation, DPTImageProcessor
+
+    folder = tmp_path_factory.mktemp("tiny-dpt")
+    config = DPTConfig(
+        hidden_size=32, num_hidden_layers=4, num_attention_heads=2, intermediate_size=37,
+        image_size=32, patch_size=8, backbone_out_indices=[0, 1, 2, 3],
+        neck_hidden_sizes=[8, 8, 16, 16], reassemble_factors=[4, 2, 1, 0.5], fusion_hidden_size=16,
+    )
+    with torch.random.fork_rng():  # seeded, without touching the other tests' RNG state
+        torch.manual_seed(0)
+        DPTForDepthEstimation(config).save_pretrained(folder)
+    DPTImageProcessor(size={"height": 32, "width": 32}).save_pretrained(folder)
+    return folder
+
+
+@pytest.fixture
+def offline(monkeypatch):
+    """No network: HF offline mode, and any socket connection fails the test."""
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch.setenv("TRANSFORMERS_OFFLINE", "1")
+
+    def refuse(self, *args, **kwargs):
+        raise AssertionError(f"network access attempted: {args}")
+
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket.socket, "connect_ex", refuse)
+
+
+def test_dpt_depth_with_a_tiny_random_model(tiny_dpt, offline, road_copy):
+    ann = load_annotations(road_copy)
+    height, width = 24, 40
+    frames = (1, 6, 11, 16)  # 16 has no boxes
+    rows = [row_of(ann, A, f) for f in frames]
+    for seed, r in enumerate(rows):
+        write_jpg(ann.image_path(r), height, width, seed)
+    backend = DptDepth(tiny_dpt, batch_size=2)
+    assert backend.name == "dpt"
+
+    maps = [backend.rid_map(ann, r) for r in rows]
+    for rid_map in maps:
+        assert rid_map.shape == (height, width) and rid_map.dtype == np.float32
+        assert rid_map.min() == 0.0 and rid_map.max() == 1.0
+    assert not np.array_equal(maps[0], maps[1])  # the map depends on the image
+
+    got = backend.frame_rids(ann, np.array(rows))
+    assert [len(v) for v in got] == [1, 2, 1, 0]
+    for r, rid_map, values in zip(rows, maps, got):
+        np.testing.assert_allclose(values, median_in_boxes(rid_map, boxes_of(ann, r)), atol=1e-5)
+        assert ((values >= 0) & (values <= 1)).all()
+
+    again = backend.frame_rids(ann, np.array(rows))
+    for first, second in zip(got, again):
+        np.testing.assert_array_equal(first, second)
+    np.testing.assert_array_equal(backend.rid_map(ann, rows[0]), maps[0])
+
+
+def test_dpt_rid_maps_keep_each_image_resolution(tiny_dpt, offline):
+    rng = np.random.default_rng(5)
+    images = [rng.integers(0, 256, shape, dtype=np.uint8) for shape in ((24, 40, 3), (50, 18, 3))]
+    maps = DptDepth(tiny_dpt).rid_maps(images)
+    assert [m.shape for m in maps] == [(24, 40), (50, 18)]
+    assert all(m.min() == 0.0 and m.max() == 1.0 for m in maps)
+
+
+def test_dpt_folder_without_config_is_an_input_error(tmp_path, offline):
+    (tmp_path / "weights").mkdir()
+    with pytest.raises(InputError, match="config.json") as error:
+        DptDepth(tmp_path / "weights")
+    assert str(tmp_path / "weights") in str(error.value)
+    with pytest.raises(InputError):
+        DptDepth(tmp_path / "absent")
+
+
+# --- make_backend --------------------------------------------------------------------------
+
+def test_make_backend_auto_picks_files_when_depth_exists(road_copy):
+    ann = load_annotations(road_copy)
+    assert isinstance(make_backend("auto", ann), GroundDepth)
+    (road_copy / "depth").mkdir()
+    assert isinstance(make_backend("auto", ann), FileDepth)
+    assert isinstance(make_backend("ground", ann), GroundDepth)
+    assert isinstance(make_backend("files", ann), FileDepth)
+
+
+def test_make_backend_auto_takes_dpt_with_weights(road_copy, tiny_dpt, offline):
+    ann = load_annotations(road_copy)
+    assert isinstance(make_backend("auto", ann, str(tiny_dpt)), DptDepth)
+    assert isinstance(make_backend("dpt", ann, str(tiny_dpt)), DptDepth)
+
+
+def test_make_backend_errors(road_ann):
+    with pytest.raises(InputError, match="dpt_weights"):
+        make_backend("dpt", road_ann)
+    with pytest.raises(InputError, match="midas"):
+        make_backend("midas", road_ann)
+
+
+# --- box_rids caching ----------------------------------------------------------------------
+
+class CountingBackend:
+    """A backend that records the rows it is asked for and returns a constant RID."""
+
+    name = "counting"
+
+    def __init__(self, value: float):
+        self.value = value
+        self.calls: list[list[int]] = []
+
+    def frame_rids(self, ann, rows):
+        self.calls.append([int(r) for r in rows])
+        ptr = ann.frames.box_ptr
+        return [np.full(ptr[r + 1] - ptr[r], self.value, dtype=np.float32) for r in rows]
+
+
+def boxes_in(ann, rows) -> np.ndarray:
+    mask = np.zeros(len(ann.boxes.box), dtype=bool)
+    for r in rows:
+        mask[ann.frames.box_ptr[r] : ann.frames.box_ptr[r + 1]] = True
+    return mask
+
+
+def test_box_rids_cache_computes_only_new_frames(road_ann, tmp_path):
+    cache = tmp_path / "cache" / "depth" / "rids.npz"  # the folder does not exist yet
+    first_rows = [row_of(road_ann, A, f) for f in (11, 1, 6, 1, 16)]  # unsorted, repeated, one empty
+    backend = CountingBackend(0.25)
+    rid = box_rids(road_ann, first_rows, backend, cache)
+    assert backend.calls == [sorted(set(first_rows))]
+    assert cache.is_file()
+    first = boxes_in(road_ann, first_rows)
+    assert (rid[first] == 0.25).all() and np.isnan(rid[~first]).all()
+
+    again = CountingBackend(0.75)
+    np.testing.assert_array_equal(box_rids(road_ann, first_rows, again, cache), rid)
+    assert again.calls == []  # every frame was done
+
+    more_rows = first_rows + [row_of(road_ann, A, 21), row_of(road_ann, B, 6)]
+    rid2 = box_rids(road_ann, more_rows, again, cache)
+    assert again.calls == [sorted([row_of(road_ann, A, 21), row_of(road_ann, B, 6)])]
+    new = boxes_in(road_ann, more_rows) & ~first
+    assert (rid2[first] == 0.25).all() and (rid2[new] == 0.75).all()
+    assert np.isnan(rid2[~(first | new)]).all()
+
+    # without a cache file, every call computes
+    uncached = CountingBackend(0.5)
+    box_rids(road_ann, first_rows, uncached)
+    box_rids(road_ann, first_rows, uncached)
+    assert len(uncached.calls) == 2
+
+
+def test_box_rids_interrupted_write_leaves_no_partial_cache(road_ann, tmp_path, monkeypatch):
+    folder = tmp_path / "depth"
+    cache = folder / "rids.npz"
+    rows = [row_of(road_ann, A, 1)]
+
+    def interrupted(handle, **arrays):
+        handle.write(b"PK\x03\x04 half an archive")
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(depth.np, "savez", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            box_rids(road_ann, rows, CountingBackend(0.25), cache)
+    assert not cache.exists()
+    assert list(folder.iterdir()) == []  # no temp file left behind either
+
+    box_rids(road_ann, rows, CountingBackend(0.25), cache)
+    before = cache.read_bytes()
+    with monkeypatch.context() as patch:
+        patch.setattr(depth.np, "savez", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            box_rids(road_ann, rows + [row_of(road_ann, A, 6)], CountingBackend(0.75), cache)
+    assert cache.read_bytes() == before  # the old cache survives intact
+    assert sorted(p.name for p in folder.iterdir()) == ["rids.npz"]
+
+    retry = CountingBackend(0.75)
+    rid = box_rids(road_ann, rows + [row_of(road_ann, A, 6)], retry, cache)
+    assert retry.calls == [[row_of(road_ann, A, 6)]]  # frame 1 from the cache, frame 6 redone
+    assert (rid[boxes_in(road_ann, rows)] == 0.25).all()
