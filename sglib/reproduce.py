@@ -43,6 +43,13 @@ def select(only: list[str] | None = None, start_from: str | None = None) -> list
     return available
 
 
+def _parameters_cell(notebook: Path) -> int:
+    import nbformat
+
+    cells = nbformat.read(str(notebook), as_version=4).cells
+    return next(i for i, c in enumerate(cells) if "parameters" in c.metadata.get("tags", []))
+
+
 def check_parameters(notebook: Path, parameters: dict) -> None:
     import papermill
 
@@ -90,8 +97,11 @@ def run(
                 progress_bar=False,
             )
         except PapermillExecutionError as error:
+            # papermill inserts one cell of injected parameters after the tagged cell
+            cell = error.cell_index if error.cell_index <= _parameters_cell(notebook) else error.cell_index - 1
+            first_line = (error.source or "").strip().splitlines()[0] if (error.source or "").strip() else ""
             raise NotebookFailed(
-                f"{notebook.name} failed in cell {error.exec_count} ({error.ename}: {error.evalue}); "
+                f"{notebook.name} failed in cell {cell + 1} `{first_line}` ({error.ename}: {error.evalue}); "
                 f"executed copy: {out_dir / notebook.name}"
             ) from None
         seconds = time.perf_counter() - started

@@ -1,0 +1,82 @@
+"""``sglib reproduce``: notebook selection, parameter checks, and real papermill runs of
+small notebooks (a passing one and a failing one)."""
+
+from __future__ import annotations
+
+import json
+
+import nbformat
+import pytest
+
+from sglib import paths, reproduce
+from sglib.cli import main
+from sglib.errors import InputError
+
+
+def _notebook(path, *cells, parameters="PROFILE = None\nROAD_ROOT = None\nFORCE = False"):
+    nb = nbformat.v4.new_notebook()
+    nb.metadata = {"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}, "language_info": {"name": "python"}}
+    nb.cells = [nbformat.v4.new_code_cell(parameters, metadata={"tags": ["parameters"]})] + [nbformat.v4.new_code_cell(c) for c in cells]
+    nbformat.write(nb, path)
+
+
+@pytest.fixture()
+def notebook_dir(tmp_path, monkeypatch):
+    folder = tmp_path / "notebooks"
+    folder.mkdir()
+    monkeypatch.setattr(paths, "notebooks_dir", lambda: folder)
+    monkeypatch.setenv("SGLIB_BUILD", str(tmp_path / "build"))
+    return folder
+
+
+def test_repository_notebooks_are_numbered_and_declare_the_parameters():
+    names = [p.stem for p in reproduce.notebooks()]
+    assert names[:8] == [
+        "01_data_and_depth", "02_graph_building", "03_encoder", "04_pretraining",
+        "05_pf_url_baselines", "06_confusion_matrices", "07_umap", "08_attention_figures",
+    ]
+    for notebook in reproduce.notebooks():
+        reproduce.check_parameters(notebook, {"PROFILE": "smoke", "ROAD_ROOT": None, "FORCE": False})
+        nb = json.loads(notebook.read_text())
+        assert nb["metadata"]["kernelspec"]["name"] == "python3"
+        assert sum("parameters" in c["metadata"].get("tags", []) for c in nb["cells"]) == 1
+        assert not any(c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code"), "commit notebooks without outputs"
+
+
+def test_select_by_name_number_and_from():
+    assert [p.stem for p in reproduce.select(only=["07"])] == ["07_umap"]
+    assert [p.stem for p in reproduce.select(only=["08_attention_figures", "06"])] == ["06_confusion_matrices", "08_attention_figures"]
+    assert reproduce.select(start_from="07_umap")[0].stem == "07_umap"
+    with pytest.raises(InputError, match="unknown notebook"):
+        reproduce.select(only=["99_nothing"])
+
+
+def test_unknown_parameter_is_rejected_before_anything_runs(notebook_dir, capsys):
+    _notebook(notebook_dir / "01_a.ipynb", "open('ran', 'w')")
+    with pytest.raises(InputError, match="unknown parameter"):
+        reproduce.run("smoke", extra={"EPOCHS": 3})
+    assert main(["reproduce", "--profile", "smoke", "-p", "EPOCHS=3"]) == 2
+    assert "unknown parameter" in capsys.readouterr().err
+
+
+def test_runs_in_order_and_reports_each_notebook(notebook_dir, tmp_path):
+    marker = tmp_path / "order.txt"
+    for i in (1, 2):
+        _notebook(notebook_dir / f"0{i}_step.ipynb", f"open({str(marker)!r}, 'a').write(f'{i}:{{PROFILE}};')")
+    lines = []
+    timings = reproduce.run("smoke", log=lines.append)
+    assert [name for name, _ in timings] == ["01_step", "02_step"]
+    assert marker.read_text() == "1:smoke;2:smoke;"
+    assert lines[0].startswith("[1/2] 01_step:") and lines[-1].startswith("done: 2 notebook(s)")
+    assert (tmp_path / "build" / "notebooks" / "smoke" / "02_step.ipynb").is_file()
+
+
+def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_path, capsys):
+    marker = tmp_path / "second-ran"
+    _notebook(notebook_dir / "01_fails.ipynb", "x = 1", "raise ValueError('broken on purpose')")
+    _notebook(notebook_dir / "02_after.ipynb", f"open({str(marker)!r}, 'w')")
+    with pytest.raises(reproduce.NotebookFailed, match=r"01_fails.ipynb failed in cell 3 `raise ValueError\('broken on purpose'\)` \(ValueError: broken on purpose\)"):
+        reproduce.run("smoke", log=lambda _: None)
+    assert not marker.exists()
+    assert main(["reproduce", "--profile", "smoke"]) == 1
+    assert "01_fails.ipynb failed in cell" in capsys.readouterr().err
