@@ -74,8 +74,9 @@ def render_frame(world: World, obs: Observation, rows: np.ndarray, t: int) -> tu
         if len(near) > 1 and len(far) > 1:
             cv2.fillPoly(image, [np.concatenate([near, far[::-1]])], colour)
     for d in LINES:
-        if len(edges[d]) > 1:
-            cv2.polylines(image, [edges[d]], False, (235, 235, 235), 1)
+        line = edges[d] if d in edges else _project(world, t, s, d)
+        if len(line) > 1:
+            cv2.polylines(image, [line], False, (235, 235, 235), 1)
     depth = _DEPTH.copy()
     order = rows[np.argsort(-obs.z[rows], kind="stable")]
     for i in order:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 from torch_geometric.nn import RGATConv, RGCNConv
-from torch_geometric.utils import scatter
 
 CONVS = ("mrgin", "rgcn", "rgat")
 
@@ -29,9 +28,12 @@ class MultiRelationalGINConv(nn.Module):
     learnt when ``train_eps``. With one relation and :math:`\mathbf{W}_0 = \mathbf{W}_1`
     this is GIN applied to :math:`\mathbf{W}\mathbf{h}`.
 
-    Relation-batched: all nodes are transformed once by the stacked weights
-    ``[W_0 | W_1 | ... | W_R]`` into an ``(N, R + 1, out)`` tensor; each edge gathers the
-    row of its (source, relation) pair, and messages are scatter-added onto targets.
+    Relation-batched: neighbour features are summed per (target, relation) with one
+    ``index_add`` over all edges, then transformed by the stacked weights in one matrix
+    product, :math:`\sum_r \sum_{j} \mathbf{W}_r \mathbf{h}_j = [\mathbf{A}_1\mathbf{H}
+    | \dots | \mathbf{A}_R\mathbf{H}]\,[\mathbf{W}_1; \dots; \mathbf{W}_R]`. No loop over
+    relations, no weight matrix gathered per edge, and the backward pass is an
+    ``index_select`` (not a scatter of per-edge gradients).
     """
 
     def __init__(
@@ -58,12 +60,13 @@ class MultiRelationalGINConv(nn.Module):
             self.register_buffer("eps", torch.tensor(float(eps)))
 
     def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
-        n, r1 = x.shape[0], self.num_relations + 1
-        h = self.lin(x).view(n, r1, self.out_channels)
+        n, r = x.shape[0], self.num_relations
+        weight = self.lin.weight.view(r + 1, self.out_channels, self.in_channels)  # W_0 .. W_R
         src, dst = edge_index
-        messages = h.reshape(n * r1, self.out_channels)[src * r1 + edge_type + 1]
-        aggregated = scatter(messages, dst, dim=0, dim_size=n, reduce="sum")
-        return self.mlp((1 + self.eps) * h[:, 0] + aggregated)
+        neighbours = x.new_zeros(n * r, self.in_channels).index_add_(0, dst * r + edge_type, x.index_select(0, src))
+        stacked = weight[1:].transpose(1, 2).reshape(r * self.in_channels, self.out_channels)
+        relational = neighbours.view(n, r * self.in_channels) @ stacked
+        return self.mlp((1 + self.eps) * (x @ weight[0].T) + relational)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.in_channels}, {self.out_channels}, num_relations={self.num_relations})"

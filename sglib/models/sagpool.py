@@ -65,7 +65,8 @@ class SAGPool(nn.Module):
         raw = self.score(x, edge_index).view(-1)
         perm = topk_per_graph(raw, batch, num_graphs, self.ratio)
         scores = torch.tanh(raw)
-        return PoolOutput(x[perm] * scores[perm].unsqueeze(-1), batch[perm], perm, scores)
+        gated = x.index_select(0, perm) * scores.index_select(0, perm).unsqueeze(-1)  # index_select: cheap backward
+        return PoolOutput(gated, batch[perm], perm, scores)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.in_channels}, ratio={self.ratio})"
