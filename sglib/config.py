@@ -120,6 +120,10 @@ class Config:
 
 PROFILES = ("paper", "smoke")
 
+#: The downstream modes in the paper's table order (Experimental Setup).
+MODES = ("baseline_no_aug", "baseline_aug", "url", "pf")
+MODE_TITLES = {"baseline_no_aug": "Baseline (No Aug.)", "baseline_aug": "Baseline (Aug.)", "url": "URL", "pf": "PF"}
+
 
 def profile_config(profile: str | None = None, **overrides) -> Config:
     """The config of a profile: ``None`` reads SGLIB_PROFILE (default ``paper``)."""

@@ -18,12 +18,11 @@ import torch
 from . import results
 from .config import Config, stable_hash
 from .dataset import SequenceDataset, split_indices
-from .errors import InputError
 from .graphs import gather_ranges
 from .metrics import f1_scores, majority_baseline, normalised_confusion, confusion_matrix
 from .projection import umap_2d
+from .config import MODES
 from .train import (
-    MODES,
     ActionPrediction,
     ContrastivePretraining,
     eval_loader,
@@ -32,10 +31,6 @@ from .train import (
     predict,
     train_loader,
 )
-
-
-def _run_name(base: str, config: Config, suffix: str = "") -> str:
-    return f"{base}{suffix}" if config.seed == 0 else f"{base}{suffix}-seed{config.seed}"
 
 
 def _split_key(config: Config, dataset: SequenceDataset) -> dict:
@@ -81,7 +76,7 @@ def _embeddings(module, dataset, train, val, seed: int) -> dict[str, np.ndarray]
 
 def pretrain(config: Config, dataset: SequenceDataset, *, force: bool = False, name: str | None = None) -> str:
     """Contrastive pretraining on the training split (Eq. 1); returns the run name."""
-    name = name or _run_name("pretrain", config)
+    name = name or results.run_name("pretrain", config)
     key = stable_hash({**_split_key(config, dataset), "model": asdict(config.model), "pretrain": asdict(config.pretrain), "seed": config.seed})
     if not force and results.is_complete(name, key):
         return name
@@ -126,7 +121,7 @@ def downstream(
         raise ValueError(f"unknown mode {mode!r}; choose from {MODES}")
     if (mode in ("pf", "url")) != (pretrained is not None):
         raise ValueError(f"mode {mode!r} {'needs' if mode in ('pf', 'url') else 'takes no'} pretrained run")
-    name = name or _run_name(mode, config)
+    name = name or results.run_name(mode, config)
     d = config.downstream
     baseline = mode.startswith("baseline")
     epochs, lr, wd = (d.baseline_epochs, d.baseline_lr, d.baseline_weight_decay) if baseline else (d.epochs, d.lr, d.weight_decay)
@@ -198,25 +193,11 @@ def downstream(
     return name
 
 
-def run_names(config: Config) -> dict[str, str]:
-    """Names of the pretraining run and the four downstream runs of a config's seed."""
-    return {"pretrain": _run_name("pretrain", config), **{mode: _run_name(mode, config) for mode in MODES}}
-
-
 def paper_runs(config: Config, dataset: SequenceDataset, *, force: bool = False) -> dict[str, str]:
     """Pretraining, then Baseline (No Aug.), Baseline (Aug.), URL and PF; cached."""
     names = {"pretrain": pretrain(config, dataset, force=force)}
     for mode in MODES:
         names[mode] = downstream(config, dataset, mode, pretrained=names["pretrain"] if mode in ("pf", "url") else None, force=force)
-    return names
-
-
-def require_runs(config: Config) -> dict[str, str]:
-    """The run names of ``config``, checked complete (figure notebooks never train)."""
-    names = run_names(config)
-    missing = [n for n in names.values() if not (results.run_dir(n) / results.MARKER).is_file()]
-    if missing:
-        raise InputError(f"{results.run_dir(missing[0]).parent}: missing run(s) {', '.join(missing)}; run notebooks 04-05 first")
     return names
 
 

@@ -49,10 +49,13 @@ def proximity_counts(ds) -> pd.DataFrame:
 
 
 def busiest_window(ds) -> int:
-    """The window whose last frame has the most agents (ties: the earliest window)."""
-    last = ds.frames[:, -1]
-    sizes = ds.store.node_ptr[last + 1] - ds.store.node_ptr[last]
-    return int(np.argmax(sizes.numpy()))
+    """The window whose last frame shows the most proximity classes, then the most agents
+    (ties: the earliest window)."""
+    last = ds.frames[:, -1].numpy()
+    ptr, proximity = ds.store.node_ptr.numpy(), ds.store.proximity.numpy()
+    sizes = ptr[last + 1] - ptr[last]
+    classes = np.array([len(set(proximity[ptr[g] : ptr[g + 1]].tolist()) - {-1}) for g in last])
+    return int(np.lexsort((np.arange(len(last)), -sizes, -classes))[0])
 
 
 def graph_statistics(ds, config) -> pd.DataFrame:

@@ -20,6 +20,8 @@ import numpy as np
 
 from . import paths
 from .atomic import atomic_path, write_json
+from .config import MODES, Config
+from .errors import InputError
 
 MARKER = "metrics.json"
 PACKAGES = ("torch", "torch-geometric", "pytorch-lightning", "numpy", "umap-learn", "matplotlib", "sglib")
@@ -27,6 +29,25 @@ PACKAGES = ("torch", "torch-geometric", "pytorch-lightning", "numpy", "umap-lear
 
 def run_dir(name: str) -> Path:
     return paths.results_dir() / name
+
+
+def run_name(base: str, config: Config) -> str:
+    """Run folder name: ``base`` for seed 0, ``base-seedN`` otherwise."""
+    return base if config.seed == 0 else f"{base}-seed{config.seed}"
+
+
+def run_names(config: Config) -> dict[str, str]:
+    """Names of the pretraining run and the four downstream runs of a config's seed."""
+    return {"pretrain": run_name("pretrain", config), **{mode: run_name(mode, config) for mode in MODES}}
+
+
+def require_runs(config: Config) -> dict[str, str]:
+    """The run names of ``config``, checked complete (figure notebooks never train)."""
+    names = run_names(config)
+    missing = [n for n in names.values() if not (run_dir(n) / MARKER).is_file()]
+    if missing:
+        raise InputError(f"{run_dir(missing[0]).parent}: missing run(s) {', '.join(missing)}; run notebooks 04-05 first")
+    return names
 
 
 def is_complete(name: str, key: str) -> bool:

@@ -46,7 +46,10 @@ ROAD_TOTAL = sum(ROAD_FRAMES)
 RUN_SPREAD = {STOP: (0.75, 30, 1200), TURRHT: (0.3, 40, 160), TURLFT: (0.3, 36, 150), MOVRHT: (0.3, 16, 60),
               MOVLFT: (0.3, 18, 70), OVTAK: (0.3, 30, 100)}
 MIN_CRUISE = 0.12  # share of every video kept for cruising
-PED_STOP_MAX = 20 * FPS  # longer stops are not pedestrian crossings
+SHORT_STOP = 15 * FPS
+#: Causes of stops not followed by a turn, for short and long stops ("none": nothing visible).
+STOP_CAUSES_SHORT = {"lead": 0.33, "ped": 0.3, "none": 0.14, "light": 0.16, "yield": 0.07}
+STOP_CAUSES_LONG = {"light": 0.68, "lead": 0.18, "none": 0.1, "yield": 0.04}
 
 
 @dataclass(frozen=True)
@@ -110,9 +113,8 @@ def _episodes(rng, profile: Profile, total_frames: int) -> list[dict]:
             episodes.append({"kind": "junction", "turn": turn, "turn_len": n, "stop": stop,
                              "cause": cause if stop else None})
     for stop in stops:
-        kind = str(rng.choice(["light", "lead", "ped", "yield", "none"], p=[0.5, 0.25, 0.12, 0.05, 0.08]))
-        if kind == "ped" and stop > PED_STOP_MAX:
-            kind = "light"
+        p = STOP_CAUSES_SHORT if stop <= SHORT_STOP else STOP_CAUSES_LONG
+        kind = str(rng.choice(list(p), p=list(p.values())))
         if kind in ("light", "yield"):
             episodes.append({"kind": "junction", "stop": int(stop), "cause": kind})
         else:

@@ -16,8 +16,8 @@ from .synth_world import MOV, STOP, World
 
 BOUNDARY_SD = 4.0  # frames
 BOUNDARY_MAX = 10
-BURSTS_PER_1000 = 0.8  # Stop <-> Mov confusions per 1000 frames
-UNANNOTATED_PER_VIDEO = 1.2  # mean number of unannotated stretches per 8 min
+BURSTS_PER_1000 = 1.0  # Stop <-> Mov confusions per 1000 frames
+UNANNOTATED_PER_VIDEO = 1.0  # mean number of unannotated stretches per 8 min, beyond the first
 NO_ANNOS_KEY = 0.5  # share of annotated frames without agents that carry no 'annos' key
 BOX_OVERSHOOT = 0.3  # share of boxes touching the right/bottom edge written slightly past 1 (<= 1.01)
 
@@ -46,7 +46,7 @@ def annotator_labels(world: World, rng: np.random.Generator) -> np.ndarray:
 def annotated_mask(world: World, rng: np.random.Generator) -> np.ndarray:
     """True where a frame is annotated; a few stretches inside cruising are not."""
     annotated = np.ones(world.n, bool)
-    for _ in range(rng.poisson(UNANNOTATED_PER_VIDEO * world.n / 5760)):
+    for _ in range(1 + rng.poisson(UNANNOTATED_PER_VIDEO * world.n / 5760)):
         n = int(rng.integers(12, 100))
         ok = np.flatnonzero(np.convolve(world.cruise, np.ones(n + 24), "valid") == n + 24)
         if len(ok):

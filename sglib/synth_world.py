@@ -47,6 +47,7 @@ ONCOMING_EVERY_S = 5.5
 CYCLIST_EVERY_S = 30.0
 AHEAD_EVERY_S = 30.0
 DECOY_EVERY_S = 14.0
+DUAL_P = 0.35  # chance that a long cruise has a stretch with two outgoing lanes
 DECOY_KINDS = ["green", "waiting", "hazard", "busstop", "braking", "reverse", "buslane"]
 DECOY_P = [0.36, 0.16, 0.12, 0.12, 0.16, 0.03, 0.05]
 LEAD_AGENTS = ["Car", "MedVeh", "Bus", "LarVeh", "Mobike"]
@@ -123,7 +124,8 @@ class World:
         self.placements = []
         self.tracks: list[Track] = []
         self.junctions: list[tuple[float, float]] = []  # (s_lo, s_hi) of junction areas
-        self.inner_arcs: list[tuple[float, float, float]] = []  # (s_lo, s_hi, side): inside of bends
+        self.inner_arcs: list[tuple[float, float, float, float]] = []  # (s_lo, s_hi, side, radius) of bends
+        self.dual: list[tuple[int, int]] = []  # frame spans where the right lane is a second outgoing lane
 
     def simulate(self) -> "World":
         self._layout()
@@ -265,7 +267,8 @@ class World:
         i0 = int(np.searchsorted(self.grid, 0.0))
         self.route = np.stack([px - px[i0], pz - pz[i0], heading])
         for t_a0, t_a1, angle in self.arcs:
-            self.inner_arcs.append((self.s[t_a0] - 6.0, self.s[t_a1 - 1] + 6.0, np.sign(angle)))
+            radius = (self.s[t_a1 - 1] - self.s[t_a0]) / 2 / abs(angle)  # tightest, at the arc's middle
+            self.inner_arcs.append((self.s[t_a0] - 6.0, self.s[t_a1 - 1] + 6.0, np.sign(angle), radius))
         ex, ez, eh = self.at(self.s)
         self.ego_xz = np.stack([ex + self.lat * np.cos(eh), ez - self.lat * np.sin(eh)], axis=1)
         self.cam_psi = eh + np.arctan2(np.gradient(self.lat) * FPS, np.maximum(v, 1.0))
@@ -325,7 +328,11 @@ class World:
     def _lights(self, s_line: float, phase: np.ndarray, other: bool) -> None:
         """The ego's lights at the stop line ``s_line`` and across the junction; optionally the cross road's."""
         bits = np.array([A["Green"], A["Amber"], A["Red"]], np.int64)
-        for ds, d in ((0.0, -4.2), (16.0, -4.5), (16.0, 7.3)):
+        present = self.rng.random(3) < (0.9, 0.7, 0.5)
+        present[0] |= not present.any()
+        for (ds, d), here in zip(((0.0, -4.2), (16.0, -4.5), (16.0, 7.3)), present):
+            if not here:
+                continue
             t0, t1 = self.frames_near(s_line + ds, behind=2.0, ahead=60.0)
             self.add("TL", t0, t1, s_line + ds, d, s0=s_line, flags=bits[phase[t0:t1]], motion=False, elev=2.3)
         if other:
@@ -391,7 +398,7 @@ class World:
             t0, t1 = self.frames_near(s, behind=-4.0, ahead=55.0)
             kerb = -4.6 if side < 0 else 8.0
             k = (np.arange(t0, t1) - t_arrive) / FPS
-            if r.random() < 0.5:  # crossing the side road, walking along the main road
+            if r.random() < 0.3:  # crossing the side road, walking along the main road
                 along = s + r.uniform(1.0, 1.6) * r.choice([-1.0, 1.0]) * k
                 self.add("Ped", t0, t1, along, kerb + side * 1.5, s0=s_line, loc=L["xing"] | L["Jun"], cross="Xing",
                          heading=np.pi / 2)
@@ -520,6 +527,8 @@ class World:
         inside = t < self.n
         if ((self.lat[np.clip(t, 0, self.n - 1)] > 1.0) & (gap > -5) & (gap < 45) & inside).any():
             return  # would meet the ego while it is in the incoming lane
+        if any(ta - 6 * FPS <= t_spawn < tb for ta, tb in self.dual):
+            return  # the right lane is an outgoing lane here
         last = int(np.argmax(gap < -10.0)) if (gap < -10.0).any() else len(t)
         self.add(agent, t_spawn, t_spawn + last, s[:last], d, flags=flags)
 
@@ -537,6 +546,7 @@ class World:
             cand = r.uniform(span[0], span[-1], n_max)
             for s_p in np.sort(cand[r.random(n_max) < np.interp(cand, span, busy) / busy.max()]):
                 self._pavement_ped(float(s_p), side)
+        self._dual_lanes()
         forced = list(self.force)
         t = r.exponential(ONCOMING_EVERY_S * FPS)
         while t < self.n:
@@ -556,14 +566,43 @@ class World:
             t += r.exponential(AHEAD_EVERY_S * FPS)
         self._decoys()
 
+    def _dual_lanes(self) -> None:
+        """Stretches of cruising where the right lane is a second outgoing lane, with vehicles passing the ego."""
+        r = self.rng
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], self.cruise.astype(np.int8), [0]])))
+        for start, stop in zip(edges[::2], edges[1::2]):
+            if stop - start < 30 * FPS or r.random() > DUAL_P:
+                continue
+            length = int(r.uniform(20, 30) * FPS)
+            ta = int(r.integers(start, stop - length + 1))
+            self.dual.append((ta, ta + length))
+            t = ta + r.exponential(4 * FPS)
+            while t < ta + length - 4 * FPS:
+                self._passing_vehicle(int(t))
+                t += r.exponential(7 * FPS)
+
+    def _passing_vehicle(self, t: int) -> None:
+        """A vehicle overtaking the ego in the second outgoing lane."""
+        r = self.rng
+        span = np.arange(t, t + 30 * FPS)
+        s = self.s_ego(span) - 12.0 + r.uniform(2.5, 5.0) * (span - t) / FPS
+        gap = s - self.s_ego(span)
+        keep = np.flatnonzero((gap > -12.0) & (gap < 70.0))
+        if len(keep) < 2:
+            return
+        span, s, gap = span[keep[0]:keep[-1] + 1], s[keep[0]:keep[-1] + 1], gap[keep[0]:keep[-1] + 1]
+        flags = np.where((gap > -6.0) & (gap < 8.0), A["Ovtak"], 0)
+        self.add(str(r.choice(LEAD_AGENTS, p=LEAD_P)), int(span[0]), int(span[-1]) + 1, s, 3.4, loc=L["OutgoLane"],
+                 flags=flags)
+
     def _pavement_ped(self, s_p: float, side: int) -> None:
         r = self.rng
-        if any(lo < s_p < hi and bend == side for lo, hi, bend in self.inner_arcs):
-            return
+        d = r.uniform(-5.8, -3.7) if side < 0 else r.uniform(7.2, 9.6)
+        if any(lo < s_p < hi and bend == side and abs(d) > 0.8 * radius for lo, hi, bend, radius in self.inner_arcs):
+            return  # route coordinates fold on the inside of a tight bend
         t0, t1 = self.frames_near(s_p, behind=6.0, ahead=60.0)
         t1 = min(t1, t0 + 60 * FPS)
         t_ref = int(np.searchsorted(self.s, s_p - 25.0))
-        d = r.uniform(-5.8, -3.7) if side < 0 else r.uniform(7.2, 9.6)
         stand = r.random() < 0.3
         speed = 0.0 if stand else r.uniform(0.9, 1.7) * r.choice([-1.0, 1.0])
         push = not stand and r.random() < 0.06

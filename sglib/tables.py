@@ -8,7 +8,7 @@ import io
 
 from . import paths, results
 from .atomic import write_text
-from .train import MODE_TITLES, MODES
+from .config import MODE_TITLES, MODES
 
 COLUMNS = ("Stop", "Mov", "TurRht", "TurLft", "MovRht", "MovLft", "Ovtak", "Weighted Avg.")
 

@@ -26,12 +26,10 @@ from pytorch_lightning.loggers import CSVLogger
 from torch.utils.data import DataLoader, RandomSampler, Subset, WeightedRandomSampler
 
 from .augment import augment
-from .config import Config, ModelConfig
+from .config import MODES, Config, ModelConfig
 from .losses import info_nce
 from .models import ActionDecoder, ProjectionHead, SceneGraphEncoder
 
-MODES = ("baseline_no_aug", "baseline_aug", "url", "pf")
-MODE_TITLES = {"baseline_no_aug": "Baseline (No Aug.)", "baseline_aug": "Baseline (Aug.)", "url": "URL", "pf": "PF"}
 _VALIDATION_STREAM = 1 << 40  # generator offset so validation views never share draws with training
 
 
@@ -51,6 +49,19 @@ def make_encoder(in_channels: int, num_relations: int, model: dict) -> SceneGrap
     )
 
 
+def gather_rows(z: torch.Tensor) -> torch.Tensor:
+    """Rows of ``z`` from every process of a DDP run, in rank order; ``z`` itself otherwise.
+
+    Gradients flow back to each process's own rows (each process computes the same loss,
+    so DDP's gradient average equals the one-process gradient of the global batch).
+    """
+    if not (torch.distributed.is_available() and torch.distributed.is_initialized()) or torch.distributed.get_world_size() == 1:
+        return z
+    from torch.distributed._functional_collectives import all_gather_single
+
+    return all_gather_single(z.contiguous(), 0, torch.distributed.group.WORLD)
+
+
 def _views_generator(seed: int, step: int, rank: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(step) * 64 + int(rank))
 
@@ -66,11 +77,19 @@ class ContrastivePretraining(pl.LightningModule):
         self.projection = ProjectionHead(m.embedding_size, m.hidden_channels, m.projection_size)
         self.lr = pretrain["lr"]
 
-    def contrastive_loss(self, batch, generator: torch.Generator) -> torch.Tensor:
+    def project_views(self, batch, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """Projections z1, z2 of two augmented views of every sequence in ``batch``."""
         p = self.hparams.pretrain
         views = [augment(batch, node_drop=p["node_drop"], proximity_shift=p["proximity_shift"], generator=generator) for _ in range(2)]
         z1, z2 = (self.projection(self.encoder(view.to(self.device)).context) for view in views)
-        return info_nce(z1, z2, tau=p["tau"])
+        return z1, z2
+
+    def contrastive_loss(self, batch, generator: torch.Generator) -> torch.Tensor:
+        """InfoNCE over the global batch: under DDP every process gathers all processes'
+        projections, so the negatives are those of one device running the whole batch
+        (InfoNCE over N is not the mean of InfoNCE over N/2 per process)."""
+        z1, z2 = (gather_rows(z) for z in self.project_views(batch, generator))
+        return info_nce(z1, z2, tau=self.hparams.pretrain["tau"])
 
     def training_step(self, batch, batch_idx):
         loss = self.contrastive_loss(batch, _views_generator(self.hparams.seed, self.global_step, self.global_rank))

@@ -67,28 +67,37 @@ def depth_examples(ann, rows: list[int], images: list[np.ndarray], rid_maps: lis
 
 
 def scene_graph(ann, row: int, image: np.ndarray, proximity: np.ndarray, graph_edges: np.ndarray, graph_types: np.ndarray):
-    """The frame (boxes coloured by proximity) beside its scene graph: the ego at the bottom,
-    agents placed at their box centres, edges coloured by relation."""
+    """The frame (boxes coloured by proximity) beside its scene graph, drawn ego-centric:
+    each agent sits at the bearing of its box centre, nearer rings for nearer proximity;
+    edges are coloured by relation (dotted: agent-agent relations)."""
     height, width = image.shape[:2]
     boxes, prox, names = frame_boxes(ann, row, proximity)
     fig, (ax_img, ax_graph) = plt.subplots(1, 2, figsize=(12, 4.6))
     ax_img.imshow(image)
     _draw_boxes(ax_img, boxes, prox, names, width, height, fontsize=7)
     ax_img.set_title(f"{ann.videos[ann.frames.video[row]]} frame {ann.frames.frame[row]}", fontsize=9)
-    centres = np.vstack([[0.5, 1.05], np.c_[(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2]])
-    relation_colours = [PROXIMITY_COLOURS[n] for n in PROXIMITY_CLASSES] + ["#7f7f7f"]
+    ax_img.set_xticks([])
+    ax_img.set_yticks([])
+    bearing = np.pi * (1.0 - (boxes[:, 0] + boxes[:, 2]) / 2)
+    ring = np.array([1.0, 0.62, 0.32])[np.clip(prox, 0, 2)] + 0.07 * (np.arange(len(boxes)) % 3)
+    centres = np.vstack([[0.0, 0.0], np.c_[ring * np.cos(bearing), ring * np.sin(bearing)]])
+    relation_colours = [PROXIMITY_COLOURS[n] for n in PROXIMITY_CLASSES]
     for (src, dst), rel in zip(graph_edges.T, graph_types):
         if src < dst:  # each pair is stored in both directions: draw it once
-            ax_graph.plot(*centres[[src, dst]].T, color=relation_colours[min(rel, 3)], lw=1.5, zorder=1,
-                          ls="-" if rel < len(PROXIMITY_CLASSES) else ":")
-    ax_graph.scatter(*centres[1:].T, s=260, color="#c6dbef", ec="k", zorder=2)
-    ax_graph.scatter(*centres[:1].T, s=420, color="#fdae6b", ec="k", zorder=2)
+            proximity_edge = rel < len(PROXIMITY_CLASSES)
+            ax_graph.plot(*centres[[src, dst]].T, color=relation_colours[rel] if proximity_edge else "#7f7f7f",
+                          lw=1.5, zorder=1, ls="-" if proximity_edge else ":")
+    for radius in (0.32, 0.62, 1.0):
+        ax_graph.add_patch(plt.Circle((0, 0), radius, fill=False, color="0.85", lw=0.8, zorder=0))
+    ax_graph.scatter(*centres[1:].T, s=300, color="#c6dbef", ec="k", zorder=2)
+    ax_graph.scatter(*centres[:1].T, s=480, color="#fdae6b", ec="k", zorder=2)
     for (cx, cy), name in zip(centres, ["ego"] + names):
         ax_graph.text(cx, cy, name, ha="center", va="center", fontsize=7, zorder=3)
-    ax_graph.set_xlim(-0.05, 1.05)
-    ax_graph.set_ylim(1.15, -0.05)
+    ax_graph.set_xlim(-1.3, 1.3)
+    ax_graph.set_ylim(-0.15, 1.3)
+    ax_graph.set_aspect("equal")
     ax_graph.set_axis_off()
-    ax_graph.set_title("scene graph: ego<->agent edges typed by proximity", fontsize=9)
+    ax_graph.set_title("scene graph: agents at their bearing, rings by proximity", fontsize=9)
     handles = [plt.Line2D([], [], color=c, lw=2, label=n) for n, c in PROXIMITY_COLOURS.items()]
     ax_graph.legend(handles=handles, loc="upper right", fontsize=7, frameon=False)
     fig.tight_layout()

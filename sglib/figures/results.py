@@ -7,7 +7,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .. import results
-from ..train import MODE_TITLES, MODES
+from ..config import MODE_TITLES, MODES
 from . import SHORT_CLASS_NAMES
 
 
