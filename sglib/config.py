@@ -74,6 +74,7 @@ class DownstreamConfig:
     baseline_lr: float = 1e-3
     baseline_weight_decay: float = 5e-4
     class_weighted_sampling: bool = True
+    label_fraction: float = 1.0  # share of training labels used (label efficiency); the encoder still pretrains on all
     find_lr: bool = False  # Lightning's learning-rate finder, as the paper tuned lr with it
 
 

@@ -20,6 +20,7 @@ from . import depth, paths, road
 from .atomic import atomic_path
 from .batch import SequenceBatch
 from .config import Config, DataConfig, stable_hash
+from .errors import InputError
 from .graphs import SceneGraphStore, build_scene_graphs, collate
 from .proximity import proximity_from_rid
 
@@ -160,6 +161,21 @@ def load_sequences(config: Config) -> SequenceDataset:
         labels=torch.from_numpy(windows.label.astype(np.int64)),
         key=key,
     )
+
+
+def subsample_labels(labels: np.ndarray, indices: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """A seeded, class-stratified share of ``indices``: ``ceil(fraction * n_c)`` of each class
+    (at least one), for label-efficiency studies. ``fraction = 1`` returns ``indices``."""
+    if not 0.0 < fraction <= 1.0:
+        raise InputError(f"label_fraction must be in (0, 1], got {fraction}")
+    if fraction == 1.0:
+        return indices
+    rng = np.random.default_rng(seed)
+    kept = []
+    for c in np.unique(labels[indices]):
+        members = indices[labels[indices] == c]
+        kept.append(rng.permutation(members)[: max(1, int(np.ceil(fraction * len(members) - 1e-9)))])
+    return np.sort(np.concatenate(kept))
 
 
 def split_indices(config: Config, dataset: SequenceDataset) -> tuple[np.ndarray, np.ndarray]:

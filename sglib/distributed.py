@@ -100,8 +100,6 @@ def record_steps(config: Config, dataset, indices: np.ndarray, steps: int, folde
     from .train import ContrastivePretraining, train_loader
 
     folder = Path(folder)
-    for stale in folder.glob("rank*.pt"):
-        stale.unlink()
     pl.seed_everything(config.seed, workers=True, verbose=False)
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(config.pretrain), config.seed)
     t = config.trainer
@@ -195,10 +193,9 @@ def predict_frame_rids(
 ) -> list[np.ndarray]:
     """Box RIDs per row of ``rows`` (as ``backend.frame_rids``) with frames spread over the
     devices of ``trainer``; ``folder`` (visible to every node) holds the ranks' parts
-    until they are merged. Frames without boxes need neither image nor model."""
+    until they are merged. Frames without boxes need neither image nor model; fewer
+    frames than processes are computed by each process itself."""
     folder = Path(folder)
-    shutil.rmtree(folder, ignore_errors=True)
-    folder.mkdir(parents=True)
     frames = FrameImages(ann, rows)
     runner = pl.Trainer(
         accelerator=trainer.accelerator,
@@ -211,14 +208,16 @@ def predict_frame_rids(
         callbacks=[_RankWriter(folder)],
     )
     out = {int(r): np.empty(0, dtype=np.float32) for r in rows}
-    if len(frames):
-        loader = DataLoader(frames, batch_size=batch_size, shuffle=False, collate_fn=FrameImages.collate)
-        runner.predict(DepthPredictor(backend), loader, return_predictions=False)
-        for rank in range(runner.world_size):
-            with np.load(folder / f"rank{rank}.npz") as part:
-                for row, rids in zip(part["rows"], np.split(part["rids"], np.cumsum(part["counts"])[:-1])):
-                    out[int(row)] = rids
-        runner.strategy.barrier()
+    if len(frames) < runner.world_size:  # Lightning's predict sampler needs a frame per process
+        if len(frames):
+            out.update(DepthPredictor(backend).predict_step([frames[i] for i in range(len(frames))], 0))
+        return [out[int(r)] for r in rows]
+    loader = DataLoader(frames, batch_size=batch_size, shuffle=False, collate_fn=FrameImages.collate)
+    runner.predict(DepthPredictor(backend), loader, return_predictions=False)
+    for rank in range(runner.world_size):
+        with np.load(folder / f"rank{rank}.npz") as part:
+            out.update(zip(part["rows"].tolist(), np.split(part["rids"], np.cumsum(part["counts"])[:-1])))
+    runner.strategy.barrier()
     if runner.is_global_zero:
         shutil.rmtree(folder, ignore_errors=True)
     return [out[int(r)] for r in rows]

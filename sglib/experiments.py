@@ -17,7 +17,7 @@ import torch
 
 from . import results
 from .config import Config, stable_hash
-from .dataset import SequenceDataset, split_indices
+from .dataset import SequenceDataset, split_indices, subsample_labels
 from .graphs import gather_ranges
 from .metrics import f1_scores, majority_baseline, normalised_confusion, confusion_matrix
 from .projection import umap_2d
@@ -140,6 +140,7 @@ def downstream(
     if not force and results.is_complete(name, key):
         return name
     train, val = split_indices(config, dataset)
+    train = subsample_labels(dataset.labels.numpy(), train, d.label_fraction, config.seed)
     folder = results.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained})
     _prepare(config)
     module = ActionPrediction(
@@ -182,6 +183,8 @@ def downstream(
         **scores,
         "confusion": counts.tolist(),
         "confusion_normalised": normalised_confusion(counts).tolist(),
+        "train_sequences": int(len(train)),
+        "val_sequences": int(len(val)),
         "majority_baseline_weighted_f1": majority_baseline(dataset.labels[train].numpy(), y_true, num_classes)["weighted_f1"],
         "epochs": epochs,
         "lr": lr,

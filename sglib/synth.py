@@ -31,7 +31,11 @@ import numpy as np
 from . import paths, synth_vocab as V
 from .atomic import atomic_path, write_json
 from .errors import InputError
-from .synth_world import FPS, MOV, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT, episode_frames
+from .proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_from_rid
+from .synth_annotations import annotated_mask, annotator_labels, video_record
+from .synth_camera import HEIGHT, WIDTH, observe
+from .synth_render import KEEP_EVERY, render_video
+from .synth_world import FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT, World, episode_frames
 
 GENERATOR_VERSION = 1
 ANNOTATION_FILE = "road_trainval_v1.0.json"
@@ -46,9 +50,10 @@ ROAD_TOTAL = sum(ROAD_FRAMES)
 RUN_SPREAD = {STOP: (0.75, 30, 1200), TURRHT: (0.3, 40, 160), TURLFT: (0.3, 36, 150), MOVRHT: (0.3, 16, 60),
               MOVLFT: (0.3, 18, 70), OVTAK: (0.3, 30, 100)}
 MIN_CRUISE = 0.12  # share of every video kept for cruising
-SHORT_STOP = 15 * FPS
+MAX_STOP_SHARE = 0.4  # longest stop, as a share of the shortest video
+SHORT_STOP = 20 * FPS
 #: Causes of stops not followed by a turn, for short and long stops ("none": nothing visible).
-STOP_CAUSES_SHORT = {"lead": 0.33, "ped": 0.3, "none": 0.14, "light": 0.16, "yield": 0.07}
+STOP_CAUSES_SHORT = {"lead": 0.3, "ped": 0.35, "none": 0.14, "light": 0.14, "yield": 0.07}
 STOP_CAUSES_LONG = {"light": 0.68, "lead": 0.18, "none": 0.1, "yield": 0.04}
 
 
@@ -91,12 +96,15 @@ def _run_lengths(rng, count: int, total: float, spread: float, lo: int, hi: int)
     return [int(v) for v in x]
 
 
-def _episodes(rng, profile: Profile, total_frames: int) -> list[dict]:
+def _episodes(rng, profile: Profile, numf: np.ndarray) -> list[dict]:
     """ROAD-like runs of every non-Mov ego action, composed into episodes."""
     runs = {}
+    total_frames = int(numf.sum())
     for c, (spread, lo, hi) in RUN_SPREAD.items():
         count = max(profile.min_runs, round(ROAD_RUNS[c] * total_frames / ROAD_TOTAL))
-        if c != STOP:
+        if c == STOP:
+            hi = min(hi, int(MAX_STOP_SHARE * numf.min()))
+        else:
             lo = max(lo, profile.min_rare)
         runs[c] = _run_lengths(rng, count, ROAD_FRAMES[c] * total_frames / ROAD_TOTAL, spread, lo, hi)
     pairs = max(len(runs[MOVRHT]), len(runs[MOVLFT]))
@@ -128,15 +136,17 @@ def _episodes(rng, profile: Profile, total_frames: int) -> list[dict]:
 
 
 def _deal(rng, episodes: list[dict], numf: np.ndarray, v0: np.ndarray) -> list[list[dict]]:
-    """Give each episode (longest first) to a video with room, chosen in proportion to its room."""
+    """Give each episode (longest first) to a random video with room, favouring the emptiest."""
     room = numf * (1 - MIN_CRUISE)
     dealt = [[] for _ in numf]
     sizes = [max(episode_frames(e, v) for v in v0) for e in episodes]
     for i in sorted(range(len(episodes)), key=lambda i: -sizes[i]):
-        fits = np.flatnonzero(room >= sizes[i])
+        left = room - sizes[i]
+        fits = np.flatnonzero(left >= 0)
         if not len(fits):
             raise InputError("mini-ROAD plan does not fit its videos; choose a larger profile")
-        k = int(rng.choice(fits, p=room[fits] / room[fits].sum()))
+        weight = left[fits] ** 2 + 1.0
+        k = int(rng.choice(fits, p=weight / weight.sum()))
         dealt[k].append(episodes[i])
         room[k] -= sizes[i]
     return dealt
@@ -168,7 +178,7 @@ def plan(profile: str = "paper", seed: int = 0) -> list[dict]:
     rng = np.random.default_rng([_check_seed(seed), 0])
     numf = rng.integers(int(prof.minutes[0] * 60 * FPS), int(prof.minutes[1] * 60 * FPS) + 1, prof.videos)
     v0 = rng.uniform(7.5, 10.0, prof.videos)
-    dealt = _deal(rng, _episodes(rng, prof, int(numf.sum())), numf, v0)
+    dealt = _deal(rng, _episodes(rng, prof, numf), numf, v0)
     names, splits = _video_names(rng, prof.videos), _splits(rng, prof.videos)
     return [{"video": names[k], "index": k, "seed": [seed, 1, k], "numf": int(numf[k]), "episodes": dealt[k],
              "v0": float(v0[k]), "split_ids": splits[k]} for k in range(prof.videos)]
@@ -177,13 +187,6 @@ def plan(profile: str = "paper", seed: int = 0) -> list[dict]:
 # ---------------------------------------------------------------------- building
 def build_video(job: dict, root: str) -> tuple[str, str, dict]:
     """Simulate, annotate and render one video; returns (name, db entry as JSON text, counts)."""
-    from .synth_annotations import annotated_mask, annotator_labels, video_record
-    from .synth_camera import observe
-    from .synth_render import render_video
-    from .synth_world import World
-
-    import cv2
-    cv2.setNumThreads(1)
     rng = np.random.default_rng(job["seed"])
     world = World(rng, job["numf"], job["episodes"], job["v0"], force=("EmVeh", "Mobike")).simulate()
     obs = observe(world)
@@ -201,10 +204,16 @@ def build_video(job: dict, root: str) -> tuple[str, str, dict]:
         "boxes": int(on.sum()),
         "tracks": len(np.unique(obs.track[on])),
         "agent_boxes": np.bincount(agent_index[obs.track[on]], minlength=len(V.AGENT_LABELS)).tolist(),
-        "proximity_boxes": np.bincount(np.searchsorted([0.15, 0.30], obs.rid[on], side="left"), minlength=3).tolist(),
+        "proximity_boxes": np.bincount(proximity_from_rid(obs.rid[on]), minlength=NUM_PROXIMITY).tolist(),
         "images": images,
     }
     return job["video"], json.dumps(record, separators=(",", ":")), counts
+
+
+def _worker_init() -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # one video per process already uses every core
 
 
 def _build_star(args):
@@ -222,7 +231,7 @@ def generate(root, *, profile: str = "paper", seed: int = 0) -> Path:
     root.mkdir(parents=True, exist_ok=True)
     workers = min(len(jobs), prof.workers or os.cpu_count() or 1)
     if workers > 1:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
             results = pool.map(_build_star, [(job, str(root)) for job in jobs], chunksize=1)
     else:
         results = [build_video(job, str(root)) for job in jobs]
@@ -230,16 +239,20 @@ def generate(root, *, profile: str = "paper", seed: int = 0) -> Path:
     db = ",".join(f"{json.dumps(name)}:{text}" for name, text, _ in results)
     with atomic_path(root / ANNOTATION_FILE) as tmp:
         tmp.write_text(head[:-1] + ',"db":{' + db + "}}", encoding="utf-8")
-    counts = [c for _, _, c in results]
-    total = {key: (np.sum([c[key] for c in counts], axis=0).tolist()) for key in counts[0]}
+    per_video = {name: _named(c) for name, _, c in results}
+    total = _named({key: np.sum([c[key] for _, _, c in results], axis=0).tolist() for key in results[0][2]})
     meta = {"generator": "sglib.synth", "version": GENERATOR_VERSION, "profile": profile, "seed": seed,
-            "videos": len(jobs), "width": 320, "height": 240, "fps": FPS, "kept_every": 5,
-            "av_action_labels": V.AV_ACTION_LABELS, "agent_labels": V.AGENT_LABELS,
-            "proximity_classes": ["visible", "near", "near_collision"], "counts": total,
-            "per_video": {name: c for (name, _, _), c in zip(results, counts)},
-            "build_seconds": round(time.perf_counter() - start, 2)}
+            "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,
+            "counts": total, "per_video": per_video, "build_seconds": round(time.perf_counter() - start, 2)}
     write_json(root / META_FILE, meta)
     return root
+
+
+def _named(counts: dict) -> dict:
+    """Counts with per-class lists turned into {class name: count}."""
+    names = {"ego_frames": V.AV_ACTION_LABELS, "true_ego_frames": V.AV_ACTION_LABELS,
+             "agent_boxes": V.AGENT_LABELS, "proximity_boxes": PROXIMITY_CLASSES}
+    return {key: dict(zip(names[key], value)) if key in names else value for key, value in counts.items()}
 
 
 def ensure_dataset(profile: str = "paper", seed: int = 0) -> Path:

@@ -43,7 +43,10 @@ _BAND_BITS = np.array([L[n] for n in ("LftPav", "OutgoCycLane", "VehLane", "Inco
 MOVING = 0.35  # m/s
 BRAKING = -1.2  # m/s^2
 TURNING = 0.15  # rad/s
-MIN_INSIDE = 0.35  # share of a box inside the image for it to be annotated
+MIN_INSIDE = 0.35  # share of a box inside the image for it to be annotated ...
+MIN_CUT_PX = 20.0  # ... or, cut by the image edge, at least this wide and high
+NEAR = 1.0  # near plane of the camera, m
+MAX_COVERED = 0.6  # boxes hidden more than this by nearer agents are not annotated
 
 
 @dataclass
@@ -101,20 +104,16 @@ def observe(world: World) -> Observation:
     rx, rz = x - world.ego_xz[frame, 0], zw - world.ego_xz[frame, 1]
     zc = rx * sin_c + rz * cos_c
     xc = rx * cos_c - rz * sin_c
-    rel = heading - cam
     body = np.array([BODY[t.agent] for t in tracks])[tid]
-    w_vis = body[:, 0] * np.abs(np.cos(rel)) + body[:, 1] * np.abs(np.sin(rel))
-    d_vis = body[:, 1] * np.abs(np.cos(rel)) + body[:, 0] * np.abs(np.sin(rel))
-    zn = zc - d_vis / 2
     elev = np.repeat([t.elev for t in tracks], lengths)
-    safe = np.maximum(zn, 1e-3)
-    raw = np.stack([CX + FOCAL * (xc - w_vis / 2) / safe, CY + FOCAL * (CAM_H - elev - body[:, 2]) / safe,
-                    CX + FOCAL * (xc + w_vis / 2) / safe, CY + FOCAL * (CAM_H - elev) / safe], axis=1)
+    raw, zn = _footprint_box(xc, zc, heading - cam, body, elev)
     box = np.clip(raw, 0, [WIDTH, HEIGHT, WIDTH, HEIGHT])
     bw, bh = box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]
     inside = bw * bh / np.maximum((raw[:, 2] - raw[:, 0]) * (raw[:, 3] - raw[:, 1]), 1e-9)
     reach = np.array([RANGE.get(t.agent, VEHICLE_RANGE) for t in tracks])[tid]
-    keep = (zn > 1.0) & (zc < reach) & (inside >= MIN_INSIDE) & (bw >= 2.0) & (bh >= 4.0)
+    seen = (inside >= MIN_INSIDE) | ((bw >= MIN_CUT_PX) & (bh >= MIN_CUT_PX))
+    keep = np.isfinite(zn) & (zc < reach) & seen & (bw >= 2.0) & (bh >= 4.0)
+    keep[keep] = _covered(frame[keep], box[keep], zn[keep]) <= MAX_COVERED
 
     actions = _actions(tracks, lengths, tid, moving, accel, yaw, vx, vz, sin_c, cos_c, speed)
     locs = _locations(world, tracks, lengths, d, s_ref, frame)
@@ -125,6 +124,49 @@ def observe(world: World) -> Observation:
     np.maximum.at(frame_max, frame[order], invd)
     return Observation(track=tid[order], frame=frame[order], box=box[order], z=zn[order], actions=actions[order],
                        locs=locs[order], rid=invd / frame_max[frame[order]])
+
+
+def _covered(frame: np.ndarray, box: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Share of each box covered by the boxes of nearer agents in its frame (pairwise sum, at most 1)."""
+    order = np.lexsort((z, frame))
+    f = frame[order]
+    n = np.diff(np.concatenate([np.searchsorted(f, f, side="left")[np.r_[True, f[1:] != f[:-1]]], [len(f)]]))
+    first = np.repeat(np.cumsum(n) - n, n * n)
+    k = np.repeat(n, n * n)
+    flat = np.arange(int((n * n).sum())) - np.repeat(np.cumsum(n * n) - n * n, n * n)
+    i, j = first + flat // k, first + flat % k
+    near = j < i  # sorted by depth within the frame: j is nearer
+    i, j = order[i[near]], order[j[near]]
+    w = np.clip(np.minimum(box[i, 2], box[j, 2]) - np.maximum(box[i, 0], box[j, 0]), 0, None)
+    h = np.clip(np.minimum(box[i, 3], box[j, 3]) - np.maximum(box[i, 1], box[j, 1]), 0, None)
+    area = np.maximum((box[i, 2] - box[i, 0]) * (box[i, 3] - box[i, 1]), 1e-9)
+    return np.minimum(np.bincount(i, weights=w * h / area, minlength=len(z)), 1.0)
+
+
+def _footprint_box(xc, zc, rel, body, elev):
+    """Image box of each agent's body (its footprint cut at the near plane) and its nearest depth.
+
+    Rows with nothing in front of the near plane get depth inf.
+    """
+    hx, hz = np.sin(rel), np.cos(rel)  # the body's heading in camera coordinates
+    half_l, half_w = body[:, 1:2] / 2, body[:, 0:1] / 2
+    signs_l, signs_w = np.array([1, 1, -1, -1]), np.array([1, -1, -1, 1])
+    cx = xc[:, None] + signs_l * half_l * hx[:, None] + signs_w * half_w * hz[:, None]
+    cz = zc[:, None] + signs_l * half_l * hz[:, None] - signs_w * half_w * hx[:, None]
+    nx, nz = np.roll(cx, -1, axis=1), np.roll(cz, -1, axis=1)
+    crosses = (cz - NEAR) * (nz - NEAR) < 0
+    frac = np.where(crosses, (NEAR - cz) / np.where(crosses, nz - cz, 1.0), 0.0)
+    px = np.concatenate([cx, cx + frac * (nx - cx)], axis=1)
+    pz = np.concatenate([cz, np.full_like(cz, NEAR)], axis=1)
+    valid = np.concatenate([cz >= NEAR, crosses], axis=1)
+    z = np.where(valid, pz, np.inf)
+    u = CX + FOCAL * px / np.where(valid, pz, 1.0)
+    top = CY + FOCAL * (CAM_H - elev - body[:, 2])[:, None] / np.where(valid, pz, 1.0)
+    bottom = CY + FOCAL * (CAM_H - elev)[:, None] / np.where(valid, pz, 1.0)
+    raw = np.stack([np.where(valid, u, np.inf).min(1), np.where(valid, top, np.inf).min(1),
+                    np.where(valid, u, -np.inf).max(1), np.where(valid, bottom, -np.inf).max(1)], axis=1)
+    raw = np.where(np.isfinite(raw), raw, 0.0)
+    return raw, z.min(1)
 
 
 def _actions(tracks, lengths, tid, moving, accel, yaw, vx, vz, sin_c, cos_c, speed) -> np.ndarray:

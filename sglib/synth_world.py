@@ -42,7 +42,8 @@ BYPASS_PRE = 72
 BYPASS_HOLD_M = 16.0  # metres driven beside the obstacle between the two lateral moves
 OVERTAKE_PRE = 96
 EXIT = 36
-PED_DENSITY = 0.022  # pedestrians per metre of pavement on a plain stretch
+CREEP_MAX = 40  # frames of creeping forward inside a queue
+PED_DENSITY = 0.03  # pedestrians per metre of pavement on a plain stretch
 ONCOMING_EVERY_S = 5.5
 CYCLIST_EVERY_S = 30.0
 AHEAD_EVERY_S = 30.0
@@ -97,7 +98,7 @@ def episode_frames(e: dict, v0: float) -> int:
     if kind == "junction":
         return PRE + brake + e.get("stop", 0) + (12 + e["turn_len"] if e.get("turn") else 0) + EXIT
     if kind in ("lead", "ped", "none"):
-        return PRE + brake + e["stop"] + EXIT
+        return PRE + brake + e["stop"] + EXIT + (CREEP_MAX if kind == "lead" else 0)
     if kind == "bypass":
         return BYPASS_PRE + 36 + e["len1"] + int(np.ceil(BYPASS_HOLD_M / 5.5 * FPS)) + e["len2"] + EXIT
     if kind == "overtake":
@@ -201,9 +202,18 @@ class World:
         self.placements.append(lambda: self._place_junction(e, t_s, t_go, t_a0, t_a1, a_dec))
 
     def _ep_lead(self, t0: int, e: dict) -> None:
+        """Queue behind a lead vehicle; in long queues both creep forward once in the middle."""
+        r = self.rng
+        stop = e["stop"]
+        creep = int(r.integers(24, CREEP_MAX)) if stop >= 10 * FPS and r.random() < 0.6 else 0
         t_s = t0 + PRE + self._brake_frames()
-        t_go = t_s + e["stop"]
+        t_go = t_s + stop + creep
         self._stop(t_s, t_go)
+        if creep:
+            tc = t_s + int(r.integers(3 * FPS, stop - 3 * FPS))
+            k = np.arange(creep)
+            self.cap[tc:tc + creep] = np.minimum(np.minimum(k + 1, creep - k) / FPS, 1.8)
+            self.label[tc:tc + creep] = MOV
         self.placements.append(lambda: self._place_lead_stop(t0, t_go))
 
     def _ep_ped(self, t0: int, e: dict) -> None:
@@ -376,9 +386,14 @@ class World:
                 self._oncoming_stream(t_s, t_go - FPS)
         else:
             self._cross_traffic(s_line, t_arrive - 14 * FPS, t_arrive - 3 * FPS, every_s=6.0)
+        if t_s is not None and cause == "light" and r.random() < 0.5:  # people cross on the red
+            t = t_s + int(r.uniform(1, 6) * FPS)
+            while t < t_go - 10 * FPS:
+                self._crossing_ped(s_line + 0.5, t, r.random() < 0.5, r.uniform(1.0, 1.6), r.uniform(0.5, 4.0))
+                t += int(r.uniform(2, 12) * FPS)
         if t_s is not None and cause == "light" and r.random() < 0.5:
             self._lead_at(t_s, t_go, turn, t_a0, t_a1)
-        elif turn and r.random() < 0.55:
+        elif turn and r.random() < 0.4:
             self._lead_at(None, None, turn, t_a0, t_a1)
         if turn and r.random() < 0.6:  # a car waiting in the side road the ego turns into
             d, s = (-9.0, s_line + 3.5) if turn == "L" else (11.0, s_line + 8.0)
@@ -453,23 +468,27 @@ class World:
             starts.append(starts[-1] + int(r.integers(24, 72)))
         for k, t_step in enumerate(starts):
             from_left = r.random() < 0.5
-            sign = 1.0 if from_left else -1.0
-            d0, d1 = (-3.4, 7.0) if from_left else (7.0, -3.4)
+            speed = r.uniform(1.0, 1.6)
             if k == len(starts) - 1:  # the last one clears the ego's lane when the ego may go
-                clear = 2.4 - d0 if from_left else d0 + 2.4
+                clear = 5.8 if from_left else 9.4
                 speed = float(np.clip(clear / max((t_clear - t_step) / FPS, 0.5), 0.9, 1.9))
-            else:
-                speed = r.uniform(1.0, 1.6)
-            wait = int(r.uniform(2.0, 7.0 if k == 0 else 3.0) * FPS)
-            cross = int(abs(d1 - d0) / speed * FPS)
-            tt = np.arange(-wait, cross + int(r.uniform(1.0, 4.0) * FPS))
-            d = np.where(tt < 0, d0 - sign * 0.3, np.clip(d0 + sign * speed * tt / FPS, min(d0, d1), max(d0, d1)))
-            walk_off = np.where(tt >= cross, (tt - cross) * r.choice([-1.2, 1.2]) / FPS, 0.0)
-            on_road = (d > -3.25) & (d < 6.75)
-            kerb = L["xing"] if r.random() < 0.5 else (L["LftPav"] if from_left else L["RhtPav"])
-            loc = np.where(on_road, L["xing"], np.where(tt < 0, kerb, np.where(d < 0, L["LftPav"], L["RhtPav"])))
-            self.add("Ped", t_step - wait, t_step + len(tt) - wait, s_x + r.uniform(-0.6, 0.6) + walk_off, d,
-                     loc=loc, wait=tt < 0, cross="XingFm", flags=A["PushObj"] if r.random() < 0.08 else 0)
+            self._crossing_ped(s_x, t_step, from_left, speed, r.uniform(2.0, 7.0 if k == 0 else 3.0))
+
+    def _crossing_ped(self, s_x: float, t_step: int, from_left: bool, speed: float, wait_s: float) -> None:
+        """A pedestrian waiting at the kerb (Wait2X), crossing the road at ``s_x`` from ``t_step``, walking off."""
+        r = self.rng
+        sign = 1.0 if from_left else -1.0
+        d0, d1 = (-3.4, 7.0) if from_left else (7.0, -3.4)
+        cross = int(abs(d1 - d0) / speed * FPS)
+        tt = np.arange(-int(wait_s * FPS), cross + int(r.uniform(1.0, 4.0) * FPS))
+        d = np.where(tt < 0, d0 - sign * 0.3, np.clip(d0 + sign * speed * tt / FPS, min(d0, d1), max(d0, d1)))
+        walk_off = np.where(tt >= cross, (tt - cross) * r.choice([-1.2, 1.2]) / FPS, 0.0)
+        on_road = (d > -3.25) & (d < 6.75)
+        kerb = L["xing"] if r.random() < 0.5 else (L["LftPav"] if from_left else L["RhtPav"])
+        loc = np.where(on_road, L["xing"], np.where(tt < 0, kerb, np.where(d < 0, L["LftPav"], L["RhtPav"])))
+        t0 = t_step + int(tt[0])
+        self.add("Ped", t0, t0 + len(tt), s_x + r.uniform(-0.6, 0.6) + walk_off, d, loc=loc, wait=tt < 0,
+                 cross="XingFm", flags=A["PushObj"] if r.random() < 0.08 else 0)
 
     def _place_obstacle(self, first: str, t_pass: int) -> None:
         """What the ego goes round: a hazard-lit vehicle or a bus at the kerb, or a car waiting to turn right."""
@@ -536,11 +555,11 @@ class World:
     def _background(self) -> None:
         r = self.rng
         span = np.arange(-30.0, self.s[-1] + 80.0, 1.0)
-        busy = 1 + 0.4 * sum(np.sin(2 * np.pi * span / p + ph) for p, ph in zip(r.uniform(150, 600, 2),
+        busy = 1 + 0.6 * sum(np.sin(2 * np.pi * span / p + ph) for p, ph in zip(r.uniform(150, 600, 2),
                                                                               r.uniform(0, 6.3, 2)))
         for lo, hi in self.junctions:
             busy[(span > lo - 25) & (span < hi + 10)] += 1.0
-        busy = np.clip(busy, 0.15, None)
+        busy = np.clip(busy, 0.02, None)  # some stretches are all but empty
         for side in (-1, 1):
             n_max = r.poisson(PED_DENSITY * busy.max() * len(span))
             cand = r.uniform(span[0], span[-1], n_max)
@@ -646,9 +665,9 @@ class World:
         cruise = np.flatnonzero(self.cruise & (self.v > 4.0))
         if not len(cruise):
             return
-        n_decoys = min(r.poisson(len(cruise) / (DECOY_EVERY_S * FPS)), len(cruise))
-        for t in np.sort(r.choice(cruise, size=n_decoys, replace=False)):
-            kind = str(r.choice(DECOY_KINDS, p=DECOY_P))
+        n_decoys = min(1 + r.poisson(len(cruise) / (DECOY_EVERY_S * FPS)), len(cruise))
+        for k, t in enumerate(np.sort(r.choice(cruise, size=n_decoys, replace=False))):
+            kind = "green" if k == 0 else str(r.choice(DECOY_KINDS, p=DECOY_P))  # every video has lit junctions
             s_at = self.s[t] + r.uniform(35.0, 55.0)
             t0, t1 = self.frames_near(s_at, behind=8.0, ahead=65.0)
             if kind == "green":
@@ -657,7 +676,7 @@ class World:
                 red_first = r.random() < 0.4  # red on the approach, green before the ego must stop
                 phase = self.phases(t - int(r.uniform(4, 15) * FPS), t_near) if red_first else self.phases(self.n,
                                                                                                           self.n)
-                self._lights(s_at, phase, other=r.random() < 0.6)
+                self._lights(s_at, phase, other=k == 0 or r.random() < 0.6)
                 self._cross_traffic(s_at, t - 6 * FPS, t_near - 2 * FPS, every_s=5.0)
                 self._corner_people(s_at, int(np.searchsorted(self.s, s_at)), None)
             elif kind == "waiting":  # pedestrians waiting to cross who let the ego pass

@@ -31,6 +31,13 @@ def table_rows(runs: dict[str, str]) -> list[tuple[str, tuple[float, ...]]]:
     return rows
 
 
+def weighted_f1_against_majority(runs: dict[str, str]) -> dict[str, float]:
+    """Weighted F1 of each method beside the majority-class predictor's (the floor to beat)."""
+    out = {MODE_TITLES[m]: round(results.load_metrics(runs[m])["weighted_f1"], 3) for m in MODES}
+    out["majority class"] = round(results.load_metrics(runs["pf"])["majority_baseline_weighted_f1"], 3)
+    return out
+
+
 def _csv(rows) -> str:
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")

@@ -2,7 +2,8 @@
 
 The two ranks are launched as torchrun or SLURM launch them (docs/distributed.md): two
 processes started from outside with LOCAL_RANK, WORLD_SIZE, MASTER_ADDR and MASTER_PORT,
-running the ``ddp`` strategy; nothing is pickled to them.
+running the ``ddp`` strategy; nothing is pickled to them. One launch serves both the
+pretraining and the depth-prediction checks.
 
 Under DDP each rank draws its own half of the global batch and its own augmentation
 stream; ContrastivePretraining gathers the projections of both ranks, so each rank's
@@ -10,10 +11,10 @@ loss is InfoNCE over the whole global batch. The reference is one process comput
 same thing: each rank's recorded batch, augmented with that rank's generator, encoded
 separately (BatchNorm statistics are per rank under DDP), concatenated, one InfoNCE.
 Its loss and gradient must equal the ranks' logged loss and all-reduced gradient, on the
-same initial weights. Later steps are compared with a tolerance only: Adam divides by
-the gradient's own size, so a gradient that is zero in exact arithmetic (a bias before
-BatchNorm) turns float noise into steps of size lr, and noise differs between a
-per-rank sum and one process's sum.
+same initial weights. Final weights are compared with a tolerance: Adam divides by the
+gradient's own size, so a gradient that is zero in exact arithmetic (a bias before
+BatchNorm) turns float noise into steps of size lr, and the noise of a per-rank sum
+differs from that of one process's sum.
 """
 
 from __future__ import annotations
@@ -31,39 +32,115 @@ import numpy as np
 import pytest
 import torch
 
+from sglib import distributed, experiments
 from sglib.config import profile_config
 from sglib.dataset import load_sequences
 from sglib.depth import load_rgb, median_in_boxes, normalise_rid
-from sglib.distributed import FrameImages, pretrain_config, predict_frame_rids, record_steps
+from sglib.distributed import FrameImages, pretrain_config, predict_frame_rids
 from sglib.errors import InputError
 from sglib.losses import info_nce
+from sglib.road import load_annotations
 from sglib.train import ContrastivePretraining, _views_generator
+from test_depth import offline, tiny_dpt  # noqa: F401 (fixtures)
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 STEPS = 3
+DATA = {"stride": 1}  # road_mini's 10 stride-1 windows
 RANK_SCRIPT = """
-import sys
+import os, sys
+from pathlib import Path
 import numpy as np
+from sglib import distributed, experiments
 from sglib.config import profile_config
 from sglib.dataset import load_sequences
-from sglib.distributed import record_steps
+from sglib.distributed import predict_frame_rids, record_steps
+from test_ddp import DATA, STEPS, FakeDepth
 
-config = profile_config("smoke", data={"road_root": sys.argv[1], "stride": 1}, pretrain={"batch_size": 4},
+root, out = sys.argv[1], Path(sys.argv[2])
+config = profile_config("smoke", data={**DATA, "road_root": root}, pretrain={"batch_size": 4},
                         trainer={"accelerator": "cpu", "devices": 2, "strategy": "ddp"})
-record_steps(config, load_sequences(config), np.arange(8), int(sys.argv[3]), sys.argv[2])
+dataset = load_sequences(config)
+record_steps(config, dataset, np.arange(8), STEPS, out)
+backend = FakeDepth()
+rids = predict_frame_rids(dataset.ann, np.unique(dataset.windows.rows), backend, config.trainer, out / "parts", batch_size=2)
+np.savez(out / f"rids{os.environ['LOCAL_RANK']}.npz", *rids, images=backend.images)
+one = [r for r in dataset.windows.rows.reshape(-1) if dataset.ann.frames.box_ptr[r + 1] > dataset.ann.frames.box_ptr[r]][:1]
+(single,) = predict_frame_rids(dataset.ann, one, FakeDepth(), config.trainer, out / "parts")  # one rank gets no frame
+np.save(out / f"single{os.environ['LOCAL_RANK']}.npy", single)
 """
+
+
+class FakeDepth:
+    """A depth backend without a model: RID = the normalised red channel."""
+
+    name = "fake"
+    device = "cpu"
+
+    def __init__(self):
+        self.images = 0
+
+    def rid_maps(self, images):
+        self.images += len(images)
+        return [normalise_rid(image[..., 0].astype(np.float32)) for image in images]
+
+
+def _copy_fixture(root: Path) -> Path:
+    """road_mini plus a random image for every frame that holds boxes."""
+    shutil.copytree(FIXTURE, root)
+    ann = load_annotations(root)
+    rng = np.random.default_rng(0)
+    for row in np.flatnonzero(np.diff(ann.frames.box_ptr) > 0):
+        path = ann.image_path(row)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        assert cv2.imwrite(str(path), rng.integers(0, 256, size=(24, 32, 3), dtype=np.uint8))
+    return root
 
 
 @pytest.fixture()
 def workspace(tmp_path, monkeypatch):
-    root = tmp_path / "road"
-    shutil.copytree(FIXTURE, root)
+    root = _copy_fixture(tmp_path / "road")
     monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
-    config = profile_config("smoke", data={"road_root": str(root), "stride": 1}, pretrain={"batch_size": 4})
+    config = profile_config("smoke", data={**DATA, "road_root": str(root)}, pretrain={"batch_size": 4})
     dataset = load_sequences(config)
-    assert len(dataset) == 10  # road_mini's stride-1 windows
+    assert len(dataset) == 10
     return config, dataset
+
+
+@pytest.fixture(scope="module")
+def two_ranks(tmp_path_factory) -> Path:
+    """Launch 2 ranks (gloo) on a copy of road_mini; their outputs are in the returned folder."""
+    base = tmp_path_factory.mktemp("ddp")
+    root, out = _copy_fixture(base / "road"), base / "out"
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    env = {
+        **os.environ,
+        "SGLIB_CACHE": str(base / "cache"),
+        "SGLIB_RESULTS": str(base / "results"),
+        "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]),
+        "MASTER_ADDR": "127.0.0.1",
+        "MASTER_PORT": str(port),
+        "NODE_RANK": "0",
+        "WORLD_SIZE": "2",
+    }
+    with pytest.MonkeyPatch.context() as patch:  # build the ranks' dataset cache once
+        patch.setenv("SGLIB_CACHE", env["SGLIB_CACHE"])
+        load_sequences(profile_config("smoke", data={**DATA, "road_root": str(root)}))
+    ranks = [
+        subprocess.Popen([sys.executable, "-c", RANK_SCRIPT, str(root), str(out)], env={**env, "LOCAL_RANK": str(rank)},
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for rank in range(2)
+    ]
+    try:
+        outputs = [rank.communicate(timeout=150)[0] for rank in ranks]
+    finally:
+        for rank in ranks:
+            rank.kill()
+    for rank, output in zip(ranks, outputs):
+        assert rank.returncode == 0, output[-3000:]
+    return out
 
 
 def test_pretrain_config_keeps_the_global_batch():
@@ -78,40 +155,30 @@ def test_pretrain_config_keeps_the_global_batch():
         pretrain_config("paper", devices=0)
 
 
+def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="sglib")
+    distributed.register_cli(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["train", "pretrain", "--profile", "smoke", "--road-root", str(tmp_path), "--devices", "2",
+                              "--strategy", "ddp", "--accelerator", "cpu", "--batch-size", "8", "--force"])
+    seen = {}
+    monkeypatch.setattr("sglib.dataset.load_sequences", lambda config: "dataset")
+    monkeypatch.setattr(experiments, "pretrain", lambda config, dataset, force: seen.update(config=config, force=force) or "pretrain")
+    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
+    assert args.func(args) == 0
+    config = seen["config"]
+    assert seen["force"] and config.data.road_root == str(tmp_path) and config.pretrain.batch_size == 4
+    assert (config.trainer.accelerator, config.trainer.devices, config.trainer.strategy) == ("cpu", 2, "ddp")
+    assert capsys.readouterr().out.strip() == str(tmp_path / "results" / "pretrain")
+
+
 def _reference_step(module, dataset, seed: int, step: int, rank_indices: list[list[int]]):
     """One process's InfoNCE of the global batch, built as the DDP ranks build it."""
     views = [module.project_views(dataset.collate(idx), _views_generator(seed, step, rank)) for rank, idx in enumerate(rank_indices)]
     z1, z2 = (torch.cat([v[i] for v in views]) for i in (0, 1))
     local = [info_nce(a, b, tau=module.hparams.pretrain["tau"]) for a, b in views]
     return info_nce(z1, z2, tau=module.hparams.pretrain["tau"]), local
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def _launch_two_ranks(config, folder: Path) -> list[dict]:
-    env = {**os.environ, "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(_free_port()), "NODE_RANK": "0", "WORLD_SIZE": "2"}
-    ranks = [
-        subprocess.Popen(
-            [sys.executable, "-c", RANK_SCRIPT, config.data.road_root, str(folder), str(STEPS)],
-            env={**env, "LOCAL_RANK": str(rank)},
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        for rank in range(2)
-    ]
-    try:
-        outputs = [rank.communicate(timeout=120)[0] for rank in ranks]
-    finally:
-        for rank in ranks:
-            rank.kill()
-    for rank, output in zip(ranks, outputs):
-        assert rank.returncode == 0, output[-3000:]
-    return [torch.load(folder / f"rank{r}.pt", weights_only=True) for r in range(2)]
 
 
 def _biases_before_batchnorm(module: torch.nn.Module) -> set[str]:
@@ -125,9 +192,18 @@ def _biases_before_batchnorm(module: torch.nn.Module) -> set[str]:
     return names
 
 
-def test_ddp_ranks_agree_and_match_one_process(workspace, tmp_path):
-    config, dataset = workspace  # the dataset is cached: the ranks load it from SGLIB_CACHE
-    records = _launch_two_ranks(config, tmp_path / "ddp")
+@pytest.fixture()
+def one_thread():
+    """One intra-op thread, as Lightning gives each of 2 processes on 2 cores; restored after."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_ddp_ranks_agree_and_match_one_process(two_ranks, workspace, one_thread):
+    config, dataset = workspace
+    records = [torch.load(two_ranks / f"rank{r}.pt", weights_only=True) for r in range(2)]
     assert [r["rank"] for r in records] == [0, 1]
     first, second = records
 
@@ -139,19 +215,15 @@ def test_ddp_ranks_agree_and_match_one_process(workspace, tmp_path):
             assert torch.equal(grad, second["grads"][step][name]), f"step {step}: {name}"
     for name, value in first["final"].items():
         assert torch.equal(value, second["final"][name]), name
-        assert not torch.equal(value, first["initial"][name]) or "bias" in name
-
-    # each rank drew half of the global batch, the halves disjoint
+    # each rank drew its own half of the global batch of 8
     for step in range(STEPS):
         a, b = first["indices"][step], second["indices"][step]
         assert len(a) == len(b) == 4 and not set(a) & set(b) and set(a) | set(b) <= set(range(8))
 
-    torch.set_num_threads(1)  # as Lightning gives each of the 2 processes on 2 cores
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(config.pretrain), config.seed)
-    module.load_state_dict(first["initial"], strict=False)
+    module.load_state_dict(first["initial"], strict=False)  # parameters; BatchNorm buffers start equal
     module.train()
     optimizer = module.configure_optimizers()
-    flat = _biases_before_batchnorm(module)
     for step in range(STEPS):
         loss, local = _reference_step(module, dataset, config.seed, step, [first["indices"][step], second["indices"][step]])
         for record in records:
@@ -165,42 +237,61 @@ def test_ddp_ranks_agree_and_match_one_process(workspace, tmp_path):
             for name, param in module.named_parameters():
                 torch.testing.assert_close(first["grads"][0][name], param.grad, rtol=1e-4, atol=1e-6, msg=name)
         optimizer.step()
-    assert flat and len(flat) < len(first["final"])
+    flat = _biases_before_batchnorm(module)
+    assert flat
     for name, param in module.named_parameters():
-        atol = 2 * STEPS * config.pretrain.lr if name in flat else 1e-4  # Adam turns noise into steps of size lr
+        atol = 2 * STEPS * config.pretrain.lr if name in flat else 1e-4
         torch.testing.assert_close(first["final"][name], param.detach(), rtol=0, atol=atol, msg=name)
+        assert not torch.equal(first["final"][name], first["initial"][name]), f"{name} did not train"
 
 
-class FakeDepth:
-    """A depth backend without a model: RID = the normalised red channel."""
-
-    name = "fake"
-    device = "cpu"
-
-    def rid_maps(self, images):
-        return [normalise_rid(image[..., 0].astype(np.float32)) for image in images]
-
-
-def _write_images(ann, rows) -> None:
-    rng = np.random.default_rng(0)
+def _expected_rids(ann, rows, backend) -> list[np.ndarray]:
+    ptr = ann.frames.box_ptr
+    out = []
     for row in rows:
-        path = ann.image_path(row)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        assert cv2.imwrite(str(path), rng.integers(0, 256, size=(24, 32, 3), dtype=np.uint8))
+        boxes = ann.boxes.box[ptr[row] : ptr[row + 1]]
+        out.append(median_in_boxes(backend.rid_maps([load_rgb(ann, row)])[0], boxes) if len(boxes) else np.empty(0, np.float32))
+    return out
 
 
-def test_depth_predictor_through_the_predict_loop(workspace, tmp_path):
+def test_depth_predictor_on_one_device(workspace, tmp_path):
     config, dataset = workspace
-    ann = dataset.ann
-    rows = np.unique(dataset.windows.rows)
+    ann, rows = dataset.ann, np.unique(dataset.windows.rows)
     frames = FrameImages(ann, rows)
     assert 0 < len(frames) < len(rows)  # frames without boxes are skipped
-    _write_images(ann, frames.rows)
     backend = FakeDepth()
     got = predict_frame_rids(ann, rows, backend, config.trainer, tmp_path / "parts", batch_size=3)
-    ptr = ann.frames.box_ptr
-    for row, rids in zip(rows, got):
-        boxes = ann.boxes.box[ptr[row] : ptr[row + 1]]
-        expected = median_in_boxes(backend.rid_maps([load_rgb(ann, row)])[0], boxes) if len(boxes) else np.empty(0)
+    assert backend.images == len(frames)
+    for rids, expected in zip(got, _expected_rids(ann, rows, FakeDepth())):
         np.testing.assert_array_equal(rids, expected)
     assert not (tmp_path / "parts").exists()
+
+
+def test_depth_predictor_spreads_frames_over_two_ranks(two_ranks, workspace):
+    config, dataset = workspace
+    ann, rows = dataset.ann, np.unique(dataset.windows.rows)
+    expected = _expected_rids(ann, rows, FakeDepth())
+    seen = []
+    for rank in range(2):
+        with np.load(two_ranks / f"rids{rank}.npz") as part:
+            seen.append(int(part["images"]))
+            for i, rids in enumerate(expected):
+                np.testing.assert_array_equal(part[f"arr_{i}"], rids)  # every rank holds every frame's RIDs
+    assert min(seen) > 0 and sum(seen) == len(FrameImages(ann, rows))  # each frame predicted once
+    (row,) = FrameImages(ann, dataset.windows.rows.reshape(-1)).rows[:1]
+    for rank in range(2):
+        np.testing.assert_array_equal(np.load(two_ranks / f"single{rank}.npy"), _expected_rids(ann, [row], FakeDepth())[0])
+    assert not (two_ranks / "parts").exists()
+
+
+def test_depth_predictor_moves_a_dpt_model(workspace, tmp_path, tiny_dpt, offline):
+    from sglib.depth import DptDepth
+
+    config, dataset = workspace
+    ann, rows = dataset.ann, np.unique(dataset.windows.rows)
+    backend = DptDepth(tiny_dpt, batch_size=2)
+    predictor = distributed.DepthPredictor(backend)
+    assert sum(p.numel() for p in predictor.parameters()) == sum(p.numel() for p in backend.model.parameters()) > 0
+    got = predict_frame_rids(ann, rows, backend, config.trainer, tmp_path / "parts", batch_size=2)
+    for rids, expected in zip(got, backend.frame_rids(ann, rows)):
+        np.testing.assert_allclose(rids, expected, rtol=1e-5, atol=1e-6)

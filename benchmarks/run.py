@@ -1,0 +1,196 @@
+"""sglib benchmark suite: prints one JSON object.
+
+    .venv/bin/python benchmarks/run.py [--profile paper|smoke] [--rounds 3]
+
+- pretraining throughput (sequences/s; forward + backward of two augmented views of a
+  batch of 256) of the batched encoder and of the same model fed one sequence at a time
+  (the roadscene2vec training scheme), measured alternately in one process, and their ratio;
+- scene-graph building (frames/s) from the parsed annotations of the profile's dataset
+  to the cached graph store, over every annotated frame; JSON load and parse on their own;
+- latency of explaining one sequence (forward + node and temporal attention) on CPU;
+- peak resident memory of each benchmark, each run in a fresh process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import platform
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _dataset(profile: str):
+    from sglib.config import profile_config
+    from sglib.dataset import load_sequences
+
+    config = profile_config(profile)
+    return config, load_sequences(config)
+
+
+def bench_pretraining(profile: str, rounds: int, batch_size: int = 256) -> dict:
+    """Batched vs one-sequence-at-a-time pretraining steps, alternated round by round."""
+    import torch
+
+    from sglib.augment import augment
+    from sglib.losses import info_nce
+    from sglib.models import split_sequences
+    from sglib.train import ContrastivePretraining
+
+    config, ds = _dataset(profile)
+    torch.manual_seed(0)
+    torch.set_num_threads(config.trainer.num_threads)
+    module = ContrastivePretraining(ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain))
+    optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)
+    batch = ds.collate(list(range(min(batch_size, len(ds)))))
+    generator = torch.Generator().manual_seed(0)
+    p = config.pretrain
+
+    def views():
+        return [augment(batch, node_drop=p.node_drop, proximity_shift=p.proximity_shift, generator=generator) for _ in range(2)]
+
+    def batched_step():
+        optimiser.zero_grad()
+        z1, z2 = (module.projection(module.encoder(v).context) for v in views())
+        info_nce(z1, z2, p.tau).backward()
+        optimiser.step()
+
+    def sequential_step():
+        optimiser.zero_grad()
+        z1, z2 = (module.projection(torch.cat([module.encoder(s).context for s in split_sequences(v)])) for v in views())
+        info_nce(z1, z2, p.tau).backward()
+        optimiser.step()
+
+    batched_step(), sequential_step()  # warm-up
+    batched, sequential = [], []
+    for _ in range(rounds):
+        for _ in range(5):
+            started = time.perf_counter()
+            batched_step()
+            batched.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        sequential_step()
+        sequential.append(time.perf_counter() - started)
+    n = batch.num_sequences
+    b, s = statistics.median(batched), statistics.median(sequential)
+    return {
+        "batch_sequences": n,
+        "nodes_per_sequence": batch.num_nodes / n,
+        "batched_step_s": b,
+        "one_at_a_time_step_s": s,
+        "batched_sequences_per_s": n / b,
+        "one_at_a_time_sequences_per_s": n / s,
+        "ratio": s / b,
+    }
+
+
+def bench_graph_building(profile: str, rounds: int) -> dict:
+    """JSON load, parse, and graph building of every annotated frame into a cache file."""
+    import numpy as np
+    import torch
+
+    from sglib import road
+    from sglib.config import profile_config
+    from sglib.dataset import dataset_root
+    from sglib.depth import GroundDepth
+    from sglib.graphs import build_scene_graphs
+    from sglib.proximity import proximity_from_rid
+
+    path = dataset_root(profile_config(profile).data) / road.ANNOTATION_FILE
+    started = time.perf_counter()
+    with open(path) as handle:
+        raw = json.load(handle)
+    json_s = time.perf_counter() - started
+    del raw
+    started = time.perf_counter()
+    ann = road.load_annotations(path)
+    load_s = time.perf_counter() - started
+    rows = np.flatnonzero(ann.frames.annotated)
+    # proximity as given input (depth is its own cached stage): the flat-ground estimate
+    proximity = proximity_from_rid(np.concatenate(GroundDepth().frame_rids(ann, rows)))
+    box_proximity = np.zeros(len(ann.boxes.box), dtype=np.int64)
+    ptr = ann.frames.box_ptr
+    box_proximity[np.concatenate([np.arange(ptr[r], ptr[r + 1]) for r in rows])] = proximity
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(rounds):
+            started = time.perf_counter()
+            store = build_scene_graphs(ann, rows, box_proximity)
+            torch.save({k: getattr(store, k) for k in store.__dataclass_fields__}, Path(tmp) / "graphs.pt")
+            times.append(time.perf_counter() - started)
+    best = statistics.median(times)
+    return {
+        "annotated_frames": int(len(rows)),
+        "boxes": int(len(ann.boxes.box)),
+        "json_load_s": json_s,
+        "parse_s": load_s - json_s,
+        "graph_build_and_cache_s": best,
+        "frames_per_s": len(rows) / best,
+    }
+
+
+def bench_explain(profile: str, rounds: int, sequences: int = 200) -> dict:
+    """Latency of one sequence's forward pass with its node and temporal attention."""
+    import torch
+
+    from sglib.train import ActionPrediction
+
+    config, ds = _dataset(profile)
+    torch.set_num_threads(config.trainer.num_threads)
+    module = ActionPrediction(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), "pf", 0.02, 1e-5).eval()
+    latencies = []
+    with torch.inference_mode():
+        for _ in range(rounds):
+            for i in range(min(sequences, len(ds))):
+                started = time.perf_counter()
+                batch = ds.collate([i])
+                logits, out = module(batch)
+                explanation = (out.node_scores.numpy(), out.temporal_weights.numpy(), logits.softmax(1).numpy())
+                latencies.append(time.perf_counter() - started)
+    assert explanation[1].shape == (1, ds.windows.rows.shape[1])
+    return {"median_ms": 1e3 * statistics.median(latencies), "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))]}
+
+
+BENCHMARKS = {"pretraining": bench_pretraining, "graph_building": bench_graph_building, "explain": bench_explain}
+
+
+def _child(name: str, profile: str, rounds: int, queue) -> None:
+    before = _peak_rss_mb()
+    result = BENCHMARKS[name](profile, rounds)
+    queue.put({**result, "peak_rss_mb": _peak_rss_mb(), "rss_after_imports_mb": before})
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", choices=("paper", "smoke"), default="paper")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--only", nargs="+", choices=tuple(BENCHMARKS))
+    args = parser.parse_args(argv)
+    context = multiprocessing.get_context("spawn")
+    out = {
+        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
+        "profile": args.profile,
+    }
+    for name in args.only or BENCHMARKS:
+        queue = context.Queue()
+        child = context.Process(target=_child, args=(name, args.profile, args.rounds, queue))
+        child.start()
+        out[name] = queue.get()
+        child.join()
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
