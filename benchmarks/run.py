@@ -7,7 +7,7 @@
   (the roadscene2vec training scheme), measured alternately in one process, and their ratio;
 - scene-graph building (frames/s) from the parsed annotations of the profile's dataset
   to the cached graph store, over every annotated frame; JSON load and parse on their own;
-- latency of explaining one sequence (forward + node and temporal attention) on CPU;
+- latency of explaining one sequence (forward + node and temporal attention) on one CPU thread;
 - peak resident memory of each benchmark, each run in a fresh process.
 """
 
@@ -147,7 +147,7 @@ def bench_explain(profile: str, rounds: int, sequences: int = 200) -> dict:
     from sglib.train import ActionPrediction
 
     config, ds = _dataset(profile)
-    torch.set_num_threads(config.trainer.num_threads)
+    torch.set_num_threads(1)  # one small sequence: thread hand-offs cost more than they save
     module = ActionPrediction(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), "pf", 0.02, 1e-5).eval()
     latencies = []
     with torch.inference_mode():

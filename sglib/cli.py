@@ -9,6 +9,7 @@ to stderr and returns 2.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 
@@ -97,7 +98,16 @@ def _add_reproduce_command(commands) -> None:
     parser.set_defaults(func=_cmd_reproduce)
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: Commands whose modules import Lightning (seconds): registered only when asked for,
+#: so ``sglib --help`` and ``sglib data ...`` stay fast.
+_HEAVY_COMMANDS = {
+    "train": ("sglib.distributed", "train models (one device or several with Lightning DDP)"),
+    "sweep": ("sglib.sweep", "Optuna sweep of the pretraining hyperparameters"),
+    "retrieve": ("sglib.retrieval", "training scenes nearest to a validation sequence in the embedding"),
+}
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sglib",
         description="Explainable action prediction through self-supervision on scene graphs.")
@@ -105,13 +115,19 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_data_commands(commands)
     _add_reproduce_command(commands)
+    for name, (module, help_text) in _HEAVY_COMMANDS.items():
+        if argv and argv[0] == name:
+            importlib.import_module(module).register_cli(commands)
+        else:
+            commands.add_parser(name, help=help_text)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run one sglib command; returns the exit status (2 for bad input or usage)."""
     try:
-        args = build_parser().parse_args(argv)
+        argv = sys.argv[1:] if argv is None else argv
+        args = build_parser(argv).parse_args(argv)
     except SystemExit as exit_request:  # --help, --version, usage errors
         return exit_request.code if isinstance(exit_request.code, int) else 0
     try:

@@ -81,14 +81,18 @@ def pretrain(config: Config, dataset: SequenceDataset, *, force: bool = False, n
     if not force and results.is_complete(name, key):
         return name
     train, val = split_indices(config, dataset)
-    folder = results.start_run(name, key, config.to_dict())
+    folder = results.run_dir(name)
     _prepare(config)
     p = config.pretrain
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
     trainer = make_trainer(config, folder, p.epochs)
+    if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
+        results.start_run(name, key, config.to_dict())
     started = time.perf_counter()
     trainer.fit(module, train_loader(dataset, train, p.batch_size, seed=config.seed, weighted=False), eval_loader(dataset, val, p.batch_size))
     seconds = time.perf_counter() - started
+    if not trainer.is_global_zero:
+        return name
     embeddings, _ = _embeddings(module, dataset, train, val, config.seed)
     results.save_arrays(folder / "embeddings.npz", **embeddings)
     history = _epoch_history(folder)
@@ -141,7 +145,7 @@ def downstream(
         return name
     train, val = split_indices(config, dataset)
     train = subsample_labels(dataset.labels.numpy(), train, d.label_fraction, config.seed)
-    folder = results.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained})
+    folder = results.run_dir(name)
     _prepare(config)
     module = ActionPrediction(
         dataset.num_features,
@@ -159,6 +163,8 @@ def downstream(
         source = ContrastivePretraining.load_from_checkpoint(results.run_dir(pretrained) / "model.ckpt", map_location="cpu")
         module.encoder.load_state_dict(source.encoder.state_dict())
     trainer = make_trainer(config, folder, epochs)
+    if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
+        results.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained})
     train_batches = train_loader(dataset, train, d.batch_size, seed=config.seed, weighted=d.class_weighted_sampling)
     val_batches = eval_loader(dataset, val, d.batch_size)
     if d.find_lr:
@@ -166,6 +172,8 @@ def downstream(
     started = time.perf_counter()
     trainer.fit(module, train_batches, val_batches)
     seconds = time.perf_counter() - started
+    if not trainer.is_global_zero:
+        return name
 
     embeddings, val_out = _embeddings(module, dataset, train, val, config.seed)
     y_true = dataset.labels[val].numpy()

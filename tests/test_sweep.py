@@ -115,3 +115,16 @@ def test_sweep_needs_two_validation_sequences(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="at least 2"):
         sweep.run_sweep(config, load_sequences(config), trials=1, study_name="tiny")
     assert not (tmp_path / "results" / "sweeps" / "tiny.db").exists()
+
+
+def test_a_pruned_trial_stops_early_and_leaves_no_complete_run(workspace, tmp_path, monkeypatch):
+    config, dataset = workspace
+    config = config.override(pretrain={"epochs": 3})
+    monkeypatch.setattr(optuna.trial.Trial, "should_prune", lambda trial: trial.number == 1)  # the pruner's verdict
+    study = sweep.run_sweep(config, dataset, trials=2, study_name="p")
+    done, pruned = study.trials
+    assert done.state == optuna.trial.TrialState.COMPLETE and len(done.intermediate_values) == 3
+    assert pruned.state == optuna.trial.TrialState.PRUNED and len(pruned.intermediate_values) == 1
+    assert (results.run_dir(done.user_attrs["run"]) / results.MARKER).is_file()
+    assert not (results.run_dir(pruned.user_attrs["run"]) / results.MARKER).exists()
+    assert pd.read_csv(tmp_path / "results" / "sweeps" / "p.csv")["state"].tolist() == ["COMPLETE", "PRUNED"]
