@@ -1,0 +1,154 @@
+"""Studies beyond the paper (sglib.studies) on the hand-written ROAD fixture, smoke sizes, 1 epoch."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sglib import experiments, results, studies
+from sglib.config import profile_config
+from sglib.dataset import load_sequences, split_indices, subsample_labels
+from sglib.tables import COLUMNS
+
+FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
+# smoke sizes; one seed where the test is not about seeds, to stay fast
+ONE_SEED = {**studies.STUDY_SIZES["smoke"], "seeds": 1}
+DEFAULTS = {"conv": "mrgin", "pooling": "sag", "temporal": "lstm_attn", "augment": "both"}  # the paper's encoder
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory):
+    """One results folder for the module, so the studies share the main runs as in a notebook."""
+    tmp = tmp_path_factory.mktemp("studies")
+    shutil.copytree(FIXTURE, tmp / "road")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SGLIB_CACHE", str(tmp / "cache"))
+        patch.setenv("SGLIB_RESULTS", str(tmp / "results"))
+        config = profile_config("smoke", data={"road_root": str(tmp / "road")}, pretrain={"epochs": 1},
+                                downstream={"epochs": 1, "baseline_epochs": 1})
+        yield config, load_sequences(config), tmp / "results"
+
+
+def _csv(folder: Path, stem: str) -> list[dict]:
+    assert (folder / f"{stem}.md").is_file()
+    with open(folder / f"{stem}.csv") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _value_columns(names) -> list[str]:
+    return ["seeds", *(n for c in names for n in (c, f"{c} std"))]
+
+
+def test_ablation_default_cell_reuses_main_pf_run(workspace):
+    config, ds, folder = workspace
+    pretrained = experiments.pretrain(config, ds)
+    experiments.downstream(config, ds, "pf", pretrained=pretrained)
+    stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")}
+    study = studies.ablations(config, ds)
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    defaults = [c for c in study["cells"] if c.labels["default"]]
+    assert [c.labels["factor"] for c in defaults] == ["conv", "pooling", "temporal", "augment"]
+    assert all(c.runs == ("pf",) and c.labels["pretrain"] == ("pretrain",) for c in defaults)
+    rows = _csv(folder, "table_ablations")
+    sizes = studies.STUDY_SIZES["smoke"]["ablations"]
+    assert list(rows[0]) == ["factor", "setting", "PF run", *_value_columns(("weighted F1", "Δ vs default"))]
+    assert [(r["factor"], r["setting"].split()[0]) for r in rows] == [
+        (f, s) for f, alternatives in sizes.items() for s in (DEFAULTS[f], *alternatives)]
+    assert rows[0]["PF run"] == "pf" and float(rows[0]["Δ vs default"]) == 0.0
+    # each alternative trained its own encoder with the factor changed, under its own name
+    augment = results.load_config("ablation-augment-none-pretrain")
+    assert augment["pretrain"]["node_drop"] == 0.0 and augment["pretrain"]["proximity_shift"] == 0.0
+    assert results.load_config("ablation-conv-rgcn-pretrain")["model"]["conv"] == "rgcn"
+    assert results.load_config("ablation-conv-rgcn-pf")["pretrained"] == "ablation-conv-rgcn-pretrain"
+
+
+def test_label_efficiency_table_and_subsets(workspace):
+    config, ds, folder = workspace
+    study = studies.label_efficiency(config, ds, sizes=ONE_SEED)
+    fractions = studies.STUDY_SIZES["smoke"]["label_fractions"]
+    rows = _csv(folder, "table_label_efficiency")
+    assert list(rows[0]) == ["label fraction", "labelled sequences", *_value_columns(("Baseline (No Aug.)", "URL", "PF"))]
+    assert [float(r["label fraction"]) for r in rows] == list(fractions)
+    train, _ = split_indices(config, ds)
+    labels = ds.labels.numpy()
+    for cell in study["cells"]:
+        seed0 = cell.runs[0]
+        assert cell.labels["fraction"] < 1 or seed0 == cell.labels["mode"]  # fraction 1: the main runs
+        assert results.load_metrics(seed0)["train_sequences"] == len(subsample_labels(labels, train, cell.labels["fraction"], 0))
+        if cell.labels["mode"] != "baseline_no_aug":
+            assert results.load_config(seed0)["pretrained"] == "pretrain"  # pretrained once, on all training graphs
+
+
+def test_subsample_labels_is_nested_and_stratified():
+    rng = np.random.default_rng(0)
+    labels = rng.permutation(np.repeat(np.arange(5), [400, 120, 40, 9, 1]))
+    indices = np.sort(rng.choice(len(labels), 500, replace=False))
+    counts = np.bincount(labels[indices], minlength=5)
+    previous = np.array([], dtype=np.int64)
+    for fraction in (0.01, 0.05, 0.10, 0.25, 1.0):
+        subset = subsample_labels(labels, indices, fraction, seed=3)
+        assert np.isin(subset, indices).all() and len(np.unique(subset)) == len(subset)
+        expected = np.where(counts > 0, np.maximum(1, np.ceil(fraction * counts - 1e-9)), 0)
+        np.testing.assert_array_equal(np.bincount(labels[subset], minlength=5), expected)
+        assert np.isin(previous, subset).all()  # a larger share keeps every label of a smaller one
+        previous = subset
+    np.testing.assert_array_equal(previous, indices)
+
+
+def test_seed_table_mean_std_from_per_seed_metrics(workspace):
+    config, ds, folder = workspace
+    study = studies.seeds_table(config, ds)
+    rows = _csv(folder, "table_f1_seeds")
+    assert list(rows[0]) == ["method", *_value_columns(COLUMNS)]
+    assert [r["method"] for r in rows] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"]
+    pf = next(c for c in study["cells"] if c.labels["mode"] == "pf")
+    assert pf.runs == ("pf", "pf-seed1")
+    # give the two cached PF runs distinct scores; the table is rebuilt from them without training
+    originals = {run: (folder / run / "metrics.json").read_text() for run in pf.runs}
+    try:
+        for run, weighted, stop in zip(pf.runs, (0.8, 0.5), (0.9, 0.3)):
+            metrics = json.loads(originals[run])
+            metrics["f1"][0], metrics["weighted_f1"] = stop, weighted
+            (folder / run / "metrics.json").write_text(json.dumps(metrics))
+        studies.seeds_table(config, ds)
+        row = next(r for r in _csv(folder, "table_f1_seeds") if r["method"] == "PF")
+        assert row["seeds"] == "2"
+        assert float(row["Weighted Avg."]) == pytest.approx(0.65, abs=1e-4)
+        assert float(row["Weighted Avg. std"]) == pytest.approx(0.3 / np.sqrt(2), abs=1e-4)  # sample std, ddof = 1
+        assert float(row["Stop std"]) == pytest.approx(np.std([0.9, 0.3], ddof=1), abs=1e-4)
+        assert "0.650 ± 0.212" in (folder / "table_f1_seeds.md").read_text()
+    finally:
+        for run, text in originals.items():
+            (folder / run / "metrics.json").write_text(text)
+
+
+def test_video_split_keeps_each_video_on_one_side(workspace):
+    config, ds, folder = workspace
+    study = studies.video_split(config, ds, sizes=ONE_SEED)
+    rows = _csv(folder, "table_f1_video_split")
+    assert list(rows[0]) == ["split", "method", *_value_columns(COLUMNS)]
+    assert len(rows) == 8 and {r["split"] for r in rows} == {"random 80%/20%", "video train_1/val_1"}
+    train, val = split_indices(config.override(data={"split": "video"}), ds)
+    videos = ds.windows.video
+    assert not set(videos[train]) & set(videos[val])
+    assert np.isin(np.flatnonzero(np.isin(videos, videos[val])), val).all()  # every window of a val video is in val
+    report = study["split"]
+    assert report["val_videos"] == ["2015-02-03-08-45-10_stereo_centre_02"]  # fixture video C: val_1
+    assert "AV-Mov" in report["absent_from_val"] and "AV-Stop" not in report["absent_from_val"]
+    pf = next(c for c in study["cells"] if c.labels == {"mode": "pf", "split": "video"})
+    assert pf.runs == ("split-video-pf",)
+    saved = results.load_arrays(pf.runs[0], "embeddings.npz")
+    assert not set(saved["train_video"]) & set(saved["val_video"])
+    assert next(r for r in rows if r["split"].startswith("video") and r["method"] == "PF")["Mov"] == ""  # absent: n/a
+
+
+def test_study_sizes_per_profile():
+    paper = studies.study_sizes(profile_config("paper"))
+    assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 3
+    assert {f: len(v) for f, v in paper["ablations"].items()} == {"conv": 2, "pooling": 1, "temporal": 2, "augment": 3}
+    assert studies.study_sizes(profile_config("smoke"))["seeds"] == 2
