@@ -84,7 +84,7 @@ class TrainerConfig:
     devices: int | str = 1
     strategy: str = "auto"
     num_nodes: int = 1
-    num_threads: int = 2
+    num_threads: int = 1  # small graph batches: a second thread gains little and loses much on a busy laptop
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ RUN_SPREAD = {STOP: (0.75, 30, 1200), TURRHT: (0.3, 40, 160), TURLFT: (0.3, 36, 
               MOVLFT: (0.3, 18, 70), OVTAK: (0.3, 30, 100)}
 MIN_CRUISE = 0.12  # share of every video kept for cruising
 MAX_STOP_SHARE = 0.4  # longest stop, as a share of the shortest video
+TURN_STOPS = 0.3  # at most this share of the stops comes right before a turn
 SHORT_STOP = 20 * FPS
 #: Causes of stops not followed by a turn, for short and long stops ("none": nothing visible).
 STOP_CAUSES_SHORT = {"lead": 0.3, "ped": 0.35, "none": 0.14, "light": 0.14, "yield": 0.07}
@@ -112,12 +113,13 @@ def _episodes(rng, profile: Profile, numf: np.ndarray) -> list[dict]:
         have = runs[c]
         runs[c] = _run_lengths(rng, pairs, sum(have), 0.3, min(have), max(have))
     stops = list(rng.permutation(runs[STOP]))
+    keep = len(stops) - int(TURN_STOPS * len(stops))  # stops left for lights, queues, zebras
     episodes = []
     for c, turn, p_light, p_yield in ((TURRHT, "R", 0.3, 0.35), (TURLFT, "L", 0.3, 0.12)):
         for n in runs[c]:
             u = rng.random()
             cause = "light" if u < p_light else ("yield" if u < p_light + p_yield else None)
-            stop = int(stops.pop()) if cause and stops else 0
+            stop = int(stops.pop()) if cause and len(stops) > keep else 0
             episodes.append({"kind": "junction", "turn": turn, "turn_len": n, "stop": stop,
                              "cause": cause if stop else None})
     for stop in stops:
@@ -164,12 +166,9 @@ def _video_names(rng, count: int) -> list[str]:
 def _splits(rng, count: int) -> list[list[str]]:
     """ROAD-style: three train/val splits; every video is in train_k or val_k for k = 1, 2, 3."""
     per_val = max(1, round(count / 6))
-    order = rng.permutation(count)
-    out = []
-    for video in range(count):
-        rank = int(np.flatnonzero(order == video)[0])
-        out.append([("val" if k * per_val <= rank < (k + 1) * per_val else "train") + f"_{k + 1}" for k in range(3)])
-    return out
+    ranks = rng.permutation(count)
+    return [[("val" if k * per_val <= rank < (k + 1) * per_val else "train") + f"_{k + 1}" for k in range(3)]
+            for rank in ranks]
 
 
 def plan(profile: str = "paper", seed: int = 0) -> list[dict]:
@@ -213,7 +212,7 @@ def build_video(job: dict, root: str) -> tuple[str, str, dict]:
 def _worker_init() -> None:
     import cv2
 
-    cv2.setNumThreads(1)  # one video per process already uses every core
+    cv2.setNumThreads(1)  # the worker processes already use every core
 
 
 def _build_star(args):
@@ -266,6 +265,8 @@ def ensure_dataset(profile: str = "paper", seed: int = 0) -> Path:
     final = paths.cache_dir() / "mini-road" / f"{profile}-seed{seed}-v{GENERATOR_VERSION}"
     if (final / META_FILE).is_file():
         return final
+    if final.exists():
+        raise InputError(f"{final}: not a complete mini-ROAD build (no {META_FILE}); delete it to rebuild")
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
     try:

@@ -1,8 +1,9 @@
 """What mini-ROAD's annotators write: noisy ego labels, unannotated stretches, the ROAD record of a video.
 
 Label noise, as in hand-made annotation: every boundary between two ego actions moves by a
-few frames (Gaussian, sd :data:`BOUNDARY_SD`), and short bursts confuse AV-Stop with AV-Mov
-where the ego crawls or stands (:data:`BURSTS_PER_1000`). A few short stretches of cruising
+few frames (Gaussian, sd :data:`BOUNDARY_SD`); near some starts and ends of stops, where the ego
+crawls, a short burst swaps AV-Stop and AV-Mov (:data:`FLICKER`), and rarely anywhere
+(:data:`BURSTS_PER_1000`). A few short stretches of cruising
 are left unannotated (``annotated`` 0), as ROAD has.
 """
 
@@ -12,11 +13,12 @@ import numpy as np
 
 from . import synth_vocab as V
 from .synth_camera import HEIGHT, WIDTH, Observation
-from .synth_world import MOV, STOP, World
+from .synth_world import FPS, MOV, STOP, World
 
 BOUNDARY_SD = 4.0  # frames
 BOUNDARY_MAX = 10
-BURSTS_PER_1000 = 1.0  # Stop <-> Mov confusions per 1000 frames
+FLICKER = 0.15  # share of Stop boundaries with a short Stop <-> Mov confusion within 2 s of them
+BURSTS_PER_1000 = 0.15  # Stop <-> Mov confusions anywhere, per 1000 frames
 UNANNOTATED_PER_VIDEO = 1.0  # mean number of unannotated stretches per 8 min, beyond the first
 NO_ANNOS_KEY = 0.5  # share of annotated frames without agents that carry no 'annos' key
 BOX_OVERSHOOT = 0.3  # share of boxes touching the right/bottom edge written slightly past 1 (<= 1.01)
@@ -35,11 +37,13 @@ def annotator_labels(world: World, rng: np.random.Generator) -> np.ndarray:
             seen[t:t + shift] = true[t - 1]
         elif shift < 0:
             seen[t + shift:t] = true[t]
-    candidates = np.flatnonzero(((true == MOV) & (world.v < 2.5)) | (true == STOP))
-    if len(candidates):
-        for t in rng.choice(candidates, size=rng.poisson(BURSTS_PER_1000 * len(true) / 1000)):
-            n = int(rng.integers(3, 13))
-            seen[t:t + n] = np.where(true[t:t + n] == STOP, MOV, np.where(true[t:t + n] == MOV, STOP, seen[t:t + n]))
+    stop_edges = cuts[(true[cuts] == STOP) | (true[cuts - 1] == STOP)]
+    flicker = stop_edges[rng.random(len(stop_edges)) < FLICKER]  # the ego crawls: Stop or Mov?
+    anywhere = rng.choice(len(true), size=rng.poisson(BURSTS_PER_1000 * len(true) / 1000))
+    for t in np.concatenate([flicker + rng.integers(-2 * FPS, 2 * FPS, len(flicker)), anywhere]):
+        t = int(np.clip(t, 0, len(true) - 1))
+        n = int(rng.integers(3, 9))
+        seen[t:t + n] = np.where(true[t:t + n] == STOP, MOV, np.where(true[t:t + n] == MOV, STOP, seen[t:t + n]))
     return seen
 
 

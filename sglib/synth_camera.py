@@ -1,12 +1,14 @@
 """What mini-ROAD's camera sees of a simulated video: boxes, true depth and labels per agent.
 
 A level pinhole camera (focal length :data:`FOCAL` px, horizon at row :data:`CY`, height
-:data:`CAM_H` m) rides on the ego. An agent at camera depth ``z`` and lateral ``x`` projects
-to a box whose bottom edge is its ground contact (farther = smaller and higher in the image).
-Its relative inverse depth (RID) is ``(1 / z) / max inverse depth of the frame``; the frame
-maximum is the ground at the image's bottom row (:data:`Z_BOTTOM` m ahead) unless an agent
-is closer. So RID = Z_BOTTOM / z: the paper's proximity thresholds 0.15 / 0.30 fall at about
-14 m and 7 m.
+:data:`CAM_H` m) rides on the ego. An agent's box is the image of its body, a box standing on
+its footprint (cut at the near plane): farther = smaller and higher in the image, its bottom
+edge on the ground. Its depth ``z`` is the nearest point of the footprint, and its relative
+inverse depth (RID) ``(1 / z) / max inverse depth of the frame``; the frame maximum is the
+ground at the image's bottom row, 2.15 m ahead, unless an agent is closer. So RID = 2.15 m / z:
+the paper's proximity thresholds 0.15 / 0.30 fall at about 14 m and 7 m.
+Agents are annotated within a range per class, when enough of the box is in the image and
+not hidden behind nearer agents.
 
 Labels follow ROAD's vocabulary from the agent's motion relative to the ego's heading
 (MovAway, MovTow, Stop or Wait2X, XingFmLft/XingFmRht/Xing/Mov sideways, TurLft/TurRht,
@@ -30,9 +32,8 @@ WIDTH, HEIGHT = 320, 240
 FOCAL = 200.0  # px: a 77 degree horizontal field of view
 CX, CY = WIDTH / 2.0, 0.42 * HEIGHT
 CAM_H = 1.5
-#: Inverse depth of the ground at the centre of the image's bottom row, 1/m.
+#: Inverse depth of the ground at the centre of the image's bottom row (2.15 m ahead), 1/m.
 GROUND_MAX_INVD = (HEIGHT - 0.5 - CY) / (FOCAL * CAM_H)
-Z_BOTTOM = 1.0 / GROUND_MAX_INVD
 
 RANGE = {"Ped": 45.0, "Cyc": 50.0, "TL": 45.0, "OthTL": 40.0}  # farthest annotated distance, m
 VEHICLE_RANGE = 60.0
@@ -56,7 +57,7 @@ class Observation:
     track: np.ndarray  # int64 index into World.tracks
     frame: np.ndarray  # int64, 0-based
     box: np.ndarray  # float64 (M, 4) pixels x1, y1, x2, y2, clipped to the image
-    z: np.ndarray  # float64 camera depth of the agent's near face, m
+    z: np.ndarray  # float64 camera depth of the nearest point of the agent, m
     actions: np.ndarray  # int64 bits over all_action_labels
     locs: np.ndarray  # int64 bits over all_loc_labels
     rid: np.ndarray  # float64 true relative inverse depth (the value painted in the box)

@@ -47,36 +47,34 @@ def _templates() -> tuple[np.ndarray, np.ndarray]:
 _IMAGE, _DEPTH = _templates()
 
 
-def _project(world: World, t: int, s: np.ndarray, d: float):
-    """Pixel coordinates of route points (s, d) seen from frame ``t``; None where behind the camera."""
-    px, pz, ph = world.at(s)
-    x, z = px + d * np.cos(ph), pz - d * np.sin(ph)
+def _road_edges(world: World, t: int) -> dict[float, np.ndarray]:
+    """Pixel polylines of the lane-band edges ahead of the camera in frame ``t``."""
+    px, pz, ph = world.at(world.s[t] + _LOOK)
     cam = world.cam_psi[t]
-    rx, rz = x - world.ego_xz[t, 0], z - world.ego_xz[t, 1]
-    zc = rx * np.sin(cam) + rz * np.cos(cam)
-    xc = rx * np.cos(cam) - rz * np.sin(cam)
-    ok = zc > 0.5
-    u = CX + FOCAL * xc[ok] / zc[ok]
-    v = CY + FOCAL * CAM_H / zc[ok]
-    return np.clip(np.stack([u, v], axis=1), -4000, 4000).astype(np.int32)
+    offsets = sorted({d for band in BANDS for d in band[:2]} | set(LINES))
+    edges = {}
+    for d in offsets:
+        rx = px + d * np.cos(ph) - world.ego_xz[t, 0]
+        rz = pz - d * np.sin(ph) - world.ego_xz[t, 1]
+        zc = rx * np.sin(cam) + rz * np.cos(cam)
+        ok = zc > 0.5
+        u = CX + FOCAL * (rx[ok] * np.cos(cam) - rz[ok] * np.sin(cam)) / zc[ok]
+        v = CY + FOCAL * CAM_H / zc[ok]
+        edges[d] = np.clip(np.stack([u, v], axis=1), -4000, 4000).astype(np.int32)
+    return edges
 
 
 def render_frame(world: World, obs: Observation, rows: np.ndarray, t: int) -> tuple[np.ndarray, np.ndarray]:
     """The BGR image and the uint16 RID map of frame ``t`` (0-based); ``rows`` index its boxes in ``obs``."""
     image = _IMAGE.copy()
-    s = world.s[t] + _LOOK
-    edges = {}
+    edges = _road_edges(world, t)
     for d_from, d_to, colour in BANDS:
-        for d in (d_from, d_to):
-            if d not in edges:
-                edges[d] = _project(world, t, s, d)
         near, far = edges[d_from], edges[d_to]
         if len(near) > 1 and len(far) > 1:
             cv2.fillPoly(image, [np.concatenate([near, far[::-1]])], colour)
     for d in LINES:
-        line = edges[d] if d in edges else _project(world, t, s, d)
-        if len(line) > 1:
-            cv2.polylines(image, [line], False, (235, 235, 235), 1)
+        if len(edges[d]) > 1:
+            cv2.polylines(image, [edges[d]], False, (235, 235, 235), 1)
     depth = _DEPTH.copy()
     order = rows[np.argsort(-obs.z[rows], kind="stable")]
     for i in order:

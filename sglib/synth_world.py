@@ -128,7 +128,7 @@ class World:
         self.inner_arcs: list[tuple[float, float, float, float]] = []  # (s_lo, s_hi, side, radius) of bends
         self.dual: list[tuple[int, int]] = []  # frame spans where the right lane is a second outgoing lane
 
-    def simulate(self) -> "World":
+    def simulate(self) -> World:
         self._layout()
         t = np.arange(self.n)
         r = self.rng
@@ -178,6 +178,7 @@ class World:
         return int(np.ceil(self.v0 * 1.2 / A_DEC[0] * FPS))
 
     def _ep_junction(self, t0: int, e: dict) -> None:
+        """A junction: an optional stop (red light, giving way), then an optional turn."""
         r = self.rng
         turn, n_turn, stop = e.get("turn"), e.get("turn_len", 0), e.get("stop", 0)
         t_s = t_go = None
@@ -217,6 +218,7 @@ class World:
         self.placements.append(lambda: self._place_lead_stop(t0, t_go))
 
     def _ep_ped(self, t0: int, e: dict) -> None:
+        """A stop at a zebra crossing while pedestrians cross."""
         t_s = t0 + PRE + self._brake_frames()
         t_go = t_s + e["stop"]
         a_dec = self._stop(t_s, t_go)
@@ -228,6 +230,7 @@ class World:
         self._stop(t_s, t_s + e["stop"])
 
     def _ep_bypass(self, t0: int, e: dict) -> None:
+        """Going round a stopped vehicle: move out (``first`` side), pass it, move back in."""
         r = self.rng
         v_b = min(self.v0, r.uniform(5.5, 7.5))
         t_m1 = t0 + BYPASS_PRE + int(r.integers(0, 36))
@@ -248,6 +251,7 @@ class World:
         self.placements.append(lambda: self._place_obstacle(first, t_m1 + n1 + hold // 2))
 
     def _ep_overtake(self, t0: int, e: dict) -> None:
+        """Overtaking a slow vehicle through the incoming lane, after closing in on it."""
         n = e["len"]
         t_o0 = t0 + OVERTAKE_PRE + int(self.rng.integers(0, 48))
         t_o1 = t_o0 + n
@@ -302,7 +306,7 @@ class World:
         return t0, max(t1, t0 + 1)
 
     # ------------------------------------------------------------------ agents
-    def add(self, agent: str, t0: int, t1: int, s, d, **kw) -> Track | None:
+    def add(self, agent: str, t0: int, t1: int, s, d, **kw) -> None:
         """Add a track over frames [t0, t1), cut to the video.
 
         ``s``, ``d`` and the per-frame fields (flags, loc, wait) are scalars or arrays over
@@ -310,7 +314,7 @@ class World:
         """
         lo, hi = max(t0, 0), min(t1, self.n)
         if hi - lo < 2:
-            return None
+            return
         cut = slice(lo - t0, hi - t0)
 
         def per_frame(x, dtype):
@@ -323,9 +327,7 @@ class World:
         shape = (t1 - t0,)
         s = np.broadcast_to(np.asarray(s, float), shape)[cut].copy()
         d = np.broadcast_to(np.asarray(d, float), shape)[cut].copy()
-        track = Track(agent, lo, s, d, **kw)
-        self.tracks.append(track)
-        return track
+        self.tracks.append(Track(agent, lo, s, d, **kw))
 
     def phases(self, t_amber: int, t_green: int) -> np.ndarray:
         """Light phase per frame: green, amber for 3 s from ``t_amber``, red until ``t_green``."""
@@ -368,6 +370,7 @@ class World:
             t += r.exponential(every_s * FPS)
 
     def _place_junction(self, e: dict, t_s, t_go, t_a0: int, t_a1, a_dec: float) -> None:
+        """Lights (red before a light stop, else sometimes green), cross traffic, leads and people."""
         r = self.rng
         cause, turn = e.get("cause"), e.get("turn")
         t_arrive = t_a0 if t_s is None else t_s

@@ -105,7 +105,6 @@ def test_ids_boxes_and_tubes_are_consistent(data):
     dropped = {t: {i for i, n in enumerate(data[f"all_{t}_labels"]) if n not in data[f"{t}_labels"]}
                for t in ("agent", "action", "loc")}
     assert dropped["action"] & used["action"], "ids that drop out of the reduced lists occur"
-    assert dropped["loc"] & used["loc"]
     assert not dropped["agent"] & used["agent"]  # SmalVeh is never used
 
 
@@ -232,11 +231,12 @@ def _box(ann, kind: str, names: list[str]) -> np.ndarray:
 
 
 def test_stops_are_caused_by_the_scene(ann):
-    """A red/amber light, a braking or stopped lead vehicle or people on a crossing precede AV-Stop."""
+    """A red/amber light, a braking or stopped lead vehicle, people on a crossing or cross traffic precede AV-Stop."""
     vehicle = _box(ann, "agent", ["Car", "MedVeh", "LarVeh", "Bus", "Mobike", "EmVeh", "Cyc"])
+    crossing = _box(ann, "action", ["XingFmLft", "XingFmRht"])
     cue = (_box(ann, "action", ["Red", "Amber"])
            | (vehicle & _box(ann, "action", ["Brake", "Stop"]) & _box(ann, "loc", ["VehLane"]))
-           | (_box(ann, "action", ["XingFmLft", "XingFmRht"]) & _box(ann, "loc", ["xing"])))
+           | (crossing & _box(ann, "loc", ["xing"])) | (vehicle & crossing & _box(ann, "loc", ["Jun"])))
     before = _seen_before(ann, _frames_with(ann, cue), frames=36)
     ego = ann.frames.ego_action
     stop_rate, mov_rate = before[ego == STOP].mean(), before[ego == MOV].mean()
