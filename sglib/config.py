@@ -68,7 +68,8 @@ class PretrainConfig:
 class DownstreamConfig:
     epochs: int = 30
     batch_size: int = 64
-    lr: float = 0.02
+    lr: float = 0.02  # the paper's PF/URL rate, for the decoder q_psi
+    encoder_lr: float = 1e-3  # PF fine-tunes the pretrained encoder slower: at 0.02 it diverged (README)
     weight_decay: float = 1e-5
     baseline_epochs: int = 50
     baseline_lr: float = 1e-3

@@ -158,6 +158,7 @@ def downstream(
         config.pretrain.node_drop,
         config.pretrain.proximity_shift,
         config.seed,
+        encoder_lr=d.encoder_lr if mode == "pf" else None,
     )
     if pretrained:
         source = ContrastivePretraining.load_from_checkpoint(results.run_dir(pretrained) / "model.ckpt", map_location="cpu")
@@ -196,6 +197,7 @@ def downstream(
         "majority_baseline_weighted_f1": majority_baseline(dataset.labels[train].numpy(), y_true, num_classes)["weighted_f1"],
         "epochs": epochs,
         "lr": lr,
+        "encoder_lr": d.encoder_lr if mode == "pf" else (None if mode == "url" else lr),
         "weight_decay": wd,
         "seconds": seconds,
         "history": _epoch_history(folder),

@@ -107,13 +107,17 @@ def observe(world: World) -> Observation:
     xc = rx * cos_c - rz * sin_c
     body = np.array([BODY[t.agent] for t in tracks])[tid]
     elev = np.repeat([t.elev for t in tracks], lengths)
-    raw, zn = _footprint_box(xc, zc, heading - cam, body, elev)
+    rel = heading - cam
+    raw, zn = _footprint_box(xc, zc, rel, body, elev)
     box = np.clip(raw, 0, [WIDTH, HEIGHT, WIDTH, HEIGHT])
     bw, bh = box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]
     inside = bw * bh / np.maximum((raw[:, 2] - raw[:, 0]) * (raw[:, 3] - raw[:, 1]), 1e-9)
     reach = np.array([RANGE.get(t.agent, VEHICLE_RANGE) for t in tracks])[tid]
     seen = (inside >= MIN_INSIDE) | ((bw >= MIN_CUT_PX) & (bh >= MIN_CUT_PX))
-    keep = np.isfinite(zn) & (zc < reach) & seen & (bw >= 2.0) & (bh >= 4.0)
+    along = np.abs(xc * np.sin(rel) + zc * np.cos(rel))  # the camera in the agent's own frame
+    across = np.abs(xc * np.cos(rel) - zc * np.sin(rel))
+    clear = (along > body[:, 1] / 2 + 0.3) | (across > body[:, 0] / 2 + 0.3)  # never inside an agent
+    keep = np.isfinite(zn) & (zc < reach) & seen & (bw >= 2.0) & (bh >= 4.0) & clear
     keep[keep] = _covered(frame[keep], box[keep], zn[keep]) <= MAX_COVERED
 
     actions = _actions(tracks, lengths, tid, moving, accel, yaw, vx, vz, sin_c, cos_c, speed)

@@ -327,7 +327,14 @@ class World:
         shape = (t1 - t0,)
         s = np.broadcast_to(np.asarray(s, float), shape)[cut].copy()
         d = np.broadcast_to(np.asarray(d, float), shape)[cut].copy()
+        if np.isnan(kw.get("s0", np.nan)) and self._folds(s, d):
+            return
         self.tracks.append(Track(agent, lo, s, d, **kw))
+
+    def _folds(self, s: np.ndarray, d: np.ndarray) -> bool:
+        """Whether a road-following track passes the inside of a bend closer than its radius allows."""
+        return any(((s > lo) & (s < hi) & (np.sign(d) == side) & (np.abs(d) > 0.8 * radius)).any()
+                   for lo, hi, side, radius in self.inner_arcs)
 
     def phases(self, t_amber: int, t_green: int) -> np.ndarray:
         """Light phase per frame: green, amber for 3 s from ``t_amber``, red until ``t_green``."""
@@ -386,7 +393,7 @@ class World:
         if t_s is not None and cause in ("light", "yield"):
             self._cross_traffic(s_line, t_s, t_go - 2 * FPS, every_s=4.0 if cause == "light" else 3.0)
             if turn == "R" and cause == "yield":
-                self._oncoming_stream(t_s, t_go - FPS)
+                self._oncoming_stream(s_line, t_s, t_go - FPS)
         else:
             self._cross_traffic(s_line, t_arrive - 14 * FPS, t_arrive - 3 * FPS, every_s=6.0)
         if t_s is not None and cause == "light" and r.random() < 0.5:  # people cross on the red
@@ -398,25 +405,29 @@ class World:
             self._lead_at(t_s, t_go, turn, t_a0, t_a1)
         elif turn and r.random() < 0.4:
             self._lead_at(None, None, turn, t_a0, t_a1)
-        if turn and r.random() < 0.6:  # a car waiting in the side road the ego turns into
-            d, s = (-9.0, s_line + 3.5) if turn == "L" else (11.0, s_line + 8.0)
+        if turn and r.random() < 0.6:  # a car waiting in the side road the ego turns into, clear of its path
+            d, s = (-9.0, s_line + 3.5) if turn == "L" else (11.0, s_line + 2.0)
             t0, t1 = self.frames_near(s, behind=-3.0, ahead=50.0)
             self.add(str(r.choice(["Car", "Car", "MedVeh"])), t0, t1, s, d, s0=s_line, loc=L["Jun"],
                      heading=np.pi / 2)
         self._corner_people(s_line, t_arrive, turn)
 
     def _corner_people(self, s_line: float, t_arrive: int, turn) -> None:
-        """Pedestrians on the junction corners (mostly on the side of a turn) and crossing the side roads."""
+        """Pedestrians on the junction corners (mostly on the side of a turn) and crossing the side roads.
+
+        Nobody crosses the side road the ego turns into.
+        """
         r = self.rng
+        turn_side = {"L": -1.0, "R": 1.0}.get(turn, 0.0)
         for _ in range(r.poisson(2.0)):
             side = float(r.choice([-1.0, 1.0]))
             if turn:
-                side = (-1.0 if turn == "L" else 1.0) * (1.0 if r.random() < 0.7 else -1.0)
-            s = s_line + r.uniform(-2.0, 16.0)
+                side = turn_side * (1.0 if r.random() < 0.7 else -1.0)
+            s = s_line + (r.uniform(-3.0, 0.0) if r.random() < 0.5 else r.uniform(13.0, 17.0))  # the corners
             t0, t1 = self.frames_near(s, behind=-4.0, ahead=55.0)
             kerb = -4.6 if side < 0 else 8.0
             k = (np.arange(t0, t1) - t_arrive) / FPS
-            if r.random() < 0.3:  # crossing the side road, walking along the main road
+            if side != turn_side and r.random() < 0.3:  # crossing the side road, walking along the main road
                 along = s + r.uniform(1.0, 1.6) * r.choice([-1.0, 1.0]) * k
                 self.add("Ped", t0, t1, along, kerb + side * 1.5, s0=s_line, loc=L["xing"] | L["Jun"], cross="Xing",
                          heading=np.pi / 2)
@@ -523,21 +534,23 @@ class World:
         t = np.arange(int(np.searchsorted(self.s, self.s[t_o0] - 140.0)), t_o1 + 8 * FPS)
         s = self.s[t_o0] + g_start * squeeze + speed * (t - t_o0) / FPS
         gap = s - self.s_ego(t)
-        keep = np.flatnonzero((gap < 65.0) & (gap > -15.0))
+        # it joins the road well ahead of the ego (never from behind a stopped ego) and leaves behind it
+        close = np.flatnonzero((gap < 12.0) & (t < t_o0))
+        keep = np.flatnonzero((gap < 65.0) & (gap > -15.0) & (t > (t[close[-1]] if len(close) else -1)))
         if len(keep):
             t, s = t[keep[0]:keep[-1] + 1], s[keep[0]:keep[-1] + 1]
             self.add(agent, int(t[0]), int(t[-1]) + 1, s, -0.9 if agent in ("Cyc", "Mobike") else 0.0)
             self.reserved[max(0, t[0]):t_o1] = True
 
-    def _oncoming_stream(self, t_from: int, t_to: int) -> None:
-        """Oncoming vehicles the ego gives way to before turning right."""
+    def _oncoming_stream(self, s_line: float, t_from: int, t_to: int) -> None:
+        """Oncoming vehicles the ego gives way to before turning right (straight through the junction)."""
         r = self.rng
         t = t_from - int(r.uniform(1, 3) * FPS)
         while t < t_to - 2 * FPS:
-            self._oncoming(int(t), str(r.choice(["Car", "Car", "MedVeh", "Bus"])))
+            self._oncoming(int(t), str(r.choice(["Car", "Car", "MedVeh", "Bus"])), s0=s_line)
             t += int(r.uniform(1.5, 4.5) * FPS)
 
-    def _oncoming(self, t_spawn: int, agent: str, flags: int = 0) -> None:
+    def _oncoming(self, t_spawn: int, agent: str, flags: int = 0, s0: float = np.nan) -> None:
         r = self.rng
         speed = r.uniform(*ONCOMING_SPEED.get(agent, (7.0, 12.0)))
         d = 3.5 + r.uniform(-0.4, 0.4)
@@ -552,7 +565,7 @@ class World:
         if any(ta - 6 * FPS <= t_spawn < tb for ta, tb in self.dual):
             return  # the right lane is an outgoing lane here
         last = int(np.argmax(gap < -10.0)) if (gap < -10.0).any() else len(t)
-        self.add(agent, t_spawn, t_spawn + last, s[:last], d, flags=flags)
+        self.add(agent, t_spawn, t_spawn + last, s[:last], d, flags=flags, s0=s0)
 
     # ------------------------------------------------------------------ background
     def _background(self) -> None:
@@ -620,8 +633,6 @@ class World:
     def _pavement_ped(self, s_p: float, side: int) -> None:
         r = self.rng
         d = r.uniform(-5.8, -3.7) if side < 0 else r.uniform(7.2, 9.6)
-        if any(lo < s_p < hi and bend == side and abs(d) > 0.8 * radius for lo, hi, bend, radius in self.inner_arcs):
-            return  # route coordinates fold on the inside of a tight bend
         t0, t1 = self.frames_near(s_p, behind=6.0, ahead=60.0)
         t1 = min(t1, t0 + 60 * FPS)
         t_ref = int(np.searchsorted(self.s, s_p - 25.0))

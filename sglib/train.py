@@ -120,6 +120,7 @@ class ActionPrediction(pl.LightningModule):
         node_drop: float = 0.2,
         proximity_shift: float = 0.2,
         seed: int = 0,
+        encoder_lr: float | None = None,
     ):
         super().__init__()
         if mode not in MODES:
@@ -159,8 +160,12 @@ class ActionPrediction(pl.LightningModule):
         self.log("val_acc", (logits.argmax(1) == batch.y).float().mean(), on_epoch=True, batch_size=batch.num_sequences, sync_dist=True)
 
     def configure_optimizers(self):
-        params = [p for p in self.parameters() if p.requires_grad]
-        return torch.optim.Adam(params, lr=self.lr, weight_decay=self.hparams.weight_decay)
+        """Adam; ``encoder_lr`` (PF) gives the pretrained encoder its own, smaller rate."""
+        decoder = list(self.decoder.parameters())
+        encoder = [p for p in self.encoder.parameters() if p.requires_grad]
+        encoder_lr = self.hparams.encoder_lr or self.lr
+        groups = [{"params": decoder, "lr": self.lr}] + ([{"params": encoder, "lr": encoder_lr}] if encoder else [])
+        return torch.optim.Adam(groups, lr=self.lr, weight_decay=self.hparams.weight_decay)
 
 
 def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:

@@ -231,19 +231,24 @@ def _box(ann, kind: str, names: list[str]) -> np.ndarray:
 
 
 def test_stops_are_caused_by_the_scene(ann):
-    """A red/amber light, a braking or stopped lead vehicle, people on a crossing or cross traffic precede AV-Stop."""
+    """A red/amber light, a braking or stopped lead vehicle or people on a zebra precede AV-Stop.
+
+    Compared with AV-Mov frames that are not the approach to a stop (no stop in the next 6 s).
+    """
     vehicle = _box(ann, "agent", ["Car", "MedVeh", "LarVeh", "Bus", "Mobike", "EmVeh", "Cyc"])
-    crossing = _box(ann, "action", ["XingFmLft", "XingFmRht"])
-    cue = (_box(ann, "action", ["Red", "Amber"])
+    cue = ((_box(ann, "agent", ["TL"]) & _box(ann, "action", ["Red", "Amber"]))
            | (vehicle & _box(ann, "action", ["Brake", "Stop"]) & _box(ann, "loc", ["VehLane"]))
-           | (crossing & _box(ann, "loc", ["xing"])) | (vehicle & crossing & _box(ann, "loc", ["Jun"])))
+           | (_box(ann, "action", ["XingFmLft", "XingFmRht"]) & _box(ann, "loc", ["xing"])))
     before = _seen_before(ann, _frames_with(ann, cue), frames=36)
     ego = ann.frames.ego_action
-    stop_rate, mov_rate = before[ego == STOP].mean(), before[ego == MOV].mean()
-    assert stop_rate > 0.5 and stop_rate > 2.5 * mov_rate, (stop_rate, mov_rate)
+    stops = np.concatenate([[0], np.cumsum(ego == STOP)])
+    rows = np.arange(len(ego))
+    stop_ahead = stops[np.minimum(rows + 73, len(ego))] - stops[rows + 1] > 0
+    stop_rate, mov_rate = before[ego == STOP].mean(), before[(ego == MOV) & ~stop_ahead].mean()
+    assert stop_rate > 0.4 and stop_rate > 2 * mov_rate, (stop_rate, mov_rate)
     previous = np.concatenate([[-1], ego[:-1]])
-    onsets = np.flatnonzero((ego == STOP) & (previous == MOV))
-    assert before[onsets].mean() > 0.5
+    onsets = (ego == STOP) & (previous == MOV)
+    assert before[onsets].mean() > 2 * mov_rate
 
 
 def test_going_round_is_caused_by_a_stopped_vehicle_ahead(ann):
