@@ -30,8 +30,10 @@ from .errors import InputError
 from .tables import COLUMNS
 
 #: Study sizes per profile. ``ablations``: the alternatives tried per factor, one factor at
-#: a time from the config's own setting; ``seeds``: seeds of the seed, split and
-#: label-efficiency tables; ``ablation_seeds``: seeds of the ablation table.
+#: a time from the config's own setting; ``seeds``: seeds of the main table;
+#: ``ablation_seeds``, ``label_seeds``, ``split_seeds``: seeds of the ablation,
+#: label-efficiency and video-split tables (one in the paper profile, so that the whole
+#: reproduction stays within a laptop's hour).
 STUDY_SIZES = {
     "paper": {
         "ablations": {
@@ -42,13 +44,17 @@ STUDY_SIZES = {
         },
         "ablation_seeds": 1,
         "label_fractions": (0.01, 0.05, 0.10, 0.25, 1.0),
+        "label_seeds": 1,
         "seeds": 3,
+        "split_seeds": 1,
     },
     "smoke": {
         "ablations": {"conv": ("rgcn",), "pooling": ("none",), "temporal": ("mean",), "augment": ("none",)},
         "ablation_seeds": 1,
         "label_fractions": (0.25, 1.0),
+        "label_seeds": 2,
         "seeds": 2,
+        "split_seeds": 2,
     },
 }
 
@@ -231,7 +237,7 @@ def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = 
     Writes paper_results/table_label_efficiency.{csv,md}; returns ``cells`` and ``markdown``.
     """
     sizes = sizes or study_sizes(config)
-    seeded_configs = seed_configs(config, sizes["seeds"])
+    seeded_configs = seed_configs(config, sizes["label_seeds"])
     runner = _Runs(dataset, force)
     pretrained = [runner.pretrain(s, results.run_name("pretrain", s)) for s in seeded_configs]
     cells, rows = [], []
@@ -310,7 +316,7 @@ def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False
     cells, rows = [], []
     for split, title in titles.items():
         per_seed = []
-        for seeded in seed_configs(config, sizes["seeds"]):
+        for seeded in seed_configs(config, sizes["split_seeds"]):
             cell = seeded.override(data={"split": split})
             per_seed.append(runner.main(cell, None if cell == seeded else f"split-{split}"))
         for mode in MODES:

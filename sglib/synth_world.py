@@ -534,9 +534,12 @@ class World:
         t = np.arange(int(np.searchsorted(self.s, self.s[t_o0] - 140.0)), t_o1 + 8 * FPS)
         s = self.s[t_o0] + g_start * squeeze + speed * (t - t_o0) / FPS
         gap = s - self.s_ego(t)
-        # it joins the road well ahead of the ego (never from behind a stopped ego) and leaves behind it
-        close = np.flatnonzero((gap < 12.0) & (t < t_o0))
-        keep = np.flatnonzero((gap < 65.0) & (gap > -15.0) & (t > (t[close[-1]] if len(close) else -1)))
+        # it never comes from behind the ego (a stopped ego earlier): it joins the road 12 m or more ahead
+        behind = np.flatnonzero((gap < 0.0) & (t < t_o0))
+        start = behind[-1] + 1 if len(behind) else 0
+        ahead = np.flatnonzero((np.arange(len(t)) >= start) & (gap >= 12.0))
+        start = ahead[0] if len(ahead) and t[ahead[0]] < t_o0 else start
+        keep = np.flatnonzero((gap < 65.0) & (gap > -15.0) & (np.arange(len(t)) >= start))
         if len(keep):
             t, s = t[keep[0]:keep[-1] + 1], s[keep[0]:keep[-1] + 1]
             self.add(agent, int(t[0]), int(t[-1]) + 1, s, -0.9 if agent in ("Cyc", "Mobike") else 0.0)

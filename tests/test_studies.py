@@ -17,7 +17,7 @@ from sglib.tables import COLUMNS
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 # smoke sizes; one seed where the test is not about seeds, to stay fast
-ONE_SEED = {**studies.STUDY_SIZES["smoke"], "seeds": 1}
+ONE_SEED = {**studies.STUDY_SIZES["smoke"], "seeds": 1, "label_seeds": 1, "split_seeds": 1}
 DEFAULTS = {"conv": "mrgin", "pooling": "sag", "temporal": "lstm_attn", "augment": "both"}  # the paper's encoder
 
 
