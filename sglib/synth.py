@@ -54,8 +54,8 @@ MAX_STOP_SHARE = 0.4  # longest stop, as a share of the shortest video
 TURN_STOPS = 0.3  # at most this share of the stops comes right before a turn
 SHORT_STOP = 20 * FPS
 #: Causes of stops not followed by a turn, for short and long stops ("none": nothing visible).
-STOP_CAUSES_SHORT = {"lead": 0.3, "ped": 0.35, "none": 0.14, "light": 0.14, "yield": 0.07}
-STOP_CAUSES_LONG = {"light": 0.68, "lead": 0.18, "none": 0.1, "yield": 0.04}
+STOP_CAUSES_SHORT = {"lead": 0.28, "ped": 0.32, "none": 0.2, "light": 0.13, "yield": 0.07}
+STOP_CAUSES_LONG = {"light": 0.66, "lead": 0.16, "none": 0.14, "yield": 0.04}
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,8 @@
 Label noise, as in hand-made annotation: every boundary between two ego actions moves by a
 few frames (Gaussian, sd :data:`BOUNDARY_SD`); near some starts and ends of stops, where the ego
 crawls, a short burst swaps AV-Stop and AV-Mov (:data:`FLICKER`), and rarely anywhere
-(:data:`BURSTS_PER_1000`). A few short stretches of cruising
-are left unannotated (``annotated`` 0), as ROAD has.
+(:data:`BURSTS_PER_1000`). A few short stretches of cruising are left unannotated
+(``annotated`` 0), as in ROAD.
 """
 
 from __future__ import annotations

@@ -690,7 +690,7 @@ class World:
             if kind == "green":
                 self.junctions.append((s_at - 3.0, s_at + 14.0))
                 t_near = int(np.searchsorted(self.s, s_at - r.uniform(25.0, 45.0)))
-                red_first = r.random() < 0.4  # red on the approach, green before the ego must stop
+                red_first = r.random() < 0.5  # red on the approach, green before the ego must stop
                 phase = self.phases(t - int(r.uniform(4, 15) * FPS), t_near) if red_first else self.phases(self.n,
                                                                                                           self.n)
                 self._lights(s_at, phase, other=k == 0 or r.random() < 0.6)
