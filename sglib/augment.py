@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from sglib.batch import SequenceBatch
+from sglib.batch import SequenceBatch, remove_nodes
 from sglib.proximity import NUM_PROXIMITY, VISIBLE
 
 
@@ -38,18 +38,7 @@ def drop_visible_nodes(batch: SequenceBatch, p: float, generator: torch.Generato
     """
     _check_probability(p)
     candidate = ~batch.is_ego & (batch.proximity == VISIBLE)
-    keep = ~(candidate & (_uniform(batch.num_nodes, generator, batch.x.device) < p))
-    new_id = torch.cumsum(keep, 0) - 1
-    src, dst = batch.edge_index
-    edge_keep = keep[src] & keep[dst]
-    return batch.replace(
-        x=batch.x[keep],
-        edge_index=new_id[batch.edge_index[:, edge_keep]],
-        edge_type=batch.edge_type[edge_keep],
-        batch=batch.batch[keep],
-        is_ego=batch.is_ego[keep],
-        proximity=batch.proximity[keep],
-    )
+    return remove_nodes(batch, candidate & (_uniform(batch.num_nodes, generator, batch.x.device) < p))
 
 
 def perturb_proximity(batch: SequenceBatch, p: float, generator: torch.Generator | None = None) -> SequenceBatch:

@@ -60,6 +60,24 @@ class SequenceBatch:
         assert bool((self.proximity[self.is_ego] == -1).all())
 
 
+def remove_nodes(batch: SequenceBatch, drop: Tensor) -> SequenceBatch:
+    """``batch`` without the nodes where ``drop`` (N,) is True and every edge touching them.
+
+    Node ids are compacted in order, so nodes stay sorted by graph.
+    """
+    keep = ~drop
+    new_id = torch.cumsum(keep, 0) - 1
+    edge_keep = keep[batch.edge_index[0]] & keep[batch.edge_index[1]]
+    return batch.replace(
+        x=batch.x[keep],
+        edge_index=new_id[batch.edge_index[:, edge_keep]],
+        edge_type=batch.edge_type[edge_keep],
+        batch=batch.batch[keep],
+        is_ego=batch.is_ego[keep],
+        proximity=batch.proximity[keep],
+    )
+
+
 def graph_sizes(batch: SequenceBatch) -> Tensor:
     """Number of nodes in each of the B*T graphs."""
     return torch.bincount(batch.batch, minlength=batch.num_graphs)

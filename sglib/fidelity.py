@@ -50,7 +50,7 @@ from torch import Tensor
 
 from . import results
 from .atomic import write_json, write_text
-from .batch import SequenceBatch
+from .batch import SequenceBatch, remove_nodes
 from .config import MODE_TITLES, MODES, Config, stable_hash
 from .errors import InputError
 from .proximity import NUM_PROXIMITY, PROXIMITY_CLASSES
@@ -75,17 +75,7 @@ def occlude(batch: SequenceBatch, drop: Tensor) -> SequenceBatch:
     """
     if bool((drop & batch.is_ego).any()):
         raise ValueError("occlusion never removes the ego node")
-    keep = ~drop
-    new_id = torch.cumsum(keep, 0) - 1
-    edge_keep = keep[batch.edge_index[0]] & keep[batch.edge_index[1]]
-    return batch.replace(
-        x=batch.x[keep],
-        edge_index=new_id[batch.edge_index[:, edge_keep]],
-        edge_type=batch.edge_type[edge_keep],
-        batch=batch.batch[keep],
-        is_ego=batch.is_ego[keep],
-        proximity=batch.proximity[keep],
-    )
+    return remove_nodes(batch, drop)
 
 
 def top_agents(batch: SequenceBatch, key: Tensor, k: int) -> Tensor:

@@ -25,3 +25,21 @@ def road_copy(tmp_path) -> Path:
     root.mkdir()
     shutil.copy(ROAD_MINI / ANNOTATION_FILE, root / ANNOTATION_FILE)
     return root
+
+
+@pytest.fixture()
+def fixture_workspace(road_copy, tmp_path, monkeypatch):
+    """``build(**overrides) -> (config, dataset)``: the smoke profile on a copy of road_mini,
+    with SGLIB_CACHE and SGLIB_RESULTS inside tmp_path; ``data`` overrides are merged."""
+    from sglib.config import profile_config
+    from sglib.dataset import load_sequences
+
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
+
+    def build(**overrides):
+        data = {"road_root": str(road_copy), **overrides.pop("data", {})}
+        config = profile_config("smoke", data=data, **overrides)
+        return config, load_sequences(config)
+
+    return build

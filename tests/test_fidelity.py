@@ -5,8 +5,6 @@ contrastivity, and the cached report of a real run on the road_mini fixture."""
 from __future__ import annotations
 
 import json
-import shutil
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -15,11 +13,8 @@ import torch
 
 from sglib import experiments, fidelity, results
 from sglib.batch import SequenceBatch
-from sglib.config import profile_config
-from sglib.dataset import load_sequences
 from sglib.metrics import f1_scores
 
-FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 NUM_AGENTS = 10  # agent columns of the node features (ROAD's reduced agent classes)
 CAR = 1
 
@@ -104,13 +99,8 @@ def _edge_set(batch: SequenceBatch, ids: torch.Tensor) -> set:
 
 
 @pytest.fixture()
-def workspace(tmp_path, monkeypatch):
-    root = tmp_path / "road"
-    shutil.copytree(FIXTURE, root)
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
-    config = profile_config("smoke", data={"road_root": str(root)}, downstream={"epochs": 1, "baseline_epochs": 1})
-    return config, load_sequences(config)
+def workspace(fixture_workspace):
+    return fixture_workspace(downstream={"epochs": 1, "baseline_epochs": 1})
 
 
 def test_occlusion_removes_exactly_the_chosen_nodes_and_their_edges(workspace):

@@ -23,13 +23,8 @@ DONE = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
 
 
 @pytest.fixture()
-def workspace(tmp_path, monkeypatch):
-    root = tmp_path / "road"
-    shutil.copytree(FIXTURE, root)
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
-    config = profile_config("smoke", data={"road_root": str(root), "stride": 1})  # 10 windows: 8 train, 2 validation
-    return config, load_sequences(config)
+def workspace(fixture_workspace):
+    return fixture_workspace(data={"stride": 1})  # 10 windows: 8 train, 2 validation
 
 
 def test_sweep_trains_trials_and_resumes(workspace, tmp_path):

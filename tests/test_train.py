@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from sglib import experiments, results
-from sglib.config import profile_config
-from sglib.dataset import load_sequences
 from sglib.train import (
     ActionPrediction,
     ContrastivePretraining,
@@ -22,17 +18,11 @@ from sglib.train import (
     train_loader,
 )
 
-FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 
 
 @pytest.fixture()
-def workspace(tmp_path, monkeypatch):
-    root = tmp_path / "road"
-    shutil.copytree(FIXTURE, root)
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
-    config = profile_config("smoke", data={"road_root": str(root)}, pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
-    return config, load_sequences(config)
+def workspace(fixture_workspace):
+    return fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
 
 
 def _module(config, ds, mode="pf"):
