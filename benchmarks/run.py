@@ -7,7 +7,7 @@
   (the roadscene2vec training scheme), measured alternately in one process, and their ratio;
 - scene-graph building (frames/s) from the parsed annotations of the profile's dataset
   to the cached graph store, over every annotated frame; JSON load and parse on their own;
-- latency of explaining one sequence (forward + node and temporal attention) on one CPU thread;
+- latency of explaining one sequence (forward + node and temporal attention) on CPU;
 - peak resident memory of each benchmark, each run in a fresh process.
 """
 
@@ -39,7 +39,7 @@ def _dataset(profile: str):
     return config, load_sequences(config)
 
 
-def bench_pretraining(profile: str, rounds: int, batch_size: int = 256) -> dict:
+def bench_pretraining(profile: str, rounds: int, threads: int, batch_size: int = 256) -> dict:
     """Batched vs one-sequence-at-a-time pretraining steps, alternated round by round."""
     import torch
 
@@ -50,7 +50,7 @@ def bench_pretraining(profile: str, rounds: int, batch_size: int = 256) -> dict:
 
     config, ds = _dataset(profile)
     torch.manual_seed(0)
-    torch.set_num_threads(config.trainer.num_threads)
+    torch.set_num_threads(threads)
     module = ContrastivePretraining(ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain))
     optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)
     batch = ds.collate(list(range(min(batch_size, len(ds)))))
@@ -92,10 +92,11 @@ def bench_pretraining(profile: str, rounds: int, batch_size: int = 256) -> dict:
         "batched_sequences_per_s": n / b,
         "one_at_a_time_sequences_per_s": n / s,
         "ratio": s / b,
+        "torch_threads": threads,
     }
 
 
-def bench_graph_building(profile: str, rounds: int) -> dict:
+def bench_graph_building(profile: str, rounds: int, threads: int) -> dict:
     """JSON load, parse, and graph building of every annotated frame into a cache file."""
     import numpy as np
     import torch
@@ -140,14 +141,14 @@ def bench_graph_building(profile: str, rounds: int) -> dict:
     }
 
 
-def bench_explain(profile: str, rounds: int, sequences: int = 200) -> dict:
+def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200) -> dict:
     """Latency of one sequence's forward pass with its node and temporal attention."""
     import torch
 
     from sglib.train import ActionPrediction
 
     config, ds = _dataset(profile)
-    torch.set_num_threads(1)  # one small sequence: thread hand-offs cost more than they save
+    torch.set_num_threads(threads)
     module = ActionPrediction(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), "pf", 0.02, 1e-5).eval()
     latencies = []
     with torch.inference_mode():
@@ -159,15 +160,15 @@ def bench_explain(profile: str, rounds: int, sequences: int = 200) -> dict:
                 explanation = (out.node_scores.numpy(), out.temporal_weights.numpy(), logits.softmax(1).numpy())
                 latencies.append(time.perf_counter() - started)
     assert explanation[1].shape == (1, ds.windows.rows.shape[1])
-    return {"median_ms": 1e3 * statistics.median(latencies), "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))]}
+    return {"median_ms": 1e3 * statistics.median(latencies), "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))], "torch_threads": threads}
 
 
 BENCHMARKS = {"pretraining": bench_pretraining, "graph_building": bench_graph_building, "explain": bench_explain}
 
 
-def _child(name: str, profile: str, rounds: int, queue) -> None:
+def _child(name: str, profile: str, rounds: int, threads: int, queue) -> None:
     before = _peak_rss_mb()
-    result = BENCHMARKS[name](profile, rounds)
+    result = BENCHMARKS[name](profile, rounds, threads)
     queue.put({**result, "peak_rss_mb": _peak_rss_mb(), "rss_after_imports_mb": before})
 
 
@@ -176,6 +177,7 @@ def main(argv=None) -> int:
     parser.add_argument("--profile", choices=("paper", "smoke"), default="paper")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--only", nargs="+", choices=tuple(BENCHMARKS))
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1, sglib's training default)")
     args = parser.parse_args(argv)
     context = multiprocessing.get_context("spawn")
     out = {
@@ -184,7 +186,7 @@ def main(argv=None) -> int:
     }
     for name in args.only or BENCHMARKS:
         queue = context.Queue()
-        child = context.Process(target=_child, args=(name, args.profile, args.rounds, queue))
+        child = context.Process(target=_child, args=(name, args.profile, args.rounds, args.threads, queue))
         child.start()
         out[name] = queue.get()
         child.join()

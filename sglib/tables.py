@@ -22,13 +22,19 @@ PAPER_F1 = {
 }
 
 
-def table_rows(runs: dict[str, str]) -> list[tuple[str, tuple[float, ...]]]:
-    """(row title, per-class F1 + weighted F1) for each mode in the paper's row order."""
+def table_rows(runs: dict[str, str]) -> list[tuple[str, tuple[float | None, ...]]]:
+    """(row title, per-class F1 + weighted F1) for each mode in the paper's row order; a
+    class with no validation sample has no F1 (None, shown as n/a)."""
     rows = []
     for mode in MODES:
         metrics = results.load_metrics(runs[mode])
-        rows.append((MODE_TITLES[mode], tuple(metrics["f1"]) + (metrics["weighted_f1"],)))
+        f1 = tuple(v if n else None for v, n in zip(metrics["f1"], metrics["support"]))
+        rows.append((MODE_TITLES[mode], f1 + (metrics["weighted_f1"],)))
     return rows
+
+
+def _cell(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
 
 
 def weighted_f1_against_majority(runs: dict[str, str]) -> dict[str, float]:
@@ -44,13 +50,13 @@ def _csv(rows) -> str:
     writer.writerow(["source", "method", *COLUMNS])
     for source, body in rows:
         for title, values in body:
-            writer.writerow([source, title, *(f"{v:.3f}" for v in values)])
+            writer.writerow([source, title, *("" if v is None else f"{v:.3f}" for v in values)])
     return out.getvalue()
 
 
 def _markdown(title: str, body) -> str:
     lines = [f"**{title}**", "", "| | " + " | ".join(COLUMNS) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
-    lines += [f"| {name} | " + " | ".join(f"{v:.3f}" for v in values) + " |" for name, values in body]
+    lines += [f"| {name} | " + " | ".join(_cell(v) for v in values) + " |" for name, values in body]
     return "\n".join(lines) + "\n"
 
 
@@ -59,7 +65,7 @@ def _latex(body, caption: str) -> str:
     lines = [
         r"\begin{tabular}{l|c|c|c|c|c|c|c||c}",
         f" & {head} \\\\ \\hline",
-        *(f"{name} & " + " & ".join(f"{v:.3f}" for v in values) + r" \\" for name, values in body),
+        *(f"{name} & " + " & ".join(_cell(v) for v in values) + r" \\" for name, values in body),
         r"\end{tabular}",
     ]
     return f"% {caption}\n" + "\n".join(lines) + "\n"

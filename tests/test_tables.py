@@ -1,0 +1,45 @@
+"""The F1 table: the paper's layout, our rows beside the published values, n/a for a class
+without validation samples, and the majority-class comparison."""
+
+from __future__ import annotations
+
+import csv
+
+from sglib import results, tables
+from sglib.atomic import write_json
+from sglib.config import MODE_TITLES, MODES
+
+
+def _fake_runs(tmp_path, monkeypatch):
+    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path))
+    runs = {}
+    for i, mode in enumerate(MODES):
+        f1 = [0.5 + 0.05 * i, 0.6, 0.1, 0.2, 0.3, 0.4, 0.0]
+        write_json(tmp_path / mode / "metrics.json", {
+            "f1": f1, "support": [10, 20, 1, 1, 1, 1, 0], "weighted_f1": 0.55 + 0.01 * i,
+            "majority_baseline_weighted_f1": 0.4,
+        })
+        runs[mode] = mode
+    return runs
+
+
+def test_f1_table_layout_and_reference_values(tmp_path, monkeypatch):
+    runs = _fake_runs(tmp_path, monkeypatch)
+    out = tables.write_f1_table(runs, dataset_label="test data")
+    rows = list(csv.DictReader(open(tmp_path / "table_f1.csv")))
+    ours = [r for r in rows if r["source"].startswith("sglib")]
+    paper = [r for r in rows if r["source"].startswith("Published")]
+    assert [r["method"] for r in ours] == [MODE_TITLES[m] for m in MODES] == [r["method"] for r in paper]
+    assert list(rows[0])[2:] == list(tables.COLUMNS)
+    assert ours[3]["Stop"] == "0.650" and ours[3]["Weighted Avg."] == "0.580"
+    assert ours[0]["Ovtak"] == "", "a class without validation samples has no F1"
+    assert "n/a" in out["markdown"] and "n/a" in (tmp_path / "table_f1.tex").read_text()
+    assert paper[3]["Weighted Avg."] == "0.874" and paper[0]["Stop"] == "0.571"
+    assert "sglib on test data" in (tmp_path / "table_f1.md").read_text()
+
+
+def test_majority_comparison(tmp_path, monkeypatch):
+    runs = _fake_runs(tmp_path, monkeypatch)
+    summary = tables.weighted_f1_against_majority(runs)
+    assert summary["PF"] == 0.58 and summary["majority class"] == 0.4
+    assert round(results.load_metrics("pf")["weighted_f1"], 3) == 0.58
