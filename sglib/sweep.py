@@ -219,6 +219,21 @@ def run_sweep(
     return study
 
 
+#: Trials the notebook's sweep holds per profile (the paper ran 13).
+PROFILE_TRIALS = {"paper": TRIALS, "smoke": 2}
+
+
+def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.Study:
+    """The profile's sweep in the default storage, running only the trials it still lacks
+    (``force`` deletes the study first and runs them all); what notebook 14 calls."""
+    name = f"pretrain-{config.profile}"
+    if force and name in (optuna.get_all_study_names(default_storage(name)) if (sweeps_dir() / f"{name}.db").is_file() else []):
+        optuna.delete_study(study_name=name, storage=default_storage(name))
+    study = open_study(config, dataset, study_name=name)
+    missing = PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False))
+    return run_sweep(config, dataset, trials=missing, study_name=name) if missing > 0 else study
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Optuna sweep of the pretraining hyperparameters; prints the best trial."""
     from sglib.config import profile_config

@@ -123,3 +123,14 @@ def test_a_pruned_trial_stops_early_and_leaves_no_complete_run(workspace, tmp_pa
     assert (results.run_dir(done.user_attrs["run"]) / results.MARKER).is_file()
     assert not (results.run_dir(pruned.user_attrs["run"]) / results.MARKER).exists()
     assert pd.read_csv(tmp_path / "results" / "sweeps" / "p.csv")["state"].tolist() == ["COMPLETE", "PRUNED"]
+
+
+def test_complete_sweep_runs_only_missing_trials(workspace):
+    config, ds = workspace
+    study = sweep.complete_sweep(config, ds)
+    assert len(study.trials) == sweep.PROFILE_TRIALS["smoke"]
+    first = [t.params for t in study.trials]
+    again = sweep.complete_sweep(config, ds)
+    assert [t.params for t in again.trials] == first, "a complete sweep is a cache hit"
+    forced = sweep.complete_sweep(config, ds, force=True)
+    assert len(forced.trials) == sweep.PROFILE_TRIALS["smoke"]

@@ -23,3 +23,21 @@ def loss_curves(runs: dict[str, str], title: str):
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def sweep_progress(history):
+    """Validation loss of every sweep trial (pruned ones marked) and the best so far."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    done = history[history["value"].notna()]
+    for state, marker in (("COMPLETE", "o"), ("PRUNED", "x")):
+        rows = done[done["state"] == state]
+        ax.scatter(rows["number"], rows["value"], marker=marker, label=state.lower())
+    complete = done[done["state"] == "COMPLETE"]
+    if len(complete):
+        ax.step(complete["number"], complete["value"].cummin(), where="post", color="k", lw=1, label="best so far")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("validation InfoNCE")
+    ax.set_title("Pretraining sweep (TPE, median pruning)")
+    ax.legend()
+    fig.tight_layout()
+    return fig
