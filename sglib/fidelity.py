@@ -54,7 +54,8 @@ from .batch import SequenceBatch, remove_nodes
 from .config import MODE_TITLES, MODES, Config, stable_hash
 from .errors import InputError
 from .proximity import NUM_PROXIMITY, PROXIMITY_CLASSES
-from .retrieval import BOOTSTRAP, CONFIDENCE, ci_table, explanations_dir, interval, resample
+from .retrieval import explanations_dir
+from .stats import BOOTSTRAP, CONFIDENCE, ci_table, interval, resample
 
 KS = (1, 2, 3)
 DRAWS = 5

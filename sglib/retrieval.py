@@ -25,8 +25,6 @@ nearest training scenes; :func:`register_cli` adds ``sglib retrieve``.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 from dataclasses import fields
 from pathlib import Path
@@ -38,32 +36,11 @@ from . import paths, results
 from .atomic import atomic_path, write_json, write_text
 from .config import MODE_TITLES, MODES, DataConfig
 from .errors import InputError
+from .stats import BOOTSTRAP, CONFIDENCE, ci_table, interval, resample
 
 KS = (1, 5, 10)
 METRIC = "cosine"
 VARIANTS = ("val->train", "val->val")
-BOOTSTRAP = 1000
-CONFIDENCE = 0.95
-
-
-# -- confidence intervals ------------------------------------------------------------------
-
-def resample(n: int, n_boot: int = BOOTSTRAP, seed: int = 0) -> np.ndarray:
-    """(n_boot, n) indices of a seeded bootstrap over ``n`` items (with replacement)."""
-    return np.random.default_rng(seed).integers(0, n, size=(n_boot, n))
-
-
-def interval(samples: np.ndarray, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """Percentile interval of bootstrap ``samples`` (NaN samples ignored; NaN if none)."""
-    samples = np.asarray(samples, dtype=np.float64)
-    samples = samples[~np.isnan(samples)]
-    if not len(samples):
-        return float("nan"), float("nan")
-    tail = 50 * (1 - confidence)
-    lo, hi = np.percentile(samples, [tail, 100 - tail])
-    return float(lo), float(hi)
-
-
 # -- scores ------------------------------------------------------------------------------
 
 def cosine_distances(query: np.ndarray, gallery: np.ndarray) -> np.ndarray:
@@ -154,26 +131,6 @@ def retrieval_table(runs: dict[str, str], ks=KS, *, n_boot: int = BOOTSTRAP, see
     write_json(folder / "retrieval.json", {"ks": list(ks), "metric": METRIC, "bootstrap": n_boot, "seed": seed,
                                            "confidence": CONFIDENCE, "rows": rows})
     return rows
-
-
-def ci_table(rows: list[dict], plain: tuple[str, ...], with_ci: tuple[str, ...]) -> str:
-    """CSV of ``rows``: the ``plain`` columns, then each ``with_ci`` value with its interval
-    (``name``, ``name_lo``, ``name_hi``); missing values are empty cells."""
-    out = io.StringIO()
-    writer = csv.writer(out, lineterminator="\n")
-    writer.writerow([*plain, *(c for n in with_ci for c in (n, f"{n}_lo", f"{n}_hi"))])
-    for row in rows:
-        cells = [_cell(row[n]) for n in plain]
-        for n in with_ci:
-            cells += [_cell(v) for v in (row[n], *(row.get(f"{n}_ci") or (None, None)))]
-        writer.writerow(cells)
-    return out.getvalue()
-
-
-def _cell(value) -> str:
-    if value is None or (isinstance(value, float) and value != value):
-        return ""
-    return f"{value:.4f}" if isinstance(value, float) else str(value)
 
 
 def explanations_dir() -> Path:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sglib import cli, results, retrieval
+from sglib import cli, results, retrieval, stats
 from sglib.atomic import write_json
 from sglib.config import profile_config
 from sglib.errors import InputError
@@ -63,9 +63,9 @@ def test_leave_one_out_never_retrieves_the_query_itself():
 
 
 def test_bootstrap_helpers_are_seeded():
-    assert np.array_equal(retrieval.resample(7, 20, seed=3), retrieval.resample(7, 20, seed=3))
-    assert retrieval.interval(np.arange(101.0)) == pytest.approx((2.5, 97.5))
-    assert np.isnan(retrieval.interval(np.array([np.nan]))[0])
+    assert np.array_equal(stats.resample(7, 20, seed=3), stats.resample(7, 20, seed=3))
+    assert stats.interval(np.arange(101.0)) == pytest.approx((2.5, 97.5))
+    assert np.isnan(stats.interval(np.array([np.nan]))[0])
 
 
 @pytest.fixture()
