@@ -28,6 +28,7 @@ def save(fig, name: str) -> list[Path]:
     for ext in ("png", "pdf"):
         target = folder / f"{name}.{ext}"
         with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight")
+            # no creation date in the PDF: the same results give the same bytes
+            fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if ext == "pdf" else None)
         written.append(target)
     return written
