@@ -29,6 +29,7 @@ from .atomic import atomic_path
 from .config import Config, TrainerConfig, profile_config
 from .depth import load_rgb, median_in_boxes
 from .errors import InputError
+from .train import device_options
 
 
 def world_size(trainer: TrainerConfig) -> int:
@@ -102,13 +103,9 @@ def record_steps(config: Config, dataset, indices: np.ndarray, steps: int, folde
     folder = Path(folder)
     pl.seed_everything(config.seed, workers=True, verbose=False)
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(config.pretrain), config.seed)
-    t = config.trainer
     trainer = pl.Trainer(
         max_steps=steps,
-        accelerator=t.accelerator,
-        devices=t.devices,
-        strategy=t.strategy,
-        num_nodes=t.num_nodes,
+        **device_options(config.trainer),
         deterministic=True,
         logger=False,
         enable_checkpointing=False,
@@ -198,10 +195,7 @@ def predict_frame_rids(
     folder = Path(folder)
     frames = FrameImages(ann, rows)
     runner = pl.Trainer(
-        accelerator=trainer.accelerator,
-        devices=trainer.devices,
-        strategy=trainer.strategy,
-        num_nodes=trainer.num_nodes,
+        **device_options(trainer),
         logger=False,
         enable_progress_bar=False,
         enable_model_summary=False,

@@ -26,7 +26,7 @@ from pytorch_lightning.loggers import CSVLogger
 from torch.utils.data import DataLoader, RandomSampler, Subset, WeightedRandomSampler
 
 from .augment import augment
-from .config import MODES, Config, ModelConfig
+from .config import MODES, Config, ModelConfig, TrainerConfig
 from .losses import info_nce
 from .models import ActionDecoder, ProjectionHead, SceneGraphEncoder
 
@@ -191,6 +191,11 @@ def eval_loader(dataset, indices: np.ndarray, batch_size: int) -> DataLoader:
     return DataLoader(Subset(dataset, np.asarray(indices).tolist()), batch_size=batch_size, shuffle=False, collate_fn=dataset.collate)
 
 
+def device_options(trainer: TrainerConfig) -> dict:
+    """The Lightning Trainer arguments that place a run on devices and nodes (DDP and all)."""
+    return {"accelerator": trainer.accelerator, "devices": trainer.devices, "strategy": trainer.strategy, "num_nodes": trainer.num_nodes}
+
+
 def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
     """A Lightning trainer: CSV logs and the last checkpoint in ``folder``; a progress bar only in a terminal."""
     logging.getLogger("pytorch_lightning").setLevel(logging.WARNING)
@@ -198,13 +203,9 @@ def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
     warnings.filterwarnings("ignore", message=".*LeafSpec.*")
     warnings.filterwarnings("ignore", message=".*does not have many workers.*")
     warnings.filterwarnings("ignore", message=".*module\\(s\\) in eval mode at the start of training.*")  # URL's frozen encoder
-    t = config.trainer
     return pl.Trainer(
         max_epochs=max_epochs,
-        accelerator=t.accelerator,
-        devices=t.devices,
-        strategy=t.strategy,
-        num_nodes=t.num_nodes,
+        **device_options(config.trainer),
         deterministic=True,
         logger=CSVLogger(folder, name="logs", version=""),
         callbacks=[ModelCheckpoint(dirpath=folder, filename="model", save_top_k=1, enable_version_counter=False)],
