@@ -57,13 +57,6 @@ def feature_names(labels: dict[str, list[str]]) -> list[str]:
     )
 
 
-def _concat_ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Concatenation of ``arange(s, s + l)`` for every (s, l), without a Python loop."""
-    total = int(lengths.sum())
-    offsets = np.repeat(np.cumsum(lengths) - lengths, lengths)
-    return np.repeat(starts, lengths) + (np.arange(total) - offsets)
-
-
 def build_scene_graphs(ann, rows: np.ndarray, proximity: np.ndarray, relations=("proximity",)) -> SceneGraphStore:
     """Scene graphs of the FrameTable ``rows``; ``proximity`` gives the class of every box.
 
@@ -79,9 +72,10 @@ def build_scene_graphs(ann, rows: np.ndarray, proximity: np.ndarray, relations=(
     node_ptr = np.concatenate([[0], np.cumsum(n_nodes)])
     total = int(node_ptr[-1])
 
-    box_rows = _concat_ranges(box_ptr[rows], n_boxes)
+    first_box = box_ptr[rows]
+    box_rows = gather_ranges(torch.from_numpy(first_box), torch.from_numpy(n_boxes)).numpy()
     graph_of_box = np.repeat(np.arange(len(rows)), n_boxes)
-    local_of_box = np.arange(len(box_rows)) - np.repeat(np.cumsum(n_boxes) - n_boxes, n_boxes) + 1
+    local_of_box = box_rows - np.repeat(first_box, n_boxes) + 1  # the ego is local node 0
     agent_nodes = node_ptr[graph_of_box] + local_of_box
     ego_nodes = node_ptr[:-1]
 

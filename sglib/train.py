@@ -81,7 +81,7 @@ class ContrastivePretraining(pl.LightningModule):
         """Projections z1, z2 of two augmented views of every sequence in ``batch``."""
         p = self.hparams.pretrain
         views = [augment(batch, node_drop=p["node_drop"], proximity_shift=p["proximity_shift"], generator=generator) for _ in range(2)]
-        z1, z2 = (self.projection(self.encoder(view.to(self.device)).context) for view in views)
+        z1, z2 = (self.projection(self.encoder(view).context) for view in views)
         return z1, z2
 
     def contrastive_loss(self, batch, generator: torch.Generator) -> torch.Tensor:
@@ -148,7 +148,7 @@ class ActionPrediction(pl.LightningModule):
             generator = _views_generator(self.hparams.seed, self.global_step, self.global_rank)
             batch = augment(
                 batch, node_drop=self.hparams.node_drop, proximity_shift=self.hparams.proximity_shift, generator=generator
-            ).to(self.device)
+            )
         logits, _ = self(batch)
         loss = F.cross_entropy(logits, batch.y)
         self.log("train_loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
