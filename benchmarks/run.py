@@ -32,8 +32,8 @@ def _peak_rss_mb() -> float:
 
 
 def _dataset(profile: str):
-    from sglib.config import profile_config
-    from sglib.dataset import load_sequences
+    from sglib.core.config import profile_config
+    from sglib.data.dataset import load_sequences
 
     config = profile_config(profile)
     return config, load_sequences(config)
@@ -43,10 +43,10 @@ def bench_pretraining(profile: str, rounds: int, threads: int, batch_size: int =
     """Batched vs one-sequence-at-a-time pretraining steps, alternated round by round."""
     import torch
 
-    from sglib.augment import augment
-    from sglib.losses import info_nce
+    from sglib.data.augment import augment
+    from sglib.learn.losses import info_nce
     from sglib.models import split_sequences
-    from sglib.train import ContrastivePretraining
+    from sglib.learn.train import ContrastivePretraining
 
     config, ds = _dataset(profile)
     torch.manual_seed(0)
@@ -102,11 +102,11 @@ def bench_graph_building(profile: str, rounds: int, threads: int) -> dict:
     import torch
 
     from sglib import road
-    from sglib.config import profile_config
-    from sglib.dataset import dataset_root
-    from sglib.depth import GroundDepth
-    from sglib.graphs import build_scene_graphs
-    from sglib.proximity import proximity_from_rid
+    from sglib.core.config import profile_config
+    from sglib.data.dataset import dataset_root
+    from sglib.data.depth import GroundDepth
+    from sglib.data.graphs import build_scene_graphs
+    from sglib.core.proximity import proximity_from_rid
 
     path = dataset_root(profile_config(profile).data) / road.ANNOTATION_FILE
     started = time.perf_counter()
@@ -145,7 +145,7 @@ def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200)
     """Latency of one sequence's forward pass with its node and temporal attention."""
     import torch
 
-    from sglib.train import ActionPrediction
+    from sglib.learn.train import ActionPrediction
 
     config, ds = _dataset(profile)
     torch.set_num_threads(threads)

@@ -14,7 +14,7 @@ import json
 import sys
 
 from sglib import __version__
-from sglib.errors import InputError
+from sglib.core.errors import InputError
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
@@ -101,9 +101,9 @@ def _add_reproduce_command(commands) -> None:
 #: Commands whose modules import Lightning (seconds): registered only when asked for,
 #: so ``sglib --help`` and ``sglib data ...`` stay fast.
 _HEAVY_COMMANDS = {
-    "train": ("sglib.distributed", "train models (one device or several with Lightning DDP)"),
-    "sweep": ("sglib.sweep", "Optuna sweep of the pretraining hyperparameters"),
-    "retrieve": ("sglib.retrieval", "training scenes nearest to a validation sequence in the embedding"),
+    "train": ("sglib.learn.distributed", "train models (one device or several with Lightning DDP)"),
+    "sweep": ("sglib.learn.sweep", "Optuna sweep of the pretraining hyperparameters"),
+    "retrieve": ("sglib.analysis.retrieval", "training scenes nearest to a validation sequence in the embedding"),
 }
 
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from . import paths
-from .errors import InputError
+from sglib.core import paths
+from sglib.core.errors import InputError
 
 
 class NotebookFailed(RuntimeError):

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import os
 
-from . import paths
-from .config import Config, profile_config
+from sglib.core import paths
+from sglib.core.config import Config, profile_config
 
 
 def setup(profile: str | None = None, road_root: str | None = None) -> Config:

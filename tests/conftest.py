@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sglib.road import ANNOTATION_FILE, load_annotations
+from sglib.data.road import ANNOTATION_FILE, load_annotations
 
 ROAD_MINI = Path(__file__).parent / "fixtures" / "road_mini"
 
@@ -31,8 +31,8 @@ def road_copy(tmp_path) -> Path:
 def fixture_workspace(road_copy, tmp_path, monkeypatch):
     """``build(**overrides) -> (config, dataset)``: the smoke profile on a copy of road_mini,
     with SGLIB_CACHE and SGLIB_RESULTS inside tmp_path; ``data`` overrides are merged."""
-    from sglib.config import profile_config
-    from sglib.dataset import load_sequences
+    from sglib.core.config import profile_config
+    from sglib.data.dataset import load_sequences
 
     monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sglib.augment import augment, drop_visible_nodes, perturb_proximity
-from sglib.batch import SequenceBatch
-from sglib.proximity import NEAR, NEAR_COLLISION, NUM_PROXIMITY, VISIBLE
+from sglib.data.augment import augment, drop_visible_nodes, perturb_proximity
+from sglib.data.batch import SequenceBatch
+from sglib.core.proximity import NEAR, NEAR_COLLISION, NUM_PROXIMITY, VISIBLE
 
 
 def make_batch(num_sequences=3, seq_len=4, max_agents=5, seed=0, repeat_frames=False):

@@ -33,14 +33,14 @@ import pytest
 import torch
 
 from sglib import distributed, experiments
-from sglib.config import profile_config
-from sglib.dataset import load_sequences
-from sglib.depth import load_rgb, median_in_boxes, normalise_rid
-from sglib.distributed import FrameImages, pretrain_config, predict_frame_rids
-from sglib.errors import InputError
-from sglib.losses import info_nce
-from sglib.road import load_annotations
-from sglib.train import ContrastivePretraining, _views_generator
+from sglib.core.config import profile_config
+from sglib.data.dataset import load_sequences
+from sglib.data.depth import load_rgb, median_in_boxes, normalise_rid
+from sglib.learn.distributed import FrameImages, pretrain_config, predict_frame_rids
+from sglib.core.errors import InputError
+from sglib.learn.losses import info_nce
+from sglib.data.road import load_annotations
+from sglib.learn.train import ContrastivePretraining, _views_generator
 from test_depth import offline, tiny_dpt  # noqa: F401 (fixtures)
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
@@ -51,9 +51,9 @@ import os, sys
 from pathlib import Path
 import numpy as np
 from sglib import distributed, experiments
-from sglib.config import profile_config
-from sglib.dataset import load_sequences
-from sglib.distributed import predict_frame_rids, record_steps
+from sglib.core.config import profile_config
+from sglib.data.dataset import load_sequences
+from sglib.learn.distributed import predict_frame_rids, record_steps
 from test_ddp import DATA, STEPS, FakeDepth
 
 root, out = sys.argv[1], Path(sys.argv[2])
@@ -163,7 +163,7 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
     args = parser.parse_args(["train", "pretrain", "--profile", "smoke", "--road-root", str(tmp_path), "--devices", "2",
                               "--strategy", "ddp", "--accelerator", "cpu", "--batch-size", "8", "--force"])
     seen = {}
-    monkeypatch.setattr("sglib.dataset.load_sequences", lambda config: "dataset")
+    monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")
     monkeypatch.setattr(experiments, "pretrain", lambda config, dataset, force: seen.update(config=config, force=force) or "pretrain")
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     assert args.func(args) == 0
@@ -285,7 +285,7 @@ def test_depth_predictor_spreads_frames_over_two_ranks(two_ranks, workspace):
 
 
 def test_depth_predictor_moves_a_dpt_model(workspace, tmp_path, tiny_dpt, offline):
-    from sglib.depth import DptDepth
+    from sglib.data.depth import DptDepth
 
     config, dataset = workspace
     ann, rows = dataset.ann, np.unique(dataset.windows.rows)

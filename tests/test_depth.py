@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sglib import depth
-from sglib.depth import (
+from sglib.data.depth import (
     DptDepth,
     FileDepth,
     GroundDepth,
@@ -19,9 +19,9 @@ from sglib.depth import (
     median_in_boxes,
     normalise_rid,
 )
-from sglib.errors import InputError
-from sglib.proximity import NEAR, NEAR_COLLISION, VISIBLE, proximity_from_rid
-from sglib.road import load_annotations
+from sglib.core.errors import InputError
+from sglib.core.proximity import NEAR, NEAR_COLLISION, VISIBLE, proximity_from_rid
+from sglib.data.road import load_annotations
 
 A, B = 0, 1  # video indices of road_mini's videos A and B (its README; names sort in that order)
 

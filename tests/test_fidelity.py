@@ -12,8 +12,8 @@ import pytest
 import torch
 
 from sglib import experiments, fidelity, results
-from sglib.batch import SequenceBatch
-from sglib.metrics import f1_scores
+from sglib.data.batch import SequenceBatch
+from sglib.learn.metrics import f1_scores
 
 NUM_AGENTS = 10  # agent columns of the node features (ROAD's reduced agent classes)
 CAR = 1

@@ -11,11 +11,11 @@ import torch
 
 from sglib import dataset as dataset_module
 from sglib import paths
-from sglib.config import profile_config
-from sglib.errors import InputError
-from sglib.graphs import build_scene_graphs, collate, feature_names
-from sglib.proximity import NUM_PROXIMITY
-from sglib.road import load_annotations, make_windows
+from sglib.core.config import profile_config
+from sglib.core.errors import InputError
+from sglib.data.graphs import build_scene_graphs, collate, feature_names
+from sglib.core.proximity import NUM_PROXIMITY
+from sglib.data.road import load_annotations, make_windows
 
 A, B, C = 0, 1, 2  # video indices of road_mini's videos A, B, C (its README)
 COLOCATED = NUM_PROXIMITY  # relation id of "colocated", after the proximity classes

@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from sglib.losses import info_nce
+from sglib.learn.losses import info_nce
 
 
 def reference_nt_xent(z1, z2, tau):

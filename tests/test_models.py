@@ -9,8 +9,8 @@ import pytest
 import torch
 from torch_geometric.utils import scatter
 
-from sglib.batch import SequenceBatch
-from sglib.losses import info_nce
+from sglib.data.batch import SequenceBatch
+from sglib.learn.losses import info_nce
 from sglib.models import (
     CONVS,
     POOLINGS,

@@ -10,7 +10,7 @@ import pytest
 
 from sglib import paths, reproduce
 from sglib.cli import main
-from sglib.errors import InputError
+from sglib.core.errors import InputError
 
 
 def _notebook(path, *cells, parameters="PROFILE = None\nROAD_ROOT = None\nFORCE = False"):

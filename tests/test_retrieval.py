@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from sglib import cli, results, retrieval, stats
-from sglib.atomic import write_json
-from sglib.config import profile_config
-from sglib.errors import InputError
+from sglib.core.atomic import write_json
+from sglib.core.config import profile_config
+from sglib.core.errors import InputError
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from sglib.cli import main
-from sglib.errors import InputError
-from sglib.road import load_annotations, make_windows, split_windows, summarize
+from sglib.core.errors import InputError
+from sglib.data.road import load_annotations, make_windows, split_windows, summarize
 
 ROOT = Path(__file__).parent / "fixtures" / "road_mini"
 FIXTURE = ROOT / "road_trainval_v1.0.json"

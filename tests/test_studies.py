@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from sglib import experiments, results, studies
-from sglib.config import profile_config
-from sglib.dataset import load_sequences, split_indices, subsample_labels
-from sglib.tables import COLUMNS
+from sglib.core.config import profile_config
+from sglib.data.dataset import load_sequences, split_indices, subsample_labels
+from sglib.report.tables import COLUMNS
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 # smoke sizes; one seed where the test is not about seeds, to stay fast

@@ -14,9 +14,9 @@ import pytest
 import torch
 
 from sglib import paths, results, sweep
-from sglib.config import profile_config
-from sglib.dataset import load_sequences
-from sglib.errors import InputError
+from sglib.core.config import profile_config
+from sglib.data.dataset import load_sequences
+from sglib.core.errors import InputError
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 DONE = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from sglib import synth
-from sglib.depth import FileDepth, box_rids
-from sglib.errors import InputError
-from sglib.proximity import proximity_from_rid
-from sglib.road import load_annotations, make_windows, summarize
+from sglib.data.depth import FileDepth, box_rids
+from sglib.core.errors import InputError
+from sglib.core.proximity import proximity_from_rid
+from sglib.data.road import load_annotations, make_windows, summarize
 
 AGENTS = ["Ped", "Car", "Cyc", "Mobike", "MedVeh", "LarVeh", "Bus", "EmVeh", "TL", "OthTL"]
 ACTIONS = ["Red", "Amber", "Green", "MovAway", "MovTow", "Mov", "Brake", "Stop", "IncatLft", "IncatRht", "HazLit",

@@ -6,8 +6,8 @@ from __future__ import annotations
 import csv
 
 from sglib import results, tables
-from sglib.atomic import write_json
-from sglib.config import MODE_TITLES, MODES
+from sglib.core.atomic import write_json
+from sglib.core.config import MODE_TITLES, MODES
 
 
 def _fake_runs(tmp_path, monkeypatch):

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from sglib import experiments, results
-from sglib.train import (
+from sglib.learn.train import (
     ActionPrediction,
     ContrastivePretraining,
     class_weights,

@@ -15,11 +15,11 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch_geometric.utils import scatter
 
-from sglib.batch import SequenceBatch
+from sglib.data.batch import SequenceBatch
 from sglib.models.mrgin import make_conv
 from sglib.models.sagpool import make_pool
 from sglib.models.temporal import make_temporal
-from sglib.proximity import NUM_PROXIMITY
+from sglib.core.proximity import NUM_PROXIMITY
 
 
 class EncoderOutput(NamedTuple):

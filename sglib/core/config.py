@@ -1,0 +1,150 @@
+"""Run configuration and the two profiles (DESIGN.md, Profiles).
+
+``paper`` holds the paper's settings (Experimental Setup: n = 5 frames, 5x downsampling,
+hidden 64, embedding 20, projection 32, tau 0.5, pretraining batch 256 x 50 epochs,
+PF/URL 30 epochs batch 64 lr 0.02 wd 1e-5, baselines 50 epochs batch 64 lr 1e-3 wd 5e-4,
+80/20 random split) on ROAD-sized mini-ROAD. ``smoke`` runs the same code on tiny data
+and a few epochs so that every notebook executes in CI.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+
+from sglib.core.errors import InputError
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    road_root: str | None = None  # a real ROAD folder; None = the embedded mini-ROAD
+    synth_profile: str = "paper"  # mini-ROAD size when road_root is None
+    synth_seed: int = 0
+    downsample: int = 5
+    seq_len: int = 5
+    stride: int | None = None  # None = seq_len (non-overlapping windows)
+    split: str = "random"  # "random" (the paper's 80/20) or "video" (ROAD split_ids)
+    val_fraction: float = 0.2
+    split_seed: int = 0  # fixed apart from the training seed, so seeds vary the model, not the split
+    train_split: str = "train_1"
+    val_split: str = "val_1"
+    depth_backend: str = "auto"  # auto | files | ground | dpt
+    dpt_weights: str | None = None  # local folder with Intel/dpt-large weights
+    skip_bad_boxes: bool = False
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    relations: tuple[str, ...] = ("proximity",)  # add "colocated" for agent-agent edges
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    hidden_channels: int = 64
+    embedding_size: int = 20
+    projection_size: int = 32
+    num_layers: int = 2
+    pool_ratio: float = 0.5
+    conv: str = "mrgin"  # mrgin | rgcn | rgat
+    pooling: str = "sag"  # sag | none
+    temporal: str = "lstm_attn"  # lstm_attn | mean | last
+    dropout: float = 0.0
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    epochs: int = 50
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    tau: float = 0.5
+    node_drop: float = 0.2  # probability of dropping each `visible` agent (augmentation 1)
+    proximity_shift: float = 0.2  # probability of moving an edge's proximity +-1 (augmentation 2)
+
+
+@dataclass(frozen=True)
+class DownstreamConfig:
+    epochs: int = 30
+    batch_size: int = 64
+    lr: float = 0.02  # the paper's PF/URL rate, for the decoder q_psi
+    encoder_lr: float = 1e-3  # PF fine-tunes the pretrained encoder slower: at 0.02 it diverged (README)
+    weight_decay: float = 1e-5
+    baseline_epochs: int = 50
+    baseline_lr: float = 1e-3
+    baseline_weight_decay: float = 5e-4
+    class_weighted_sampling: bool = True
+    label_fraction: float = 1.0  # share of training labels used (label efficiency); the encoder still pretrains on all
+    find_lr: bool = False  # Lightning's learning-rate finder, as the paper tuned lr with it
+
+
+@dataclass(frozen=True)
+class TrainerConfig:
+    accelerator: str = "cpu"
+    devices: int | str = 1
+    strategy: str = "auto"
+    num_nodes: int = 1
+    num_threads: int = 1  # small graph batches: a second thread gains little and loses much on a busy laptop
+
+
+@dataclass(frozen=True)
+class Config:
+    profile: str = "paper"
+    seed: int = 0
+    data: DataConfig = field(default_factory=DataConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+    downstream: DownstreamConfig = field(default_factory=DownstreamConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def override(self, **sections) -> "Config":
+        """Return a copy with fields replaced, e.g. ``override(model={"conv": "rgcn"}, seed=1)``."""
+        changes = {}
+        for name, value in sections.items():
+            if not hasattr(self, name):
+                raise InputError(f"unknown config section {name!r}")
+            current = getattr(self, name)
+            if is_dataclass(current) and isinstance(value, dict):
+                known = {f.name for f in fields(current)}
+                unknown = set(value) - known
+                if unknown:
+                    raise InputError(f"unknown {name} option(s): {', '.join(sorted(unknown))}")
+                changes[name] = replace(current, **value)
+            else:
+                changes[name] = value
+        return replace(self, **changes)
+
+
+PROFILES = ("paper", "smoke")
+
+#: The downstream modes in the paper's table order (Experimental Setup).
+MODES = ("baseline_no_aug", "baseline_aug", "url", "pf")
+MODE_TITLES = {"baseline_no_aug": "Baseline (No Aug.)", "baseline_aug": "Baseline (Aug.)", "url": "URL", "pf": "PF"}
+
+
+def profile_config(profile: str | None = None, **overrides) -> Config:
+    """The config of a profile: ``None`` reads SGLIB_PROFILE (default ``paper``)."""
+    profile = profile or os.environ.get("SGLIB_PROFILE", "paper")
+    if profile == "paper":
+        config = Config()
+    elif profile == "smoke":
+        config = Config(
+            profile="smoke",
+            data=DataConfig(synth_profile="smoke"),
+            pretrain=PretrainConfig(epochs=2, batch_size=64),
+            downstream=DownstreamConfig(epochs=2, baseline_epochs=2),
+        )
+    else:
+        raise InputError(f"unknown profile {profile!r} (choose from {', '.join(PROFILES)})")
+    return config.override(**overrides) if overrides else config
+
+
+def stable_hash(obj, length: int = 12) -> str:
+    """A short hash of a JSON-serialisable object, stable across processes."""
+    blob = json.dumps(obj, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:length]

@@ -1,0 +1,193 @@
+"""The dataset of scene-graph sequences: ROAD layout -> windows -> depth -> graphs.
+
+Built once and cached under a key of the annotation file (path, size, mtime) and of
+every config field that changes the graphs; a later load reads the cached tensors. Each
+sample is a window of T frame graphs with its next-frame ego-action label and ids back
+to its video and frames (paper, Data Preprocessing).
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from sglib.data import depth, road
+from sglib.core import paths
+from sglib.core.atomic import atomic_path
+from sglib.data.batch import SequenceBatch
+from sglib.core.config import Config, DataConfig, stable_hash
+from sglib.core.errors import InputError
+from sglib.data.graphs import SceneGraphStore, build_scene_graphs, collate
+from sglib.core.proximity import proximity_from_rid
+
+
+def dataset_root(data: DataConfig) -> Path:
+    """The ROAD folder of a data config: ``road_root``, or the cached mini-ROAD build."""
+    if data.road_root:
+        return Path(data.road_root).expanduser().resolve()
+    from sglib.synth import ensure_dataset
+
+    return ensure_dataset(data.synth_profile, data.synth_seed)
+
+
+def file_fingerprint(path: Path) -> dict:
+    stat = path.stat()
+    return {"path": str(path.resolve()), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
+
+
+@dataclass
+class SequenceDataset(torch.utils.data.Dataset):
+    """Windows of T scene graphs; ``dataset[i]`` is ``i``, ``collate`` builds the batch."""
+
+    ann: road.RoadAnnotations
+    windows: road.Windows
+    store: SceneGraphStore
+    frames: Tensor  # (S, T) graph ids in ``store``
+    labels: Tensor  # (S,) next-frame ego action
+    key: str
+
+    def __len__(self) -> int:
+        return int(self.labels.shape[0])
+
+    def __getitem__(self, index: int) -> int:
+        return index
+
+    @property
+    def class_names(self) -> list[str]:
+        return list(self.ann.labels["av_action"])
+
+    @property
+    def num_features(self) -> int:
+        return int(self.store.x.shape[1])
+
+    def box_proximity(self) -> np.ndarray:
+        """Proximity class of every box in ``ann.boxes`` (-1 for boxes outside the windows)."""
+        out = np.full(len(self.ann.boxes.box), -1, dtype=np.int64)
+        agents = self.store.box_row >= 0
+        out[self.store.box_row[agents].numpy()] = self.store.proximity[agents].numpy()
+        return out
+
+    def collate(self, indices) -> SequenceBatch:
+        index = torch.as_tensor(indices, dtype=torch.long)
+        return collate(self.store, self.frames[index], y=self.labels[index], index=index)
+
+    def window(self, index: int):
+        """Window ``index`` as a PyG ``Batch`` of its T graphs, with label and provenance."""
+        from torch_geometric.data import Batch, Data
+
+        batch = self.collate([index])
+        graphs = []
+        for t in range(batch.seq_len):
+            nodes = (batch.batch == t).nonzero().view(-1)
+            keep = (batch.batch[batch.edge_index[0]] == t)
+            graphs.append(
+                Data(
+                    x=batch.x[nodes],
+                    edge_index=batch.edge_index[:, keep] - nodes[0],
+                    edge_type=batch.edge_type[keep],
+                    proximity=batch.proximity[nodes],
+                    frame=int(self.ann.frames.frame[self.windows.rows[index, t]]),
+                )
+            )
+        out = Batch.from_data_list(graphs)
+        out.y = self.labels[index]
+        out.video = self.ann.videos[int(self.windows.video[index])]
+        return out
+
+
+def _cache_file(kind: str, key: str, suffix: str) -> Path:
+    return paths.cache_dir() / kind / f"{key}{suffix}"
+
+
+def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
+    """The parsed annotations of a data config and the fingerprint of their file.
+
+    Parsing ROAD-sized JSON takes seconds; the parsed tables are cached (pickle of our
+    own arrays) under a key of the file's path, size and modification time.
+    """
+    root = dataset_root(data)
+    path = root / road.ANNOTATION_FILE if root.is_dir() else root
+    source = file_fingerprint(path) if path.is_file() else None
+    if source is None:
+        return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
+    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 1}), ".pkl")
+    if cache.is_file():
+        with open(cache, "rb") as handle:
+            return pickle.load(handle), source
+    ann = road.load_annotations(path, skip_bad_boxes=data.skip_bad_boxes)
+    with atomic_path(cache) as tmp:
+        with open(tmp, "wb") as handle:
+            pickle.dump(ann, handle, protocol=pickle.HIGHEST_PROTOCOL)
+    return ann, source
+
+
+def load_sequences(config: Config) -> SequenceDataset:
+    """Load (or build and cache) the sequence dataset of ``config``."""
+    ann, source = load_annotations(config.data)
+    d = config.data
+    windows = road.make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
+    key = stable_hash(
+        {
+            "source": source,
+            "windows": [d.downsample, d.seq_len, d.stride, d.skip_bad_boxes],
+            "depth": [d.depth_backend, d.dpt_weights],
+            "graph": config.graph.relations,
+            "format": 1,
+        }
+    )
+    cache = _cache_file("graphs", key, ".pt")
+    if cache.is_file():
+        store = SceneGraphStore(**torch.load(cache, weights_only=True)["store"])
+    else:
+        rows = np.unique(windows.rows)
+        backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
+        rid_cache = _cache_file("depth", stable_hash({"source": source, "backend": backend.name, "weights": d.dpt_weights if backend.name == "dpt" else None}), ".npz")
+        rid = depth.box_rids(ann, rows, backend, rid_cache)
+        proximity = np.where(np.isnan(rid), -1, proximity_from_rid(np.nan_to_num(rid)))
+        store = build_scene_graphs(ann, rows, proximity, config.graph.relations)
+        with atomic_path(cache) as tmp:
+            torch.save({"store": {f.name: getattr(store, f.name) for f in fields(store)}}, tmp)
+    graph_of_row = np.full(len(ann.frames.frame), -1, dtype=np.int64)
+    graph_of_row[store.frame_row.numpy()] = np.arange(store.num_frames)
+    return SequenceDataset(
+        ann=ann,
+        windows=windows,
+        store=store,
+        frames=torch.from_numpy(graph_of_row[windows.rows]),
+        labels=torch.from_numpy(windows.label.astype(np.int64)),
+        key=key,
+    )
+
+
+def subsample_labels(labels: np.ndarray, indices: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """A seeded, class-stratified share of ``indices``: ``ceil(fraction * n_c)`` of each class
+    (at least one), for label-efficiency studies. ``fraction = 1`` returns ``indices``."""
+    if not 0.0 < fraction <= 1.0:
+        raise InputError(f"label_fraction must be in (0, 1], got {fraction}")
+    if fraction == 1.0:
+        return indices
+    rng = np.random.default_rng(seed)
+    kept = []
+    for c in np.unique(labels[indices]):
+        members = indices[labels[indices] == c]
+        kept.append(rng.permutation(members)[: max(1, int(np.ceil(fraction * len(members) - 1e-9)))])
+    return np.sort(np.concatenate(kept))
+
+
+def split_indices(config: Config, dataset: SequenceDataset) -> tuple[np.ndarray, np.ndarray]:
+    """Train and validation window indices of the config's split (random 80/20 or by video)."""
+    d = config.data
+    return road.split_windows(
+        dataset.ann,
+        dataset.windows,
+        mode=d.split,
+        val_fraction=d.val_fraction,
+        seed=d.split_seed,
+        train_split=d.train_split,
+        val_split=d.val_split,
+    )

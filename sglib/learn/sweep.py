@@ -1,0 +1,270 @@
+"""Hyperparameter sweep of pretraining with Optuna (paper, Hyperparameter Tuning).
+
+The paper tuned ``num_layers``, ``pool_ratio``, ``drop_ratio``, learning rate and weight
+decay of pretraining in a W&B sweep: Bayesian search, validation loss as the metric,
+early termination, 13 runs. Here the search is Optuna's TPE sampler (seeded) and early
+termination is its MedianPruner: every epoch a trial reports its validation InfoNCE,
+and a trial whose loss is worse than the median of earlier trials at that epoch stops.
+
+Each trial trains into its own run folder, ``<results>/sweeps/<study>/trial-NNN``, so
+the main pretraining run is never touched. The study lives in a database: SQLite at
+``<results>/sweeps/<study>.db`` by default, or any URL Optuna's RDB storage takes
+(several workers can share one, docs/distributed.md). After every trial the results
+table is rewritten atomically beside it as ``<study>.csv`` and ``<study>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytorch_lightning as pl
+import torch
+
+from sglib.core import paths
+from sglib.runs import results
+from sglib.core.atomic import write_text
+from sglib.core.config import Config, stable_hash
+from sglib.core.errors import InputError
+
+TRIALS = 13  # the paper's number of sweep runs
+STARTUP_TRIALS = 5  # random trials before TPE models the search space
+PRUNE_AFTER = 3  # trials that finish before the pruner prunes...
+PRUNE_WARMUP = 5  # ... and epochs every trial runs before it can be pruned
+
+
+def suggest(trial: optuna.Trial) -> dict:
+    """The trial's config overrides: the five hyperparameters the paper tuned."""
+    return overrides({
+        "num_layers": trial.suggest_int("num_layers", 1, 4),
+        "pool_ratio": trial.suggest_float("pool_ratio", 0.3, 0.9),
+        "dropout": trial.suggest_float("dropout", 0.0, 0.5),  # the paper's drop_ratio
+        "lr": trial.suggest_float("lr", 1e-4, 1e-2, log=True),
+        "weight_decay": trial.suggest_float("weight_decay", 1e-6, 1e-3, log=True),
+    })
+
+
+def overrides(params: dict) -> dict:
+    """Sweep parameters (e.g. ``study.best_params``) as ``Config.override`` sections."""
+    return {
+        "model": {k: params[k] for k in ("num_layers", "pool_ratio", "dropout")},
+        "pretrain": {k: params[k] for k in ("lr", "weight_decay")},
+    }
+
+
+def sweeps_dir() -> Path:
+    return paths.results_dir() / "sweeps"
+
+
+def default_storage(study_name: str) -> str:
+    return f"sqlite:///{sweeps_dir() / f'{study_name}.db'}"
+
+
+def trial_run_name(study_name: str, number: int) -> str:
+    return f"sweeps/{study_name}/trial-{number:03d}"
+
+
+class ValLossPruning(pl.Callback):
+    """Report each epoch's ``val_loss`` to the trial; stop training when the pruner says so."""
+
+    def __init__(self, trial: optuna.Trial):
+        self.trial = trial
+        self.pruned_at: int | None = None
+        self.history: list[dict] = []
+
+    def on_validation_end(self, trainer, pl_module):
+        value = trainer.callback_metrics.get("val_loss")
+        if trainer.sanity_checking or value is None:
+            return
+        self.trial.report(float(value), trainer.current_epoch)
+        if self.trial.should_prune():
+            self.pruned_at = trainer.current_epoch
+            trainer.should_stop = True
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        metrics = trainer.callback_metrics
+        self.history.append({"epoch": trainer.current_epoch, **{k: float(metrics[k]) for k in ("train_loss", "val_loss") if k in metrics}})
+
+
+def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
+    """Pretrain (Eq. 1) with ``config`` into the trial's run folder; the last epoch's
+    validation loss, or :class:`optuna.TrialPruned` when the pruner stopped it."""
+    from sglib.data.dataset import split_indices
+    from sglib.learn.train import ContrastivePretraining, eval_loader, make_trainer, train_loader
+
+    name = trial_run_name(trial.study.study_name, trial.number)
+    trial.set_user_attr("run", name)
+    train, val = split_indices(config, dataset)
+    key = stable_hash({"dataset": dataset.key, "config": config.to_dict()})
+    folder = results.start_run(name, key, {**config.to_dict(), "study": trial.study.study_name, "trial": trial.number})
+    pl.seed_everything(config.seed, workers=True, verbose=False)
+    torch.set_num_threads(config.trainer.num_threads)
+    p = config.pretrain
+    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
+    trainer = make_trainer(config, folder, p.epochs)
+    pruning = ValLossPruning(trial)
+    trainer.callbacks.append(pruning)
+    started = time.perf_counter()
+    trainer.fit(module, train_loader(dataset, train, p.batch_size, seed=config.seed, weighted=False), eval_loader(dataset, val, p.batch_size))
+    if pruning.pruned_at is not None:
+        raise optuna.TrialPruned(f"val_loss above the median at epoch {pruning.pruned_at}")
+    value = pruning.history[-1]["val_loss"]
+    metrics = {"kind": "sweep_trial", "study": trial.study.study_name, "trial": trial.number, "params": trial.params,
+               "final_val_loss": value, "seconds": time.perf_counter() - started, "history": pruning.history}
+    results.finish_run(folder, metrics, config.seed)
+    return value
+
+
+def _existing_trials(storage: str, study_name: str) -> int:
+    try:
+        return len(optuna.load_study(study_name=study_name, storage=storage).get_trials(deepcopy=False))
+    except KeyError:
+        return 0
+
+
+def open_study(config: Config, dataset, *, storage: str | None = None, study_name: str | None = None, sampler_seed: int = 0) -> optuna.Study:
+    """Create or load (``load_if_exists``) the sweep study of ``config`` on ``dataset``.
+
+    The sampler's seed is drawn from ``sampler_seed`` and the number of trials already
+    stored, so a resumed sweep does not repeat its first trials; concurrent workers need
+    different ``sampler_seed`` values. A study made for other data or settings is refused.
+    """
+    study_name = study_name or f"pretrain-{config.profile}"
+    if not re.fullmatch(r"[A-Za-z0-9._-]+", study_name):
+        raise InputError(f"study name {study_name!r}: use letters, digits, '.', '_' and '-' only")
+    if storage is None:
+        storage = default_storage(study_name)
+        sweeps_dir().mkdir(parents=True, exist_ok=True)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    seed = int(stable_hash([sampler_seed, _existing_trials(storage, study_name)]), 16) % 2**31
+    study = optuna.create_study(
+        study_name=study_name,
+        storage=storage,
+        sampler=optuna.samplers.TPESampler(seed=seed, n_startup_trials=STARTUP_TRIALS),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=PRUNE_AFTER, n_warmup_steps=PRUNE_WARMUP),
+        direction="minimize",
+        load_if_exists=True,
+    )
+    base = stable_hash({"dataset": dataset.key, "config": {k: v for k, v in config.to_dict().items() if k != "trainer"}})
+    found = study.user_attrs.get("base_key")
+    if found is None:
+        study.set_user_attr("base_key", base)
+        study.set_user_attr("profile", config.profile)
+    elif found != base:
+        raise InputError(f"study {study_name!r} in {storage} was made for other data or settings; choose another --study-name")
+    return study
+
+
+def sweep_history(study: optuna.Study) -> pd.DataFrame:
+    """One row per trial: number, state, value, the five hyperparameters, epochs reported,
+    run folder, start and duration; ``val_loss_per_epoch`` holds the reported losses."""
+    rows = []
+    for t in study.get_trials(deepcopy=False):
+        rows.append({
+            "number": t.number,
+            "state": t.state.name,
+            "value": t.value,
+            **t.params,
+            "epochs": len(t.intermediate_values),
+            "run": t.user_attrs.get("run"),
+            "datetime_start": t.datetime_start.isoformat() if t.datetime_start else None,
+            "duration_s": t.duration.total_seconds() if t.duration else None,
+            "val_loss_per_epoch": [t.intermediate_values[e] for e in sorted(t.intermediate_values)],
+        })
+    return pd.DataFrame(rows)
+
+
+def write_table(study: optuna.Study) -> Path:
+    """``<results>/sweeps/<study>.csv`` (scalar columns) and ``.json`` (all), written atomically."""
+    table = sweep_history(study)
+    base = sweeps_dir() / study.study_name
+    scalars = table.drop(columns=["val_loss_per_epoch"], errors="ignore")
+    write_text(base.with_suffix(".csv"), scalars.to_csv(index=False))
+    write_text(base.with_suffix(".json"), table.to_json(orient="records", indent=2) + "\n")
+    return base.with_suffix(".csv")
+
+
+def run_sweep(
+    config: Config,
+    dataset,
+    *,
+    trials: int = TRIALS,
+    storage: str | None = None,
+    study_name: str | None = None,
+    timeout: float | None = None,
+    sampler_seed: int = 0,
+) -> optuna.Study:
+    """Run ``trials`` more trials (or until ``timeout`` seconds) of the pretraining sweep."""
+    from sglib.data.dataset import split_indices
+
+    val = split_indices(config, dataset)[1]
+    if len(val) < 2:
+        raise InputError(f"the validation split has {len(val)} sequence(s); validation InfoNCE needs at least 2")
+    study = open_study(config, dataset, storage=storage, study_name=study_name, sampler_seed=sampler_seed)
+    try:
+        study.optimize(
+            lambda trial: train_trial(config.override(**suggest(trial)), dataset, trial),
+            n_trials=trials,
+            timeout=timeout,
+            callbacks=[lambda study, trial: write_table(study)],
+            gc_after_trial=True,
+        )
+    finally:
+        write_table(study)
+    return study
+
+
+#: Trials the notebook's sweep holds per profile (the paper ran 13).
+PROFILE_TRIALS = {"paper": TRIALS, "smoke": 2}
+
+
+def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.Study:
+    """The profile's sweep in the default storage, running only the trials it still lacks
+    (``force`` deletes the study first and runs them all); what notebook 14 calls."""
+    name = f"pretrain-{config.profile}"
+    if force and name in (optuna.get_all_study_names(default_storage(name)) if (sweeps_dir() / f"{name}.db").is_file() else []):
+        optuna.delete_study(study_name=name, storage=default_storage(name))
+    study = open_study(config, dataset, study_name=name)
+    missing = PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False))
+    return run_sweep(config, dataset, trials=missing, study_name=name) if missing > 0 else study
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Optuna sweep of the pretraining hyperparameters; prints the best trial."""
+    from sglib.core.config import profile_config
+    from sglib.data.dataset import load_sequences
+
+    config = profile_config(args.profile, seed=args.seed)
+    if args.road_root:
+        config = config.override(data={"road_root": args.road_root})
+    study = run_sweep(config, load_sequences(config), trials=args.trials, storage=args.storage, study_name=args.study_name,
+                      timeout=args.timeout, sampler_seed=args.sampler_seed)
+    finished = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
+    print(f"{len(study.trials)} trials ({len(finished)} complete); table: {sweeps_dir() / study.study_name}.csv")
+    if finished:
+        best = study.best_trial
+        print(f"best: trial {best.number}, val_loss {best.value:.4f}, run {best.user_attrs.get('run')}")
+        print(json.dumps(best.params, indent=2, sort_keys=True))
+    return 0
+
+
+def register_cli(commands) -> None:
+    """Add ``sglib sweep`` to the subcommands of the ``sglib`` parser."""
+    parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)")
+    parser.add_argument("--profile", choices=("paper", "smoke"), default="paper")
+    parser.add_argument("--road-root", metavar="DIR", help="sweep on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser.add_argument("--trials", type=int, default=TRIALS, metavar="N", help=f"trials to add to the study (default {TRIALS}, as the paper)")
+    parser.add_argument("--storage", metavar="URL",
+                        help="Optuna database URL shared by workers (default: sqlite under <results>/sweeps/)")
+    parser.add_argument("--study-name", metavar="NAME", help="study name (default pretrain-<profile>)")
+    parser.add_argument("--timeout", type=float, metavar="S", help="stop starting trials after S seconds")
+    parser.add_argument("--seed", type=int, default=0, help="training seed of every trial (default 0)")
+    parser.add_argument("--sampler-seed", type=int, default=0, metavar="S",
+                        help="TPE sampler seed; give each concurrent worker its own (default 0)")
+    parser.set_defaults(func=_cmd_sweep)

@@ -1,0 +1,251 @@
+"""Lightning modules, data loaders and the trainer (paper, Experimental Setup).
+
+- :class:`ContrastivePretraining`: Eq. 1, encoder f_theta + projection p_phi trained with
+  InfoNCE on two augmented views of every sequence.
+- :class:`ActionPrediction`: Eq. 2, encoder + downstream decoder q_psi trained with
+  cross-entropy on the next-frame ego action, in four modes: ``pf`` (fine-tune the
+  pretrained encoder), ``url`` (freeze it), ``baseline_no_aug`` and ``baseline_aug``
+  (the same architecture from scratch; Aug. applies the SSL augmentations).
+- Training batches are drawn with class weights (inverse class frequency), as the
+  paper's normalising sampling technique.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytorch_lightning as pl
+import torch
+import torch.nn.functional as F
+from pytorch_lightning.callbacks import ModelCheckpoint
+from pytorch_lightning.loggers import CSVLogger
+from torch.utils.data import DataLoader, RandomSampler, Subset, WeightedRandomSampler
+
+from sglib.data.augment import augment
+from sglib.core.config import MODES, Config, ModelConfig, TrainerConfig
+from sglib.learn.losses import info_nce
+from sglib.models import ActionDecoder, ProjectionHead, SceneGraphEncoder
+
+_VALIDATION_STREAM = 1 << 40  # generator offset so validation views never share draws with training
+
+
+def make_encoder(in_channels: int, num_relations: int, model: dict) -> SceneGraphEncoder:
+    m = ModelConfig(**model)
+    return SceneGraphEncoder(
+        in_channels,
+        hidden_channels=m.hidden_channels,
+        embedding_size=m.embedding_size,
+        num_relations=num_relations,
+        num_layers=m.num_layers,
+        pool_ratio=m.pool_ratio,
+        conv=m.conv,
+        pooling=m.pooling,
+        temporal=m.temporal,
+        dropout=m.dropout,
+    )
+
+
+def gather_rows(z: torch.Tensor) -> torch.Tensor:
+    """Rows of ``z`` from every process of a DDP run, in rank order; ``z`` itself otherwise.
+
+    Gradients flow back to each process's own rows (each process computes the same loss,
+    so DDP's gradient average equals the one-process gradient of the global batch).
+    """
+    if not (torch.distributed.is_available() and torch.distributed.is_initialized()) or torch.distributed.get_world_size() == 1:
+        return z
+    from torch.distributed._functional_collectives import all_gather_single
+
+    return all_gather_single(z.contiguous(), 0, torch.distributed.group.WORLD)
+
+
+def _views_generator(seed: int, step: int, rank: int) -> torch.Generator:
+    return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(step) * 64 + int(rank))
+
+
+class ContrastivePretraining(pl.LightningModule):
+    """Eq. 1: argmin over theta, phi of L_con(p_phi(f_theta(G~1)), p_phi(f_theta(G~2)))."""
+
+    def __init__(self, in_channels: int, num_relations: int, model: dict, pretrain: dict, seed: int = 0):
+        super().__init__()
+        self.save_hyperparameters()
+        m = ModelConfig(**model)
+        self.encoder = make_encoder(in_channels, num_relations, model)
+        self.projection = ProjectionHead(m.embedding_size, m.hidden_channels, m.projection_size)
+        self.lr = pretrain["lr"]
+
+    def project_views(self, batch, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """Projections z1, z2 of two augmented views of every sequence in ``batch``."""
+        p = self.hparams.pretrain
+        views = [augment(batch, node_drop=p["node_drop"], proximity_shift=p["proximity_shift"], generator=generator) for _ in range(2)]
+        z1, z2 = (self.projection(self.encoder(view).context) for view in views)
+        return z1, z2
+
+    def contrastive_loss(self, batch, generator: torch.Generator) -> torch.Tensor:
+        """InfoNCE over the global batch: under DDP every process gathers all processes'
+        projections, so the negatives are those of one device running the whole batch
+        (InfoNCE over N is not the mean of InfoNCE over N/2 per process)."""
+        z1, z2 = (gather_rows(z) for z in self.project_views(batch, generator))
+        return info_nce(z1, z2, tau=self.hparams.pretrain["tau"])
+
+    def training_step(self, batch, batch_idx):
+        loss = self.contrastive_loss(batch, _views_generator(self.hparams.seed, self.global_step, self.global_rank))
+        self.log("train_loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
+        return loss
+
+    def validation_step(self, batch, batch_idx):
+        generator = _views_generator(self.hparams.seed, _VALIDATION_STREAM + batch_idx, self.global_rank)
+        loss = self.contrastive_loss(batch, generator)
+        self.log("val_loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.lr, weight_decay=self.hparams.pretrain["weight_decay"])
+
+
+class ActionPrediction(pl.LightningModule):
+    """Eq. 2: argmin over theta*, psi of L_sup(q_psi(f_theta*(G)), y), cross-entropy."""
+
+    def __init__(
+        self,
+        in_channels: int,
+        num_relations: int,
+        num_classes: int,
+        model: dict,
+        mode: str,
+        lr: float,
+        weight_decay: float,
+        node_drop: float = 0.2,
+        proximity_shift: float = 0.2,
+        seed: int = 0,
+        encoder_lr: float | None = None,
+    ):
+        super().__init__()
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose from {MODES}")
+        self.save_hyperparameters()
+        self.encoder = make_encoder(in_channels, num_relations, model)
+        self.decoder = ActionDecoder(ModelConfig(**model).embedding_size, num_classes)
+        self.lr = lr
+        if mode == "url":
+            self.encoder.requires_grad_(False).eval()
+
+    def train(self, mode: bool = True):
+        """URL keeps the frozen encoder in eval mode too (no dropout, no norm-statistics updates)."""
+        super().train(mode)
+        if self.hparams.mode == "url":
+            self.encoder.eval()
+        return self
+
+    def forward(self, batch):
+        out = self.encoder(batch)
+        return self.decoder(out.context, out.state), out
+
+    def training_step(self, batch, batch_idx):
+        if self.hparams.mode == "baseline_aug":
+            generator = _views_generator(self.hparams.seed, self.global_step, self.global_rank)
+            batch = augment(
+                batch, node_drop=self.hparams.node_drop, proximity_shift=self.hparams.proximity_shift, generator=generator
+            )
+        logits, _ = self(batch)
+        loss = F.cross_entropy(logits, batch.y)
+        self.log("train_loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
+        return loss
+
+    def validation_step(self, batch, batch_idx):
+        logits, _ = self(batch)
+        self.log("val_loss", F.cross_entropy(logits, batch.y), on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
+        self.log("val_acc", (logits.argmax(1) == batch.y).float().mean(), on_epoch=True, batch_size=batch.num_sequences, sync_dist=True)
+
+    def configure_optimizers(self):
+        """Adam; ``encoder_lr`` (PF) gives the pretrained encoder its own, smaller rate."""
+        decoder = list(self.decoder.parameters())
+        encoder = [p for p in self.encoder.parameters() if p.requires_grad]
+        encoder_lr = self.hparams.encoder_lr or self.lr
+        groups = [{"params": decoder, "lr": self.lr}] + ([{"params": encoder, "lr": encoder_lr}] if encoder else [])
+        return torch.optim.Adam(groups, lr=self.lr, weight_decay=self.hparams.weight_decay)
+
+
+def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:
+    """Per-sample weight = 1 / frequency of its class in ``labels``."""
+    counts = np.bincount(labels, minlength=num_classes).astype(np.float64)
+    return 1.0 / counts[labels]
+
+
+def train_loader(dataset, indices: np.ndarray, batch_size: int, *, seed: int, weighted: bool) -> DataLoader:
+    """Training batches: class-weighted draws with replacement, or a seeded shuffle."""
+    subset = Subset(dataset, np.asarray(indices).tolist())
+    generator = torch.Generator().manual_seed(int(seed))
+    if weighted:
+        labels = dataset.labels[indices].numpy()
+        weights = torch.as_tensor(class_weights(labels, len(dataset.class_names)), dtype=torch.double)
+        sampler = WeightedRandomSampler(weights, num_samples=len(indices), replacement=True, generator=generator)
+    else:
+        sampler = RandomSampler(subset, generator=generator)
+    return DataLoader(subset, batch_size=batch_size, sampler=sampler, collate_fn=dataset.collate, drop_last=len(indices) > batch_size)
+
+
+def eval_loader(dataset, indices: np.ndarray, batch_size: int) -> DataLoader:
+    return DataLoader(Subset(dataset, np.asarray(indices).tolist()), batch_size=batch_size, shuffle=False, collate_fn=dataset.collate)
+
+
+def device_options(trainer: TrainerConfig) -> dict:
+    """The Lightning Trainer arguments that place a run on devices and nodes (DDP and all)."""
+    return {"accelerator": trainer.accelerator, "devices": trainer.devices, "strategy": trainer.strategy, "num_nodes": trainer.num_nodes}
+
+
+def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
+    """A Lightning trainer: CSV logs and the last checkpoint in ``folder``; a progress bar only in a terminal."""
+    logging.getLogger("pytorch_lightning").setLevel(logging.WARNING)
+    warnings.filterwarnings("ignore", message=".*Checkpoint directory.*exists and is not empty.*")
+    warnings.filterwarnings("ignore", message=".*LeafSpec.*")
+    warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+    warnings.filterwarnings("ignore", message=".*module\\(s\\) in eval mode at the start of training.*")  # URL's frozen encoder
+    return pl.Trainer(
+        max_epochs=max_epochs,
+        **device_options(config.trainer),
+        deterministic=True,
+        logger=CSVLogger(folder, name="logs", version=""),
+        callbacks=[ModelCheckpoint(dirpath=folder, filename="model", save_top_k=1, enable_version_counter=False)],
+        enable_progress_bar=sys.stdout.isatty(),
+        enable_model_summary=False,
+        log_every_n_steps=1,
+        num_sanity_val_steps=0,
+    )
+
+
+def find_lr(trainer: pl.Trainer, module: pl.LightningModule, train: DataLoader, val: DataLoader) -> float:
+    """Lightning's learning-rate finder (the paper tuned lr with ``lr_find``); sets ``module.lr``."""
+    from pytorch_lightning.tuner import Tuner
+
+    finder = Tuner(trainer).lr_find(module, train_dataloaders=train, val_dataloaders=val, update_attr=True)
+    return float(finder.suggestion())
+
+
+@torch.no_grad()
+def predict(module: pl.LightningModule, dataset, indices: np.ndarray, batch_size: int = 512) -> dict[str, np.ndarray]:
+    """Encoder outputs (and class probabilities for :class:`ActionPrediction`) of ``indices``.
+
+    Node-level arrays cover every input node of every frame, in collation order, with
+    ``node_ptr`` over the S*T graphs.
+    """
+    module.eval()
+    parts: dict[str, list] = {k: [] for k in ("context", "temporal_weights", "node_scores", "kept", "graph_sizes", "probs")}
+    for batch in eval_loader(dataset, indices, batch_size):
+        if isinstance(module, ActionPrediction):
+            logits, out = module(batch)
+            parts["probs"].append(torch.softmax(logits, 1))
+        else:
+            out = module.encoder(batch)
+        kept = torch.zeros(batch.num_nodes, dtype=torch.bool)
+        kept[out.kept] = True
+        parts["context"].append(out.context)
+        parts["temporal_weights"].append(out.temporal_weights)
+        parts["node_scores"].append(out.node_scores)
+        parts["kept"].append(kept)
+        parts["graph_sizes"].append(torch.bincount(batch.batch, minlength=batch.num_graphs))
+    result = {k: torch.cat(v).numpy() for k, v in parts.items() if v}
+    result["node_ptr"] = np.concatenate([[0], np.cumsum(result.pop("graph_sizes"))])
+    return result

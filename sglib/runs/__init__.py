@@ -1,0 +1,1 @@
+"""Stage 7, runs: the results store, experiments and studies. Imports from core to analysis."""

@@ -1,0 +1,244 @@
+"""The paper's experiments as cached runs (paper, Experimental Setup and Results).
+
+:func:`pretrain` trains f_theta with contrastive learning; :func:`downstream` trains one
+of PF, URL, Baseline (No Aug.) and Baseline (Aug.); :func:`paper_table` runs all five
+and writes the F1 table. A run trains only when its cache key (dataset, split, the
+config sections it depends on, seed, and for PF/URL the pretraining run) misses.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+
+import numpy as np
+import pytorch_lightning as pl
+import torch
+
+from sglib.runs import results
+from sglib.core.config import Config, stable_hash
+from sglib.data.dataset import SequenceDataset, split_indices, subsample_labels
+from sglib.data.graphs import gather_ranges
+from sglib.learn.metrics import f1_scores, majority_baseline, normalised_confusion, confusion_matrix
+from sglib.analysis.projection import umap_2d
+from sglib.core.config import MODES
+from sglib.learn.train import (
+    ActionPrediction,
+    ContrastivePretraining,
+    eval_loader,
+    find_lr,
+    make_trainer,
+    predict,
+    train_loader,
+)
+
+
+def _split_key(config: Config, dataset: SequenceDataset) -> dict:
+    d = config.data
+    return {"dataset": dataset.key, "split": [d.split, d.val_fraction, d.split_seed, d.train_split, d.val_split]}
+
+
+def _prepare(config: Config) -> None:
+    pl.seed_everything(config.seed, workers=True, verbose=False)
+    torch.set_num_threads(config.trainer.num_threads)
+
+
+def _epoch_history(folder) -> list[dict]:
+    import csv
+
+    path = folder / "logs" / "metrics.csv"
+    if not path.is_file():
+        return []
+    by_epoch: dict[int, dict] = {}
+    with open(path) as handle:
+        for row in csv.DictReader(handle):
+            entry = by_epoch.setdefault(int(row["epoch"]), {"epoch": int(row["epoch"])})
+            entry.update({k: float(v) for k, v in row.items() if v not in ("", None) and k not in ("epoch", "step")})
+    return [by_epoch[e] for e in sorted(by_epoch)]
+
+
+def _embeddings(module, dataset, train, val, seed: int) -> dict[str, np.ndarray]:
+    train_out, val_out = predict(module, dataset, train), predict(module, dataset, val)
+    train_2d, val_2d = umap_2d(train_out["context"], val_out["context"], seed)
+    return {
+        "train_index": train,
+        "train_embedding": train_out["context"],
+        "train_label": dataset.labels[train].numpy(),
+        "train_video": dataset.windows.video[train],
+        "train_umap": train_2d,
+        "val_index": val,
+        "val_embedding": val_out["context"],
+        "val_label": dataset.labels[val].numpy(),
+        "val_video": dataset.windows.video[val],
+        "val_umap": val_2d,
+    }, val_out
+
+
+def pretrain(config: Config, dataset: SequenceDataset, *, force: bool = False, name: str | None = None) -> str:
+    """Contrastive pretraining on the training split (Eq. 1); returns the run name."""
+    name = name or results.run_name("pretrain", config)
+    key = stable_hash({**_split_key(config, dataset), "model": asdict(config.model), "pretrain": asdict(config.pretrain), "seed": config.seed})
+    if not force and results.is_complete(name, key):
+        return name
+    train, val = split_indices(config, dataset)
+    folder = results.run_dir(name)
+    _prepare(config)
+    p = config.pretrain
+    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
+    trainer = make_trainer(config, folder, p.epochs)
+    if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
+        results.start_run(name, key, config.to_dict())
+    started = time.perf_counter()
+    trainer.fit(module, train_loader(dataset, train, p.batch_size, seed=config.seed, weighted=False), eval_loader(dataset, val, p.batch_size))
+    seconds = time.perf_counter() - started
+    if not trainer.is_global_zero:
+        return name
+    embeddings, _ = _embeddings(module, dataset, train, val, config.seed)
+    results.save_arrays(folder / "embeddings.npz", **embeddings)
+    history = _epoch_history(folder)
+    metrics = {
+        "kind": "pretrain",
+        "epochs": p.epochs,
+        "train_sequences": int(len(train)),
+        "val_sequences": int(len(val)),
+        "seconds": seconds,
+        "sequences_per_second": p.epochs * len(train) / seconds,
+        "final_train_loss": history[-1].get("train_loss") if history else None,
+        "final_val_loss": history[-1].get("val_loss") if history else None,
+        "history": history,
+    }
+    results.finish_run(folder, metrics, config.seed)
+    return name
+
+
+def downstream(
+    config: Config,
+    dataset: SequenceDataset,
+    mode: str,
+    *,
+    pretrained: str | None = None,
+    force: bool = False,
+    name: str | None = None,
+) -> str:
+    """Train the action predictor in ``mode`` (Eq. 2) and evaluate it on the validation split."""
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; choose from {MODES}")
+    if (mode in ("pf", "url")) != (pretrained is not None):
+        raise ValueError(f"mode {mode!r} {'needs' if mode in ('pf', 'url') else 'takes no'} pretrained run")
+    name = name or results.run_name(mode, config)
+    d = config.downstream
+    baseline = mode.startswith("baseline")
+    epochs, lr, wd = (d.baseline_epochs, d.baseline_lr, d.baseline_weight_decay) if baseline else (d.epochs, d.lr, d.weight_decay)
+    pretrained_key = results.load_config(pretrained)["key"] if pretrained else None
+    key = stable_hash(
+        {
+            **_split_key(config, dataset),
+            "model": asdict(config.model),
+            "downstream": asdict(d),
+            "augment": [config.pretrain.node_drop, config.pretrain.proximity_shift] if mode == "baseline_aug" else None,
+            "mode": mode,
+            "pretrained": pretrained_key,
+            "seed": config.seed,
+        }
+    )
+    if not force and results.is_complete(name, key):
+        return name
+    train, val = split_indices(config, dataset)
+    train = subsample_labels(dataset.labels.numpy(), train, d.label_fraction, config.seed)
+    folder = results.run_dir(name)
+    _prepare(config)
+    module = ActionPrediction(
+        dataset.num_features,
+        dataset.store.num_relations,
+        len(dataset.class_names),
+        asdict(config.model),
+        mode,
+        lr,
+        wd,
+        config.pretrain.node_drop,
+        config.pretrain.proximity_shift,
+        config.seed,
+        encoder_lr=d.encoder_lr if mode == "pf" else None,
+    )
+    if pretrained:
+        source = ContrastivePretraining.load_from_checkpoint(results.run_dir(pretrained) / "model.ckpt", map_location="cpu")
+        module.encoder.load_state_dict(source.encoder.state_dict())
+    trainer = make_trainer(config, folder, epochs)
+    if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
+        results.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained})
+    train_batches = train_loader(dataset, train, d.batch_size, seed=config.seed, weighted=d.class_weighted_sampling)
+    val_batches = eval_loader(dataset, val, d.batch_size)
+    if d.find_lr:
+        lr = find_lr(make_trainer(config, folder / "lr_find", epochs), module, train_batches, val_batches)
+    started = time.perf_counter()
+    trainer.fit(module, train_batches, val_batches)
+    seconds = time.perf_counter() - started
+    if not trainer.is_global_zero:
+        return name
+
+    embeddings, val_out = _embeddings(module, dataset, train, val, config.seed)
+    y_true = dataset.labels[val].numpy()
+    y_pred = val_out["probs"].argmax(1)
+    num_classes = len(dataset.class_names)
+    scores = f1_scores(y_true, y_pred, num_classes)
+    counts = confusion_matrix(y_true, y_pred, num_classes)
+    results.save_arrays(folder / "predictions.npz", index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"])
+    results.save_arrays(folder / "embeddings.npz", **embeddings)
+    results.save_arrays(folder / "attention.npz", **_attention_arrays(dataset, val, val_out))
+    metrics = {
+        "kind": "downstream",
+        "mode": mode,
+        "classes": dataset.class_names,
+        **scores,
+        "confusion": counts.tolist(),
+        "confusion_normalised": normalised_confusion(counts).tolist(),
+        "train_sequences": int(len(train)),
+        "val_sequences": int(len(val)),
+        "majority_baseline_weighted_f1": majority_baseline(dataset.labels[train].numpy(), y_true, num_classes)["weighted_f1"],
+        "epochs": epochs,
+        "lr": lr,
+        "encoder_lr": d.encoder_lr if mode == "pf" else (None if mode == "url" else lr),
+        "weight_decay": wd,
+        "seconds": seconds,
+        "history": _epoch_history(folder),
+    }
+    results.finish_run(folder, metrics, config.seed)
+    return name
+
+
+def paper_runs(config: Config, dataset: SequenceDataset, *, force: bool = False) -> dict[str, str]:
+    """Pretraining, then Baseline (No Aug.), Baseline (Aug.), URL and PF; cached."""
+    names = {"pretrain": pretrain(config, dataset, force=force)}
+    for mode in MODES:
+        names[mode] = downstream(config, dataset, mode, pretrained=names["pretrain"] if mode in ("pf", "url") else None, force=force)
+    return names
+
+
+def _attention_arrays(dataset: SequenceDataset, val: np.ndarray, out: dict) -> dict[str, np.ndarray]:
+    """Spatial and temporal attention of every validation sequence, with what a figure needs
+    to draw it without the annotations: each node's box and agent class, each frame's
+    video and frame number."""
+    ann, store = dataset.ann, dataset.store
+    graphs = dataset.frames[val].reshape(-1)
+    nodes = gather_ranges(store.node_ptr[graphs], store.node_ptr[graphs + 1] - store.node_ptr[graphs])
+    box_row = store.box_row[nodes].numpy()
+    has_box = box_row >= 0
+    boxes = np.zeros((len(box_row), 4), dtype=np.float32)
+    boxes[has_box] = ann.boxes.box[box_row[has_box]]
+    agent = np.full(len(box_row), -1, dtype=np.int64)
+    agent[has_box] = ann.boxes.agent[box_row[has_box]].argmax(1)
+    rows = dataset.windows.rows[val]
+    return {
+        "index": val,
+        "temporal_weights": out["temporal_weights"],
+        "node_scores": out["node_scores"],
+        "kept": out["kept"],
+        "node_ptr": out["node_ptr"],
+        "node_box": boxes,
+        "node_agent": agent,
+        "node_proximity": store.proximity[nodes].numpy(),
+        "frame_video": ann.frames.video[rows],
+        "frame_number": ann.frames.frame[rows],
+        "video_names": np.array(ann.videos),
+        "agent_names": np.array(ann.labels["agent"]),
+    }

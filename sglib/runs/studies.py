@@ -1,0 +1,331 @@
+"""Studies beyond the paper: ablations of PF, label efficiency, several seeds, a split by video.
+
+The paper's Conclusion (Encoder Design) asks for "an extensive ablation study on different
+layer types"; its Results report one seed on one random 80/20 split (Experimental Setup,
+Training and Network Specifications). Each study here is a grid of cached runs trained
+through :func:`experiments.pretrain` / :func:`experiments.downstream` under names of its
+own (``ablation-conv-rgcn-pf``, ``labels-0.05-pf``, ``split-video-pf``; seeds add
+``-seedN``), so no study overwrites another. A cell whose config equals the main one uses
+the main run names (those of :func:`experiments.paper_runs`) and never retrains.
+
+Tables go to paper_results/table_<study>.{csv,md}. A cell over several seeds shows the mean
+± the sample standard deviation (ddof = 1) of the per-seed values; the CSV holds both. A
+per-class F1 of a class with no validation sample is undefined: ``n/a`` (empty in the CSV).
+How big each study is per profile is :data:`STUDY_SIZES`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+
+import numpy as np
+
+from sglib.runs import experiments, results
+from sglib.core import paths
+from sglib.core.atomic import write_text
+from sglib.core.config import MODE_TITLES, MODES, Config, PretrainConfig
+from sglib.data.dataset import SequenceDataset, split_indices
+from sglib.core.errors import InputError
+from sglib.report.tables import COLUMNS
+
+#: Study sizes per profile. ``ablations``: the alternatives tried per factor, one factor at
+#: a time from the config's own setting; ``seeds``: seeds of the main table;
+#: ``ablation_seeds``, ``label_seeds``, ``split_seeds``: seeds of the ablation,
+#: label-efficiency and video-split tables (one in the paper profile, so that the whole
+#: reproduction stays within a laptop's hour).
+STUDY_SIZES = {
+    "paper": {
+        "ablations": {
+            "conv": ("rgcn", "rgat"),
+            "pooling": ("none",),
+            "temporal": ("mean", "last"),
+            "augment": ("none", "node_drop", "proximity_shift"),
+        },
+        "ablation_seeds": 1,
+        "label_fractions": (0.01, 0.05, 0.10, 0.25, 1.0),
+        "label_seeds": 1,
+        "seeds": 3,
+        "split_seeds": 1,
+    },
+    "smoke": {
+        "ablations": {"conv": ("rgcn",), "pooling": ("none",), "temporal": ("mean",), "augment": ("none",)},
+        "ablation_seeds": 1,
+        "label_fractions": (0.25, 1.0),
+        "label_seeds": 2,
+        "seeds": 2,
+        "split_seeds": 2,
+    },
+}
+
+#: The methods of the label-efficiency study: SSL (encoder pretrained on all training
+#: graphs) against the supervised baseline trained from scratch on the same labels.
+LABEL_MODES = ("baseline_no_aug", "url", "pf")
+
+#: Augmentation settings of the ablation: which of the two pretraining augmentations stay on.
+AUGMENTATIONS = {"both": (True, True), "node_drop": (True, False), "proximity_shift": (False, True), "none": (False, False)}
+
+
+def study_sizes(config: Config) -> dict:
+    """The :data:`STUDY_SIZES` entry of the config's profile."""
+    try:
+        return STUDY_SIZES[config.profile]
+    except KeyError:
+        raise InputError(f"no study sizes for profile {config.profile!r} (known: {', '.join(STUDY_SIZES)})") from None
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One result of a study: what it varies (``labels``) and its downstream run per seed."""
+
+    labels: dict
+    runs: tuple[str, ...]
+
+    def values(self, key: str = "weighted_f1") -> np.ndarray:
+        """The metric ``key`` of each seed's run."""
+        return np.array([results.load_metrics(run)[key] for run in self.runs], dtype=np.float64)
+
+    def f1_rows(self) -> np.ndarray:
+        """(seeds, 8): per-class F1 (NaN for a class without validation samples), weighted F1."""
+        rows = []
+        for run in self.runs:
+            m = results.load_metrics(run)
+            f1 = np.where(np.asarray(m["support"]) > 0, m["f1"], np.nan)
+            rows.append([*f1, m["weighted_f1"]])
+        return np.array(rows, dtype=np.float64)
+
+
+def mean_std(per_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and sample standard deviation (ddof = 1) over axis 0; std is NaN for one seed."""
+    per_seed = np.asarray(per_seed, dtype=np.float64)
+    std = per_seed.std(axis=0, ddof=1) if len(per_seed) > 1 else np.full(per_seed.shape[1:], np.nan)
+    return per_seed.mean(axis=0), std
+
+
+def _fmt(mean: float, std: float) -> str:
+    if np.isnan(mean):
+        return "n/a"
+    return f"{mean:.3f}" if np.isnan(std) else f"{mean:.3f} ± {std:.3f}"
+
+
+def _num(value: float) -> str:
+    return "" if np.isnan(value) else f"{value:.4f}"
+
+
+def write_table(stem: str, title: str, keys: tuple[str, ...], columns: tuple[str, ...], rows, notes=()) -> str:
+    """Write paper_results/<stem>.{csv,md}; ``rows`` are (key values, (seeds, columns) array).
+
+    The CSV has the key columns, ``seeds``, then ``<column>`` (mean) and ``<column> std``;
+    the markdown shows ``mean ± std``. Returns the markdown.
+    """
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow([*keys, "seeds", *(name for c in columns for name in (c, f"{c} std"))])
+    lines = [f"**{title}**", "", "| " + " | ".join((*keys, *columns)) + " |", "|---" * (len(keys) + len(columns)) + "|"]
+    for key_values, per_seed in rows:
+        mean, std = mean_std(per_seed)
+        writer.writerow([*key_values, len(per_seed), *(v for m, s in zip(mean, std) for v in (_num(m), _num(s)))])
+        lines.append("| " + " | ".join((*map(str, key_values), *(_fmt(m, s) for m, s in zip(mean, std)))) + " |")
+    seeds = max(len(per_seed) for _, per_seed in rows)
+    lines += ["", f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else 'one seed per cell'}.", *notes]
+    markdown = "\n".join(lines) + "\n"
+    folder = paths.results_dir()
+    write_text(folder / f"{stem}.csv", out.getvalue())
+    write_text(folder / f"{stem}.md", markdown)
+    return markdown
+
+
+class _Runs:
+    """Trains a study's runs; with ``force`` a run shared by several cells retrains once."""
+
+    def __init__(self, dataset: SequenceDataset, force: bool):
+        self.dataset, self.force, self.done = dataset, force, set()
+
+    def _again(self, name: str) -> bool:
+        again = self.force and name not in self.done
+        self.done.add(name)
+        return again
+
+    def pretrain(self, config: Config, name: str) -> str:
+        return experiments.pretrain(config, self.dataset, force=self._again(name), name=name)
+
+    def downstream(self, config: Config, mode: str, name: str, pretrained: str | None = None) -> str:
+        return experiments.downstream(config, self.dataset, mode, pretrained=pretrained, force=self._again(name), name=name)
+
+    def main(self, config: Config, prefix: str | None = None) -> dict[str, str]:
+        """Pretraining and the four methods; no ``prefix``: the names of :func:`experiments.paper_runs`."""
+        names = {b: results.run_name(f"{prefix}-{b}" if prefix else b, config) for b in ("pretrain", *MODES)}
+        self.pretrain(config, names["pretrain"])
+        for mode in MODES:
+            self.downstream(config, mode, names[mode], names["pretrain"] if mode in ("pf", "url") else None)
+        return names
+
+
+def seed_configs(config: Config, seeds: int) -> list[Config]:
+    """``config`` on seeds ``config.seed``, ``config.seed + 1``, ... (the split stays fixed)."""
+    return [config.override(seed=config.seed + k) for k in range(seeds)]
+
+
+# ------------------------------------------------------------------------------ ablations
+def _default_setting(config: Config, factor: str) -> str:
+    if factor == "augment":
+        on = (config.pretrain.node_drop > 0, config.pretrain.proximity_shift > 0)
+        return next(name for name, flags in AUGMENTATIONS.items() if flags == on)
+    return getattr(config.model, factor)
+
+
+def _ablation_override(config: Config, factor: str, setting: str) -> dict:
+    """Config sections that set one factor; augmentations keep the config's probabilities."""
+    if factor == "augment":
+        if setting not in AUGMENTATIONS:
+            raise InputError(f"unknown augmentation setting {setting!r} (choose from {', '.join(AUGMENTATIONS)})")
+        drop, shift = AUGMENTATIONS[setting]
+        own, paper = config.pretrain, PretrainConfig()  # an augmentation the config has off comes back at the paper's rate
+        return {"pretrain": {"node_drop": (own.node_drop or paper.node_drop) if drop else 0.0,
+                             "proximity_shift": (own.proximity_shift or paper.proximity_shift) if shift else 0.0}}
+    if factor not in ("conv", "pooling", "temporal"):
+        raise InputError(f"unknown ablation factor {factor!r} (choose from conv, pooling, temporal, augment)")
+    return {"model": {factor: setting}}
+
+
+def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+    """PF with one encoder factor changed at a time (paper, Conclusion, Encoder Design):
+    convolution (mrgin | rgcn | rgat), pooling (sag | none), temporal module
+    (lstm_attn | mean | last) and the pretraining augmentations (both | node_drop |
+    proximity_shift | none). Each cell pretrains its own encoder and fine-tunes it; the
+    default cell is the main pretraining and PF run. With no augmentation the two InfoNCE
+    views are identical: the positive pair is trivially aligned and the loss only pushes
+    different sequences apart, so contrastive pretraining degenerates to instance
+    discrimination without invariance. The cell is still reported.
+
+    Writes paper_results/table_ablations.{csv,md}; returns ``cells`` and ``markdown``.
+    """
+    sizes = sizes or study_sizes(config)
+    runner = _Runs(dataset, force)
+    cells, rows = [], []
+    for factor, alternatives in sizes["ablations"].items():
+        default = _default_setting(config, factor)
+        block = []
+        for setting in (default, *(a for a in alternatives if a != default)):
+            pf_runs, pretrain_runs = [], []
+            for seeded in seed_configs(config, sizes["ablation_seeds"]):
+                cell = seeded.override(**_ablation_override(seeded, factor, setting))
+                base = "" if cell == seeded else f"ablation-{factor}-{setting}-"
+                pretrain_runs.append(runner.pretrain(cell, results.run_name(f"{base}pretrain", seeded)))
+                pf_runs.append(runner.downstream(cell, "pf", results.run_name(f"{base}pf", seeded), pretrain_runs[-1]))
+            block.append(Cell({"factor": factor, "setting": setting, "default": setting == default, "pretrain": tuple(pretrain_runs)}, tuple(pf_runs)))
+        reference = block[0].values().mean()
+        for cell in block:
+            f1 = cell.values()
+            rows.append(((cell.labels["factor"], cell.labels["setting"] + (" (default)" if cell.labels["default"] else ""),
+                          " ".join(cell.runs)), np.stack([f1, f1 - reference], axis=1)))
+        cells += block
+    notes = ("Δ: weighted F1 minus the default setting's (mean over seeds). augment none: identical InfoNCE views.",)
+    markdown = write_table("table_ablations", "PF ablations: one factor at a time from the default",
+                           ("factor", "setting", "PF run"), ("weighted F1", "Δ vs default"), rows, notes)
+    return {"cells": cells, "markdown": markdown}
+
+
+# ------------------------------------------------------------------------ label efficiency
+def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+    """Weighted F1 of PF, URL and Baseline (No Aug.) trained on a class-stratified share of
+    the training labels (DownstreamConfig.label_fraction; :func:`dataset.subsample_labels`).
+    The encoder of PF and URL is pretrained once, without labels, on all training graphs
+    (the main pretraining run: Experimental Setup), so the study asks how far SSL carries
+    when labels are scarce. Fraction 1.0 is the main runs.
+
+    Writes paper_results/table_label_efficiency.{csv,md}; returns ``cells`` and ``markdown``.
+    """
+    sizes = sizes or study_sizes(config)
+    seeded_configs = seed_configs(config, sizes["label_seeds"])
+    runner = _Runs(dataset, force)
+    pretrained = [runner.pretrain(s, results.run_name("pretrain", s)) for s in seeded_configs]
+    cells, rows = [], []
+    for fraction in sizes["label_fractions"]:
+        row = []
+        for mode in LABEL_MODES:
+            runs = []
+            for seeded, pre in zip(seeded_configs, pretrained):
+                cell = seeded.override(downstream={"label_fraction": fraction})
+                base = mode if cell == seeded else f"labels-{fraction:.2f}-{mode}"
+                runs.append(runner.downstream(cell, mode, results.run_name(base, seeded), pre if mode in ("pf", "url") else None))
+            row.append(Cell({"fraction": fraction, "mode": mode}, tuple(runs)))
+        train = int(results.load_metrics(row[0].runs[0])["train_sequences"])
+        rows.append(((f"{fraction:g}", train), np.stack([c.values() for c in row], axis=1)))
+        cells += row
+    markdown = write_table("table_label_efficiency", "Weighted F1 against the share of training labels",
+                           ("label fraction", "labelled sequences"), tuple(MODE_TITLES[m] for m in LABEL_MODES), rows)
+    return {"cells": cells, "markdown": markdown}
+
+
+# -------------------------------------------------------------------------- seeds, splits
+def seeds_table(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+    """The paper's F1 table (Results, Downstream Task) over several training seeds: each seed
+    pretrains and trains all four methods again on the same split (DataConfig.split_seed is
+    fixed), so the spread is that of the training, not of the split. Seed ``config.seed`` is
+    the main runs.
+
+    Writes paper_results/table_f1_seeds.{csv,md}; returns ``cells`` and ``markdown``.
+    """
+    sizes = sizes or study_sizes(config)
+    runner = _Runs(dataset, force)
+    per_seed = [runner.main(s) for s in seed_configs(config, sizes["seeds"])]
+    cells = [Cell({"mode": m, "split": config.data.split}, tuple(names[m] for names in per_seed)) for m in MODES]
+    rows = [((MODE_TITLES[c.labels["mode"]],), c.f1_rows()) for c in cells]
+    markdown = write_table("table_f1_seeds", "Per-class and weighted F1 over seeds", ("method",), COLUMNS, rows)
+    return {"cells": cells, "markdown": markdown}
+
+
+def split_report(config: Config, dataset: SequenceDataset) -> dict:
+    """Which videos and how many windows of each class fall on each side of the split by
+    video (ROAD split_ids ``train_split`` / ``val_split``), and which classes a side lacks."""
+    video_config = config.override(data={"split": "video"})
+    d = video_config.data
+    labels, names = dataset.labels.numpy(), dataset.class_names
+    report = {"train_split": d.train_split, "val_split": d.val_split}
+    for side, index in zip(("train", "val"), split_indices(video_config, dataset)):
+        support = np.bincount(labels[index], minlength=len(names))
+        report[f"{side}_videos"] = sorted({dataset.ann.videos[v] for v in dataset.windows.video[index]})
+        report[f"{side}_support"] = dict(zip(names, support.tolist()))
+        report[f"absent_from_{side}"] = [n for n, s in zip(names, support) if s == 0]
+    used = set(report["train_videos"]) | set(report["val_videos"])
+    report["unused_videos"] = [v for v in dataset.ann.videos if v not in used]
+    return report
+
+
+def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+    """The F1 table on a split by video (ROAD split_ids train_1 / val_1) beside the paper's
+    random 80/20 split of windows, over the same seeds.
+
+    A random split deals consecutive windows of one drive to both sides. Neighbouring
+    windows (about 2 s apart at 2.4 fps) show the same agent tracks (a track lasts about
+    7 s), the same road, light and weather, and the same ego-action segment (the rare
+    actions come in few, long runs: ROAD_FORMAT.md), so most validation windows have a
+    near-copy in training and the score rewards recognising a drive already seen rather
+    than predicting the action in a new one. A split by video keeps each drive on one side;
+    it can also leave a rare class out of validation, whose F1 is then reported ``n/a``.
+
+    Writes paper_results/table_f1_video_split.{csv,md}; returns ``cells``, ``markdown`` and
+    the video split's :func:`split_report`.
+    """
+    sizes = sizes or study_sizes(config)
+    report = split_report(config, dataset)
+    runner = _Runs(dataset, force)
+    titles = {"random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
+              "video": f"video {report['train_split']}/{report['val_split']}"}
+    cells, rows = [], []
+    for split, title in titles.items():
+        per_seed = []
+        for seeded in seed_configs(config, sizes["split_seeds"]):
+            cell = seeded.override(data={"split": split})
+            per_seed.append(runner.main(cell, None if cell == seeded else f"split-{split}"))
+        for mode in MODES:
+            cells.append(Cell({"mode": mode, "split": split}, tuple(names[mode] for names in per_seed)))
+            rows.append(((title, MODE_TITLES[mode]), cells[-1].f1_rows()))
+    absent = ", ".join(report["absent_from_val"]) or "none"
+    notes = (f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",
+             f"Validation windows per class on the split by video: {report['val_support']}.")
+    markdown = write_table("table_f1_video_split", "Per-class and weighted F1: random split of windows vs split by video",
+                           ("split", "method"), COLUMNS, rows, notes)
+    return {"cells": cells, "markdown": markdown, "split": report}
