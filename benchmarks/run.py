@@ -101,7 +101,7 @@ def bench_graph_building(profile: str, rounds: int, threads: int) -> dict:
     import numpy as np
     import torch
 
-    from sglib import road
+    from sglib.data import road
     from sglib.core.config import profile_config
     from sglib.data.dataset import dataset_root
     from sglib.data.depth import GroundDepth

@@ -2,7 +2,7 @@
 
 To add a command, write ``_cmd_<group>_<name>(args) -> int`` and register it in
 :func:`build_parser` (keep heavy imports inside the command so ``sglib --help`` stays fast).
-Bad input raises :class:`~sglib.errors.InputError`; :func:`main` prints it on one line
+Bad input raises :class:`~sglib.core.errors.InputError`; :func:`main` prints it on one line
 to stderr and returns 2.
 """
 
@@ -18,8 +18,8 @@ from sglib.core.errors import InputError
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
-    """Counts of a ROAD annotation file and its sample windows (sglib.road.summarize)."""
-    from sglib import road
+    """Counts of a ROAD annotation file and its sample windows (sglib.data.road.summarize)."""
+    from sglib.data import road
 
     ann = road.load_annotations(args.road_root, skip_bad_boxes=args.skip_bad_boxes)
     windows = road.make_windows(ann, downsample=args.downsample, seq_len=args.seq_len, stride=args.stride)

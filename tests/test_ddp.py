@@ -32,7 +32,8 @@ import numpy as np
 import pytest
 import torch
 
-from sglib import distributed, experiments
+from sglib.learn import distributed
+from sglib.runs import experiments
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.data.depth import load_rgb, median_in_boxes, normalise_rid
@@ -50,7 +51,8 @@ RANK_SCRIPT = """
 import os, sys
 from pathlib import Path
 import numpy as np
-from sglib import distributed, experiments
+from sglib.learn import distributed
+from sglib.runs import experiments
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.learn.distributed import predict_frame_rids, record_steps

@@ -1,4 +1,4 @@
-"""sglib.proximity and sglib.depth: thresholds, box medians, the three backends, caching."""
+"""sglib.core.proximity and sglib.data.depth: thresholds, box medians, the three backends, caching."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sglib import depth
+from sglib.data import depth
 from sglib.data.depth import (
     DptDepth,
     FileDepth,

@@ -1,4 +1,4 @@
-"""Fidelity and contrastivity (sglib.fidelity): occlusion on collated batches, salient vs
+"""Fidelity and contrastivity (sglib.analysis.fidelity): occlusion on collated batches, salient vs
 random with a model whose output depends on one agent class, hand-computed
 contrastivity, and the cached report of a real run on the road_mini fixture."""
 
@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from sglib import experiments, fidelity, results
+from sglib.runs import experiments, results
+from sglib.analysis import fidelity
 from sglib.data.batch import SequenceBatch
 from sglib.learn.metrics import f1_scores
 

@@ -1,4 +1,4 @@
-"""sglib.graphs (scene graphs, collate) and sglib.dataset.load_sequences on road_mini."""
+"""sglib.data.graphs (scene graphs, collate) and sglib.data.dataset.load_sequences on road_mini."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from sglib import dataset as dataset_module
-from sglib import paths
+from sglib.data import dataset as dataset_module
+from sglib.core import paths
 from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.data.graphs import build_scene_graphs, collate, feature_names

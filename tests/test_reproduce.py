@@ -8,7 +8,8 @@ import json
 import nbformat
 import pytest
 
-from sglib import paths, reproduce
+from sglib.core import paths
+from sglib import reproduce
 from sglib.cli import main
 from sglib.core.errors import InputError
 

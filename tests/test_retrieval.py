@@ -1,4 +1,4 @@
-"""Similar-scene retrieval (sglib.retrieval): precision@k and AP against hand-computed
+"""Similar-scene retrieval (sglib.analysis.retrieval): precision@k and AP against hand-computed
 values, leave-one-out, the nearest scenes of a run built on the road_mini fixture, its
 figure, and ``sglib retrieve`` on good and bad input."""
 
@@ -11,7 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sglib import cli, results, retrieval, stats
+from sglib import cli
+from sglib.runs import results
+from sglib.analysis import retrieval
+from sglib.core import stats
 from sglib.core.atomic import write_json
 from sglib.core.config import profile_config
 from sglib.core.errors import InputError

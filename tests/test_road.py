@@ -1,4 +1,4 @@
-"""sglib.road and ``sglib data summary`` on the hand-made fixture (fixtures/road_mini/README.md)."""
+"""sglib.data.road and ``sglib data summary`` on the hand-made fixture (fixtures/road_mini/README.md)."""
 
 from __future__ import annotations
 

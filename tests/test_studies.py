@@ -1,4 +1,4 @@
-"""Studies beyond the paper (sglib.studies) on the hand-written ROAD fixture, smoke sizes, 1 epoch."""
+"""Studies beyond the paper (sglib.runs.studies) on the hand-written ROAD fixture, smoke sizes, 1 epoch."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sglib import experiments, results, studies
+from sglib.runs import experiments, results, studies
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
 from sglib.report.tables import COLUMNS

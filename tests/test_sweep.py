@@ -13,7 +13,9 @@ import pandas as pd
 import pytest
 import torch
 
-from sglib import paths, results, sweep
+from sglib.core import paths
+from sglib.runs import results
+from sglib.learn import sweep
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.core.errors import InputError

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sglib import synth
+from sglib.synth import build as synth
 from sglib.data.depth import FileDepth, box_rids
 from sglib.core.errors import InputError
 from sglib.core.proximity import proximity_from_rid

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import csv
 
-from sglib import results, tables
+from sglib.runs import results
+from sglib.report import tables
 from sglib.core.atomic import write_json
 from sglib.core.config import MODE_TITLES, MODES
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from sglib import experiments, results
+from sglib.runs import experiments, results
 from sglib.learn.train import (
     ActionPrediction,
     ContrastivePretraining,

@@ -117,7 +117,7 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
     """Predictions of ``model`` on each batch before and after every occlusion.
 
     ``model(batch)`` returns ``(logits, out)`` with ``out.node_scores``, ``out.kept`` and
-    ``out.temporal_weights`` (as :class:`~sglib.train.ActionPrediction`). Returns per
+    ``out.temporal_weights`` (as :class:`~sglib.learn.train.ActionPrediction`). Returns per
     sequence ``y_true``, ``pred``, ``probs``; for ``spatial`` (one row per k) and
     ``temporal`` (one row), ``<kind>_salient_{pred,prob,removed}`` (rows, S) and
     ``<kind>_random_{...}`` (rows, draws, S), where ``prob`` is the probability of the
@@ -171,7 +171,7 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
 # -- fidelity ------------------------------------------------------------------------------
 
 def weighted_f1(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> np.ndarray:
-    """Support-weighted F1 (as :func:`sglib.metrics.f1_scores`) of each row of ``(..., S)``
+    """Support-weighted F1 (as :func:`sglib.learn.metrics.f1_scores`) of each row of ``(..., S)``
     label and prediction arrays, vectorised over the leading axes."""
     y_true, y_pred = np.broadcast_arrays(np.asarray(y_true), np.asarray(y_pred))
     lead = y_true.shape[:-1]

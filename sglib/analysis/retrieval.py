@@ -18,7 +18,7 @@ label, from a run's ``embeddings.npz`` only:
   ranking's expected precision@k).
 
 Confidence intervals are seeded percentile bootstraps over queries (:func:`resample`,
-:func:`interval`; tables with intervals: :func:`ci_table`; shared with :mod:`sglib.fidelity`). :func:`retrieve` lists one query's
+:func:`interval`; tables with intervals: :func:`ci_table`; shared with :mod:`sglib.analysis.fidelity`). :func:`retrieve` lists one query's
 nearest training scenes; :func:`register_cli` adds ``sglib retrieve``.
 """
 
@@ -234,7 +234,7 @@ def choose_query(run: str, quantile: float = 0.5) -> int:
 # -- command line --------------------------------------------------------------------------
 
 def _cmd_retrieve(args: argparse.Namespace) -> int:
-    """The k training scenes nearest to one validation sequence (sglib.retrieval.retrieve)."""
+    """The k training scenes nearest to one validation sequence (sglib.analysis.retrieval.retrieve)."""
     from sglib import session
 
     config = session.setup(args.profile)

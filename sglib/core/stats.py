@@ -1,5 +1,5 @@
 """Bootstrap confidence intervals over sequences and CSV tables with intervals, shared by
-the explanation metrics (sglib.fidelity) and the retrieval metrics (sglib.retrieval)."""
+the explanation metrics (sglib.analysis.fidelity) and the retrieval metrics (sglib.analysis.retrieval)."""
 
 from __future__ import annotations
 

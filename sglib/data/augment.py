@@ -2,7 +2,7 @@
 
 Two stochastic augmentations, chained and drawn independently for every scene graph:
 dropping ``visible`` agent nodes, and moving an agent's proximity one class up or down.
-Both work on a collated :class:`~sglib.batch.SequenceBatch` with whole-batch tensor ops
+Both work on a collated :class:`~sglib.data.batch.SequenceBatch` with whole-batch tensor ops
 (per-graph Python augmentation costs several times the model's forward and backward),
 and draw from a ``torch.Generator`` so the same seed gives the same views.
 

@@ -10,7 +10,7 @@ one lane or on one crossing interact, which the ego-centric star alone cannot ex
 
 Graphs of many frames live in one flat :class:`SceneGraphStore` (CSR pointers over
 nodes and edges, edges in frame-local ids); :func:`collate` gathers any set of frames
-into a :class:`~sglib.batch.SequenceBatch` with a few vectorised tensor ops.
+into a :class:`~sglib.data.batch.SequenceBatch` with a few vectorised tensor ops.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 The paper pretrains with batch 256 (Experimental Setup); under DDP that batch is the
 *global* one: each of the W processes draws ``batch / W`` sequences (Lightning's
 DistributedSampler shards the training split), augments them from its own generator
-stream, and :meth:`sglib.train.ContrastivePretraining.contrastive_loss` gathers every
+stream, and :meth:`sglib.learn.train.ContrastivePretraining.contrastive_loss` gathers every
 process's projections, so each process computes InfoNCE over the whole global batch and
 DDP's averaged gradient is the one-device gradient of that batch.
 
@@ -143,7 +143,7 @@ class FrameImages(Dataset):
 
 class DepthPredictor(pl.LightningModule):
     """Box RIDs of a batch of :class:`FrameImages` from a backend's ``rid_maps(images)``
-    (e.g. :class:`sglib.depth.DptDepth`); ``predict_step`` returns ``(row, rids)`` pairs.
+    (e.g. :class:`sglib.data.depth.DptDepth`); ``predict_step`` returns ``(row, rids)`` pairs.
 
     A backend whose ``model`` is a torch module has it registered here, so Lightning moves
     it to each process's device; the backend's ``device`` attribute follows.
@@ -221,7 +221,7 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
     """Contrastive pretraining (Eq. 1) under the given Lightning strategy; prints the run folder."""
     from pytorch_lightning.utilities import rank_zero_only
 
-    from sglib import experiments, results
+    from sglib.runs import experiments, results
     from sglib.data.dataset import load_sequences
 
     config = pretrain_config(

@@ -2,7 +2,7 @@
 
 MR-GCN layers -> SAGPool -> add readout + Linear (one embedding per frame) -> LSTM-attn
 (one context vector per sequence). One forward runs over a whole collated
-:class:`~sglib.batch.SequenceBatch` of B*T graphs; per-graph embeddings are reshaped to
+:class:`~sglib.data.batch.SequenceBatch` of B*T graphs; per-graph embeddings are reshaped to
 (B, T, .) using graph = seq * T + t.
 """
 

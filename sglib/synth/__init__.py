@@ -3,6 +3,6 @@
 Imports only from :mod:`sglib.core`.
 """
 
-from sglib.synth.generate import ANNOTATION_FILE, GENERATOR_VERSION, META_FILE, ensure_dataset, generate, plan
+from sglib.synth.build import ANNOTATION_FILE, GENERATOR_VERSION, META_FILE, ensure_dataset, generate, plan
 
 __all__ = ["ANNOTATION_FILE", "GENERATOR_VERSION", "META_FILE", "ensure_dataset", "generate", "plan"]

@@ -13,7 +13,7 @@ offset; once the ego's path is integrated it places the agents that cause the ac
 before it (the cue) with varying reaction delays. Background agents (pedestrians, oncoming
 and same-way traffic) and decoys (scenes that look like a cue but are not followed by the
 action) fill every stretch. Every agent is a :class:`Track` of route coordinates;
-:mod:`sglib.synth_camera` turns tracks into boxes, depths and labels.
+:mod:`sglib.synth.camera` turns tracks into boxes, depths and labels.
 """
 
 from __future__ import annotations

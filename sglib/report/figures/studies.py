@@ -1,4 +1,4 @@
-"""Figures of the studies beyond the paper (sglib.studies), drawn from the runs' saved metrics:
+"""Figures of the studies beyond the paper (sglib.runs.studies), drawn from the runs' saved metrics:
 weighted F1 against the share of labels, the ablation bars, and the spread over seeds."""
 
 from __future__ import annotations

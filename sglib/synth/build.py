@@ -9,7 +9,7 @@
 
 A dataset is planned as a whole so the ego-action shares over annotated frames follow ROAD
 trainval's: the number of runs of each class and their lengths are drawn around ROAD's and
-scaled to its frame shares, then composed into episodes (:mod:`sglib.synth_world`) dealt to
+scaled to its frame shares, then composed into episodes (:mod:`sglib.synth.world`) dealt to
 the videos. Each video is simulated from its own seed (:class:`numpy.random.SeedSequence` of
 the dataset seed and the video index), so a seed gives byte-identical JSON whatever the number
 of worker processes. docs/mini_road.md explains the world, its causes, ambiguity and noise.
