@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test unit nbval reproduce bench clean
+.PHONY: venv test unit nbval reproduce verify status bench clean
 
 venv: $(STAMP)
 
@@ -29,8 +29,16 @@ nbval: venv
 
 test: unit nbval
 
+# `make reproduce FORCE=1` retrains even where cached runs exist.
 reproduce: venv
-	$(VENV)/bin/sglib reproduce --profile paper
+	$(VENV)/bin/sglib reproduce --profile paper $(if $(FORCE),--force)
+
+# Retrain the five paper runs in a temporary folder; compare predictions and F1 table byte for byte.
+verify: venv
+	$(VENV)/bin/sglib verify --profile paper
+
+status: venv
+	$(VENV)/bin/sglib status
 
 bench: venv
 	$(PY) benchmarks/run.py

@@ -1,7 +1,8 @@
 """The ``sglib`` command line: argparse subcommands, one small function each.
 
-To add a command, write ``_cmd_<group>_<name>(args) -> int`` and register it in
-:func:`build_parser` (keep heavy imports inside the command so ``sglib --help`` stays fast).
+Every argparse definition lives here. To add a command, write ``_cmd_<group>_<name>(args)
+-> int`` and an ``_add_<name>_command(commands)`` listed in :func:`build_parser`; keep heavy
+imports inside the command so ``sglib --help`` stays fast.
 Bad input raises :class:`~sglib.core.errors.InputError`; :func:`main` prints it on one line
 to stderr and returns 2.
 """
@@ -9,21 +10,23 @@ to stderr and returns 2.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
+from pathlib import Path
 
 from sglib import __version__
+from sglib.core.config import PROFILE_NAMES
 from sglib.core.errors import InputError
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
-    """Counts of a ROAD annotation file and its sample windows (sglib.data.road.summarize)."""
+    """Counts of a ROAD annotation file and its sample windows (sglib.data.windows.summarize)."""
     from sglib.data import road
+    from sglib.data.windows import make_windows, summarize
 
     ann = road.load_annotations(args.road_root, skip_bad_boxes=args.skip_bad_boxes)
-    windows = road.make_windows(ann, downsample=args.downsample, seq_len=args.seq_len, stride=args.stride)
-    summary = road.summarize(ann, windows)
+    windows = make_windows(ann, downsample=args.downsample, seq_len=args.seq_len, stride=args.stride)
+    summary = summarize(ann, windows)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -48,7 +51,7 @@ def _add_data_commands(commands) -> None:
     summary.add_argument("--json", action="store_true", help="print one JSON object")
     summary.set_defaults(func=_cmd_data_summary)
     build = data_commands.add_parser("build", help="generate the embedded synthetic dataset (mini-ROAD) into the cache")
-    build.add_argument("--profile", choices=("paper", "smoke"), default="paper")
+    build.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
     build.add_argument("--seed", type=int, default=0)
     build.set_defaults(func=_cmd_data_build)
 
@@ -87,7 +90,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _add_reproduce_command(commands) -> None:
     parser = commands.add_parser("reproduce", help="regenerate every table and figure (papermill over notebooks/)")
-    parser.add_argument("--profile", choices=("paper", "smoke"), default="paper")
+    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks (name or number, e.g. 07_umap or 07)")
     parser.add_argument("--from", dest="start_from", metavar="NAME", help="run from this notebook on")
     parser.add_argument("--road-root", metavar="DIR", help="run on the real ROAD dataset in DIR instead of mini-ROAD")
@@ -98,28 +101,184 @@ def _add_reproduce_command(commands) -> None:
     parser.set_defaults(func=_cmd_reproduce)
 
 
-#: Commands whose modules import Lightning (seconds): registered only when asked for,
-#: so ``sglib --help`` and ``sglib data ...`` stay fast.
-_HEAVY_COMMANDS = {
-    "train": ("sglib.learn.distributed", "train models (one device or several with Lightning DDP)"),
-    "sweep": ("sglib.learn.sweep", "Optuna sweep of the pretraining hyperparameters"),
-    "retrieve": ("sglib.analysis.retrieval", "training scenes nearest to a validation sequence in the embedding"),
-}
+def _cmd_train_pretrain(args: argparse.Namespace) -> int:
+    """Contrastive pretraining (Eq. 1) under the given Lightning strategy; prints the run folder."""
+    from pytorch_lightning.utilities import rank_zero_only
+
+    from sglib.data.dataset import load_sequences
+    from sglib.learn.distributed import pretrain_config
+    from sglib.runs import experiments, results
+
+    config = pretrain_config(args.profile, road_root=args.road_root, batch_size=args.batch_size,
+                             accelerator=args.accelerator, devices=args.devices, strategy=args.strategy,
+                             num_nodes=args.num_nodes)
+    name = experiments.pretrain(config, load_sequences(config), force=args.force)
+    rank_zero_only(print)(results.run_dir(name, config))
+    return 0
 
 
-def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+def _add_train_command(commands) -> None:
+    train = commands.add_parser("train", help="train models (one device or several with Lightning DDP)")
+    train_commands = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
+    pretrain = train_commands.add_parser(
+        "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)")
+    pretrain.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    pretrain.add_argument("--road-root", metavar="DIR", help="train on the real ROAD dataset in DIR instead of mini-ROAD")
+    pretrain.add_argument("--accelerator", choices=("cpu", "gpu", "auto"), default="cpu")
+    pretrain.add_argument("--devices", type=int, default=1, metavar="N", help="processes (devices) per node (default 1)")
+    pretrain.add_argument("--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto")
+    pretrain.add_argument("--num-nodes", type=int, default=1, metavar="N", help="nodes (default 1)")
+    pretrain.add_argument("--batch-size", type=int, metavar="B",
+                          help="global batch, split evenly over devices x nodes (default: the profile's, 256 in paper)")
+    pretrain.add_argument("--force", action="store_true", help="retrain even when a cached run exists")
+    pretrain.set_defaults(func=_cmd_train_pretrain)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Optuna sweep of the pretraining hyperparameters; prints the best trial."""
+    import optuna
+
+    from sglib.core import paths
+    from sglib.core.config import profile_config
+    from sglib.data.dataset import load_sequences
+    from sglib.runs.sweep import run_sweep, sweeps_dir
+
+    config = profile_config(args.profile, seed=args.seed)
+    if args.road_root:
+        config = config.override(data={"road_root": args.road_root})
+    paths.route_outputs(config)  # the guard: only the canonical run writes into paper_results/
+    study = run_sweep(config, load_sequences(config), trials=args.trials, storage=args.storage, study_name=args.study_name,
+                      timeout=args.timeout, sampler_seed=args.sampler_seed)
+    finished = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
+    print(f"{len(study.trials)} trials ({len(finished)} complete); table: {sweeps_dir() / study.study_name}.csv")
+    if finished:
+        best = study.best_trial
+        print(f"best: trial {best.number}, val_loss {best.value:.4f}, run {best.user_attrs.get('run')}")
+        print(json.dumps(best.params, indent=2, sort_keys=True))
+    return 0
+
+
+def _add_sweep_command(commands) -> None:
+    trials = 13  # the paper's 13 sweep runs (Hyperparameter Tuning); sglib.runs.sweep imports Optuna
+    parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)")
+    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    parser.add_argument("--road-root", metavar="DIR", help="sweep on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser.add_argument("--trials", type=int, default=trials, metavar="N", help=f"trials to add to the study (default {trials}, as the paper)")
+    parser.add_argument("--storage", metavar="URL",
+                        help="Optuna database URL shared by workers (default: sqlite under <results>/sweeps/)")
+    parser.add_argument("--study-name", metavar="NAME", help="study name (default pretrain-<profile>)")
+    parser.add_argument("--timeout", type=float, metavar="S", help="stop starting trials after S seconds")
+    parser.add_argument("--seed", type=int, default=0, help="training seed of every trial (default 0)")
+    parser.add_argument("--sampler-seed", type=int, default=0, metavar="S",
+                        help="TPE sampler seed; give each concurrent worker its own (default 0)")
+    parser.set_defaults(func=_cmd_sweep)
+
+def _cmd_retrieve(args: argparse.Namespace) -> int:
+    """The k training scenes nearest to one validation sequence (sglib.runs.similar_scenes.retrieve)."""
+    from sglib import session
+    from sglib.runs import results
+    from sglib.runs.similar_scenes import METRIC, query_scene, retrieve
+
+    config = session.setup(args.profile)
+    run = results.run_names(config).get(args.run, args.run)
+    scenes = retrieve(run, args.query, args.k)
+    query = query_scene(run, args.query)
+    if args.figure:
+        _save_figure(run, args.query, args.k, Path(args.figure))
+    if args.json:
+        print(json.dumps({"run": run, "metric": METRIC, "query": query._asdict(), "neighbours": [s._asdict() for s in scenes]}, indent=2))
+    else:
+        print(f"query  val #{args.query}: window {query.window}  {query.label}  {query.video}  frames {_frames(query)}")
+        for rank, s in enumerate(scenes, 1):
+            print(f"{rank:>5}  window {s.window}  d={s.distance:.4f}  {s.label}  {s.video}  frames {_frames(s)}")
+    return 0
+
+
+def _frames(scene) -> str:
+    return ",".join(map(str, scene.frames))
+
+
+def _save_figure(run: str, query: int, k: int, path: Path) -> None:
+    from sglib.core.atomic import atomic_path
+
+    suffix = path.suffix.lstrip(".").lower()
+    if suffix not in ("png", "pdf", "svg"):
+        raise InputError(f"{path}: unsupported figure format {suffix!r} (use .png, .pdf or .svg)")
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    from sglib.report.figures.explanations import retrieval_examples
+    from sglib.runs.similar_scenes import image_root, query_scene, retrieve
+
+    fig = retrieval_examples([query_scene(run, query), *retrieve(run, query, k)], image_root(run), run)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=suffix, dpi=150, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _add_retrieve_command(commands) -> None:
+    parser = commands.add_parser("retrieve", help="training scenes nearest to a validation sequence in the embedding")
+    parser.add_argument("--run", default="pf", metavar="RUN",
+                        help="pf, url, baseline_aug, baseline_no_aug, pretrain, or a run folder name (default pf)")
+    parser.add_argument("--query", type=int, required=True, metavar="N", help="position in the run's validation split")
+    parser.add_argument("--k", type=int, default=5, metavar="K", help="neighbours to list (default 5)")
+    parser.add_argument("--profile", choices=PROFILE_NAMES, default=None,
+                        help="results of this profile (default: SGLIB_PROFILE, else paper)")
+    parser.add_argument("--figure", metavar="PATH", help="also draw the query's and the neighbours' last frames to PATH")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=_cmd_retrieve)
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    """Every run folder as fresh, stale or missing (sglib.runs.status), without training."""
+    from sglib.core import paths
+    from sglib.core.config import profile_config
+    from sglib.runs.status import status
+
+    folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
+    rows = status(folder, args.profile)
+    if args.json:
+        print(json.dumps({"results": str(folder), "runs": rows}, indent=2))
+    else:
+        for row in rows:
+            print(f"{row['state']:<8} {row['run']}" + (f"  ({row['reason']})" if row["reason"] else ""))
+    return 0
+
+
+def _add_status_command(commands) -> None:
+    parser = commands.add_parser("status", help="list run folders as fresh, stale or missing, without training")
+    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    parser.add_argument("--results", metavar="DIR", help="results folder (default: the profile's)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=_cmd_status)
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    """Retrain the paper's five runs into a temporary folder and compare with the committed ones."""
+    from sglib.verify import verify
+
+    return verify(args.profile, committed=Path(args.committed) if args.committed else None, road_root=args.road_root)
+
+
+def _add_verify_command(commands) -> None:
+    parser = commands.add_parser("verify", help="retrain the five paper runs and compare predictions and F1 table byte for byte")
+    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    parser.add_argument("--road-root", metavar="DIR", help="train on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser.add_argument("--committed", metavar="DIR", help="folder to compare with (default: paper_results/)")
+    parser.set_defaults(func=_cmd_verify)
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sglib",
         description="Explainable action prediction through self-supervision on scene graphs.")
     parser.add_argument("--version", action="version", version=f"sglib {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    _add_data_commands(commands)
-    _add_reproduce_command(commands)
-    for name, (module, help_text) in _HEAVY_COMMANDS.items():
-        if argv and argv[0] == name:
-            importlib.import_module(module).register_cli(commands)
-        else:
-            commands.add_parser(name, help=help_text)
+    for add in (_add_data_commands, _add_reproduce_command, _add_train_command, _add_sweep_command, _add_retrieve_command,
+                _add_status_command, _add_verify_command):
+        add(commands)
     return parser
 
 
@@ -127,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run one sglib command; returns the exit status (2 for bad input or usage)."""
     try:
         argv = sys.argv[1:] if argv is None else argv
-        args = build_parser(argv).parse_args(argv)
+        args = build_parser().parse_args(argv)
     except SystemExit as exit_request:  # --help, --version, usage errors
         return exit_request.code if isinstance(exit_request.code, int) else 0
     try:

@@ -1,4 +1,4 @@
-"""``sglib reproduce``: papermill runs the numbered notebooks in order (DESIGN.md).
+"""``sglib reproduce``: papermill runs the numbered notebooks in order (docs/design.md).
 
 Each notebook runs with kernel python3 and the repository root as working directory;
 executed copies go to ``build/notebooks/<profile>/``. One progress line per notebook;
@@ -8,6 +8,7 @@ notebook does not declare in its ``parameters`` cell are rejected before anythin
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -95,6 +96,7 @@ def run(
                 cwd=str(paths.REPO_ROOT),
                 execution_timeout=cell_timeout,
                 progress_bar=False,
+                stderr_file=sys.stderr,  # live training progress (sglib.runs.experiments) as the notebook runs
             )
         except PapermillExecutionError as error:
             # papermill inserts one cell of injected parameters after the tagged cell

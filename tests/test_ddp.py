@@ -158,11 +158,9 @@ def test_pretrain_config_keeps_the_global_batch():
 
 
 def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
-    import argparse
+    from sglib import cli
 
-    parser = argparse.ArgumentParser(prog="sglib")
-    distributed.register_cli(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["train", "pretrain", "--profile", "smoke", "--road-root", str(tmp_path), "--devices", "2",
+    args = cli.build_parser().parse_args(["train", "pretrain", "--profile", "smoke", "--road-root", str(tmp_path), "--devices", "2",
                               "--strategy", "ddp", "--accelerator", "cpu", "--batch-size", "8", "--force"])
     seen = {}
     monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")

@@ -1,4 +1,5 @@
-"""sglib.core.proximity and sglib.data.depth: thresholds, box medians, the three backends, caching."""
+"""sglib.core.proximity and sglib.data.depth: thresholds, box medians, the backends, the shared
+normalisation rule, the estimated backend's calibrated error model, caching."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import pytest
 from sglib.data import depth
 from sglib.data.depth import (
     DptDepth,
+    EstimatedDepth,
     FileDepth,
     GroundDepth,
     box_rids,
@@ -169,6 +171,7 @@ def test_file_depth_box_rids(road_copy):
     for r in rows:
         video, frame = int(ann.frames.video[r]), int(ann.frames.frame[r])
         maps[r] = write_png(depth_png(ann, video, frame), rng.random((height, width)))
+    maps = {r: normalise_rid(m) for r, m in maps.items()}  # the one rule: per-frame min-max
     backend = FileDepth()
     assert backend.depth_path(ann, rows[0]) == depth_png(ann, A, 1)
     r0 = rows[0]
@@ -188,10 +191,24 @@ def test_file_depth_box_rids(road_copy):
 
 
 def test_file_depth_box_rids_on_a_constant_map(road_copy):
+    """A constant map has no range: min-max makes it 0, as for DPT."""
     ann = load_annotations(road_copy)
     row = row_of(ann, A, 6)
-    stored = write_png(depth_png(ann, A, 6), np.full((10, 10), 0.25))
-    np.testing.assert_array_equal(FileDepth().frame_rids(ann, [row])[0], [stored[0, 0]] * 2)
+    write_png(depth_png(ann, A, 6), np.full((10, 10), 0.25))
+    np.testing.assert_array_equal(FileDepth().frame_rids(ann, [row])[0], [0.0, 0.0])
+
+
+def test_file_depth_normalises_min_max(road_copy):
+    """A stored map from 0.2 to 0.6 reads as 0 to 1; mini-ROAD's maps (sky 0, max 1) read unchanged."""
+    ann = load_annotations(road_copy)
+    row = row_of(ann, A, 1)
+    ramp = np.linspace(0.2, 0.6, 12 * 16).reshape(12, 16)
+    stored = write_png(depth_png(ann, A, 1), ramp)
+    got = FileDepth().rid_map(ann, row)
+    assert got.min() == 0.0 and got.max() == 1.0
+    np.testing.assert_allclose(got, (stored - stored.min()) / (stored.max() - stored.min()), atol=1e-6)
+    exact = write_png(depth_png(ann, A, 1), np.concatenate([np.zeros((4, 16)), np.linspace(0.1, 1, 8 * 16).reshape(8, 16)]))
+    np.testing.assert_allclose(FileDepth().rid_map(ann, row), exact, atol=1e-7)
 
 
 def test_file_depth_frame_without_boxes_needs_no_png(road_copy):
@@ -342,13 +359,29 @@ def test_dpt_folder_without_config_is_an_input_error(tmp_path, offline):
 
 # --- make_backend --------------------------------------------------------------------------
 
-def test_make_backend_auto_picks_files_when_depth_exists(road_copy):
+def test_make_backend_auto_picks_estimated_when_depth_exists(road_copy):
+    """auto on mini-ROAD estimates depth, as the paper's pipeline does; files stays the exact option."""
     ann = load_annotations(road_copy)
     assert isinstance(make_backend("auto", ann), GroundDepth)
+    with pytest.raises(InputError, match="estimated"):
+        make_backend("estimated", ann)
     (road_copy / "depth").mkdir()
-    assert isinstance(make_backend("auto", ann), FileDepth)
+    assert isinstance(make_backend("auto", ann), EstimatedDepth)
+    assert isinstance(make_backend("estimated", ann), EstimatedDepth)
     assert isinstance(make_backend("ground", ann), GroundDepth)
     assert isinstance(make_backend("files", ann), FileDepth)
+    assert depth.resolve_backend("auto", ann) == "estimated" and depth.resolve_backend("files", ann) == "files"
+
+
+def test_estimated_backend_takes_the_mini_road_seed(road_copy):
+    ann = load_annotations(road_copy)
+    (road_copy / "depth").mkdir()
+    assert make_backend("estimated", ann).seed == 0  # no MINI_ROAD.json
+    (road_copy / depth.MINI_ROAD_META).write_text('{"seed": 7}')
+    backend = make_backend("auto", ann)
+    assert backend.seed == 7 and "seed7" in backend.cache_tag
+    assert depth.backend_tag("auto", ann) == backend.cache_tag
+    assert depth.backend_tag("files", ann) == FileDepth().cache_tag and depth.backend_tag("ground", ann) == "ground"
 
 
 def test_make_backend_auto_takes_dpt_with_weights(road_copy, tiny_dpt, offline):
@@ -416,6 +449,22 @@ def test_box_rids_cache_computes_only_new_frames(road_ann, tmp_path):
     assert len(uncached.calls) == 2
 
 
+def test_box_rids_cache_of_another_tag_is_recomputed(road_ann, tmp_path):
+    """A cache written under another normalisation, error model or seed (or none: old files) is redone."""
+    cache = tmp_path / "rids.npz"
+    rows = [row_of(road_ann, A, 1)]
+    box_rids(road_ann, rows, CountingBackend(0.25), cache)
+    tagged = CountingBackend(0.5)
+    tagged.cache_tag = "counting/v2"
+    assert (box_rids(road_ann, rows, tagged, cache)[boxes_in(road_ann, rows)] == 0.5).all()
+    assert tagged.calls == [rows]
+    with open(cache, "wb") as handle:  # a cache from before tags: rid and done only
+        np.savez(handle, rid=np.zeros(len(road_ann.boxes.box), np.float32), done=np.ones(len(road_ann.frames), bool))
+    again = CountingBackend(0.75)
+    assert (box_rids(road_ann, rows, again, cache)[boxes_in(road_ann, rows)] == 0.75).all()
+    assert again.calls == [rows]
+
+
 def test_box_rids_interrupted_write_leaves_no_partial_cache(road_ann, tmp_path, monkeypatch):
     folder = tmp_path / "depth"
     cache = folder / "rids.npz"
@@ -445,3 +494,158 @@ def test_box_rids_interrupted_write_leaves_no_partial_cache(road_ann, tmp_path, 
     rid = box_rids(road_ann, rows + [row_of(road_ann, A, 6)], retry, cache)
     assert retry.calls == [[row_of(road_ann, A, 6)]]  # frame 1 from the cache, frame 6 redone
     assert (rid[boxes_in(road_ann, rows)] == 0.25).all()
+
+
+# --- estimated backend: the calibrated error model ----------------------------------------
+
+H, W, CY, FOCAL, CAM_H = 240, 320, 0.42 * 240, 200.0, 1.5  # mini-ROAD's camera
+#: (left pixel, depth m, width m, height m): cars 1.8 x 1.5 m, pedestrians 0.6 x 1.7 m, side by side
+FRAME_BOXES = ((0, 3, 1.8, 1.5), (130, 5, 0.6, 1.7), (160, 8, 1.8, 1.5), (210, 12, 0.6, 1.7), (225, 20, 1.8, 1.5),
+               (250, 30, 0.6, 1.7), (260, 45, 1.8, 1.5), (275, 55, 0.6, 1.7), (300, 40, 1.8, 1.5))
+
+
+def mini_road_frame() -> tuple[np.ndarray, np.ndarray]:
+    """A mini-ROAD-like true RID map (flat ground, zero sky, boxes at their near depth; max 1)
+    and its normalised boxes, as sglib.synth.render paints them."""
+    rows = np.arange(H) + 0.5
+    inverse = np.repeat((np.clip(rows - CY, 0, None) / (FOCAL * CAM_H))[:, None], W, axis=1)
+    boxes = []
+    for u0, z, w, h in FRAME_BOXES:
+        v1 = CY + FOCAL * CAM_H / z
+        box = [u0, v1 - FOCAL * h / z, min(u0 + FOCAL * w / z, W), v1]
+        inverse[int(box[1]) : int(np.ceil(box[3])), int(box[0]) : int(np.ceil(box[2]))] = 1 / z
+        boxes.append(box)
+    return (inverse / inverse.max()).astype(np.float32), np.array(boxes) / [W, H, W, H]
+
+
+def estimate(truth, seed, scale=depth.ERROR_SCALE):
+    return normalise_rid(depth.simulate_estimate(truth, np.random.default_rng(seed), scale))
+
+
+def test_mini_road_constants_match_the_generator():
+    from sglib.synth.build import META_FILE
+    from sglib.synth.camera import GROUND_MAX_INVD
+
+    assert depth.MINI_ROAD_NEAREST_M == pytest.approx(1 / GROUND_MAX_INVD, rel=1e-12)
+    assert depth.MINI_ROAD_META == META_FILE
+    assert depth.EVAL_MIN_RID == pytest.approx(1 / (80 * GROUND_MAX_INVD))
+
+
+def test_alignment_recovers_scale_and_shift_and_scores_an_affine_copy_exact():
+    truth, boxes = mini_road_frame()
+    s, t = depth.align_scale_shift((truth - 0.3) / 2.5, truth)
+    assert s == pytest.approx(2.5) and t == pytest.approx(0.3)
+    pixels, box_flags = depth.alignment_errors(4.0 * truth + 7.0, truth, boxes)
+    assert len(pixels) == (truth >= depth.EVAL_MIN_RID).sum() and not pixels.any() and not box_flags.any()
+    doubled, _ = depth.alignment_errors(np.where(np.arange(W) < W // 2, truth, 2 * truth), truth)
+    assert 0.2 < doubled.mean() < 0.8  # half the image off by a factor 2 is not alignable
+
+
+def test_error_model_matches_dpt_large_kitti_delta():
+    """Ranftl et al. 2021: 8.46 % of KITTI pixels off by > 1.25 after scale-and-shift alignment."""
+    truth, boxes = mini_road_frame()
+    pixel, box = [], []
+    for seed in range(150):
+        p, b = depth.alignment_errors(estimate(truth, seed), truth, boxes)
+        pixel.append(p.mean())
+        box.append(b)
+    assert depth.DPT_KITTI_DELTA == 0.0846
+    assert abs(np.mean(pixel) - depth.DPT_KITTI_DELTA) < 0.01
+    box = np.array(box)
+    rid = median_in_boxes(truth, boxes)
+    near, far = box[:, rid > 0.3].mean(), box[:, rid < 0.15].mean()
+    assert near < depth.DPT_KITTI_DELTA < far  # near boxes err less than pixels on average, far more
+    blur_only = np.mean([depth.alignment_errors(estimate(truth, s, scale=0.0), truth)[0].mean() for s in range(3)])
+    assert blur_only < 0.02  # the calibrated share comes from the random error, not from the blur
+
+
+def test_small_and_far_boxes_err_more():
+    truth, boxes = mini_road_frame()
+    rid = median_in_boxes(truth, boxes)
+    height = (boxes[:, 3] - boxes[:, 1]) * H
+    flags = np.array([depth.alignment_errors(estimate(truth, seed), truth, boxes)[1] for seed in range(150)])
+    far_small, near_large = (rid < 0.1) & (height < 16), (rid > 0.25) & (height > 30)
+    assert far_small.sum() >= 3 and near_large.sum() >= 3
+    assert flags[:, far_small].mean() > 5 * max(flags[:, near_large].mean(), 0.01)
+    # without random error, only the blur: background bleeds into the medians of small boxes only
+    ratio = median_in_boxes(estimate(truth, 0, scale=0.0), boxes) / rid
+    assert np.abs(ratio[height > 30] - 1).max() < 0.02
+    assert np.abs(ratio[height < 8] - 1).max() > 0.1
+
+
+def test_estimate_is_affine_ambiguous_until_normalised():
+    truth, _ = mini_road_frame()
+    raw = [depth.simulate_estimate(truth, np.random.default_rng(seed)) for seed in (0, 1)]
+    assert all(r.min() > 0 or r.max() > 1.001 for r in raw)  # an arbitrary per-frame scale and shift
+    assert abs(raw[0].max() - raw[1].max()) > 1e-3
+    np.testing.assert_allclose(normalise_rid(3.5 * raw[0] - 2.0), normalise_rid(raw[0]), atol=1e-6)
+    out = normalise_rid(raw[0])
+    assert out.min() == 0.0 and out.max() == 1.0
+
+
+def write_depth_pngs(ann, seed=0, size=(24, 32)):
+    rng = np.random.default_rng(seed)
+    for r in box_rows_with_boxes(ann):
+        video, frame = int(ann.frames.video[r]), int(ann.frames.frame[r])
+        ramp = np.repeat(np.linspace(0, 1, size[0])[:, None], size[1], axis=1)
+        write_png(depth_png(ann, video, frame), ramp * rng.uniform(0.5, 1.0, size))
+
+
+def test_estimated_depth_is_deterministic_per_frame(road_copy):
+    ann = load_annotations(road_copy)
+    write_depth_pngs(ann)
+    rows = box_rows_with_boxes(ann)
+    backend = EstimatedDepth(seed=3)
+    first = backend.frame_rids(ann, rows)
+    reverse = backend.frame_rids(ann, rows[::-1])[::-1]
+    alone = [EstimatedDepth(seed=3).frame_rids(ann, [r])[0] for r in rows]
+    for a, b, c in zip(first, reverse, alone):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    np.testing.assert_array_equal(backend.rid_map(ann, rows[0]), backend.rid_map(ann, rows[0]))
+    assert not np.array_equal(backend.rid_map(ann, rows[0]), EstimatedDepth(seed=4).rid_map(ann, rows[0]))
+    exact = FileDepth().rid_map(ann, rows[0])
+    assert not np.allclose(backend.rid_map(ann, rows[0]), exact, atol=1e-3)
+    draw = lambda: depth.frame_rng(3, ann.videos[A], 6).standard_normal(4)
+    np.testing.assert_array_equal(draw(), draw())
+    assert not np.array_equal(draw(), depth.frame_rng(3, ann.videos[A], 11).standard_normal(4))
+    assert not np.array_equal(draw(), depth.frame_rng(3, ann.videos[B], 6).standard_normal(4))
+
+
+def test_every_backend_normalises_through_one_function(road_copy, tiny_dpt, offline, monkeypatch):
+    ann = load_annotations(road_copy)
+    write_depth_pngs(ann)
+    row = row_of(ann, A, 1)
+    write_jpg(ann.image_path(row), 24, 40, seed=0)
+    calls = []
+    original = depth.normalise_rid
+
+    def spy(values, *args, **kwargs):
+        calls.append(np.shape(values))
+        return original(values, *args, **kwargs)
+
+    monkeypatch.setattr(depth, "normalise_rid", spy)
+    for backend in (FileDepth(), EstimatedDepth(), GroundDepth(), DptDepth(tiny_dpt)):
+        calls.clear()
+        rid_map = backend.rid_map(ann, row)
+        assert calls, backend.name
+        assert rid_map.min() == 0.0 and rid_map.max() == 1.0, backend.name
+        calls.clear()
+        values = backend.frame_rids(ann, np.array([row]))[0]
+        assert calls, backend.name
+        assert ((values >= 0) & (values <= 1)).all()
+
+
+def test_proximity_confusion_counts_boxes(road_copy):
+    ann = load_annotations(road_copy)
+    rows = box_rows_with_boxes(ann)
+    n_boxes = int(sum(ann.frames.box_ptr[r + 1] - ann.frames.box_ptr[r] for r in rows))
+    counts = depth.proximity_confusion(ann, rows, CountingBackend(0.1), CountingBackend(0.2))
+    expected = np.zeros((3, 3), np.int64)
+    expected[VISIBLE, NEAR] = n_boxes
+    np.testing.assert_array_equal(counts, expected)
+    write_depth_pngs(ann)
+    same = depth.proximity_confusion(ann, np.r_[rows, rows], FileDepth(), FileDepth())
+    assert same.sum() == n_boxes and np.trace(same) == n_boxes
+    assert depth.proximity_confusion(ann, rows, FileDepth(), EstimatedDepth()).sum() == n_boxes
+    assert depth.proximity_confusion(ann, [], FileDepth(), FileDepth()).sum() == 0

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from sglib.runs import experiments, results
+from sglib.runs import experiments, explanation_report, results
 from sglib.analysis import fidelity
 from sglib.data.batch import SequenceBatch
 from sglib.learn.metrics import f1_scores
@@ -153,6 +153,32 @@ def test_frame_agents_mask_one_whole_frame_per_sequence():
     assert torch.bincount(occluded.batch, minlength=4).tolist() == [2, 1, 1, 2]  # frames masked to the ego alone
 
 
+def test_matched_frames_remove_as_many_agents_from_a_frame_that_has_them():
+    # sequence 0: attended frame 0 has 2 agents; frame 1 has 1, frame 2 has 3 -> only frame 2 matches
+    # sequence 1: attended frame 1 holds the most agents (3) -> no matched frame
+    batch = make_batch([[[0, 1], [2], [3, 4, 5]], [[0], [1, 2, 3], [4]]])
+    attended = torch.tensor([0, 1])
+    for seed in range(5):
+        drop, valid = fidelity.matched_frames(batch, attended, torch.Generator().manual_seed(seed))
+        assert valid.tolist() == [True, False]
+        t, seq = batch.batch % 3, batch.batch // 3
+        assert int(drop.sum()) == 2 and set(t[drop].tolist()) == {2} and set(seq[drop].tolist()) == {0}
+        assert not bool((drop & batch.is_ego).any())
+
+
+def test_matched_temporal_gap_is_computed_on_matched_sequences_only():
+    batches = [random_scenes(10), random_scenes(11)]
+    outcomes = fidelity.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1,), draws=3, seed=0)
+    valid = outcomes["temporal_matched_valid"]
+    assert 0 < valid.sum() < len(valid)
+    removed_salient = outcomes["temporal_salient_removed"][0][valid]
+    assert np.array_equal(outcomes["temporal_matched_random_removed"][0][:, valid], np.broadcast_to(removed_salient, (3, valid.sum())))
+    rows = {(r["kind"], r["measure"]): r for r in fidelity.fidelity_rows(outcomes, 2, ks=(1,), n_boot=100)}
+    matched = rows[("temporal_matched", "prob_drop")]
+    assert matched["sequences"] == int(valid.sum())
+    assert matched["removed_salient"] == pytest.approx(matched["removed_random"])
+
+
 def test_faithful_attention_beats_random_occlusion_and_unfaithful_does_not():
     batches = [random_scenes(10), random_scenes(11)]
     faithful = fidelity.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
@@ -167,7 +193,8 @@ def test_faithful_attention_beats_random_occlusion_and_unfaithful_does_not():
         assert good[key]["salient"] > good[key]["random"] > 0
     for key in (("spatial", 1, "prob_drop"), ("spatial", 2, "prob_drop")):
         assert bad[key]["gap"] < 0 and bad[key]["gap_ci"][1] < 0, bad[key]
-    assert bad[("temporal", None, "prob_drop")]["gap_ci"][0] < 0  # frames of many non-cars: no evidence either way
+    low, high = bad[("temporal", None, "prob_drop")]["gap_ci"]
+    assert low < 0 < high  # frames of many non-cars: no evidence either way
     assert good[("spatial", 2, "flip_rate")]["salient"] >= good[("spatial", 2, "flip_rate")]["random"]
     again = fidelity.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
     assert all(np.array_equal(again[k], v) for k, v in faithful.items())
@@ -206,23 +233,23 @@ def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, monk
     config, ds = workspace
     run = experiments.downstream(config, ds, "baseline_no_aug")
     runs = {"baseline_no_aug": run}
-    report = fidelity.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50)
+    report = explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50)
     assert report["checks"]["baseline_no_aug"]["max_prob_difference_to_saved"] < 1e-5
-    assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {(k, m) for k in ("spatial", "temporal") for m in fidelity.MEASURES}
+    assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {(k, m) for k in ("spatial", "temporal", "temporal_matched") for m in fidelity.MEASURES}
     assert [r["profile"] for r in report["contrastivity"]] == ["kept", "present"]
     folder = results.paths.results_dir() / "explanations"
     assert json.loads((folder / "fidelity.json").read_text())["key"] == report["key"]
     assert "gap_lo" in (folder / "fidelity.csv").read_text().splitlines()[0]
-    assert fidelity.contrastivity_matrices(report)["baseline_no_aug"].shape == (7, 7)
+    assert explanation_report.contrastivity_matrices(report)["baseline_no_aug"].shape == (7, 7)
 
     def no_recompute(*args, **kwargs):
         raise AssertionError("recomputed")
 
-    monkeypatch.setattr(fidelity, "run_occlusions", no_recompute)
-    assert fidelity.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50) == report
+    monkeypatch.setattr(explanation_report, "run_occlusions", no_recompute)
+    assert explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50) == report
     with pytest.raises(AssertionError, match="recomputed"):
-        fidelity.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50, force=True)
+        explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50, force=True)
     saved = results.load_config(run)
     (results.run_dir(run) / "config.json").write_text(json.dumps({**saved, "key": "retrained"}))
     with pytest.raises(AssertionError, match="recomputed"):
-        fidelity.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50)
+        explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50)

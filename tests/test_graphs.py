@@ -15,7 +15,8 @@ from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.data.graphs import build_scene_graphs, collate, feature_names
 from sglib.core.proximity import NUM_PROXIMITY
-from sglib.data.road import load_annotations, make_windows
+from sglib.data.road import load_annotations
+from sglib.data.windows import make_windows
 
 A, B, C = 0, 1, 2  # video indices of road_mini's videos A, B, C (its README)
 COLOCATED = NUM_PROXIMITY  # relation id of "colocated", after the proximity classes

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import math
 
@@ -19,6 +20,8 @@ from sglib.models import (
     LSTMAttention,
     LSTMLast,
     LSTMMean,
+    RGAT,
+    RGCN,
     MultiRelationalGINConv,
     ProjectionHead,
     SAGPool,
@@ -180,10 +183,29 @@ def test_fixed_temporal_weights():
 
 
 def test_attention_uses_final_hidden_state():
-    """e_t = v^T tanh(W_o o_t + W_h h_T): the weights depend on the inputs, not uniform."""
+    """e_t = v^T tanh(W_o o_t + W_h h_T). Two sequences that differ only in their last frame share
+    the LSTM outputs o_1..o_{T-1}, so their relative attention over those frames,
+    log a_t - log a_1 = e_t - e_1, can differ only through the final hidden state h_T."""
     torch.manual_seed(3)
-    weights = LSTMAttention(8, 20)(torch.randn(4, 5, 8)).weights
-    assert not torch.allclose(weights, torch.full_like(weights, 0.2))
+    temporal = LSTMAttention(8, 20)
+    x = torch.randn(4, 5, 8)
+    y = x.clone()
+    y[:, -1] = torch.randn(4, 8)
+    with torch.no_grad():
+        a, b = temporal(x), temporal(y)
+        outputs_x, outputs_y = temporal.lstm(x)[0], temporal.lstm(y)[0]
+    torch.testing.assert_close(outputs_x[:, :-1], outputs_y[:, :-1])  # the shared o_1..o_{T-1}
+    assert not torch.allclose(a.state[0], b.state[0])  # different h_T
+    relative_a = a.weights[:, 1:-1].log() - a.weights[:, :1].log()
+    relative_b = b.weights[:, 1:-1].log() - b.weights[:, :1].log()
+    # h_T shifts every e_t alike, so e_t - e_1 moves only through tanh's curvature: by about
+    # 3e-4 here, against float rounding (below 1e-6) when h_T is left out
+    assert ((relative_a - relative_b).abs().amax(dim=1) > 1e-5).all()  # in every sequence
+    # and the weights are the equation's, with h_T the LSTM's final hidden state
+    h_t = a.state[0][-1]
+    energy = torch.tanh(outputs_x @ temporal.w_o.weight.T + (h_t @ temporal.w_h.weight.T + temporal.w_h.bias)[:, None])
+    expected = torch.softmax((energy @ temporal.v.weight.T).squeeze(-1), dim=1)
+    torch.testing.assert_close(a.weights, expected)
 
 
 # --- Encoder ------------------------------------------------------------------------------
@@ -249,10 +271,30 @@ def test_ego_only_graphs():
     assert torch.isfinite(enc.eval()(mixed).context).all()
 
 
+def _without_relation(b, relation):
+    keep = b.edge_type != relation
+    return SequenceBatch(
+        x=b.x, edge_index=b.edge_index[:, keep], edge_type=b.edge_type[keep], batch=b.batch, is_ego=b.is_ego,
+        proximity=b.proximity, num_sequences=b.num_sequences, seq_len=b.seq_len, y=b.y, index=b.index,
+    )
+
+
 def test_extra_relations():
+    """A fourth relation (agent -> next agent, type 3) acts through its own weights W_4 in every
+    MR-GIN layer: the encoder sees its edges, and with W_4 zeroed it sees them as absent.
+    (No pooling: SAGPool's score GNN sees every edge whatever its type.)"""
+    torch.manual_seed(10)
     b = make_batch(extra_relation=True)
-    out = SceneGraphEncoder(F_IN, num_relations=4)(b)
-    assert torch.isfinite(out.context).all()
+    without = _without_relation(b, 3)
+    assert without.edge_type.numel() < b.edge_type.numel()
+    enc = SceneGraphEncoder(F_IN, num_relations=4, pooling="none").eval()
+    with torch.no_grad():
+        out = enc(b).context
+        assert torch.isfinite(out).all()
+        assert not torch.allclose(out, enc(without).context)
+        for conv in enc.convs:
+            conv.lin.weight.view(5, conv.out_channels, conv.in_channels)[4].zero_()  # W_4
+        torch.testing.assert_close(enc(b).context, enc(without).context)
 
 
 def test_state_dict_round_trip():
@@ -320,3 +362,134 @@ def test_action_decoder_starts_from_encoder_state():
     assert logits.shape == (3, 7)
     zero_state = (torch.zeros_like(out.state[0]), torch.zeros_like(out.state[1]))
     assert not torch.allclose(logits, dec(out.context, zero_state))
+
+
+# --- reset_parameters ---------------------------------------------------------------------
+
+#: Every model of sglib.models, built under ``torch.manual_seed(0)`` by each entry.
+BUILDS = {
+    "encoder": lambda: SceneGraphEncoder(F_IN),
+    "encoder-rgcn": lambda: SceneGraphEncoder(F_IN, conv="rgcn"),
+    "encoder-rgat": lambda: SceneGraphEncoder(F_IN, conv="rgat"),
+    "encoder-nopool-mean": lambda: SceneGraphEncoder(F_IN, pooling="none", temporal="mean"),
+    "encoder-last-4rel-3layers": lambda: SceneGraphEncoder(F_IN, num_relations=4, num_layers=3, temporal="last"),
+    "projection": lambda: ProjectionHead(),
+    "decoder": lambda: ActionDecoder(20, 7),
+}
+
+#: sha256 (first 16 hex digits) of each BUILDS state_dict, taken before reset_parameters existed:
+#: construction draws the same numbers in the same order, so committed trained results stay
+#: reproducible byte for byte. RGATConv's ``l2`` is left out: PyG leaves it uninitialised memory.
+CONSTRUCTION_DIGESTS = {
+    "encoder": "2da397dbe7365f2b",
+    "encoder-rgcn": "cccf02e6947e8d3b",
+    "encoder-rgat": "adf222397a5141e6",
+    "encoder-nopool-mean": "1876d6462ca4b25f",
+    "encoder-last-4rel-3layers": "348b2cc032654c77",
+    "projection": "b76b472b1db18f52",
+    "decoder": "e022436a370e7d40",
+    "pipeline": "e509b1659642d59c",  # encoder, projection and decoder drawn from one seed
+}
+
+#: Layers whose construction draws each parameter once, so a seeded reset repeats it exactly
+#: (SAGPool's GraphConv draws twice at construction: PyG's Linear init, then GraphConv's reset).
+ONE_DRAW_BUILDS = {
+    "mrgin": lambda: MultiRelationalGINConv(F_IN, 8, num_relations=3),
+    "mrgin-fixed-eps": lambda: MultiRelationalGINConv(F_IN, 8, num_relations=3, eps=0.25, train_eps=False),
+    "rgcn": lambda: RGCN(F_IN, 8, 3),
+    "rgat": lambda: RGAT(F_IN, 8, 3),
+    "lstm_attn": lambda: LSTMAttention(8, 20),
+    "mean": lambda: LSTMMean(8, 20),
+    "last": lambda: LSTMLast(8, 20),
+    "encoder-nopool": lambda: SceneGraphEncoder(F_IN, pooling="none"),
+    "encoder-nopool-rgat-last": lambda: SceneGraphEncoder(F_IN, conv="rgat", pooling="none", temporal="last"),
+    "projection": lambda: ProjectionHead(),
+    "decoder": lambda: ActionDecoder(20, 7),
+}
+
+
+def _state(module, skip=(".l2",)):
+    return {k: v.detach().clone() for k, v in module.state_dict().items() if not k.endswith(skip)}
+
+
+def _digest(module) -> str:
+    h = hashlib.sha256()
+    for name, t in _state(module).items():
+        h.update(f"{name}:{t.dtype}:{tuple(t.shape)};".encode())
+        h.update(t.contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def _move_off(module, seed=11):
+    """What training does to the state: every parameter and every buffer (BN statistics) moves."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for t in list(module.parameters()) + list(module.buffers()):
+            if t.is_floating_point():
+                t.add_(0.5 + torch.rand(t.shape, generator=gen))
+            else:
+                t.add_(3)  # num_batches_tracked
+
+
+@pytest.mark.parametrize("name", list(CONSTRUCTION_DIGESTS))
+def test_construction_draws_are_unchanged(name):
+    torch.manual_seed(0)
+    if name == "pipeline":
+        model = torch.nn.ModuleList([SceneGraphEncoder(F_IN), ProjectionHead(), ActionDecoder(20, 7)])
+    else:
+        model = BUILDS[name]()
+    assert _digest(model) == CONSTRUCTION_DIGESTS[name]
+
+
+@pytest.mark.parametrize("name", list(ONE_DRAW_BUILDS))
+def test_seeded_reset_repeats_construction(name):
+    torch.manual_seed(0)
+    layer = ONE_DRAW_BUILDS[name]()
+    built = _state(layer)
+    _move_off(layer)
+    torch.manual_seed(0)
+    layer.reset_parameters()
+    after = _state(layer)
+    assert after.keys() == built.keys()
+    for key in built:
+        assert torch.equal(after[key], built[key]), key
+
+
+@pytest.mark.parametrize("name", list(BUILDS))
+def test_reset_parameters_redraws_reproducibly(name):
+    torch.manual_seed(0)
+    model = BUILDS[name]()
+    built = _state(model, skip=())
+    _move_off(model)
+    moved = _state(model, skip=())
+    torch.manual_seed(1)
+    model.reset_parameters()
+    first = _state(model, skip=())
+    for key in first:  # every entry leaves its trained value
+        assert not torch.equal(first[key], moved[key]), key
+    drawn = [k for k, v in first.items() if v.numel() > 1 and v.unique().numel() > 1]  # not a constant fill
+    assert any(k.endswith("weight") for k in drawn)
+    assert all(not torch.equal(first[k], built[k]) for k in drawn)  # seed 1 draws other values than seed 0
+    _move_off(model, seed=12)
+    torch.manual_seed(1)
+    model.reset_parameters()
+    second = _state(model, skip=())
+    for key in first:  # the same seed, the same values
+        assert torch.equal(second[key], first[key]), key
+
+
+def test_reset_parameters_restores_batch_norm_statistics():
+    torch.manual_seed(13)
+    enc, head = SceneGraphEncoder(F_IN).train(), ProjectionHead().train()
+    head(enc(make_batch()).context)  # a training-mode forward moves every BN's running statistics
+    norms = [m for m in list(enc.modules()) + list(head.modules()) if isinstance(m, torch.nn.BatchNorm1d)]
+    assert len(norms) == 3 and all(int(m.num_batches_tracked) == 1 for m in norms)
+    assert all(not torch.equal(m.running_mean, torch.zeros_like(m.running_mean)) for m in norms)
+    enc.reset_parameters()
+    head.reset_parameters()
+    for m in norms:
+        assert int(m.num_batches_tracked) == 0
+        assert torch.equal(m.running_mean, torch.zeros_like(m.running_mean))
+        assert torch.equal(m.running_var, torch.ones_like(m.running_var))
+        assert torch.equal(m.weight, torch.ones_like(m.weight)) and torch.equal(m.bias, torch.zeros_like(m.bias))
+    assert all(conv.eps.item() == 0.0 for conv in enc.convs)

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from sglib import cli
-from sglib.runs import results
+from sglib.core import paths
+from sglib.runs import results, similar_scenes
 from sglib.analysis import retrieval
 from sglib.core import stats
 from sglib.core.atomic import write_json
@@ -93,27 +94,27 @@ def fake_run(tmp_path, monkeypatch):
 
 
 def test_retrieve_returns_the_nearest_training_scenes(fake_run):
-    scenes = retrieval.retrieve(fake_run, 0, k=3)
+    scenes = similar_scenes.retrieve(fake_run, 0, k=3)
     assert [s.window for s in scenes] == [2, 0, 0]
     np.testing.assert_allclose([s.distance for s in scenes], 1 - np.cos(np.radians([10, 40, 80])))
-    assert scenes[0] == retrieval.Scene(2, scenes[0].distance, "AV-Stop", "2015-02-03-08-45-10_stereo_centre_02", (1, 6, 11, 16, 21))
+    assert scenes[0] == similar_scenes.Scene(2, scenes[0].distance, "AV-Stop", "2015-02-03-08-45-10_stereo_centre_02", (1, 6, 11, 16, 21))
     assert scenes[1].label == "AV-TurRht" and scenes[1].frames == (1, 6, 11, 16, 21)
-    assert retrieval.query_scene(fake_run, 0) == retrieval.Scene(1, 0.0, "AV-Mov", "2014-06-25-16-45-34_stereo_centre_02", (26, 31, 36, 41, 46))
+    assert similar_scenes.query_scene(fake_run, 0) == similar_scenes.Scene(1, 0.0, "AV-Mov", "2014-06-25-16-45-34_stereo_centre_02", (26, 31, 36, 41, 46))
     with pytest.raises(InputError, match="out of range"):
-        retrieval.retrieve(fake_run, 2, k=1)
+        similar_scenes.retrieve(fake_run, 2, k=1)
     with pytest.raises(InputError, match="k must be in 1..3"):
-        retrieval.retrieve(fake_run, 0, k=4)
+        similar_scenes.retrieve(fake_run, 0, k=4)
     with pytest.raises(InputError, match="no complete run"):
-        retrieval.retrieve("url", 0)
+        similar_scenes.retrieve("url", 0)
 
 
 def test_retrieval_table_is_written_from_embeddings(fake_run):
-    rows = retrieval.retrieval_table({"pf": fake_run}, ks=(1,), n_boot=20)
+    rows = similar_scenes.retrieval_table({"pf": fake_run}, ks=(1,), n_boot=20)
     assert [r["variant"] for r in rows] == list(retrieval.VARIANTS)
     # query 0 (Mov) has no relevant scene anywhere; query 1 (Stop) finds the Stop training scene first
     assert rows[0]["queries"] == 1 and rows[0]["mAP"] == 1.0 and rows[0]["p@1"] == 1.0
     assert rows[1]["queries"] == 0 and rows[1]["mAP"] is None
-    folder = retrieval.explanations_dir()
+    folder = paths.explanations_dir()
     assert json.loads((folder / "retrieval.json").read_text())["rows"] == rows
     assert (folder / "retrieval.csv").read_text().splitlines()[1].startswith("PF,val->train,cosine,1,1.0000,")
 

@@ -1,4 +1,4 @@
-"""sglib.data.road and ``sglib data summary`` on the hand-made fixture (fixtures/road_mini/README.md)."""
+"""sglib.data.road, sglib.data.windows and ``sglib data summary`` on the hand-made fixture (fixtures/road_mini/README.md)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ import pytest
 
 from sglib.cli import main
 from sglib.core.errors import InputError
-from sglib.data.road import load_annotations, make_windows, split_windows, summarize
+from sglib.data.road import load_annotations
+from sglib.data.windows import make_windows, split_windows, summarize
 
 ROOT = Path(__file__).parent / "fixtures" / "road_mini"
 FIXTURE = ROOT / "road_trainval_v1.0.json"

@@ -13,7 +13,8 @@ import pytest
 from sglib.runs import experiments, results, studies
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
-from sglib.report.tables import COLUMNS
+from sglib.core.config import F1_COLUMNS as COLUMNS
+from sglib.report import tables
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 # smoke sizes; one seed where the test is not about seeds, to stay fast
@@ -50,6 +51,7 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     experiments.downstream(config, ds, "pf", pretrained=pretrained)
     stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")}
     study = studies.ablations(config, ds)
+    tables.write_seed_table(study['table'])
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     defaults = [c for c in study["cells"] if c.labels["default"]]
     assert [c.labels["factor"] for c in defaults] == ["conv", "pooling", "temporal", "augment"]
@@ -70,6 +72,7 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
 def test_label_efficiency_table_and_subsets(workspace):
     config, ds, folder = workspace
     study = studies.label_efficiency(config, ds, sizes=ONE_SEED)
+    tables.write_seed_table(study['table'])
     fractions = studies.STUDY_SIZES["smoke"]["label_fractions"]
     rows = _csv(folder, "table_label_efficiency")
     assert list(rows[0]) == ["label fraction", "labelled sequences", *_value_columns(("Baseline (No Aug.)", "URL", "PF"))]
@@ -103,6 +106,7 @@ def test_subsample_labels_is_nested_and_stratified():
 def test_seed_table_mean_std_from_per_seed_metrics(workspace):
     config, ds, folder = workspace
     study = studies.seeds_table(config, ds)
+    tables.write_seed_table(study['table'])
     rows = _csv(folder, "table_f1_seeds")
     assert list(rows[0]) == ["method", *_value_columns(COLUMNS)]
     assert [r["method"] for r in rows] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"]
@@ -115,7 +119,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
             metrics = json.loads(originals[run])
             metrics["f1"][0], metrics["weighted_f1"] = stop, weighted
             (folder / run / "metrics.json").write_text(json.dumps(metrics))
-        studies.seeds_table(config, ds)
+        tables.write_seed_table(studies.seeds_table(config, ds)['table'])
         row = next(r for r in _csv(folder, "table_f1_seeds") if r["method"] == "PF")
         assert row["seeds"] == "2"
         assert float(row["Weighted Avg."]) == pytest.approx(0.65, abs=1e-4)
@@ -130,6 +134,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
 def test_video_split_keeps_each_video_on_one_side(workspace):
     config, ds, folder = workspace
     study = studies.video_split(config, ds, sizes=ONE_SEED)
+    tables.write_seed_table(study['table'])
     rows = _csv(folder, "table_f1_video_split")
     assert list(rows[0]) == ["split", "method", *_value_columns(COLUMNS)]
     assert len(rows) == 8 and {r["split"] for r in rows} == {"random 80%/20%", "video train_1/val_1"}

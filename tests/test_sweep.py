@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 from pathlib import Path
@@ -15,7 +14,8 @@ import torch
 
 from sglib.core import paths
 from sglib.runs import results
-from sglib.learn import sweep
+from sglib import cli
+from sglib.runs import sweep
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.core.errors import InputError
@@ -91,11 +91,10 @@ def test_pruning_callback_reports_and_stops():
 
 
 def test_sweep_command_and_names(monkeypatch, tmp_path):
-    parser = argparse.ArgumentParser(prog="sglib")
-    sweep.register_cli(parser.add_subparsers(dest="command", required=True))
+    parser = cli.build_parser()
     args = parser.parse_args(["sweep", "--profile", "smoke", "--trials", "3", "--storage", "sqlite:///x.db",
                               "--study-name", "s1", "--timeout", "60"])
-    assert (args.trials, args.storage, args.study_name, args.timeout, args.func) == (3, "sqlite:///x.db", "s1", 60.0, sweep._cmd_sweep)
+    assert (args.trials, args.storage, args.study_name, args.timeout, args.func) == (3, "sqlite:///x.db", "s1", 60.0, cli._cmd_sweep)
     assert parser.parse_args(["sweep"]).trials == 13
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path))
     assert sweep.default_storage("s1") == f"sqlite:///{paths.results_dir() / 'sweeps' / 's1.db'}"

@@ -7,16 +7,12 @@ from dataclasses import asdict
 
 import numpy as np
 import pytest
+import pytorch_lightning as pl
 import torch
 
 from sglib.runs import experiments, results
-from sglib.learn.train import (
-    ActionPrediction,
-    ContrastivePretraining,
-    class_weights,
-    make_trainer,
-    train_loader,
-)
+from sglib.data.datamodule import class_weights, train_loader
+from sglib.learn.train import ActionPrediction, ContrastivePretraining, make_trainer
 
 
 
@@ -65,12 +61,22 @@ def test_url_encoder_stays_frozen(workspace, tmp_path):
     module = _module(config, ds, "url")
     before = {k: v.clone() for k, v in module.encoder.state_dict().items()}
     decoder_before = {k: v.clone() for k, v in module.decoder.state_dict().items()}
+    modes = []  # the encoder's mode during every training step
+
+    class EncoderMode(pl.Callback):
+        def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
+            modes.append(pl_module.encoder.training)
+
     trainer = make_trainer(config.override(), tmp_path / "url", max_epochs=3)
+    trainer.callbacks.append(EncoderMode())
     trainer.fit(module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=True))
+    assert modes and not any(modes), "URL keeps the frozen encoder in eval mode while training (BN statistics must not drift)"
+    module.train()  # also when a caller switches the whole module to training mode
+    assert not module.encoder.training and module.decoder.training
     after = module.encoder.state_dict()
     assert all(torch.equal(before[k], after[k]) for k in before), "URL must not change encoder weights or buffers"
     assert not all(torch.equal(decoder_before[k], v) for k, v in module.decoder.state_dict().items())
-    assert not module.encoder.training or not any(p.requires_grad for p in module.encoder.parameters())
+    assert not any(p.requires_grad for p in module.encoder.parameters()), "URL's encoder takes no gradients"
 
 
 def test_pf_fine_tunes_the_encoder(workspace, tmp_path):

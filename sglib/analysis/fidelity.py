@@ -6,11 +6,15 @@ paper, Explainability Analysis.
 Fidelity: occluding what the explanation marks salient should hurt the prediction more
 than occluding as much at random. On every validation sequence of a trained run:
 
-- spatial, for k in :data:`KS`: remove the k agent nodes of each frame with the highest
+- spatial, for k in :data:`OCCLUDED_AGENTS`: remove the k agent nodes of each frame with the highest
   SAGPool score (all agents of a frame with fewer than k), or as many agents drawn
   uniformly at random, with all their edges. The ego is never removed;
 - temporal: replace the most attended frame (argmax of the temporal weights) by an
   ego-only graph (all its agents removed), or a frame drawn uniformly from the T frames;
+- temporal, matched (``temporal_matched``): the most attended frame's agents against as
+  many agents removed from another frame that holds at least that many (drawn uniformly),
+  so the gap does not come from removing more agents; sequences without such a frame are
+  left out (their count is the row's ``sequences``);
 - measures, each "original minus occluded": ``f1_drop`` (support-weighted F1 against the
   labels), ``prob_drop`` (mean over sequences of the probability of the class predicted
   before occlusion) and ``flip_rate`` (share of sequences whose prediction changes);
@@ -33,35 +37,27 @@ The same is computed on the ``present`` profile (every agent, attended or not) a
 scene-content reference: kept-profile contrastivity no higher than it means the attention
 adds no class-specific selection to what the scenes already contain.
 
-Intervals: 95% seeded percentile bootstrap over sequences (paired for gaps). Results go to
-``paper_results/explanations/`` (``fidelity.json`` last, as the cache marker; CSV tables;
-per-sequence arrays and the D matrices in ``fidelity.npz``), recomputed only when a run's
-cache key or a parameter changes, or with ``force``.
+Intervals: 95% seeded percentile bootstrap over sequences (paired for gaps). This module
+computes on a model and batches; :mod:`sglib.runs.explanations` runs it over saved runs.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from sglib.runs import results
-from sglib.core.atomic import write_json, write_text
 from sglib.data.batch import SequenceBatch, remove_nodes
-from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
-from sglib.core.errors import InputError
-from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES
-from sglib.analysis.retrieval import explanations_dir
-from sglib.core.stats import BOOTSTRAP, CONFIDENCE, ci_table, interval, resample
+from sglib.core.proximity import NUM_PROXIMITY
+from sglib.core.stats import BOOTSTRAP, interval, resample
 
-KS = (1, 2, 3)
+OCCLUDED_AGENTS = (1, 2, 3)  # k: agents occluded per frame
 DRAWS = 5
 CHUNK = 256  # sequences per forward pass
 MEASURES = ("f1_drop", "prob_drop", "flip_rate")
-PROFILES = ("kept", "present")
+ATTENTION_PROFILES = ("kept", "present")  # contrastivity profiles: attended agents, all agents
 FORMAT = 1
 MAX_PROB_DIFFERENCE = 1e-4  # the checkpoint must reproduce the run's saved probabilities
 
@@ -79,18 +75,20 @@ def occlude(batch: SequenceBatch, drop: Tensor) -> SequenceBatch:
     return remove_nodes(batch, drop)
 
 
-def top_agents(batch: SequenceBatch, key: Tensor, k: int) -> Tensor:
+def top_agents(batch: SequenceBatch, key: Tensor, k: int | Tensor, among: Tensor | None = None) -> Tensor:
     """(N,) bool: in each graph, the ``min(k, agents)`` agent nodes with the highest ``key``
-    (ties: lower node id first). The ego is never chosen. With a uniform random ``key`` this
-    draws k agents per frame uniformly at random."""
-    agents = (~batch.is_ego).nonzero().view(-1)
+    (ties: lower node id first); ``k`` is one number or one per graph, ``among`` restricts
+    the candidates. The ego is never chosen. With a uniform random ``key`` this draws k
+    agents per frame uniformly at random."""
+    agents = (~batch.is_ego & (True if among is None else among)).nonzero().view(-1)
     order = agents[torch.argsort(key[agents], descending=True, stable=True)]
     order = order[torch.argsort(batch.batch[order], stable=True)]
     graph = batch.batch[order]
     sizes = torch.bincount(graph, minlength=batch.num_graphs)
     rank = torch.arange(order.numel()) - (torch.cumsum(sizes, 0) - sizes)[graph]
+    limit = k[graph] if isinstance(k, Tensor) else k
     chosen = torch.zeros(batch.num_nodes, dtype=torch.bool)
-    chosen[order[rank < k]] = True
+    chosen[order[rank < limit]] = True
     return chosen
 
 
@@ -98,6 +96,25 @@ def frame_agents(batch: SequenceBatch, frames: Tensor) -> Tensor:
     """(N,) bool: every agent node of frame ``frames[s]`` of each sequence ``s``."""
     t = batch.batch % batch.seq_len
     return ~batch.is_ego & (t == frames[batch.batch // batch.seq_len])
+
+
+def matched_frames(batch: SequenceBatch, attended: Tensor, generator: torch.Generator) -> tuple[Tensor, Tensor]:
+    """Random occlusion matched to the most attended frame's agent count: for each sequence,
+    a frame other than ``attended`` drawn uniformly among those with at least as many
+    agents, from which as many agents are removed (drawn uniformly). Returns the (N,) drop
+    mask and a (S,) bool of the sequences that have such a frame (others drop nothing)."""
+    t = batch.batch % batch.seq_len
+    seq = batch.batch // batch.seq_len
+    counts = torch.bincount(batch.batch[~batch.is_ego], minlength=batch.num_graphs).view(-1, batch.seq_len)
+    wanted = counts.gather(1, attended.view(-1, 1))
+    candidates = counts >= wanted
+    candidates[torch.arange(batch.num_sequences), attended] = False
+    valid = candidates.any(1)
+    noise = torch.rand(candidates.shape, generator=generator).masked_fill(~candidates, -1.0)
+    frame = noise.argmax(1)
+    key = torch.rand(batch.num_nodes, generator=generator)
+    k = torch.where(valid, wanted.view(-1), 0).repeat_interleave(batch.seq_len)
+    return top_agents(batch, key, k, among=t == frame[seq]), valid
 
 
 def attention_profiles(batch: SequenceBatch, nodes: Tensor, num_agent_classes: int) -> np.ndarray:
@@ -112,7 +129,7 @@ def attention_profiles(batch: SequenceBatch, nodes: Tensor, num_agent_classes: i
 
 
 @torch.no_grad()
-def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: int, *, ks=KS,
+def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: int, *, ks=OCCLUDED_AGENTS,
                    draws: int = DRAWS, seed: int = 0) -> dict[str, np.ndarray]:
     """Predictions of ``model`` on each batch before and after every occlusion.
 
@@ -147,12 +164,16 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
 
         keys = [torch.rand(batch.num_nodes, generator=g) for g in generators]
         frames = [torch.randint(batch.seq_len, (batch.num_sequences,), generator=g) for g in generators]
+        attended = out.temporal_weights.argmax(1)
+        matched = [matched_frames(batch, attended, g) for g in generators]
         conditions = {
             "spatial_salient": stack(outcome(top_agents(batch, out.node_scores, k)) for k in ks),
             "spatial_random": stack(stack(outcome(top_agents(batch, key, k)) for key in keys) for k in ks),
-            "temporal_salient": stack([outcome(frame_agents(batch, out.temporal_weights.argmax(1)))]),
+            "temporal_salient": stack([outcome(frame_agents(batch, attended))]),
             "temporal_random": stack([stack(outcome(frame_agents(batch, f)) for f in frames)]),
+            "temporal_matched_random": stack([stack(outcome(drop) for drop, _ in matched)]),
         }
+        add("temporal_matched_valid", torch.stack([valid for _, valid in matched]).all(0))
         for name, (c_pred, c_prob, c_removed) in conditions.items():
             add(f"{name}_pred", c_pred)
             add(f"{name}_prob", c_prob)
@@ -164,8 +185,11 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
         add("y_true", batch.y)
         add("pred", pred)
         add("probs", probs)
-    sequence_axis = {"y_true": 0, "pred": 0, "probs": 0, "profile_kept": 0, "profile_present": 0}
-    return {name: np.concatenate(v, axis=sequence_axis.get(name, -1)) for name, v in parts.items()}
+    sequence_axis = {"y_true": 0, "pred": 0, "probs": 0, "profile_kept": 0, "profile_present": 0, "temporal_matched_valid": 0}
+    result = {name: np.concatenate(v, axis=sequence_axis.get(name, -1)) for name, v in parts.items()}
+    for name in ("pred", "prob", "removed"):
+        result[f"temporal_matched_salient_{name}"] = result[f"temporal_salient_{name}"]
+    return result
 
 
 # -- fidelity ------------------------------------------------------------------------------
@@ -203,18 +227,22 @@ def _measures(o: dict, kind: str, row: int, idx: np.ndarray, num_classes: int) -
     return out
 
 
-def fidelity_rows(outcomes: dict[str, np.ndarray], num_classes: int, *, ks=KS, n_boot: int = BOOTSTRAP,
+def fidelity_rows(outcomes: dict[str, np.ndarray], num_classes: int, *, ks=OCCLUDED_AGENTS, n_boot: int = BOOTSTRAP,
                   seed: int = 0) -> list[dict]:
     """One row per (kind, k, measure): salient, random and gap with bootstrap intervals,
     and the mean agents removed per sequence by either occlusion."""
-    n = len(outcomes["y_true"])
-    point_idx, boot_idx = np.arange(n)[None], resample(n, n_boot, seed)
     rows = []
-    for kind, levels in (("spatial", list(ks)), ("temporal", [None])):
+    kinds = [("spatial", list(ks)), ("temporal", [None])]
+    if "temporal_matched_valid" in outcomes:
+        kinds.append(("temporal_matched", [None]))
+    for kind, levels in kinds:
+        o = _matched_subset(outcomes) if kind == "temporal_matched" else outcomes
+        n = len(o["y_true"])
+        point_idx, boot_idx = np.arange(n)[None], resample(n, n_boot, seed)
         for row, k in enumerate(levels):
-            point = _measures(outcomes, kind, row, point_idx, num_classes)
-            boot = _measures(outcomes, kind, row, boot_idx, num_classes)
-            removed = {w: float(outcomes[f"{kind}_{w}_removed"][row].mean()) for w in ("salient", "random")}
+            point = _measures(o, kind, row, point_idx, num_classes)
+            boot = _measures(o, kind, row, boot_idx, num_classes)
+            removed = {w: float(o[f"{kind}_{w}_removed"][row].mean()) for w in ("salient", "random")}
             for m in MEASURES:
                 entry = {"kind": kind, "k": k, "measure": m, "sequences": n,
                          "removed_salient": removed["salient"], "removed_random": removed["random"]}
@@ -223,6 +251,14 @@ def fidelity_rows(outcomes: dict[str, np.ndarray], num_classes: int, *, ks=KS, n
                     entry[f"{which}_ci"] = list(interval(boot[m][which]))
                 rows.append(entry)
     return rows
+
+
+def _matched_subset(outcomes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The outcomes of the sequences whose most attended frame has a matched random frame
+    (Explanations, temporal fidelity with equal numbers of removed agents)."""
+    valid = outcomes["temporal_matched_valid"]
+    return {name: (value[valid] if name in ("y_true", "pred", "probs") else value[..., valid])
+            for name, value in outcomes.items() if name in ("y_true", "pred", "probs") or name.startswith("temporal_matched_")}
 
 
 # -- contrastivity -------------------------------------------------------------------------
@@ -283,96 +319,3 @@ def contrastivity(profiles: np.ndarray, y_pred: np.ndarray, num_classes: int, *,
         out[f"{name}_ci"] = list(interval(boot[name]))
     out["matrix"], out["pairs"] = point["matrix"][0], pairs[0]
     return out
-
-
-# -- cached report -------------------------------------------------------------------------
-
-def _load_model(run: str):
-    from sglib.learn.train import ActionPrediction
-
-    path = results.run_dir(run) / "model.ckpt"
-    if not (results.run_dir(run) / results.MARKER).is_file() or not path.is_file():
-        raise InputError(f"{results.run_dir(run)}: no complete run {run!r} with model.ckpt; run notebook 05 first")
-    return ActionPrediction.load_from_checkpoint(path, map_location="cpu").eval()
-
-
-def _cells(dataset) -> list[str]:
-    return [f"{a}/{p}" for a in dataset.ann.labels["agent"] for p in PROXIMITY_CLASSES]
-
-
-def _num_agent_classes(dataset) -> int:
-    names = dataset.store.feature_names
-    count = sum(n.startswith("agent:") for n in names)
-    if names[:count] != [f"agent:{a}" for a in dataset.ann.labels["agent"]]:
-        raise InputError("node features do not start with the agent classes; rebuild the graph cache")
-    return count
-
-
-def explanation_report(config: Config, dataset, runs: dict[str, str], *, ks=KS, draws: int = DRAWS,
-                       n_boot: int = BOOTSTRAP, force: bool = False) -> dict:
-    """Fidelity and contrastivity of PF, URL and both baselines (those of :data:`MODES` in
-    ``runs``) on their validation sequences; cached in paper_results/explanations/."""
-    modes = [m for m in MODES if m in runs]
-    params = {"ks": list(ks), "draws": draws, "bootstrap": n_boot, "confidence": CONFIDENCE, "seed": config.seed}
-    key = stable_hash({"runs": {m: [runs[m], _run_key(runs[m])] for m in modes}, "params": params, "format": FORMAT})
-    folder = explanations_dir()
-    marker = folder / "fidelity.json"
-    if not force and marker.is_file():
-        cached = json.loads(marker.read_text())
-        if cached.get("key") == key and (folder / "fidelity.npz").is_file():
-            return cached
-    num_classes, num_agents = len(dataset.class_names), _num_agent_classes(dataset)
-    report = {"key": key, "params": params, "runs": {m: runs[m] for m in modes}, "classes": dataset.class_names,
-              "cells": _cells(dataset), "fidelity": [], "contrastivity": [], "checks": {}}
-    arrays = {}
-    for mode in modes:
-        run = runs[mode]
-        saved = results.load_arrays(run, "predictions.npz")
-        index = saved["index"]
-        if not np.array_equal(dataset.labels[index].numpy(), saved["y_true"]):
-            raise InputError(f"run {run!r}: the dataset changed since training (labels differ from predictions.npz)")
-        model = _load_model(run)
-        batches = (dataset.collate(index[i : i + CHUNK]) for i in range(0, len(index), CHUNK))
-        outcomes = run_occlusions(model, batches, num_agents, ks=ks, draws=draws, seed=config.seed)
-        difference = float(np.abs(outcomes["probs"] - saved["probs"]).max())
-        if difference > MAX_PROB_DIFFERENCE:
-            raise InputError(f"run {run!r}: model.ckpt does not reproduce predictions.npz (probabilities differ by {difference:.2g})")
-        report["checks"][mode] = {"max_prob_difference_to_saved": difference}
-        for row in fidelity_rows(outcomes, num_classes, ks=ks, n_boot=n_boot, seed=config.seed):
-            report["fidelity"].append({"method": MODE_TITLES[mode], "mode": mode, **row})
-        for profile in PROFILES:
-            c = contrastivity(outcomes[f"profile_{profile}"], outcomes["pred"], num_classes, n_boot=n_boot, seed=config.seed)
-            arrays[f"{mode}_{profile}_matrix"], arrays[f"{mode}_{profile}_pairs"] = c.pop("matrix"), c.pop("pairs")
-            report["contrastivity"].append({"method": MODE_TITLES[mode], "mode": mode, "profile": profile, **c})
-        arrays.update({f"{mode}_{name}": value for name, value in outcomes.items()})
-    results.save_arrays(folder / "fidelity.npz", **arrays)
-    write_text(folder / "fidelity.csv", ci_table(report["fidelity"], ("method", "kind", "k", "measure", "sequences",
-                                                                    "removed_salient", "removed_random"), ("salient", "random", "gap")))
-    write_text(folder / "contrastivity.csv", ci_table(report["contrastivity"], ("method", "profile", "sequences", "empty_profiles"),
-                                                    ("between", "within", "excess")))
-    report = _json_safe(report)
-    write_json(marker, report)
-    return report
-
-
-def contrastivity_matrices(report: dict, profile: str = "kept") -> dict[str, np.ndarray]:
-    """The class-pair matrices D of a report, by mode (from ``fidelity.npz``)."""
-    with np.load(explanations_dir() / "fidelity.npz") as data:
-        return {m: data[f"{m}_{profile}_matrix"] for m in MODES if m in report["runs"]}
-
-
-def _run_key(run: str) -> str:
-    if not (results.run_dir(run) / results.MARKER).is_file():
-        raise InputError(f"{results.run_dir(run)}: missing run {run!r}; run notebooks 04-05 first")
-    return results.load_config(run)["key"]
-
-
-def _json_safe(obj):
-    """NaN -> None (JSON has no NaN), recursively."""
-    if isinstance(obj, float):
-        return None if obj != obj else obj
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_json_safe(v) for v in obj]
-    return obj

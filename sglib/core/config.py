@@ -1,4 +1,4 @@
-"""Run configuration and the two profiles (DESIGN.md, Profiles).
+"""Run configuration and the two profiles (docs/design.md, Profiles).
 
 ``paper`` holds the paper's settings (Experimental Setup: n = 5 frames, 5x downsampling,
 hidden 64, embedding 20, projection 32, tau 0.5, pretraining batch 256 x 50 epochs,
@@ -30,7 +30,7 @@ class DataConfig:
     split_seed: int = 0  # fixed apart from the training seed, so seeds vary the model, not the split
     train_split: str = "train_1"
     val_split: str = "val_1"
-    depth_backend: str = "auto"  # auto | files | ground | dpt
+    depth_backend: str = "auto"  # auto (mini-ROAD: estimated) | estimated | files (exact) | ground | dpt
     dpt_weights: str | None = None  # local folder with Intel/dpt-large weights
     skip_bad_boxes: bool = False
 
@@ -120,10 +120,14 @@ class Config:
         return replace(self, **changes)
 
 
-PROFILES = ("paper", "smoke")
+PROFILE_NAMES = ("paper", "smoke")
 
 #: The downstream modes in the paper's table order (Experimental Setup).
 MODES = ("baseline_no_aug", "baseline_aug", "url", "pf")
+#: Short names of the seven ego actions (the paper's table columns), in ROAD's label order.
+SHORT_CLASS_NAMES = ("Stop", "Mov", "TurRht", "TurLft", "MovRht", "MovLft", "Ovtak")
+#: Columns of every per-class F1 table (Table "Per-class and weighted F1 scores").
+F1_COLUMNS = (*SHORT_CLASS_NAMES, "Weighted Avg.")
 MODE_TITLES = {"baseline_no_aug": "Baseline (No Aug.)", "baseline_aug": "Baseline (Aug.)", "url": "URL", "pf": "PF"}
 
 
@@ -140,8 +144,15 @@ def profile_config(profile: str | None = None, **overrides) -> Config:
             downstream=DownstreamConfig(epochs=2, baseline_epochs=2),
         )
     else:
-        raise InputError(f"unknown profile {profile!r} (choose from {', '.join(PROFILES)})")
+        raise InputError(f"unknown profile {profile!r} (choose from {', '.join(PROFILE_NAMES)})")
     return config.override(**overrides) if overrides else config
+
+
+def section_from_dict(cls, values: dict):
+    """A config section (e.g. :class:`DataConfig`) from a saved dict; keys the section no
+    longer has are ignored, missing ones take their defaults. The one way a saved run's
+    config becomes a dataclass again."""
+    return cls(**{f.name: values[f.name] for f in fields(cls) if f.name in values})
 
 
 def stable_hash(obj, length: int = 12) -> str:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from sglib.core.errors import InputError
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -22,14 +24,64 @@ def cache_dir() -> Path:
     return _env_path("SGLIB_CACHE", REPO_ROOT / ".cache")
 
 
-def results_dir() -> Path:
-    """Trained runs and tables (paper_results/). Env: SGLIB_RESULTS."""
-    return _env_path("SGLIB_RESULTS", REPO_ROOT / "paper_results")
+#: The one run whose outputs are committed: profile ``paper`` on the embedded mini-ROAD.
+CANONICAL_PROFILE = "paper"
+_CANONICAL = {"SGLIB_RESULTS": "paper_results", "SGLIB_FIGURES": "figures"}
+
+#: The process-wide output label set by :func:`route_outputs` (None: the canonical run);
+#: exported as SGLIB_ROUTE so that worker processes inherit it.
+_route: str | None = os.environ.get("SGLIB_ROUTE") or None
 
 
-def figures_dir() -> Path:
-    """Rendered figures, PNG and PDF. Env: SGLIB_FIGURES."""
-    return _env_path("SGLIB_FIGURES", REPO_ROOT / "figures")
+class OutputGuardError(InputError):
+    """A non-canonical run tried to write into the committed paper_results/ or figures/."""
+
+
+def output_label(config) -> str | None:
+    """None for the canonical run, else its build label: the profile, or ``road-<profile>``
+    on real ROAD. ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+    if isinstance(config, dict):
+        profile, road_root = config.get("profile", CANONICAL_PROFILE), (config.get("data") or {}).get("road_root")
+    else:
+        profile, road_root = config.profile, config.data.road_root
+    if road_root:
+        return f"road-{profile}"
+    return None if profile == CANONICAL_PROFILE else profile
+
+
+def route_outputs(config) -> str | None:
+    """Route every later config-less path of this process (results, figures, tables) to
+    ``config``'s outputs; returns its label (None: canonical)."""
+    global _route
+    _route = output_label(config)
+    os.environ["SGLIB_ROUTE"] = _route or ""
+    return _route
+
+
+def _output_dir(env: str, kind: str, config) -> Path:
+    """The guard: where outputs of ``config`` (or of the routed run) go. Only the canonical
+    run may resolve to the committed folder; any other goes under build/<label>/<kind>
+    unless the environment names a folder, and a folder inside the committed one is refused."""
+    label = _route if config is None else output_label(config)
+    committed = REPO_ROOT / _CANONICAL[env]
+    if os.environ.get(env):
+        folder = _env_path(env, committed)
+    else:
+        folder = committed if label is None else build_dir() / label / kind
+    if label is not None and (folder == committed or committed in folder.parents):
+        raise OutputGuardError(f"{folder}: only the canonical run (profile paper on mini-ROAD) may write here, not {label!r}")
+    return folder
+
+
+def results_dir(config=None) -> Path:
+    """Trained runs and tables: paper_results/ for the canonical run, else
+    build/<label>/results. Env: SGLIB_RESULTS. ``config``: route by it instead of the process route."""
+    return _output_dir("SGLIB_RESULTS", "results", config)
+
+
+def figures_dir(config=None) -> Path:
+    """Rendered figures, PNG and PDF: figures/ or build/<label>/figures. Env: SGLIB_FIGURES."""
+    return _output_dir("SGLIB_FIGURES", "figures", config)
 
 
 def build_dir() -> Path:
@@ -39,3 +91,8 @@ def build_dir() -> Path:
 
 def notebooks_dir() -> Path:
     return REPO_ROOT / "notebooks"
+
+
+def explanations_dir() -> Path:
+    """<results>/explanations/: fidelity, contrastivity and retrieval results."""
+    return results_dir() / "explanations"

@@ -1,6 +1,6 @@
 """The dataset of scene-graph sequences: ROAD layout -> windows -> depth -> graphs.
 
-Built once and cached under a key of the annotation file (path, size, mtime) and of
+Built once and cached under a key of the annotation file's content (sha256) and of
 every config field that changes the graphs; a later load reads the cached tensors. Each
 sample is a window of T frame graphs with its next-frame ego-action label and ids back
 to its video and frames (paper, Data Preprocessing).
@@ -9,6 +9,7 @@ to its video and frames (paper, Data Preprocessing).
 from __future__ import annotations
 
 import pickle
+from types import SimpleNamespace
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -16,28 +17,80 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from sglib.synth import ensure_dataset, mini_road_folder
 from sglib.data import depth, road
 from sglib.core import paths
 from sglib.core.atomic import atomic_path
+from sglib.core.fingerprint import file_digest, tree_digest
 from sglib.data.batch import SequenceBatch
 from sglib.core.config import Config, DataConfig, stable_hash
 from sglib.core.errors import InputError
 from sglib.data.graphs import SceneGraphStore, build_scene_graphs, collate
+from sglib.data.windows import Windows, make_windows, split_windows
 from sglib.core.proximity import proximity_from_rid
 
 
-def dataset_root(data: DataConfig) -> Path:
-    """The ROAD folder of a data config: ``road_root``, or the cached mini-ROAD build."""
+def dataset_location(data: DataConfig) -> Path:
+    """Where the ROAD folder of a data config is (``road_root``, or the mini-ROAD cache
+    folder), without building anything: what figures use to find frame images."""
     if data.road_root:
         return Path(data.road_root).expanduser().resolve()
-    from sglib.synth import ensure_dataset
+    return mini_road_folder(data.synth_profile, data.synth_seed)
 
+
+def dataset_root(data: DataConfig) -> Path:
+    """The ROAD folder of a data config: ``road_root``, or the cached mini-ROAD build (built
+    on first use)."""
+    if data.road_root:
+        return dataset_location(data)
     return ensure_dataset(data.synth_profile, data.synth_seed)
 
 
 def file_fingerprint(path: Path) -> dict:
-    stat = path.stat()
-    return {"path": str(path.resolve()), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
+    """The content of an input file as it enters cache keys: its sha256 (never its path or
+    mtime, so a fresh clone computes the same keys)."""
+    return {"sha256": file_digest(path)}
+
+
+def annotation_file(data: DataConfig, build: bool = True) -> Path:
+    root = dataset_root(data) if build else dataset_location(data)
+    return root / road.ANNOTATION_FILE if root.is_dir() else root
+
+
+def depth_fingerprint(data: DataConfig, root: Path) -> dict:
+    """What the depth of a data config depends on: the backend it resolves to and the
+    digest of its inputs (the depth files, or the DPT weights)."""
+    name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=root), data.dpt_weights)
+    out: dict = {"backend": name}
+    if name in ("files", "estimated") and (root / "depth").is_dir():
+        out["files"] = tree_digest(root / "depth")
+    if name == "dpt" and data.dpt_weights:
+        weights = Path(data.dpt_weights).expanduser()
+        out["weights"] = tree_digest(weights) if weights.is_dir() else (file_digest(weights) if weights.is_file() else str(data.dpt_weights))
+    return out
+
+
+def dataset_key(config: Config, source: dict | None, depth_part: dict) -> str:
+    """The cache key of a sequence dataset from the digests of its inputs and its config."""
+    d = config.data
+    return stable_hash(
+        {
+            "source": source,
+            "windows": [d.downsample, d.seq_len, d.stride, d.skip_bad_boxes],
+            "depth": depth_part,
+            "graph": config.graph.relations,
+            "format": 2,
+        }
+    )
+
+
+def data_inputs(config: Config, build: bool = True) -> dict:
+    """The data part of a run key, cheap to recompute (cached file digests, no parsing):
+    the annotation and depth digests and the dataset key they give."""
+    path = annotation_file(config.data, build)
+    source = file_fingerprint(path) if path.is_file() else None
+    depth_part = depth_fingerprint(config.data, path.parent if path.is_file() else path)
+    return {"annotations": source, "depth": depth_part, "dataset": dataset_key(config, source, depth_part)}
 
 
 @dataclass
@@ -45,7 +98,7 @@ class SequenceDataset(torch.utils.data.Dataset):
     """Windows of T scene graphs; ``dataset[i]`` is ``i``, ``collate`` builds the batch."""
 
     ann: road.RoadAnnotations
-    windows: road.Windows
+    windows: Windows
     store: SceneGraphStore
     frames: Tensor  # (S, T) graph ids in ``store``
     labels: Tensor  # (S,) next-frame ego action
@@ -108,10 +161,10 @@ def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
     """The parsed annotations of a data config and the fingerprint of their file.
 
     Parsing ROAD-sized JSON takes seconds; the parsed tables are cached (pickle of our
-    own arrays) under a key of the file's path, size and modification time.
+    own arrays) under a key of the file's content (sha256).
     """
     root = dataset_root(data)
-    path = root / road.ANNOTATION_FILE if root.is_dir() else root
+    path = annotation_file(data)
     source = file_fingerprint(path) if path.is_file() else None
     if source is None:
         return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
@@ -130,16 +183,8 @@ def load_sequences(config: Config) -> SequenceDataset:
     """Load (or build and cache) the sequence dataset of ``config``."""
     ann, source = load_annotations(config.data)
     d = config.data
-    windows = road.make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
-    key = stable_hash(
-        {
-            "source": source,
-            "windows": [d.downsample, d.seq_len, d.stride, d.skip_bad_boxes],
-            "depth": [d.depth_backend, d.dpt_weights],
-            "graph": config.graph.relations,
-            "format": 1,
-        }
-    )
+    windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
+    key = data_inputs(config)["dataset"]
     cache = _cache_file("graphs", key, ".pt")
     if cache.is_file():
         store = SceneGraphStore(**torch.load(cache, weights_only=True)["store"])
@@ -182,7 +227,7 @@ def subsample_labels(labels: np.ndarray, indices: np.ndarray, fraction: float, s
 def split_indices(config: Config, dataset: SequenceDataset) -> tuple[np.ndarray, np.ndarray]:
     """Train and validation window indices of the config's split (random 80/20 or by video)."""
     d = config.data
-    return road.split_windows(
+    return split_windows(
         dataset.ann,
         dataset.windows,
         mode=d.split,

@@ -1,30 +1,37 @@
 """Box-wise relative inverse depth (RID) and proximity (paper, Data Preprocessing).
 
-A box's RID is the median of the frame's RID map inside the box; RID maps are relative
-inverse depth normalised per frame to [0, 1]. Three backends give it:
+A box's RID is the median of the frame's RID map inside the box. Every backend normalises
+its frame's inverse depth with ONE rule, :func:`normalise_rid`: per-frame min-max to [0, 1]
+(as DPT's output is normalised in the paper). Four backends give it:
 
-- ``dpt``: DPT-Large (MiDaS v3, Ranftl et al.) through transformers'
-  ``DPTForDepthEstimation``, loaded from a local folder holding Intel/dpt-large weights
-  (never downloaded);
-- ``files``: RID maps on disk, ``<root>/depth/<video>/NNNNN.png`` as uint16 = RID * 65535
-  (mini-ROAD ships the true RID of every frame the pipeline uses);
+- ``files``: the exact RID maps on disk, ``<root>/depth/<video>/NNNNN.png`` as uint16 =
+  RID * 65535 (mini-ROAD ships the true RID of every frame the pipeline uses);
+- ``estimated``: what a monocular network would output for those exact maps
+  (:func:`simulate_estimate`, calibrated to DPT-Large's published zero-shot error);
+- ``dpt``: DPT-Large (MiDaS v3, Ranftl et al.) through transformers' ``DPTForDepthEstimation``
+  from a local folder holding Intel/dpt-large weights (never downloaded);
 - ``ground``: a flat-ground estimate for users without weights: on a flat road seen by a
   level pinhole camera, inverse depth is proportional to the image row below the horizon,
   so a box's RID is ``(ymax - horizon) / (1 - horizon)`` of its bottom edge.
 
-Per-frame results are cached (:func:`box_rids`), so depth runs once per dataset.
+``auto`` picks ``estimated`` where exact maps exist (mini-ROAD: the paper's pipeline
+estimates depth), else ``dpt`` with weights, else ``ground``; ``files`` stays selectable as
+the exact-depth option. Per-frame results are cached (:func:`box_rids`).
 """
 
 from __future__ import annotations
 
+import json
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from sglib.core.atomic import atomic_path
 from sglib.core.errors import InputError
+from sglib.core.proximity import NUM_PROXIMITY, proximity_from_rid
 
-BACKENDS = ("files", "ground", "dpt")
+BACKENDS = ("files", "estimated", "ground", "dpt")
 DEFAULT_HORIZON = 0.5  # image row of the horizon, as a fraction of the height
 _EDGE_TOLERANCE = 1e-3  # pixels; float32 box coordinates err by < 1e-4 pixel on 4k images
 
@@ -49,12 +56,17 @@ def median_in_boxes(rid_map: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return out
 
 
-def normalise_rid(inverse_depth: np.ndarray) -> np.ndarray:
-    """Min-max normalise an inverse-depth map to [0, 1] (per frame, as in the paper)."""
-    low, high = float(inverse_depth.min()), float(inverse_depth.max())
+def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: float | None = None) -> np.ndarray:
+    """The normalisation rule of every backend: per-frame min-max of inverse depth to [0, 1].
+
+    ``low`` and ``high`` default to the map's minimum and maximum; a backend that knows its
+    frame's extremes without drawing the map (``ground``) passes them. A constant map is 0.
+    """
+    low = float(np.min(inverse_depth)) if low is None else float(low)
+    high = float(np.max(inverse_depth)) if high is None else float(high)
     if high - low < 1e-12:
         return np.zeros_like(inverse_depth, dtype=np.float32)
-    return ((inverse_depth - low) / (high - low)).astype(np.float32)
+    return ((np.asarray(inverse_depth, dtype=np.float64) - low) / (high - low)).astype(np.float32)
 
 
 class GroundDepth:
@@ -74,15 +86,26 @@ class GroundDepth:
         """
         height, width = load_rgb(ann, row).shape[:2]
         rows = np.arange(1, height + 1, dtype=np.float32) / height
-        column = np.clip((rows - self.horizon) / (1.0 - self.horizon), 0.0, 1.0)
-        return np.repeat(column[:, None], width, axis=1)
+        return np.repeat(self._normalised(rows)[:, None], width, axis=1)
+
+    def _normalised(self, y: np.ndarray) -> np.ndarray:
+        """RID at image rows ``y``: inverse depth ~ max(y - horizon, 0), whose frame minimum
+        is 0 (above the horizon) and maximum ``1 - horizon`` (the bottom row)."""
+        return normalise_rid(np.clip(np.asarray(y, np.float64) - self.horizon, 0.0, None), 0.0, 1.0 - self.horizon)
 
     def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
         ptr = ann.frames.box_ptr
-        return [
-            np.clip((ann.boxes.box[ptr[r] : ptr[r + 1], 3] - self.horizon) / (1.0 - self.horizon), 0.0, 1.0)
-            for r in rows
-        ]
+        return [np.clip(self._normalised(ann.boxes.box[ptr[r] : ptr[r + 1], 3]), 0.0, 1.0) for r in rows]
+
+
+def map_frame_rids(backend, ann, rows: np.ndarray) -> list[np.ndarray]:
+    """Box medians of ``backend.rid_map`` per frame row; frames without boxes need no map."""
+    ptr = ann.frames.box_ptr
+    out = []
+    for r in rows:
+        boxes = ann.boxes.box[ptr[r] : ptr[r + 1]]
+        out.append(median_in_boxes(backend.rid_map(ann, r), boxes) if len(boxes) else np.empty(0, dtype=np.float32))
+    return out
 
 
 def _frame_label(ann, row: int) -> str:
@@ -104,6 +127,7 @@ class FileDepth:
     """RID maps stored as uint16 PNGs under ``<root>/depth/<video>/NNNNN.png``."""
 
     name = "files"
+    cache_tag = "files/minmax"
 
     def depth_path(self, ann, row: int) -> Path:
         return ann.root / "depth" / ann.videos[ann.frames.video[row]] / f"{int(ann.frames.frame[row]):05d}.png"
@@ -120,15 +144,10 @@ class FileDepth:
                 f"{path}: depth map for {_frame_label(ann, row)} is {stored.dtype} with shape {stored.shape},"
                 " not a single-channel uint16 PNG (RID * 65535)"
             )
-        return stored.astype(np.float32) / 65535.0
+        return normalise_rid(stored.astype(np.float32) / 65535.0)
 
     def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
-        ptr = ann.frames.box_ptr
-        out = []
-        for r in rows:
-            boxes = ann.boxes.box[ptr[r] : ptr[r + 1]]
-            out.append(median_in_boxes(self.rid_map(ann, r), boxes) if len(boxes) else np.empty(0, dtype=np.float32))
-        return out
+        return map_frame_rids(self, ann, rows)
 
 
 class DptDepth:
@@ -181,12 +200,163 @@ class DptDepth:
         return out
 
 
+#: Ranftl et al. 2021, "Vision Transformers for Dense Prediction" (ICCV), Table 1, zero-shot
+#: transfer: DPT-Large on KITTI, 8.46 % of pixels with delta = max(d/d*, d*/d) > 1.25 after
+#: least-squares scale-and-shift alignment in inverse depth (the MiDaS protocol of Ranftl et
+#: al. 2020, TPAMI), ground truth capped at 80 m.
+DPT_KITTI_DELTA = 0.0846
+DELTA_THRESHOLD = 1.25
+#: mini-ROAD's camera sees the ground at its bottom row 2.16 m ahead, so RID = 2.16 m / z
+#: (sglib.synth.camera.GROUND_MAX_INVD; a test checks it; not imported, to load without synth).
+MINI_ROAD_NEAREST_M = 1.0 / ((240 - 0.5 - 0.42 * 240) / (200.0 * 1.5))
+MINI_ROAD_META = "MINI_ROAD.json"  # sglib.synth.build.META_FILE
+#: RID of KITTI's 80 m cap: pixels with a smaller true RID (and the sky) are not scored.
+EVAL_MIN_RID = MINI_ROAD_NEAREST_M / 80.0
+#: Error scale k, calibrated so that :func:`alignment_errors` finds DPT_KITTI_DELTA of scored
+#: pixels off by > 1.25: 8.43 % (mean over the 19,772 window frames with boxes of paper-seed0).
+ERROR_SCALE = 0.1022
+BLUR_SIGMA = 1.0 / 192  # of the image height: about two output pixels at DPT's 384-pixel input
+FIELD_ROWS = 6  # the smooth error fields vary over about 1/6 of the image height
+
+
+def frame_rng(seed: int, video: str, frame: int) -> np.random.Generator:
+    """The generator of one frame's estimate: a function of (seed, video name, frame number) only,
+    so a frame gets the same estimate whatever else is processed and in which order."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(video.encode()), int(frame)]))
+
+
+def smooth_field(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """A zero-mean, unit-variance random field varying over ~1/FIELD_ROWS of the image (bicubic
+    upsampling of a coarse grid of normal draws)."""
+    import cv2
+
+    height, width = shape
+    coarse = rng.standard_normal((FIELD_ROWS + 1, max(1, round(FIELD_ROWS * width / height)) + 1))
+    field = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
+    return (field - field.mean()) / max(float(field.std()), 1e-9)
+
+
+def simulate_estimate(true_rid: np.ndarray, rng: np.random.Generator, scale: float = ERROR_SCALE) -> np.ndarray:
+    """A monocular network's raw output for a frame of true relative inverse depth ``true_rid``.
+
+    In inverse depth (the frame's maximum = 1), with ``k = scale``:
+
+    1. resolution: a Gaussian blur of ``BLUR_SIGMA`` image heights, so small boxes take in
+       the background around them (their median moves towards it);
+    2. relative error: ``* exp(k * smooth)``, a smooth field, so objects err as a whole
+       (DPT's output is smooth: no per-pixel speckle);
+    3. absolute error: ``+ k/10 * smooth``, a share of the frame's range, hence large relative
+       errors on far (small inverse depth) boxes; negative values clip to 0 (DPT's output is
+       non-negative);
+    4. affine ambiguity: a random per-frame scale and shift (DPT/MiDaS are trained scale-
+       and-shift invariant), which the per-frame min-max normalisation cancels exactly.
+
+    Only k is calibrated (ERROR_SCALE, to DPT_KITTI_DELTA); the split between the parts and
+    the blur are modelling assumptions.
+    """
+    import cv2
+
+    truth = np.asarray(true_rid, dtype=np.float64)
+    shape = truth.shape
+    blurred = cv2.GaussianBlur(truth, (0, 0), BLUR_SIGMA * shape[0])
+    relative, absolute = scale * smooth_field(rng, shape), scale / 10 * smooth_field(rng, shape)
+    inverse = np.maximum(blurred * np.exp(relative) + absolute, 0.0)
+    return np.exp(rng.uniform(-3.0, 3.0)) * inverse + rng.uniform(0.0, 10.0)
+
+
+class EstimatedDepth:
+    """The exact mini-ROAD maps turned into a monocular estimate (:func:`simulate_estimate`),
+    seeded per (seed, video, frame), then normalised like every backend."""
+
+    name = "estimated"
+
+    def __init__(self, seed: int = 0, scale: float = ERROR_SCALE):
+        self.seed, self.scale = int(seed), float(scale)
+        self.exact = FileDepth()
+        self.cache_tag = self.tag(self.seed, self.scale)
+
+    @staticmethod
+    def tag(seed: int, scale: float = ERROR_SCALE) -> str:  # all an estimate depends on but the maps
+        return f"estimated-v1/seed{int(seed)}/k{float(scale):.6g}"
+
+    def rid_map(self, ann, row: int) -> np.ndarray:
+        rng = frame_rng(self.seed, ann.videos[int(ann.frames.video[row])], int(ann.frames.frame[row]))
+        return normalise_rid(simulate_estimate(self.exact.rid_map(ann, row), rng, self.scale))
+
+    def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
+        return map_frame_rids(self, ann, rows)
+
+
+def dataset_seed(ann) -> int:
+    """The mini-ROAD build's seed (its MINI_ROAD.json), else 0."""
+    try:
+        return int(json.loads((ann.root / MINI_ROAD_META).read_text())["seed"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def align_scale_shift(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """Least-squares ``(s, t)`` minimising ``sum (s * estimate + t - truth)^2`` (MiDaS's alignment)."""
+    design = np.stack([np.ravel(estimate), np.ones(np.size(estimate))], axis=1).astype(np.float64)
+    (s, t), *_ = np.linalg.lstsq(design, np.ravel(truth).astype(np.float64), rcond=None)
+    return float(s), float(t)
+
+
+def alignment_errors(estimate: np.ndarray, truth: np.ndarray, boxes: np.ndarray | None = None,
+                     floor: float = EVAL_MIN_RID) -> tuple[np.ndarray, np.ndarray]:
+    """delta > 1.25 flags of the scored pixels (``truth >= floor``) and of each box's median.
+
+    ``estimate`` is aligned to ``truth`` by :func:`align_scale_shift` over the scored pixels;
+    aligned values and box medians are clipped below at ``floor`` (the 80 m cap).
+    """
+    scored = truth >= floor
+    s, t = align_scale_shift(estimate[scored], truth[scored])
+
+    def bad(est: np.ndarray, true: np.ndarray) -> np.ndarray:
+        est, true = np.maximum(s * est + t, floor), np.maximum(true, floor)
+        return np.maximum(est / true, true / est) > DELTA_THRESHOLD
+
+    pixels = bad(estimate[scored], truth[scored])
+    boxes = np.zeros((0, 4)) if boxes is None else boxes
+    return pixels, bad(median_in_boxes(estimate, boxes), median_in_boxes(truth, boxes))
+
+
+def proximity_confusion(ann, rows, exact_backend, estimated_backend) -> np.ndarray:
+    """(3, 3) box counts over the frames ``rows``: exact proximity on rows, estimated on columns."""
+    rows = np.unique(np.asarray(rows, dtype=np.int64))
+    exact, estimated = ([np.empty(0, np.float32)] + list(b.frame_rids(ann, rows))
+                        for b in (exact_backend, estimated_backend))
+    flat = proximity_from_rid(np.concatenate(exact)) * NUM_PROXIMITY + proximity_from_rid(np.concatenate(estimated))
+    return np.bincount(flat, minlength=NUM_PROXIMITY**2).reshape(NUM_PROXIMITY, NUM_PROXIMITY)
+
+
+def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
+    """The backend ``auto`` stands for: estimated if ``<root>/depth`` exists, else dpt with
+    weights, else ground; other names are returned as given."""
+    if name != "auto":
+        return name
+    return "estimated" if (ann.root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
+
+
+def backend_tag(name: str, ann, dpt_weights: str | None = None) -> str:
+    """The cache tag of the backend ``name`` resolves to, without building it (only
+    ``ann.root`` is read): what a dataset cache key should hold besides the inputs' digests."""
+    name = resolve_backend(name, ann, dpt_weights)
+    if name == "estimated":
+        return EstimatedDepth.tag(dataset_seed(ann))
+    return FileDepth.cache_tag if name == "files" else name
+
+
 def make_backend(name: str, ann, dpt_weights: str | None = None):
-    """Build a backend; ``auto`` = files if ``<root>/depth`` exists, else dpt with weights, else ground."""
-    if name == "auto":
-        name = "files" if (ann.root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
+    """Build a backend by name (see :func:`resolve_backend` for ``auto``); ``estimated`` is
+    seeded with the dataset's seed and needs the exact maps under ``<root>/depth``."""
+    name = resolve_backend(name, ann, dpt_weights)
     if name == "files":
         return FileDepth()
+    if name == "estimated":
+        if not (ann.root / "depth").is_dir():
+            raise InputError(f"{ann.root / 'depth'}: depth backend 'estimated' needs the exact RID maps (mini-ROAD)")
+        return EstimatedDepth(seed=dataset_seed(ann))
     if name == "ground":
         return GroundDepth()
     if name == "dpt":
@@ -199,15 +369,19 @@ def make_backend(name: str, ann, dpt_weights: str | None = None):
 def box_rids(ann, rows: np.ndarray, backend, cache_file: Path | None = None) -> np.ndarray:
     """RID of every box in ``ann.boxes`` for the frame ``rows`` (NaN elsewhere), cached per frame.
 
-    The cache holds one RID per box and a done-flag per frame row; only frames not yet
-    done are computed, and the file is replaced atomically.
+    The cache holds one RID per box, a done-flag per frame row and the backend's
+    ``cache_tag`` (its name if it has none): a cache written under another tag (another
+    normalisation, error model or seed) is recomputed. Only frames not yet done are
+    computed, and the file is replaced atomically.
     """
     n_boxes = len(ann.boxes.box)
     rid = np.full(n_boxes, np.nan, dtype=np.float32)
     done = np.zeros(len(ann.frames.frame), dtype=bool)
+    tag = str(getattr(backend, "cache_tag", backend.name))
     if cache_file is not None and cache_file.is_file():
         with np.load(cache_file) as cached:
-            if cached["rid"].shape == rid.shape and cached["done"].shape == done.shape:
+            same = "tag" in cached.files and str(cached["tag"]) == tag
+            if same and cached["rid"].shape == rid.shape and cached["done"].shape == done.shape:
                 rid, done = cached["rid"].copy(), cached["done"].copy()
     rows = np.unique(np.asarray(rows, dtype=np.int64))
     todo = rows[~done[rows]]
@@ -219,5 +393,5 @@ def box_rids(ann, rows: np.ndarray, backend, cache_file: Path | None = None) -> 
         if cache_file is not None:
             with atomic_path(cache_file) as tmp:
                 with open(tmp, "wb") as handle:
-                    np.savez(handle, rid=rid, done=done)
+                    np.savez(handle, rid=rid, done=done, tag=np.array(tag))
     return rid

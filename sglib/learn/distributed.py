@@ -16,7 +16,6 @@ DDP's averaged gradient is the one-device gradient of that batch.
 
 from __future__ import annotations
 
-import argparse
 import shutil
 from pathlib import Path
 
@@ -98,7 +97,8 @@ def record_steps(config: Config, dataset, indices: np.ndarray, steps: int, folde
     """
     from dataclasses import asdict
 
-    from sglib.learn.train import ContrastivePretraining, train_loader
+    from sglib.data.datamodule import train_loader
+    from sglib.learn.train import ContrastivePretraining
 
     folder = Path(folder)
     pl.seed_everything(config.seed, workers=True, verbose=False)
@@ -215,42 +215,3 @@ def predict_frame_rids(
     if runner.is_global_zero:
         shutil.rmtree(folder, ignore_errors=True)
     return [out[int(r)] for r in rows]
-
-
-def _cmd_train_pretrain(args: argparse.Namespace) -> int:
-    """Contrastive pretraining (Eq. 1) under the given Lightning strategy; prints the run folder."""
-    from pytorch_lightning.utilities import rank_zero_only
-
-    from sglib.runs import experiments, results
-    from sglib.data.dataset import load_sequences
-
-    config = pretrain_config(
-        args.profile,
-        road_root=args.road_root,
-        batch_size=args.batch_size,
-        accelerator=args.accelerator,
-        devices=args.devices,
-        strategy=args.strategy,
-        num_nodes=args.num_nodes,
-    )
-    name = experiments.pretrain(config, load_sequences(config), force=args.force)
-    rank_zero_only(print)(results.run_dir(name))
-    return 0
-
-
-def register_cli(commands) -> None:
-    """Add ``sglib train pretrain`` to the subcommands of the ``sglib`` parser."""
-    train = commands.add_parser("train", help="train models (one device or several with Lightning DDP)")
-    train_commands = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
-    pretrain = train_commands.add_parser(
-        "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)")
-    pretrain.add_argument("--profile", choices=("paper", "smoke"), default="paper")
-    pretrain.add_argument("--road-root", metavar="DIR", help="train on the real ROAD dataset in DIR instead of mini-ROAD")
-    pretrain.add_argument("--accelerator", choices=("cpu", "gpu", "auto"), default="cpu")
-    pretrain.add_argument("--devices", type=int, default=1, metavar="N", help="processes (devices) per node (default 1)")
-    pretrain.add_argument("--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto")
-    pretrain.add_argument("--num-nodes", type=int, default=1, metavar="N", help="nodes (default 1)")
-    pretrain.add_argument("--batch-size", type=int, metavar="B",
-                          help="global batch, split evenly over devices x nodes (default: the profile's, 256 in paper)")
-    pretrain.add_argument("--force", action="store_true", help="retrain even when a cached run exists")
-    pretrain.set_defaults(func=_cmd_train_pretrain)

@@ -23,9 +23,11 @@ import torch
 import torch.nn.functional as F
 from pytorch_lightning.callbacks import ModelCheckpoint
 from pytorch_lightning.loggers import CSVLogger
-from torch.utils.data import DataLoader, RandomSampler, Subset, WeightedRandomSampler
 
 from sglib.data.augment import augment
+from torch.utils.data import DataLoader
+
+from sglib.data.datamodule import eval_loader
 from sglib.core.config import MODES, Config, ModelConfig, TrainerConfig
 from sglib.learn.losses import info_nce
 from sglib.models import ActionDecoder, ProjectionHead, SceneGraphEncoder
@@ -33,8 +35,8 @@ from sglib.models import ActionDecoder, ProjectionHead, SceneGraphEncoder
 _VALIDATION_STREAM = 1 << 40  # generator offset so validation views never share draws with training
 
 
-def make_encoder(in_channels: int, num_relations: int, model: dict) -> SceneGraphEncoder:
-    m = ModelConfig(**model)
+def make_encoder(in_channels: int, num_relations: int, m: ModelConfig) -> SceneGraphEncoder:
+    """The encoder f_theta of Encoder Architecture, sized by a model config."""
     return SceneGraphEncoder(
         in_channels,
         hidden_channels=m.hidden_channels,
@@ -72,8 +74,8 @@ class ContrastivePretraining(pl.LightningModule):
     def __init__(self, in_channels: int, num_relations: int, model: dict, pretrain: dict, seed: int = 0):
         super().__init__()
         self.save_hyperparameters()
-        m = ModelConfig(**model)
-        self.encoder = make_encoder(in_channels, num_relations, model)
+        m = ModelConfig(**model)  # hyperparameters stay plain values (save_hyperparameters); one conversion
+        self.encoder = make_encoder(in_channels, num_relations, m)
         self.projection = ProjectionHead(m.embedding_size, m.hidden_channels, m.projection_size)
         self.lr = pretrain["lr"]
 
@@ -126,8 +128,9 @@ class ActionPrediction(pl.LightningModule):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; choose from {MODES}")
         self.save_hyperparameters()
-        self.encoder = make_encoder(in_channels, num_relations, model)
-        self.decoder = ActionDecoder(ModelConfig(**model).embedding_size, num_classes)
+        m = ModelConfig(**model)  # hyperparameters stay plain values (save_hyperparameters); one conversion
+        self.encoder = make_encoder(in_channels, num_relations, m)
+        self.decoder = ActionDecoder(m.embedding_size, num_classes)
         self.lr = lr
         if mode == "url":
             self.encoder.requires_grad_(False).eval()
@@ -166,29 +169,6 @@ class ActionPrediction(pl.LightningModule):
         encoder_lr = self.hparams.encoder_lr or self.lr
         groups = [{"params": decoder, "lr": self.lr}] + ([{"params": encoder, "lr": encoder_lr}] if encoder else [])
         return torch.optim.Adam(groups, lr=self.lr, weight_decay=self.hparams.weight_decay)
-
-
-def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:
-    """Per-sample weight = 1 / frequency of its class in ``labels``."""
-    counts = np.bincount(labels, minlength=num_classes).astype(np.float64)
-    return 1.0 / counts[labels]
-
-
-def train_loader(dataset, indices: np.ndarray, batch_size: int, *, seed: int, weighted: bool) -> DataLoader:
-    """Training batches: class-weighted draws with replacement, or a seeded shuffle."""
-    subset = Subset(dataset, np.asarray(indices).tolist())
-    generator = torch.Generator().manual_seed(int(seed))
-    if weighted:
-        labels = dataset.labels[indices].numpy()
-        weights = torch.as_tensor(class_weights(labels, len(dataset.class_names)), dtype=torch.double)
-        sampler = WeightedRandomSampler(weights, num_samples=len(indices), replacement=True, generator=generator)
-    else:
-        sampler = RandomSampler(subset, generator=generator)
-    return DataLoader(subset, batch_size=batch_size, sampler=sampler, collate_fn=dataset.collate, drop_last=len(indices) > batch_size)
-
-
-def eval_loader(dataset, indices: np.ndarray, batch_size: int) -> DataLoader:
-    return DataLoader(Subset(dataset, np.asarray(indices).tolist()), batch_size=batch_size, shuffle=False, collate_fn=dataset.collate)
 
 
 def device_options(trainer: TrainerConfig) -> dict:

@@ -72,6 +72,14 @@ class SceneGraphEncoder(nn.Module):
         self.readout = nn.Linear(hidden_channels, hidden_channels)
         self.temporal = make_temporal(temporal, hidden_channels, embedding_size)
 
+    def reset_parameters(self) -> None:
+        """Reset every layer, in construction order (construction itself does not call this)."""
+        for conv in self.convs:
+            conv.reset_parameters()
+        self.pool.reset_parameters()
+        self.readout.reset_parameters()
+        self.temporal.reset_parameters()
+
     def forward(self, batch: SequenceBatch) -> EncoderOutput:
         h = batch.x
         for conv in self.convs:

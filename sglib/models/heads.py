@@ -8,6 +8,7 @@ the ego action of the next frame.
 from __future__ import annotations
 
 from torch import Tensor, nn
+from torch_geometric.nn.inits import reset
 
 
 class ProjectionHead(nn.Module):
@@ -25,6 +26,10 @@ class ProjectionHead(nn.Module):
             nn.ReLU(),
             nn.Linear(hidden_channels, out_channels),
         )
+
+    def reset_parameters(self) -> None:
+        """Re-draw both linear layers and reset the BN statistics, in construction order."""
+        reset(self.mlp)
 
     def forward(self, context: Tensor) -> Tensor:
         return self.mlp(context)
@@ -46,6 +51,10 @@ class ActionDecoder(nn.Module):
         super().__init__()
         self.lstm = nn.LSTM(embedding_size, embedding_size, batch_first=True)
         self.classifier = nn.Linear(embedding_size, num_classes)
+
+    def reset_parameters(self) -> None:
+        self.lstm.reset_parameters()
+        self.classifier.reset_parameters()
 
     def forward(self, context: Tensor, state: tuple[Tensor, Tensor]) -> Tensor:
         predicted, _ = self.lstm(context.unsqueeze(1), state)

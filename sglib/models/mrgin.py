@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 from torch_geometric.nn import RGATConv, RGCNConv
+from torch_geometric.nn.inits import reset
 
 CONVS = ("mrgin", "rgcn", "rgat")
 
@@ -34,6 +35,9 @@ class MultiRelationalGINConv(nn.Module):
     | \dots | \mathbf{A}_R\mathbf{H}]\,[\mathbf{W}_1; \dots; \mathbf{W}_R]`. No loop over
     relations, no weight matrix gathered per edge, and the backward pass is an
     ``index_select`` (not a scatter of per-edge gradients).
+
+    :meth:`reset_parameters` re-draws the weights in the order construction drew them,
+    so after ``torch.manual_seed(s)`` it gives the layer built under the same seed.
     """
 
     def __init__(
@@ -47,6 +51,7 @@ class MultiRelationalGINConv(nn.Module):
     ):
         super().__init__()
         self.in_channels, self.out_channels, self.num_relations = in_channels, out_channels, num_relations
+        self.initial_eps = float(eps)
         self.lin = nn.Linear(in_channels, (num_relations + 1) * out_channels, bias=False)
         self.mlp = nn.Sequential(
             nn.Linear(out_channels, out_channels),
@@ -58,6 +63,13 @@ class MultiRelationalGINConv(nn.Module):
             self.eps = nn.Parameter(torch.tensor(float(eps)))
         else:
             self.register_buffer("eps", torch.tensor(float(eps)))
+
+    def reset_parameters(self) -> None:
+        """Re-draw W_0..W_R and the MLP (PyTorch's default inits), reset the BN statistics and eps."""
+        self.lin.reset_parameters()
+        reset(self.mlp)
+        with torch.no_grad():
+            self.eps.fill_(self.initial_eps)
 
     def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
         n, r = x.shape[0], self.num_relations
@@ -79,6 +91,9 @@ class RGCN(nn.Module):
         super().__init__()
         self.conv = RGCNConv(in_channels, out_channels, num_relations)
 
+    def reset_parameters(self) -> None:
+        self.conv.reset_parameters()
+
     def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
         return self.conv(x, edge_index, edge_type)
 
@@ -89,6 +104,15 @@ class RGAT(nn.Module):
     def __init__(self, in_channels: int, out_channels: int, num_relations: int):
         super().__init__()
         self.conv = RGATConv(in_channels, out_channels, num_relations)
+
+    def reset_parameters(self) -> None:
+        """PyG's reset, plus what PyG 2.8's misses: ``w`` back to its construction value 1 and ``l2``
+        to its intended 1 / out_channels (construction leaves ``l2`` uninitialised). Both act
+        only when ``mod`` is set, never here."""
+        self.conv.reset_parameters()
+        with torch.no_grad():
+            self.conv.w.fill_(1.0)
+            self.conv.l2.fill_(1.0 / self.conv.out_channels)
 
     def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
         return self.conv(x, edge_index, edge_type)

@@ -61,6 +61,10 @@ class SAGPool(nn.Module):
         self.in_channels, self.ratio = in_channels, ratio
         self.score = GraphConv(in_channels, 1)
 
+    def reset_parameters(self) -> None:
+        """Re-draw the score GNN (construction draws it twice: PyG's Linear, then GraphConv's reset)."""
+        self.score.reset_parameters()
+
     def forward(self, x: Tensor, edge_index: Tensor, batch: Tensor, num_graphs: int) -> PoolOutput:
         raw = self.score(x, edge_index).view(-1)
         perm = topk_per_graph(raw, batch, num_graphs, self.ratio)
@@ -74,6 +78,9 @@ class SAGPool(nn.Module):
 
 class NoPool(nn.Module):
     """Identity pooling for ablations: every node kept, every score 1."""
+
+    def reset_parameters(self) -> None:
+        """Nothing to reset: the layer has no parameters."""
 
     def forward(self, x: Tensor, edge_index: Tensor, batch: Tensor, num_graphs: int) -> PoolOutput:
         perm = torch.arange(x.shape[0], device=x.device)

@@ -30,6 +30,10 @@ class _LSTMReadout(nn.Module):
         self.input_size, self.hidden_size = input_size, hidden_size
         self.lstm = nn.LSTM(input_size, hidden_size, batch_first=True)
 
+    def reset_parameters(self) -> None:
+        """Re-draw the LSTM (and, in subclasses, the attention) in construction order."""
+        self.lstm.reset_parameters()
+
     def weights(self, outputs: Tensor, last_hidden: Tensor) -> Tensor:
         raise NotImplementedError
 
@@ -57,6 +61,12 @@ class LSTMAttention(_LSTMReadout):
         self.w_o = nn.Linear(hidden_size, hidden_size, bias=False)
         self.w_h = nn.Linear(hidden_size, hidden_size)
         self.v = nn.Linear(hidden_size, 1, bias=False)
+
+    def reset_parameters(self) -> None:
+        super().reset_parameters()
+        self.w_o.reset_parameters()
+        self.w_h.reset_parameters()
+        self.v.reset_parameters()
 
     def weights(self, outputs: Tensor, last_hidden: Tensor) -> Tensor:
         energy = self.v(torch.tanh(self.w_o(outputs) + self.w_h(last_hidden).unsqueeze(1)))

@@ -1,17 +1,19 @@
 """The paper's per-class F1 table (Table "Per-class and weighted F1 scores") and its
-published values, written as paper_results/table_f1.{csv,md,tex}."""
+published values, written as paper_results/table_f1.{csv,md,tex}; the studies' tables over
+seeds (:func:`write_seed_table`)."""
 
 from __future__ import annotations
 
 import csv
 import io
 
+import numpy as np
+
 from sglib.core import paths
 from sglib.runs import results
 from sglib.core.atomic import write_text
-from sglib.core.config import MODE_TITLES, MODES
+from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
 
-COLUMNS = ("Stop", "Mov", "TurRht", "TurLft", "MovRht", "MovLft", "Ovtak", "Weighted Avg.")
 
 #: Published values of Kochakarn et al. (ICRA 2023), Table "Per-class and weighted F1
 #: scores for the action prediction task", measured on real ROAD. Reference data only.
@@ -84,3 +86,45 @@ def write_f1_table(runs: dict[str, str], dataset_label: str, stem: str = "table_
     write_text(folder / f"{stem}.md", markdown)
     write_text(folder / f"{stem}.tex", _latex(ours, ours_title) + "\n" + _latex(paper, paper_title))
     return {"markdown": markdown, "ours": ours, "paper": paper}
+
+
+def mean_std(per_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and sample standard deviation (ddof = 1) over axis 0; std is NaN for one seed."""
+    per_seed = np.asarray(per_seed, dtype=np.float64)
+    std = per_seed.std(axis=0, ddof=1) if len(per_seed) > 1 else np.full(per_seed.shape[1:], np.nan)
+    return per_seed.mean(axis=0), std
+
+
+def _fmt(mean: float, std: float) -> str:
+    if np.isnan(mean):
+        return "n/a"
+    return f"{mean:.3f}" if np.isnan(std) else f"{mean:.3f} ± {std:.3f}"
+
+
+def _num(value: float) -> str:
+    return "" if np.isnan(value) else f"{value:.4f}"
+
+
+def write_seed_table(table) -> str:
+    """Write a study's table (:class:`sglib.runs.studies.SeedTable`) as
+    paper_results/<stem>.{csv,md}; ``rows`` are (key values, (seeds, columns) array).
+
+    The CSV has the key columns, ``seeds``, then ``<column>`` (mean) and ``<column> std``;
+    the markdown shows ``mean ± std``. Returns the markdown.
+    """
+    stem, title, keys, columns, rows, notes = table
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow([*keys, "seeds", *(name for c in columns for name in (c, f"{c} std"))])
+    lines = [f"**{title}**", "", "| " + " | ".join((*keys, *columns)) + " |", "|---" * (len(keys) + len(columns)) + "|"]
+    for key_values, per_seed in rows:
+        mean, std = mean_std(per_seed)
+        writer.writerow([*key_values, len(per_seed), *(v for m, s in zip(mean, std) for v in (_num(m), _num(s)))])
+        lines.append("| " + " | ".join((*map(str, key_values), *(_fmt(m, s) for m, s in zip(mean, std)))) + " |")
+    seeds = max(len(per_seed) for _, per_seed in rows)
+    lines += ["", f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else 'one seed per cell'}.", *notes]
+    markdown = "\n".join(lines) + "\n"
+    folder = paths.results_dir()
+    write_text(folder / f"{stem}.csv", out.getvalue())
+    write_text(folder / f"{stem}.md", markdown)
+    return markdown

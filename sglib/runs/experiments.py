@@ -8,6 +8,7 @@ config sections it depends on, seed, and for PF/URL the pretraining run) misses.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import asdict
 
@@ -17,25 +18,53 @@ import torch
 
 from sglib.runs import results
 from sglib.core.config import Config, stable_hash
-from sglib.data.dataset import SequenceDataset, split_indices, subsample_labels
+from sglib.core.fingerprint import code_fingerprint
+from sglib.data.dataset import SequenceDataset, data_inputs, split_indices, subsample_labels
 from sglib.data.graphs import gather_ranges
 from sglib.learn.metrics import f1_scores, majority_baseline, normalised_confusion, confusion_matrix
 from sglib.analysis.projection import umap_2d
 from sglib.core.config import MODES
+from sglib.data.datamodule import WindowDataModule
 from sglib.learn.train import (
     ActionPrediction,
     ContrastivePretraining,
-    eval_loader,
     find_lr,
     make_trainer,
     predict,
-    train_loader,
 )
 
 
-def _split_key(config: Config, dataset: SequenceDataset) -> dict:
+def _split_key(config: Config, dataset_key: str) -> dict:
     d = config.data
-    return {"dataset": dataset.key, "split": [d.split, d.val_fraction, d.split_seed, d.train_split, d.val_split]}
+    return {"dataset": dataset_key, "split": [d.split, d.val_fraction, d.split_seed, d.train_split, d.val_split]}
+
+
+def pretrain_key(config: Config, dataset_key: str, code: str) -> str:
+    """Cache key of a pretraining run: content digest of the dataset, the config sections
+    it depends on, the seed and the fingerprint of its code (all cheap to recompute)."""
+    return stable_hash({**_split_key(config, dataset_key), "model": asdict(config.model), "pretrain": asdict(config.pretrain),
+                        "seed": config.seed, "code": code})
+
+
+def downstream_key(config: Config, dataset_key: str, code: str, mode: str, pretrained_key: str | None) -> str:
+    """Cache key of a downstream run; PF/URL also depend on their pretraining run's key."""
+    return stable_hash(
+        {
+            **_split_key(config, dataset_key),
+            "model": asdict(config.model),
+            "downstream": asdict(config.downstream),
+            "augment": [config.pretrain.node_drop, config.pretrain.proximity_shift] if mode == "baseline_aug" else None,
+            "mode": mode,
+            "pretrained": pretrained_key,
+            "seed": config.seed,
+            "code": code,
+        }
+    )
+
+
+def _log(message: str) -> None:
+    """Live progress on stderr (papermill streams it with ``log_output``)."""
+    print(f"sglib: {message}", file=sys.stderr, flush=True)
 
 
 def _prepare(config: Config) -> None:
@@ -77,19 +106,22 @@ def _embeddings(module, dataset, train, val, seed: int) -> dict[str, np.ndarray]
 def pretrain(config: Config, dataset: SequenceDataset, *, force: bool = False, name: str | None = None) -> str:
     """Contrastive pretraining on the training split (Eq. 1); returns the run name."""
     name = name or results.run_name("pretrain", config)
-    key = stable_hash({**_split_key(config, dataset), "model": asdict(config.model), "pretrain": asdict(config.pretrain), "seed": config.seed})
-    if not force and results.is_complete(name, key):
+    code = code_fingerprint("pretrain")
+    key = pretrain_key(config, dataset.key, code)
+    if not force and results.is_complete(name, key, config):
         return name
     train, val = split_indices(config, dataset)
-    folder = results.run_dir(name)
+    folder = results.staging_dir(name, config)
+    inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "pretrain"}
     _prepare(config)
     p = config.pretrain
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
     trainer = make_trainer(config, folder, p.epochs)
     if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
-        results.start_run(name, key, config.to_dict())
+        results.start_run(name, key, config.to_dict(), inputs)
     started = time.perf_counter()
-    trainer.fit(module, train_loader(dataset, train, p.batch_size, seed=config.seed, weighted=False), eval_loader(dataset, val, p.batch_size))
+    _log(f"training {name} (pretrain, {p.epochs} epochs) ...")
+    trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
     seconds = time.perf_counter() - started
     if not trainer.is_global_zero:
         return name
@@ -108,6 +140,7 @@ def pretrain(config: Config, dataset: SequenceDataset, *, force: bool = False, n
         "history": history,
     }
     results.finish_run(folder, metrics, config.seed)
+    _log(f"finished {name} in {time.perf_counter() - started:.1f} s")
     return name
 
 
@@ -129,23 +162,16 @@ def downstream(
     d = config.downstream
     baseline = mode.startswith("baseline")
     epochs, lr, wd = (d.baseline_epochs, d.baseline_lr, d.baseline_weight_decay) if baseline else (d.epochs, d.lr, d.weight_decay)
-    pretrained_key = results.load_config(pretrained)["key"] if pretrained else None
-    key = stable_hash(
-        {
-            **_split_key(config, dataset),
-            "model": asdict(config.model),
-            "downstream": asdict(d),
-            "augment": [config.pretrain.node_drop, config.pretrain.proximity_shift] if mode == "baseline_aug" else None,
-            "mode": mode,
-            "pretrained": pretrained_key,
-            "seed": config.seed,
-        }
-    )
-    if not force and results.is_complete(name, key):
+    pretrained_key = results.load_config(pretrained, config)["key"] if pretrained else None
+    code = code_fingerprint("downstream")
+    key = downstream_key(config, dataset.key, code, mode, pretrained_key)
+    if not force and results.is_complete(name, key, config):
         return name
     train, val = split_indices(config, dataset)
     train = subsample_labels(dataset.labels.numpy(), train, d.label_fraction, config.seed)
-    folder = results.run_dir(name)
+    folder = results.staging_dir(name, config)
+    inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "downstream",
+              "pretrained_key": pretrained_key}
     _prepare(config)
     module = ActionPrediction(
         dataset.num_features,
@@ -161,17 +187,17 @@ def downstream(
         encoder_lr=d.encoder_lr if mode == "pf" else None,
     )
     if pretrained:
-        source = ContrastivePretraining.load_from_checkpoint(results.run_dir(pretrained) / "model.ckpt", map_location="cpu")
+        source = ContrastivePretraining.load_from_checkpoint(results.run_dir(pretrained, config) / "model.ckpt", map_location="cpu")
         module.encoder.load_state_dict(source.encoder.state_dict())
     trainer = make_trainer(config, folder, epochs)
     if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
-        results.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained})
-    train_batches = train_loader(dataset, train, d.batch_size, seed=config.seed, weighted=d.class_weighted_sampling)
-    val_batches = eval_loader(dataset, val, d.batch_size)
+        results.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained}, inputs)
+    data = WindowDataModule(dataset, train, val, d.batch_size, seed=config.seed, weighted=d.class_weighted_sampling)
     if d.find_lr:
-        lr = find_lr(make_trainer(config, folder / "lr_find", epochs), module, train_batches, val_batches)
+        lr = find_lr(make_trainer(config, folder / "lr_find", epochs), module, data.train_dataloader(), data.val_dataloader())
     started = time.perf_counter()
-    trainer.fit(module, train_batches, val_batches)
+    _log(f"training {name} ({mode}, {epochs} epochs) ...")
+    trainer.fit(module, datamodule=data)
     seconds = time.perf_counter() - started
     if not trainer.is_global_zero:
         return name
@@ -203,6 +229,7 @@ def downstream(
         "history": _epoch_history(folder),
     }
     results.finish_run(folder, metrics, config.seed)
+    _log(f"finished {name} in {time.perf_counter() - started:.1f} s")
     return name
 
 

@@ -1,4 +1,4 @@
-"""paper_results/<run>/: what one training run leaves behind (DESIGN.md, Results layout).
+"""paper_results/<run>/: what one training run leaves behind (docs/design.md, Results layout).
 
 A run folder holds ``config.json`` (with the cache key), ``predictions.npz``,
 ``embeddings.npz``, ``attention.npz``, ``model.ckpt``, ``environment.json``, CSV logs,
@@ -9,10 +9,12 @@ last: it marks the run complete, so an interrupted run is never trusted as a cac
 from __future__ import annotations
 
 import json
+import os
 import platform
 import shutil
 import subprocess
 import sys
+import zipfile
 from importlib import metadata
 from pathlib import Path
 
@@ -20,15 +22,57 @@ import numpy as np
 
 from sglib.core import paths
 from sglib.core.atomic import atomic_path, write_json
-from sglib.core.config import MODES, Config
+from sglib.core.config import MODES, Config, DataConfig, section_from_dict
 from sglib.core.errors import InputError
 
 MARKER = "metrics.json"
 PACKAGES = ("torch", "torch-geometric", "pytorch-lightning", "numpy", "umap-learn", "matplotlib", "sglib")
 
 
-def run_dir(name: str) -> Path:
-    return paths.results_dir() / name
+STAGING = ".staging-"
+TRASH = ".trash-"
+
+
+def run_dir(name: str, config=None) -> Path:
+    """The folder of run ``name``: under the results folder of ``config`` (a Config or its
+    dict; the guard of :func:`sglib.core.paths.results_dir`), else of the routed run."""
+    return paths.results_dir(config) / name
+
+
+def _token() -> str:
+    """One id per training, shared with DDP workers (they inherit the environment)."""
+    return os.environ.setdefault("SGLIB_RUN_TOKEN", str(os.getpid()))
+
+
+def staging_dir(name: str, config=None) -> Path:
+    """Where a (re)training of ``name`` writes until :func:`finish_run` swaps it in."""
+    final = run_dir(name, config)
+    return final.with_name(f"{final.name}{STAGING}{_token()}")
+
+
+def final_dir(folder: Path) -> Path:
+    """The run folder a staging folder becomes (``folder`` itself when it is no staging folder)."""
+    return folder.with_name(folder.name.split(STAGING)[0]) if STAGING in folder.name else folder
+
+
+def _pid_alive(pid: str) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ValueError, ProcessLookupError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _clear_leftovers(final: Path) -> None:
+    """Staging and trash folders of ``final`` left by dead processes."""
+    if not final.parent.is_dir():
+        return
+    for marker in (STAGING, TRASH):
+        for old in final.parent.glob(f"{final.name}{marker}*"):
+            if old.name != f"{final.name}{marker}{_token()}" and not _pid_alive(old.name.rsplit("-", 1)[-1]):
+                shutil.rmtree(old, ignore_errors=True)
 
 
 def run_name(base: str, config: Config) -> str:
@@ -50,9 +94,9 @@ def require_runs(config: Config) -> dict[str, str]:
     return names
 
 
-def is_complete(name: str, key: str) -> bool:
-    """True when run ``name`` finished with the cache ``key`` (same data, config and seed)."""
-    folder = run_dir(name)
+def is_complete(name: str, key: str, config=None) -> bool:
+    """True when run ``name`` finished with the cache ``key`` (same data, config, seed and code)."""
+    folder = run_dir(name, config)
     try:
         config = json.loads((folder / "config.json").read_text())
     except (OSError, ValueError):
@@ -60,20 +104,29 @@ def is_complete(name: str, key: str) -> bool:
     return config.get("key") == key and (folder / MARKER).is_file()
 
 
-def start_run(name: str, key: str, config: dict) -> Path:
-    """Invalidate any previous run ``name`` (marker first) and write its new config."""
-    folder = run_dir(name)
-    (folder / MARKER).unlink(missing_ok=True)
-    for stale in ("logs",):
-        shutil.rmtree(folder / stale, ignore_errors=True)
-    write_json(folder / "config.json", {"key": key, **config})
+def start_run(name: str, key: str, config: dict, inputs: dict | None = None) -> Path:
+    """A fresh staging folder for run ``name`` holding its config (with the cache ``key``
+    and the key's ``inputs``, what ``sglib status`` re-checks); the previous run stays
+    untouched until :func:`finish_run` replaces it. Routes this process to ``config``'s outputs."""
+    paths.route_outputs(config)
+    final = run_dir(name, config)
+    _clear_leftovers(final)
+    folder = staging_dir(name, config)
+    shutil.rmtree(folder, ignore_errors=True)
+    write_json(folder / "config.json", {"key": key, **config, **({"key_inputs": inputs} if inputs else {})})
     return folder
 
 
 def save_arrays(path: Path, **arrays) -> None:
+    """A compressed .npz, byte-reproducible: fixed member timestamps (np.savez stamps now),
+    so a retraining with the same results writes the same bytes (``sglib verify``)."""
     with atomic_path(path) as tmp:
-        with open(tmp, "wb") as handle:
-            np.savez_compressed(handle, **arrays)
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+            for key, value in arrays.items():
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with archive.open(info, "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 def load_arrays(name: str, file: str) -> dict[str, np.ndarray]:
@@ -81,17 +134,34 @@ def load_arrays(name: str, file: str) -> dict[str, np.ndarray]:
         return {k: data[k] for k in data.files}
 
 
-def load_config(name: str) -> dict:
-    return json.loads((run_dir(name) / "config.json").read_text())
+def load_config(name: str, config=None) -> dict:
+    return json.loads((run_dir(name, config) / "config.json").read_text())
+
+
+def load_data_config(name: str) -> DataConfig:
+    """The data config a saved run was trained with."""
+    return section_from_dict(DataConfig, load_config(name)["data"])
 
 
 def load_metrics(name: str) -> dict:
     return json.loads((run_dir(name) / MARKER).read_text())
 
 
-def finish_run(folder: Path, metrics: dict, seed: int) -> None:
+def finish_run(folder: Path, metrics: dict, seed: int) -> Path:
+    """Write the environment and the marker, then swap the staging folder in by rename
+    (old run -> trash name, staging -> final, trash deleted); returns the run folder."""
     write_json(folder / "environment.json", environment(seed))
     write_json(folder / MARKER, metrics)
+    final = final_dir(folder)
+    if final == folder:
+        return folder
+    trash = final.with_name(f"{final.name}{TRASH}{_token()}")
+    shutil.rmtree(trash, ignore_errors=True)
+    if final.exists():
+        os.rename(final, trash)
+    os.rename(folder, final)
+    shutil.rmtree(trash, ignore_errors=True)
+    return final
 
 
 def git_commit() -> str | None:

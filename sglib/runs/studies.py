@@ -16,19 +16,16 @@ How big each study is per profile is :data:`STUDY_SIZES`.
 
 from __future__ import annotations
 
-import csv
-import io
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from sglib.runs import experiments, results
-from sglib.core import paths
-from sglib.core.atomic import write_text
-from sglib.core.config import MODE_TITLES, MODES, Config, PretrainConfig
+from sglib.runs import results
+from sglib.runs.runner import Job, run_jobs
+from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, PretrainConfig
 from sglib.data.dataset import SequenceDataset, split_indices
 from sglib.core.errors import InputError
-from sglib.report.tables import COLUMNS
 
 #: Study sizes per profile. ``ablations``: the alternatives tried per factor, one factor at
 #: a time from the config's own setting; ``seeds``: seeds of the main table;
@@ -96,62 +93,33 @@ class Cell:
         return np.array(rows, dtype=np.float64)
 
 
-def mean_std(per_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and sample standard deviation (ddof = 1) over axis 0; std is NaN for one seed."""
-    per_seed = np.asarray(per_seed, dtype=np.float64)
-    std = per_seed.std(axis=0, ddof=1) if len(per_seed) > 1 else np.full(per_seed.shape[1:], np.nan)
-    return per_seed.mean(axis=0), std
+class SeedTable(NamedTuple):
+    """A study's table before it is written (:func:`sglib.report.tables.write_seed_table`):
+    ``rows`` are (key values, (seeds, columns) array)."""
 
-
-def _fmt(mean: float, std: float) -> str:
-    if np.isnan(mean):
-        return "n/a"
-    return f"{mean:.3f}" if np.isnan(std) else f"{mean:.3f} ± {std:.3f}"
-
-
-def _num(value: float) -> str:
-    return "" if np.isnan(value) else f"{value:.4f}"
-
-
-def write_table(stem: str, title: str, keys: tuple[str, ...], columns: tuple[str, ...], rows, notes=()) -> str:
-    """Write paper_results/<stem>.{csv,md}; ``rows`` are (key values, (seeds, columns) array).
-
-    The CSV has the key columns, ``seeds``, then ``<column>`` (mean) and ``<column> std``;
-    the markdown shows ``mean ± std``. Returns the markdown.
-    """
-    out = io.StringIO()
-    writer = csv.writer(out, lineterminator="\n")
-    writer.writerow([*keys, "seeds", *(name for c in columns for name in (c, f"{c} std"))])
-    lines = [f"**{title}**", "", "| " + " | ".join((*keys, *columns)) + " |", "|---" * (len(keys) + len(columns)) + "|"]
-    for key_values, per_seed in rows:
-        mean, std = mean_std(per_seed)
-        writer.writerow([*key_values, len(per_seed), *(v for m, s in zip(mean, std) for v in (_num(m), _num(s)))])
-        lines.append("| " + " | ".join((*map(str, key_values), *(_fmt(m, s) for m, s in zip(mean, std)))) + " |")
-    seeds = max(len(per_seed) for _, per_seed in rows)
-    lines += ["", f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else 'one seed per cell'}.", *notes]
-    markdown = "\n".join(lines) + "\n"
-    folder = paths.results_dir()
-    write_text(folder / f"{stem}.csv", out.getvalue())
-    write_text(folder / f"{stem}.md", markdown)
-    return markdown
+    stem: str
+    title: str
+    keys: tuple[str, ...]
+    columns: tuple[str, ...]
+    rows: list
+    notes: tuple[str, ...] = ()
 
 
 class _Runs:
-    """Trains a study's runs; with ``force`` a run shared by several cells retrains once."""
+    """A study's runs: names are known when a cell is planned; :meth:`train` then trains the
+    missing ones on the parallel runner (with ``force``: each name once, however many cells
+    share it)."""
 
-    def __init__(self, dataset: SequenceDataset, force: bool):
-        self.dataset, self.force, self.done = dataset, force, set()
-
-    def _again(self, name: str) -> bool:
-        again = self.force and name not in self.done
-        self.done.add(name)
-        return again
+    def __init__(self, dataset: SequenceDataset, force: bool, workers: int | None):
+        self.dataset, self.force, self.workers, self.jobs = dataset, force, workers, {}
 
     def pretrain(self, config: Config, name: str) -> str:
-        return experiments.pretrain(config, self.dataset, force=self._again(name), name=name)
+        self.jobs.setdefault(name, Job("pretrain", config, name))
+        return name
 
     def downstream(self, config: Config, mode: str, name: str, pretrained: str | None = None) -> str:
-        return experiments.downstream(config, self.dataset, mode, pretrained=pretrained, force=self._again(name), name=name)
+        self.jobs.setdefault(name, Job(mode, config, name, pretrained))
+        return name
 
     def main(self, config: Config, prefix: str | None = None) -> dict[str, str]:
         """Pretraining and the four methods; no ``prefix``: the names of :func:`experiments.paper_runs`."""
@@ -160,6 +128,9 @@ class _Runs:
         for mode in MODES:
             self.downstream(config, mode, names[mode], names["pretrain"] if mode in ("pf", "url") else None)
         return names
+
+    def train(self) -> None:
+        run_jobs(list(self.jobs.values()), self.dataset.key, force=self.force, workers=self.workers)
 
 
 def seed_configs(config: Config, seeds: int) -> list[Config]:
@@ -189,7 +160,8 @@ def _ablation_override(config: Config, factor: str, setting: str) -> dict:
     return {"model": {factor: setting}}
 
 
-def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
+                workers: int | None = None) -> dict:
     """PF with one encoder factor changed at a time (paper, Conclusion, Encoder Design):
     convolution (mrgin | rgcn | rgat), pooling (sag | none), temporal module
     (lstm_attn | mean | last) and the pretraining augmentations (both | node_drop |
@@ -199,11 +171,11 @@ def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, 
     different sequences apart, so contrastive pretraining degenerates to instance
     discrimination without invariance. The cell is still reported.
 
-    Writes paper_results/table_ablations.{csv,md}; returns ``cells`` and ``markdown``.
+    Its table (:class:`SeedTable`) is paper_results/table_ablations.{csv,md}; returns ``cells`` and ``table``.
     """
     sizes = sizes or study_sizes(config)
-    runner = _Runs(dataset, force)
-    cells, rows = [], []
+    runner = _Runs(dataset, force, workers)
+    cells, rows, blocks = [], [], []
     for factor, alternatives in sizes["ablations"].items():
         default = _default_setting(config, factor)
         block = []
@@ -215,6 +187,9 @@ def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, 
                 pretrain_runs.append(runner.pretrain(cell, results.run_name(f"{base}pretrain", seeded)))
                 pf_runs.append(runner.downstream(cell, "pf", results.run_name(f"{base}pf", seeded), pretrain_runs[-1]))
             block.append(Cell({"factor": factor, "setting": setting, "default": setting == default, "pretrain": tuple(pretrain_runs)}, tuple(pf_runs)))
+        blocks.append(block)
+    runner.train()
+    for block in blocks:
         reference = block[0].values().mean()
         for cell in block:
             f1 = cell.values()
@@ -222,24 +197,25 @@ def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, 
                           " ".join(cell.runs)), np.stack([f1, f1 - reference], axis=1)))
         cells += block
     notes = ("Δ: weighted F1 minus the default setting's (mean over seeds). augment none: identical InfoNCE views.",)
-    markdown = write_table("table_ablations", "PF ablations: one factor at a time from the default",
+    table = SeedTable("table_ablations", "PF ablations: one factor at a time from the default",
                            ("factor", "setting", "PF run"), ("weighted F1", "Δ vs default"), rows, notes)
-    return {"cells": cells, "markdown": markdown}
+    return {"cells": cells, "table": table}
 
 
 # ------------------------------------------------------------------------ label efficiency
-def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
+                workers: int | None = None) -> dict:
     """Weighted F1 of PF, URL and Baseline (No Aug.) trained on a class-stratified share of
     the training labels (DownstreamConfig.label_fraction; :func:`dataset.subsample_labels`).
     The encoder of PF and URL is pretrained once, without labels, on all training graphs
     (the main pretraining run: Experimental Setup), so the study asks how far SSL carries
     when labels are scarce. Fraction 1.0 is the main runs.
 
-    Writes paper_results/table_label_efficiency.{csv,md}; returns ``cells`` and ``markdown``.
+    Its table (:class:`SeedTable`) is paper_results/table_label_efficiency.{csv,md}; returns ``cells`` and ``table``.
     """
     sizes = sizes or study_sizes(config)
     seeded_configs = seed_configs(config, sizes["label_seeds"])
-    runner = _Runs(dataset, force)
+    runner = _Runs(dataset, force, workers)
     pretrained = [runner.pretrain(s, results.run_name("pretrain", s)) for s in seeded_configs]
     cells, rows = [], []
     for fraction in sizes["label_fractions"]:
@@ -251,30 +227,35 @@ def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = 
                 base = mode if cell == seeded else f"labels-{fraction:.2f}-{mode}"
                 runs.append(runner.downstream(cell, mode, results.run_name(base, seeded), pre if mode in ("pf", "url") else None))
             row.append(Cell({"fraction": fraction, "mode": mode}, tuple(runs)))
+        cells += row
+    runner.train()
+    for fraction in sizes["label_fractions"]:
+        row = [c for c in cells if c.labels["fraction"] == fraction]
         train = int(results.load_metrics(row[0].runs[0])["train_sequences"])
         rows.append(((f"{fraction:g}", train), np.stack([c.values() for c in row], axis=1)))
-        cells += row
-    markdown = write_table("table_label_efficiency", "Weighted F1 against the share of training labels",
+    table = SeedTable("table_label_efficiency", "Weighted F1 against the share of training labels",
                            ("label fraction", "labelled sequences"), tuple(MODE_TITLES[m] for m in LABEL_MODES), rows)
-    return {"cells": cells, "markdown": markdown}
+    return {"cells": cells, "table": table}
 
 
 # -------------------------------------------------------------------------- seeds, splits
-def seeds_table(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+def seeds_table(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
+                workers: int | None = None) -> dict:
     """The paper's F1 table (Results, Downstream Task) over several training seeds: each seed
     pretrains and trains all four methods again on the same split (DataConfig.split_seed is
     fixed), so the spread is that of the training, not of the split. Seed ``config.seed`` is
     the main runs.
 
-    Writes paper_results/table_f1_seeds.{csv,md}; returns ``cells`` and ``markdown``.
+    Its table (:class:`SeedTable`) is paper_results/table_f1_seeds.{csv,md}; returns ``cells`` and ``table``.
     """
     sizes = sizes or study_sizes(config)
-    runner = _Runs(dataset, force)
+    runner = _Runs(dataset, force, workers)
     per_seed = [runner.main(s) for s in seed_configs(config, sizes["seeds"])]
+    runner.train()
     cells = [Cell({"mode": m, "split": config.data.split}, tuple(names[m] for names in per_seed)) for m in MODES]
     rows = [((MODE_TITLES[c.labels["mode"]],), c.f1_rows()) for c in cells]
-    markdown = write_table("table_f1_seeds", "Per-class and weighted F1 over seeds", ("method",), COLUMNS, rows)
-    return {"cells": cells, "markdown": markdown}
+    table = SeedTable("table_f1_seeds", "Per-class and weighted F1 over seeds", ("method",), COLUMNS, rows)
+    return {"cells": cells, "table": table}
 
 
 def split_report(config: Config, dataset: SequenceDataset) -> dict:
@@ -294,24 +275,25 @@ def split_report(config: Config, dataset: SequenceDataset) -> dict:
     return report
 
 
-def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None) -> dict:
+def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
+                workers: int | None = None) -> dict:
     """The F1 table on a split by video (ROAD split_ids train_1 / val_1) beside the paper's
     random 80/20 split of windows, over the same seeds.
 
     A random split deals consecutive windows of one drive to both sides. Neighbouring
     windows (about 2 s apart at 2.4 fps) show the same agent tracks (a track lasts about
     7 s), the same road, light and weather, and the same ego-action segment (the rare
-    actions come in few, long runs: ROAD_FORMAT.md), so most validation windows have a
+    actions come in few, long runs: docs/road_format.md), so most validation windows have a
     near-copy in training and the score rewards recognising a drive already seen rather
     than predicting the action in a new one. A split by video keeps each drive on one side;
     it can also leave a rare class out of validation, whose F1 is then reported ``n/a``.
 
-    Writes paper_results/table_f1_video_split.{csv,md}; returns ``cells``, ``markdown`` and
+    Its table (:class:`SeedTable`) is paper_results/table_f1_video_split.{csv,md}; returns ``cells``, ``table`` and
     the video split's :func:`split_report`.
     """
     sizes = sizes or study_sizes(config)
     report = split_report(config, dataset)
-    runner = _Runs(dataset, force)
+    runner = _Runs(dataset, force, workers)
     titles = {"random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
               "video": f"video {report['train_split']}/{report['val_split']}"}
     cells, rows = [], []
@@ -320,12 +302,12 @@ def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False
         for seeded in seed_configs(config, sizes["split_seeds"]):
             cell = seeded.override(data={"split": split})
             per_seed.append(runner.main(cell, None if cell == seeded else f"split-{split}"))
-        for mode in MODES:
-            cells.append(Cell({"mode": mode, "split": split}, tuple(names[mode] for names in per_seed)))
-            rows.append(((title, MODE_TITLES[mode]), cells[-1].f1_rows()))
+        cells += [Cell({"mode": mode, "split": split, "title": title}, tuple(names[mode] for names in per_seed)) for mode in MODES]
+    runner.train()
+    rows = [((c.labels["title"], MODE_TITLES[c.labels["mode"]]), c.f1_rows()) for c in cells]
     absent = ", ".join(report["absent_from_val"]) or "none"
     notes = (f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",
              f"Validation windows per class on the split by video: {report['val_support']}.")
-    markdown = write_table("table_f1_video_split", "Per-class and weighted F1: random split of windows vs split by video",
+    table = SeedTable("table_f1_video_split", "Per-class and weighted F1: random split of windows vs split by video",
                            ("split", "method"), COLUMNS, rows, notes)
-    return {"cells": cells, "markdown": markdown, "split": report}
+    return {"cells": cells, "table": table, "split": report}

@@ -13,7 +13,8 @@ import numpy as np
 
 from sglib.synth import vocab as V
 from sglib.synth.camera import HEIGHT, WIDTH, Observation
-from sglib.synth.world import FPS, MOV, STOP, World
+from sglib.synth.params import FPS, MOV, STOP
+from sglib.synth.world import World
 
 BOUNDARY_SD = 4.0  # frames
 BOUNDARY_MAX = 10
@@ -59,6 +60,11 @@ def annotated_mask(world: World, rng: np.random.Generator) -> np.ndarray:
     return annotated
 
 
+def box_id(track: int) -> str:
+    """The key of a track's box in a frame's ``annos`` (one box per track and frame)."""
+    return f"b{track}"
+
+
 class _Ids:
     """Cached conversion of a box's label bits to ROAD id lists."""
 
@@ -81,14 +87,14 @@ class _Ids:
         return self.pairs[key]
 
 
-def _tube_add(tubes: dict, open_: dict, kind: str, uid: str, label: int, frame: str, number: int, box_id: str):
+def _tube_add(tubes: dict, open_: dict, kind: str, uid: str, label: int, frame: str, number: int, bid: str):
     key = (kind, label)
     current = open_.get(key)
     if current is None or current[1] != number - 1:
         tube = f"{uid}-{kind}{label}-{number}"
         tubes[tube] = {"label_id": label, "annos": {}}
         current = [tube, number]
-    tubes[current[0]]["annos"][frame] = box_id
+    tubes[current[0]]["annos"][frame] = bid
     current[1] = number
     open_[key] = current
 
@@ -122,11 +128,11 @@ def video_record(world: World, obs: Observation, ego: np.ndarray, annotated: np.
             agent = agents[track]
             actions, locs = int(obs.actions[i]), int(obs.locs[i])
             duplex, triplet = ids.combos(agent, actions, locs)
-            box_id = f"b{track}"
-            annos[box_id] = {"box": boxes[i].tolist(), "agent_ids": [V.AGENT_ID[agent]], "action_ids": ids.of(actions),
-                             "loc_ids": ids.of(locs), "duplex_ids": duplex, "triplet_ids": triplet,
-                             "tube_uid": uids[track]}
-            per_box[i] = (box_id, duplex, triplet)
+            bid = box_id(track)
+            annos[bid] = {"box": boxes[i].tolist(), "agent_ids": [V.AGENT_ID[agent]], "action_ids": ids.of(actions),
+                          "loc_ids": ids.of(locs), "duplex_ids": duplex, "triplet_ids": triplet,
+                          "tube_uid": uids[track]}
+            per_box[i] = (bid, duplex, triplet)
         if annos or rng.random() >= NO_ANNOS_KEY:
             entry["annos"] = annos
     tubes = {kind: {} for kind in ("agent", "action", "loc", "duplex", "triplet")}
@@ -138,13 +144,13 @@ def video_record(world: World, obs: Observation, ego: np.ndarray, annotated: np.
         if track != last_track:
             open_, last_track = {}, track
             tubes["agent"][uids[track]] = {"label_id": V.AGENT_ID[agents[track]], "annos": {}}
-        box_id, duplex, triplet = per_box[i]
+        bid, duplex, triplet = per_box[i]
         frame = str(number)
-        tubes["agent"][uids[track]]["annos"][frame] = box_id
+        tubes["agent"][uids[track]]["annos"][frame] = bid
         for kind, labels in (("action", ids.of(int(obs.actions[i]))), ("loc", ids.of(int(obs.locs[i]))),
                              ("duplex", duplex), ("triplet", triplet)):
             for label in labels:
-                _tube_add(tubes[kind], open_, kind[0], uids[track], label, frame, number, box_id)
+                _tube_add(tubes[kind], open_, kind[0], uids[track], label, frame, number, bid)
     return {
         "split_ids": split_ids,
         "numf": n,

@@ -2,9 +2,10 @@
 
 ``generate(root, profile=..., seed=...)`` writes::
 
-    <root>/road_trainval_v1.0.json         ROAD's schema (ROAD_FORMAT.md), compact JSON
+    <root>/road_trainval_v1.0.json         ROAD's schema (docs/road_format.md), compact JSON
     <root>/rgb-images/<video>/NNNNN.jpg    frames 1, 6, 11, ... (the pipeline's 5x downsampling)
     <root>/depth/<video>/NNNNN.png         their true RID, uint16 = round(RID * 65535)
+    <root>/causes.json                     per annotated frame: box ids of the causes and decoys
     <root>/MINI_ROAD.json                  generator metadata: profile, seed, version, counts, time
 
 A dataset is planned as a whole so the ego-action shares over annotated frames follow ROAD
@@ -35,8 +36,10 @@ from sglib.core.errors import InputError
 from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_from_rid
 from sglib.synth.annotations import annotated_mask, annotator_labels, video_record
 from sglib.synth.camera import HEIGHT, WIDTH, observe
+from sglib.synth.causes import CAUSES_FILE, frame_causes, write_causes
 from sglib.synth.render import KEEP_EVERY, render_video
-from sglib.synth.world import FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT, World, episode_frames
+from sglib.synth.params import FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
+from sglib.synth.world import World, episode_frames
 
 GENERATOR_VERSION = 1
 ANNOTATION_FILE = "road_trainval_v1.0.json"
@@ -185,13 +188,33 @@ def plan(profile: str = "paper", seed: int = 0) -> list[dict]:
 
 
 # ---------------------------------------------------------------------- building
-def build_video(job: dict, root: str) -> tuple[str, str, dict]:
-    """Simulate, annotate and render one video; returns (name, db entry as JSON text, counts)."""
+def _simulate(job: dict, record: bool = True):
+    """A video's world, what its camera sees, the annotators' ego labels and annotated frames, its rng."""
     rng = np.random.default_rng(job["seed"])
-    world = World(rng, job["numf"], job["episodes"], job["v0"], force=("EmVeh", "Mobike")).simulate()
+    world = World(rng, job["numf"], job["episodes"], job["v0"], force=("EmVeh", "Mobike"), record=record).simulate()
     obs = observe(world)
     ego = annotator_labels(world, rng)
     annotated = annotated_mask(world, rng)
+    return world, obs, ego, annotated, rng
+
+
+def _compact(obj) -> str:
+    return json.dumps(obj, separators=(",", ":"))
+
+
+def video_causes(job: dict) -> tuple[str, str, int, int]:
+    """One video's causes sidecar entry as JSON text, with its annotated frames and boxes (no rendering)."""
+    world, obs, _, annotated, _ = _simulate(job)
+    return job["video"], _compact(frame_causes(world, obs, annotated)), int(annotated.sum()), int(
+        annotated[obs.frame].sum())
+
+
+def build_video(job: dict, root: str, causes: bool = True) -> tuple[str, str, dict, str | None]:
+    """Simulate, annotate and render one video.
+
+    Returns (name, db entry as JSON text, counts, causes sidecar entry as JSON text or None).
+    """
+    world, obs, ego, annotated, rng = _simulate(job, record=causes)
     record = video_record(world, obs, ego, annotated, job["split_ids"], f"v{job['index']:02d}", rng)
     images = render_video(Path(root), job["video"], world, obs)
     on = annotated[obs.frame]
@@ -207,7 +230,8 @@ def build_video(job: dict, root: str) -> tuple[str, str, dict]:
         "proximity_boxes": np.bincount(proximity_from_rid(obs.rid[on]), minlength=NUM_PROXIMITY).tolist(),
         "images": images,
     }
-    return job["video"], json.dumps(record, separators=(",", ":")), counts
+    sidecar = _compact(frame_causes(world, obs, annotated)) if causes else None
+    return job["video"], _compact(record), counts, sidecar
 
 
 def _worker_init() -> None:
@@ -216,34 +240,43 @@ def _worker_init() -> None:
     cv2.setNumThreads(1)  # the worker processes already use every core
 
 
-def _build_star(args):
-    return build_video(*args)
+def _map(func, args: list[tuple], workers: int) -> list:
+    """``func(*a)`` for every ``a``, in order, in ``workers`` processes (here if 1)."""
+    if workers > 1:
+        with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+            return pool.starmap(func, args, chunksize=1)
+    return [func(*a) for a in args]
 
 
-def generate(root, *, profile: str = "paper", seed: int = 0) -> Path:
-    """Write a mini-ROAD dataset into ``root`` (created; must be empty if it exists); returns ``root``."""
+def _workers(profile: str, jobs: list) -> int:
+    return min(len(jobs), _profile(profile).workers or os.cpu_count() or 1)
+
+
+def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True) -> Path:
+    """Write a mini-ROAD dataset into ``root`` (created; must be empty if it exists); returns ``root``.
+
+    ``causes``: also write the causes sidecar (it changes no other file).
+    """
     start = time.perf_counter()
-    prof = _profile(profile)
     jobs = plan(profile, seed)
     root = Path(root).expanduser().resolve()
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise InputError(f"{root}: mini-ROAD writes into a new or empty folder; this one is not empty")
     root.mkdir(parents=True, exist_ok=True)
-    workers = min(len(jobs), prof.workers or os.cpu_count() or 1)
-    if workers > 1:
-        with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
-            results = pool.map(_build_star, [(job, str(root)) for job in jobs], chunksize=1)
-    else:
-        results = [build_video(job, str(root)) for job in jobs]
-    head = json.dumps(V.header(), separators=(",", ":"))
-    db = ",".join(f"{json.dumps(name)}:{text}" for name, text, _ in results)
+    results = _map(build_video, [(job, str(root), causes) for job in jobs], _workers(profile, jobs))
+    head = _compact(V.header())
+    db = ",".join(f"{json.dumps(name)}:{text}" for name, text, _, _ in results)
     with atomic_path(root / ANNOTATION_FILE) as tmp:
         tmp.write_text(head[:-1] + ',"db":{' + db + "}}", encoding="utf-8")
-    per_video = {name: _named(c) for name, _, c in results}
-    total = _named({key: np.sum([c[key] for _, _, c in results], axis=0).tolist() for key in results[0][2]})
+    if causes:
+        write_causes(root, [(name, sidecar) for name, _, _, sidecar in results])
+    per_video = {name: _named(c) for name, _, c, _ in results}
+    total = _named({key: np.sum([c[key] for _, _, c, _ in results], axis=0).tolist() for key in results[0][2]})
     meta = {"generator": "sglib.synth", "version": GENERATOR_VERSION, "profile": profile, "seed": seed,
             "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,
             "counts": total, "per_video": per_video, "build_seconds": round(time.perf_counter() - start, 2)}
+    if causes:
+        meta["causes"] = CAUSES_FILE
     write_json(root / META_FILE, meta)
     return root
 
@@ -255,16 +288,24 @@ def _named(counts: dict) -> dict:
     return {key: dict(zip(names[key], value)) if key in names else value for key, value in counts.items()}
 
 
+def mini_road_folder(profile: str = "paper", seed: int = 0) -> Path:
+    """The cache folder of the (profile, seed) build, whether or not it is built yet."""
+    _profile(profile)
+    _check_seed(seed)
+    return paths.cache_dir() / "mini-road" / f"{profile}-seed{seed}-v{GENERATOR_VERSION}"
+
+
 def ensure_dataset(profile: str = "paper", seed: int = 0) -> Path:
     """The cached build of (profile, seed) under cache_dir()/mini-road, generated on first use.
 
     Built in a temporary sibling folder and renamed into place when complete, so an
-    interrupted build is never found; a concurrent build that finishes first wins.
+    interrupted build is never found; a concurrent build that finishes first wins. A complete
+    build without the causes sidecar (made before it existed) gets it added.
     """
-    _profile(profile)
-    _check_seed(seed)
-    final = paths.cache_dir() / "mini-road" / f"{profile}-seed{seed}-v{GENERATOR_VERSION}"
+    final = mini_road_folder(profile, seed)
     if (final / META_FILE).is_file():
+        if not (final / CAUSES_FILE).is_file():
+            add_causes(final, profile, seed)
         return final
     if final.exists():
         raise InputError(f"{final}: not a complete mini-ROAD build (no {META_FILE}); delete it to rebuild")
@@ -281,3 +322,26 @@ def ensure_dataset(profile: str = "paper", seed: int = 0) -> Path:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return final
+
+
+def add_causes(root: Path, profile: str, seed: int) -> Path:
+    """Write the causes sidecar into the complete (profile, seed) build at ``root``; returns its path.
+
+    Re-runs only the deterministic world simulation of each video (no annotation or image is
+    written) and checks its annotated frames and boxes against the build's metadata first.
+    """
+    jobs = plan(profile, seed)
+    results = _map(video_causes, [(job,) for job in jobs], _workers(profile, jobs))
+    try:
+        meta = json.loads((root / META_FILE).read_text(encoding="utf-8"))
+        have = {name: (c["annotated_frames"], c["boxes"]) for name, c in meta["per_video"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise InputError(f"{root / META_FILE}: not mini-ROAD metadata ({exc!r}); delete {root} to rebuild") from None
+    for name, _, frames, boxes in results:
+        if have.get(name) != (frames, boxes):
+            raise InputError(f"{root}: video {name} is not what this generator builds for {profile!r} seed {seed}; "
+                             f"delete the folder to rebuild")
+    path = write_causes(root, [(name, text) for name, text, _, _ in results])
+    meta["causes"] = CAUSES_FILE
+    write_json(root / META_FILE, meta)
+    return path

@@ -26,7 +26,8 @@ import numpy as np
 
 from sglib.synth.vocab import ACTION_BIT as A
 from sglib.synth.vocab import LOC_BIT as L
-from sglib.synth.world import BODY, FPS, World
+from sglib.synth.params import BODY, FPS
+from sglib.synth.world import World
 
 WIDTH, HEIGHT = 320, 240
 FOCAL = 200.0  # px: a 77 degree horizontal field of view

@@ -1,6 +1,6 @@
-"""The ROAD label vocabularies that mini-ROAD writes (ROAD_FORMAT.md, "The reduced label lists").
+"""The ROAD label vocabularies that mini-ROAD writes (docs/road_format.md, "The reduced label lists").
 
-Reduced lists are ROAD's exactly; full lists follow what ROAD_FORMAT.md verified (SmalVeh at
+Reduced lists are ROAD's exactly; full lists follow what docs/road_format.md verified (SmalVeh at
 agent index 4; Rev, MovRht, MovLft among the 22 actions; the 12 locations first). The tail
 of the location list and of the AV-action list is unverified in ROAD and made up here.
 Duplex (agent-action) and triplet (agent-action-location) lists are built from what each

@@ -10,8 +10,25 @@ from pathlib import Path
 
 from sglib.core import paths
 
-SHORT_CLASS_NAMES = ("Stop", "Mov", "TurRht", "TurLft", "MovRht", "MovLft", "Ovtak")
+import matplotlib as mpl
+
+from sglib.core.config import MODES
+
 PROXIMITY_COLOURS = {"visible": "#2ca02c", "near": "#ff7f0e", "near_collision": "#d62728"}
+
+#: One colour per method, used by every figure (Okabe-Ito, colour-blind safe).
+MODE_COLOURS = dict(zip(MODES, ("#999999", "#E69F00", "#0072B2", "#D55E00")))
+
+#: Figure widths in inches for a two-column paper (IEEE: 3.5 in column, 7.16 in page).
+SINGLE_COLUMN, DOUBLE_COLUMN = 3.5, 7.16
+#: The smallest font size (pt) used; at the widths above every label stays readable.
+MIN_FONT = 7
+
+# every figure is drawn at print size: text is never scaled down when placed in the paper
+mpl.rcParams.update({
+    "font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,
+    "legend.fontsize": 7, "figure.titlesize": 9, "legend.title_fontsize": 7, "axes.linewidth": 0.6,
+})
 
 
 def short_name(av_label: str) -> str:

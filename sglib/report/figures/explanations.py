@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+from pathlib import Path
 
 from sglib.core.config import MODE_TITLES, MODES
-from sglib.report.figures import short_name
+from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, MODE_COLOURS, short_name
 
 SALIENT, RANDOM = "#d62728", "0.45"
 MEASURE_LABELS = {"prob_drop": "drop in p(predicted class)", "f1_drop": "drop in weighted F1", "flip_rate": "prediction flip rate"}
@@ -36,7 +37,7 @@ def fidelity_curves(report: dict, measures=("prob_drop", "f1_drop")):
     """Spatial fidelity: drop against k occluded agents per frame, salient (SAGPool top-k)
     against random, with 95% bootstrap bands; one column per method."""
     modes = _modes(report)
-    fig, axes = plt.subplots(len(measures), len(modes), figsize=(3.4 * len(modes), 2.9 * len(measures)), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(len(measures), len(modes), figsize=(DOUBLE_COLUMN, 1.9 * len(measures) + 0.5), squeeze=False, sharex=True)
     for i, measure in enumerate(measures):
         for j, mode in enumerate(modes):
             ax, rows = axes[i, j], _rows(report, "spatial", mode, measure)
@@ -54,8 +55,8 @@ def fidelity_curves(report: dict, measures=("prob_drop", "f1_drop")):
                 ax.set_xlabel("agents occluded per frame (k)")
             if j == 0:
                 ax.set_ylabel(MEASURE_LABELS[measure])
-    axes[0, 0].legend(fontsize=8, frameon=False)
-    fig.suptitle("Spatial fidelity on the validation split (95% bootstrap bands)", fontsize=10)
+    axes[0, 0].legend(frameon=False)
+    fig.suptitle("Spatial fidelity on the validation split (95% bootstrap bands)")
     fig.tight_layout()
     return fig
 
@@ -63,7 +64,7 @@ def fidelity_curves(report: dict, measures=("prob_drop", "f1_drop")):
 def temporal_fidelity(report: dict, measures=("prob_drop", "f1_drop")):
     """Temporal fidelity: masking the most attended frame against a random frame, per method."""
     modes = _modes(report)
-    fig, axes = plt.subplots(1, len(measures), figsize=(4.6 * len(measures), 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(measures), figsize=(DOUBLE_COLUMN, 2.6), squeeze=False)
     x = np.arange(len(modes))
     for ax, measure in zip(axes[0], measures):
         for offset, which, colour, label in ((-0.18, "salient", SALIENT, "most attended frame"), (0.18, "random", RANDOM, "random frame")):
@@ -73,10 +74,10 @@ def temporal_fidelity(report: dict, measures=("prob_drop", "f1_drop")):
             ax.bar(x + offset, values, 0.36, color=colour, label=label,
                    yerr=_error_bars(values, ci), capsize=3)
         ax.axhline(0, color="0.6", lw=0.8)
-        ax.set_xticks(x, [MODE_TITLES[m].replace(" (", "\n(") for m in modes], fontsize=8)
+        ax.set_xticks(x, [MODE_TITLES[m].replace(" (", "\n(") for m in modes])
         ax.set_ylabel(MEASURE_LABELS[measure])
-    axes[0, 0].legend(fontsize=8, frameon=False)
-    fig.suptitle("Temporal fidelity: frame replaced by an ego-only graph (95% bootstrap intervals)", fontsize=10)
+    axes[0, 0].legend(frameon=False)
+    fig.suptitle("Temporal fidelity: frame replaced by an ego-only graph (95% bootstrap intervals)")
     fig.tight_layout()
     return fig
 
@@ -88,21 +89,27 @@ def contrastivity_heatmaps(report: dict, matrices: dict[str, np.ndarray], profil
 
     modes = _modes(report)
     names = [short_name(c) for c in report["classes"]]
-    fig, axes = plt.subplots(1, len(modes), figsize=(4.3 * len(modes), 4.2), squeeze=False)
-    for ax, mode in zip(axes[0], modes):
+    fig, axes = plt.subplots(2, 2, figsize=(DOUBLE_COLUMN, 7.0), squeeze=False)
+    cbar_ax = fig.add_axes((0.92, 0.3, 0.015, 0.4))
+    for ax in axes.flat[len(modes):]:
+        ax.set_axis_off()
+    for ax, mode in zip(axes.flat, modes):
         matrix = np.asarray(matrices[mode], dtype=float)
         sns.heatmap(matrix, ax=ax, vmin=0, vmax=1, cmap="magma", mask=np.isnan(matrix), annot=True, fmt=".2f",
-                    square=True, cbar=False, xticklabels=names, yticklabels=names, annot_kws={"size": 6})
+                    square=True, cbar=True, cbar_ax=cbar_ax, cbar_kws={"label": "Jaccard distance"},
+                    xticklabels=names, yticklabels=names, annot_kws={"size": MIN_FONT})
         row = next(r for r in report["contrastivity"] if r["mode"] == mode and r["profile"] == profile)
         if row["excess"] is None:
             summary = "one predicted class: no pairs"
         else:
             summary = f"between - within {row['excess']:.3f} [{row['excess_ci'][0]:.3f}, {row['excess_ci'][1]:.3f}]"
-        ax.set_title(f"{MODE_TITLES[mode]}\n{summary}", fontsize=9)
+        ax.set_title(f"{MODE_TITLES[mode]}\n{summary}")
         ax.set_xlabel("predicted class")
         ax.set_ylabel("predicted class")
-    fig.suptitle(f"Contrastivity of spatial attention ({profile} agents by class x proximity; Jaccard distance)", fontsize=10)
-    fig.tight_layout()
+        ax.tick_params(axis="x", rotation=45)
+        ax.tick_params(axis="y", rotation=0)
+    fig.suptitle(f"Contrastivity of spatial attention\n({profile} agents by class x proximity; Jaccard distance)")
+    fig.subplots_adjust(left=0.1, right=0.89, bottom=0.08, top=0.89, wspace=0.35, hspace=0.45)
     return fig
 
 
@@ -112,8 +119,7 @@ def retrieval_bars(rows: list[dict], ks=(1, 5, 10)):
     variants = list(dict.fromkeys(r["variant"] for r in rows))
     modes = list(dict.fromkeys(r["mode"] for r in rows))
     metrics = [*(f"p@{k}" for k in ks), "mAP"]
-    palette = plt.get_cmap("tab10")
-    fig, axes = plt.subplots(1, len(variants), figsize=(5.6 * len(variants), 3.6), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(variants), figsize=(DOUBLE_COLUMN, 2.8), squeeze=False, sharey=True)
     width = 0.8 / len(modes)
     for ax, variant in zip(axes[0], variants):
         x = np.arange(len(metrics))
@@ -121,29 +127,28 @@ def retrieval_bars(rows: list[dict], ks=(1, 5, 10)):
             row = next(r for r in rows if r["mode"] == mode and r["variant"] == variant)
             values = np.array([_value(row[m]) for m in metrics])
             ci = np.array([[_value(c) for c in (row.get(f"{m}_ci") or (None, None))] for m in metrics])
-            ax.bar(x + (i - (len(modes) - 1) / 2) * width, values, width, color=palette(i), label=MODE_TITLES[mode],
+            ax.bar(x + (i - (len(modes) - 1) / 2) * width, values, width, color=MODE_COLOURS[mode], label=MODE_TITLES[mode],
                    yerr=_error_bars(values, ci), capsize=2)
         chance = _value(next(r for r in rows if r["variant"] == variant)["chance"])
         ax.axhline(chance, color="0.3", ls="--", lw=1, label="chance (class prevalence)")
         ax.set_xticks(x, [m.replace("p@", "P@") for m in metrics])
         ax.set_ylim(0, 1)
-        ax.set_title(f"{variant} ({rows[0]['metric']} distance)", fontsize=9)
+        ax.set_title(f"{variant} ({rows[0]['metric']} distance)")
     axes[0, 0].set_ylabel("score (same ego action = relevant)")
-    axes[0, -1].legend(fontsize=7, frameon=False, loc="upper right")
-    fig.tight_layout()
+    # the legend sits below the panels, never over the bars
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False, bbox_to_anchor=(0.5, -0.01))
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
 
 
-def retrieval_examples(run: str, query: int, k: int = 5):
-    """The last frame of validation sequence ``query`` and of its ``k`` nearest training
-    scenes, with label, video, frame and cosine distance."""
+def retrieval_examples(scenes: list, root: Path, run: str):
+    """The last frame of a validation query (``scenes[0]``) and of its nearest training
+    scenes (:func:`sglib.runs.similar_scenes.retrieve`), with label, video, frame and cosine
+    distance; frames are read from ``root`` (the run's ROAD folder), grey where absent."""
     import cv2
 
-    from sglib.analysis import retrieval
-
-    scenes = [retrieval.query_scene(run, query), *retrieval.retrieve(run, query, k)]
-    root = retrieval.image_root(run)
-    fig, axes = plt.subplots(1, len(scenes), figsize=(2.9 * len(scenes), 2.7), squeeze=False)
+    fig, axes = plt.subplots(1, len(scenes), figsize=(DOUBLE_COLUMN, 1.9), squeeze=False)
     for i, (ax, scene) in enumerate(zip(axes[0], scenes)):
         path = root / "rgb-images" / scene.video / f"{scene.frames[-1]:05d}.jpg"
         image = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
@@ -152,11 +157,11 @@ def retrieval_examples(run: str, query: int, k: int = 5):
             ax.text(0.5, 0.5, "no image", ha="center", va="center", transform=ax.transAxes, color="0.4")
         else:
             ax.imshow(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
-        head = f"query (val #{query})" if i == 0 else f"#{i}  d = {scene.distance:.3f}"
-        ax.set_title(f"{head}\n{short_name(scene.label)} | {scene.video[:19]} f{scene.frames[-1]}", fontsize=7,
+        head = "query" if i == 0 else f"#{i}  d = {scene.distance:.3f}"
+        ax.set_title(f"{head}\n{short_name(scene.label)} | {scene.video[:10]} f{scene.frames[-1]}", fontsize=MIN_FONT,
                      color="black" if i == 0 or scene.label == scenes[0].label else SALIENT)
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.suptitle(f"{run}: nearest training scenes in the embedding (red: different ego action)", fontsize=9)
+    fig.suptitle(f"{run}: nearest training scenes in the embedding (red: different ego action)")
     fig.tight_layout()
     return fig

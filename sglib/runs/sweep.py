@@ -15,8 +15,6 @@ table is rewritten atomically beside it as ``<study>.csv`` and ``<study>.json``.
 
 from __future__ import annotations
 
-import argparse
-import json
 import re
 import time
 from dataclasses import asdict
@@ -96,7 +94,8 @@ def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
     """Pretrain (Eq. 1) with ``config`` into the trial's run folder; the last epoch's
     validation loss, or :class:`optuna.TrialPruned` when the pruner stopped it."""
     from sglib.data.dataset import split_indices
-    from sglib.learn.train import ContrastivePretraining, eval_loader, make_trainer, train_loader
+    from sglib.data.datamodule import WindowDataModule
+    from sglib.learn.train import ContrastivePretraining, make_trainer
 
     name = trial_run_name(trial.study.study_name, trial.number)
     trial.set_user_attr("run", name)
@@ -111,7 +110,7 @@ def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
     pruning = ValLossPruning(trial)
     trainer.callbacks.append(pruning)
     started = time.perf_counter()
-    trainer.fit(module, train_loader(dataset, train, p.batch_size, seed=config.seed, weighted=False), eval_loader(dataset, val, p.batch_size))
+    trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
     if pruning.pruned_at is not None:
         raise optuna.TrialPruned(f"val_loss above the median at epoch {pruning.pruned_at}")
     value = pruning.history[-1]["val_loss"]
@@ -233,38 +232,3 @@ def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.St
     study = open_study(config, dataset, study_name=name)
     missing = PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False))
     return run_sweep(config, dataset, trials=missing, study_name=name) if missing > 0 else study
-
-
-def _cmd_sweep(args: argparse.Namespace) -> int:
-    """Optuna sweep of the pretraining hyperparameters; prints the best trial."""
-    from sglib.core.config import profile_config
-    from sglib.data.dataset import load_sequences
-
-    config = profile_config(args.profile, seed=args.seed)
-    if args.road_root:
-        config = config.override(data={"road_root": args.road_root})
-    study = run_sweep(config, load_sequences(config), trials=args.trials, storage=args.storage, study_name=args.study_name,
-                      timeout=args.timeout, sampler_seed=args.sampler_seed)
-    finished = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
-    print(f"{len(study.trials)} trials ({len(finished)} complete); table: {sweeps_dir() / study.study_name}.csv")
-    if finished:
-        best = study.best_trial
-        print(f"best: trial {best.number}, val_loss {best.value:.4f}, run {best.user_attrs.get('run')}")
-        print(json.dumps(best.params, indent=2, sort_keys=True))
-    return 0
-
-
-def register_cli(commands) -> None:
-    """Add ``sglib sweep`` to the subcommands of the ``sglib`` parser."""
-    parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)")
-    parser.add_argument("--profile", choices=("paper", "smoke"), default="paper")
-    parser.add_argument("--road-root", metavar="DIR", help="sweep on the real ROAD dataset in DIR instead of mini-ROAD")
-    parser.add_argument("--trials", type=int, default=TRIALS, metavar="N", help=f"trials to add to the study (default {TRIALS}, as the paper)")
-    parser.add_argument("--storage", metavar="URL",
-                        help="Optuna database URL shared by workers (default: sqlite under <results>/sweeps/)")
-    parser.add_argument("--study-name", metavar="NAME", help="study name (default pretrain-<profile>)")
-    parser.add_argument("--timeout", type=float, metavar="S", help="stop starting trials after S seconds")
-    parser.add_argument("--seed", type=int, default=0, help="training seed of every trial (default 0)")
-    parser.add_argument("--sampler-seed", type=int, default=0, metavar="S",
-                        help="TPE sampler seed; give each concurrent worker its own (default 0)")
-    parser.set_defaults(func=_cmd_sweep)

@@ -1,0 +1,66 @@
+"""``sglib verify``: retrain the paper's five runs into a temporary results folder and
+compare their predictions.npz and the F1 table (table_f1.md) with the committed ones,
+byte for byte; one verdict line per file, non-zero exit status on any difference."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from sglib.core import paths
+from sglib.core.config import MODES, Config, profile_config
+
+TABLE = "table_f1.md"
+
+
+def compared_files(runs: dict[str, str]) -> list[str]:
+    return [f"{runs[m]}/predictions.npz" for m in MODES] + [TABLE]
+
+
+def compare(fresh: Path, committed: Path, files: list[str], log=print) -> bool:
+    """One verdict line per file; True when every file is byte-identical."""
+    same = True
+    for rel in files:
+        a, b = fresh / rel, committed / rel
+        if not b.is_file():
+            verdict = "MISSING (committed)"
+        elif not a.is_file():
+            verdict = "MISSING (retrained)"
+        elif a.read_bytes() == b.read_bytes():
+            verdict = "identical"
+        else:
+            verdict = "DIFFERENT"
+        same &= verdict == "identical"
+        log(f"{verdict:<20} {rel}")
+    return same
+
+
+def verify(profile: str = "paper", *, committed: Path | None = None, road_root: str | None = None,
+           config: Config | None = None, log=print) -> int:
+    """Retrain and compare; returns 0 when every file matches, 1 otherwise."""
+    from sglib.data.dataset import load_sequences
+    from sglib.report import tables
+    from sglib.runs import experiments
+
+    if config is None:
+        config = profile_config(profile, **({"data": {"road_root": road_root}} if road_root else {}))
+    committed = Path(committed) if committed else paths.results_dir(config)
+    scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))
+    previous = {k: os.environ.get(k) for k in ("SGLIB_RESULTS", "SGLIB_FIGURES")}
+    os.environ["SGLIB_RESULTS"], os.environ["SGLIB_FIGURES"] = str(scratch / "results"), str(scratch / "figures")
+    try:
+        runs = experiments.paper_runs(config, load_sequences(config), force=True)
+        label = "real ROAD" if config.data.road_root else f"mini-ROAD ({config.profile} profile)"
+        tables.write_f1_table(runs, dataset_label=label)
+        same = compare(scratch / "results", committed, compared_files(runs), log)
+    finally:
+        for k, v in previous.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        shutil.rmtree(scratch, ignore_errors=True)
+    log("verify: " + ("all files identical" if same else f"differences against {committed}"))
+    return 0 if same else 1

@@ -1,0 +1,88 @@
+"""The output guard (sglib.core.paths): only the canonical run writes into paper_results/
+and figures/; a retraining replaces its run folder only when complete (sglib.runs.results)."""
+
+from __future__ import annotations
+
+import hashlib
+import stat
+
+import pytest
+
+from sglib.core import paths
+from sglib.core.config import profile_config
+
+
+def _tree(folder):
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture
+def routed(monkeypatch, tmp_path):
+    monkeypatch.delenv("SGLIB_RESULTS", raising=False)
+    monkeypatch.delenv("SGLIB_FIGURES", raising=False)
+    monkeypatch.setenv("SGLIB_BUILD", str(tmp_path / "build"))
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(paths, "_route", None)
+    monkeypatch.setenv("SGLIB_ROUTE", "")
+    return tmp_path
+
+
+def test_labels_and_routes(routed):
+    assert paths.output_label(profile_config("paper")) is None
+    assert paths.output_label(profile_config("smoke")) == "smoke"
+    assert paths.output_label(profile_config("paper", data={"road_root": "/x"})) == "road-paper"
+    assert paths.results_dir(profile_config("paper")) == paths.REPO_ROOT / "paper_results"
+    assert paths.results_dir(profile_config("smoke")) == routed / "build" / "smoke" / "results"
+    assert paths.figures_dir(profile_config("smoke").to_dict()) == routed / "build" / "smoke" / "figures"
+    paths.route_outputs(profile_config("smoke"))
+    assert paths.figures_dir() == routed / "build" / "smoke" / "figures"
+    paths.route_outputs(profile_config("paper"))
+    assert paths.figures_dir() == paths.REPO_ROOT / "figures"
+
+
+def test_non_canonical_run_refused_in_paper_results(routed, monkeypatch):
+    monkeypatch.setenv("SGLIB_RESULTS", str(paths.REPO_ROOT / "paper_results"))
+    with pytest.raises(paths.OutputGuardError):
+        paths.results_dir(profile_config("smoke"))
+    assert paths.results_dir(profile_config("paper")) == paths.REPO_ROOT / "paper_results"
+
+
+def test_cli_train_on_a_road_folder_leaves_paper_results_untouched(routed, road_copy, capsys):
+    from sglib import cli
+
+    before = _tree(paths.REPO_ROOT / "paper_results")
+    assert cli.main(["train", "pretrain", "--profile", "smoke", "--road-root", str(road_copy)]) == 0
+    out = capsys.readouterr().out.strip().splitlines()[-1]
+    run = routed / "build" / "road-smoke" / "results" / "pretrain"
+    assert out == str(run)
+    assert (run / "metrics.json").is_file()
+    assert _tree(paths.REPO_ROOT / "paper_results") == before
+    mode = stat.S_IMODE((run / "config.json").stat().st_mode)
+    assert mode & 0o044 == 0o044, oct(mode)
+
+
+def test_interrupted_retrain_keeps_previous_run(fixture_workspace, monkeypatch):
+    import pytorch_lightning as pl
+
+    from sglib.runs import experiments, results
+
+    config, ds = fixture_workspace()
+    name = experiments.pretrain(config, ds)
+    folder = results.run_dir(name, config)
+    before = _tree(folder)
+
+    def broken_fit(self, *args, **kwargs):
+        assert any(p.name.startswith(f"{name}{results.STAGING}") for p in folder.parent.iterdir())
+        raise RuntimeError("killed midway")
+
+    monkeypatch.setattr(pl.Trainer, "fit", broken_fit)
+    with pytest.raises(RuntimeError, match="killed midway"):
+        experiments.pretrain(config, ds, force=True)
+    assert _tree(folder) == before
+    assert results.is_complete(name, results.load_config(name, config)["key"], config)
+    monkeypatch.undo()
+    monkeypatch.setenv("SGLIB_CACHE", str(folder.parent.parent / "cache"))
+    monkeypatch.setenv("SGLIB_RESULTS", str(folder.parent))
+    experiments.pretrain(config, ds, force=True)  # a completed retraining swaps in, leaving no staging/trash
+    assert sorted(p.name for p in folder.parent.iterdir() if p.name.startswith(name)) == [name]

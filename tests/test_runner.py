@@ -1,0 +1,33 @@
+"""The study runner (sglib.runs.runner): a process pool gives the same runs as a serial run,
+cached runs are skipped, and progress is reported."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sglib.runs import results
+from sglib.runs.runner import Job, run_jobs
+
+
+def _jobs(config):
+    seeds = [config.override(seed=s) for s in (0, 1)]
+    return [Job("pretrain", seeds[1], "pretrain-seed1"),
+            Job("baseline_no_aug", seeds[0], "baseline_no_aug"),
+            Job("pf", seeds[1], "pf-seed1", "pretrain-seed1")]
+
+
+def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, monkeypatch, capsys):
+    config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    saved = {}
+    for workers in (1, 2):
+        folder = tmp_path / f"results-{workers}"
+        monkeypatch.setenv("SGLIB_RESULTS", str(folder))
+        run_jobs(_jobs(config), ds.key, workers=workers)
+        saved[workers] = {run: (folder / run / "predictions.npz").read_bytes() for run in ("baseline_no_aug", "pf-seed1")}
+        assert results.is_complete("pretrain-seed1", results.load_config("pretrain-seed1")["key"])
+    assert saved[1] == saved[2]
+    err = capsys.readouterr().err
+    assert "[3/3]" in err and "left" in err
+    run_jobs(_jobs(config), ds.key, workers=2)  # everything cached: nothing to train, no output
+    assert "run(s) to train" not in capsys.readouterr().err
+    assert np.load(tmp_path / "results-2" / "pf-seed1" / "predictions.npz")["y_pred"].shape[0] > 0

@@ -1,0 +1,44 @@
+"""``sglib verify`` (sglib.verify) and ``sglib status`` (sglib.runs.status) on the road_mini fixture."""
+
+from __future__ import annotations
+
+import shutil
+
+from sglib import verify as verify_mod
+from sglib.core import paths
+from sglib.runs import experiments, results
+from sglib.runs.status import status
+
+
+def test_verify_identical_and_tampered(fixture_workspace, tmp_path):
+    from sglib.report import tables
+
+    config, ds = fixture_workspace()
+    runs = experiments.paper_runs(config, ds)
+    tables.write_f1_table(runs, dataset_label="real ROAD")  # what verify labels a road_root run
+    committed = tmp_path / "committed"
+    for rel in verify_mod.compared_files(runs):
+        (committed / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(paths.results_dir(config) / rel, committed / rel)
+    lines = []
+    assert verify_mod.verify(config=config, committed=committed, log=lines.append) == 0, "\n".join(lines)
+    assert sum(line.startswith("identical") for line in lines) == 5
+    pf = committed / runs["pf"] / "predictions.npz"
+    data = bytearray(pf.read_bytes())
+    data[-30] ^= 0xFF
+    pf.write_bytes(bytes(data))
+    lines = []
+    assert not verify_mod.compare(paths.results_dir(config), committed, verify_mod.compared_files(runs), lines.append)
+    assert any(line.startswith("DIFFERENT") and "pf/predictions.npz" in line for line in lines)
+
+    # status: all fresh, then a changed annotation file makes every run stale (data)
+    rows = {r["run"]: r for r in status(paths.results_dir(config), "smoke", config)}
+    assert all(rows[n]["state"] == "fresh" for n in runs.values()), rows
+    ann = ds.ann.root / "road_trainval_v1.0.json"
+    ann.write_text(ann.read_text() + " ")
+    rows = {r["run"]: r for r in status(paths.results_dir(config), "smoke", config)}
+    assert rows["pretrain"]["state"] == "stale" and rows["pretrain"]["reason"].startswith("data"), rows
+    (paths.results_dir(config) / runs["pretrain"] / results.MARKER).unlink()
+    shutil.rmtree(paths.results_dir(config) / runs["url"])
+    rows = {r["run"]: r for r in status(paths.results_dir(config), "smoke", config)}
+    assert rows["url"]["state"] == "missing"
