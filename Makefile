@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test unit nbval reproduce verify status bench clean
+.PHONY: venv test unit nbval reproduce verify status bench clean site site-check site-smoke
 
 venv: $(STAMP)
 
@@ -20,11 +20,14 @@ unit: venv
 	$(PY) -m pytest -q tests
 
 # Notebooks run in order under the smoke profile, writing into throw-away folders so
-# that committed paper_results/ and figures/ are never overwritten.
+# that committed paper_results/ and figures/ are never overwritten; then the site is built
+# from the notebooks and that run's figures and checked for broken links and missing figures.
 nbval: venv
 	@tmp=$$(mktemp -d); \
-	SGLIB_PROFILE=smoke SGLIB_RESULTS=$$tmp/results SGLIB_FIGURES=$$tmp/figures \
-	$(PY) -m pytest -q -p no:cacheprovider --nbval-lax --nbval-current-env --nbval-cell-timeout=600 notebooks; \
+	export SGLIB_PROFILE=smoke SGLIB_RESULTS=$$tmp/results SGLIB_FIGURES=$$tmp/figures SGLIB_BUILD=$$tmp/build; \
+	$(PY) -m pytest -q -p no:cacheprovider --nbval-lax --nbval-current-env --nbval-cell-timeout=600 notebooks && \
+	$(PY) -m sglib.site build --out $$tmp/site --notebooks notebooks && \
+	$(PY) -m sglib.site check $$tmp/site; \
 	status=$$?; rm -rf $$tmp; exit $$status
 
 test: unit nbval
@@ -41,7 +44,28 @@ status: venv
 	$(VENV)/bin/sglib status
 
 bench: venv
-	$(PY) benchmarks/run.py
+	$(PY) benchmarks/run.py --profile paper --output benchmarks/results.json
+
+# The companion as a static site (sglib/site.py, docs/site/conf.py): the executed notebooks
+# of the last `sglib reproduce` run (newest build/notebooks/<label>/, or NOTEBOOKS=DIR),
+# README as landing page, rendered into $(SITE); Sphinx -W -n, then the link check.
+SITE ?= build/site
+site: venv
+	$(PY) -m sglib.site build --out $(SITE) $(if $(NOTEBOOKS),--notebooks $(NOTEBOOKS))
+
+# Fails on a broken internal link or a missing figure in a built site.
+site-check: venv
+	$(PY) -m sglib.site check $(SITE)
+
+# The site with every notebook's outputs from a smoke reproduce (a second execution of the
+# notebooks, so not part of `make test`, whose nbval step builds the site without outputs).
+site-smoke: venv
+	@tmp=$$(mktemp -d); \
+	export SGLIB_PROFILE=smoke SGLIB_RESULTS=$$tmp/results SGLIB_FIGURES=$$tmp/figures SGLIB_BUILD=$$tmp/build; \
+	$(VENV)/bin/sglib reproduce --profile smoke --cell-timeout 600 && \
+	$(PY) -m sglib.site build --out $$tmp/site --notebooks $$tmp/build/notebooks/smoke && \
+	$(PY) -m sglib.site check $$tmp/site; \
+	status=$$?; rm -rf $$tmp; exit $$status
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

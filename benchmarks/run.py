@@ -1,6 +1,6 @@
 """sglib benchmark suite: prints one JSON object.
 
-    .venv/bin/python benchmarks/run.py [--profile paper|smoke] [--rounds 3]
+    .venv/bin/python benchmarks/run.py [--profile paper|smoke] [--rounds 3] [--output benchmarks/results.json]
 
 - pretraining throughput (sequences/s; forward + backward of two augmented views of a
   batch of 256) of the batched encoder and of the same model fed one sequence at a time
@@ -8,6 +8,7 @@
 - scene-graph building (frames/s) from the parsed annotations of the profile's dataset
   to the cached graph store, over every annotated frame; JSON load and parse on their own;
 - latency of explaining one sequence (forward + node and temporal attention) on CPU;
+- the study runner: one grid of independent trainings, serial and on 2 workers;
 - peak resident memory of each benchmark, each run in a fresh process.
 """
 
@@ -163,7 +164,28 @@ def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200)
     return {"median_ms": 1e3 * statistics.median(latencies), "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))], "torch_threads": threads}
 
 
-BENCHMARKS = {"pretraining": bench_pretraining, "graph_building": bench_graph_building, "explain": bench_explain}
+def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 4, epochs: int = 5) -> dict:
+    """Wall time of one grid of ``runs`` independent downstream trainings (Baseline (No Aug.),
+    seeds 0..runs-1, ``epochs`` epochs each) trained serially and on the study runner's pool
+    of 2 workers, into fresh results folders; their ratio. ``rounds`` is not used: one grid each."""
+    from sglib.runs.runner import Job, run_jobs
+
+    config, ds = _dataset(profile)
+    config = config.override(downstream={"baseline_epochs": epochs}, trainer={"num_threads": threads})
+    jobs = [Job("baseline_no_aug", config.override(seed=s), f"bench-{s}") for s in range(runs)]
+    seconds = {}
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as folder:
+            os.environ["SGLIB_RESULTS"] = folder
+            started = time.perf_counter()
+            run_jobs(jobs, ds.key, workers=workers)
+            seconds[workers] = time.perf_counter() - started
+    return {"runs": runs, "epochs": epochs, "serial_s": seconds[1], "two_workers_s": seconds[2],
+            "speedup": seconds[1] / seconds[2], "torch_threads": threads}
+
+
+BENCHMARKS = {"pretraining": bench_pretraining, "graph_building": bench_graph_building, "explain": bench_explain,
+              "study_runner": bench_study_runner}
 
 
 def _child(name: str, profile: str, rounds: int, threads: int, queue) -> None:
@@ -178,11 +200,17 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--only", nargs="+", choices=tuple(BENCHMARKS))
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1, sglib's training default)")
+    parser.add_argument("--output", metavar="PATH", help="also write the JSON object to PATH (make bench: benchmarks/results.json)")
     args = parser.parse_args(argv)
     context = multiprocessing.get_context("spawn")
+    from importlib import metadata
+
     out = {
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
+        "versions": {p: metadata.version(p) for p in ("torch", "torch-geometric", "pytorch-lightning", "numpy", "joblib")},
         "profile": args.profile,
+        "rounds": args.rounds,
+        "threads": args.threads,
     }
     for name in args.only or BENCHMARKS:
         queue = context.Queue()
@@ -190,7 +218,10 @@ def main(argv=None) -> int:
         child.start()
         out[name] = queue.get()
         child.join()
-    print(json.dumps(out, indent=2))
+    text = json.dumps(out, indent=2)
+    print(text)
+    if args.output:
+        Path(args.output).write_text(text + "\n")
     return 0
 
 

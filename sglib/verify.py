@@ -1,5 +1,5 @@
 """``sglib verify``: retrain the paper's five runs into a temporary results folder and
-compare their predictions.npz and the F1 table (table_f1.md) with the committed ones,
+compare their predictions.npz and the one-seed F1 table (table_f1_seed0.md) with the committed ones,
 byte for byte; one verdict line per file, non-zero exit status on any difference."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 from sglib.core import paths
 from sglib.core.config import MODES, Config, profile_config
 
-TABLE = "table_f1.md"
+TABLE = "table_f1_seed0.md"
 
 
 def compared_files(runs: dict[str, str]) -> list[str]:

@@ -54,6 +54,11 @@ def test_figure1_picks_a_correct_move_with_four_agents_in_its_most_attended_fram
     assert choose_figure1(predictions, attention, CLASSES, prefer_agent="EmVeh") == (1, 0)
     with pytest.raises(LookupError):
         choose_figure1(predictions, attention, CLASSES, min_agents=7)
+    # with saved hazard lights: a hazard-lit agent in the shown frame wins over a LarVeh
+    hazard = np.zeros(len(attention["node_agent"]), dtype=bool)
+    hazard[int(attention["node_ptr"][1 * 2 + 0]) + 2] = True  # sequence 1, frame 0: its first pedestrian
+    hazard[int(attention["node_ptr"][0 * 2 + 0]) + 1] = True  # sequence 0, frame 0: not its shown frame
+    assert choose_figure1(predictions, {**attention, "node_hazard": hazard}, CLASSES) == (1, 0)
 
 
 def test_wrong_case_is_move_predicted_stop_preferring_a_traffic_light():

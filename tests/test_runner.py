@@ -31,3 +31,23 @@ def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, monkeyp
     run_jobs(_jobs(config), ds.key, workers=2)  # everything cached: nothing to train, no output
     assert "run(s) to train" not in capsys.readouterr().err
     assert np.load(tmp_path / "results-2" / "pf-seed1" / "predictions.npz")["y_pred"].shape[0] > 0
+
+
+def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path, monkeypatch):
+    """The same jobs on joblib's Dask backend (a local dask.distributed cluster stands in for
+    a SLURM or cloud cluster, docs/distributed.md) give byte-identical runs."""
+    from dask.distributed import Client, LocalCluster
+
+    config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    jobs = _jobs(config)[1:2]  # one downstream run without a pretraining
+    saved = {}
+    for backend in ("loky", "dask"):
+        folder = tmp_path / f"results-{backend}"
+        monkeypatch.setenv("SGLIB_RESULTS", str(folder))
+        if backend == "dask":
+            with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster):
+                run_jobs(jobs, ds.key, workers=2, backend="dask")
+        else:
+            run_jobs(jobs, ds.key, workers=1)
+        saved[backend] = (folder / "baseline_no_aug" / "predictions.npz").read_bytes()
+    assert saved["loky"] == saved["dask"]

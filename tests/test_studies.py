@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sglib.runs import experiments, results, studies
+from sglib.runs import experiments, headline, results, studies
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
 from sglib.core.config import F1_COLUMNS as COLUMNS
@@ -41,8 +41,8 @@ def _csv(folder: Path, stem: str) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
-def _value_columns(names) -> list[str]:
-    return ["seeds", *(n for c in names for n in (c, f"{c} std"))]
+def _value_columns(names, seeds: int = 1) -> list[str]:
+    return ["seeds", *(n for c in names for n in (c, f"{c} std", *(f"{c} seed{k}" for k in range(seeds))))]
 
 
 def test_ablation_default_cell_reuses_main_pf_run(workspace):
@@ -108,7 +108,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
     study = studies.seeds_table(config, ds)
     tables.write_seed_table(study['table'])
     rows = _csv(folder, "table_f1_seeds")
-    assert list(rows[0]) == ["method", *_value_columns(COLUMNS)]
+    assert list(rows[0]) == ["method", *_value_columns(COLUMNS, seeds=2)]
     assert [r["method"] for r in rows] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"]
     pf = next(c for c in study["cells"] if c.labels["mode"] == "pf")
     assert pf.runs == ("pf", "pf-seed1")
@@ -126,9 +126,28 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
         assert float(row["Weighted Avg. std"]) == pytest.approx(0.3 / np.sqrt(2), abs=1e-4)  # sample std, ddof = 1
         assert float(row["Stop std"]) == pytest.approx(np.std([0.9, 0.3], ddof=1), abs=1e-4)
         assert "0.650 ± 0.212" in (folder / "table_f1_seeds.md").read_text()
+        assert (float(row["Weighted Avg. seed0"]), float(row["Weighted Avg. seed1"])) == (0.8, 0.5)
     finally:
         for run, text in originals.items():
             (folder / run / "metrics.json").write_text(text)
+
+
+def test_headline_tables_over_seeds(workspace):
+    config, ds, folder = workspace
+    study = studies.seeds_table(config, ds)
+    summary = headline.headline(config, ds, study["cells"])
+    pf = summary["methods"]["pf"]
+    assert summary["seeds"] == 2 and pf["rows"]["all"].shape == (2, 8) and pf["stability"].shape == (2,)
+    assert pf["n"]["transition"] + pf["n"]["steady"] <= summary["validation_windows"]
+    assert set(summary["paired"]) == {"baseline_no_aug", "baseline_aug", "url"}
+    assert set(summary["references"]) == {"majority", "continue", "boosted_tree"}
+    markdown = tables.write_headline_tables(summary, "test data")
+    assert "PF - Baseline (No Aug.): all windows" in markdown and "oracle reference" in markdown
+    rows = _csv(folder, "table_f1")
+    assert [r["method"] for r in rows][:4] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"] and len(rows) == 7
+    assert {"Weighted Avg. seed1", "stability (last 5 epochs)"} <= set(rows[0])
+    transitions = _csv(folder, "table_f1_transitions")
+    assert {r["windows"] for r in transitions} == {"transition windows", "steady windows", "all windows"}
 
 
 def test_video_split_keeps_each_video_on_one_side(workspace):

@@ -1,11 +1,10 @@
-"""The F1 table: the paper's layout, our rows beside the published values, n/a for a class
-without validation samples, and the majority-class comparison."""
+"""The one-seed F1 table: the paper's layout, our rows beside the published values, n/a for a
+class without validation samples."""
 
 from __future__ import annotations
 
 import csv
 
-from sglib.runs import results
 from sglib.report import tables
 from sglib.core.atomic import write_json
 from sglib.core.config import MODE_TITLES, MODES
@@ -27,20 +26,13 @@ def _fake_runs(tmp_path, monkeypatch):
 def test_f1_table_layout_and_reference_values(tmp_path, monkeypatch):
     runs = _fake_runs(tmp_path, monkeypatch)
     out = tables.write_f1_table(runs, dataset_label="test data")
-    rows = list(csv.DictReader(open(tmp_path / "table_f1.csv")))
+    rows = list(csv.DictReader(open(tmp_path / "table_f1_seed0.csv")))
     ours = [r for r in rows if r["source"].startswith("sglib")]
     paper = [r for r in rows if r["source"].startswith("Published")]
     assert [r["method"] for r in ours] == [MODE_TITLES[m] for m in MODES] == [r["method"] for r in paper]
     assert list(rows[0])[2:] == list(tables.COLUMNS)
     assert ours[3]["Stop"] == "0.650" and ours[3]["Weighted Avg."] == "0.580"
     assert ours[0]["Ovtak"] == "", "a class without validation samples has no F1"
-    assert "n/a" in out["markdown"] and "n/a" in (tmp_path / "table_f1.tex").read_text()
+    assert "n/a" in out["markdown"] and "n/a" in (tmp_path / "table_f1_seed0.tex").read_text()
     assert paper[3]["Weighted Avg."] == "0.874" and paper[0]["Stop"] == "0.571"
-    assert "sglib on test data" in (tmp_path / "table_f1.md").read_text()
-
-
-def test_majority_comparison(tmp_path, monkeypatch):
-    runs = _fake_runs(tmp_path, monkeypatch)
-    summary = tables.weighted_f1_against_majority(runs)
-    assert summary["PF"] == 0.58 and summary["majority class"] == 0.4
-    assert round(results.load_metrics("pf")["weighted_f1"], 3) == 0.58
+    assert "sglib on test data" in (tmp_path / "table_f1_seed0.md").read_text()

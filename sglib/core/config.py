@@ -22,6 +22,7 @@ class DataConfig:
     road_root: str | None = None  # a real ROAD folder; None = the embedded mini-ROAD
     synth_profile: str = "paper"  # mini-ROAD size when road_root is None
     synth_seed: int = 0
+    synth_level: int = 0  # mini-ROAD difficulty 0-2 (0: the default world; docs/mini_road.md, Difficulty)
     downsample: int = 5
     seq_len: int = 5
     stride: int | None = None  # None = seq_len (non-overlapping windows)

@@ -35,7 +35,7 @@ def dataset_location(data: DataConfig) -> Path:
     folder), without building anything: what figures use to find frame images."""
     if data.road_root:
         return Path(data.road_root).expanduser().resolve()
-    return mini_road_folder(data.synth_profile, data.synth_seed)
+    return mini_road_folder(data.synth_profile, data.synth_seed, data.synth_level)
 
 
 def dataset_root(data: DataConfig) -> Path:
@@ -43,7 +43,7 @@ def dataset_root(data: DataConfig) -> Path:
     on first use)."""
     if data.road_root:
         return dataset_location(data)
-    return ensure_dataset(data.synth_profile, data.synth_seed)
+    return ensure_dataset(data.synth_profile, data.synth_seed, data.synth_level)
 
 
 def file_fingerprint(path: Path) -> dict:
@@ -60,8 +60,9 @@ def annotation_file(data: DataConfig, build: bool = True) -> Path:
 def depth_fingerprint(data: DataConfig, root: Path) -> dict:
     """What the depth of a data config depends on: the backend it resolves to and the
     digest of its inputs (the depth files, or the DPT weights)."""
-    name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=root), data.dpt_weights)
-    out: dict = {"backend": name}
+    where = SimpleNamespace(root=root)
+    name = depth.resolve_backend(data.depth_backend, where, data.dpt_weights)
+    out: dict = {"backend": name, "tag": depth.backend_tag(data.depth_backend, where, data.dpt_weights)}
     if name in ("files", "estimated") and (root / "depth").is_dir():
         out["files"] = tree_digest(root / "depth")
     if name == "dpt" and data.dpt_weights:

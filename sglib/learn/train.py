@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader
 from sglib.data.datamodule import eval_loader
 from sglib.core.config import MODES, Config, ModelConfig, TrainerConfig
 from sglib.learn.losses import info_nce
+from sglib.learn.metrics import f1_scores
 from sglib.models import ActionDecoder, ProjectionHead, SceneGraphEncoder
 
 _VALIDATION_STREAM = 1 << 40  # generator offset so validation views never share draws with training
@@ -161,6 +162,17 @@ class ActionPrediction(pl.LightningModule):
         logits, _ = self(batch)
         self.log("val_loss", F.cross_entropy(logits, batch.y), on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
         self.log("val_acc", (logits.argmax(1) == batch.y).float().mean(), on_epoch=True, batch_size=batch.num_sequences, sync_dist=True)
+        self._validation.append((batch.y, logits.argmax(1)))
+
+    def on_validation_epoch_start(self):
+        self._validation = []
+
+    def on_validation_epoch_end(self):
+        """Weighted F1 of the epoch's validation predictions (the table's metric), logged per
+        epoch so that a run's stability over its last epochs can be reported."""
+        if self._validation:
+            y, pred = (torch.cat(part).cpu().numpy() for part in zip(*self._validation))
+            self.log("val_weighted_f1", f1_scores(y, pred, self.hparams.num_classes)["weighted_f1"])
 
     def configure_optimizers(self):
         """Adam; ``encoder_lr`` (PF) gives the pretrained encoder its own, smaller rate."""

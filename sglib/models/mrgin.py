@@ -104,6 +104,8 @@ class RGAT(nn.Module):
     def __init__(self, in_channels: int, out_channels: int, num_relations: int):
         super().__init__()
         self.conv = RGATConv(in_channels, out_channels, num_relations)
+        with torch.no_grad():  # PyG leaves l2 uninitialised (used only with ``mod``); no random draw
+            self.conv.l2.fill_(1.0 / out_channels)
 
     def reset_parameters(self) -> None:
         """PyG's reset, plus what PyG 2.8's misses: ``w`` back to its construction value 1 and ``l2``

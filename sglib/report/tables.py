@@ -40,13 +40,6 @@ def _cell(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.3f}"
 
 
-def weighted_f1_against_majority(runs: dict[str, str]) -> dict[str, float]:
-    """Weighted F1 of each method beside the majority-class predictor's (the floor to beat)."""
-    out = {MODE_TITLES[m]: round(results.load_metrics(runs[m])["weighted_f1"], 3) for m in MODES}
-    out["majority class"] = round(results.load_metrics(runs["pf"])["majority_baseline_weighted_f1"], 3)
-    return out
-
-
 def _csv(rows) -> str:
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
@@ -74,8 +67,9 @@ def _latex(body, caption: str) -> str:
     return f"% {caption}\n" + "\n".join(lines) + "\n"
 
 
-def write_f1_table(runs: dict[str, str], dataset_label: str, stem: str = "table_f1") -> dict[str, str]:
-    """Write ours beside the paper's published values; returns the markdown text."""
+def write_f1_table(runs: dict[str, str], dataset_label: str, stem: str = "table_f1_seed0") -> dict[str, str]:
+    """The five runs of one seed in the paper's layout, beside the paper's published values
+    (what ``sglib verify`` retrains and compares); returns the markdown text."""
     ours = table_rows(runs)
     paper = list(PAPER_F1.items())
     ours_title = f"sglib on {dataset_label} (validation split)"
@@ -109,22 +103,74 @@ def write_seed_table(table) -> str:
     """Write a study's table (:class:`sglib.runs.studies.SeedTable`) as
     paper_results/<stem>.{csv,md}; ``rows`` are (key values, (seeds, columns) array).
 
-    The CSV has the key columns, ``seeds``, then ``<column>`` (mean) and ``<column> std``;
-    the markdown shows ``mean ± std``. Returns the markdown.
+    The CSV has the key columns, ``seeds``, then ``<column>`` (mean), ``<column> std`` and
+    ``<column> seed<k>`` (each seed's value, for up to the table's most seeds); the markdown
+    shows ``mean ± std``. Returns the markdown.
     """
     stem, title, keys, columns, rows, notes = table
+    seeds = max(len(per_seed) for _, per_seed in rows)
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    writer.writerow([*keys, "seeds", *(name for c in columns for name in (c, f"{c} std"))])
+    writer.writerow([*keys, "seeds", *(name for c in columns for name in (c, f"{c} std", *(f"{c} seed{k}" for k in range(seeds))))])
     lines = [f"**{title}**", "", "| " + " | ".join((*keys, *columns)) + " |", "|---" * (len(keys) + len(columns)) + "|"]
     for key_values, per_seed in rows:
         mean, std = mean_std(per_seed)
-        writer.writerow([*key_values, len(per_seed), *(v for m, s in zip(mean, std) for v in (_num(m), _num(s)))])
+        padded = np.full((seeds, len(columns)), np.nan)
+        padded[: len(per_seed)] = per_seed
+        writer.writerow([*key_values, len(per_seed), *(v for j, (m, s) in enumerate(zip(mean, std))
+                                                       for v in (_num(m), _num(s), *map(_num, padded[:, j])))])
         lines.append("| " + " | ".join((*map(str, key_values), *(_fmt(m, s) for m, s in zip(mean, std)))) + " |")
-    seeds = max(len(per_seed) for _, per_seed in rows)
     lines += ["", f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else 'one seed per cell'}.", *notes]
     markdown = "\n".join(lines) + "\n"
     folder = paths.results_dir()
     write_text(folder / f"{stem}.csv", out.getvalue())
     write_text(folder / f"{stem}.md", markdown)
     return markdown
+
+
+#: Titles of the reference predictors (sglib.analysis.reference) in the headline tables.
+REFERENCE_TITLES = {"majority": "majority class (reference)",
+                    "continue": "continue the current action (oracle reference: reads the ego's current label)",
+                    "boosted_tree": "gradient-boosted trees on per-frame label counts (reference)"}
+SUBSET_TITLES = {"all": "all windows", "transition": "transition windows", "steady": "steady windows"}
+
+
+def _difference(d: dict) -> str:
+    lo, hi = d["ci"]
+    return f"{d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+def write_headline_tables(h: dict, dataset_label: str) -> str:
+    """The headline table (:func:`sglib.runs.headline.headline`) as paper_results/table_f1.{csv,md,tex}
+    (per-class and weighted F1, mean ± std over seeds, with each seed's values in the CSV,
+    the stability column and the reference predictors, PF against each method under it, the
+    paper's values after it) and table_f1_transitions.{csv,md}; returns the markdown."""
+    from sglib.runs.headline import STABILITY_EPOCHS
+    from sglib.runs.studies import SeedTable
+
+    methods, seeds = h["methods"], h["seeds"]
+    stability = f"stability (last {STABILITY_EPOCHS} epochs)"
+    rows = [((MODE_TITLES[m],), np.column_stack([methods[m]["rows"]["all"], methods[m]["stability"]])) for m in MODES if m in methods]
+    rows += [((REFERENCE_TITLES[name],), np.column_stack([r["all"], [np.nan]])) for name, r in h["references"].items()]
+    n = methods["pf"]["n"] if "pf" in methods else next(iter(methods.values()))["n"]
+    notes = [f"Last epoch of every run (no model selection on validation); {h['validation_windows']} validation windows, "
+             f"{n['transition']} of them transitions. Stability: max - min of the validation weighted F1 over a run's last "
+             f"{STABILITY_EPOCHS} epochs, mean over seeds. References: one fit on the same split.",
+             "", f"PF minus each method, weighted F1, 95% paired bootstrap over validation windows within each seed, pooled over {seeds} seeds:", ""]
+    notes += [f"- PF - {MODE_TITLES[m]}: " + "; ".join(f"{SUBSET_TITLES[s]} {_difference(d)}" for s, d in paired.items())
+              for m, paired in h["paired"].items()]
+    title = f"sglib on {dataset_label} (validation split), mean ± std over {seeds} seeds"
+    markdown = write_seed_table(SeedTable("table_f1", title, ("method",), (*COLUMNS, stability), rows, tuple(notes)))
+    paper = list(PAPER_F1.items())
+    paper_markdown = _markdown("Published in the paper (real ROAD), for reference", paper)
+    folder = paths.results_dir()
+    write_text(folder / "table_f1.md", markdown + "\n" + paper_markdown)
+    means = [(MODE_TITLES[m], tuple(None if np.isnan(v) else float(v) for v in methods[m]["rows"]["all"].mean(0))) for m in MODES if m in methods]
+    write_text(folder / "table_f1.tex", _latex(means, title) + "\n" + _latex(paper, "Published in the paper (real ROAD)"))
+    transitions = [((SUBSET_TITLES[s], MODE_TITLES[m]), methods[m]["rows"][s]) for s in ("transition", "steady", "all") for m in MODES if m in methods]
+    transitions += [((SUBSET_TITLES[s], REFERENCE_TITLES[name]), r[s]) for s in ("transition", "steady", "all") for name, r in h["references"].items()]
+    counts = ", ".join(f"{SUBSET_TITLES[s]}: {n[s]}" for s in ("transition", "steady", "all"))
+    write_seed_table(SeedTable("table_f1_transitions", "Per-class and weighted F1 on transition and steady windows",
+                               ("windows", "method"), COLUMNS, transitions,
+                               (f"Transition: the label (next frame's ego action) differs from the ego action of the window's last frame. Windows: {counts}.",)))
+    return markdown + "\n" + paper_markdown

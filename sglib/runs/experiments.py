@@ -243,7 +243,7 @@ def paper_runs(config: Config, dataset: SequenceDataset, *, force: bool = False)
 
 def _attention_arrays(dataset: SequenceDataset, val: np.ndarray, out: dict) -> dict[str, np.ndarray]:
     """Spatial and temporal attention of every validation sequence, with what a figure needs
-    to draw it without the annotations: each node's box and agent class, each frame's
+    to draw it without the annotations: each node's box, agent class and hazard lights, each frame's
     video and frame number."""
     ann, store = dataset.ann, dataset.store
     graphs = dataset.frames[val].reshape(-1)
@@ -254,6 +254,9 @@ def _attention_arrays(dataset: SequenceDataset, val: np.ndarray, out: dict) -> d
     boxes[has_box] = ann.boxes.box[box_row[has_box]]
     agent = np.full(len(box_row), -1, dtype=np.int64)
     agent[has_box] = ann.boxes.agent[box_row[has_box]].argmax(1)
+    hazard = np.zeros(len(box_row), dtype=bool)
+    if "HazLit" in ann.labels["action"]:
+        hazard[has_box] = ann.boxes.action[box_row[has_box], ann.labels["action"].index("HazLit")] > 0
     rows = dataset.windows.rows[val]
     return {
         "index": val,
@@ -263,6 +266,7 @@ def _attention_arrays(dataset: SequenceDataset, val: np.ndarray, out: dict) -> d
         "node_ptr": out["node_ptr"],
         "node_box": boxes,
         "node_agent": agent,
+        "node_hazard": hazard,
         "node_proximity": store.proximity[nodes].numpy(),
         "frame_video": ann.frames.video[rows],
         "frame_number": ann.frames.frame[rows],

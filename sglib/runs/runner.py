@@ -93,9 +93,10 @@ def _needs_training(job: Job, dataset_key: str, force: bool, retrained: set[str]
 
 
 def _train_all(todo: list[Job], force: bool, workers: int, backend: str):
-    """(name, seconds) of each job as it finishes, on the pool (or in this process for one)."""
+    """(name, seconds) of each job as it finishes, on the pool (a local pool of one: in this process)."""
     n_jobs = min(workers, len(todo))
-    with joblib.parallel_config(backend=backend if n_jobs > 1 else "sequential", n_jobs=n_jobs):
+    local_and_alone = backend == "loky" and n_jobs == 1
+    with joblib.parallel_config(backend="sequential" if local_and_alone else backend, n_jobs=n_jobs):
         yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(_train)(job, force, _environment()) for job in todo)
 
 

@@ -297,14 +297,14 @@ def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False
     titles = {"random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
               "video": f"video {report['train_split']}/{report['val_split']}"}
     cells, rows = [], []
-    for split, title in titles.items():
+    for split in titles:
         per_seed = []
         for seeded in seed_configs(config, sizes["split_seeds"]):
             cell = seeded.override(data={"split": split})
             per_seed.append(runner.main(cell, None if cell == seeded else f"split-{split}"))
-        cells += [Cell({"mode": mode, "split": split, "title": title}, tuple(names[mode] for names in per_seed)) for mode in MODES]
+        cells += [Cell({"mode": mode, "split": split}, tuple(names[mode] for names in per_seed)) for mode in MODES]
     runner.train()
-    rows = [((c.labels["title"], MODE_TITLES[c.labels["mode"]]), c.f1_rows()) for c in cells]
+    rows = [((titles[c.labels["split"]], MODE_TITLES[c.labels["mode"]]), c.f1_rows()) for c in cells]
     absent = ", ".join(report["absent_from_val"]) or "none"
     notes = (f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",
              f"Validation windows per class on the split by video: {report['val_support']}.")

@@ -49,6 +49,8 @@ class BackgroundTraffic:
             t += r.exponential(AHEAD_EVERY_S * FPS)
         n0 = len(self.tracks)
         self._decoys()
+        if self.extra_decoys:  # difficulty levels: (rate, own random stream)
+            self._extra_decoys(*self.extra_decoys)
         if self.record:
             self.decoy_tracks = self.since(n0)
 

@@ -37,8 +37,9 @@ from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_fro
 from sglib.synth.annotations import annotated_mask, annotator_labels, video_record
 from sglib.synth.camera import HEIGHT, WIDTH, observe
 from sglib.synth.causes import CAUSES_FILE, frame_causes, write_causes
+from sglib.synth.difficulty import BOUNDARIES, DECOYS, HIDE, JITTER, check_level, hide_cues, jitter_cues, shift_boundaries, stream
 from sglib.synth.render import KEEP_EVERY, render_video
-from sglib.synth.params import FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
+from sglib.synth.params import DECOY_RATE, FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
 from sglib.synth.world import World, episode_frames
 
 GENERATOR_VERSION = 1
@@ -175,25 +176,41 @@ def _splits(rng, count: int) -> list[list[str]]:
             for rank in ranks]
 
 
-def plan(profile: str = "paper", seed: int = 0) -> list[dict]:
-    """One job per video: name, seed words, frame count, episodes, cruise speed, split ids."""
+def plan(profile: str = "paper", seed: int = 0, level: int = 0) -> list[dict]:
+    """One job per video: name, seed words, frame count, episodes, cruise speed, split ids
+    (and the difficulty ``level`` when not 0: it changes nothing in the plan)."""
     prof = _profile(profile)
+    check_level(level)
     rng = np.random.default_rng([_check_seed(seed), 0])
     numf = rng.integers(int(prof.minutes[0] * 60 * FPS), int(prof.minutes[1] * 60 * FPS) + 1, prof.videos)
     v0 = rng.uniform(7.5, 10.0, prof.videos)
     dealt = _deal(rng, _episodes(rng, prof, numf), numf, v0)
     names, splits = _video_names(rng, prof.videos), _splits(rng, prof.videos)
-    return [{"video": names[k], "index": k, "seed": [seed, 1, k], "numf": int(numf[k]), "episodes": dealt[k],
+    jobs = [{"video": names[k], "index": k, "seed": [seed, 1, k], "numf": int(numf[k]), "episodes": dealt[k],
              "v0": float(v0[k]), "split_ids": splits[k]} for k in range(prof.videos)]
+    return [{**job, "level": level} for job in jobs] if level else jobs
 
 
 # ---------------------------------------------------------------------- building
 def _simulate(job: dict, record: bool = True):
-    """A video's world, what its camera sees, the annotators' ego labels and annotated frames, its rng."""
+    """A video's world, what its camera sees, the annotators' ego labels and annotated frames, its rng.
+
+    A difficulty level above 0 (:mod:`sglib.synth.difficulty`) adds its changes from streams of its own.
+    """
     rng = np.random.default_rng(job["seed"])
-    world = World(rng, job["numf"], job["episodes"], job["v0"], force=("EmVeh", "Mobike"), record=record).simulate()
+    level = job.get("level", 0)
+    world = World(rng, job["numf"], job["episodes"], job["v0"], force=("EmVeh", "Mobike"), record=record or level > 0)
+    if level:
+        world.extra_decoys = (DECOY_RATE[level] - 1.0, stream(job, DECOYS))
+    world.simulate()
+    if level:
+        jitter_cues(world, level, stream(job, JITTER))
     obs = observe(world)
+    if level:
+        obs = hide_cues(world, obs, level, stream(job, HIDE))
     ego = annotator_labels(world, rng)
+    if level:
+        ego = shift_boundaries(ego, level, stream(job, BOUNDARIES))
     annotated = annotated_mask(world, rng)
     return world, obs, ego, annotated, rng
 
@@ -252,13 +269,14 @@ def _workers(profile: str, jobs: list) -> int:
     return min(len(jobs), _profile(profile).workers or os.cpu_count() or 1)
 
 
-def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True) -> Path:
+def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True, level: int = 0) -> Path:
     """Write a mini-ROAD dataset into ``root`` (created; must be empty if it exists); returns ``root``.
 
-    ``causes``: also write the causes sidecar (it changes no other file).
+    ``causes``: also write the causes sidecar (it changes no other file). ``level``: the
+    difficulty (0-2, :mod:`sglib.synth.difficulty`; 0 is the default world).
     """
     start = time.perf_counter()
-    jobs = plan(profile, seed)
+    jobs = plan(profile, seed, level)
     root = Path(root).expanduser().resolve()
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise InputError(f"{root}: mini-ROAD writes into a new or empty folder; this one is not empty")
@@ -273,7 +291,7 @@ def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True
     per_video = {name: _named(c) for name, _, c, _ in results}
     total = _named({key: np.sum([c[key] for _, _, c, _ in results], axis=0).tolist() for key in results[0][2]})
     meta = {"generator": "sglib.synth", "version": GENERATOR_VERSION, "profile": profile, "seed": seed,
-            "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,
+            **({"level": level} if level else {}), "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,
             "counts": total, "per_video": per_video, "build_seconds": round(time.perf_counter() - start, 2)}
     if causes:
         meta["causes"] = CAUSES_FILE
@@ -288,31 +306,33 @@ def _named(counts: dict) -> dict:
     return {key: dict(zip(names[key], value)) if key in names else value for key, value in counts.items()}
 
 
-def mini_road_folder(profile: str = "paper", seed: int = 0) -> Path:
-    """The cache folder of the (profile, seed) build, whether or not it is built yet."""
+def mini_road_folder(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
+    """The cache folder of the (profile, seed, level) build, whether or not it is built yet:
+    ``<profile>-seed<seed>-v<version>`` at level 0, ``<profile>-seed<seed>-level<L>-v<version>`` above."""
     _profile(profile)
     _check_seed(seed)
-    return paths.cache_dir() / "mini-road" / f"{profile}-seed{seed}-v{GENERATOR_VERSION}"
+    tag = f"-level{check_level(level)}" if level else ""
+    return paths.cache_dir() / "mini-road" / f"{profile}-seed{seed}{tag}-v{GENERATOR_VERSION}"
 
 
-def ensure_dataset(profile: str = "paper", seed: int = 0) -> Path:
+def ensure_dataset(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
     """The cached build of (profile, seed) under cache_dir()/mini-road, generated on first use.
 
     Built in a temporary sibling folder and renamed into place when complete, so an
     interrupted build is never found; a concurrent build that finishes first wins. A complete
     build without the causes sidecar (made before it existed) gets it added.
     """
-    final = mini_road_folder(profile, seed)
+    final = mini_road_folder(profile, seed, level)
     if (final / META_FILE).is_file():
         if not (final / CAUSES_FILE).is_file():
-            add_causes(final, profile, seed)
+            add_causes(final, profile, seed, level)
         return final
     if final.exists():
         raise InputError(f"{final}: not a complete mini-ROAD build (no {META_FILE}); delete it to rebuild")
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
     try:
-        generate(tmp, profile=profile, seed=seed)
+        generate(tmp, profile=profile, seed=seed, level=level)
         try:
             os.rename(tmp, final)
         except OSError:
@@ -324,13 +344,13 @@ def ensure_dataset(profile: str = "paper", seed: int = 0) -> Path:
     return final
 
 
-def add_causes(root: Path, profile: str, seed: int) -> Path:
+def add_causes(root: Path, profile: str, seed: int, level: int = 0) -> Path:
     """Write the causes sidecar into the complete (profile, seed) build at ``root``; returns its path.
 
     Re-runs only the deterministic world simulation of each video (no annotation or image is
     written) and checks its annotated frames and boxes against the build's metadata first.
     """
-    jobs = plan(profile, seed)
+    jobs = plan(profile, seed, level)
     results = _map(video_causes, [(job,) for job in jobs], _workers(profile, jobs))
     try:
         meta = json.loads((root / META_FILE).read_text(encoding="utf-8"))

@@ -35,3 +35,12 @@ CROSS_P = [0.62, 0.14, 0.07, 0.05, 0.115, 0.005]
 ONCOMING_AGENTS = ["Car", "MedVeh", "Cyc", "Bus", "LarVeh", "Mobike", "EmVeh"]
 ONCOMING_P = [0.55, 0.12, 0.15, 0.06, 0.05, 0.06, 0.01]
 ONCOMING_SPEED = {"Cyc": (3.5, 6.0), "Bus": (6.0, 9.0), "LarVeh": (6.0, 10.0), "EmVeh": (10.0, 14.0)}
+
+#: Difficulty levels (``synth_level``; docs/mini_road.md, "Difficulty"). Level 0 is the world
+#: above, untouched; every addition of a higher level draws from its own random streams
+#: (:mod:`sglib.synth.difficulty`), so level 0 consumes no extra draw.
+LEVELS = 3
+HIDDEN_CUES = (0.0, 0.25, 0.5)  # share of causal tracks left unannotated (never boxed)
+DECOY_RATE = (1.0, 1.5, 2.0)  # decoy rate multiplier (extra decoys: rate x (multiplier - 1))
+REACTION_JITTER_S = (0.0, 1.0, 2.0)  # each episode's cue moved earlier by U(0, x) s: a longer, wider reaction delay
+BOUNDARY_JITTER = ((0.0, 0), (3.0, 8), (6.0, 16))  # extra annotator shift of ego-label boundaries: (sd, max) frames

@@ -104,6 +104,7 @@ class World(JunctionEpisodes, StopEpisodes, Manoeuvres, BackgroundTraffic, Decoy
         self.dual: list[tuple[int, int]] = []  # frame spans where the right lane is a second outgoing lane
         self.cues: list[tuple[int, int, list[int]]] = []  # (first frame, end frame, causal tracks) per action
         self.decoy_tracks: list[int] = []  # indices of the decoys' tracks
+        self.extra_decoys: tuple | None = None  # (rate, rng) of the difficulty levels' extra decoys
 
     def simulate(self) -> World:
         self._layout()

@@ -71,7 +71,7 @@ def encoder_architecture(layers: list[dict], title: str = "Graph encoder $f_\\th
     step = 0.62
     fig, ax = plt.subplots(figsize=(SINGLE_COLUMN * 0.72, step * n + 0.35))
     ax.set_xlim(0, 1)
-    ax.set_ylim(-step * n, 0.3)
+    ax.set_ylim(-step * (n - 0.6), 0.3)
     ax.set_axis_off()
     for k, layer in enumerate(layers):
         y = -k * step
@@ -82,6 +82,5 @@ def encoder_architecture(layers: list[dict], title: str = "Graph encoder $f_\\th
             ax.annotate("", xy=(0.5, y - step + 0.17), xytext=(0.5, y - 0.17),
                         arrowprops={"arrowstyle": "-|>", "lw": 0.7, "color": "0.25"})
             ax.text(0.54, y - step / 2, _fmt(layer["out_shape"]), ha="left", va="center", fontsize=MIN_FONT, color="0.2")
-    ax.text(0.54, -(n - 1) * step - 0.3, _fmt(layers[-1]["out_shape"]), ha="left", va="center", fontsize=MIN_FONT, color="0.2")
     ax.set_title(title, fontsize=MIN_FONT + 1)
     return fig

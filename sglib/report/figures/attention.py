@@ -43,9 +43,9 @@ def _ranked(predictions: dict, candidates: np.ndarray, preferred: np.ndarray) ->
 def choose_figure1(predictions: dict, attention: dict, class_names: list[str], *, true_class: str = "AV-Mov",
                    min_agents: int = 4, prefer_agent: str = "LarVeh") -> tuple[int, int]:
     """The paper's Fig. 1: a correctly predicted ``true_class`` sequence whose most attended
-    frame shows at least ``min_agents`` agents; sequences with a ``prefer_agent`` in that frame
-    first (the paper's parked hazard-lit LarVeh: hazard lights are not saved, so any LarVeh),
-    then by confidence. Returns (position, frame)."""
+    frame shows at least ``min_agents`` agents; sequences with a hazard-lit agent in that frame
+    first (the paper's parked hazard-lit LarVeh; runs saved before ``node_hazard`` existed:
+    any ``prefer_agent``), then by confidence. Returns (position, frame)."""
     seq_len = attention["temporal_weights"].shape[1]
     agent_names = [str(n) for n in attention["agent_names"]]
     preferred_id = agent_names.index(prefer_agent) if prefer_agent in agent_names else -2
@@ -56,7 +56,11 @@ def choose_figure1(predictions: dict, attention: dict, class_names: list[str], *
     candidates = np.array([i for i in shown if (shown[i] >= 0).sum() >= min_agents], dtype=np.int64)
     if not len(candidates):
         raise LookupError(f"no correct {true_class} sequence with {min_agents} agents in its most attended frame")
-    preferred = np.array([(shown[i] == preferred_id).any() for i in candidates], dtype=bool)
+    if "node_hazard" in attention:
+        ptr, hazard = attention["node_ptr"], attention["node_hazard"]
+        preferred = np.array([hazard[ptr[i * seq_len + frames[i]]:ptr[i * seq_len + frames[i] + 1]].any() for i in candidates], dtype=bool)
+    else:
+        preferred = np.array([(shown[i] == preferred_id).any() for i in candidates], dtype=bool)
     position = _ranked(predictions, candidates, preferred)
     return position, frames[position]
 

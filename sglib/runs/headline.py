@@ -1,0 +1,78 @@
+"""The headline comparison (paper, Table "Per-class and weighted F1 scores"), seeds first.
+
+From the main runs trained on several seeds (:func:`sglib.runs.studies.seeds_table`): per
+method and seed the per-class and weighted F1 of the last epoch (no model selection on
+validation), the stability of each run (the spread, max - min, of its validation weighted F1
+over its last :data:`STABILITY_EPOCHS` epochs), F1 on *transition* and *steady* windows
+(:mod:`sglib.analysis.transitions`), the reference predictors on the same split
+(:mod:`sglib.analysis.reference`), and PF against each other method as a paired bootstrap
+over validation windows within each seed, pooled over seeds
+(:func:`sglib.core.stats.pooled_paired_difference`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sglib.analysis.reference import reference_scores
+from sglib.analysis.transitions import last_frame_actions, transition_masks, transition_scores
+from sglib.core.config import MODES, Config
+from sglib.core.stats import pooled_paired_difference
+from sglib.data.dataset import SequenceDataset, split_indices
+from sglib.learn.metrics import f1_scores
+from sglib.runs import results
+
+STABILITY_EPOCHS = 5
+SUBSETS = ("all", "transition", "steady")
+
+
+def stability(run: str, epochs: int = STABILITY_EPOCHS) -> float:
+    """max - min of the run's validation weighted F1 over its last ``epochs`` epochs (NaN if
+    the run logged none)."""
+    values = [e["val_weighted_f1"] for e in results.load_metrics(run)["history"] if "val_weighted_f1" in e][-epochs:]
+    return float(np.ptp(values)) if values else float("nan")
+
+
+def _scores_row(scores: dict) -> list[float]:
+    """Per-class F1 (NaN without validation windows) and weighted F1."""
+    f1 = np.where(np.asarray(scores["support"]) > 0, scores["f1"], np.nan)
+    return [*f1, scores["weighted_f1"]]
+
+
+def headline(config: Config, dataset: SequenceDataset, cells: list) -> dict:
+    """Everything the headline tables show; ``cells`` are the seeds table's cells (one per
+    mode, its runs one per seed)."""
+    runs = {c.labels["mode"]: c.runs for c in cells}
+    num_classes = len(dataset.class_names)
+    train, val = split_indices(config, dataset)
+    last = last_frame_actions(dataset, val)
+    predictions = {m: [results.load_arrays(run, "predictions.npz") for run in runs[m]] for m in MODES if m in runs}
+    for mode, saved in predictions.items():
+        for run, p in zip(runs[mode], saved):
+            if not np.array_equal(p["index"], val):
+                raise ValueError(f"run {run!r} was validated on other windows than the split of {config.profile!r}")
+    methods = {}
+    for mode, saved in predictions.items():
+        per_seed = [transition_scores(p["y_true"], p["y_pred"], last, num_classes) for p in saved]
+        methods[mode] = {
+            "runs": list(runs[mode]),
+            "rows": {s: np.array([_scores_row(scores[s]) for scores in per_seed]) for s in SUBSETS},
+            "n": {s: per_seed[0][s]["n"] for s in SUBSETS},
+            "stability": np.array([stability(run) for run in runs[mode]]),
+        }
+
+    def weighted(y, pred):
+        return f1_scores(y, pred, num_classes)["weighted_f1"]
+
+    y_val = dataset.labels.numpy()[val]
+    subsets = dict(zip(("transition", "steady"), transition_masks(y_val, last)), all=np.ones(len(val), dtype=bool))
+    paired = {}
+    for mode in (m for m in MODES if m != "pf" and m in predictions and "pf" in predictions):
+        pairs = list(zip(predictions["pf"], predictions[mode]))
+        paired[mode] = {s: pooled_paired_difference(weighted, [(y_val[mask], a["y_pred"][mask], b["y_pred"][mask]) for a, b in pairs],
+                                                    seed=config.seed)
+                        for s, mask in subsets.items() if s != "steady" and mask.any()}
+    references = {name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
+                  for name, scores in reference_scores(dataset, train, val, config.seed).items()}
+    return {"methods": methods, "paired": paired, "references": references, "seeds": len(cells[0].runs),
+            "validation_windows": int(len(val)), "classes": dataset.class_names}

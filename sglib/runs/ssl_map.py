@@ -1,0 +1,202 @@
+"""A map of where self-supervision helps: PF minus Baseline (No Aug.) over difficulty and labels.
+
+For each mini-ROAD difficulty level (DataConfig.synth_level, docs/mini_road.md "Difficulty":
+fewer visible cues, more decoys, reaction-time jitter, noisier action boundaries), each share
+of training labels (DownstreamConfig.label_fraction) and each seed, the study trains
+Baseline (No Aug.) and PF; PF fine-tunes an encoder pretrained without labels on all
+training graphs of that level and seed. At label fraction 1.0 both are also trained with
+plain instead of class-weighted sampling (DownstreamConfig.class_weighted_sampling=False).
+
+Per cell it reports PF minus baseline weighted F1 on all validation windows and on the
+*transition* windows (label differs from the ego action of the window's last frame:
+:func:`sglib.analysis.transitions.transition_masks`), with a 95 % paired bootstrap interval
+over validation windows, each seed resampled within itself and the differences averaged over
+seeds (:func:`sglib.core.stats.pooled_paired_difference`), read from each run's
+predictions.npz.
+
+Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0
+with 3 seeds at level 0 and 2 at levels 1 and 2 -- a budget choice: the full grid would be 3
+seeds everywhere. Level-0 cells reuse the runs of the other studies where their config is the
+same: the main runs (fraction 1.0: ``pf``, ``baseline_no_aug``, ``pretrain``) and the
+label-efficiency runs (``labels-0.05-pf``, ...), so they never retrain. Other cells are named
+``sslmap-level<L>-...`` (seeds add ``-seedN``). The table is paper_results/table_ssl_map.{csv,md}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sglib.analysis.transitions import last_frame_actions, transition_masks
+from sglib.core import paths
+from sglib.core.atomic import write_text
+from sglib.core.config import Config
+from sglib.core.errors import InputError
+from sglib.core.stats import ci_table, pooled_paired_difference
+from sglib.data.dataset import SequenceDataset, load_sequences, split_indices
+from sglib.learn.metrics import f1_scores
+from sglib.runs import results
+from sglib.runs.studies import Cell, _Runs, seed_configs
+
+#: Levels, label fractions and seeds per level for each profile (see the module docstring).
+STUDY_SIZES = {
+    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 3, 1: 2, 2: 2}},
+    "smoke": {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 1, 1: 1}},
+}
+#: The compared methods: the supervised baseline, then PF.
+SSL_MAP_MODES = ("baseline_no_aug", "pf")
+SAMPLINGS = ("weighted", "plain")  # class-weighted sampling (the config's default) or plain
+SUBSETS = ("all", "transition")
+STEM = "table_ssl_map"
+
+
+def ssl_map_sizes(config: Config) -> dict:
+    """The :data:`STUDY_SIZES` entry of the config's profile."""
+    try:
+        return STUDY_SIZES[config.profile]
+    except KeyError:
+        raise InputError(f"no ssl-map sizes for profile {config.profile!r} (known: {', '.join(STUDY_SIZES)})") from None
+
+
+def level_config(config: Config, level: int) -> Config:
+    """``config`` on difficulty ``level`` (level 0: the config itself when it is at level 0)."""
+    return config.override(data={"synth_level": level})
+
+
+def level_datasets(config: Config, levels) -> dict[int, SequenceDataset]:
+    """The sequence dataset of each level (built and cached on first use)."""
+    return {level: load_sequences(level_config(config, level)) for level in levels}
+
+
+def _base(level: int, fraction: float, sampling: str, mode: str, same_as_main: bool) -> str:
+    """Run base name of one cell: the main or label-efficiency name at level 0 where it applies."""
+    if level == 0 and sampling == "weighted":
+        return mode if same_as_main else f"labels-{fraction:.2f}-{mode}"
+    what = "plain" if sampling == "plain" else f"labels-{fraction:.2f}"
+    return f"sslmap-level{level}-{what}-{mode}"
+
+
+def plan(config: Config, datasets: dict, *, force: bool = False, sizes: dict | None = None,
+         workers: int | None = None) -> tuple[list[Cell], dict[int, _Runs]]:
+    """The study's cells (one per level, fraction, sampling and mode; runs one per seed) and
+    the runner of each level, nothing trained. ``datasets``: level -> its SequenceDataset."""
+    sizes = sizes or ssl_map_sizes(config)
+    if config.data.road_root and any(sizes["levels"]):
+        raise InputError("difficulty levels exist only for the embedded mini-ROAD (road_root is set)")
+    cells, runners = [], {}
+    for level in sizes["levels"]:
+        runner = runners[level] = _Runs(datasets[level], force, workers)
+        base_config = level_config(config, level)
+        seeded_configs = seed_configs(base_config, sizes["seeds"][level])
+        pre = []
+        for seeded in seeded_configs:
+            main_seeded = config.override(seed=seeded.seed)
+            name = "pretrain" if seeded == main_seeded else f"sslmap-level{level}-pretrain"
+            pre.append(runner.pretrain(seeded, results.run_name(name, seeded)))
+        for fraction in sizes["fractions"]:
+            for sampling in SAMPLINGS if fraction == 1.0 else ("weighted",):
+                for mode in SSL_MAP_MODES:
+                    runs = []
+                    for seeded, pretrained in zip(seeded_configs, pre):
+                        downstream = {"label_fraction": fraction}
+                        if sampling == "plain":
+                            downstream["class_weighted_sampling"] = False
+                        cell = seeded.override(downstream=downstream)
+                        same = cell == config.override(seed=seeded.seed)
+                        name = results.run_name(_base(level, fraction, sampling, mode, same), seeded)
+                        runs.append(runner.downstream(cell, mode, name, pretrained if mode == "pf" else None))
+                    cells.append(Cell({"level": level, "fraction": fraction, "sampling": sampling, "mode": mode,
+                                       "pretrain": tuple(pre)}, tuple(runs)))
+    return cells, runners
+
+
+def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], last_actions: np.ndarray,
+                     num_classes: int, seed: int = 0, n_boot: int = 1000) -> dict:
+    """PF minus baseline weighted F1 on all and on transition windows, pooled over seeds.
+
+    ``*_predictions``: per seed, the arrays of predictions.npz (``index``, ``y_true``,
+    ``y_pred``) on the same validation windows; ``last_actions``: the ego action of each
+    validation window's last frame. Returns per subset the
+    :func:`~sglib.core.stats.pooled_paired_difference` dict plus ``n`` (windows).
+    """
+    def weighted(y, pred):
+        return f1_scores(y, pred, num_classes)["weighted_f1"]
+
+    out = {}
+    y_true = np.asarray(pf_predictions[0]["y_true"])
+    masks = {"all": np.ones(len(y_true), bool), "transition": transition_masks(y_true, last_actions)[0]}
+    for a, b in zip(pf_predictions, base_predictions):
+        if not (np.array_equal(a["index"], b["index"]) and np.array_equal(a["y_true"], y_true)
+                and np.array_equal(b["y_true"], y_true)):
+            raise ValueError("PF and baseline runs were validated on different windows")
+    for subset, mask in masks.items():
+        if not mask.any():
+            out[subset] = {"difference": float("nan"), "ci": (float("nan"), float("nan")), "n": 0}
+            continue
+        runs = [(y_true[mask], np.asarray(a["y_pred"])[mask], np.asarray(b["y_pred"])[mask])
+                for a, b in zip(pf_predictions, base_predictions)]
+        out[subset] = {**pooled_paired_difference(weighted, runs, n_boot=n_boot, seed=seed), "n": int(mask.sum())}
+    return out
+
+
+def differences(config: Config, datasets: dict, cells: list[Cell]) -> list[dict]:
+    """One row per (level, fraction, sampling): the differences of :func:`cell_differences`."""
+    rows = []
+    keys = list(dict.fromkeys((c.labels["level"], c.labels["fraction"], c.labels["sampling"]) for c in cells))
+    for level, fraction, sampling in keys:
+        pair = {c.labels["mode"]: c for c in cells
+                if (c.labels["level"], c.labels["fraction"], c.labels["sampling"]) == (level, fraction, sampling)}
+        dataset = datasets[level]
+        _, val = split_indices(level_config(config, level), dataset)
+        saved = {m: [results.load_arrays(run, "predictions.npz") for run in pair[m].runs] for m in SSL_MAP_MODES}
+        for mode, arrays in saved.items():
+            for run, p in zip(pair[mode].runs, arrays):
+                if not np.array_equal(p["index"], val):
+                    raise ValueError(f"run {run!r} was validated on other windows than level {level}'s split")
+        d = cell_differences(saved["pf"], saved["baseline_no_aug"], last_frame_actions(dataset, val),
+                             len(dataset.class_names), seed=config.seed)
+        row = {"level": level, "fraction": fraction, "sampling": sampling, "seeds": len(pair["pf"].runs),
+               "pf_runs": " ".join(pair["pf"].runs), "baseline_runs": " ".join(pair["baseline_no_aug"].runs)}
+        for subset in SUBSETS:
+            row[f"n_{subset}"] = d[subset]["n"]
+            row[f"pf_{subset}"] = d[subset].get("a", float("nan"))
+            row[f"baseline_{subset}"] = d[subset].get("b", float("nan"))
+            row[f"diff_{subset}"] = d[subset]["difference"]
+            row[f"diff_{subset}_ci"] = d[subset]["ci"]
+        rows.append(row)
+    return rows
+
+
+def _interval(row: dict, subset: str) -> str:
+    value, (lo, hi) = row[f"diff_{subset}"], row[f"diff_{subset}_ci"]
+    return "n/a" if value != value else f"{value:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+def write_table(rows: list[dict], stem: str = STEM) -> str:
+    """paper_results/<stem>.csv (values with interval bounds) and .md; returns the markdown."""
+    plain = ("level", "fraction", "sampling", "seeds", "n_all", "n_transition", "pf_all", "baseline_all",
+             "pf_transition", "baseline_transition")
+    csv_text = ci_table(rows, plain, ("diff_all", "diff_transition"))
+    lines = ["**Where SSL helps: PF minus Baseline (No Aug.) weighted F1 [95 % paired bootstrap]**", "",
+             "| level | label fraction | sampling | seeds | all windows | transition windows (n) |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {_interval(r, 'all')} | "
+                     f"{_interval(r, 'transition')} ({r['n_transition']}) |")
+    lines += ["", "Validation split; intervals resample validation windows within each seed and average over seeds."]
+    markdown = "\n".join(lines) + "\n"
+    folder = paths.results_dir()
+    write_text(folder / f"{stem}.csv", csv_text)
+    write_text(folder / f"{stem}.md", markdown)
+    return markdown
+
+
+def ssl_map(config: Config, datasets: dict | None = None, *, force: bool = False, sizes: dict | None = None,
+            workers: int | None = None) -> dict:
+    """Plan, train the missing runs (level by level) and compute the map; returns ``cells``,
+    ``rows`` (:func:`differences`) and ``sizes``. ``datasets``: level -> dataset (built when None)."""
+    sizes = sizes or ssl_map_sizes(config)
+    datasets = datasets if datasets is not None else level_datasets(config, sizes["levels"])
+    cells, runners = plan(config, datasets, force=force, sizes=sizes, workers=workers)
+    for runner in runners.values():
+        runner.train()
+    return {"cells": cells, "rows": differences(config, datasets, cells), "sizes": sizes}

@@ -1,0 +1,98 @@
+"""The map of where SSL helps (sglib.runs.ssl_map): its grid, reuse of main runs, table, differences."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from sglib.core.config import profile_config
+from sglib.core.errors import InputError
+from sglib.learn.metrics import f1_scores
+from sglib.runs import experiments, results, ssl_map
+
+ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}}
+
+
+def test_grid_run_names_reuse_main_and_label_runs():
+    config = profile_config("smoke")
+    sizes = {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 2, 1: 1}}
+    cells, runners = ssl_map.plan(config, {0: None, 1: None}, sizes=sizes)
+    names = {(c.labels["level"], c.labels["fraction"], c.labels["sampling"], c.labels["mode"]): c.runs for c in cells}
+    assert names == {
+        (0, 0.25, "weighted", "baseline_no_aug"): ("labels-0.25-baseline_no_aug", "labels-0.25-baseline_no_aug-seed1"),
+        (0, 0.25, "weighted", "pf"): ("labels-0.25-pf", "labels-0.25-pf-seed1"),
+        (0, 1.0, "weighted", "baseline_no_aug"): ("baseline_no_aug", "baseline_no_aug-seed1"),
+        (0, 1.0, "weighted", "pf"): ("pf", "pf-seed1"),
+        (0, 1.0, "plain", "baseline_no_aug"): ("sslmap-level0-plain-baseline_no_aug", "sslmap-level0-plain-baseline_no_aug-seed1"),
+        (0, 1.0, "plain", "pf"): ("sslmap-level0-plain-pf", "sslmap-level0-plain-pf-seed1"),
+        (1, 0.25, "weighted", "baseline_no_aug"): ("sslmap-level1-labels-0.25-baseline_no_aug",),
+        (1, 0.25, "weighted", "pf"): ("sslmap-level1-labels-0.25-pf",),
+        (1, 1.0, "weighted", "baseline_no_aug"): ("sslmap-level1-labels-1.00-baseline_no_aug",),
+        (1, 1.0, "weighted", "pf"): ("sslmap-level1-labels-1.00-pf",),
+        (1, 1.0, "plain", "baseline_no_aug"): ("sslmap-level1-plain-baseline_no_aug",),
+        (1, 1.0, "plain", "pf"): ("sslmap-level1-plain-pf",),
+    }
+    jobs0, jobs1 = runners[0].jobs, runners[1].jobs
+    assert set(jobs0) >= {"pretrain", "pretrain-seed1"} and "sslmap-level1-pretrain" in jobs1
+    assert jobs0["pf-seed1"].pretrained == "pretrain-seed1" and jobs1["sslmap-level1-plain-pf"].pretrained == "sslmap-level1-pretrain"
+    assert jobs0["pf"].config == config  # the main run's config exactly: it never retrains
+    assert jobs1["sslmap-level1-pretrain"].config.data.synth_level == 1
+    plain = jobs1["sslmap-level1-plain-baseline_no_aug"].config.downstream
+    assert not plain.class_weighted_sampling and plain.label_fraction == 1.0
+    assert jobs1["sslmap-level1-labels-0.25-pf"].config.downstream.label_fraction == 0.25
+    assert ssl_map.STUDY_SIZES["paper"]["seeds"] == {0: 3, 1: 2, 2: 2}
+
+
+def test_levels_need_mini_road():
+    config = profile_config("smoke", data={"road_root": "/somewhere"})
+    with pytest.raises(InputError):
+        ssl_map.plan(config, {0: None, 1: None}, sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}})
+
+
+def test_cell_differences_hand_made():
+    # 8 windows, 2 classes; last frame actions make windows 0, 1 and 5 transitions
+    y = np.array([0, 0, 1, 1, 0, 1, 0, 1])
+    last = np.array([1, 1, 1, 1, 0, 0, 0, 1])
+    pf = {"index": np.arange(8), "y_true": y, "y_pred": y.copy()}  # perfect
+    base = {"index": np.arange(8), "y_true": y, "y_pred": np.array([1, 1, 1, 1, 0, 0, 0, 1])}  # carries `last` forward
+    d = ssl_map.cell_differences([pf], [base], last, 2, n_boot=200)
+    expected_all = 1.0 - f1_scores(y, base["y_pred"], 2)["weighted_f1"]
+    assert d["all"]["difference"] == pytest.approx(expected_all) and d["all"]["n"] == 8
+    assert d["transition"]["n"] == 3
+    assert d["transition"]["difference"] == pytest.approx(1.0)  # the baseline misses every transition
+    lo, hi = d["all"]["ci"]
+    assert lo <= d["all"]["difference"] <= hi
+    assert d["transition"]["ci"] == (pytest.approx(1.0), pytest.approx(1.0))
+    # pooled over two seeds: the mean of the per-seed differences
+    d2 = ssl_map.cell_differences([pf, pf], [base, pf], last, 2, n_boot=50)
+    assert d2["all"]["difference"] == pytest.approx(expected_all / 2)
+    with pytest.raises(ValueError):
+        ssl_map.cell_differences([pf], [{**base, "index": np.arange(1, 9)}], last, 2)
+
+
+def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
+    config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    folder = tmp_path / "results"
+    pretrained = experiments.pretrain(config, ds)
+    for mode in ssl_map.SSL_MAP_MODES:
+        experiments.downstream(config, ds, mode, pretrained=pretrained if mode == "pf" else None)
+    stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "model.ckpt", folder / "baseline_no_aug" / "model.ckpt",
+                                                folder / "pretrain" / "model.ckpt")}
+    study = ssl_map.ssl_map(config, {0: ds}, sizes=ONE_LEVEL, workers=1)
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert [(r["level"], r["fraction"], r["sampling"]) for r in study["rows"]] == [
+        (0, 0.25, "weighted"), (0, 1.0, "weighted"), (0, 1.0, "plain")]
+    main = study["rows"][1]
+    assert main["pf_runs"] == "pf" and main["baseline_runs"] == "baseline_no_aug"
+    assert main["pf_all"] == pytest.approx(results.load_metrics("pf")["weighted_f1"])
+    assert main["diff_all"] == pytest.approx(main["pf_all"] - main["baseline_all"])
+    assert not results.load_config("sslmap-level0-plain-pf")["downstream"]["class_weighted_sampling"]
+    markdown = ssl_map.write_table(study["rows"])
+    assert markdown.count("\n| 0 |") == 3
+    with open(folder / "table_ssl_map.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 3
+    assert list(rows[0])[:4] == ["level", "fraction", "sampling", "seeds"]
+    assert {"diff_all", "diff_all_lo", "diff_all_hi", "diff_transition", "diff_transition_lo"} <= set(rows[0])
