@@ -228,7 +228,8 @@ def test_explain_windows_lines_up_with_the_node_keys(dataset):
         assert np.array_equal(result.window, keys["window"]) and np.array_equal(result.frame, keys["frame"])
         assert np.array_equal(result.box_row, keys["box_row"]) and np.isfinite(result.score).all()
         assert result.seconds >= 0 and len(result.index) == len(indices)
-    whole = explainers.explain_windows("sagpool", model, dataset, indices)
+    whole = explainers.explain_windows("sagpool", model, dataset, indices, threads=2)
+    assert torch.get_num_threads() == 1  # restored
     chunked = explainers.explain_windows("sagpool", model, dataset, indices, chunk=3)
     assert np.allclose(whole.score, chunked.score, atol=1e-6) and np.array_equal(whole.pred, chunked.pred)
     rid = np.linspace(0, 1, len(dataset.ann.boxes))

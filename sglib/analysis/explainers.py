@@ -9,14 +9,18 @@ are never explained. ``model(batch)`` returns ``(logits, out)`` with ``out.node_
 
 - ``sagpool``: the paper's spatial explanation weighted by its temporal one: node ``i`` of
   frame ``t`` of window ``s`` scores ``node_scores[i] * temporal_weights[s, t]`` (SAGPool's
-  tanh score times the LSTM attention of the frame), so one ranking covers the T frames;
+  tanh score times the LSTM attention of the frame), so one ranking covers the T frames.
+  tanh scores can be negative (about a third of the PF run's agents), and the weight pulls
+  those up towards 0 in little-attended frames;
 - ``sagpool_frame``: the SAGPool score alone, per frame (the heat map of the paper's figure);
 - ``gnnexplainer``: PyG's :class:`~torch_geometric.explain.algorithm.GNNExplainer` node mask
   (``object``: one learnt sigmoid mask per node; ``attributes``: one per feature, the
   node scoring its highest over its set features);
   one mask is optimised for the whole batch: windows are disjoint graphs, so each window's
-  mask entries only see its own loss term (PyG averages the cross-entropy over windows and
-  the size/entropy penalties over nodes, which rescales but does not couple them);
+  mask entries only get gradient from its own cross-entropy term. PyG averages that term
+  over windows and the size/entropy penalties over nodes; with Adam's per-entry steps this
+  equals one mask per window except that the penalties weigh as for a window of the
+  batch's mean size instead of the window's own;
 - ``integrated_gradients``: PyG's ``CaptumExplainer("IntegratedGradients")`` attributions of
   the predicted class's logit to the node features (zero baseline), summed over features
   (signed; ``absolute=True`` sums their magnitudes), all windows in one call: Captum sums
@@ -47,9 +51,12 @@ from sglib.data.graphs import gather_ranges
 
 EXPLAINERS = ("sagpool", "sagpool_frame", "gnnexplainer", "integrated_gradients", "nearest", "random")
 MODEL_FREE = ("nearest", "random")
-GNN_EPOCHS = 50  # PyG's default is 100; 50 keeps 806 windows well under the time budget
-GNN_LR = 0.01  # PyG's default
-IG_STEPS = 32  # Captum's default is 50
+#: GNNExplainer: 50 Adam steps at rate 0.1, the rate of the authors' implementation
+#: (RexYing/gnn-model-explainer; PyG's default is 100 steps at 0.01, under which the masks
+#: barely leave their random initialisation, std 0.1, on the paper-profile model)
+GNN_EPOCHS = 50
+GNN_LR = 0.1
+IG_STEPS = 16  # Captum's default is 50; Gauss-Legendre steps, 8 to 50 rank nodes alike here
 CHUNK = 1024  # windows per explainer call
 _MULTICLASS = dict(mode="multiclass_classification", task_level="graph", return_type="raw")
 
@@ -209,11 +216,31 @@ def node_box_rows(dataset, indices) -> Tensor:
     return store.box_row[nodes]
 
 
+@contextlib.contextmanager
+def _threads(count: int | None):
+    """torch's intra-op threads set to ``count`` for the block (unchanged for None)."""
+    before = torch.get_num_threads()
+    if count:
+        torch.set_num_threads(int(count))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def explain_windows(method: str, model, dataset, indices, *, chunk: int = CHUNK, seed: int = 0,
-                    box_rid: np.ndarray | None = None, device=None, **options) -> NodeScores:
+                    box_rid: np.ndarray | None = None, device=None, threads: int | None = 1,
+                    **options) -> NodeScores:
     """Explainer ``method`` on the windows ``indices`` of ``dataset``, ``chunk`` windows per
     call; ``box_rid`` (RID per BoxTable row) turns ``nearest`` from proximity classes to RID.
-    Random scores are seeded per chunk (``seed + chunk number``)."""
+    Random scores are seeded per chunk (``seed + chunk number``). ``threads`` sets torch's
+    thread count for the call (None: leave it): on a shared 2-core machine one thread ran
+    the gradient explainers 2.5-3x faster than two (OpenMP waits on the slowest thread)."""
+    with _threads(threads):
+        return _explain_windows(method, model, dataset, indices, chunk, seed, box_rid, device, options)
+
+
+def _explain_windows(method, model, dataset, indices, chunk, seed, box_rid, device, options) -> NodeScores:
     if method not in EXPLAINERS:
         raise ValueError(f"unknown explainer {method!r}; expected one of {EXPLAINERS}")
     indices = np.asarray(indices, dtype=np.int64)

@@ -4,7 +4,9 @@ A frame's causes are the boxes that drive the ego's next action; its decoys are 
 made to look important (e.g. near) that do not. They come as
 ``{video: {frame_key: {"causes": [box ids], "decoys": [box ids]}}}`` (the ``causes.json``
 sidecar of a generated dataset, read by ``sglib.synth.causes.load_causes``), with
-``frame_key`` the ROAD frame number as a string; or as one set of box ids per window.
+``frame_key`` the ROAD frame number as a string; or as one ``{"causes", "decoys"}`` set of
+box ids per window (``sglib.synth.causes.window_causes`` makes them: the union over the
+window's frames).
 :func:`node_keys` names every agent node of a collated batch (video, frame key, box id)
 and :func:`label_nodes` / :func:`label_nodes_by_window` turn either form into per-node
 cause and decoy flags.

@@ -23,7 +23,7 @@ CODE_STAGES = {
     "downstream": ("core", "data", "models", "learn"),
 }
 
-_memo: dict[str, str] = {}
+_index: dict[str, str] | None = None  # this process's copy of <cache>/digests.json
 
 
 def _digest_file(path: Path) -> str:
@@ -38,38 +38,59 @@ def _index_path() -> Path:
     return paths.cache_dir() / "digests.json"
 
 
+def _known() -> dict[str, str]:
+    """The digest index, read once per process."""
+    global _index
+    if _index is None:
+        try:
+            _index = json.loads(_index_path().read_text())
+        except (OSError, ValueError):
+            _index = {}
+    return _index
+
+
+def _remember(stamp: str, digest: str) -> None:
+    """Add one digest to the index and write it (a read-only cache only costs a re-hash)."""
+    index = _known()
+    prefix = stamp.rsplit("|", 2)[0] + "|"
+    for old in [k for k in index if k.startswith(prefix)]:
+        del index[old]
+    index[stamp] = digest
+    try:
+        write_json(_index_path(), index)
+    except OSError:
+        pass
+
+
 def file_digest(path: str | os.PathLike) -> str:
     """sha256 of a file's bytes, computed once per (path, size, mtime) and cached on disk."""
     path = Path(path).resolve()
     stat = path.stat()
     stamp = f"{path}|{stat.st_size}|{stat.st_mtime_ns}"
-    if stamp in _memo:
-        return _memo[stamp]
-    index_file = _index_path()
-    try:
-        index = json.loads(index_file.read_text())
-    except (OSError, ValueError):
-        index = {}
-    digest = index.get(stamp)
+    digest = _known().get(stamp)
     if digest is None:
         digest = _digest_file(path)
-        index = {k: v for k, v in index.items() if not k.startswith(f"{path}|")}
-        index[stamp] = digest
-        try:
-            write_json(index_file, index)
-        except OSError:
-            pass  # a read-only cache only costs a re-hash next time
-    _memo[stamp] = digest
+        _remember(stamp, digest)
     return digest
 
 
 def tree_digest(folder: str | os.PathLike, pattern: str = "**/*") -> str:
-    """sha256 over the files of ``folder`` (relative path and byte digest, sorted by path)."""
-    folder = Path(folder)
-    h = hashlib.sha256()
-    for path in sorted(p for p in folder.glob(pattern) if p.is_file() and "__pycache__" not in p.parts):
-        h.update(path.relative_to(folder).as_posix().encode() + b"\0" + file_digest(path).encode() + b"\n")
-    return h.hexdigest()
+    """sha256 over the files of ``folder`` (relative path and byte digest, sorted by path).
+
+    Cached as one index entry under the folder's path, file count, total size and newest
+    mtime, so a tree of many small files (mini-ROAD's depth maps) is hashed once."""
+    folder = Path(folder).resolve()
+    files = sorted(p for p in folder.glob(pattern) if p.is_file() and "__pycache__" not in p.parts)
+    stats = [p.stat() for p in files]
+    stamp = f"{folder}/{pattern}|{len(files)}:{sum(s.st_size for s in stats)}|{max((s.st_mtime_ns for s in stats), default=0)}"
+    digest = _known().get(stamp)
+    if digest is None:
+        h = hashlib.sha256()
+        for path in files:
+            h.update(path.relative_to(folder).as_posix().encode() + b"\0" + _digest_file(path).encode() + b"\n")
+        digest = h.hexdigest()
+        _remember(stamp, digest)
+    return digest
 
 
 def code_fingerprint(kind: str) -> str:

@@ -1,0 +1,93 @@
+"""Figures of notebook 15: explainers against mini-ROAD's ground-truth causes
+(:func:`sglib.runs.explanation_truth.explanation_truth`), drawn from its saved report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sglib.core.config import MODE_TITLES, MODES
+from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
+
+EXPLAINER_TITLES = {"sagpool": "SAGPool x attention", "sagpool_frame": "SAGPool (per frame)", "gnnexplainer": "GNNExplainer",
+                    "integrated_gradients": "Integrated Gradients", "nearest": "nearest first", "random": "random"}
+
+
+def explainer_bars(report: dict, metrics=("auroc", "precision@1")):
+    """Each metric (all windows with a cause) per explainer and method, with 95% intervals;
+    the dashed line is chance (AUROC 0.5; precision@k: the share of causes among agents)."""
+    rows = [r for r in report["groundtruth"] if r["class"] == "all"]
+    explainers = list(dict.fromkeys(r["explainer"] for r in rows))
+    modes = [m for m in MODES if any(r["mode"] == m for r in rows)]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(DOUBLE_COLUMN, 2.6), squeeze=False)
+    width = 0.8 / len(modes)
+    for ax, metric in zip(axes[0], metrics):
+        for j, mode in enumerate(modes):
+            got = {r["explainer"]: r for r in rows if r["mode"] == mode}
+            values = np.array([got[e][metric] if e in got and got[e][metric] is not None else np.nan for e in explainers])
+            ci = np.array([got[e][f"{metric}_ci"] if e in got else [np.nan, np.nan] for e in explainers], dtype=float)
+            err = np.abs(np.vstack([values - ci[:, 0], ci[:, 1] - values]))
+            ax.bar(np.arange(len(explainers)) + (j - (len(modes) - 1) / 2) * width, values, width, yerr=err,
+                   color=MODE_COLOURS[mode], label=MODE_TITLES[mode], capsize=1.5, error_kw={"linewidth": 0.6})
+        chance = 0.5 if metric == "auroc" else np.nanmean([r["chance_precision"] for r in rows])
+        ax.axhline(chance, color="0.3", linestyle="--", linewidth=0.8)
+        ax.set_xticks(np.arange(len(explainers)), [EXPLAINER_TITLES.get(e, e) for e in explainers], rotation=30, ha="right")
+        ax.set_ylabel(metric)
+        ax.set_ylim(0, 1)
+    axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.02), ncol=len(modes), frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def example_windows(examples: list[dict], root: Path):
+    """Each example window's most attended frame (rows), with the causes outlined in black
+    and decoys dashed, agents coloured by each explainer's score (columns)."""
+    import cv2
+
+    explainers = list(examples[0]["scores"]) if examples else []
+    fig, axes = plt.subplots(max(len(examples), 1), max(len(explainers), 1), figsize=(DOUBLE_COLUMN, 2.4 * max(len(examples), 1)),
+                             squeeze=False)
+    for row, example in zip(axes, examples):
+        t = int(np.argmax(example["temporal_weights"]))
+        frame = np.asarray(example["frame"]) == t
+        path = Path(root) / "rgb-images" / example["video"] / f"{example['frames'][t]:05d}.jpg"
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
+        for ax, explainer in zip(row, explainers):
+            if image is not None:
+                ax.imshow(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
+                height, width = image.shape[:2]
+            else:
+                height, width = 240, 320
+                ax.set_facecolor("0.85")
+            score = np.asarray(example["scores"][explainer], dtype=float)[frame]
+            shown = (score - score.min()) / (np.ptp(score) or 1.0) if len(score) else score
+            for (x0, y0, x1, y1), value, cause, decoy, agent in zip(np.asarray(example["box"])[frame], shown,
+                                                                     np.asarray(example["cause"])[frame],
+                                                                     np.asarray(example["decoy"])[frame],
+                                                                     np.asarray(example["agent"])[frame]):
+                colour = plt.cm.viridis(value)
+                ax.add_patch(plt.Rectangle((x0 * width, y0 * height), (x1 - x0) * width, (y1 - y0) * height,
+                                           fill=True, facecolor=(*colour[:3], 0.35), edgecolor=colour, linewidth=1.0))
+                if cause or decoy:
+                    ax.add_patch(plt.Rectangle((x0 * width, y0 * height), (x1 - x0) * width, (y1 - y0) * height, fill=False,
+                                               edgecolor="black", linewidth=1.8, linestyle="-" if cause else "--"))
+            ax.set_xlim(0, width)
+            ax.set_ylim(height, 0)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.set_title(f"{EXPLAINER_TITLES.get(explainer, explainer)}: {example['video'][:19]} f{example['frames'][t]}")
+    fig.suptitle("Agents coloured by score (yellow: highest); causes outlined, decoys dashed")
+    fig.tight_layout()
+    return fig
+
+
+def per_class_table(report: dict, metric: str = "auroc"):
+    """(explainer x method) rows of ``metric`` per ego class, as a DataFrame for the notebook."""
+    import pandas as pd
+
+    rows = report["groundtruth"]
+    frame = pd.DataFrame([{"method": r["method"], "explainer": r["explainer"], "class": short_name(r["class"]) if r["class"] != "all" else "all",
+                           metric: r[metric], "windows": r["windows"]} for r in rows])
+    return frame.pivot_table(index=["explainer", "method"], columns="class", values=metric)
