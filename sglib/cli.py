@@ -179,7 +179,7 @@ def _cmd_retrieve(args: argparse.Namespace) -> int:
     from sglib.runs import results
     from sglib.runs.similar_scenes import METRIC, query_scene, retrieve
 
-    config = session.setup(args.profile)
+    config = session.setup(args.profile, args.road_root)
     run = results.run_names(config).get(args.run, args.run)
     scenes = retrieve(run, args.query, args.k)
     query = query_scene(run, args.query)
@@ -226,6 +226,7 @@ def _add_retrieve_command(commands) -> None:
     parser.add_argument("--k", type=int, default=5, metavar="K", help="neighbours to list (default 5)")
     parser.add_argument("--profile", choices=PROFILE_NAMES, default=None,
                         help="results of this profile (default: SGLIB_PROFILE, else paper)")
+    parser.add_argument("--road-root", metavar="DIR", help="results of a run on the real ROAD dataset in DIR")
     parser.add_argument("--figure", metavar="PATH", help="also draw the query's and the neighbours' last frames to PATH")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_cmd_retrieve)

@@ -6,10 +6,21 @@ import shutil
 from pathlib import Path
 
 import pytest
+import torch
 
 from sglib.data.road import ANNOTATION_FILE, load_annotations
 
 ROAD_MINI = Path(__file__).parent / "fixtures" / "road_mini"
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """One torch thread in every test (sglib's training default): tiny forwards spin-wait
+    with more on a shared 2-core machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="session")

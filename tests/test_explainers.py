@@ -22,15 +22,6 @@ CAUSE = 0  # feature column that marks a cause node
 EGO = FEATURES - 1
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny forwards: one thread avoids OpenMP spin-waiting on a shared 2-core machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def scenes(seed: int, windows: int = 30, seq_len: int = 3) -> tuple[SequenceBatch, torch.Tensor]:
     """Windows whose frames hold an ego and 1-4 agents with random features; agents with
     feature CAUSE set are the causes (each window has at least one). Returns the batch and

@@ -13,14 +13,6 @@ from torch_geometric.explain import metric as pyg_metric
 from sglib.analysis import explainers, faithfulness
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def test_fidelity_and_characterization_by_hand():
     pred = np.array([1, 1, 0, 2])
     plus, minus = faithfulness.fidelity(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]))

@@ -20,15 +20,6 @@ NUM_AGENTS = 10  # agent columns of the node features (ROAD's reduced agent clas
 CAR = 1
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny forwards: one thread avoids OpenMP spin-waiting on a shared 2-core machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def make_batch(agent_classes: list[list[list[int]]], proximity_seed: int = 0) -> SequenceBatch:
     """A collated batch: ``agent_classes[s][t]`` lists the agent classes of frame t of
     sequence s; each frame is an ego plus those agents, ego<->agent edges typed by proximity."""

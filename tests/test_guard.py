@@ -86,3 +86,18 @@ def test_interrupted_retrain_keeps_previous_run(fixture_workspace, monkeypatch):
     monkeypatch.setenv("SGLIB_RESULTS", str(folder.parent))
     experiments.pretrain(config, ds, force=True)  # a completed retraining swaps in, leaving no staging/trash
     assert sorted(p.name for p in folder.parent.iterdir() if p.name.startswith(name)) == [name]
+
+
+def test_sweep_retrieve_and_a_notebook_on_the_fixture_leave_committed_results_untouched(routed, road_copy, capsys):
+    """`sglib sweep` (smoke mini-ROAD), and a notebook run through `sglib reproduce` and
+    `sglib retrieve` on a ROAD folder (no SGLIB_RESULTS / SGLIB_FIGURES) write under build/ only."""
+    from sglib import cli
+
+    committed = {name: _tree(paths.REPO_ROOT / name) for name in ("paper_results", "figures")}
+    root = ["--profile", "smoke", "--road-root", str(road_copy)]
+    assert cli.main(["sweep", "--profile", "smoke", "--trials", "1"]) == 0  # the fixture is too small to sweep
+    assert any((routed / "build" / "smoke" / "results" / "sweeps").iterdir())
+    assert cli.main(["reproduce", *root, "--only", "05"]) == 0
+    assert cli.main(["retrieve", "--run", "pf", "--query", "0", "--k", "1", "--road-root", str(road_copy), "--profile", "smoke"]) == 0
+    assert {name: _tree(paths.REPO_ROOT / name) for name in committed} == committed
+    assert (routed / "build" / "road-smoke" / "results" / "pf" / "metrics.json").is_file()

@@ -123,6 +123,8 @@ def test_a_pruned_trial_stops_early_and_leaves_no_complete_run(workspace, tmp_pa
     assert pruned.state == optuna.trial.TrialState.PRUNED and len(pruned.intermediate_values) == 1
     assert (results.run_dir(done.user_attrs["run"]) / results.MARKER).is_file()
     assert not (results.run_dir(pruned.user_attrs["run"]) / results.MARKER).exists()
+    sweep_folder = results.run_dir(pruned.user_attrs["run"]).parent
+    assert not [p.name for p in sweep_folder.iterdir() if results.STAGING in p.name], "a pruned trial leaves no staging folder"
     assert pd.read_csv(tmp_path / "results" / "sweeps" / "p.csv")["state"].tolist() == ["COMPLETE", "PRUNED"]
 
 

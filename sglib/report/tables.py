@@ -174,3 +174,25 @@ def write_headline_tables(h: dict, dataset_label: str) -> str:
                                ("windows", "method"), COLUMNS, transitions,
                                (f"Transition: the label (next frame's ego action) differs from the ego action of the window's last frame. Windows: {counts}.",)))
     return markdown + "\n" + paper_markdown
+
+
+def write_proximity_confusion(counts, frames: int):
+    """Box counts, exact proximity (rows) against estimated proximity (columns)
+    (:func:`sglib.data.depth.proximity_confusion`), as paper_results/table_proximity_confusion.{csv,md};
+    returns the table as a DataFrame with the row shares."""
+    import pandas as pd
+
+    from sglib.core.proximity import PROXIMITY_CLASSES
+
+    counts = np.asarray(counts, dtype=np.int64)
+    table = pd.DataFrame(counts, index=[f"exact {p}" for p in PROXIMITY_CLASSES], columns=[f"estimated {p}" for p in PROXIMITY_CLASSES])
+    agreement = np.trace(counts) / max(counts.sum(), 1)
+    shares = counts / np.maximum(counts.sum(1, keepdims=True), 1)
+    lines = ["**Proximity of every box: exact depth (rows) against the estimated backend (columns)**", "",
+             "| | " + " | ".join(table.columns) + " | share kept |", "|---" * (len(table.columns) + 2) + "|"]
+    lines += [f"| {name} | " + " | ".join(f"{v:,}" for v in row) + f" | {shares[i, i]:.3f} |" for i, (name, row) in enumerate(zip(table.index, counts))]
+    lines += ["", f"{counts.sum():,} boxes of {frames:,} window frames; agreement {agreement:.3f}."]
+    folder = paths.results_dir()
+    write_text(folder / "table_proximity_confusion.csv", table.to_csv())
+    write_text(folder / "table_proximity_confusion.md", "\n".join(lines) + "\n")
+    return table.assign(**{"share kept": np.diag(shares)})

@@ -177,11 +177,11 @@ def write_table(rows: list[dict], stem: str = STEM) -> str:
              "pf_transition", "baseline_transition")
     csv_text = ci_table(rows, plain, ("diff_all", "diff_transition"))
     lines = ["**Where SSL helps: PF minus Baseline (No Aug.) weighted F1 [95 % paired bootstrap]**", "",
-             "| level | label fraction | sampling | seeds | all windows | transition windows (n) |",
-             "|---|---|---|---|---|---|"]
+             "| level | label fraction | sampling | seeds | PF / baseline, all windows | PF - baseline, all windows | transition windows (n) |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {_interval(r, 'all')} | "
-                     f"{_interval(r, 'transition')} ({r['n_transition']}) |")
+        lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {r['pf_all']:.3f} / {r['baseline_all']:.3f} | "
+                     f"{_interval(r, 'all')} | {_interval(r, 'transition')} ({r['n_transition']}) |")
     lines += ["", "Validation split; intervals resample validation windows within each seed and average over seeds."]
     markdown = "\n".join(lines) + "\n"
     folder = paths.results_dir()

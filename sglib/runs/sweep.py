@@ -16,6 +16,7 @@ table is rewritten atomically beside it as ``<study>.csv`` and ``<study>.json``.
 from __future__ import annotations
 
 import re
+import shutil
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -111,7 +112,8 @@ def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
     trainer.callbacks.append(pruning)
     started = time.perf_counter()
     trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
-    if pruning.pruned_at is not None:
+    if pruning.pruned_at is not None:  # a pruned trial keeps no run folder: its staging folder goes
+        shutil.rmtree(folder, ignore_errors=True)
         raise optuna.TrialPruned(f"val_loss above the median at epoch {pruning.pruned_at}")
     value = pruning.history[-1]["val_loss"]
     metrics = {"kind": "sweep_trial", "study": trial.study.study_name, "trial": trial.number, "params": trial.params,
