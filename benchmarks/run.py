@@ -180,6 +180,9 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 4, e
             started = time.perf_counter()
             run_jobs(jobs, ds.key, workers=workers)
             seconds[workers] = time.perf_counter() - started
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor().shutdown(wait=True)  # idle workers would keep this process alive
     return {"runs": runs, "epochs": epochs, "serial_s": seconds[1], "two_workers_s": seconds[2],
             "speedup": seconds[1] / seconds[2], "torch_threads": threads}
 

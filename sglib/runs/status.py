@@ -1,5 +1,6 @@
 """``sglib status``: every run folder of the results dir as fresh, stale or missing, without
-training or loading a dataset.
+training or loading a dataset (on a fresh clone the embedded mini-ROAD is generated once, so
+that its files can be digested).
 
 A run's config.json holds its key and the key's inputs (dataset digest, data file digests,
 code fingerprint, seed, pretrained key). Status recomputes only the cheap parts (cached
@@ -51,7 +52,7 @@ def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | No
         changed = [s for s in KEYED[inputs["kind"]] if want.get(s) != saved.get(s)]
         if changed:
             return "stale", f"config ({', '.join(changed)} differ from the profile's)"
-    now = data_inputs(config, build=False)
+    now = data_inputs(config, build=True)  # a fresh clone generates mini-ROAD once (no training) to digest it
     if now["dataset"] != inputs["dataset"]:
         part = "annotations" if now["annotations"] != inputs["data"].get("annotations") else "depth"
         return "stale", f"data ({part} changed)"

@@ -46,7 +46,7 @@ def example_windows(examples: list[dict], root: Path):
     and decoys dashed, agents coloured by each explainer's score (columns)."""
     import cv2
 
-    explainers = list(examples[0]["scores"]) if examples else []
+    explainers = [e for e in EXPLAINER_TITLES if examples and e in examples[0]["scores"]]  # fixed order (saved JSON sorts keys)
     fig, axes = plt.subplots(max(len(examples), 1), max(len(explainers), 1), figsize=(DOUBLE_COLUMN, 2.4 * max(len(examples), 1)),
                              squeeze=False)
     for row, example in zip(axes, examples):
