@@ -164,10 +164,13 @@ def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200)
     return {"median_ms": 1e3 * statistics.median(latencies), "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))], "torch_threads": threads}
 
 
-def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 4, epochs: int = 5) -> dict:
+def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 6, epochs: int = 15) -> dict:
     """Wall time of one grid of ``runs`` independent downstream trainings (Baseline (No Aug.),
-    seeds 0..runs-1, ``epochs`` epochs each) trained serially and on the study runner's pool
-    of 2 workers, into fresh results folders; their ratio. ``rounds`` is not used: one grid each."""
+    seeds 0..runs-1, ``epochs`` epochs each, about a study's length) trained serially and on
+    the study runner's pool of 2 workers (started in the timing), into fresh results folders;
+    their ratio. ``rounds`` is not used: one grid each."""
+    from joblib.externals.loky import get_reusable_executor
+
     from sglib.runs.runner import Job, run_jobs
 
     config, ds = _dataset(profile)
@@ -178,10 +181,8 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 4, e
         with tempfile.TemporaryDirectory() as folder:
             os.environ["SGLIB_RESULTS"] = folder
             started = time.perf_counter()
-            run_jobs(jobs, ds.key, workers=workers)
+            run_jobs(jobs, workers=workers)
             seconds[workers] = time.perf_counter() - started
-    from joblib.externals.loky import get_reusable_executor
-
     get_reusable_executor().shutdown(wait=True)  # idle workers would keep this process alive
     return {"runs": runs, "epochs": epochs, "serial_s": seconds[1], "two_workers_s": seconds[2],
             "speedup": seconds[1] / seconds[2], "torch_threads": threads}

@@ -1,9 +1,12 @@
 """``sglib reproduce``: papermill runs the numbered notebooks in order (docs/design.md).
 
-Each notebook runs with kernel python3 and the repository root as working directory;
-executed copies go to ``build/notebooks/<profile>/``. One progress line per notebook;
-the first failing notebook stops the run and names its failing cell. Parameters a
-notebook does not declare in its ``parameters`` cell are rejected before anything runs.
+First every run the chosen notebooks use and that is missing or stale (every run with
+``force``) is trained on one pool (:func:`sglib.runs.plan.train_notebook_runs`); the
+notebooks then find their runs cached and tabulate and plot. Each notebook runs with kernel
+python3 and the repository root as working directory; executed copies go to
+``build/notebooks/<profile>/``. One progress line per notebook; the first failing notebook
+stops the run and names its failing cell. Parameters a notebook does not declare in its
+``parameters`` cell are rejected before anything runs.
 """
 
 from __future__ import annotations
@@ -75,8 +78,11 @@ def run(
     import papermill
     from papermill.exceptions import PapermillExecutionError
 
+    from sglib import session
+    from sglib.runs import plan
+
     chosen = select(only, start_from)
-    parameters = {"PROFILE": profile, "ROAD_ROOT": road_root, "FORCE": force, **(extra or {})}
+    parameters = {"PROFILE": profile, "ROAD_ROOT": road_root, "FORCE": False, **(extra or {})}
     for notebook in chosen:
         check_parameters(notebook, parameters)
     label = f"road-{profile}" if road_root else profile
@@ -84,6 +90,9 @@ def run(
     out_dir.mkdir(parents=True, exist_ok=True)
     timings = []
     total = time.perf_counter()
+    trained = plan.train_notebook_runs(session.setup(profile, road_root), [p.stem.split("_", 1)[0] for p in chosen], force=force)
+    if trained:
+        log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
     for i, notebook in enumerate(chosen, 1):
         started = time.perf_counter()
         try:

@@ -22,13 +22,13 @@ def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, monkeyp
     for workers in (1, 2):
         folder = tmp_path / f"results-{workers}"
         monkeypatch.setenv("SGLIB_RESULTS", str(folder))
-        run_jobs(_jobs(config), ds.key, workers=workers)
+        run_jobs(_jobs(config), workers=workers)
         saved[workers] = {run: (folder / run / "predictions.npz").read_bytes() for run in ("baseline_no_aug", "pf-seed1")}
         assert results.is_complete("pretrain-seed1", results.load_config("pretrain-seed1")["key"])
     assert saved[1] == saved[2]
     err = capsys.readouterr().err
     assert "[3/3]" in err and "left" in err
-    run_jobs(_jobs(config), ds.key, workers=2)  # everything cached: nothing to train, no output
+    run_jobs(_jobs(config), workers=2)  # everything cached: nothing to train, no output
     assert "run(s) to train" not in capsys.readouterr().err
     assert np.load(tmp_path / "results-2" / "pf-seed1" / "predictions.npz")["y_pred"].shape[0] > 0
 
@@ -46,8 +46,8 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path, monkeypat
         monkeypatch.setenv("SGLIB_RESULTS", str(folder))
         if backend == "dask":
             with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster):
-                run_jobs(jobs, ds.key, workers=2, backend="dask")
+                run_jobs(jobs, workers=2, backend="dask")
         else:
-            run_jobs(jobs, ds.key, workers=1)
+            run_jobs(jobs, workers=1)
         saved[backend] = (folder / "baseline_no_aug" / "predictions.npz").read_bytes()
     assert saved["loky"] == saved["dask"]

@@ -11,6 +11,7 @@ from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.learn.metrics import f1_scores
 from sglib.runs import experiments, results, ssl_map
+from sglib.runs.studies import _Runs
 
 ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}}
 
@@ -18,7 +19,8 @@ ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}}
 def test_grid_run_names_reuse_main_and_label_runs():
     config = profile_config("smoke")
     sizes = {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 2, 1: 1}}
-    cells, runners = ssl_map.plan(config, {0: None, 1: None}, sizes=sizes)
+    runner = _Runs()
+    cells = ssl_map.plan(config, runner, sizes=sizes)
     names = {(c.labels["level"], c.labels["fraction"], c.labels["sampling"], c.labels["mode"]): c.runs for c in cells}
     assert names == {
         (0, 0.25, "weighted", "baseline_no_aug"): ("labels-0.25-baseline_no_aug", "labels-0.25-baseline_no_aug-seed1"),
@@ -34,7 +36,7 @@ def test_grid_run_names_reuse_main_and_label_runs():
         (1, 1.0, "plain", "baseline_no_aug"): ("sslmap-level1-plain-baseline_no_aug",),
         (1, 1.0, "plain", "pf"): ("sslmap-level1-plain-pf",),
     }
-    jobs0, jobs1 = runners[0].jobs, runners[1].jobs
+    jobs0 = jobs1 = runner.jobs  # one pool for every level
     assert set(jobs0) >= {"pretrain", "pretrain-seed1"} and "sslmap-level1-pretrain" in jobs1
     assert jobs0["pf-seed1"].pretrained == "pretrain-seed1" and jobs1["sslmap-level1-plain-pf"].pretrained == "sslmap-level1-pretrain"
     assert jobs0["pf"].config == config  # the main run's config exactly: it never retrains
@@ -48,7 +50,7 @@ def test_grid_run_names_reuse_main_and_label_runs():
 def test_levels_need_mini_road():
     config = profile_config("smoke", data={"road_root": "/somewhere"})
     with pytest.raises(InputError):
-        ssl_map.plan(config, {0: None, 1: None}, sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}})
+        ssl_map.plan(config, _Runs(), sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}})
 
 
 def test_cell_differences_hand_made():
@@ -80,7 +82,7 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
         experiments.downstream(config, ds, mode, pretrained=pretrained if mode == "pf" else None)
     stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "model.ckpt", folder / "baseline_no_aug" / "model.ckpt",
                                                 folder / "pretrain" / "model.ckpt")}
-    study = ssl_map.ssl_map(config, {0: ds}, sizes=ONE_LEVEL, workers=1)
+    study = ssl_map.ssl_map(config, sizes=ONE_LEVEL, workers=1)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     assert [(r["level"], r["fraction"], r["sampling"]) for r in study["rows"]] == [
         (0, 0.25, "weighted"), (0, 1.0, "weighted"), (0, 1.0, "plain")]

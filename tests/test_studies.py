@@ -50,7 +50,7 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     pretrained = experiments.pretrain(config, ds)
     experiments.downstream(config, ds, "pf", pretrained=pretrained)
     stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")}
-    study = studies.ablations(config, ds)
+    study = studies.ablations(config)
     tables.write_seed_table(study['table'])
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     defaults = [c for c in study["cells"] if c.labels["default"]]
@@ -71,7 +71,7 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
 
 def test_label_efficiency_table_and_subsets(workspace):
     config, ds, folder = workspace
-    study = studies.label_efficiency(config, ds, sizes=ONE_SEED)
+    study = studies.label_efficiency(config, sizes=ONE_SEED)
     tables.write_seed_table(study['table'])
     fractions = studies.STUDY_SIZES["smoke"]["label_fractions"]
     rows = _csv(folder, "table_label_efficiency")
@@ -105,7 +105,7 @@ def test_subsample_labels_is_nested_and_stratified():
 
 def test_seed_table_mean_std_from_per_seed_metrics(workspace):
     config, ds, folder = workspace
-    study = studies.seeds_table(config, ds)
+    study = studies.seeds_table(config)
     tables.write_seed_table(study['table'])
     rows = _csv(folder, "table_f1_seeds")
     assert list(rows[0]) == ["method", *_value_columns(COLUMNS, seeds=2)]
@@ -119,7 +119,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
             metrics = json.loads(originals[run])
             metrics["f1"][0], metrics["weighted_f1"] = stop, weighted
             (folder / run / "metrics.json").write_text(json.dumps(metrics))
-        tables.write_seed_table(studies.seeds_table(config, ds)['table'])
+        tables.write_seed_table(studies.seeds_table(config)['table'])
         row = next(r for r in _csv(folder, "table_f1_seeds") if r["method"] == "PF")
         assert row["seeds"] == "2"
         assert float(row["Weighted Avg."]) == pytest.approx(0.65, abs=1e-4)
@@ -134,7 +134,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
 
 def test_headline_tables_over_seeds(workspace):
     config, ds, folder = workspace
-    study = studies.seeds_table(config, ds)
+    study = studies.seeds_table(config)
     summary = headline.headline(config, ds, study["cells"])
     pf = summary["methods"]["pf"]
     assert summary["seeds"] == 2 and pf["rows"]["all"].shape == (2, 8) and pf["stability"].shape == (2,)

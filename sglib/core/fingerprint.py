@@ -21,6 +21,7 @@ from sglib.core.atomic import write_json
 CODE_STAGES = {
     "pretrain": ("core", "data", "models", "learn"),
     "downstream": ("core", "data", "models", "learn"),
+    "mini_road": ("core", "synth"),  # the generator of the embedded dataset (its recipe key)
 }
 
 _index: dict[str, str] | None = None  # this process's copy of <cache>/digests.json

@@ -17,11 +17,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from sglib.synth import ensure_dataset, mini_road_folder
+from sglib.synth import GENERATOR_VERSION, ensure_dataset, mini_road_folder
 from sglib.data import depth, road
 from sglib.core import paths
 from sglib.core.atomic import atomic_path
-from sglib.core.fingerprint import file_digest, tree_digest
+from sglib.core.fingerprint import code_fingerprint, file_digest, tree_digest
 from sglib.data.batch import SequenceBatch
 from sglib.core.config import Config, DataConfig, stable_hash
 from sglib.core.errors import InputError
@@ -85,12 +85,38 @@ def dataset_key(config: Config, source: dict | None, depth_part: dict) -> str:
     )
 
 
+def mini_road_recipe(data: DataConfig) -> dict:
+    """What the embedded mini-ROAD build of ``data`` is made from: profile, seed, difficulty
+    level, generator version and the digest of the generator's sources. A seed gives a
+    byte-identical build on every machine (docs/mini_road.md), so the recipe names the
+    build's content without the build: a fresh clone keys its runs without generating."""
+    return {"profile": data.synth_profile, "seed": data.synth_seed, "level": data.synth_level,
+            "version": GENERATOR_VERSION, "code": code_fingerprint("mini_road")}
+
+
+def _mini_road_depth(data: DataConfig) -> dict | None:
+    """The depth part of a mini-ROAD key where the backend needs no file to name it
+    (its exact maps come with the recipe): ``auto`` is ``estimated`` there."""
+    name = "estimated" if data.depth_backend == "auto" else data.depth_backend
+    if name == "estimated":
+        return {"backend": name, "tag": depth.EstimatedDepth.tag(data.synth_seed)}
+    if name in ("files", "ground"):
+        return {"backend": name, "tag": depth.FileDepth.cache_tag if name == "files" else name}
+    return None
+
+
 def data_inputs(config: Config, build: bool = True) -> dict:
-    """The data part of a run key, cheap to recompute (cached file digests, no parsing):
-    the annotation and depth digests and the dataset key they give."""
-    path = annotation_file(config.data, build)
-    source = file_fingerprint(path) if path.is_file() else None
-    depth_part = depth_fingerprint(config.data, path.parent if path.is_file() else path)
+    """The data part of a run key, cheap to recompute (no parsing): on real ROAD the cached
+    digests of the annotation file and of the depth inputs; on the embedded mini-ROAD its
+    :func:`mini_road_recipe` (and the depth backend's tag), so nothing is generated to key
+    a run. Returns those parts and the dataset key they give."""
+    recipe_depth = None if config.data.road_root else _mini_road_depth(config.data)
+    if recipe_depth is not None:
+        source, depth_part = {"mini_road": mini_road_recipe(config.data)}, recipe_depth
+    else:
+        path = annotation_file(config.data, build)
+        source = file_fingerprint(path) if path.is_file() else None
+        depth_part = depth_fingerprint(config.data, path.parent if path.is_file() else path)
     return {"annotations": source, "depth": depth_part, "dataset": dataset_key(config, source, depth_part)}
 
 

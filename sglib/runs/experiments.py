@@ -23,6 +23,7 @@ from sglib.data.dataset import SequenceDataset, data_inputs, split_indices, subs
 from sglib.data.graphs import gather_ranges
 from sglib.learn.metrics import f1_scores, majority_baseline, normalised_confusion, confusion_matrix
 from sglib.analysis.projection import umap_2d
+from sglib.analysis.transitions import last_frame_actions
 from sglib.core.config import MODES
 from sglib.data.datamodule import WindowDataModule
 from sglib.learn.train import (
@@ -208,7 +209,8 @@ def downstream(
     num_classes = len(dataset.class_names)
     scores = f1_scores(y_true, y_pred, num_classes)
     counts = confusion_matrix(y_true, y_pred, num_classes)
-    results.save_arrays(folder / "predictions.npz", index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"])
+    results.save_arrays(folder / "predictions.npz", index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"],
+                        last_action=last_frame_actions(dataset, val))  # what transition scores need, without the dataset
     results.save_arrays(folder / "embeddings.npz", **embeddings)
     results.save_arrays(folder / "attention.npz", **_attention_arrays(dataset, val, val_out))
     metrics = {

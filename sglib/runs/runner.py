@@ -1,34 +1,40 @@
-"""The independent runs of a study on a process pool, with live progress.
+"""The independent runs of studies on a process pool, with live progress.
 
-A study (:mod:`sglib.runs.studies`) plans its runs as :class:`Job` s; :func:`run_jobs`
-trains the missing ones with joblib (Varoquaux et al., https://joblib.readthedocs.io):
-pretrainings first, then the downstream runs that may use them. Each run seeds itself
-(``seed_everything``) and uses one torch thread, so the pool gives the same files as a
-serial run; cached runs are skipped in the parent without starting a worker.
+A study (:mod:`sglib.runs.studies`, :mod:`sglib.runs.plan`) plans its runs as
+:class:`Job` s; :func:`run_jobs` trains the missing ones. A run starts as soon as the
+pretraining it fine-tunes is done (no wave of pretrainings first), the longest chain of
+work first (:func:`priorities`), so that the workers stay busy to the end. Each run seeds
+itself (``seed_everything``) and uses one torch thread, so the pool gives the same files as
+a serial run; cached runs are skipped in the parent without starting a worker.
 
-The backend is joblib's: ``loky`` (local processes, the default) or any backend joblib
-knows, e.g. ``dask`` on a ``dask.distributed`` cluster (docs/distributed.md).
+Executors (``concurrent.futures`` interface): ``loky`` (joblib's reusable process pool,
+https://joblib.readthedocs.io; workers = cores or SGLIB_WORKERS, each loads a dataset once)
+or ``dask``: the executor of the current ``dask.distributed`` client, e.g. a cluster on
+SLURM (docs/distributed.md).
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import os
 import sys
 import time
 from dataclasses import dataclass
 
-import joblib
-
 from sglib.core import paths
 from sglib.core.config import Config
 from sglib.core.fingerprint import code_fingerprint
-from sglib.runs import experiments, results
+from sglib.data.dataset import data_inputs
+from sglib.runs import experiments, results, sweep
+
+BACKENDS = ("loky", "dask")
 
 
 @dataclass(frozen=True)
 class Job:
-    """One run of a study: ``mode`` is ``pretrain`` or a downstream mode; PF and URL name
-    the pretraining run they start from."""
+    """One run: ``mode`` is ``pretrain``, a downstream mode, or ``sweep`` (the profile's
+    pretraining sweep, :func:`sglib.runs.sweep.complete_sweep`, as one job); PF and URL
+    name the pretraining run they start from."""
 
     mode: str
     config: Config
@@ -41,14 +47,66 @@ def default_workers() -> int:
     return int(os.environ.get("SGLIB_WORKERS") or os.cpu_count() or 1)
 
 
-def is_cached(job: Job, dataset_key: str) -> bool:
+def dataset_key(config: Config, memo: dict | None = None) -> str:
+    """The dataset part of a run key for ``config`` (cached file digests; no dataset is
+    built or loaded), remembered in ``memo`` per data/graph config."""
+    memo = {} if memo is None else memo
+    which = (config.data, config.graph)
+    if which not in memo:
+        memo[which] = data_inputs(config)["dataset"]
+    return memo[which]
+
+
+def is_cached(job: Job, memo: dict | None = None) -> bool:
     """Whether a complete run with the job's current cache key exists (no training)."""
+    key_of_data = dataset_key(job.config, memo)
+    if job.mode == "sweep":
+        return sweep.pending_trials(job.config, key_of_data) == 0
     if job.mode == "pretrain":
-        key = experiments.pretrain_key(job.config, dataset_key, code_fingerprint("pretrain"))
+        key = experiments.pretrain_key(job.config, key_of_data, code_fingerprint("pretrain"))
     else:
         pretrained_key = results.load_config(job.pretrained, job.config)["key"] if job.pretrained else None
-        key = experiments.downstream_key(job.config, dataset_key, code_fingerprint("downstream"), job.mode, pretrained_key)
+        key = experiments.downstream_key(job.config, key_of_data, code_fingerprint("downstream"), job.mode, pretrained_key)
     return results.is_complete(job.name, key, job.config)
+
+
+#: Relative cost of one epoch of each kind of run on the full training split (this
+#: machine's seconds; they only order the work) and of the convolutions (RGAT builds a
+#: weight matrix per edge).
+EPOCH_SECONDS = {"pretrain": 1.5, "baseline_no_aug": 1.1, "baseline_aug": 1.2, "pf": 1.1, "url": 0.6}
+CONV_COST = {"mrgin": 1.0, "rgcn": 0.8, "rgat": 6.0}
+
+
+def estimated_seconds(job: Job) -> float:
+    """A rough cost of ``job`` from its epochs, label share and convolution (for ordering)."""
+    c = job.config
+    conv = CONV_COST.get(c.model.conv, 1.0)
+    if job.mode == "sweep":
+        return sweep.PROFILE_TRIALS.get(c.profile, sweep.TRIALS) * c.pretrain.epochs * EPOCH_SECONDS["pretrain"] * 0.6
+    if job.mode == "pretrain":
+        return c.pretrain.epochs * EPOCH_SECONDS["pretrain"] * conv
+    d = c.downstream
+    epochs = d.baseline_epochs if job.mode.startswith("baseline") else d.epochs
+    return epochs * EPOCH_SECONDS.get(job.mode, 1.0) * conv * (0.15 + 0.85 * d.label_fraction)
+
+
+def priorities(jobs: list[Job]) -> dict[str, float]:
+    """Each job's longest chain of work: its own cost plus that of its costliest dependent
+    (the critical path), which orders the ready jobs."""
+    dependents: dict[str, list[Job]] = {}
+    for job in jobs:
+        if job.pretrained:
+            dependents.setdefault(job.pretrained, []).append(job)
+    out: dict[str, float] = {}
+
+    def chain(job: Job) -> float:
+        if job.name not in out:
+            out[job.name] = estimated_seconds(job) + max((chain(d) for d in dependents.get(job.name, ())), default=0.0)
+        return out[job.name]
+
+    for job in jobs:
+        chain(job)
+    return out
 
 
 _datasets: dict = {}  # per worker process: the dataset of each data/graph config, loaded once
@@ -69,11 +127,13 @@ def _train(job: Job, force: bool, environment: dict[str, str]) -> tuple[str, flo
     os.environ.update(environment)
     paths.route_outputs(job.config)
     started = time.perf_counter()
-    cache_key = (job.config.data, job.config.graph)
-    if cache_key not in _datasets:
-        _datasets[cache_key] = load_sequences(job.config)
-    dataset = _datasets[cache_key]
-    if job.mode == "pretrain":
+    memo = (job.config.data, job.config.graph)
+    if memo not in _datasets:
+        _datasets[memo] = load_sequences(job.config)
+    dataset = _datasets[memo]
+    if job.mode == "sweep":
+        sweep.complete_sweep(job.config, dataset, force=force)
+    elif job.mode == "pretrain":
         experiments.pretrain(job.config, dataset, force=force, name=job.name)
     else:
         experiments.downstream(job.config, dataset, job.mode, pretrained=job.pretrained, force=force, name=job.name)
@@ -84,41 +144,76 @@ def _progress(message: str) -> None:
     print(f"sglib: {message}", file=sys.stderr, flush=True)
 
 
-def _needs_training(job: Job, dataset_key: str, force: bool, retrained: set[str]) -> bool:
-    if force or job.pretrained in retrained:
-        return True
-    if job.pretrained and not (results.run_dir(job.pretrained, job.config) / results.MARKER).is_file():
-        return True
-    return not is_cached(job, dataset_key)
+class _InProcess(cf.Executor):
+    """A pool of one: runs each job here when it is submitted."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = cf.Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as error:  # re-raised by future.result() in the scheduling loop
+            future.set_exception(error)
+        return future
 
 
-def _train_all(todo: list[Job], force: bool, workers: int, backend: str):
-    """(name, seconds) of each job as it finishes, on the pool (a local pool of one: in this process)."""
-    n_jobs = min(workers, len(todo))
-    local_and_alone = backend == "loky" and n_jobs == 1
-    with joblib.parallel_config(backend="sequential" if local_and_alone else backend, n_jobs=n_jobs):
-        yield from joblib.Parallel(return_as="generator_unordered")(joblib.delayed(_train)(job, force, _environment()) for job in todo)
+def _executor(backend: str, workers: int) -> tuple[cf.Executor, int]:
+    """The executor of ``backend`` and how many jobs to keep in flight on it."""
+    if backend == "loky":
+        if workers == 1:
+            return _InProcess(), 1
+        from joblib.externals.loky import get_reusable_executor
+
+        return get_reusable_executor(max_workers=workers, timeout=60), workers
+    if backend == "dask":
+        from distributed import get_client
+
+        client = get_client()  # the user's client (a LocalCluster, SLURMCluster, ...)
+        return client.get_executor(pure=False), workers
+    raise ValueError(f"unknown runner backend {backend!r}; choose from {', '.join(BACKENDS)}")
 
 
-def run_jobs(jobs: list[Job], dataset_key: str, *, force: bool = False, workers: int | None = None,
-             backend: str = "loky") -> None:
-    """Train every job that is not cached (all of them with ``force``), pretrainings first,
-    on ``workers`` processes of ``backend``; prints each run as it ends, with runs done /
-    total, elapsed time and an estimate of the time left."""
+def jobs_to_train(jobs: list[Job], force: bool = False) -> list[Job]:
+    """The jobs to train: all with ``force``; else the uncached ones and the PF/URL runs of
+    pretrainings that are retrained (or absent)."""
+    retrained: set[str] = set()
+    todo, memo = [], {}
+    for job in sorted(jobs, key=lambda j: j.pretrained is not None):  # pretrainings decide their dependents
+        absent = job.pretrained is not None and not (results.run_dir(job.pretrained, job.config) / results.MARKER).is_file()
+        if force or job.pretrained in retrained or absent or not is_cached(job, memo):
+            todo.append(job)
+            retrained.add(job.name)
+    return todo
+
+
+def run_jobs(jobs: list[Job], *, force: bool = False, workers: int | None = None, backend: str = "loky") -> None:
+    """Train every job that is not cached (all of them with ``force``) on ``workers``
+    processes of ``backend``: a PF/URL run starts when its pretraining is done, the longest
+    chain first; prints each run as it ends, with runs done / total, elapsed time and an
+    estimate of the time left (from the planned costs)."""
     workers = workers or default_workers()
-    pretrainings = [j for j in jobs if j.mode == "pretrain"]
-    first = [j for j in pretrainings if _needs_training(j, dataset_key, force, set())]
-    retrained = {j.name for j in first}
-    later = [j for j in jobs if j.mode != "pretrain"]
-    total = len(first) + sum(_needs_training(j, dataset_key, force, retrained) for j in later)
-    if not total:
+    todo = jobs_to_train(jobs, force)
+    if not todo:
         return
-    _progress(f"{total} of {len(jobs)} run(s) to train on up to {min(workers, total)} worker(s) ({backend})")
-    done, started = 0, time.perf_counter()
-    for wave in (first, None):
-        todo = wave if wave is not None else [j for j in later if _needs_training(j, dataset_key, force, retrained)]
-        for name, seconds in _train_all(todo, force, workers, backend) if todo else ():
+    executor, slots = _executor(backend, min(workers, len(todo)))
+    _progress(f"{len(todo)} of {len(jobs)} run(s) to train on up to {slots} worker(s) ({backend})")
+    priority = priorities(todo)
+    waiting = {job.name: job for job in todo}
+    pending = {job.pretrained for job in todo if job.pretrained in waiting}
+    running: dict[cf.Future, Job] = {}
+    done, started, planned = 0, time.perf_counter(), sum(estimated_seconds(j) for j in todo)
+    finished_cost = 0.0
+    while waiting or running:
+        ready = sorted((j for j in waiting.values() if j.pretrained not in pending), key=lambda j: -priority[j.name])
+        for job in ready[: slots - len(running)]:
+            del waiting[job.name]
+            running[executor.submit(_train, job, force, _environment())] = job
+        finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+        for future in finished:
+            job = running.pop(future)
+            name, seconds = future.result()
+            pending.discard(name)
             done += 1
+            finished_cost += estimated_seconds(job)
             elapsed = time.perf_counter() - started
-            left = max(total - done, 0) * elapsed / done
-            _progress(f"[{done}/{total}] {name} done in {seconds:.0f} s; elapsed {elapsed:.0f} s, about {left:.0f} s left")
+            left = elapsed * (planned - finished_cost) / finished_cost if finished_cost else 0.0
+            _progress(f"[{done}/{len(todo)}] {name} done in {seconds:.0f} s; elapsed {elapsed:.0f} s, about {left:.0f} s left")

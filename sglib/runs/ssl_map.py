@@ -26,13 +26,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from sglib.analysis.transitions import last_frame_actions, transition_masks
+from sglib.analysis.transitions import transition_masks
 from sglib.core import paths
 from sglib.core.atomic import write_text
 from sglib.core.config import Config
 from sglib.core.errors import InputError
 from sglib.core.stats import ci_table, pooled_paired_difference
-from sglib.data.dataset import SequenceDataset, load_sequences, split_indices
 from sglib.learn.metrics import f1_scores
 from sglib.runs import results
 from sglib.runs.studies import Cell, _Runs, seed_configs
@@ -62,11 +61,6 @@ def level_config(config: Config, level: int) -> Config:
     return config.override(data={"synth_level": level})
 
 
-def level_datasets(config: Config, levels) -> dict[int, SequenceDataset]:
-    """The sequence dataset of each level (built and cached on first use)."""
-    return {level: load_sequences(level_config(config, level)) for level in levels}
-
-
 def _base(level: int, fraction: float, sampling: str, mode: str, same_as_main: bool) -> str:
     """Run base name of one cell: the main or label-efficiency name at level 0 where it applies."""
     if level == 0 and sampling == "weighted":
@@ -75,16 +69,14 @@ def _base(level: int, fraction: float, sampling: str, mode: str, same_as_main: b
     return f"sslmap-level{level}-{what}-{mode}"
 
 
-def plan(config: Config, datasets: dict, *, force: bool = False, sizes: dict | None = None,
-         workers: int | None = None) -> tuple[list[Cell], dict[int, _Runs]]:
-    """The study's cells (one per level, fraction, sampling and mode; runs one per seed) and
-    the runner of each level, nothing trained. ``datasets``: level -> its SequenceDataset."""
+def plan(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+    """The study's cells (one per level, fraction, sampling and mode; runs one per seed);
+    their runs are added to ``runner``, nothing is trained."""
     sizes = sizes or ssl_map_sizes(config)
     if config.data.road_root and any(sizes["levels"]):
         raise InputError("difficulty levels exist only for the embedded mini-ROAD (road_root is set)")
-    cells, runners = [], {}
+    cells = []
     for level in sizes["levels"]:
-        runner = runners[level] = _Runs(datasets[level], force, workers)
         base_config = level_config(config, level)
         seeded_configs = seed_configs(base_config, sizes["seeds"][level])
         pre = []
@@ -106,7 +98,7 @@ def plan(config: Config, datasets: dict, *, force: bool = False, sizes: dict | N
                         runs.append(runner.downstream(cell, mode, name, pretrained if mode == "pf" else None))
                     cells.append(Cell({"level": level, "fraction": fraction, "sampling": sampling, "mode": mode,
                                        "pretrain": tuple(pre)}, tuple(runs)))
-    return cells, runners
+    return cells
 
 
 def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], last_actions: np.ndarray,
@@ -138,22 +130,20 @@ def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], l
     return out
 
 
-def differences(config: Config, datasets: dict, cells: list[Cell]) -> list[dict]:
-    """One row per (level, fraction, sampling): the differences of :func:`cell_differences`."""
+def differences(config: Config, cells: list[Cell]) -> list[dict]:
+    """One row per (level, fraction, sampling): the differences of :func:`cell_differences`,
+    from the runs' predictions.npz alone (validation windows, labels and the ego action of
+    each window's last frame), so no dataset is loaded."""
     rows = []
     keys = list(dict.fromkeys((c.labels["level"], c.labels["fraction"], c.labels["sampling"]) for c in cells))
     for level, fraction, sampling in keys:
         pair = {c.labels["mode"]: c for c in cells
                 if (c.labels["level"], c.labels["fraction"], c.labels["sampling"]) == (level, fraction, sampling)}
-        dataset = datasets[level]
-        _, val = split_indices(level_config(config, level), dataset)
         saved = {m: [results.load_arrays(run, "predictions.npz") for run in pair[m].runs] for m in SSL_MAP_MODES}
-        for mode, arrays in saved.items():
-            for run, p in zip(pair[mode].runs, arrays):
-                if not np.array_equal(p["index"], val):
-                    raise ValueError(f"run {run!r} was validated on other windows than level {level}'s split")
-        d = cell_differences(saved["pf"], saved["baseline_no_aug"], last_frame_actions(dataset, val),
-                             len(dataset.class_names), seed=config.seed)
+        first = saved["pf"][0]
+        num_classes = len(results.load_metrics(pair["pf"].runs[0])["classes"])
+        d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes,
+                             seed=config.seed)
         row = {"level": level, "fraction": fraction, "sampling": sampling, "seeds": len(pair["pf"].runs),
                "pf_runs": " ".join(pair["pf"].runs), "baseline_runs": " ".join(pair["baseline_no_aug"].runs)}
         for subset in SUBSETS:
@@ -190,13 +180,11 @@ def write_table(rows: list[dict], stem: str = STEM) -> str:
     return markdown
 
 
-def ssl_map(config: Config, datasets: dict | None = None, *, force: bool = False, sizes: dict | None = None,
-            workers: int | None = None) -> dict:
-    """Plan, train the missing runs (level by level) and compute the map; returns ``cells``,
-    ``rows`` (:func:`differences`) and ``sizes``. ``datasets``: level -> dataset (built when None)."""
+def ssl_map(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+    """Plan, train the missing runs (all levels on one pool) and compute the map; returns
+    ``cells``, ``rows`` (:func:`differences`) and ``sizes``."""
     sizes = sizes or ssl_map_sizes(config)
-    datasets = datasets if datasets is not None else level_datasets(config, sizes["levels"])
-    cells, runners = plan(config, datasets, force=force, sizes=sizes, workers=workers)
-    for runner in runners.values():
-        runner.train()
-    return {"cells": cells, "rows": differences(config, datasets, cells), "sizes": sizes}
+    runner = _Runs(force, workers)
+    cells = plan(config, runner, sizes)
+    runner.train()
+    return {"cells": cells, "rows": differences(config, cells), "sizes": sizes}

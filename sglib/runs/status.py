@@ -1,6 +1,5 @@
 """``sglib status``: every run folder of the results dir as fresh, stale or missing, without
-training or loading a dataset (on a fresh clone the embedded mini-ROAD is generated once, so
-that its files can be digested).
+training, loading a dataset or generating mini-ROAD (its runs are keyed by its recipe).
 
 A run's config.json holds its key and the key's inputs (dataset digest, data file digests,
 code fingerprint, seed, pretrained key). Status recomputes only the cheap parts (cached
@@ -15,7 +14,7 @@ from pathlib import Path
 from sglib.core import config as cfg
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
-from sglib.runs import experiments, results
+from sglib.runs import experiments, plan, results
 
 SECTIONS = {"data": cfg.DataConfig, "graph": cfg.GraphConfig, "model": cfg.ModelConfig, "pretrain": cfg.PretrainConfig,
             "downstream": cfg.DownstreamConfig, "trainer": cfg.TrainerConfig}
@@ -52,7 +51,7 @@ def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | No
         changed = [s for s in KEYED[inputs["kind"]] if want.get(s) != saved.get(s)]
         if changed:
             return "stale", f"config ({', '.join(changed)} differ from the profile's)"
-    now = data_inputs(config, build=True)  # a fresh clone generates mini-ROAD once (no training) to digest it
+    now = data_inputs(config, build=True)  # real ROAD: cached digests; mini-ROAD: its recipe
     if now["dataset"] != inputs["dataset"]:
         part = "annotations" if now["annotations"] != inputs["data"].get("annotations") else "depth"
         return "stale", f"data ({part} changed)"
@@ -72,17 +71,18 @@ def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | No
 
 
 def status(results_dir: Path, profile: str = "paper", expected_config: cfg.Config | None = None) -> list[dict]:
-    """One entry per run folder (and per expected but missing run), pretraining first;
-    runs the profile's notebooks expect are also checked against its config."""
+    """One entry per run folder (and per planned but missing run), pretraining first; the
+    runs the profile's notebooks plan (:func:`sglib.runs.plan.planned_jobs`) are also checked
+    against their planned config."""
     expected_config = expected_config or cfg.profile_config(profile)
-    expected = results.run_names(expected_config)
+    planned = {job.name: job.config for job in plan.planned_jobs(expected_config) if job.mode != "sweep"}
     folders = sorted((p for p in results_dir.iterdir() if p.is_dir() and (p / "config.json").is_file()
                       and results.STAGING not in p.name and results.TRASH not in p.name), key=lambda p: ("pretrain" not in p.name, p.name)) \
         if results_dir.is_dir() else []
     seen: dict[str, tuple[str, str]] = {}
     for folder in folders:
-        seen[folder.name] = run_status(folder, expected_config if folder.name in expected.values() else None, seen)
+        seen[folder.name] = run_status(folder, planned.get(folder.name), seen)
     rows = [{"run": n, "state": s, "reason": r} for n, (s, r) in sorted(seen.items())]
-    rows += [{"run": n, "state": "missing", "reason": f"expected by the {profile} profile's notebooks"}
-             for n in expected.values() if n not in seen]
+    rows += [{"run": n, "state": "missing", "reason": f"planned by the {profile} profile's notebooks"}
+             for n in planned if n not in seen]
     return rows

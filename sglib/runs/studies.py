@@ -110,8 +110,8 @@ class _Runs:
     missing ones on the parallel runner (with ``force``: each name once, however many cells
     share it)."""
 
-    def __init__(self, dataset: SequenceDataset, force: bool, workers: int | None):
-        self.dataset, self.force, self.workers, self.jobs = dataset, force, workers, {}
+    def __init__(self, force: bool = False, workers: int | None = None):
+        self.force, self.workers, self.jobs = force, workers, {}
 
     def pretrain(self, config: Config, name: str) -> str:
         self.jobs.setdefault(name, Job("pretrain", config, name))
@@ -130,7 +130,7 @@ class _Runs:
         return names
 
     def train(self) -> None:
-        run_jobs(list(self.jobs.values()), self.dataset.key, force=self.force, workers=self.workers)
+        run_jobs(list(self.jobs.values()), force=self.force, workers=self.workers)
 
 
 def seed_configs(config: Config, seeds: int) -> list[Config]:
@@ -160,22 +160,11 @@ def _ablation_override(config: Config, factor: str, setting: str) -> dict:
     return {"model": {factor: setting}}
 
 
-def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
-                workers: int | None = None) -> dict:
-    """PF with one encoder factor changed at a time (paper, Conclusion, Encoder Design):
-    convolution (mrgin | rgcn | rgat), pooling (sag | none), temporal module
-    (lstm_attn | mean | last) and the pretraining augmentations (both | node_drop |
-    proximity_shift | none). Each cell pretrains its own encoder and fine-tunes it; the
-    default cell is the main pretraining and PF run. With no augmentation the two InfoNCE
-    views are identical: the positive pair is trivially aligned and the loss only pushes
-    different sequences apart, so contrastive pretraining degenerates to instance
-    discrimination without invariance. The cell is still reported.
-
-    Its table (:class:`SeedTable`) is paper_results/table_ablations.{csv,md}; returns ``cells`` and ``table``.
-    """
+def plan_ablations(config: Config, runner: _Runs, sizes: dict | None = None) -> list[list[Cell]]:
+    """The ablation cells, one block per factor (the default setting first); their runs
+    are added to ``runner``, nothing is trained."""
     sizes = sizes or study_sizes(config)
-    runner = _Runs(dataset, force, workers)
-    cells, rows, blocks = [], [], []
+    blocks = []
     for factor, alternatives in sizes["ablations"].items():
         default = _default_setting(config, factor)
         block = []
@@ -188,7 +177,25 @@ def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, 
                 pf_runs.append(runner.downstream(cell, "pf", results.run_name(f"{base}pf", seeded), pretrain_runs[-1]))
             block.append(Cell({"factor": factor, "setting": setting, "default": setting == default, "pretrain": tuple(pretrain_runs)}, tuple(pf_runs)))
         blocks.append(block)
+    return blocks
+
+
+def ablations(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+    """PF with one encoder factor changed at a time (paper, Conclusion, Encoder Design):
+    convolution (mrgin | rgcn | rgat), pooling (sag | none), temporal module
+    (lstm_attn | mean | last) and the pretraining augmentations (both | node_drop |
+    proximity_shift | none). Each cell pretrains its own encoder and fine-tunes it; the
+    default cell is the main pretraining and PF run. With no augmentation the two InfoNCE
+    views are identical: the positive pair is trivially aligned and the loss only pushes
+    different sequences apart, so contrastive pretraining degenerates to instance
+    discrimination without invariance. The cell is still reported.
+
+    Its table (:class:`SeedTable`) is paper_results/table_ablations.{csv,md}; returns ``cells`` and ``table``.
+    """
+    runner = _Runs(force, workers)
+    blocks = plan_ablations(config, runner, sizes)
     runner.train()
+    cells, rows = [], []
     for block in blocks:
         reference = block[0].values().mean()
         for cell in block:
@@ -203,8 +210,24 @@ def ablations(config: Config, dataset: SequenceDataset, *, force: bool = False, 
 
 
 # ------------------------------------------------------------------------ label efficiency
-def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
-                workers: int | None = None) -> dict:
+def plan_label_efficiency(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+    """The label-efficiency cells (fraction x method); their runs are added to ``runner``."""
+    sizes = sizes or study_sizes(config)
+    seeded_configs = seed_configs(config, sizes["label_seeds"])
+    pretrained = [runner.pretrain(s, results.run_name("pretrain", s)) for s in seeded_configs]
+    cells = []
+    for fraction in sizes["label_fractions"]:
+        for mode in LABEL_MODES:
+            runs = []
+            for seeded, pre in zip(seeded_configs, pretrained):
+                cell = seeded.override(downstream={"label_fraction": fraction})
+                base = mode if cell == seeded else f"labels-{fraction:.2f}-{mode}"
+                runs.append(runner.downstream(cell, mode, results.run_name(base, seeded), pre if mode in ("pf", "url") else None))
+            cells.append(Cell({"fraction": fraction, "mode": mode}, tuple(runs)))
+    return cells
+
+
+def label_efficiency(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
     """Weighted F1 of PF, URL and Baseline (No Aug.) trained on a class-stratified share of
     the training labels (DownstreamConfig.label_fraction; :func:`dataset.subsample_labels`).
     The encoder of PF and URL is pretrained once, without labels, on all training graphs
@@ -214,21 +237,10 @@ def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = 
     Its table (:class:`SeedTable`) is paper_results/table_label_efficiency.{csv,md}; returns ``cells`` and ``table``.
     """
     sizes = sizes or study_sizes(config)
-    seeded_configs = seed_configs(config, sizes["label_seeds"])
-    runner = _Runs(dataset, force, workers)
-    pretrained = [runner.pretrain(s, results.run_name("pretrain", s)) for s in seeded_configs]
-    cells, rows = [], []
-    for fraction in sizes["label_fractions"]:
-        row = []
-        for mode in LABEL_MODES:
-            runs = []
-            for seeded, pre in zip(seeded_configs, pretrained):
-                cell = seeded.override(downstream={"label_fraction": fraction})
-                base = mode if cell == seeded else f"labels-{fraction:.2f}-{mode}"
-                runs.append(runner.downstream(cell, mode, results.run_name(base, seeded), pre if mode in ("pf", "url") else None))
-            row.append(Cell({"fraction": fraction, "mode": mode}, tuple(runs)))
-        cells += row
+    runner = _Runs(force, workers)
+    cells = plan_label_efficiency(config, runner, sizes)
     runner.train()
+    rows = []
     for fraction in sizes["label_fractions"]:
         row = [c for c in cells if c.labels["fraction"] == fraction]
         train = int(results.load_metrics(row[0].runs[0])["train_sequences"])
@@ -239,8 +251,14 @@ def label_efficiency(config: Config, dataset: SequenceDataset, *, force: bool = 
 
 
 # -------------------------------------------------------------------------- seeds, splits
-def seeds_table(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
-                workers: int | None = None) -> dict:
+def plan_seeds(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+    """One cell per method over the profile's seeds; the runs are added to ``runner``."""
+    sizes = sizes or study_sizes(config)
+    per_seed = [runner.main(s) for s in seed_configs(config, sizes["seeds"])]
+    return [Cell({"mode": m, "split": config.data.split}, tuple(names[m] for names in per_seed)) for m in MODES]
+
+
+def seeds_table(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
     """The paper's F1 table (Results, Downstream Task) over several training seeds: each seed
     pretrains and trains all four methods again on the same split (DataConfig.split_seed is
     fixed), so the spread is that of the training, not of the split. Seed ``config.seed`` is
@@ -248,11 +266,9 @@ def seeds_table(config: Config, dataset: SequenceDataset, *, force: bool = False
 
     Its table (:class:`SeedTable`) is paper_results/table_f1_seeds.{csv,md}; returns ``cells`` and ``table``.
     """
-    sizes = sizes or study_sizes(config)
-    runner = _Runs(dataset, force, workers)
-    per_seed = [runner.main(s) for s in seed_configs(config, sizes["seeds"])]
+    runner = _Runs(force, workers)
+    cells = plan_seeds(config, runner, sizes)
     runner.train()
-    cells = [Cell({"mode": m, "split": config.data.split}, tuple(names[m] for names in per_seed)) for m in MODES]
     rows = [((MODE_TITLES[c.labels["mode"]],), c.f1_rows()) for c in cells]
     table = SeedTable("table_f1_seeds", "Per-class and weighted F1 over seeds", ("method",), COLUMNS, rows)
     return {"cells": cells, "table": table}
@@ -275,6 +291,19 @@ def split_report(config: Config, dataset: SequenceDataset) -> dict:
     return report
 
 
+def plan_video_split(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+    """One cell per (split, method) over the split seeds; the runs are added to ``runner``."""
+    sizes = sizes or study_sizes(config)
+    cells = []
+    for split in ("random", "video"):
+        per_seed = []
+        for seeded in seed_configs(config, sizes["split_seeds"]):
+            cell = seeded.override(data={"split": split})
+            per_seed.append(runner.main(cell, None if cell == seeded else f"split-{split}"))
+        cells += [Cell({"mode": mode, "split": split}, tuple(names[mode] for names in per_seed)) for mode in MODES]
+    return cells
+
+
 def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
                 workers: int | None = None) -> dict:
     """The F1 table on a split by video (ROAD split_ids train_1 / val_1) beside the paper's
@@ -291,19 +320,12 @@ def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False
     Its table (:class:`SeedTable`) is paper_results/table_f1_video_split.{csv,md}; returns ``cells``, ``table`` and
     the video split's :func:`split_report`.
     """
-    sizes = sizes or study_sizes(config)
     report = split_report(config, dataset)
-    runner = _Runs(dataset, force, workers)
+    runner = _Runs(force, workers)
+    cells = plan_video_split(config, runner, sizes)
+    runner.train()
     titles = {"random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
               "video": f"video {report['train_split']}/{report['val_split']}"}
-    cells, rows = [], []
-    for split in titles:
-        per_seed = []
-        for seeded in seed_configs(config, sizes["split_seeds"]):
-            cell = seeded.override(data={"split": split})
-            per_seed.append(runner.main(cell, None if cell == seeded else f"split-{split}"))
-        cells += [Cell({"mode": mode, "split": split}, tuple(names[mode] for names in per_seed)) for mode in MODES]
-    runner.train()
     rows = [((titles[c.labels["split"]], MODE_TITLES[c.labels["mode"]]), c.f1_rows()) for c in cells]
     absent = ", ".join(report["absent_from_val"]) or "none"
     notes = (f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",

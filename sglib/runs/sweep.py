@@ -129,6 +129,11 @@ def _existing_trials(storage: str, study_name: str) -> int:
         return 0
 
 
+def _base_key(config: Config, dataset_key: str) -> str:
+    """What a stored study was made for: the dataset and every config section but the trainer's."""
+    return stable_hash({"dataset": dataset_key, "config": {k: v for k, v in config.to_dict().items() if k != "trainer"}})
+
+
 def open_study(config: Config, dataset, *, storage: str | None = None, study_name: str | None = None, sampler_seed: int = 0) -> optuna.Study:
     """Create or load (``load_if_exists``) the sweep study of ``config`` on ``dataset``.
 
@@ -152,7 +157,7 @@ def open_study(config: Config, dataset, *, storage: str | None = None, study_nam
         direction="minimize",
         load_if_exists=True,
     )
-    base = stable_hash({"dataset": dataset.key, "config": {k: v for k, v in config.to_dict().items() if k != "trainer"}})
+    base = _base_key(config, dataset.key)
     found = study.user_attrs.get("base_key")
     if found is None:
         study.set_user_attr("base_key", base)
@@ -223,6 +228,22 @@ def run_sweep(
 
 #: Trials the notebook's sweep holds per profile (the paper ran 13).
 PROFILE_TRIALS = {"paper": TRIALS, "smoke": 2}
+
+
+def pending_trials(config: Config, dataset_key: str) -> int:
+    """Trials :func:`complete_sweep` would run for ``config`` without ``force`` (all of them
+    when the stored study is missing or was made for other data or settings); no training."""
+    name = f"pretrain-{config.profile}"
+    if not (sweeps_dir() / f"{name}.db").is_file():
+        return PROFILE_TRIALS[config.profile]
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        study = optuna.load_study(study_name=name, storage=default_storage(name))
+    except KeyError:
+        return PROFILE_TRIALS[config.profile]
+    if study.user_attrs.get("base_key") != _base_key(config, dataset_key):
+        return PROFILE_TRIALS[config.profile]
+    return max(PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False)), 0)
 
 
 def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.Study:

@@ -1,0 +1,80 @@
+"""Every run the numbered notebooks use, planned without training, and trained on one pool.
+
+``sglib reproduce`` trains the runs of the notebooks it is about to execute here, before the
+first notebook starts (:func:`train_notebook_runs`): one pool for all studies, each run
+once (a run several studies share, such as the main pretraining, is one job), a PF/URL run
+as soon as its pretraining is done, the longest chains first (:mod:`sglib.runs.runner`).
+The notebooks then find every run cached and only tabulate and plot. :func:`planned_jobs`
+is also what ``sglib status`` lists as expected.
+"""
+
+from __future__ import annotations
+
+from sglib.core.config import Config
+from sglib.data.dataset import load_sequences
+from sglib.runs import results, ssl_map, studies
+from sglib.runs.runner import Job, jobs_to_train, run_jobs
+from sglib.runs.studies import _Runs
+
+
+def _pretraining(config: Config, runner: _Runs, sizes: dict | None = None) -> None:
+    runner.pretrain(config, results.run_name("pretrain", config))
+
+
+def _sweep(config: Config, runner: _Runs, sizes: dict | None = None) -> None:
+    runner.jobs.setdefault("sweep", Job("sweep", config, "sweep"))
+
+
+#: Study name -> planner(config, runner) that adds the study's runs to the runner.
+PLANNERS = {
+    "pretrain": _pretraining,
+    "seeds": studies.plan_seeds,  # seed 0 is the main runs (paper, Table "Per-class and weighted F1 scores")
+    "ablations": studies.plan_ablations,
+    "label_efficiency": studies.plan_label_efficiency,
+    "video_split": studies.plan_video_split,
+    "sweep": _sweep,
+    "ssl_map": ssl_map.plan,
+}
+
+#: The studies whose runs each notebook (by number) trains or reads; notebooks 06-10 and 15
+#: read the main runs, which notebook 05's seeds include.
+NOTEBOOK_STUDIES = {
+    "04": ("pretrain",),
+    "05": ("seeds",),
+    "06": ("seeds",),
+    "07": ("seeds",),
+    "08": ("seeds",),
+    "09": ("seeds",),
+    "10": ("seeds",),
+    "11": ("ablations",),
+    "12": ("label_efficiency",),
+    "13": ("seeds", "video_split"),
+    "14": ("sweep",),
+    "15": ("seeds",),
+    "16": ("ssl_map",),
+}
+
+
+def planned_jobs(config: Config, notebooks: list[str] | None = None) -> list[Job]:
+    """The jobs of the notebooks (numbers, e.g. ``["05", "11"]``; None: all), each run once,
+    in planning order. Studies of the embedded mini-ROAD only (difficulty levels) are left
+    out on real ROAD."""
+    runner = _Runs()
+    wanted = [n for n in NOTEBOOK_STUDIES if notebooks is None or n in notebooks]
+    for name in dict.fromkeys(s for n in wanted for s in NOTEBOOK_STUDIES[n]):
+        if name == "ssl_map" and config.data.road_root:
+            continue
+        PLANNERS[name](config, runner)
+    return list(runner.jobs.values())
+
+
+def train_notebook_runs(config: Config, notebooks: list[str] | None = None, *, force: bool = False,
+                        workers: int | None = None) -> list[Job]:
+    """Build the datasets of the notebooks' runs here (once, before workers need them), then
+    train every run that is missing or stale (all of them with ``force``); returns the jobs
+    it trained."""
+    todo = jobs_to_train(planned_jobs(config, notebooks), force)
+    for job_config in {(job.config.data, job.config.graph): job.config for job in reversed(todo)}.values():
+        load_sequences(job_config)
+    run_jobs(todo, force=force, workers=workers)
+    return todo

@@ -1,0 +1,73 @@
+"""Planning every run of the notebooks (sglib.runs.plan), the runner's order and what it
+retrains (sglib.runs.runner), and mini-ROAD's recipe keys (sglib.data.dataset)."""
+
+from __future__ import annotations
+
+from sglib.core.config import profile_config
+from sglib.data import dataset
+from sglib.runs import plan, runner, studies
+from sglib.runs.runner import Job, jobs_to_train, priorities
+from sglib.synth import mini_road_folder
+
+
+def test_planned_jobs_name_each_run_once():
+    config = profile_config("paper")
+    jobs = plan.planned_jobs(config)
+    names = [j.name for j in jobs]
+    assert len(names) == len(set(names))
+    by_name = {j.name: j for j in jobs}
+    assert by_name["pretrain"].config == config and by_name["pf"].pretrained == "pretrain"
+    assert by_name["sweep"].mode == "sweep"
+    assert by_name["ablation-conv-rgat-pf"].pretrained == "ablation-conv-rgat-pretrain"
+    assert by_name["sslmap-level2-pretrain-seed1"].config.data.synth_level == 2
+    # the union of the studies: every run a study plans is in the plan
+    for planner in (studies.plan_ablations, studies.plan_label_efficiency, studies.plan_seeds, studies.plan_video_split):
+        runs = studies._Runs()
+        planner(config, runs)
+        assert set(runs.jobs) <= set(by_name)
+    only_05 = {j.name for j in plan.planned_jobs(config, ["05"])}
+    assert only_05 == {f"{m}{s}" for m in ("pretrain", "baseline_no_aug", "baseline_aug", "url", "pf")
+                       for s in ("", "-seed1", "-seed2")}
+    on_road = plan.planned_jobs(profile_config("paper", data={"road_root": "/somewhere"}))
+    assert not any(j.name.startswith("sslmap-") for j in on_road)
+
+
+def test_priorities_put_the_longest_chain_first():
+    config = profile_config("paper")
+    rgat = config.override(model={"conv": "rgat"})
+    jobs = [Job("baseline_no_aug", config, "b"), Job("pretrain", config, "p"), Job("pf", config, "f", "p"),
+            Job("pretrain", rgat, "rp"), Job("url", config, "u", "p")]
+    order = sorted(jobs, key=lambda j: -priorities(jobs)[j.name])
+    assert [j.name for j in order][:2] == ["rp", "p"]  # RGAT pretraining, then the main one (it has two dependents)
+    p = priorities(jobs)
+    assert p["p"] == runner.estimated_seconds(jobs[1]) + max(runner.estimated_seconds(jobs[2]), runner.estimated_seconds(jobs[4]))
+
+
+def test_jobs_to_train_follow_their_pretraining(fixture_workspace):
+    config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    jobs = [Job("pretrain", config, "pretrain"), Job("pf", config, "pf", "pretrain"), Job("baseline_no_aug", config, "baseline_no_aug")]
+    def names(todo):
+        return sorted(j.name for j in todo)
+
+    assert names(jobs_to_train(jobs)) == ["baseline_no_aug", "pf", "pretrain"]  # nothing cached yet
+    runner.run_jobs(jobs, workers=1)
+    assert jobs_to_train(jobs) == []
+    assert names(jobs_to_train(jobs, force=True)) == ["baseline_no_aug", "pf", "pretrain"]
+    other = config.override(pretrain={"epochs": 2})  # a new pretraining key: its PF retrains too
+    changed = [Job("pretrain", other, "pretrain"), jobs[1], jobs[2]]
+    assert names(jobs_to_train(changed)) == ["pf", "pretrain"]
+
+
+def test_mini_road_runs_are_keyed_by_recipe_without_generating(tmp_path, monkeypatch):
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    config = profile_config("paper")
+    inputs = dataset.data_inputs(config)
+    assert not mini_road_folder("paper", 0, 0).exists()  # nothing was generated to key it
+    assert inputs["annotations"]["mini_road"]["profile"] == "paper"
+    assert inputs["depth"] == {"backend": "estimated", "tag": "estimated-v1/seed0/k0.1022"}
+    keys = {dataset.data_inputs(c)["dataset"] for c in (config, config.override(data={"synth_level": 1}),
+                                                         config.override(data={"synth_seed": 1}),
+                                                         config.override(data={"depth_backend": "files"}))}
+    assert len(keys) == 4
+    monkeypatch.setattr(dataset, "code_fingerprint", lambda kind: "another generator")
+    assert dataset.data_inputs(config)["dataset"] != inputs["dataset"]  # a generator change makes its runs stale
