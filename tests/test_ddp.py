@@ -36,7 +36,8 @@ from sglib.learn import distributed
 from sglib.runs import experiments
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
-from sglib.data.depth import load_rgb, median_in_boxes, normalise_rid
+from sglib.data.depth import load_rgb, normalise_rid
+from sglib.data.rids import median_in_boxes
 from sglib.learn.distributed import FrameImages, pretrain_config, predict_frame_rids
 from sglib.core.errors import InputError
 from sglib.learn.losses import info_nce

@@ -10,17 +10,16 @@ import cv2
 import numpy as np
 import pytest
 
-from sglib.data import depth
+from sglib.data import depth, rids
 from sglib.data.depth import (
     DptDepth,
     EstimatedDepth,
     FileDepth,
     GroundDepth,
-    box_rids,
     make_backend,
-    median_in_boxes,
     normalise_rid,
 )
+from sglib.data.rids import box_rids, median_in_boxes
 from sglib.core.errors import InputError
 from sglib.core.proximity import NEAR, NEAR_COLLISION, VISIBLE, proximity_from_rid
 from sglib.data.road import load_annotations
@@ -640,12 +639,12 @@ def test_proximity_confusion_counts_boxes(road_copy):
     ann = load_annotations(road_copy)
     rows = box_rows_with_boxes(ann)
     n_boxes = int(sum(ann.frames.box_ptr[r + 1] - ann.frames.box_ptr[r] for r in rows))
-    counts = depth.proximity_confusion(ann, rows, CountingBackend(0.1), CountingBackend(0.2))
+    counts = rids.proximity_confusion(ann, rows, CountingBackend(0.1), CountingBackend(0.2))
     expected = np.zeros((3, 3), np.int64)
     expected[VISIBLE, NEAR] = n_boxes
     np.testing.assert_array_equal(counts, expected)
     write_depth_pngs(ann)
-    same = depth.proximity_confusion(ann, np.r_[rows, rows], FileDepth(), FileDepth())
+    same = rids.proximity_confusion(ann, np.r_[rows, rows], FileDepth(), FileDepth())
     assert same.sum() == n_boxes and np.trace(same) == n_boxes
-    assert depth.proximity_confusion(ann, rows, FileDepth(), EstimatedDepth()).sum() == n_boxes
-    assert depth.proximity_confusion(ann, [], FileDepth(), FileDepth()).sum() == 0
+    assert rids.proximity_confusion(ann, rows, FileDepth(), EstimatedDepth()).sum() == n_boxes
+    assert rids.proximity_confusion(ann, [], FileDepth(), FileDepth()).sum() == 0

@@ -303,7 +303,7 @@ def test_load_sequences_builds_then_hits_the_cache(smoke_config, road_copy, tmp_
         raise AssertionError("the second load must come from the cache")
 
     monkeypatch.setattr(dataset_module, "build_scene_graphs", never)
-    monkeypatch.setattr(dataset_module.depth, "box_rids", never)
+    monkeypatch.setattr(dataset_module.rids, "box_rids", never)
     again = dataset_module.load_sequences(smoke_config)
     assert again.key == ds.key and len(again) == len(ds)
     for field in dataclasses.fields(ds.store):

@@ -56,6 +56,8 @@ def mutants(draw) -> str:
             parent[key]
         except (KeyError, IndexError, TypeError):
             continue  # an earlier edit removed or replaced this part
+        if not isinstance(parent, (dict, list)):
+            continue  # an earlier edit replaced the container by a string
         edit = draw(st.sampled_from(("delete", "replace", "shift")))
         if edit == "delete":
             del parent[key]

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from sglib.synth import build as synth
-from sglib.data.depth import FileDepth, box_rids
+from sglib.data.depth import FileDepth
+from sglib.data.rids import box_rids
 from sglib.core.errors import InputError
 from sglib.core.proximity import proximity_from_rid
 from sglib.data.road import load_annotations

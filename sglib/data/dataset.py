@@ -18,7 +18,7 @@ import torch
 from torch import Tensor
 
 from sglib.synth import GENERATOR_VERSION, ensure_dataset, mini_road_folder
-from sglib.data import depth, road
+from sglib.data import depth, rids, road
 from sglib.core import paths
 from sglib.core.atomic import atomic_path
 from sglib.core.fingerprint import code_fingerprint, file_digest, tree_digest
@@ -218,8 +218,7 @@ def load_sequences(config: Config) -> SequenceDataset:
     else:
         rows = np.unique(windows.rows)
         backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
-        rid_cache = _cache_file("depth", stable_hash({"source": source, "backend": backend.name, "weights": d.dpt_weights if backend.name == "dpt" else None}), ".npz")
-        rid = depth.box_rids(ann, rows, backend, rid_cache)
+        rid = rids.box_rids(ann, rows, backend, rids.rid_cache_file(ann, backend, d.dpt_weights))
         proximity = np.where(np.isnan(rid), -1, proximity_from_rid(np.nan_to_num(rid)))
         store = build_scene_graphs(ann, rows, proximity, config.graph.relations)
         with atomic_path(cache) as tmp:

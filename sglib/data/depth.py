@@ -16,7 +16,7 @@ its frame's inverse depth with ONE rule, :func:`normalise_rid`: per-frame min-ma
 
 ``auto`` picks ``estimated`` where exact maps exist (mini-ROAD: the paper's pipeline
 estimates depth), else ``dpt`` with weights, else ``ground``; ``files`` stays selectable as
-the exact-depth option. Per-frame results are cached (:func:`box_rids`).
+the exact-depth option. Box RIDs, their pool and cache are :mod:`sglib.data.rids`.
 """
 
 from __future__ import annotations
@@ -27,33 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sglib.core.atomic import atomic_path
 from sglib.core.errors import InputError
-from sglib.core.proximity import NUM_PROXIMITY, proximity_from_rid
+from sglib.data.rids import map_frame_rids, median_in_boxes
 
 BACKENDS = ("files", "estimated", "ground", "dpt")
 DEFAULT_HORIZON = 0.5  # image row of the horizon, as a fraction of the height
-_EDGE_TOLERANCE = 1e-3  # pixels; float32 box coordinates err by < 1e-4 pixel on 4k images
-
-
-def median_in_boxes(rid_map: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Median of ``rid_map`` (H, W) inside each normalised box (M, 4) -> (M,).
-
-    A box covers every pixel it overlaps, and at least one pixel. Edges within
-    ``_EDGE_TOLERANCE`` pixels of a pixel boundary snap to it, so that a float32 box edge
-    on a boundary (float32 0.7 * 100 = 69.9999988) does not take in the row or column
-    beside it.
-    """
-    height, width = rid_map.shape
-    boxes = np.asarray(boxes, dtype=np.float64)
-    out = np.empty(len(boxes), dtype=np.float32)
-    x0 = np.minimum(np.floor(boxes[:, 0] * width + _EDGE_TOLERANCE).astype(int), width - 1)
-    y0 = np.minimum(np.floor(boxes[:, 1] * height + _EDGE_TOLERANCE).astype(int), height - 1)
-    x1 = np.maximum(np.ceil(boxes[:, 2] * width - _EDGE_TOLERANCE).astype(int), x0 + 1)
-    y1 = np.maximum(np.ceil(boxes[:, 3] * height - _EDGE_TOLERANCE).astype(int), y0 + 1)
-    for i in range(len(boxes)):
-        out[i] = np.median(rid_map[y0[i] : y1[i], x0[i] : x1[i]])
-    return out
 
 
 def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: float | None = None) -> np.ndarray:
@@ -66,7 +44,8 @@ def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: flo
     high = float(np.max(inverse_depth)) if high is None else float(high)
     if high - low < 1e-12:
         return np.zeros_like(inverse_depth, dtype=np.float32)
-    return ((np.asarray(inverse_depth, dtype=np.float64) - low) / (high - low)).astype(np.float32)
+    shifted = np.subtract(inverse_depth, low, dtype=np.float64)
+    return np.divide(shifted, high - low, out=np.empty(shifted.shape, np.float32), casting="unsafe")
 
 
 class GroundDepth:
@@ -96,16 +75,6 @@ class GroundDepth:
     def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
         ptr = ann.frames.box_ptr
         return [np.clip(self._normalised(ann.boxes.box[ptr[r] : ptr[r + 1], 3]), 0.0, 1.0) for r in rows]
-
-
-def map_frame_rids(backend, ann, rows: np.ndarray) -> list[np.ndarray]:
-    """Box medians of ``backend.rid_map`` per frame row; frames without boxes need no map."""
-    ptr = ann.frames.box_ptr
-    out = []
-    for r in rows:
-        boxes = ann.boxes.box[ptr[r] : ptr[r + 1]]
-        out.append(median_in_boxes(backend.rid_map(ann, r), boxes) if len(boxes) else np.empty(0, dtype=np.float32))
-    return out
 
 
 def _frame_label(ann, row: int) -> str:
@@ -233,7 +202,9 @@ def smooth_field(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray
     height, width = shape
     coarse = rng.standard_normal((FIELD_ROWS + 1, max(1, round(FIELD_ROWS * width / height)) + 1))
     field = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
-    return (field - field.mean()) / max(float(field.std()), 1e-9)
+    field -= field.mean()
+    field /= max(float(np.sqrt(np.mean(field * field))), 1e-9)  # field.std(), bit for bit
+    return field
 
 
 def simulate_estimate(true_rid: np.ndarray, rng: np.random.Generator, scale: float = ERROR_SCALE) -> np.ndarray:
@@ -259,9 +230,18 @@ def simulate_estimate(true_rid: np.ndarray, rng: np.random.Generator, scale: flo
     truth = np.asarray(true_rid, dtype=np.float64)
     shape = truth.shape
     blurred = cv2.GaussianBlur(truth, (0, 0), BLUR_SIGMA * shape[0])
-    relative, absolute = scale * smooth_field(rng, shape), scale / 10 * smooth_field(rng, shape)
-    inverse = np.maximum(blurred * np.exp(relative) + absolute, 0.0)
-    return np.exp(rng.uniform(-3.0, 3.0)) * inverse + rng.uniform(0.0, 10.0)
+    # max(blurred * exp(k * smooth) + k/10 * smooth', 0) * exp(u) + v, in place (same draws, same bits)
+    inverse = smooth_field(rng, shape)
+    inverse *= scale
+    absolute = smooth_field(rng, shape)
+    absolute *= scale / 10
+    np.exp(inverse, out=inverse)
+    inverse *= blurred
+    inverse += absolute
+    np.maximum(inverse, 0.0, out=inverse)
+    inverse *= np.exp(rng.uniform(-3.0, 3.0))
+    inverse += rng.uniform(0.0, 10.0)
+    return inverse
 
 
 class EstimatedDepth:
@@ -321,15 +301,6 @@ def alignment_errors(estimate: np.ndarray, truth: np.ndarray, boxes: np.ndarray 
     return pixels, bad(median_in_boxes(estimate, boxes), median_in_boxes(truth, boxes))
 
 
-def proximity_confusion(ann, rows, exact_backend, estimated_backend) -> np.ndarray:
-    """(3, 3) box counts over the frames ``rows``: exact proximity on rows, estimated on columns."""
-    rows = np.unique(np.asarray(rows, dtype=np.int64))
-    exact, estimated = ([np.empty(0, np.float32)] + list(b.frame_rids(ann, rows))
-                        for b in (exact_backend, estimated_backend))
-    flat = proximity_from_rid(np.concatenate(exact)) * NUM_PROXIMITY + proximity_from_rid(np.concatenate(estimated))
-    return np.bincount(flat, minlength=NUM_PROXIMITY**2).reshape(NUM_PROXIMITY, NUM_PROXIMITY)
-
-
 def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
     """The backend ``auto`` stands for: estimated if ``<root>/depth`` exists, else dpt with
     weights, else ground; other names are returned as given."""
@@ -364,34 +335,3 @@ def make_backend(name: str, ann, dpt_weights: str | None = None):
             raise InputError("depth backend 'dpt' needs dpt_weights: a local folder with Intel/dpt-large weights")
         return DptDepth(dpt_weights)
     raise InputError(f"unknown depth backend {name!r} (choose from auto, {', '.join(BACKENDS)})")
-
-
-def box_rids(ann, rows: np.ndarray, backend, cache_file: Path | None = None) -> np.ndarray:
-    """RID of every box in ``ann.boxes`` for the frame ``rows`` (NaN elsewhere), cached per frame.
-
-    The cache holds one RID per box, a done-flag per frame row and the backend's
-    ``cache_tag`` (its name if it has none): a cache written under another tag (another
-    normalisation, error model or seed) is recomputed. Only frames not yet done are
-    computed, and the file is replaced atomically.
-    """
-    n_boxes = len(ann.boxes.box)
-    rid = np.full(n_boxes, np.nan, dtype=np.float32)
-    done = np.zeros(len(ann.frames.frame), dtype=bool)
-    tag = str(getattr(backend, "cache_tag", backend.name))
-    if cache_file is not None and cache_file.is_file():
-        with np.load(cache_file) as cached:
-            same = "tag" in cached.files and str(cached["tag"]) == tag
-            if same and cached["rid"].shape == rid.shape and cached["done"].shape == done.shape:
-                rid, done = cached["rid"].copy(), cached["done"].copy()
-    rows = np.unique(np.asarray(rows, dtype=np.int64))
-    todo = rows[~done[rows]]
-    if len(todo):
-        ptr = ann.frames.box_ptr
-        for r, values in zip(todo, backend.frame_rids(ann, todo)):
-            rid[ptr[r] : ptr[r + 1]] = values
-        done[todo] = True
-        if cache_file is not None:
-            with atomic_path(cache_file) as tmp:
-                with open(tmp, "wb") as handle:
-                    np.savez(handle, rid=rid, done=done, tag=np.array(tag))
-    return rid

@@ -26,7 +26,8 @@ from torch.utils.data import DataLoader, Dataset
 
 from sglib.core.atomic import atomic_path
 from sglib.core.config import Config, TrainerConfig, profile_config
-from sglib.data.depth import load_rgb, median_in_boxes
+from sglib.data.depth import load_rgb
+from sglib.data.rids import median_in_boxes
 from sglib.core.errors import InputError
 from sglib.learn.train import device_options
 

@@ -25,6 +25,7 @@ from pytorch_lightning.callbacks import ModelCheckpoint
 from pytorch_lightning.loggers import CSVLogger
 
 from sglib.data.augment import augment
+from sglib.data.batch import SequenceBatch
 from torch.utils.data import DataLoader
 
 from sglib.data.datamodule import eval_loader
@@ -69,7 +70,17 @@ def _views_generator(seed: int, step: int, rank: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(step) * 64 + int(rank))
 
 
-class ContrastivePretraining(pl.LightningModule):
+class _SequenceBatchTransfer:
+    """Moves a :class:`SequenceBatch` with its own ``to``, one pass over its fields (Lightning's
+    generic collection walk recurses into the dataclass on every step)."""
+
+    def transfer_batch_to_device(self, batch, device, dataloader_idx):
+        if isinstance(batch, SequenceBatch):
+            return batch.to(device)
+        return super().transfer_batch_to_device(batch, device, dataloader_idx)
+
+
+class ContrastivePretraining(_SequenceBatchTransfer, pl.LightningModule):
     """Eq. 1: argmin over theta, phi of L_con(p_phi(f_theta(G~1)), p_phi(f_theta(G~2)))."""
 
     def __init__(self, in_channels: int, num_relations: int, model: dict, pretrain: dict, seed: int = 0):
@@ -108,7 +119,7 @@ class ContrastivePretraining(pl.LightningModule):
         return torch.optim.Adam(self.parameters(), lr=self.lr, weight_decay=self.hparams.pretrain["weight_decay"])
 
 
-class ActionPrediction(pl.LightningModule):
+class ActionPrediction(_SequenceBatchTransfer, pl.LightningModule):
     """Eq. 2: argmin over theta*, psi of L_sup(q_psi(f_theta*(G)), y), cross-entropy."""
 
     def __init__(
@@ -189,13 +200,17 @@ def device_options(trainer: TrainerConfig) -> dict:
 
 
 def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
-    """A Lightning trainer: CSV logs and the last checkpoint in ``folder``; a progress bar only in a terminal."""
+    """A Lightning trainer: CSV logs and the last checkpoint in ``folder``; a progress bar only in a terminal.
+
+    Deterministic algorithms stay on; only their NaN-filling of fresh allocations is switched off.
+    """
     logging.getLogger("pytorch_lightning").setLevel(logging.WARNING)
     warnings.filterwarnings("ignore", message=".*Checkpoint directory.*exists and is not empty.*")
     warnings.filterwarnings("ignore", message=".*LeafSpec.*")
     warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+    warnings.filterwarnings("ignore", message=".*overridden `transfer_batch_to_device`.*")  # ours, for SequenceBatch
     warnings.filterwarnings("ignore", message=".*module\\(s\\) in eval mode at the start of training.*")  # URL's frozen encoder
-    return pl.Trainer(
+    trainer = pl.Trainer(
         max_epochs=max_epochs,
         **device_options(config.trainer),
         deterministic=True,
@@ -206,6 +221,10 @@ def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
         log_every_n_steps=1,
         num_sanity_val_steps=0,
     )
+    # deterministic=True also makes every torch.empty fill its memory with NaN, a debugging aid
+    # (no kernel here reads memory it did not write) that costs ~5% of a pretraining step on CPU.
+    torch.utils.deterministic.fill_uninitialized_memory = False
+    return trainer
 
 
 def find_lr(trainer: pl.Trainer, module: pl.LightningModule, train: DataLoader, val: DataLoader) -> float:

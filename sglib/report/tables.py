@@ -178,7 +178,7 @@ def write_headline_tables(h: dict, dataset_label: str) -> str:
 
 def write_proximity_confusion(counts, frames: int):
     """Box counts, exact proximity (rows) against estimated proximity (columns)
-    (:func:`sglib.data.depth.proximity_confusion`), as paper_results/table_proximity_confusion.{csv,md};
+    (:func:`sglib.data.rids.proximity_confusion`), as paper_results/table_proximity_confusion.{csv,md};
     returns the table as a DataFrame with the row shares."""
     import pandas as pd
 
