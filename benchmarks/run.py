@@ -164,7 +164,7 @@ def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200)
     return {"median_ms": 1e3 * statistics.median(latencies), "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))], "torch_threads": threads}
 
 
-def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 6, epochs: int = 15) -> dict:
+def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, epochs: int = 20) -> dict:
     """Wall time of one grid of ``runs`` independent downstream trainings (Baseline (No Aug.),
     seeds 0..runs-1, ``epochs`` epochs each, about a study's length) trained serially and on
     the study runner's pool of 2 workers (started in the timing), into fresh results folders;

@@ -1,11 +1,12 @@
-"""``sglib reproduce``: papermill runs the numbered notebooks in order (docs/design.md).
+"""``sglib reproduce``: papermill runs the numbered notebooks (docs/design.md).
 
 First every run the chosen notebooks use and that is missing or stale (every run with
 ``force``) is trained on one pool (:func:`sglib.runs.plan.train_notebook_runs`); the
-notebooks then find their runs cached and tabulate and plot. Each notebook runs with kernel
-python3 and the repository root as working directory; executed copies go to
-``build/notebooks/<profile>/``. One progress line per notebook; the first failing notebook
-stops the run and names its failing cell. Parameters a notebook does not declare in its
+notebooks then find their runs cached and tabulate and plot, notebook 01 (which builds the
+dataset) first and the others two at a time (one lane per worker, SGLIB_WORKERS). Each
+notebook runs with kernel python3 and the repository root as working directory; executed
+copies go to ``build/notebooks/<profile>/``. One progress line per notebook; the first
+failing notebook stops the run and names its failing cell. Parameters a notebook does not declare in its
 ``parameters`` cell are rejected before anything runs.
 """
 
@@ -63,6 +64,45 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
         raise InputError(f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} (declared: {', '.join(sorted(declared))})")
 
 
+#: Notebooks that run alone, before the others start: 01 builds the dataset they all read.
+RUNS_ALONE = ("01",)
+
+
+def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:
+    """Run one notebook with papermill (in a lane's process); returns its seconds, or the
+    failing cell and error as plain values."""
+    import papermill
+    from papermill.exceptions import PapermillExecutionError
+
+    started = time.perf_counter()
+    try:
+        papermill.execute_notebook(
+            notebook,
+            output,
+            parameters=parameters,
+            kernel_name="python3",
+            language="python",
+            cwd=str(paths.REPO_ROOT),
+            execution_timeout=cell_timeout,
+            progress_bar=False,
+            stderr_file=sys.stderr,  # live training progress (sglib.runs.experiments) as the notebook runs
+        )
+    except PapermillExecutionError as error:
+        return {"failed": {"cell_index": error.cell_index, "source": error.source or "", "ename": error.ename,
+                           "evalue": error.evalue}}
+    return {"seconds": time.perf_counter() - started}
+
+
+def _failure(notebook: Path, output: Path, failed: dict) -> NotebookFailed:
+    # papermill inserts one cell of injected parameters after the tagged cell
+    index = failed["cell_index"]
+    cell = index if index <= _parameters_cell(notebook) else index - 1
+    source = failed["source"].strip()
+    first_line = source.splitlines()[0] if source else ""
+    return NotebookFailed(f"{notebook.name} failed in cell {cell + 1} `{first_line}` ({failed['ename']}: {failed['evalue']}); "
+                          f"executed copy: {output}")
+
+
 def run(
     profile: str = "paper",
     *,
@@ -72,14 +112,19 @@ def run(
     force: bool = False,
     extra: dict | None = None,
     cell_timeout: int = 3600,
+    lanes: int | None = None,
     log=print,
 ) -> list[tuple[str, float]]:
-    """Execute the selected notebooks in order; returns (name, seconds) per notebook."""
-    import papermill
-    from papermill.exceptions import PapermillExecutionError
+    """Train the runs the selected notebooks use, then execute the notebooks: those of
+    :data:`RUNS_ALONE` first, the others ``lanes`` at a time (default: the runner's workers;
+    they only read cached runs, so their order does not matter). Returns (name, seconds)
+    per notebook in notebook order; the first failure stops the run (no new notebook starts)."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     from sglib import session
     from sglib.runs import plan
+    from sglib.runs.runner import default_workers
 
     chosen = select(only, start_from)
     parameters = {"PROFILE": profile, "ROAD_ROOT": road_root, "FORCE": False, **(extra or {})}
@@ -88,35 +133,42 @@ def run(
     label = f"road-{profile}" if road_root else profile
     out_dir = paths.build_dir() / "notebooks" / label
     out_dir.mkdir(parents=True, exist_ok=True)
-    timings = []
     total = time.perf_counter()
     trained = plan.train_notebook_runs(session.setup(profile, road_root), [p.stem.split("_", 1)[0] for p in chosen], force=force)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
-    for i, notebook in enumerate(chosen, 1):
-        started = time.perf_counter()
-        try:
-            papermill.execute_notebook(
-                str(notebook),
-                str(out_dir / notebook.name),
-                parameters=parameters,
-                kernel_name="python3",
-                language="python",
-                cwd=str(paths.REPO_ROOT),
-                execution_timeout=cell_timeout,
-                progress_bar=False,
-                stderr_file=sys.stderr,  # live training progress (sglib.runs.experiments) as the notebook runs
-            )
-        except PapermillExecutionError as error:
-            # papermill inserts one cell of injected parameters after the tagged cell
-            cell = error.cell_index if error.cell_index <= _parameters_cell(notebook) else error.cell_index - 1
-            first_line = (error.source or "").strip().splitlines()[0] if (error.source or "").strip() else ""
-            raise NotebookFailed(
-                f"{notebook.name} failed in cell {cell + 1} `{first_line}` ({error.ename}: {error.evalue}); "
-                f"executed copy: {out_dir / notebook.name}"
-            ) from None
-        seconds = time.perf_counter() - started
-        timings.append((notebook.stem, seconds))
-        log(f"[{i}/{len(chosen)}] {notebook.stem}: {seconds:.1f} s")
+    seconds: dict[Path, float] = {}
+
+    def finished(notebook: Path, result: dict) -> None:
+        if "failed" in result:
+            raise _failure(notebook, out_dir / notebook.name, result["failed"])
+        seconds[notebook] = result["seconds"]
+        log(f"[{len(seconds)}/{len(chosen)}] {notebook.stem}: {result['seconds']:.1f} s")
+
+    def arguments(notebook: Path) -> tuple:
+        return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
+
+    alone = [p for p in chosen if p.stem.split("_", 1)[0] in RUNS_ALONE]
+    for notebook in alone:
+        finished(notebook, _execute(*arguments(notebook)))
+    rest = [p for p in chosen if p not in alone]
+    lanes = min(lanes or default_workers(), len(rest))
+    if lanes <= 1:
+        for notebook in rest:
+            finished(notebook, _execute(*arguments(notebook)))
+    elif rest:
+        with ProcessPoolExecutor(lanes, mp_context=multiprocessing.get_context("spawn")) as pool:
+            waiting, running = list(rest), {}
+            try:
+                while waiting or running:
+                    while waiting and len(running) < lanes:
+                        notebook = waiting.pop(0)
+                        running[pool.submit(_execute, *arguments(notebook))] = notebook
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in sorted(done, key=lambda f: running[f].name):
+                        finished(running.pop(future), future.result())
+            except BaseException:
+                waiting.clear()  # no new notebook starts; the running ones finish
+                raise
     log(f"done: {len(chosen)} notebook(s) in {time.perf_counter() - total:.1f} s")
-    return timings
+    return [(p.stem, seconds[p]) for p in chosen]
