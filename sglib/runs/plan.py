@@ -11,7 +11,6 @@ is also what ``sglib status`` lists as expected.
 from __future__ import annotations
 
 from sglib.core.config import Config
-from sglib.data.dataset import load_sequences
 from sglib.runs import results, ssl_map, studies
 from sglib.runs.runner import Job, jobs_to_train, run_jobs
 from sglib.runs.studies import _Runs
@@ -70,11 +69,8 @@ def planned_jobs(config: Config, notebooks: list[str] | None = None) -> list[Job
 
 def train_notebook_runs(config: Config, notebooks: list[str] | None = None, *, force: bool = False,
                         workers: int | None = None) -> list[Job]:
-    """Build the datasets of the notebooks' runs here (once, before workers need them), then
-    train every run that is missing or stale (all of them with ``force``); returns the jobs
-    it trained."""
+    """Train every run of the notebooks that is missing or stale (all of them with
+    ``force``) on one pool; returns the jobs it trained."""
     todo = jobs_to_train(planned_jobs(config, notebooks), force)
-    for job_config in {(job.config.data, job.config.graph): job.config for job in reversed(todo)}.values():
-        load_sequences(job_config)
     run_jobs(todo, force=force, workers=workers)
     return todo

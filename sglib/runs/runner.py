@@ -117,20 +117,25 @@ def _environment() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k.startswith("SGLIB_")}
 
 
+def _dataset(config: Config):
+    """The dataset of ``config``, loaded once per process."""
+    from sglib.data.dataset import load_sequences
+
+    memo = (config.data, config.graph)
+    if memo not in _datasets:
+        _datasets[memo] = load_sequences(config)
+    return _datasets[memo]
+
+
 def _train(job: Job, force: bool, environment: dict[str, str]) -> tuple[str, float]:
     """Train one job in a worker (a pooled process may have served another study before:
     it takes the parent's SGLIB_* variables and the job's output route); returns (name, seconds)."""
-    from sglib.data.dataset import load_sequences
-
     for name in [k for k in os.environ if k.startswith("SGLIB_")]:
         del os.environ[name]
     os.environ.update(environment)
     paths.route_outputs(job.config)
     started = time.perf_counter()
-    memo = (job.config.data, job.config.graph)
-    if memo not in _datasets:
-        _datasets[memo] = load_sequences(job.config)
-    dataset = _datasets[memo]
+    dataset = _dataset(job.config)
     if job.mode == "sweep":
         sweep.complete_sweep(job.config, dataset, force=force)
     elif job.mode == "pretrain":
@@ -194,6 +199,8 @@ def run_jobs(jobs: list[Job], *, force: bool = False, workers: int | None = None
     todo = jobs_to_train(jobs, force)
     if not todo:
         return
+    for job in todo:  # built here, once: workers then only read the caches (and start no process pool of their own)
+        _dataset(job.config)
     executor, slots = _executor(backend, min(workers, len(todo)))
     _progress(f"{len(todo)} of {len(jobs)} run(s) to train on up to {slots} worker(s) ({backend})")
     priority = priorities(todo)
