@@ -22,7 +22,7 @@ def test_planned_jobs_name_each_run_once():
     assert by_name["sslmap-level2-pretrain-seed1"].config.data.synth_level == 2
     # the union of the studies: every run a study plans is in the plan
     for planner in (studies.plan_ablations, studies.plan_label_efficiency, studies.plan_seeds, studies.plan_video_split):
-        runs = studies._Runs()
+        runs = studies.PlannedRuns()
         planner(config, runs)
         assert set(runs.jobs) <= set(by_name)
     only_05 = {j.name for j in plan.planned_jobs(config, ["05"])}

@@ -11,7 +11,7 @@ from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.learn.metrics import f1_scores
 from sglib.runs import experiments, results, ssl_map
-from sglib.runs.studies import _Runs
+from sglib.runs.studies import PlannedRuns
 
 ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}}
 
@@ -19,7 +19,7 @@ ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}}
 def test_grid_run_names_reuse_main_and_label_runs():
     config = profile_config("smoke")
     sizes = {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 2, 1: 1}}
-    runner = _Runs()
+    runner = PlannedRuns()
     cells = ssl_map.plan(config, runner, sizes=sizes)
     names = {(c.labels["level"], c.labels["fraction"], c.labels["sampling"], c.labels["mode"]): c.runs for c in cells}
     assert names == {
@@ -50,7 +50,7 @@ def test_grid_run_names_reuse_main_and_label_runs():
 def test_levels_need_mini_road():
     config = profile_config("smoke", data={"road_root": "/somewhere"})
     with pytest.raises(InputError):
-        ssl_map.plan(config, _Runs(), sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}})
+        ssl_map.plan(config, PlannedRuns(), sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}})
 
 
 def test_cell_differences_hand_made():

@@ -13,15 +13,15 @@ from __future__ import annotations
 from sglib.core.config import Config
 from sglib.runs import results, ssl_map, studies
 from sglib.runs.runner import Job, jobs_to_train, run_jobs
-from sglib.runs.studies import _Runs
+from sglib.runs.studies import PlannedRuns
 
 
-def _pretraining(config: Config, runner: _Runs, sizes: dict | None = None) -> None:
+def _pretraining(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> None:
     runner.pretrain(config, results.run_name("pretrain", config))
 
 
-def _sweep(config: Config, runner: _Runs, sizes: dict | None = None) -> None:
-    runner.jobs.setdefault("sweep", Job("sweep", config, "sweep"))
+def _sweep(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> None:
+    runner.add(Job("sweep", config, "sweep"))
 
 
 #: Study name -> planner(config, runner) that adds the study's runs to the runner.
@@ -58,7 +58,7 @@ def planned_jobs(config: Config, notebooks: list[str] | None = None) -> list[Job
     """The jobs of the notebooks (numbers, e.g. ``["05", "11"]``; None: all), each run once,
     in planning order. Studies of the embedded mini-ROAD only (difficulty levels) are left
     out on real ROAD."""
-    runner = _Runs()
+    runner = PlannedRuns()
     wanted = [n for n in NOTEBOOK_STUDIES if notebooks is None or n in notebooks]
     for name in dict.fromkeys(s for n in wanted for s in NOTEBOOK_STUDIES[n]):
         if name == "ssl_map" and config.data.road_root:

@@ -34,7 +34,7 @@ from sglib.core.errors import InputError
 from sglib.core.stats import ci_table, pooled_paired_difference
 from sglib.learn.metrics import f1_scores
 from sglib.runs import results
-from sglib.runs.studies import Cell, _Runs, seed_configs
+from sglib.runs.studies import Cell, PlannedRuns, seed_configs
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
@@ -69,7 +69,7 @@ def _base(level: int, fraction: float, sampling: str, mode: str, same_as_main: b
     return f"sslmap-level{level}-{what}-{mode}"
 
 
-def plan(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[Cell]:
     """The study's cells (one per level, fraction, sampling and mode; runs one per seed);
     their runs are added to ``runner``, nothing is trained."""
     sizes = sizes or ssl_map_sizes(config)
@@ -184,7 +184,7 @@ def ssl_map(config: Config, *, force: bool = False, sizes: dict | None = None, w
     """Plan, train the missing runs (all levels on one pool) and compute the map; returns
     ``cells``, ``rows`` (:func:`differences`) and ``sizes``."""
     sizes = sizes or ssl_map_sizes(config)
-    runner = _Runs(force, workers)
+    runner = PlannedRuns(force, workers)
     cells = plan(config, runner, sizes)
     runner.train()
     return {"cells": cells, "rows": differences(config, cells), "sizes": sizes}

@@ -105,7 +105,7 @@ class SeedTable(NamedTuple):
     notes: tuple[str, ...] = ()
 
 
-class _Runs:
+class PlannedRuns:
     """A study's runs: names are known when a cell is planned; :meth:`train` then trains the
     missing ones on the parallel runner (with ``force``: each name once, however many cells
     share it)."""
@@ -113,13 +113,16 @@ class _Runs:
     def __init__(self, force: bool = False, workers: int | None = None):
         self.force, self.workers, self.jobs = force, workers, {}
 
+    def add(self, job: Job) -> str:
+        """Plan ``job`` unless a job of its name is planned already; returns its name."""
+        self.jobs.setdefault(job.name, job)
+        return job.name
+
     def pretrain(self, config: Config, name: str) -> str:
-        self.jobs.setdefault(name, Job("pretrain", config, name))
-        return name
+        return self.add(Job("pretrain", config, name))
 
     def downstream(self, config: Config, mode: str, name: str, pretrained: str | None = None) -> str:
-        self.jobs.setdefault(name, Job(mode, config, name, pretrained))
-        return name
+        return self.add(Job(mode, config, name, pretrained))
 
     def main(self, config: Config, prefix: str | None = None) -> dict[str, str]:
         """Pretraining and the four methods; no ``prefix``: the names of :func:`experiments.paper_runs`."""
@@ -160,7 +163,7 @@ def _ablation_override(config: Config, factor: str, setting: str) -> dict:
     return {"model": {factor: setting}}
 
 
-def plan_ablations(config: Config, runner: _Runs, sizes: dict | None = None) -> list[list[Cell]]:
+def plan_ablations(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[list[Cell]]:
     """The ablation cells, one block per factor (the default setting first); their runs
     are added to ``runner``, nothing is trained."""
     sizes = sizes or study_sizes(config)
@@ -192,7 +195,7 @@ def ablations(config: Config, *, force: bool = False, sizes: dict | None = None,
 
     Its table (:class:`SeedTable`) is paper_results/table_ablations.{csv,md}; returns ``cells`` and ``table``.
     """
-    runner = _Runs(force, workers)
+    runner = PlannedRuns(force, workers)
     blocks = plan_ablations(config, runner, sizes)
     runner.train()
     cells, rows = [], []
@@ -210,7 +213,7 @@ def ablations(config: Config, *, force: bool = False, sizes: dict | None = None,
 
 
 # ------------------------------------------------------------------------ label efficiency
-def plan_label_efficiency(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+def plan_label_efficiency(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[Cell]:
     """The label-efficiency cells (fraction x method); their runs are added to ``runner``."""
     sizes = sizes or study_sizes(config)
     seeded_configs = seed_configs(config, sizes["label_seeds"])
@@ -237,7 +240,7 @@ def label_efficiency(config: Config, *, force: bool = False, sizes: dict | None 
     Its table (:class:`SeedTable`) is paper_results/table_label_efficiency.{csv,md}; returns ``cells`` and ``table``.
     """
     sizes = sizes or study_sizes(config)
-    runner = _Runs(force, workers)
+    runner = PlannedRuns(force, workers)
     cells = plan_label_efficiency(config, runner, sizes)
     runner.train()
     rows = []
@@ -251,7 +254,7 @@ def label_efficiency(config: Config, *, force: bool = False, sizes: dict | None 
 
 
 # -------------------------------------------------------------------------- seeds, splits
-def plan_seeds(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+def plan_seeds(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[Cell]:
     """One cell per method over the profile's seeds; the runs are added to ``runner``."""
     sizes = sizes or study_sizes(config)
     per_seed = [runner.main(s) for s in seed_configs(config, sizes["seeds"])]
@@ -266,7 +269,7 @@ def seeds_table(config: Config, *, force: bool = False, sizes: dict | None = Non
 
     Its table (:class:`SeedTable`) is paper_results/table_f1_seeds.{csv,md}; returns ``cells`` and ``table``.
     """
-    runner = _Runs(force, workers)
+    runner = PlannedRuns(force, workers)
     cells = plan_seeds(config, runner, sizes)
     runner.train()
     rows = [((MODE_TITLES[c.labels["mode"]],), c.f1_rows()) for c in cells]
@@ -291,7 +294,7 @@ def split_report(config: Config, dataset: SequenceDataset) -> dict:
     return report
 
 
-def plan_video_split(config: Config, runner: _Runs, sizes: dict | None = None) -> list[Cell]:
+def plan_video_split(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[Cell]:
     """One cell per (split, method) over the split seeds; the runs are added to ``runner``."""
     sizes = sizes or study_sizes(config)
     cells = []
@@ -321,7 +324,7 @@ def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False
     the video split's :func:`split_report`.
     """
     report = split_report(config, dataset)
-    runner = _Runs(force, workers)
+    runner = PlannedRuns(force, workers)
     cells = plan_video_split(config, runner, sizes)
     runner.train()
     titles = {"random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
