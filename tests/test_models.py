@@ -122,6 +122,45 @@ def test_gin_sums_neighbours():
     assert not torch.allclose(out[0], out[2])
 
 
+# --- RGAT ---------------------------------------------------------------------------------
+
+
+def test_rgat_matches_pyg_rgatconv():
+    """Same seed, same parameters as PyG's RGATConv (its default layer); same outputs and
+    gradients up to float rounding, on edges of every relation in no particular order."""
+    from torch_geometric.nn import RGATConv
+
+    torch.manual_seed(3)
+    ours = RGAT(F_IN, 8, 4)
+    torch.manual_seed(3)
+    theirs = RGATConv(F_IN, 8, 4)
+    for name in ("weight", "q", "k", "bias"):
+        assert torch.equal(getattr(ours, name), getattr(theirs, name)), name
+    batch = make_batch(num_sequences=4, extra_relation=True)
+    out_ours = ours(batch.x, batch.edge_index, batch.edge_type)
+    out_theirs = theirs(batch.x, batch.edge_index, batch.edge_type)
+    assert out_ours.abs().max() > 0.1  # not a layer that outputs ~0
+    torch.testing.assert_close(out_ours, out_theirs, rtol=1e-5, atol=1e-6)
+    weights = torch.randn(out_ours.shape, generator=torch.Generator().manual_seed(4))
+    (out_ours * weights).sum().backward()
+    (out_theirs * weights).sum().backward()
+    for name in ("weight", "q", "k", "bias"):
+        torch.testing.assert_close(getattr(ours, name).grad, getattr(theirs, name).grad, rtol=1e-4, atol=1e-5, msg=name)
+
+
+def test_rgat_attention_spans_relations():
+    """Across-relation attention: an edge's message weight depends on the edges of the
+    other relations into the same node (a softmax over all of them)."""
+    torch.manual_seed(5)
+    conv = RGAT(2, 3, 2)
+    x = torch.randn(3, 2)
+    one = conv(x, torch.tensor([[1], [0]]), torch.tensor([0]))
+    both = conv(x, torch.tensor([[1, 2], [0, 0]]), torch.tensor([0, 1]))
+    torch.testing.assert_close(one[0], conv.bias + x[1] @ conv.weight[0])  # a single edge gets weight 1
+    assert not torch.allclose(both[0], one[0])
+    torch.testing.assert_close(one[1:], conv.bias.expand(2, 3))  # nodes without incoming edges: the bias
+
+
 # --- SAGPool ------------------------------------------------------------------------------
 
 
@@ -333,11 +372,7 @@ def test_all_options_forward_backward(conv, pooling, temporal):
     loss = info_nce(z1, z2)
     loss.backward()
     assert torch.isfinite(loss)
-    # RGATConv's cardinality-preserving parameters (w, l1, b1, l2, b2) only act when mod is set.
-    mod_only = {"w", "l1", "b1", "l2", "b2"} if conv == "rgat" else set()
     for name, p in list(enc.named_parameters()) + list(head.named_parameters()):
-        if name.split(".")[-1] in mod_only:
-            continue
         assert p.grad is not None and torch.isfinite(p.grad).all(), name
 
 
@@ -379,11 +414,12 @@ BUILDS = {
 
 #: sha256 (first 16 hex digits) of each BUILDS state_dict, taken before reset_parameters existed:
 #: construction draws the same numbers in the same order, so committed trained results stay
-#: reproducible byte for byte. RGATConv's ``l2`` is left out: PyG leaves it uninitialised memory.
+#: reproducible byte for byte. ``encoder-rgat``: taken when RGAT became sglib's own layer (same
+#: draws as PyG's RGATConv, new parameter names).
 CONSTRUCTION_DIGESTS = {
     "encoder": "2da397dbe7365f2b",
     "encoder-rgcn": "cccf02e6947e8d3b",
-    "encoder-rgat": "adf222397a5141e6",
+    "encoder-rgat": "491a52cf84ec91c5",
     "encoder-nopool-mean": "1876d6462ca4b25f",
     "encoder-last-4rel-3layers": "348b2cc032654c77",
     "projection": "b76b472b1db18f52",
@@ -408,7 +444,7 @@ ONE_DRAW_BUILDS = {
 }
 
 
-def _state(module, skip=(".l2",)):
+def _state(module, skip=()):
     return {k: v.detach().clone() for k, v in module.state_dict().items() if not k.endswith(skip)}
 
 

@@ -19,7 +19,7 @@ def test_planned_jobs_name_each_run_once():
     assert by_name["pretrain"].config == config and by_name["pf"].pretrained == "pretrain"
     assert by_name["sweep"].mode == "sweep"
     assert by_name["ablation-conv-rgat-pf"].pretrained == "ablation-conv-rgat-pretrain"
-    assert by_name["sslmap-level2-pretrain-seed1"].config.data.synth_level == 2
+    assert by_name["sslmap-level2-pretrain"].config.data.synth_level == 2
     # the union of the studies: every run a study plans is in the plan
     for planner in (studies.plan_ablations, studies.plan_label_efficiency, studies.plan_seeds, studies.plan_video_split):
         runs = studies.PlannedRuns()
@@ -34,11 +34,11 @@ def test_planned_jobs_name_each_run_once():
 
 def test_priorities_put_the_longest_chain_first():
     config = profile_config("paper")
-    rgat = config.override(model={"conv": "rgat"})
+    long = config.override(pretrain={"epochs": 4 * config.pretrain.epochs})
     jobs = [Job("baseline_no_aug", config, "b"), Job("pretrain", config, "p"), Job("pf", config, "f", "p"),
-            Job("pretrain", rgat, "rp"), Job("url", config, "u", "p")]
+            Job("pretrain", long, "lp"), Job("url", config, "u", "p")]
     order = sorted(jobs, key=lambda j: -priorities(jobs)[j.name])
-    assert [j.name for j in order][:2] == ["rp", "p"]  # RGAT pretraining, then the main one (it has two dependents)
+    assert [j.name for j in order][:2] == ["lp", "p"]  # the long pretraining, then the main one (it has two dependents)
     p = priorities(jobs)
     assert p["p"] == runner.estimated_seconds(jobs[1]) + max(runner.estimated_seconds(jobs[2]), runner.estimated_seconds(jobs[4]))
 

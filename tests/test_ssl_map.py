@@ -44,7 +44,6 @@ def test_grid_run_names_reuse_main_and_label_runs():
     plain = jobs1["sslmap-level1-plain-baseline_no_aug"].config.downstream
     assert not plain.class_weighted_sampling and plain.label_fraction == 1.0
     assert jobs1["sslmap-level1-labels-0.25-pf"].config.downstream.label_fraction == 0.25
-    assert ssl_map.STUDY_SIZES["paper"]["seeds"] == {0: 3, 1: 2, 2: 2}
 
 
 def test_levels_need_mini_road():

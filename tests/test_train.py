@@ -10,6 +10,7 @@ import pytest
 import pytorch_lightning as pl
 import torch
 
+from sglib.core.config import MODES
 from sglib.runs import experiments, results
 from sglib.data.datamodule import class_weights, train_loader
 from sglib.learn.train import ActionPrediction, ContrastivePretraining, make_trainer
@@ -129,6 +130,23 @@ def test_runs_are_cached_and_deterministic(workspace):
         assert (results.run_dir(runs["pf"]) / name).is_file()
     env = json.loads((results.run_dir(runs["pf"]) / "environment.json").read_text())
     assert env["seed"] == config.seed and env["packages"]["torch"].startswith("2.13.0")
+
+
+def test_umap_maps_only_for_the_papers_runs(workspace):
+    """The paper's downstream runs carry the 2-d UMAP map the UMAP figure draws; a study run
+    under its own name and every pretraining keep the 20-d embeddings only."""
+    config, ds = workspace
+    runs = experiments.paper_runs(config, ds)
+    study = experiments.downstream(config, ds, "baseline_no_aug", name="labels-1.00-baseline_no_aug")
+    for mode in MODES:
+        e = results.load_arrays(runs[mode], "embeddings.npz")
+        assert e["train_umap"].shape == (len(e["train_index"]), 2) and e["val_umap"].shape == (len(e["val_index"]), 2)
+    for run in (runs["pretrain"], study):
+        e = results.load_arrays(run, "embeddings.npz")
+        assert "train_umap" not in e and "val_umap" not in e
+        assert e["train_embedding"].shape == (len(e["train_index"]), config.model.embedding_size)
+    assert experiments.has_umap_map("pf", "pf-seed2", config.override(seed=2))
+    assert not experiments.has_umap_map("pf", "pf", config.override(seed=2))
 
 
 def test_interrupted_run_is_not_trusted(workspace):

@@ -1,6 +1,6 @@
 """20-d embeddings -> 2-d with UMAP (McInnes et al. 2018), as in the paper's Similar Scene
-Retrieval. Computed where embeddings are made and cached with them, so figure notebooks
-only plot (UMAP's first fit in a process spends seconds compiling with numba)."""
+Retrieval. Computed when the paper's runs save their embeddings and cached with them, so
+figure notebooks only plot (UMAP's first fit in a process spends seconds compiling with numba)."""
 
 from __future__ import annotations
 

@@ -1,17 +1,19 @@
 """Multi-relational graph convolutions (paper, Encoder Architecture: MR-GCN).
 
 The paper bases its MR-GCN on graph isomorphism networks (GIN, Xu et al. 2019);
-:class:`MultiRelationalGINConv` is that layer. :class:`RGCN` and :class:`RGAT` wrap
-PyG's ``RGCNConv`` / ``RGATConv`` behind the same ``forward(x, edge_index, edge_type)``
-for ablations; :func:`make_conv` picks one by name.
+:class:`MultiRelationalGINConv` is that layer. For ablations, :class:`RGCN` wraps PyG's
+``RGCNConv`` and :class:`RGAT` is PyG ``RGATConv``'s default layer computed per node, both
+behind the same ``forward(x, edge_index, edge_type)``; :func:`make_conv` picks one by name.
 """
 
 from __future__ import annotations
 
 import torch
 from torch import Tensor, nn
-from torch_geometric.nn import RGATConv, RGCNConv
-from torch_geometric.nn.inits import reset
+import torch.nn.functional as F
+from torch_geometric.nn import RGCNConv
+from torch_geometric.nn.inits import glorot, reset, zeros
+from torch_geometric.utils import softmax
 
 CONVS = ("mrgin", "rgcn", "rgat")
 
@@ -99,25 +101,54 @@ class RGCN(nn.Module):
 
 
 class RGAT(nn.Module):
-    """PyG ``RGATConv`` (Busbridge et al. 2019), the paper's suggested future work."""
+    r"""Relational graph attention (Busbridge et al. 2019), the paper's suggested future work:
+    PyG ``RGATConv``'s default (one head, across-relation additive self-attention, no
+    cardinality ``mod``), computed per node instead of per edge.
 
-    def __init__(self, in_channels: int, out_channels: int, num_relations: int):
+    .. math::
+        \mathbf{h}_i' = \mathbf{b} + \sum_{r} \sum_{j \in \mathcal{N}_r(i)} \alpha_{ij}^{r}\,
+            \mathbf{W}_r \mathbf{h}_j, \qquad
+        \alpha_{ij}^{r} = \operatorname{softmax}_{(j, r) \to i}\big(\mathrm{LeakyReLU}_{0.2}(
+            \mathbf{q}^\top \mathbf{W}_r \mathbf{h}_i + \mathbf{k}^\top \mathbf{W}_r \mathbf{h}_j)\big)
+
+    the softmax running over every edge into i, whatever its relation. RGATConv gathers an
+    in x out weight matrix per edge and multiplies each edge's endpoints by it; here every node
+    is transformed once per relation (:math:`\mathbf{W}_r \mathbf{h}` for all r in one
+    product) and the query and key scores are per node, so an edge only gathers rows. The
+    parameters and their draws (glorot W, q, k; zero bias) are RGATConv's: under one seed both
+    give the same outputs up to float rounding (tests/test_models.py).
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, num_relations: int, negative_slope: float = 0.2):
         super().__init__()
-        self.conv = RGATConv(in_channels, out_channels, num_relations)
-        with torch.no_grad():  # PyG leaves l2 uninitialised (used only with ``mod``); no random draw
-            self.conv.l2.fill_(1.0 / out_channels)
+        self.in_channels, self.out_channels, self.num_relations = in_channels, out_channels, num_relations
+        self.negative_slope = negative_slope
+        self.weight = nn.Parameter(torch.empty(num_relations, in_channels, out_channels))
+        self.q = nn.Parameter(torch.empty(out_channels, 1))
+        self.k = nn.Parameter(torch.empty(out_channels, 1))
+        self.bias = nn.Parameter(torch.empty(out_channels))
+        self.reset_parameters()
 
     def reset_parameters(self) -> None:
-        """PyG's reset, plus what PyG 2.8's misses: ``w`` back to its construction value 1 and ``l2``
-        to its intended 1 / out_channels (construction leaves ``l2`` uninitialised). Both act
-        only when ``mod`` is set, never here."""
-        self.conv.reset_parameters()
-        with torch.no_grad():
-            self.conv.w.fill_(1.0)
-            self.conv.l2.fill_(1.0 / self.conv.out_channels)
+        """RGATConv's initialisation, in its order: glorot W, q, k; zero bias."""
+        glorot(self.weight)
+        glorot(self.q)
+        glorot(self.k)
+        zeros(self.bias)
 
     def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
-        return self.conv(x, edge_index, edge_type)
+        n, r = x.shape[0], self.num_relations
+        transformed = (x @ self.weight.transpose(0, 1).reshape(self.in_channels, r * self.out_channels)).view(n * r, self.out_channels)
+        query, key = (transformed @ self.q).view(-1), (transformed @ self.k).view(-1)
+        src, dst = edge_index
+        src_rows, dst_rows = src * r + edge_type, dst * r + edge_type  # row of W_r h_j and W_r h_i
+        scores = F.leaky_relu(query[dst_rows] + key[src_rows], self.negative_slope)
+        alpha = softmax(scores, dst, num_nodes=n)
+        messages = alpha.unsqueeze(1) * transformed.index_select(0, src_rows)
+        return x.new_zeros(n, self.out_channels).index_add_(0, dst, messages) + self.bias
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.in_channels}, {self.out_channels}, num_relations={self.num_relations})"
 
 
 def make_conv(name: str, in_channels: int, out_channels: int, num_relations: int) -> nn.Module:

@@ -87,21 +87,25 @@ def _epoch_history(folder) -> list[dict]:
     return [by_epoch[e] for e in sorted(by_epoch)]
 
 
-def _embeddings(module, dataset, train, val, seed: int) -> dict[str, np.ndarray]:
+def _embeddings(module, dataset, train, val, seed: int, with_map: bool) -> tuple[dict[str, np.ndarray], dict]:
+    """The 20-d embeddings of both splits, with labels and videos; ``with_map`` adds their
+    2-d UMAP (``train_umap``, ``val_umap``: what the UMAP figure draws)."""
     train_out, val_out = predict(module, dataset, train), predict(module, dataset, val)
-    train_2d, val_2d = umap_2d(train_out["context"], val_out["context"], seed)
-    return {
-        "train_index": train,
-        "train_embedding": train_out["context"],
-        "train_label": dataset.labels[train].numpy(),
-        "train_video": dataset.windows.video[train],
-        "train_umap": train_2d,
-        "val_index": val,
-        "val_embedding": val_out["context"],
-        "val_label": dataset.labels[val].numpy(),
-        "val_video": dataset.windows.video[val],
-        "val_umap": val_2d,
-    }, val_out
+    arrays = {}
+    for part, index, out in (("train", train, train_out), ("val", val, val_out)):
+        arrays.update({f"{part}_index": index, f"{part}_embedding": out["context"], f"{part}_label": dataset.labels[index].numpy(),
+                       f"{part}_video": dataset.windows.video[index]})
+    if with_map:
+        arrays["train_umap"], arrays["val_umap"] = umap_2d(train_out["context"], val_out["context"], seed)
+    return arrays, val_out
+
+
+def has_umap_map(mode: str, name: str, config: Config) -> bool:
+    """Whether a downstream run gets a 2-d UMAP map: the paper's runs under their own names
+    (those :func:`sglib.runs.results.run_names` gives, of any seed), which the UMAP figure
+    draws. Study runs keep the 20-d embeddings only: a UMAP fit costs ~7 s a run (and its
+    first fit in a process ~10 s more of numba compilation), ~12 worker-minutes over every study."""
+    return name == results.run_name(mode, config)
 
 
 def pretrain(config: Config, dataset: SequenceDataset, *, force: bool = False, name: str | None = None) -> str:
@@ -126,7 +130,7 @@ def pretrain(config: Config, dataset: SequenceDataset, *, force: bool = False, n
     seconds = time.perf_counter() - started
     if not trainer.is_global_zero:
         return name
-    embeddings, _ = _embeddings(module, dataset, train, val, config.seed)
+    embeddings, _ = _embeddings(module, dataset, train, val, config.seed, with_map=False)  # no figure maps a pretraining
     results.save_arrays(folder / "embeddings.npz", **embeddings)
     history = _epoch_history(folder)
     metrics = {
@@ -203,7 +207,7 @@ def downstream(
     if not trainer.is_global_zero:
         return name
 
-    embeddings, val_out = _embeddings(module, dataset, train, val, config.seed)
+    embeddings, val_out = _embeddings(module, dataset, train, val, config.seed, with_map=has_umap_map(mode, name, config))
     y_true = dataset.labels[val].numpy()
     y_pred = val_out["probs"].argmax(1)
     num_classes = len(dataset.class_names)

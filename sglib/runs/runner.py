@@ -71,10 +71,10 @@ def is_cached(job: Job, memo: dict | None = None) -> bool:
 
 
 #: Relative cost of one epoch of each kind of run on the full training split (this
-#: machine's seconds; they only order the work) and of the convolutions (RGAT builds a
-#: weight matrix per edge: its pretraining took 690 s against ~67 s in the last full run).
+#: machine's seconds; they only order the work) and of the convolutions (RGCN and RGAT
+#: pretrain at about 0.8-0.85x the MR-GIN's speed).
 EPOCH_SECONDS = {"pretrain": 1.5, "baseline_no_aug": 1.1, "baseline_aug": 1.2, "pf": 1.1, "url": 0.6}
-CONV_COST = {"mrgin": 1.0, "rgcn": 0.8, "rgat": 10.0}
+CONV_COST = {"mrgin": 1.0, "rgcn": 0.8, "rgat": 0.85}
 
 
 def estimated_seconds(job: Job) -> float:

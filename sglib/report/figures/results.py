@@ -9,6 +9,7 @@ import numpy as np
 from sglib.runs import results
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.core.config import SHORT_CLASS_NAMES
+from sglib.core.errors import InputError
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT
 
 
@@ -58,12 +59,14 @@ UMAP_PANELS = (
 
 
 def umap_panels(runs: dict[str, str], point_size: float = 1.5):
-    """The paper's six UMAP panels of the 20-d embeddings (2-d maps cached with each run);
-    panel (f) is coloured by video, with its own legend of the videos."""
+    """The paper's six UMAP panels of the 20-d embeddings (2-d maps cached with each of the
+    paper's runs); panel (f) is coloured by video, with its own legend of the videos."""
     fig, axes = plt.subplots(2, 3, figsize=(DOUBLE_COLUMN, 5.4))
     palette = plt.get_cmap("tab10")
     for k, (ax, (mode, part, colour_by, title)) in enumerate(zip(axes.flat, UMAP_PANELS)):
         data = results.load_arrays(runs[mode], "embeddings.npz")
+        if f"{part}_umap" not in data:
+            raise InputError(f"{results.run_dir(runs[mode]) / 'embeddings.npz'}: no UMAP map (only the paper's runs carry one)")
         xy, key = data[f"{part}_umap"], data[f"{part}_{colour_by}"]
         if colour_by == "label":
             for c, name in enumerate(SHORT_CLASS_NAMES):
