@@ -15,11 +15,12 @@ seeds (:func:`sglib.core.stats.pooled_paired_difference`), read from each run's
 predictions.npz.
 
 Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0
-with 3 seeds at level 0 and 1 at levels 1 and 2 -- a budget choice, so that the whole
-``make reproduce FORCE=1`` fits 30 minutes on a 2-core laptop: each further seed at levels 1-2
-adds ~7 worker-minutes (18 runs). Level-0 cells reuse the runs of the other studies where their config is the
-same: the main runs (fraction 1.0: ``pf``, ``baseline_no_aug``, ``pretrain``) and the
-label-efficiency runs (``labels-0.05-pf``, ...), so they never retrain. Other cells are named
+with 3 seeds at level 0 and 2 at levels 1 and 2 -- a budget choice: the full grid would be 3
+seeds everywhere. One seed at levels 1-2 is too few: the seed spread there is as large as
+the differences (README, "Where, if anywhere, self-supervision helps"). Level-0 cells reuse
+the runs of the other studies where their config is the same: the main runs (fraction 1.0:
+``pf``, ``baseline_no_aug``, ``pretrain``) and the label-efficiency runs (``labels-0.05-pf``,
+...), so they never retrain. Other cells are named
 ``sslmap-level<L>-...`` (seeds add ``-seedN``). The table is paper_results/table_ssl_map.{csv,md}.
 """
 
@@ -39,7 +40,7 @@ from sglib.runs.studies import Cell, PlannedRuns, seed_configs
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
-    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 3, 1: 1, 2: 1}},
+    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 3, 1: 2, 2: 2}},
     "smoke": {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 1, 1: 1}},
 }
 #: The compared methods: the supervised baseline, then PF.
