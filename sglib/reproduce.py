@@ -66,6 +66,10 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
 
 #: Notebooks that run alone, before the others start: 01 builds the dataset they all read.
 RUNS_ALONE = ("01",)
+#: The longest of the others from an empty cache (15 and 09 explain every validation window
+#: and cache it: about 70 s and 35 s, against 3-22 s for the rest), started first so that
+#: the lanes finish together.
+STARTS_FIRST = ("15", "09")
 
 
 def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:
@@ -117,7 +121,7 @@ def run(
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks: those of
     :data:`RUNS_ALONE` first, the others ``lanes`` at a time (default: the runner's workers;
-    they only read cached runs, so their order does not matter). Returns (name, seconds)
+    they only read cached runs, so their order does not matter: :data:`STARTS_FIRST` go first). Returns (name, seconds)
     per notebook in notebook order; the first failure stops the run (no new notebook starts)."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -158,7 +162,8 @@ def run(
             finished(notebook, _execute(*arguments(notebook)))
     elif rest:
         with ProcessPoolExecutor(lanes, mp_context=multiprocessing.get_context("spawn")) as pool:
-            waiting, running = list(rest), {}
+            waiting = sorted(rest, key=lambda p: p.stem.split("_", 1)[0] not in STARTS_FIRST)  # stable: else in order
+            running = {}
             try:
                 while waiting or running:
                     while waiting and len(running) < lanes:
