@@ -66,9 +66,9 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
 
 #: Notebooks that run alone, before the others start: 01 builds the dataset they all read.
 RUNS_ALONE = ("01",)
-#: The longest of the others from an empty cache (15 and 09 explain every validation window
-#: and cache it: about 70 s and 35 s, against 3-22 s for the rest), started first so that
-#: the lanes finish together.
+#: The longest of the others when their explanations are not cached yet (15 and 09 explain
+#: every validation window: about 70 s and 35 s, against 3-22 s for the rest), started first
+#: so that the lanes finish together.
 STARTS_FIRST = ("15", "09")
 
 
