@@ -121,8 +121,8 @@ def run(
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks: those of
     :data:`RUNS_ALONE` first, the others ``lanes`` at a time (default: the runner's workers;
-    they only read cached runs, so their order does not matter: :data:`STARTS_FIRST` go first). Returns (name, seconds)
-    per notebook in notebook order; the first failure stops the run (no new notebook starts)."""
+    they only read cached runs, so their order does not matter: :data:`STARTS_FIRST` go
+    first). Returns (name, seconds) per notebook in notebook order; the first failure stops the run (no new notebook starts)."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
