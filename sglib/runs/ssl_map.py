@@ -20,8 +20,8 @@ seeds everywhere. One seed at levels 1-2 is too few: the seed spread there is as
 the differences (README, "Where, if anywhere, self-supervision helps"). Level-0 cells reuse
 the runs of the other studies where their config is the same: the main runs (fraction 1.0:
 ``pf``, ``baseline_no_aug``, ``pretrain``) and the label-efficiency runs (``labels-0.05-pf``,
-...), so they never retrain. Other cells are named
-``sslmap-level<L>-...`` (seeds add ``-seedN``). The table is paper_results/table_ssl_map.{csv,md}.
+...), so they never retrain. Other cells are named ``sslmap-level<L>-...`` (seeds add
+``-seedN``). The table is paper_results/table_ssl_map.{csv,md}.
 """
 
 from __future__ import annotations
