@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 from dataclasses import asdict
 
@@ -9,10 +10,11 @@ import numpy as np
 import pytest
 import pytorch_lightning as pl
 import torch
+import torch.nn.functional as F
 
 from sglib.core.config import MODES
 from sglib.runs import experiments, results
-from sglib.data.datamodule import class_weights, train_loader
+from sglib.data.datamodule import class_weights, eval_loader, train_loader
 from sglib.learn.train import ActionPrediction, ContrastivePretraining, make_trainer
 
 
@@ -156,3 +158,57 @@ def test_interrupted_run_is_not_trusted(workspace):
     assert results.is_complete(name, key)
     (results.run_dir(name) / results.MARKER).unlink()
     assert not results.is_complete(name, key)
+
+
+class _LoggedEveryStep(ActionPrediction):
+    """The losses and accuracy logged as Lightning's ``on_epoch`` mean, one log call per step."""
+
+    def training_step(self, batch, batch_idx):
+        loss = F.cross_entropy(self(batch)[0], batch.y)
+        self.log("train_loss", loss, on_step=False, on_epoch=True, batch_size=batch.num_sequences)
+        return loss
+
+    def validation_step(self, batch, batch_idx):
+        logits, _ = self(batch)
+        self.log("val_loss", F.cross_entropy(logits, batch.y), on_epoch=True, batch_size=batch.num_sequences)
+        self.log("val_acc", (logits.argmax(1) == batch.y).float().mean(), on_epoch=True, batch_size=batch.num_sequences)
+        self._validation.append((batch.y, logits.argmax(1)))
+
+
+def test_epoch_means_are_lightnings_on_epoch_means(workspace, tmp_path):
+    """Logging once per epoch writes the same CSV, digit for digit, as a log call per step;
+    the validation batches differ in size, so the mean must weight them."""
+    config, ds = workspace
+    indices = np.arange(len(ds))
+    assert len(ds) % 2, "the last validation batch must be smaller"
+    logs = {}
+    for cls in (ActionPrediction, _LoggedEveryStep):
+        pl.seed_everything(0, verbose=False)
+        module = cls(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), "baseline_no_aug", 0.02, 1e-5)
+        folder = tmp_path / cls.__name__
+        make_trainer(config, folder, max_epochs=3).fit(module, train_loader(ds, indices, 2, seed=0, weighted=True), eval_loader(ds, indices, 2))
+        logs[cls] = (folder / "logs" / "metrics.csv").read_text()
+    assert "val_acc" in logs[ActionPrediction] and logs[ActionPrediction].count("\n") > 3
+    assert logs[ActionPrediction] == logs[_LoggedEveryStep]
+
+
+def test_foreach_adam_is_the_per_tensor_loop_bit_for_bit(workspace):
+    """Both modules' optimizers run Adam's foreach update, which must equal torch's CPU default."""
+    config, ds = workspace
+    module = _module(config, ds, "pf")
+    reference = copy.deepcopy(module)
+    fast = module.configure_optimizers()
+    assert fast.defaults["foreach"] is True
+    reference_params = dict(reference.named_parameters())
+    names = {id(p): n for n, p in module.named_parameters()}
+    slow = torch.optim.Adam([{**g, "params": [reference_params[names[id(p)]] for p in g["params"]]} for g in fast.param_groups],
+                            **{**fast.defaults, "foreach": False})
+    batch = ds.collate(list(range(len(ds))))
+    initial = {n: p.detach().clone() for n, p in module.named_parameters()}
+    for _ in range(5):
+        for m, optimizer in ((module, fast), (reference, slow)):
+            optimizer.zero_grad()
+            F.cross_entropy(m(batch)[0], batch.y).backward()
+            optimizer.step()
+    assert all(torch.equal(p, reference_params[n]) for n, p in module.named_parameters())
+    assert not all(torch.equal(p, initial[n]) for n, p in module.named_parameters()), "the steps must move the weights"

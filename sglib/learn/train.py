@@ -80,7 +80,44 @@ class _SequenceBatchTransfer:
         return super().transfer_batch_to_device(batch, device, dataloader_idx)
 
 
-class ContrastivePretraining(_SequenceBatchTransfer, pl.LightningModule):
+class _EpochMeans:
+    """Epoch means of per-batch values, logged once per epoch.
+
+    The same numbers as ``self.log(..., on_epoch=True)`` in every step (Lightning's mean: a
+    float32 sum of value x batch size over the epoch, divided by the number of sequences),
+    without its per-call cost: each such call walks Lightning's result collection (~2 ms, about
+    a tenth of a downstream run). Under DDP each process's mean is averaged (``sync_dist``),
+    the global mean for the equal shards of a distributed sampler.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._epoch_sums: dict[str, tuple[torch.Tensor, int]] = {}
+
+    def add_to_epoch_mean(self, name: str, value: torch.Tensor, batch_size: int) -> None:
+        total, count = self._epoch_sums.get(name, (torch.zeros((), dtype=torch.float32), 0))
+        self._epoch_sums[name] = (total + value.detach() * batch_size, count + batch_size)
+
+    def log_epoch_means(self, prefix: str) -> None:
+        """Log and reset the means whose names start with ``prefix`` (``train_`` or ``val_``)."""
+        for name in [n for n in self._epoch_sums if n.startswith(prefix)]:
+            total, count = self._epoch_sums.pop(name)
+            self.log(name, total / count, prog_bar=name.endswith("_loss"), batch_size=1, sync_dist=True)
+
+    def on_train_epoch_start(self):  # nothing left over from steps that ended no epoch (lr_find)
+        self._epoch_sums = {n: v for n, v in self._epoch_sums.items() if not n.startswith("train_")}
+
+    def on_validation_epoch_start(self):
+        self._epoch_sums = {n: v for n, v in self._epoch_sums.items() if not n.startswith("val_")}
+
+    def on_train_epoch_end(self):
+        self.log_epoch_means("train_")
+
+    def on_validation_epoch_end(self):
+        self.log_epoch_means("val_")
+
+
+class ContrastivePretraining(_SequenceBatchTransfer, _EpochMeans, pl.LightningModule):
     """Eq. 1: argmin over theta, phi of L_con(p_phi(f_theta(G~1)), p_phi(f_theta(G~2)))."""
 
     def __init__(self, in_channels: int, num_relations: int, model: dict, pretrain: dict, seed: int = 0):
@@ -107,19 +144,18 @@ class ContrastivePretraining(_SequenceBatchTransfer, pl.LightningModule):
 
     def training_step(self, batch, batch_idx):
         loss = self.contrastive_loss(batch, _views_generator(self.hparams.seed, self.global_step, self.global_rank))
-        self.log("train_loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
+        self.add_to_epoch_mean("train_loss", loss, batch.num_sequences)
         return loss
 
     def validation_step(self, batch, batch_idx):
         generator = _views_generator(self.hparams.seed, _VALIDATION_STREAM + batch_idx, self.global_rank)
-        loss = self.contrastive_loss(batch, generator)
-        self.log("val_loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
+        self.add_to_epoch_mean("val_loss", self.contrastive_loss(batch, generator), batch.num_sequences)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.lr, weight_decay=self.hparams.pretrain["weight_decay"])
+        return torch.optim.Adam(self.parameters(), lr=self.lr, weight_decay=self.hparams.pretrain["weight_decay"], foreach=True)
 
 
-class ActionPrediction(_SequenceBatchTransfer, pl.LightningModule):
+class ActionPrediction(_SequenceBatchTransfer, _EpochMeans, pl.LightningModule):
     """Eq. 2: argmin over theta*, psi of L_sup(q_psi(f_theta*(G)), y), cross-entropy."""
 
     def __init__(
@@ -166,32 +202,38 @@ class ActionPrediction(_SequenceBatchTransfer, pl.LightningModule):
             )
         logits, _ = self(batch)
         loss = F.cross_entropy(logits, batch.y)
-        self.log("train_loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
+        self.add_to_epoch_mean("train_loss", loss, batch.num_sequences)
         return loss
 
     def validation_step(self, batch, batch_idx):
         logits, _ = self(batch)
-        self.log("val_loss", F.cross_entropy(logits, batch.y), on_epoch=True, prog_bar=True, batch_size=batch.num_sequences, sync_dist=True)
-        self.log("val_acc", (logits.argmax(1) == batch.y).float().mean(), on_epoch=True, batch_size=batch.num_sequences, sync_dist=True)
+        self.add_to_epoch_mean("val_loss", F.cross_entropy(logits, batch.y), batch.num_sequences)
+        self.add_to_epoch_mean("val_acc", (logits.argmax(1) == batch.y).float().mean(), batch.num_sequences)
         self._validation.append((batch.y, logits.argmax(1)))
 
     def on_validation_epoch_start(self):
+        super().on_validation_epoch_start()
         self._validation = []
 
     def on_validation_epoch_end(self):
         """Weighted F1 of the epoch's validation predictions (the table's metric), logged per
         epoch so that a run's stability over its last epochs can be reported."""
+        super().on_validation_epoch_end()
         if self._validation:
             y, pred = (torch.cat(part).cpu().numpy() for part in zip(*self._validation))
             self.log("val_weighted_f1", f1_scores(y, pred, self.hparams.num_classes)["weighted_f1"])
 
     def configure_optimizers(self):
-        """Adam; ``encoder_lr`` (PF) gives the pretrained encoder its own, smaller rate."""
+        """Adam; ``encoder_lr`` (PF) gives the pretrained encoder its own, smaller rate.
+
+        ``foreach``: one pass of each update over all tensors, with the same arithmetic as the
+        per-tensor loop that is torch's default on CPU (bit for bit), in a fraction of the time.
+        """
         decoder = list(self.decoder.parameters())
         encoder = [p for p in self.encoder.parameters() if p.requires_grad]
         encoder_lr = self.hparams.encoder_lr or self.lr
         groups = [{"params": decoder, "lr": self.lr}] + ([{"params": encoder, "lr": encoder_lr}] if encoder else [])
-        return torch.optim.Adam(groups, lr=self.lr, weight_decay=self.hparams.weight_decay)
+        return torch.optim.Adam(groups, lr=self.lr, weight_decay=self.hparams.weight_decay, foreach=True)
 
 
 def device_options(trainer: TrainerConfig) -> dict:
