@@ -16,6 +16,7 @@ from sglib.core.config import ModelConfig
 from sglib.data.batch import SequenceBatch
 from sglib.learn.train import ActionPrediction
 from sglib.models.encoder import split_sequences
+from star_batches import star_batch
 
 FEATURES = 6
 CAUSE = 0  # feature column that marks a cause node
@@ -41,17 +42,7 @@ def scenes(seed: int, windows: int = 30, seq_len: int = 3) -> tuple[SequenceBatc
                 cause.append(bool(feature[CAUSE]))
                 edges += [(base, base + i), (base + i, base)]
                 types += [p, p]
-    batch = SequenceBatch(
-        x=torch.tensor(np.array(xs), dtype=torch.float32),
-        edge_index=torch.tensor(edges, dtype=torch.long).T.reshape(2, -1),
-        edge_type=torch.tensor(types, dtype=torch.long),
-        batch=torch.tensor(graph),
-        is_ego=torch.tensor(ego),
-        proximity=torch.tensor(prox),
-        num_sequences=windows,
-        seq_len=seq_len,
-        y=torch.ones(windows, dtype=torch.long),
-    )
+    batch = star_batch(xs, graph, ego, prox, edges, types, windows, seq_len)
     batch.validate()
     return batch, torch.tensor(cause)
 

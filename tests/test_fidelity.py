@@ -15,6 +15,7 @@ from sglib.runs import experiments, explanation_report, results
 from sglib.analysis import fidelity
 from sglib.data.batch import SequenceBatch
 from sglib.learn.metrics import f1_scores
+from star_batches import star_batch
 
 NUM_AGENTS = 10  # agent columns of the node features (ROAD's reduced agent classes)
 CAR = 1
@@ -37,17 +38,7 @@ def make_batch(agent_classes: list[list[list[int]]], proximity_seed: int = 0) ->
                 graph.append(g), ego.append(False), prox.append(p)
                 edges += [(base, base + i), (base + i, base)]
                 types += [p, p]
-    return SequenceBatch(
-        x=torch.tensor(np.array(xs), dtype=torch.float32),
-        edge_index=torch.tensor(edges, dtype=torch.long).T.reshape(2, -1),
-        edge_type=torch.tensor(types, dtype=torch.long),
-        batch=torch.tensor(graph),
-        is_ego=torch.tensor(ego),
-        proximity=torch.tensor(prox),
-        num_sequences=len(agent_classes),
-        seq_len=seq_len,
-        y=torch.ones(len(agent_classes), dtype=torch.long),
-    )
+    return star_batch(xs, graph, ego, prox, edges, types, len(agent_classes), seq_len)
 
 
 def random_scenes(seed: int, sequences: int = 40, seq_len: int = 4) -> SequenceBatch:

@@ -11,7 +11,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-import torch
 
 from sglib.report import figures
 from sglib.report.figures import MIN_FONT, MODE_COLOURS

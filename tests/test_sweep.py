@@ -31,7 +31,7 @@ def workspace(fixture_workspace):
 
 def test_sweep_trains_trials_and_resumes(workspace, tmp_path):
     config, dataset = workspace
-    study = sweep.run_sweep(config, dataset, trials=2, study_name="t")
+    sweep.run_sweep(config, dataset, trials=2, study_name="t")
     db = tmp_path / "results" / "sweeps" / "t.db"
     assert db.is_file()
     stored = optuna.load_study(study_name="t", storage=f"sqlite:///{db}")
