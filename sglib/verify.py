@@ -4,6 +4,7 @@ byte for byte; one verdict line per file, non-zero exit status on any difference
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -37,6 +38,23 @@ def compare(fresh: Path, committed: Path, files: list[str], log=print) -> bool:
     return same
 
 
+def cpu_hint(committed_environment: Path) -> str | None:
+    """One line when the committed run was made on another kind of CPU (or does not say),
+    the usual reason for differences: float rounding follows the CPU's kernels."""
+    from sglib.runs.results import cpu_kind
+
+    here = cpu_kind()
+    try:
+        there = json.loads(committed_environment.read_text()).get("cpu")
+    except (OSError, ValueError):
+        there = None
+    if there == here:
+        return None
+    made = f"{there['model']} (torch {there['torch_capability']})" if there else "a CPU it does not record"
+    return (f"verify: the committed runs were made on {made}, this machine is {here['model']} "
+            f"(torch {here['torch_capability']}); runs are byte-identical only on one kind of CPU")
+
+
 def verify(profile: str = "paper", *, committed: Path | None = None, road_root: str | None = None,
            config: Config | None = None, log=print) -> int:
     """Retrain and compare; returns 0 when every file matches, 1 otherwise."""
@@ -63,4 +81,7 @@ def verify(profile: str = "paper", *, committed: Path | None = None, road_root: 
                 os.environ[k] = v
         shutil.rmtree(scratch, ignore_errors=True)
     log("verify: " + ("all files identical" if same else f"differences against {committed}"))
+    hint = None if same else cpu_hint(committed / runs["pretrain"] / "environment.json")
+    if hint:
+        log(hint)
     return 0 if same else 1

@@ -132,6 +132,7 @@ def test_runs_are_cached_and_deterministic(workspace):
         assert (results.run_dir(runs["pf"]) / name).is_file()
     env = json.loads((results.run_dir(runs["pf"]) / "environment.json").read_text())
     assert env["seed"] == config.seed and env["packages"]["torch"].startswith("2.13.0")
+    assert env["cpu"] == results.cpu_kind(), "a run records the CPU kind it was made on"
 
 
 def test_umap_maps_only_for_the_papers_runs(workspace):

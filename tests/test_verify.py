@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 
 from sglib import verify as verify_mod
@@ -42,3 +43,16 @@ def test_verify_identical_and_tampered(fixture_workspace, tmp_path):
     shutil.rmtree(paths.results_dir(config) / runs["url"])
     rows = {r["run"]: r for r in status(paths.results_dir(config), "smoke", config)}
     assert rows["url"]["state"] == "missing"
+
+
+def test_verify_names_the_cpu_of_the_committed_runs(tmp_path):
+    env = tmp_path / "environment.json"
+    here = results.cpu_kind()
+    assert here["torch_capability"] and here["model"]
+    env.write_text(json.dumps({"cpu": here}))
+    assert verify_mod.cpu_hint(env) is None
+    env.write_text(json.dumps({"cpu": {"model": "Other CPU", "torch_capability": "AVX512"}}))
+    hint = verify_mod.cpu_hint(env)
+    assert "Other CPU (torch AVX512)" in hint and here["model"] in hint
+    env.write_text(json.dumps({"seed": 0}))
+    assert "does not record" in verify_mod.cpu_hint(env)

@@ -174,6 +174,20 @@ def git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
+def cpu_kind() -> dict:
+    """The CPU model and the instruction set torch dispatches its kernels to: runs are
+    bit-identical only on one kind (README, Determinism)."""
+    import torch
+
+    model = platform.processor() or platform.machine()
+    try:
+        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                     if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"model": model, "torch_capability": torch.backends.cpu.get_cpu_capability()}
+
+
 def environment(seed: int) -> dict:
     versions = {}
     for package in PACKAGES:
@@ -185,6 +199,7 @@ def environment(seed: int) -> dict:
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "packages": versions,
+        "cpu": cpu_kind(),
         "seed": seed,
         "git_commit": git_commit(),
     }
