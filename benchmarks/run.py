@@ -209,8 +209,10 @@ def main(argv=None) -> int:
     context = multiprocessing.get_context("spawn")
     from importlib import metadata
 
+    from sglib.runs.results import cpu_kind
+
     out = {
-        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
+        "machine": {"platform": platform.platform(), "cpu": cpu_kind(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
         "versions": {p: metadata.version(p) for p in ("torch", "torch-geometric", "pytorch-lightning", "numpy", "joblib")},
         "profile": args.profile,
         "rounds": args.rounds,
