@@ -196,6 +196,8 @@ def test_epoch_means_are_lightnings_on_epoch_means(workspace, tmp_path):
 def test_foreach_adam_is_the_per_tensor_loop_bit_for_bit(workspace):
     """Both modules' optimizers run Adam's foreach update, which must equal torch's CPU default."""
     config, ds = workspace
+    pretraining = ContrastivePretraining(ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain))
+    assert pretraining.configure_optimizers().defaults["foreach"] is True
     module = _module(config, ds, "pf")
     reference = copy.deepcopy(module)
     fast = module.configure_optimizers()
