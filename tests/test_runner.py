@@ -3,6 +3,9 @@ cached runs are skipped, and progress is reported."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 
 from sglib.runs import results
@@ -51,3 +54,14 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path, monkeypat
             run_jobs(jobs, workers=1)
         saved[backend] = (folder / "baseline_no_aug" / "predictions.npz").read_bytes()
     assert saved["loky"] == saved["dask"]
+
+
+def test_reading_cached_runs_does_not_import_lightning():
+    """Lightning takes ~5 s to import and only training needs it: the modules that plan, key and
+    read runs (what every notebook and ``sglib status`` import) leave it to sglib.runs.fit and
+    sglib.runs.sweep_trial, which import it when a run trains."""
+    readers = ("plan", "status", "experiments", "studies", "headline", "ssl_map", "sweep", "results")
+    code = (f"import sys; import {', '.join('sglib.runs.' + m for m in readers)}; "
+            "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.train') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

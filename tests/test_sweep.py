@@ -15,7 +15,7 @@ import torch
 from sglib.core import paths
 from sglib.runs import results
 from sglib import cli
-from sglib.runs import sweep
+from sglib.runs import sweep, sweep_trial
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.core.errors import InputError
@@ -80,7 +80,7 @@ def test_pruning_callback_reports_and_stops():
 
     for prune in (False, True):
         trial = Trial(prune)
-        callback = sweep.ValLossPruning(trial)
+        callback = sweep_trial.ValLossPruning(trial)
         trainer = SimpleNamespace(sanity_checking=False, current_epoch=3, should_stop=False,
                                   callback_metrics={"val_loss": torch.tensor(1.5), "train_loss": torch.tensor(2.0)})
         callback.on_validation_end(trainer, None)

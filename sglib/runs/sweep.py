@@ -10,24 +10,19 @@ Each trial trains into its own run folder, ``<results>/sweeps/<study>/trial-NNN`
 the main pretraining run is never touched. The study lives in a database: SQLite at
 ``<results>/sweeps/<study>.db`` by default, or any URL Optuna's RDB storage takes
 (several workers can share one, docs/distributed.md). After every trial the results
-table is rewritten atomically beside it as ``<study>.csv`` and ``<study>.json``.
+table is rewritten atomically beside it as ``<study>.csv`` and ``<study>.json``. A trial
+itself trains in :mod:`sglib.runs.sweep_trial`.
 """
 
 from __future__ import annotations
 
 import re
-import shutil
-import time
-from dataclasses import asdict
 from pathlib import Path
 
 import optuna
 import pandas as pd
-import pytorch_lightning as pl
-import torch
 
 from sglib.core import paths
-from sglib.runs import results
 from sglib.core.atomic import write_text
 from sglib.core.config import Config, stable_hash
 from sglib.core.errors import InputError
@@ -67,59 +62,6 @@ def default_storage(study_name: str) -> str:
 
 def trial_run_name(study_name: str, number: int) -> str:
     return f"sweeps/{study_name}/trial-{number:03d}"
-
-
-class ValLossPruning(pl.Callback):
-    """Report each epoch's ``val_loss`` to the trial; stop training when the pruner says so."""
-
-    def __init__(self, trial: optuna.Trial):
-        self.trial = trial
-        self.pruned_at: int | None = None
-        self.history: list[dict] = []
-
-    def on_validation_end(self, trainer, pl_module):
-        value = trainer.callback_metrics.get("val_loss")
-        if trainer.sanity_checking or value is None:
-            return
-        self.trial.report(float(value), trainer.current_epoch)
-        if self.trial.should_prune():
-            self.pruned_at = trainer.current_epoch
-            trainer.should_stop = True
-
-    def on_train_epoch_end(self, trainer, pl_module):
-        metrics = trainer.callback_metrics
-        self.history.append({"epoch": trainer.current_epoch, **{k: float(metrics[k]) for k in ("train_loss", "val_loss") if k in metrics}})
-
-
-def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
-    """Pretrain (Eq. 1) with ``config`` into the trial's run folder; the last epoch's
-    validation loss, or :class:`optuna.TrialPruned` when the pruner stopped it."""
-    from sglib.data.dataset import split_indices
-    from sglib.data.datamodule import WindowDataModule
-    from sglib.learn.train import ContrastivePretraining, make_trainer
-
-    name = trial_run_name(trial.study.study_name, trial.number)
-    trial.set_user_attr("run", name)
-    train, val = split_indices(config, dataset)
-    key = stable_hash({"dataset": dataset.key, "config": config.to_dict()})
-    folder = results.start_run(name, key, {**config.to_dict(), "study": trial.study.study_name, "trial": trial.number})
-    pl.seed_everything(config.seed, workers=True, verbose=False)
-    torch.set_num_threads(config.trainer.num_threads)
-    p = config.pretrain
-    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
-    trainer = make_trainer(config, folder, p.epochs)
-    pruning = ValLossPruning(trial)
-    trainer.callbacks.append(pruning)
-    started = time.perf_counter()
-    trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
-    if pruning.pruned_at is not None:  # a pruned trial keeps no run folder: its staging folder goes
-        shutil.rmtree(folder, ignore_errors=True)
-        raise optuna.TrialPruned(f"val_loss above the median at epoch {pruning.pruned_at}")
-    value = pruning.history[-1]["val_loss"]
-    metrics = {"kind": "sweep_trial", "study": trial.study.study_name, "trial": trial.number, "params": trial.params,
-               "final_val_loss": value, "seconds": time.perf_counter() - started, "history": pruning.history}
-    results.finish_run(folder, metrics, config.seed)
-    return value
 
 
 def _existing_trials(storage: str, study_name: str) -> int:
@@ -208,6 +150,7 @@ def run_sweep(
 ) -> optuna.Study:
     """Run ``trials`` more trials (or until ``timeout`` seconds) of the pretraining sweep."""
     from sglib.data.dataset import split_indices
+    from sglib.runs import sweep_trial  # Lightning, only when trials train (sglib.runs.sweep_trial)
 
     val = split_indices(config, dataset)[1]
     if len(val) < 2:
@@ -215,7 +158,7 @@ def run_sweep(
     study = open_study(config, dataset, storage=storage, study_name=study_name, sampler_seed=sampler_seed)
     try:
         study.optimize(
-            lambda trial: train_trial(config.override(**suggest(trial)), dataset, trial),
+            lambda trial: sweep_trial.train_trial(config.override(**suggest(trial)), dataset, trial),
             n_trials=trials,
             timeout=timeout,
             callbacks=[lambda study, trial: write_table(study)],

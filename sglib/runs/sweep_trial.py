@@ -1,0 +1,73 @@
+"""One trial of the pretraining sweep (:mod:`sglib.runs.sweep`): Eq. 1 trained with Lightning,
+reporting each epoch's validation InfoNCE to Optuna's pruner.
+
+A module of its own because Lightning takes ~5 s to import: :func:`sglib.runs.sweep.run_sweep`
+imports it when trials train, so reading a finished study (notebook 14, ``sglib status``)
+does not.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import asdict
+
+import optuna
+import pytorch_lightning as pl
+import torch
+
+from sglib.core.config import Config, stable_hash
+from sglib.data.dataset import split_indices
+from sglib.data.datamodule import WindowDataModule
+from sglib.learn.train import ContrastivePretraining, make_trainer
+from sglib.runs import results
+from sglib.runs.sweep import trial_run_name
+
+
+class ValLossPruning(pl.Callback):
+    """Report each epoch's ``val_loss`` to the trial; stop training when the pruner says so."""
+
+    def __init__(self, trial: optuna.Trial):
+        self.trial = trial
+        self.pruned_at: int | None = None
+        self.history: list[dict] = []
+
+    def on_validation_end(self, trainer, pl_module):
+        value = trainer.callback_metrics.get("val_loss")
+        if trainer.sanity_checking or value is None:
+            return
+        self.trial.report(float(value), trainer.current_epoch)
+        if self.trial.should_prune():
+            self.pruned_at = trainer.current_epoch
+            trainer.should_stop = True
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        metrics = trainer.callback_metrics
+        self.history.append({"epoch": trainer.current_epoch, **{k: float(metrics[k]) for k in ("train_loss", "val_loss") if k in metrics}})
+
+
+def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
+    """Pretrain (Eq. 1) with ``config`` into the trial's run folder; the last epoch's
+    validation loss, or :class:`optuna.TrialPruned` when the pruner stopped it."""
+    name = trial_run_name(trial.study.study_name, trial.number)
+    trial.set_user_attr("run", name)
+    train, val = split_indices(config, dataset)
+    key = stable_hash({"dataset": dataset.key, "config": config.to_dict()})
+    folder = results.start_run(name, key, {**config.to_dict(), "study": trial.study.study_name, "trial": trial.number})
+    pl.seed_everything(config.seed, workers=True, verbose=False)
+    torch.set_num_threads(config.trainer.num_threads)
+    p = config.pretrain
+    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
+    trainer = make_trainer(config, folder, p.epochs)
+    pruning = ValLossPruning(trial)
+    trainer.callbacks.append(pruning)
+    started = time.perf_counter()
+    trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
+    if pruning.pruned_at is not None:  # a pruned trial keeps no run folder: its staging folder goes
+        shutil.rmtree(folder, ignore_errors=True)
+        raise optuna.TrialPruned(f"val_loss above the median at epoch {pruning.pruned_at}")
+    value = pruning.history[-1]["val_loss"]
+    metrics = {"kind": "sweep_trial", "study": trial.study.study_name, "trial": trial.number, "params": trial.params,
+               "final_val_loss": value, "seconds": time.perf_counter() - started, "history": pruning.history}
+    results.finish_run(folder, metrics, config.seed)
+    return value
