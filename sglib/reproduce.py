@@ -2,8 +2,9 @@
 
 First every run the chosen notebooks use and that is missing or stale (every run with
 ``force``) is trained on one pool (:func:`sglib.runs.plan.train_notebook_runs`); the
-notebooks then find their runs cached and tabulate and plot, notebook 01 (which builds the
-dataset) first and the others two at a time (one lane per worker, SGLIB_WORKERS). Each
+notebooks then find their runs cached and tabulate and plot, two at a time (one lane per
+worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for it, except those
+that read saved runs only, which run beside it. Each
 notebook runs with kernel python3 and the repository root as working directory; executed
 copies go to ``build/notebooks/<profile>/``. One progress line per notebook; the first
 failing notebook stops the run and names its failing cell. Parameters a notebook does not declare in its
@@ -64,12 +65,31 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
         raise InputError(f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} (declared: {', '.join(sorted(declared))})")
 
 
-#: Notebooks that run alone, before the others start: 01 builds the dataset they all read.
-RUNS_ALONE = ("01",)
+#: The notebook that builds the dataset the others read: it starts first.
+BUILDS_DATASET = ("01",)
+#: Notebooks that read saved runs only, never the dataset: they run beside notebook 01 (its
+#: pools leave a core idle between phases) instead of waiting for it. Listing one wrongly
+#: costs time only: it would build the dataset beside 01, and concurrent builds are safe
+#: (:func:`sglib.synth.build.ensure_dataset`, atomic cache files).
+READS_RUNS_ONLY = ("06", "07", "12", "16")
 #: The longest of the others when their explanations are not cached yet (15 and 09 explain
 #: every validation window: about 70 s and 35 s, against 3-22 s for the rest), started first
 #: so that the lanes finish together.
 STARTS_FIRST = ("15", "09")
+
+
+def _number(notebook: Path) -> str:
+    return notebook.stem.split("_", 1)[0]
+
+
+def execution_order(chosen: list[Path]) -> list[Path]:
+    """The order notebooks start in: :data:`BUILDS_DATASET`, then :data:`READS_RUNS_ONLY`,
+    then :data:`STARTS_FIRST`, then the rest, each group in notebook order."""
+    def group(notebook: Path) -> int:
+        number = _number(notebook)
+        return next(i for i, names in enumerate((BUILDS_DATASET, READS_RUNS_ONLY, STARTS_FIRST, (number,))) if number in names)
+
+    return sorted(chosen, key=group)
 
 
 def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:
@@ -119,10 +139,10 @@ def run(
     lanes: int | None = None,
     log=print,
 ) -> list[tuple[str, float]]:
-    """Train the runs the selected notebooks use, then execute the notebooks: those of
-    :data:`RUNS_ALONE` first, the others ``lanes`` at a time (default: the runner's workers;
-    they only read cached runs, so their order does not matter: :data:`STARTS_FIRST` go
-    first). Returns (name, seconds) per notebook in notebook order; the first failure stops the run (no new notebook starts)."""
+    """Train the runs the selected notebooks use, then execute the notebooks ``lanes`` at a
+    time (default: the runner's workers) in :func:`execution_order`; one that reads the dataset
+    starts once :data:`BUILDS_DATASET` finished (they only read cached runs, so their order
+    does not matter otherwise). Returns (name, seconds) per notebook in notebook order; the first failure stops the run (no new notebook starts)."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -138,7 +158,7 @@ def run(
     out_dir = paths.build_dir() / "notebooks" / label
     out_dir.mkdir(parents=True, exist_ok=True)
     total = time.perf_counter()
-    trained = plan.train_notebook_runs(session.setup(profile, road_root), [p.stem.split("_", 1)[0] for p in chosen], force=force)
+    trained = plan.train_notebook_runs(session.setup(profile, road_root), [_number(p) for p in chosen], force=force)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
     seconds: dict[Path, float] = {}
@@ -152,22 +172,24 @@ def run(
     def arguments(notebook: Path) -> tuple:
         return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
 
-    alone = [p for p in chosen if p.stem.split("_", 1)[0] in RUNS_ALONE]
-    for notebook in alone:
-        finished(notebook, _execute(*arguments(notebook)))
-    rest = [p for p in chosen if p not in alone]
-    lanes = min(lanes or default_workers(), len(rest))
+    waiting = execution_order(chosen)
+    building = [p for p in chosen if _number(p) in BUILDS_DATASET]
+
+    def ready(notebook: Path) -> bool:  # the dataset is built, or the notebook does not read it
+        return notebook in building or _number(notebook) in READS_RUNS_ONLY or all(p in seconds for p in building)
+
+    lanes = min(lanes or default_workers(), len(chosen))
     if lanes <= 1:
-        for notebook in rest:
+        for notebook in waiting:
             finished(notebook, _execute(*arguments(notebook)))
-    elif rest:
+    elif waiting:
         with ProcessPoolExecutor(lanes, mp_context=multiprocessing.get_context("spawn")) as pool:
-            waiting = sorted(rest, key=lambda p: p.stem.split("_", 1)[0] not in STARTS_FIRST)  # stable: else in order
             running = {}
             try:
                 while waiting or running:
-                    while waiting and len(running) < lanes:
-                        notebook = waiting.pop(0)
+                    startable = [p for p in waiting if ready(p)]
+                    for notebook in startable[: lanes - len(running)]:
+                        waiting.remove(notebook)
                         running[pool.submit(_execute, *arguments(notebook))] = notebook
                     done, _ = wait(running, return_when=FIRST_COMPLETED)
                     for future in sorted(done, key=lambda f: running[f].name):

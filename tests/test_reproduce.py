@@ -81,3 +81,25 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
     assert not marker.exists()
     assert main(["reproduce", "--profile", "smoke"]) == 1
     assert "01_fails.ipynb failed in cell" in capsys.readouterr().err
+
+
+def test_notebooks_that_read_runs_only_run_beside_the_dataset_build(notebook_dir, tmp_path, monkeypatch):
+    """A READS_RUNS_ONLY notebook starts while notebook 01 still runs; the others wait for 01."""
+    monkeypatch.setattr(reproduce, "READS_RUNS_ONLY", ("03",))
+    beside, built = tmp_path / "03-started", tmp_path / "01-done"
+    _notebook(notebook_dir / "01_build.ipynb",
+              f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(beside)!r}).exists(): break\n    time.sleep(0.1)\n"
+              f"pathlib.Path({str(built)!r}).write_text(str(pathlib.Path({str(beside)!r}).exists()))")
+    _notebook(notebook_dir / "02_reads_data.ipynb", f"assert open({str(built)!r}).read() == 'True'")
+    _notebook(notebook_dir / "03_reads_runs.ipynb", f"open({str(beside)!r}, 'w')")
+    assert [p.stem for p in reproduce.execution_order(reproduce.select())] == ["01_build", "03_reads_runs", "02_reads_data"]
+    reproduce.run("smoke", lanes=2, log=lambda _: None)
+    assert built.read_text() == "True"
+
+
+def test_notebooks_that_read_runs_only_do_not_load_the_dataset():
+    """What READS_RUNS_ONLY promises, for the repository's notebooks: no call that loads or
+    locates the dataset."""
+    for notebook in reproduce.select(only=list(reproduce.READS_RUNS_ONLY)):
+        source = "\n".join("".join(c["source"]) for c in json.loads(notebook.read_text())["cells"] if c["cell_type"] == "code")
+        assert not any(call in source for call in ("load_sequences", "load_annotations", "dataset_location", "dataset_root")), notebook.name
