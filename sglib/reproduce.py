@@ -71,7 +71,7 @@ BUILDS_DATASET = ("01",)
 #: pools leave a core idle between phases) instead of waiting for it. Listing one wrongly
 #: costs time only: it would build the dataset beside 01, and concurrent builds are safe
 #: (:func:`sglib.synth.build.ensure_dataset`, atomic cache files).
-READS_RUNS_ONLY = ("06", "07", "12", "16")
+READS_RUNS_ONLY = ("06", "07", "11", "12", "16")
 #: The longest of the others when their explanations are not cached yet (15 and 09 explain
 #: every validation window: about 70 s and 35 s, against 3-22 s for the rest), started first
 #: so that the lanes finish together.
