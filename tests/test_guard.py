@@ -101,3 +101,32 @@ def test_sweep_retrieve_and_a_notebook_on_the_fixture_leave_committed_results_un
     assert cli.main(["retrieve", "--run", "pf", "--query", "0", "--k", "1", "--road-root", str(road_copy), "--profile", "smoke"]) == 0
     assert {name: _tree(paths.REPO_ROOT / name) for name in committed} == committed
     assert (routed / "build" / "road-smoke" / "results" / "pf" / "metrics.json").is_file()
+
+
+def test_committed_results_are_trained_from_committed_code_only(routed, monkeypatch):
+    """A run into paper_results/ is refused while the code runs depend on has uncommitted
+    changes (here in a scratch checkout standing in for the repository); a clean tree or a
+    change outside those stages lets it start."""
+    import subprocess
+
+    from sglib.runs import results
+
+    checkout = routed / "checkout"
+    (checkout / "sglib" / "learn").mkdir(parents=True)
+    (checkout / "sglib" / "report").mkdir()
+    (checkout / "sglib" / "learn" / "train.py").write_text("x = 1\n")
+    (checkout / "sglib" / "report" / "tables.py").write_text("y = 1\n")
+    git = ["git", "-C", str(checkout), "-c", "user.name=t", "-c", "user.email=t@t"]
+    for command in (["init", "-q"], ["add", "-A"], ["commit", "-qm", "base"]):
+        subprocess.run(git + command, check=True)
+    monkeypatch.setattr(paths, "REPO_ROOT", checkout)
+    config = profile_config("paper").to_dict()
+    (checkout / "sglib" / "report" / "tables.py").write_text("y = 2\n")  # no run depends on it
+    assert results.uncommitted_code() == []
+    assert results.start_run("pretrain", "key", config).parent == checkout / "paper_results"
+    (checkout / "sglib" / "learn" / "train.py").write_text("x = 2\n")
+    assert results.uncommitted_code() == ["sglib/learn/train.py"]
+    with pytest.raises(paths.OutputGuardError, match="sglib/learn/train.py changed: commit first"):
+        results.start_run("pretrain", "key", config)
+    monkeypatch.setenv("SGLIB_RESULTS", str(routed / "elsewhere"))
+    assert results.start_run("pretrain", "key", config).parent == routed / "elsewhere"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sglib.core.stats import paired_difference, pooled_paired_difference
-from sglib.learn.metrics import f1_scores
+from sglib.learn.metrics import f1_scores, weighted_f1_rows
 
 
 def accuracy(y_true, y_pred) -> float:
@@ -90,3 +90,23 @@ def test_bad_runs_are_rejected():
         pooled_paired_difference(accuracy, [])
     with pytest.raises(ValueError):
         paired_difference(accuracy, np.zeros(3), np.zeros(3), np.zeros(4))
+
+
+def test_weighted_f1_rows_is_f1_scores_bit_for_bit():
+    """Every row of a bootstrap's (n_boot, n) samples, skewed classes and classes never seen or
+    never predicted included, gives exactly f1_scores' weighted F1."""
+    rng = np.random.default_rng(3)
+    for n in (1, 7, 250):
+        y = rng.choice(7, size=n, p=[0.6, 0.25, 0.1, 0.03, 0.02, 0.0, 0.0])
+        pred = np.where(rng.random(n) < 0.7, y, rng.integers(0, 6, n))
+        samples = rng.integers(0, n, size=(300, n))
+        expected = [f1_scores(y[i], pred[i], 7)["weighted_f1"] for i in samples]
+        assert np.array_equal(weighted_f1_rows(y[samples], pred[samples], 7), expected)
+
+
+def test_the_rows_metric_gives_the_same_bootstrap():
+    runs = [predictions(300, 0.1, 0.2, seed) for seed in (0, 1)]
+    rows = pooled_paired_difference(weighted_f1, runs, n_boot=300, seed=4,
+                                    metric_rows=lambda y, p: weighted_f1_rows(y, p, 4))
+    assert rows == pooled_paired_difference(weighted_f1, runs, n_boot=300, seed=4)
+

@@ -73,6 +73,11 @@ def _output_dir(env: str, kind: str, config) -> Path:
     return folder
 
 
+def committed_results_dir() -> Path:
+    """paper_results/ of the checkout: the results only the canonical run writes."""
+    return REPO_ROOT / _CANONICAL["SGLIB_RESULTS"]
+
+
 def results_dir(config=None) -> Path:
     """Trained runs and tables: paper_results/ for the canonical run, else
     build/<label>/results. Env: SGLIB_RESULTS. ``config``: route by it instead of the process route."""

@@ -44,11 +44,13 @@ def paired_difference(metric, y_true, pred_a, pred_b, n_boot: int = BOOTSTRAP, s
 
 
 def pooled_paired_difference(metric, runs, n_boot: int = BOOTSTRAP, seed: int = 0,
-                             confidence: float = CONFIDENCE) -> dict:
+                             confidence: float = CONFIDENCE, metric_rows=None) -> dict:
     """:func:`paired_difference` pooled over runs (e.g. training seeds): ``runs`` is a list of
     ``(y_true, pred_a, pred_b)``; each run is resampled within itself (its own seeded
     generator) and the per-run differences are averaged, per bootstrap sample and for the
-    point estimate (``a`` and ``b`` are the runs' mean metrics)."""
+    point estimate (``a`` and ``b`` are the runs' mean metrics). ``metric_rows``, if given, is
+    ``metric`` over every row of (n_boot, n) arrays at once, with the same numbers (e.g.
+    :func:`sglib.learn.metrics.weighted_f1_rows`): one call per run instead of 2 x n_boot."""
     if not runs:
         raise ValueError("pooled_paired_difference needs at least one (y_true, pred_a, pred_b) run")
     a_values, b_values, boots = [], [], []
@@ -60,7 +62,10 @@ def pooled_paired_difference(metric, runs, n_boot: int = BOOTSTRAP, seed: int = 
         b_values.append(float(metric(y_true, pred_b)))
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), index]))
         samples = rng.integers(0, len(y_true), size=(n_boot, len(y_true)))
-        boots.append([float(metric(y_true[i], pred_a[i])) - float(metric(y_true[i], pred_b[i])) for i in samples])
+        if metric_rows is None:
+            boots.append([float(metric(y_true[i], pred_a[i])) - float(metric(y_true[i], pred_b[i])) for i in samples])
+        else:
+            boots.append(metric_rows(y_true[samples], pred_a[samples]) - metric_rows(y_true[samples], pred_b[samples]))
     pooled = np.mean(np.asarray(boots, dtype=np.float64), axis=0)
     p = 2 * min(float(np.mean(pooled <= 0)), float(np.mean(pooled >= 0)))
     return {"difference": float(np.mean(a_values) - np.mean(b_values)), "ci": interval(pooled, confidence),

@@ -18,16 +18,31 @@ def normalised_confusion(counts: np.ndarray) -> np.ndarray:
     return np.divide(counts, totals, out=np.zeros(counts.shape, dtype=np.float64), where=totals > 0)
 
 
+def _class_f1(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-class F1 (0 where undefined), support and true positives of confusion counts (..., C, C)."""
+    tp = np.diagonal(counts, axis1=-2, axis2=-1).astype(np.float64)
+    support = counts.sum(axis=-1)
+    denom = support + counts.sum(axis=-2)
+    return np.divide(2 * tp, denom, out=np.zeros(tp.shape), where=denom > 0), support, tp
+
+
 def f1_scores(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> dict:
     """Per-class F1 (0 where undefined), support, and F1 weighted by class support."""
-    counts = confusion_matrix(y_true, y_pred, num_classes)
-    tp = np.diag(counts).astype(np.float64)
-    support = counts.sum(axis=1)
-    predicted = counts.sum(axis=0)
-    denom = support + predicted
-    f1 = np.divide(2 * tp, denom, out=np.zeros(num_classes), where=denom > 0)
+    f1, support, tp = _class_f1(confusion_matrix(y_true, y_pred, num_classes))
     weighted = float((f1 * support).sum() / support.sum()) if support.sum() else 0.0
     return {"f1": f1.tolist(), "support": support.tolist(), "weighted_f1": weighted, "accuracy": float(tp.sum() / max(len(y_true), 1))}
+
+
+def weighted_f1_rows(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> np.ndarray:
+    """The weighted F1 of :func:`f1_scores` for every row of (R, n) label arrays at once (the
+    same numbers, bit for bit: e.g. the R samples of a bootstrap, in one call)."""
+    y_true, y_pred = np.asarray(y_true, dtype=np.int64), np.asarray(y_pred, dtype=np.int64)
+    rows = len(y_true)
+    flat = (np.arange(rows)[:, None] * num_classes**2 + y_true * num_classes + y_pred).ravel()
+    counts = np.bincount(flat, minlength=rows * num_classes**2).reshape(rows, num_classes, num_classes)
+    f1, support, _ = _class_f1(counts)
+    total = support.sum(axis=-1)
+    return np.divide((f1 * support).sum(axis=-1), total, out=np.zeros(rows), where=total > 0)
 
 
 def majority_baseline(y_train: np.ndarray, y_val: np.ndarray, num_classes: int) -> dict:

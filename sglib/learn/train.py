@@ -66,6 +66,13 @@ def gather_rows(z: torch.Tensor) -> torch.Tensor:
     return all_gather_single(z.contiguous(), 0, torch.distributed.group.WORLD)
 
 
+def adam(params, lr: float, weight_decay: float) -> torch.optim.Adam:
+    """The optimiser of both training stages (paper, Experimental Setup: Adam). ``foreach``: one
+    pass of each update over all tensors, with the same arithmetic as the per-tensor loop that
+    is torch's default on CPU (bit for bit), in a fraction of the time."""
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, foreach=True)
+
+
 def _views_generator(seed: int, step: int, rank: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(step) * 64 + int(rank))
 
@@ -152,7 +159,7 @@ class ContrastivePretraining(_SequenceBatchTransfer, _EpochMeans, pl.LightningMo
         self.add_to_epoch_mean("val_loss", self.contrastive_loss(batch, generator), batch.num_sequences)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.lr, weight_decay=self.hparams.pretrain["weight_decay"], foreach=True)
+        return adam(self.parameters(), self.lr, self.hparams.pretrain["weight_decay"])
 
 
 class ActionPrediction(_SequenceBatchTransfer, _EpochMeans, pl.LightningModule):
@@ -224,16 +231,12 @@ class ActionPrediction(_SequenceBatchTransfer, _EpochMeans, pl.LightningModule):
             self.log("val_weighted_f1", f1_scores(y, pred, self.hparams.num_classes)["weighted_f1"])
 
     def configure_optimizers(self):
-        """Adam; ``encoder_lr`` (PF) gives the pretrained encoder its own, smaller rate.
-
-        ``foreach``: one pass of each update over all tensors, with the same arithmetic as the
-        per-tensor loop that is torch's default on CPU (bit for bit), in a fraction of the time.
-        """
+        """Adam; ``encoder_lr`` (PF) gives the pretrained encoder its own, smaller rate."""
         decoder = list(self.decoder.parameters())
         encoder = [p for p in self.encoder.parameters() if p.requires_grad]
         encoder_lr = self.hparams.encoder_lr or self.lr
         groups = [{"params": decoder, "lr": self.lr}] + ([{"params": encoder, "lr": encoder_lr}] if encoder else [])
-        return torch.optim.Adam(groups, lr=self.lr, weight_decay=self.hparams.weight_decay, foreach=True)
+        return adam(groups, self.lr, self.hparams.weight_decay)
 
 
 def device_options(trainer: TrainerConfig) -> dict:

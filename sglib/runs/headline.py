@@ -12,6 +12,8 @@ over validation windows within each seed, pooled over seeds
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from sglib.analysis.reference import reference_scores
@@ -19,7 +21,7 @@ from sglib.analysis.transitions import last_frame_actions, transition_masks, tra
 from sglib.core.config import MODES, Config
 from sglib.core.stats import pooled_paired_difference
 from sglib.data.dataset import SequenceDataset, split_indices
-from sglib.learn.metrics import f1_scores
+from sglib.learn.metrics import f1_scores, weighted_f1_rows
 from sglib.runs import results
 
 STABILITY_EPOCHS = 5
@@ -70,7 +72,7 @@ def headline(config: Config, dataset: SequenceDataset, cells: list) -> dict:
     for mode in (m for m in MODES if m != "pf" and m in predictions and "pf" in predictions):
         pairs = list(zip(predictions["pf"], predictions[mode]))
         paired[mode] = {s: pooled_paired_difference(weighted, [(y_val[mask], a["y_pred"][mask], b["y_pred"][mask]) for a, b in pairs],
-                                                    seed=config.seed)
+                                                    seed=config.seed, metric_rows=partial(weighted_f1_rows, num_classes=num_classes))
                         for s, mask in subsets.items() if s != "steady" and mask.any()}
     references = {name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
                   for name, scores in reference_scores(dataset, train, val, config.seed).items()}

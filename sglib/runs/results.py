@@ -24,6 +24,7 @@ from sglib.core import paths
 from sglib.core.atomic import atomic_path, write_json
 from sglib.core.config import MODES, Config, DataConfig, section_from_dict
 from sglib.core.errors import InputError
+from sglib.core.fingerprint import CODE_STAGES
 
 MARKER = "metrics.json"
 PACKAGES = ("torch", "torch-geometric", "pytorch-lightning", "numpy", "umap-learn", "matplotlib", "sglib")
@@ -104,12 +105,32 @@ def is_complete(name: str, key: str, config=None) -> bool:
     return config.get("key") == key and (folder / MARKER).is_file()
 
 
+def uncommitted_code() -> list[str]:
+    """The sources runs depend on (the stages of :data:`sglib.core.fingerprint.CODE_STAGES`)
+    that differ from the checkout's last commit, as ``git status`` lists them; none outside
+    a git checkout."""
+    stages = sorted({stage for stages in CODE_STAGES.values() for stage in stages})
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--", *(f"sglib/{s}" for s in stages)],
+                             cwd=paths.REPO_ROOT, capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return []
+    return [line[3:] for line in out.stdout.splitlines()] if out.returncode == 0 else []
+
+
 def start_run(name: str, key: str, config: dict, inputs: dict | None = None) -> Path:
     """A fresh staging folder for run ``name`` holding its config (with the cache ``key``
     and the key's ``inputs``, what ``sglib status`` re-checks); the previous run stays
-    untouched until :func:`finish_run` replaces it. Routes this process to ``config``'s outputs."""
+    untouched until :func:`finish_run` replaces it. Routes this process to ``config``'s outputs.
+
+    The committed results come from committed code only: a run into them while the code it
+    depends on has uncommitted changes is refused (:func:`uncommitted_code`)."""
     paths.route_outputs(config)
     final = run_dir(name, config)
+    if paths.committed_results_dir() in final.parents and (changed := uncommitted_code()):
+        raise paths.OutputGuardError(f"{final}: the committed results are trained from committed code only; "
+                                     f"{', '.join(changed[:3])}{' ...' if len(changed) > 3 else ''} changed: commit first, "
+                                     "or set SGLIB_RESULTS")
     _clear_leftovers(final)
     folder = staging_dir(name, config)
     shutil.rmtree(folder, ignore_errors=True)

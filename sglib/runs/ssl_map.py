@@ -26,6 +26,8 @@ the runs of the other studies where their config is the same: the main runs (fra
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from sglib.analysis.transitions import transition_masks
@@ -34,7 +36,7 @@ from sglib.core.atomic import write_text
 from sglib.core.config import Config
 from sglib.core.errors import InputError
 from sglib.core.stats import ci_table, pooled_paired_difference
-from sglib.learn.metrics import f1_scores
+from sglib.learn.metrics import f1_scores, weighted_f1_rows
 from sglib.runs import results
 from sglib.runs.studies import Cell, PlannedRuns, seed_configs
 
@@ -128,7 +130,7 @@ def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], l
             continue
         runs = [(y_true[mask], np.asarray(a["y_pred"])[mask], np.asarray(b["y_pred"])[mask])
                 for a, b in zip(pf_predictions, base_predictions)]
-        out[subset] = {**pooled_paired_difference(weighted, runs, n_boot=n_boot, seed=seed), "n": int(mask.sum())}
+        out[subset] = {**pooled_paired_difference(weighted, runs, n_boot=n_boot, seed=seed, metric_rows=partial(weighted_f1_rows, num_classes=num_classes)), "n": int(mask.sum())}
     return out
 
 

@@ -60,10 +60,6 @@ def default_storage(study_name: str) -> str:
     return f"sqlite:///{sweeps_dir() / f'{study_name}.db'}"
 
 
-def trial_run_name(study_name: str, number: int) -> str:
-    return f"sweeps/{study_name}/trial-{number:03d}"
-
-
 def _existing_trials(storage: str, study_name: str) -> int:
     try:
         return len(optuna.load_study(study_name=study_name, storage=storage).get_trials(deepcopy=False))

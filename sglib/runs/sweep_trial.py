@@ -21,7 +21,10 @@ from sglib.data.dataset import split_indices
 from sglib.data.datamodule import WindowDataModule
 from sglib.learn.train import ContrastivePretraining, make_trainer
 from sglib.runs import results
-from sglib.runs.sweep import trial_run_name
+
+
+def trial_run_name(study_name: str, number: int) -> str:
+    return f"sweeps/{study_name}/trial-{number:03d}"
 
 
 class ValLossPruning(pl.Callback):

@@ -21,7 +21,10 @@ from sglib.synth.world import World
 
 KEEP_EVERY = 5  # frames 1, 6, 11, ... (the paper's 5x downsampling) are written
 JPEG_QUALITY = 90
-PNG_COMPRESSION = 1
+#: Depth PNGs: zlib level 1 and no row filter. libpng's default tries every filter on every
+#: row, which took 3/4 of the encoding time; unfiltered maps are as small (the ground's rows
+#: are constant, agents are flat boxes) and decode ~1.6x faster.
+PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
 
 COLOURS = {"Ped": (40, 40, 220), "Car": (200, 120, 30), "Cyc": (30, 200, 230), "Mobike": (160, 60, 160),
            "MedVeh": (60, 160, 60), "LarVeh": (30, 90, 140), "Bus": (20, 140, 240), "EmVeh": (240, 240, 250),
@@ -104,5 +107,5 @@ def render_video(root: Path, video: str, world: World, obs: Observation) -> int:
         image, rid = render_frame(world, obs, np.arange(lo, hi), int(t))
         name = f"{t + 1:05d}"
         cv2.imwrite(str(rgb_dir / f"{name}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        cv2.imwrite(str(depth_dir / f"{name}.png"), rid, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+        cv2.imwrite(str(depth_dir / f"{name}.png"), rid, PNG_OPTIONS)
     return len(kept)
