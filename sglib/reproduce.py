@@ -85,11 +85,11 @@ def _number(notebook: Path) -> str:
 def execution_order(chosen: list[Path]) -> list[Path]:
     """The order notebooks start in: :data:`BUILDS_DATASET`, then :data:`READS_RUNS_ONLY`,
     then :data:`STARTS_FIRST`, then the rest, each group in notebook order."""
-    def group(notebook: Path) -> int:
+    def rank(notebook: Path) -> tuple[bool, bool, bool]:
         number = _number(notebook)
-        return next(i for i, names in enumerate((BUILDS_DATASET, READS_RUNS_ONLY, STARTS_FIRST, (number,))) if number in names)
+        return number not in BUILDS_DATASET, number not in READS_RUNS_ONLY, number not in STARTS_FIRST
 
-    return sorted(chosen, key=group)
+    return sorted(chosen, key=rank)
 
 
 def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:

@@ -88,7 +88,8 @@ def downstream(
         return name
     from sglib.runs import fit  # Lightning, on the first cache miss (sglib.runs.fit)
 
-    fit.downstream(config, dataset, mode, name, key, code, pretrained, pretrained_key, has_umap_map(mode, name, config))
+    fit.downstream(config, dataset, mode, name, key, code, pretrained=pretrained, pretrained_key=pretrained_key,
+                   with_map=has_umap_map(mode, name, config))
     return name
 
 

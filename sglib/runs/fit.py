@@ -9,6 +9,7 @@ reproduce`` that finds every run cached starts without Lightning.
 
 from __future__ import annotations
 
+import csv
 import sys
 import time
 from dataclasses import asdict
@@ -33,14 +34,13 @@ def _log(message: str) -> None:
     print(f"sglib: {message}", file=sys.stderr, flush=True)
 
 
-def _prepare(config: Config) -> None:
+def prepare_process(config: Config) -> None:
+    """Seed every generator (Lightning's ``seed_everything``) and set the torch threads of a fit."""
     pl.seed_everything(config.seed, workers=True, verbose=False)
     torch.set_num_threads(config.trainer.num_threads)
 
 
 def _epoch_history(folder) -> list[dict]:
-    import csv
-
     path = folder / "logs" / "metrics.csv"
     if not path.is_file():
         return []
@@ -70,7 +70,7 @@ def pretrain(config: Config, dataset: SequenceDataset, name: str, key: str, code
     train, val = split_indices(config, dataset)
     folder = results.staging_dir(name, config)
     inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "pretrain"}
-    _prepare(config)
+    prepare_process(config)
     p = config.pretrain
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
     trainer = make_trainer(config, folder, p.epochs)
@@ -100,7 +100,7 @@ def pretrain(config: Config, dataset: SequenceDataset, name: str, key: str, code
     _log(f"finished {name} in {time.perf_counter() - started:.1f} s")
 
 
-def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, key: str, code: str,
+def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, key: str, code: str, *,
                pretrained: str | None, pretrained_key: str | None, with_map: bool) -> None:
     """The action predictor in ``mode`` (Eq. 2), evaluated on the validation split, saved as run
     ``name`` under ``key``; ``with_map`` adds the 2-d UMAP of its embeddings."""
@@ -112,7 +112,7 @@ def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, k
     folder = results.staging_dir(name, config)
     inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "downstream",
               "pretrained_key": pretrained_key}
-    _prepare(config)
+    prepare_process(config)
     module = ActionPrediction(
         dataset.num_features,
         dataset.store.num_relations,

@@ -14,13 +14,13 @@ from dataclasses import asdict
 
 import optuna
 import pytorch_lightning as pl
-import torch
 
 from sglib.core.config import Config, stable_hash
 from sglib.data.dataset import split_indices
 from sglib.data.datamodule import WindowDataModule
 from sglib.learn.train import ContrastivePretraining, make_trainer
 from sglib.runs import results
+from sglib.runs.fit import prepare_process
 
 
 def trial_run_name(study_name: str, number: int) -> str:
@@ -57,8 +57,7 @@ def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
     train, val = split_indices(config, dataset)
     key = stable_hash({"dataset": dataset.key, "config": config.to_dict()})
     folder = results.start_run(name, key, {**config.to_dict(), "study": trial.study.study_name, "trial": trial.number})
-    pl.seed_everything(config.seed, workers=True, verbose=False)
-    torch.set_num_threads(config.trainer.num_threads)
+    prepare_process(config)
     p = config.pretrain
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
     trainer = make_trainer(config, folder, p.epochs)
