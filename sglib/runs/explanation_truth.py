@@ -84,10 +84,9 @@ def _example(position: int, keys: dict, cause: np.ndarray, decoy: np.ndarray, sc
     nodes = keys["window"] == position
     t = int(attention["temporal_weights"].shape[1])
     ptr = attention["node_ptr"]
-    boxes = np.concatenate([attention["node_box"][ptr[g]:ptr[g + 1]][attention["node_agent"][ptr[g]:ptr[g + 1]] >= 0]
-                            for g in range(position * t, position * t + t)])
-    agents = np.concatenate([attention["node_agent"][ptr[g]:ptr[g + 1]][attention["node_agent"][ptr[g]:ptr[g + 1]] >= 0]
-                             for g in range(position * t, position * t + t)])
+    window_nodes = slice(ptr[position * t], ptr[position * t + t])  # the window's T graphs are consecutive
+    agent = attention["node_agent"][window_nodes]
+    boxes, agents = attention["node_box"][window_nodes][agent >= 0], agent[agent >= 0]
     return {"position": position, "frame": keys["frame"][nodes].tolist(), "box": boxes.tolist(), "agent": agents.tolist(),
             "cause": cause[nodes].tolist(), "decoy": decoy[nodes].tolist(),
             "scores": {m: s[nodes].tolist() for m, s in scores.items()},
