@@ -48,8 +48,8 @@ def downstream_key(config: Config, dataset_key: str, code: str, mode: str, pretr
 def has_umap_map(mode: str, name: str, config: Config) -> bool:
     """Whether a downstream run gets a 2-d UMAP map: the paper's runs under their own names
     (those :func:`sglib.runs.results.run_names` gives, of any seed), which the UMAP figure
-    draws. Study runs keep the 20-d embeddings only: a UMAP fit costs ~7 s a run (and its
-    first fit in a process ~10 s more of numba compilation), ~12 worker-minutes over every study."""
+    draws. Study runs keep the 20-d embeddings only: a UMAP map costs ~4.4 s a run (and the
+    first in a process ~13 s more of numba compilation), ~7 worker-minutes over every study."""
     return name == results.run_name(mode, config)
 
 
