@@ -7,7 +7,7 @@ worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for i
 that read saved runs only, which run beside it. Each
 notebook runs with kernel python3 and the repository root as working directory; executed
 copies go to ``build/notebooks/<profile>/``. Each kernel computes on one thread
-(:data:`KERNEL_THREADS`) but the one that builds the dataset. One progress line per notebook; the first
+(:data:`KERNEL_THREADS`). One progress line per notebook; the first
 failing notebook stops the run and names its failing cell. Parameters a notebook does not declare in its
 ``parameters`` cell are rejected before anything runs.
 """
@@ -95,20 +95,18 @@ def execution_order(chosen: list[Path]) -> list[Path]:
     return sorted(chosen, key=rank)
 
 
-#: The thread counts (torch's OpenMP, NumPy's BLAS) a notebook kernel starts with, unless already
-#: set, except the :data:`BUILDS_DATASET` notebooks (they run mostly alone, and one thread made
-#: notebook 01 ~10 s slower). Two notebooks run at a time on two cores: with a thread per core
-#: each, notebook 09 took 74 s beside notebook 15 instead of 27 s. One thread also makes the
-#: explanation metrics' last bits independent of the machine's core count, as training's one
-#: thread per run does.
+#: The thread counts (torch's OpenMP, NumPy's BLAS) every notebook kernel starts with, unless
+#: already set. Two notebooks run at a time on two cores: with a thread per core each, notebook
+#: 09 took 74 s beside notebook 15 instead of 27 s. One thread also makes the explanation
+#: metrics' last bits independent of the machine's core count, as training's one thread per run does.
 KERNEL_THREADS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 @contextlib.contextmanager
-def _kernel_environment(variables: dict[str, str]):
-    """Kernels started in the block inherit ``variables`` (those not set already); this
-    process's environment is as before afterwards."""
-    added = {name: value for name, value in variables.items() if name not in os.environ}
+def _kernel_threads():
+    """Kernels started in the block inherit :data:`KERNEL_THREADS` (those not set already);
+    this process's environment is as before afterwards."""
+    added = {name: value for name, value in KERNEL_THREADS.items() if name not in os.environ}
     os.environ.update(added)
     try:
         yield
@@ -117,15 +115,15 @@ def _kernel_environment(variables: dict[str, str]):
             os.environ.pop(name, None)
 
 
-def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int, environment: dict[str, str]) -> dict:
-    """Run one notebook with papermill (in a lane's process), its kernel with ``environment``
-    added; returns its seconds, or the failing cell and error as plain values."""
+def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:
+    """Run one notebook with papermill (in a lane's process), its kernel on :data:`KERNEL_THREADS`;
+    returns its seconds, or the failing cell and error as plain values."""
     import papermill
     from papermill.exceptions import PapermillExecutionError
 
     started = time.perf_counter()
     try:
-        with _kernel_environment(environment):
+        with _kernel_threads():
             papermill.execute_notebook(
                 notebook,
                 output,
@@ -196,8 +194,7 @@ def run(
         log(f"[{len(seconds)}/{len(chosen)}] {notebook.stem}: {result['seconds']:.1f} s")
 
     def arguments(notebook: Path) -> tuple:
-        threads = {} if _number(notebook) in BUILDS_DATASET else KERNEL_THREADS
-        return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout, threads
+        return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
 
     waiting = execution_order(chosen)
     building = [p for p in chosen if _number(p) in BUILDS_DATASET]

@@ -84,22 +84,19 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
     assert "01_fails.ipynb failed in cell" in capsys.readouterr().err
 
 
-def test_notebook_kernels_compute_on_one_thread_but_the_dataset_build(notebook_dir, tmp_path, monkeypatch):
-    """A kernel starts with reproduce.KERNEL_THREADS (a thread count the user set is kept),
-    notebook 01 with the machine's; this process's environment stays as it was."""
+def test_notebook_kernels_compute_on_one_thread(notebook_dir, tmp_path, monkeypatch):
+    """A kernel starts with reproduce.KERNEL_THREADS, keeps a thread count the user set, and
+    leaves this process's environment as it was."""
     for name in reproduce.KERNEL_THREADS:
         monkeypatch.delenv(name, raising=False)
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # NumPy's; torch reads the other two
+    seen = tmp_path / "threads.json"
     names = list(reproduce.KERNEL_THREADS)
-    for stem in ("01_build", "02_reads"):
-        _notebook(notebook_dir / f"{stem}.ipynb",
-                  f"import json, os, torch\njson.dump({{'torch': torch.get_num_threads(), **{{n: os.environ.get(n) for n in {names!r}}}}}, "
-                  f"open({str(tmp_path / stem)!r}, 'w'))")
+    _notebook(notebook_dir / "01_threads.ipynb",
+              f"import json, os, torch\njson.dump({{'torch': torch.get_num_threads(), **{{n: os.environ.get(n) for n in {names!r}}}}}, "
+              f"open({str(seen)!r}, 'w'))")
     reproduce.run("smoke", lanes=1, log=lambda _: None)
-    assert json.loads((tmp_path / "02_reads").read_text()) == {"torch": 1, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "3",
-                                                               "MKL_NUM_THREADS": "1"}
-    build = json.loads((tmp_path / "01_build").read_text())
-    assert {n: build[n] for n in names} == {"OMP_NUM_THREADS": None, "OPENBLAS_NUM_THREADS": "3", "MKL_NUM_THREADS": None}
+    assert json.loads(seen.read_text()) == {"torch": 1, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "3", "MKL_NUM_THREADS": "1"}
     assert "OMP_NUM_THREADS" not in os.environ and os.environ["OPENBLAS_NUM_THREADS"] == "3"
 
 

@@ -13,8 +13,6 @@ from sglib.core import paths
 from sglib.runs import results
 from sglib.core.atomic import write_text
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
-from sglib.runs.headline import STABILITY_EPOCHS
-from sglib.runs.studies import SeedTable
 
 
 #: Published values of Kochakarn et al. (ICRA 2023), Table "Per-class and weighted F1
@@ -147,6 +145,9 @@ def write_headline_tables(h: dict, dataset_label: str) -> str:
     (per-class and weighted F1, mean ± std over seeds, with each seed's values in the CSV,
     the stability column and the reference predictors, PF against each method under it, the
     paper's values after it) and table_f1_transitions.{csv,md}; returns the markdown."""
+    from sglib.runs.headline import STABILITY_EPOCHS  # here, not at the top: they import torch (0.14 -> 2 s to import this module)
+    from sglib.runs.studies import SeedTable
+
     methods, seeds = h["methods"], h["seeds"]
     stability = f"stability (last {STABILITY_EPOCHS} epochs)"
     rows = [((MODE_TITLES[m],), np.column_stack([methods[m]["rows"]["all"], methods[m]["stability"]])) for m in MODES if m in methods]
