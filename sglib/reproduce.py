@@ -6,16 +6,13 @@ notebooks then find their runs cached and tabulate and plot, two at a time (one 
 worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for it, except those
 that read saved runs only, which run beside it. Each
 notebook runs with kernel python3 and the repository root as working directory; executed
-copies go to ``build/notebooks/<profile>/``. Each kernel computes on one thread
-(:data:`KERNEL_THREADS`). One progress line per notebook; the first
+copies go to ``build/notebooks/<profile>/``. One progress line per notebook; the first
 failing notebook stops the run and names its failing cell. Parameters a notebook does not declare in its
 ``parameters`` cell are rejected before anything runs.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
 import sys
 import time
 from pathlib import Path
@@ -95,46 +92,25 @@ def execution_order(chosen: list[Path]) -> list[Path]:
     return sorted(chosen, key=rank)
 
 
-#: The thread counts (torch's OpenMP, NumPy's BLAS) every notebook kernel starts with, unless
-#: already set. Two notebooks run at a time on two cores: with a thread per core each, notebook
-#: 09 took 74 s beside notebook 15 instead of 27 s. One thread also makes the explanation
-#: metrics' last bits independent of the machine's core count, as training's one thread per run does.
-KERNEL_THREADS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-@contextlib.contextmanager
-def _kernel_threads():
-    """Kernels started in the block inherit :data:`KERNEL_THREADS` (those not set already);
-    this process's environment is as before afterwards."""
-    added = {name: value for name, value in KERNEL_THREADS.items() if name not in os.environ}
-    os.environ.update(added)
-    try:
-        yield
-    finally:
-        for name in added:
-            os.environ.pop(name, None)
-
-
 def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:
-    """Run one notebook with papermill (in a lane's process), its kernel on :data:`KERNEL_THREADS`;
-    returns its seconds, or the failing cell and error as plain values."""
+    """Run one notebook with papermill (in a lane's process); returns its seconds, or the
+    failing cell and error as plain values."""
     import papermill
     from papermill.exceptions import PapermillExecutionError
 
     started = time.perf_counter()
     try:
-        with _kernel_threads():
-            papermill.execute_notebook(
-                notebook,
-                output,
-                parameters=parameters,
-                kernel_name="python3",
-                language="python",
-                cwd=str(paths.REPO_ROOT),
-                execution_timeout=cell_timeout,
-                progress_bar=False,
-                stderr_file=sys.stderr,  # live training progress (sglib.runs.experiments) as the notebook runs
-            )
+        papermill.execute_notebook(
+            notebook,
+            output,
+            parameters=parameters,
+            kernel_name="python3",
+            language="python",
+            cwd=str(paths.REPO_ROOT),
+            execution_timeout=cell_timeout,
+            progress_bar=False,
+            stderr_file=sys.stderr,  # live training progress (sglib.runs.experiments) as the notebook runs
+        )
     except PapermillExecutionError as error:
         return {"failed": {"cell_index": error.cell_index, "source": error.source or "", "ename": error.ename,
                            "evalue": error.evalue}}

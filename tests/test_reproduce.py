@@ -4,7 +4,6 @@ small notebooks (a passing one and a failing one)."""
 from __future__ import annotations
 
 import json
-import os
 
 import nbformat
 import pytest
@@ -82,22 +81,6 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
     assert not marker.exists()
     assert main(["reproduce", "--profile", "smoke"]) == 1
     assert "01_fails.ipynb failed in cell" in capsys.readouterr().err
-
-
-def test_notebook_kernels_compute_on_one_thread(notebook_dir, tmp_path, monkeypatch):
-    """A kernel starts with reproduce.KERNEL_THREADS, keeps a thread count the user set, and
-    leaves this process's environment as it was."""
-    for name in reproduce.KERNEL_THREADS:
-        monkeypatch.delenv(name, raising=False)
-    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # NumPy's; torch reads the other two
-    seen = tmp_path / "threads.json"
-    names = list(reproduce.KERNEL_THREADS)
-    _notebook(notebook_dir / "01_threads.ipynb",
-              f"import json, os, torch\njson.dump({{'torch': torch.get_num_threads(), **{{n: os.environ.get(n) for n in {names!r}}}}}, "
-              f"open({str(seen)!r}, 'w'))")
-    reproduce.run("smoke", lanes=1, log=lambda _: None)
-    assert json.loads(seen.read_text()) == {"torch": 1, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "3", "MKL_NUM_THREADS": "1"}
-    assert "OMP_NUM_THREADS" not in os.environ and os.environ["OPENBLAS_NUM_THREADS"] == "3"
 
 
 def test_notebooks_that_read_runs_only_run_beside_the_dataset_build(notebook_dir, tmp_path, monkeypatch):
