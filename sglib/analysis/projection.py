@@ -48,7 +48,7 @@ def euclidean_distances(train: np.ndarray, val: np.ndarray) -> tuple[np.ndarray,
 
     Given to UMAP as a precomputed metric they give the same map, but placing the validation
     points no longer calls the metric once per pair from Python through scikit-learn (4.5 s
-    of a 9 s map for the paper's 3,225 x 806 windows)."""
+    of an 8.6 s map for the paper's 3,225 x 806 windows)."""
     from umap.distances import euclidean, numba_aware_pairwise_distances
 
     both = np.ascontiguousarray(np.concatenate([train, val]))
