@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sglib.analysis.projection import MIN_UMAP_SAMPLES, euclidean_distances, umap_2d
+from sglib.analysis.projection import MIN_UMAP_SAMPLES, cache_umap_compilation, euclidean_distances, umap_2d
 
 umap = pytest.importorskip("umap")
 
@@ -39,3 +39,14 @@ def test_no_validation_windows_and_small_training_sets():
     few = _embeddings(MIN_UMAP_SAMPLES - 1, 5)  # principal axes instead of a neighbour graph
     small_train, small_val = umap_2d(few, few[:3], seed=0)
     assert small_train.shape == (MIN_UMAP_SAMPLES - 1, 2) and np.allclose(small_val, small_train[:3], atol=1e-5)
+
+
+def test_umaps_numba_functions_keep_their_compilation_on_disk():
+    """umap-learn compiles smooth_knn_dist and its layout without numba's cache=True; after
+    cache_umap_compilation they have a cache folder, so a new process loads them instead."""
+    import umap.layouts
+    import umap.umap_
+
+    cache_umap_compilation()
+    for function in (umap.umap_.smooth_knn_dist, umap.layouts._nb_optimize_layout_euclidean_single_epoch):
+        assert function.stats.cache_path is not None, function
