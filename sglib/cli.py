@@ -238,6 +238,8 @@ def _cmd_status(args: argparse.Namespace) -> int:
     from sglib.core.config import profile_config
     from sglib.runs.status import status
 
+    if args.costs:
+        return _print_costs(profile_config(args.profile), args.json)
     folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
     rows = status(folder, args.profile)
     if args.json:
@@ -248,10 +250,28 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_costs(config, as_json: bool) -> int:
+    """Recorded training seconds per study (sglib.runs.costs)."""
+    from sglib.runs.costs import study_costs
+
+    rows = study_costs(config)
+    if as_json:
+        print(json.dumps({"studies": rows, "seconds": round(sum(r["seconds"] for r in rows), 1)}, indent=2))
+        return 0
+    for row in rows:
+        print(f"{row['study']:<17} {row['runs']:>3} run(s), {row['saved']:>3} saved, {row['seconds']:>8.1f} s")
+    total = sum(r["seconds"] for r in rows)
+    print(f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), {sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
+          "of training (one worker; divide by the workers of the pool)")
+    return 0
+
+
 def _add_status_command(commands) -> None:
     parser = commands.add_parser("status", help="list run folders as fresh, stale or missing, without training")
     parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
     parser.add_argument("--results", metavar="DIR", help="results folder (default: the profile's)")
+    parser.add_argument("--costs", action="store_true",
+                        help="instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_cmd_status)
 

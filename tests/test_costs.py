@@ -1,0 +1,44 @@
+"""Recorded training seconds per study (sglib.runs.costs, ``sglib status --costs``)."""
+
+from __future__ import annotations
+
+import json
+
+from sglib import cli
+from sglib.core.config import profile_config
+from sglib.runs import plan, studies
+from sglib.runs.costs import study_costs
+
+
+def _save_run(results, name: str, seconds: float) -> None:
+    (results / name).mkdir(parents=True)
+    (results / name / "metrics.json").write_text(json.dumps({"seconds": seconds}))
+
+
+def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, monkeypatch, capsys):
+    results = tmp_path / "results"
+    monkeypatch.setenv("SGLIB_RESULTS", str(results))
+    _save_run(results, "pretrain", 70.0)  # planned by the pretraining, the seeds and the ablations
+    _save_run(results, "pf", 20.0)
+    _save_run(results, "ablation-conv-rgcn-pf", 5.5)
+    (results / "ablation-conv-rgat-pf").mkdir()  # started, never finished: no metrics.json
+    (results / "sweeps").mkdir()
+    (results / "sweeps" / "pretrain-paper.json").write_text(json.dumps([{"duration_s": 3.0}, {"duration_s": None}]))
+
+    config = profile_config("paper")
+    rows = {row["study"]: row for row in study_costs(config)}
+    assert list(rows) == list(plan.PLANNERS)
+    assert rows["pretrain"] == {"study": "pretrain", "runs": 1, "saved": 1, "seconds": 70.0}
+    seeds = studies.PlannedRuns()
+    studies.plan_seeds(config, seeds)
+    assert rows["seeds"] == {"study": "seeds", "runs": len(seeds.jobs) - 1, "saved": 1, "seconds": 20.0}
+    assert rows["ablations"]["saved"] == 1 and rows["ablations"]["seconds"] == 5.5
+    assert rows["sweep"] == {"study": "sweep", "runs": 1, "saved": 1, "seconds": 3.0}
+    assert rows["ssl_map"]["saved"] == 0
+    assert sum(row["runs"] for row in rows.values()) == len(plan.planned_jobs(config))
+
+    assert cli.main(["status", "--costs", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["seconds"] == 98.5 and printed["studies"] == list(rows.values())
+    on_road = study_costs(profile_config("paper", data={"road_root": str(tmp_path)}))
+    assert "ssl_map" not in {row["study"] for row in on_road}
