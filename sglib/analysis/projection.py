@@ -4,6 +4,8 @@ figure notebooks only plot."""
 
 from __future__ import annotations
 
+import functools
+import importlib
 import sys
 import warnings
 
@@ -59,6 +61,7 @@ def euclidean_distances(train: np.ndarray, val: np.ndarray) -> tuple[np.ndarray,
     return distances[:n, :n], distances[n:, :n]
 
 
+@functools.cache
 def cache_umap_compilation() -> None:
     """Keep umap-learn's numba compilations in numba's on-disk cache (beside its sources).
 
@@ -68,8 +71,11 @@ def cache_umap_compilation() -> None:
     the loaded umap and pynndescent modules, a later process loads the machine code instead
     (first map 7.4-9 s). The code is the one numba compiled, so the maps do not change.
     Where no cache folder is writable numba refuses the cache and the function stays as it was.
+    Once per process (0.1 s).
     """
     from numba.core.registry import CPUDispatcher
+
+    importlib.import_module("umap")  # loads the umap and pynndescent modules
 
     for name, module in list(sys.modules.items()):
         if name.partition(".")[0] in ("umap", "pynndescent"):
