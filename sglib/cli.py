@@ -238,9 +238,9 @@ def _cmd_status(args: argparse.Namespace) -> int:
     from sglib.core.config import profile_config
     from sglib.runs.status import status
 
-    if args.costs:
-        return _print_costs(profile_config(args.profile), args.json)
     folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
+    if args.costs:
+        return _print_costs(profile_config(args.profile), folder, args.json)
     rows = status(folder, args.profile)
     if args.json:
         print(json.dumps({"results": str(folder), "runs": rows}, indent=2))
@@ -250,11 +250,11 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_costs(config, as_json: bool) -> int:
-    """Recorded training seconds per study (sglib.runs.costs)."""
+def _print_costs(config, folder: Path, as_json: bool) -> int:
+    """Recorded training seconds per study of the runs in ``folder`` (sglib.runs.costs)."""
     from sglib.runs.costs import study_costs
 
-    rows = study_costs(config)
+    rows = study_costs(config, folder)
     if as_json:
         print(json.dumps({"studies": rows, "seconds": round(sum(r["seconds"] for r in rows), 1)}, indent=2))
         return 0

@@ -15,9 +15,8 @@ def _save_run(results, name: str, seconds: float) -> None:
     (results / name / "metrics.json").write_text(json.dumps({"seconds": seconds}))
 
 
-def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, monkeypatch, capsys):
+def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     results = tmp_path / "results"
-    monkeypatch.setenv("SGLIB_RESULTS", str(results))
     _save_run(results, "pretrain", 70.0)  # planned by the pretraining, the seeds and the ablations
     _save_run(results, "pf", 20.0)
     _save_run(results, "ablation-conv-rgcn-pf", 5.5)
@@ -26,7 +25,7 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, monkeypatch, caps
     (results / "sweeps" / "pretrain-paper.json").write_text(json.dumps([{"duration_s": 3.0}, {"duration_s": None}]))
 
     config = profile_config("paper")
-    rows = {row["study"]: row for row in study_costs(config)}
+    rows = {row["study"]: row for row in study_costs(config, results)}
     assert list(rows) == list(plan.PLANNERS)
     assert rows["pretrain"] == {"study": "pretrain", "runs": 1, "saved": 1, "seconds": 70.0}
     seeds = studies.PlannedRuns()
@@ -37,8 +36,8 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, monkeypatch, caps
     assert rows["ssl_map"]["saved"] == 0
     assert sum(row["runs"] for row in rows.values()) == len(plan.planned_jobs(config))
 
-    assert cli.main(["status", "--costs", "--json"]) == 0
+    assert cli.main(["status", "--costs", "--json", "--results", str(results)]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["seconds"] == 98.5 and printed["studies"] == list(rows.values())
-    on_road = study_costs(profile_config("paper", data={"road_root": str(tmp_path)}))
+    on_road = study_costs(profile_config("paper", data={"road_root": str(tmp_path)}), results)
     assert "ssl_map" not in {row["study"] for row in on_road}

@@ -1,7 +1,7 @@
 """What retraining each study costs, from the seconds its saved runs recorded.
 
 Every run's ``metrics.json`` holds ``seconds``, the time of its ``trainer.fit``; the sweep's
-table holds each trial's duration. Summed per study of :data:`sglib.runs.plan.PLANNERS`
+table holds each trial's duration. Summed per study of :func:`sglib.runs.plan.planned_studies`
 (a run two studies share counts once, in the first), they tell where ``sglib reproduce
 --force`` spends its training time and what leaving a study out would save, without
 training anything. Predictions, UMAP maps, saving and the dataset builds come on top.
@@ -10,34 +10,34 @@ training anything. Predictions, UMAP maps, saving and the dataset builds come on
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from sglib.core.config import Config
 from sglib.runs import plan, results, sweep
 from sglib.runs.studies import PlannedRuns
 
 
-def _recorded_seconds(job) -> float | None:
-    """The fit seconds a saved run of ``job`` recorded (the sweep: its trials'), None when absent."""
+def _recorded_seconds(job, folder: Path) -> float | None:
+    """The fit seconds the saved run of ``job`` in ``folder`` recorded (the sweep: its trials'), None when absent."""
     try:
         if job.mode == "sweep":
-            trials = json.loads((sweep.sweeps_dir() / f"pretrain-{job.config.profile}.json").read_text())
+            trials = json.loads((folder / "sweeps" / f"{sweep.profile_study(job.config)}.json").read_text())
             return float(sum(t["duration_s"] or 0.0 for t in trials))
-        return float(json.loads((results.run_dir(job.name, job.config) / results.MARKER).read_text())["seconds"])
+        return float(json.loads((folder / job.name / results.MARKER).read_text())["seconds"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def study_costs(config: Config) -> list[dict]:
-    """One row per study: its runs, how many of them are saved, and their recorded seconds."""
+def study_costs(config: Config, folder: Path) -> list[dict]:
+    """One row per study of ``config``: its runs, how many are saved in the results ``folder``,
+    and the seconds those recorded."""
     counted: set[str] = set()
     rows = []
-    for study, planner in plan.PLANNERS.items():
-        if study == "ssl_map" and config.data.road_root:
-            continue
+    for study in plan.planned_studies(config):
         runner = PlannedRuns()
-        planner(config, runner)
+        plan.PLANNERS[study](config, runner)
         jobs = [job for name, job in runner.jobs.items() if name not in counted]
         counted.update(job.name for job in jobs)
-        seconds = [s for s in map(_recorded_seconds, jobs) if s is not None]
+        seconds = [s for s in (_recorded_seconds(job, folder) for job in jobs) if s is not None]
         rows.append({"study": study, "runs": len(jobs), "saved": len(seconds), "seconds": round(sum(seconds), 1)})
     return rows

@@ -56,15 +56,19 @@ NOTEBOOK_STUDIES = {
 
 def planned_jobs(config: Config, notebooks: list[str] | None = None) -> list[Job]:
     """The jobs of the notebooks (numbers, e.g. ``["05", "11"]``; None: all), each run once,
-    in planning order. Studies of the embedded mini-ROAD only (difficulty levels) are left
-    out on real ROAD."""
+    in planning order (:func:`planned_studies`)."""
     runner = PlannedRuns()
-    wanted = [n for n in NOTEBOOK_STUDIES if notebooks is None or n in notebooks]
-    for name in dict.fromkeys(s for n in wanted for s in NOTEBOOK_STUDIES[n]):
-        if name == "ssl_map" and config.data.road_root:
-            continue
+    for name in planned_studies(config, notebooks):
         PLANNERS[name](config, runner)
     return list(runner.jobs.values())
+
+
+def planned_studies(config: Config, notebooks: list[str] | None = None) -> list[str]:
+    """The studies of the notebooks (None: all), in planning order; those of the embedded
+    mini-ROAD only (difficulty levels) are left out on real ROAD."""
+    wanted = [n for n in NOTEBOOK_STUDIES if notebooks is None or n in notebooks]
+    return [name for name in dict.fromkeys(s for n in wanted for s in NOTEBOOK_STUDIES[n])
+            if not (name == "ssl_map" and config.data.road_root)]
 
 
 def train_notebook_runs(config: Config, notebooks: list[str] | None = None, *, force: bool = False,

@@ -56,6 +56,11 @@ def sweeps_dir() -> Path:
     return paths.results_dir() / "sweeps"
 
 
+def profile_study(config: Config) -> str:
+    """The name of the profile's own study (notebook 14's), e.g. ``pretrain-paper``."""
+    return f"pretrain-{config.profile}"
+
+
 def default_storage(study_name: str) -> str:
     return f"sqlite:///{sweeps_dir() / f'{study_name}.db'}"
 
@@ -79,7 +84,7 @@ def open_study(config: Config, dataset, *, storage: str | None = None, study_nam
     stored, so a resumed sweep does not repeat its first trials; concurrent workers need
     different ``sampler_seed`` values. A study made for other data or settings is refused.
     """
-    study_name = study_name or f"pretrain-{config.profile}"
+    study_name = study_name or profile_study(config)
     if not re.fullmatch(r"[A-Za-z0-9._-]+", study_name):
         raise InputError(f"study name {study_name!r}: use letters, digits, '.', '_' and '-' only")
     if storage is None:
@@ -172,7 +177,7 @@ PROFILE_TRIALS = {"paper": TRIALS, "smoke": 2}
 def pending_trials(config: Config, dataset_key: str) -> int:
     """Trials :func:`complete_sweep` would run for ``config`` without ``force`` (all of them
     when the stored study is missing or was made for other data or settings); no training."""
-    name = f"pretrain-{config.profile}"
+    name = profile_study(config)
     if not (sweeps_dir() / f"{name}.db").is_file():
         return PROFILE_TRIALS[config.profile]
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -188,7 +193,7 @@ def pending_trials(config: Config, dataset_key: str) -> int:
 def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.Study:
     """The profile's sweep in the default storage, running only the trials it still lacks
     (``force`` deletes the study first and runs them all); what notebook 14 calls."""
-    name = f"pretrain-{config.profile}"
+    name = profile_study(config)
     if force and name in (optuna.get_all_study_names(default_storage(name)) if (sweeps_dir() / f"{name}.db").is_file() else []):
         optuna.delete_study(study_name=name, storage=default_storage(name))
     study = open_study(config, dataset, study_name=name)
