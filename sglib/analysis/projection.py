@@ -66,7 +66,7 @@ def cache_umap_compilation() -> None:
     """Keep umap-learn's numba compilations in numba's on-disk cache (beside its sources).
 
     umap-learn compiles most of its functions without numba's ``cache=True``, so every new
-    process compiled them again: the first map of a process took 22-23 s instead of 4.4 s on
+    process compiled them again: the first map of a process took 22-28 s instead of 4.4 s on
     this machine, once per study worker. With caching enabled on every numba function of
     the loaded umap and pynndescent modules, a later process loads the machine code instead
     (first map 7.4-9 s). The code is the one numba compiled, so the maps do not change.

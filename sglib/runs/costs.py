@@ -21,7 +21,7 @@ def _recorded_seconds(job, folder: Path) -> float | None:
     """The fit seconds the saved run of ``job`` in ``folder`` recorded (the sweep: its trials'), None when absent."""
     try:
         if job.mode == "sweep":
-            trials = json.loads((folder / "sweeps" / f"{sweep.profile_study(job.config)}.json").read_text())
+            trials = json.loads((sweep.sweeps_dir(folder) / f"{sweep.profile_study(job.config)}.json").read_text())
             return float(sum(t["duration_s"] or 0.0 for t in trials))
         return float(json.loads((folder / job.name / results.MARKER).read_text())["seconds"])
     except (OSError, ValueError, KeyError, TypeError):

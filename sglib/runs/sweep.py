@@ -52,8 +52,9 @@ def overrides(params: dict) -> dict:
     }
 
 
-def sweeps_dir() -> Path:
-    return paths.results_dir() / "sweeps"
+def sweeps_dir(results_dir: Path | None = None) -> Path:
+    """``<results>/sweeps/``: the studies' databases and tables (the routed results folder by default)."""
+    return (results_dir or paths.results_dir()) / "sweeps"
 
 
 def profile_study(config: Config) -> str:
