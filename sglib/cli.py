@@ -240,7 +240,10 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
     folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
     if args.costs:
-        return _print_costs(profile_config(args.profile), folder, args.json)
+        from sglib import reproduce
+
+        notebooks = [reproduce.notebook_number(p) for p in reproduce.select(args.only)] if args.only else None
+        return _print_costs(profile_config(args.profile), folder, args.json, notebooks, args.workers)
     rows = status(folder, args.profile)
     if args.json:
         print(json.dumps({"results": str(folder), "runs": rows}, indent=2))
@@ -250,19 +253,24 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_costs(config, folder: Path, as_json: bool) -> int:
-    """Recorded training seconds per study of the runs in ``folder`` (sglib.runs.costs)."""
-    from sglib.runs.costs import study_costs
+def _print_costs(config, folder: Path, as_json: bool, notebooks: list[str] | None, workers: int | None) -> int:
+    """Recorded training seconds per study of the runs in ``folder``, and the least wall time
+    their training takes on the pool's workers (sglib.runs.costs)."""
+    from sglib.runs.costs import least_training_seconds, study_costs
+    from sglib.runs.runner import default_workers
 
-    rows = study_costs(config, folder)
+    workers = workers or default_workers()
+    rows = study_costs(config, folder, notebooks)
+    total = round(sum(r["seconds"] for r in rows), 1)
+    least = least_training_seconds(config, folder, workers, notebooks)
     if as_json:
-        print(json.dumps({"studies": rows, "seconds": round(sum(r["seconds"] for r in rows), 1)}, indent=2))
+        print(json.dumps({"studies": rows, "seconds": total, "workers": workers, "least_wall_seconds": least}, indent=2))
         return 0
     for row in rows:
         print(f"{row['study']:<17} {row['runs']:>3} run(s), {row['saved']:>3} saved, {row['seconds']:>8.1f} s")
-    total = sum(r["seconds"] for r in rows)
     print(f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), {sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
-          "of training (one worker; divide by the workers of the pool)")
+          "of training on one worker")
+    print(f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), before data and notebooks")
     return 0
 
 
@@ -272,6 +280,8 @@ def _add_status_command(commands) -> None:
     parser.add_argument("--results", metavar="DIR", help="results folder (default: the profile's)")
     parser.add_argument("--costs", action="store_true",
                         help="instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)")
+    parser.add_argument("--only", nargs="+", metavar="NN", help="with --costs: the runs of these notebooks only (name or number, e.g. 05_pf_url_baselines or 05)")
+    parser.add_argument("--workers", type=int, metavar="N", help="with --costs: workers of the pool (default: SGLIB_WORKERS, else the cores)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_cmd_status)
 

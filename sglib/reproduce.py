@@ -78,7 +78,8 @@ READS_RUNS_ONLY = ("06", "07", "11", "12", "16")
 STARTS_FIRST = ("15", "09")
 
 
-def _number(notebook: Path) -> str:
+def notebook_number(notebook: Path) -> str:
+    """``"05"`` for ``05_pf_url_baselines.ipynb``: what :mod:`sglib.runs.plan` keys studies by."""
     return notebook.stem.split("_", 1)[0]
 
 
@@ -86,7 +87,7 @@ def execution_order(chosen: list[Path]) -> list[Path]:
     """The order notebooks start in: :data:`BUILDS_DATASET`, then :data:`READS_RUNS_ONLY`,
     then :data:`STARTS_FIRST`, then the rest, each group in notebook order."""
     def rank(notebook: Path) -> tuple[bool, bool, bool]:
-        number = _number(notebook)
+        number = notebook_number(notebook)
         return number not in BUILDS_DATASET, number not in READS_RUNS_ONLY, number not in STARTS_FIRST
 
     return sorted(chosen, key=rank)
@@ -158,7 +159,7 @@ def run(
     out_dir = paths.build_dir() / "notebooks" / label
     out_dir.mkdir(parents=True, exist_ok=True)
     total = time.perf_counter()
-    trained = plan.train_notebook_runs(session.setup(profile, road_root), [_number(p) for p in chosen], force=force)
+    trained = plan.train_notebook_runs(session.setup(profile, road_root), [notebook_number(p) for p in chosen], force=force)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
     seconds: dict[Path, float] = {}
@@ -173,10 +174,10 @@ def run(
         return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
 
     waiting = execution_order(chosen)
-    building = [p for p in chosen if _number(p) in BUILDS_DATASET]
+    building = [p for p in chosen if notebook_number(p) in BUILDS_DATASET]
 
     def ready(notebook: Path) -> bool:  # the dataset is built, or the notebook does not read it
-        return notebook in building or _number(notebook) in READS_RUNS_ONLY or all(p in seconds for p in building)
+        return notebook in building or notebook_number(notebook) in READS_RUNS_ONLY or all(p in seconds for p in building)
 
     lanes = min(lanes or default_workers(), len(chosen))
     if lanes <= 1:

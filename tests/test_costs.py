@@ -7,7 +7,7 @@ import json
 from sglib import cli
 from sglib.core.config import profile_config
 from sglib.runs import plan, studies
-from sglib.runs.costs import study_costs
+from sglib.runs.costs import least_training_seconds, study_costs
 
 
 def _save_run(results, name: str, seconds: float) -> None:
@@ -41,3 +41,24 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     assert printed["seconds"] == 98.5 and printed["studies"] == list(rows.values())
     on_road = study_costs(profile_config("paper", data={"road_root": str(tmp_path)}), results)
     assert "ssl_map" not in {row["study"] for row in on_road}
+
+
+def test_least_training_time_is_the_larger_of_the_shared_out_work_and_the_longest_chain(tmp_path, capsys):
+    results = tmp_path / "results"
+    _save_run(results, "pretrain", 70.0)
+    _save_run(results, "pf", 20.0)  # fine-tunes the pretraining: starts after it
+    _save_run(results, "url", 10.0)
+    _save_run(results, "baseline_aug", 50.0)  # independent
+    config = profile_config("paper")
+
+    assert least_training_seconds(config, results, workers=1, notebooks=["05"]) == 150.0  # all of it, one after another
+    assert least_training_seconds(config, results, workers=2, notebooks=["05"]) == 90.0  # pretrain then pf, beside the rest
+    assert least_training_seconds(config, results, workers=8, notebooks=["05"]) == 90.0
+    assert least_training_seconds(config, results, workers=1, notebooks=["12"]) == 100.0  # full labels: the main runs; the rest unsaved
+
+    assert cli.main(["status", "--costs", "--json", "--results", str(results), "--only", "05_pf_url_baselines", "--workers", "1"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert [row["study"] for row in printed["studies"]] == ["seeds"]
+    assert printed["seconds"] == 150.0 and printed["workers"] == 1 and printed["least_wall_seconds"] == 150.0
+    assert cli.main(["status", "--costs", "--results", str(results), "--only", "99"]) == 2
+    assert "unknown notebook '99'" in capsys.readouterr().err

@@ -28,12 +28,12 @@ def _recorded_seconds(job, folder: Path) -> float | None:
         return None
 
 
-def study_costs(config: Config, folder: Path) -> list[dict]:
-    """One row per study of ``config``: its runs, how many are saved in the results ``folder``,
-    and the seconds those recorded."""
+def study_costs(config: Config, folder: Path, notebooks: list[str] | None = None) -> list[dict]:
+    """One row per study of the notebooks (numbers; None: all) of ``config``: its runs, how
+    many are saved in the results ``folder``, and the seconds those recorded."""
     counted: set[str] = set()
     rows = []
-    for study in plan.planned_studies(config):
+    for study in plan.planned_studies(config, notebooks):
         runner = PlannedRuns()
         plan.PLANNERS[study](config, runner)
         jobs = [job for name, job in runner.jobs.items() if name not in counted]
@@ -41,3 +41,18 @@ def study_costs(config: Config, folder: Path) -> list[dict]:
         seconds = [s for s in (_recorded_seconds(job, folder) for job in jobs) if s is not None]
         rows.append({"study": study, "runs": len(jobs), "saved": len(seconds), "seconds": round(sum(seconds), 1)})
     return rows
+
+
+def least_training_seconds(config: Config, folder: Path, workers: int, notebooks: list[str] | None = None) -> float:
+    """A floor under the wall time of training the notebooks' runs on ``workers`` processes,
+    at the speed their saved runs recorded: the larger of all their seconds shared out evenly
+    and the longest chain (a pretraining, then the costliest run that fine-tunes it), since
+    a PF/URL run starts only once its pretraining is done. Runs not saved count as free."""
+    jobs = plan.planned_jobs(config, notebooks)
+    seconds = {job.name: _recorded_seconds(job, folder) or 0.0 for job in jobs}
+    after = {}
+    for job in jobs:
+        if job.pretrained:
+            after[job.pretrained] = max(after.get(job.pretrained, 0.0), seconds[job.name])
+    chain = max((seconds[name] + after.get(name, 0.0) for name in seconds), default=0.0)
+    return round(max(sum(seconds.values()) / workers, chain), 1)

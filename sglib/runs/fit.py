@@ -10,7 +10,6 @@ reproduce`` that finds every run cached starts without Lightning.
 from __future__ import annotations
 
 import csv
-import sys
 import time
 from dataclasses import asdict
 
@@ -26,12 +25,7 @@ from sglib.data.dataset import SequenceDataset, data_inputs, split_indices, subs
 from sglib.data.graphs import gather_ranges
 from sglib.learn.metrics import confusion_matrix, f1_scores, majority_baseline, normalised_confusion
 from sglib.learn.train import ActionPrediction, ContrastivePretraining, find_lr, make_trainer, predict
-from sglib.runs import results
-
-
-def _log(message: str) -> None:
-    """Live progress on stderr (papermill streams it with ``log_output``)."""
-    print(f"sglib: {message}", file=sys.stderr, flush=True)
+from sglib.runs import progress, results
 
 
 def prepare_process(config: Config) -> None:
@@ -77,7 +71,7 @@ def pretrain(config: Config, dataset: SequenceDataset, name: str, key: str, code
     if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
         results.start_run(name, key, config.to_dict(), inputs)
     started = time.perf_counter()
-    _log(f"training {name} (pretrain, {p.epochs} epochs) ...")
+    progress.report(f"training {name} (pretrain, {p.epochs} epochs) ...")
     trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
     seconds = time.perf_counter() - started
     if not trainer.is_global_zero:
@@ -97,7 +91,7 @@ def pretrain(config: Config, dataset: SequenceDataset, name: str, key: str, code
         "history": history,
     }
     results.finish_run(folder, metrics, config.seed)
-    _log(f"finished {name} in {time.perf_counter() - started:.1f} s")
+    progress.report(f"finished {name} in {time.perf_counter() - started:.1f} s")
 
 
 def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, key: str, code: str, *,
@@ -136,7 +130,7 @@ def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, k
     if d.find_lr:
         lr = find_lr(make_trainer(config, folder / "lr_find", epochs), module, data.train_dataloader(), data.val_dataloader())
     started = time.perf_counter()
-    _log(f"training {name} ({mode}, {epochs} epochs) ...")
+    progress.report(f"training {name} ({mode}, {epochs} epochs) ...")
     trainer.fit(module, datamodule=data)
     seconds = time.perf_counter() - started
     if not trainer.is_global_zero:
@@ -170,7 +164,7 @@ def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, k
         "history": _epoch_history(folder),
     }
     results.finish_run(folder, metrics, config.seed)
-    _log(f"finished {name} in {time.perf_counter() - started:.1f} s")
+    progress.report(f"finished {name} in {time.perf_counter() - started:.1f} s")
 
 
 def _attention_arrays(dataset: SequenceDataset, val: np.ndarray, out: dict) -> dict[str, np.ndarray]:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import os
-import sys
 import time
 from dataclasses import dataclass
 
@@ -25,7 +24,7 @@ from sglib.core import paths
 from sglib.core.config import Config
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
-from sglib.runs import experiments, results, sweep
+from sglib.runs import experiments, progress, results, sweep
 
 BACKENDS = ("loky", "dask")
 
@@ -145,10 +144,6 @@ def _train(job: Job, force: bool, environment: dict[str, str]) -> tuple[str, flo
     return job.name, time.perf_counter() - started
 
 
-def _progress(message: str) -> None:
-    print(f"sglib: {message}", file=sys.stderr, flush=True)
-
-
 class _InProcess(cf.Executor):
     """A pool of one: runs each job here when it is submitted."""
 
@@ -202,7 +197,7 @@ def run_jobs(jobs: list[Job], *, force: bool = False, workers: int | None = None
     for job in todo:  # built here, once: workers then only read the caches (and start no process pool of their own)
         _dataset(job.config)
     executor, slots = _executor(backend, min(workers, len(todo)))
-    _progress(f"{len(todo)} of {len(jobs)} run(s) to train on up to {slots} worker(s) ({backend})")
+    progress.report(f"{len(todo)} of {len(jobs)} run(s) to train on up to {slots} worker(s) ({backend})")
     priority = priorities(todo)
     waiting = {job.name: job for job in todo}
     pending = {job.pretrained for job in todo if job.pretrained in waiting}
@@ -223,4 +218,4 @@ def run_jobs(jobs: list[Job], *, force: bool = False, workers: int | None = None
             finished_cost += estimated_seconds(job)
             elapsed = time.perf_counter() - started
             left = elapsed * (planned - finished_cost) / finished_cost if finished_cost else 0.0
-            _progress(f"[{done}/{len(todo)}] {name} done in {seconds:.0f} s; elapsed {elapsed:.0f} s, about {left:.0f} s left")
+            progress.report(f"[{done}/{len(todo)}] {name} done in {seconds:.0f} s; elapsed {elapsed:.0f} s, about {left:.0f} s left")
