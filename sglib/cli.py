@@ -239,6 +239,8 @@ def _cmd_status(args: argparse.Namespace) -> int:
     from sglib.runs.status import status
 
     folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
+    if not args.costs and (args.only or args.workers):
+        raise InputError("sglib status: --only and --workers go with --costs")
     if args.costs:
         from sglib import reproduce
 

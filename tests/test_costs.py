@@ -62,3 +62,5 @@ def test_least_training_time_is_the_larger_of_the_shared_out_work_and_the_longes
     assert printed["seconds"] == 150.0 and printed["workers"] == 1 and printed["least_wall_seconds"] == 150.0
     assert cli.main(["status", "--costs", "--results", str(results), "--only", "99"]) == 2
     assert "unknown notebook '99'" in capsys.readouterr().err
+    assert cli.main(["status", "--results", str(results), "--only", "05"]) == 2
+    assert "--only and --workers go with --costs" in capsys.readouterr().err
