@@ -239,8 +239,10 @@ def _cmd_status(args: argparse.Namespace) -> int:
     from sglib.runs.status import status
 
     folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
-    if not args.costs and (args.only or args.workers):
+    if not args.costs and (args.only or args.workers is not None):
         raise InputError("sglib status: --only and --workers go with --costs")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"sglib status: --workers must be at least 1, got {args.workers}")
     if args.costs:
         from sglib import reproduce
 
