@@ -260,13 +260,14 @@ def _cmd_status(args: argparse.Namespace) -> int:
 def _print_costs(config, folder: Path, as_json: bool, notebooks: list[str] | None, workers: int | None) -> int:
     """Recorded training seconds per study of the runs in ``folder``, and the least wall time
     their training takes on the pool's workers (sglib.runs.costs)."""
-    from sglib.runs.costs import least_training_seconds, study_costs
+    from sglib.runs.costs import least_training_seconds, recorded_runs, study_costs
     from sglib.runs.runner import default_workers
 
     workers = workers or default_workers()
-    rows = study_costs(config, folder, notebooks)
+    runs = recorded_runs(config, folder, notebooks)
+    rows = study_costs(runs)
     total = round(sum(r["seconds"] for r in rows), 1)
-    least = least_training_seconds(config, folder, workers, notebooks)
+    least = least_training_seconds(runs, workers)
     if as_json:
         print(json.dumps({"studies": rows, "seconds": total, "workers": workers, "least_wall_seconds": least}, indent=2))
         return 0

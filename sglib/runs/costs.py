@@ -14,7 +14,11 @@ from pathlib import Path
 
 from sglib.core.config import Config
 from sglib.runs import plan, results, sweep
+from sglib.runs.runner import Job
 from sglib.runs.studies import PlannedRuns
+
+#: Per study, its runs with the fit seconds their saved runs recorded (None: not saved).
+RecordedRuns = dict[str, list[tuple[Job, float | None]]]
 
 
 def _recorded_seconds(job, folder: Path) -> float | None:
@@ -28,31 +32,40 @@ def _recorded_seconds(job, folder: Path) -> float | None:
         return None
 
 
-def study_costs(config: Config, folder: Path, notebooks: list[str] | None = None) -> list[dict]:
-    """One row per study of the notebooks (numbers; None: all) of ``config``: its runs, how
-    many are saved in the results ``folder``, and the seconds those recorded."""
+def recorded_runs(config: Config, folder: Path, notebooks: list[str] | None = None) -> RecordedRuns:
+    """Per study of the notebooks (numbers; None: all) of ``config``, in planning order: its
+    runs, each under the first study that plans it, with the seconds its saved run in the
+    results ``folder`` recorded (None when not saved). Planned and read once."""
     counted: set[str] = set()
-    rows = []
+    runs = {}
     for study in plan.planned_studies(config, notebooks):
         runner = PlannedRuns()
         plan.PLANNERS[study](config, runner)
         jobs = [job for name, job in runner.jobs.items() if name not in counted]
         counted.update(job.name for job in jobs)
-        seconds = [s for s in (_recorded_seconds(job, folder) for job in jobs) if s is not None]
-        rows.append({"study": study, "runs": len(jobs), "saved": len(seconds), "seconds": round(sum(seconds), 1)})
+        runs[study] = [(job, _recorded_seconds(job, folder)) for job in jobs]
+    return runs
+
+
+def study_costs(runs: RecordedRuns) -> list[dict]:
+    """One row per study of :func:`recorded_runs`: its runs, how many are saved, and the seconds those recorded."""
+    rows = []
+    for study, recorded in runs.items():
+        seconds = [s for _, s in recorded if s is not None]
+        rows.append({"study": study, "runs": len(recorded), "saved": len(seconds), "seconds": round(sum(seconds), 1)})
     return rows
 
 
-def least_training_seconds(config: Config, folder: Path, workers: int, notebooks: list[str] | None = None) -> float:
-    """A floor under the wall time of training the notebooks' runs on ``workers`` processes,
-    at the speed their saved runs recorded: the larger of all their seconds shared out evenly
+def least_training_seconds(runs: RecordedRuns, workers: int) -> float:
+    """A floor under the wall time of training the :func:`recorded_runs` on ``workers``
+    processes, at the speed they recorded: the larger of all their seconds shared out evenly
     and the longest chain (a pretraining, then the costliest run that fine-tunes it), since
     a PF/URL run starts only once its pretraining is done. Runs not saved count as free."""
-    jobs = plan.planned_jobs(config, notebooks)
-    seconds = {job.name: _recorded_seconds(job, folder) or 0.0 for job in jobs}
-    after = {}
-    for job in jobs:
-        if job.pretrained:
-            after[job.pretrained] = max(after.get(job.pretrained, 0.0), seconds[job.name])
+    seconds = {job.name: s or 0.0 for recorded in runs.values() for job, s in recorded}
+    after: dict[str, float] = {}
+    for recorded in runs.values():
+        for job, _ in recorded:
+            if job.pretrained:
+                after[job.pretrained] = max(after.get(job.pretrained, 0.0), seconds[job.name])
     chain = max((seconds[name] + after.get(name, 0.0) for name in seconds), default=0.0)
     return round(max(sum(seconds.values()) / workers, chain), 1)
