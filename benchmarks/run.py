@@ -171,7 +171,7 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, 
     their ratio. ``rounds`` is not used: one grid each."""
     from joblib.externals.loky import get_reusable_executor
 
-    from sglib.runs.runner import Job, run_jobs
+    from sglib.runs.execution.runner import Job, run_jobs
 
     config, ds = _dataset(profile)
     config = config.override(downstream={"baseline_epochs": epochs}, trainer={"num_threads": threads})
@@ -209,7 +209,7 @@ def main(argv=None) -> int:
     context = multiprocessing.get_context("spawn")
     from importlib import metadata
 
-    from sglib.runs.results import cpu_kind
+    from sglib.runs.store.results import cpu_kind
 
     out = {
         "machine": {"platform": platform.platform(), "cpu": cpu_kind(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},

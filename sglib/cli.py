@@ -107,7 +107,8 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
 
     from sglib.data.dataset import load_sequences
     from sglib.learn.distributed import pretrain_config
-    from sglib.runs import experiments, results
+    from sglib.runs.execution import experiments
+    from sglib.runs.store import results
 
     config = pretrain_config(args.profile, road_root=args.road_root, batch_size=args.batch_size,
                              accelerator=args.accelerator, devices=args.devices, strategy=args.strategy,
@@ -141,7 +142,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from sglib.core import paths
     from sglib.core.config import profile_config
     from sglib.data.dataset import load_sequences
-    from sglib.runs.sweep import run_sweep, sweeps_dir
+    from sglib.runs.execution.sweep import run_sweep, sweeps_dir
 
     config = profile_config(args.profile, seed=args.seed)
     if args.road_root:
@@ -159,7 +160,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _add_sweep_command(commands) -> None:
-    trials = 13  # the paper's 13 sweep runs (Hyperparameter Tuning); sglib.runs.sweep imports Optuna
+    trials = 13  # the paper's 13 sweep runs (Hyperparameter Tuning); sglib.runs.execution.sweep imports Optuna
     parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)")
     parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
     parser.add_argument("--road-root", metavar="DIR", help="sweep on the real ROAD dataset in DIR instead of mini-ROAD")
@@ -174,10 +175,10 @@ def _add_sweep_command(commands) -> None:
     parser.set_defaults(func=_cmd_sweep)
 
 def _cmd_retrieve(args: argparse.Namespace) -> int:
-    """The k training scenes nearest to one validation sequence (sglib.runs.similar_scenes.retrieve)."""
+    """The k training scenes nearest to one validation sequence (sglib.runs.reports.similar_scenes.retrieve)."""
     from sglib import session
-    from sglib.runs import results
-    from sglib.runs.similar_scenes import METRIC, query_scene, retrieve
+    from sglib.runs.store import results
+    from sglib.runs.reports.similar_scenes import METRIC, query_scene, retrieve
 
     config = session.setup(args.profile, args.road_root)
     run = results.run_names(config).get(args.run, args.run)
@@ -210,7 +211,7 @@ def _save_figure(run: str, query: int, k: int, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     from sglib.report.figures.explanations import retrieval_examples
-    from sglib.runs.similar_scenes import image_root, query_scene, retrieve
+    from sglib.runs.reports.similar_scenes import image_root, query_scene, retrieve
 
     fig = retrieval_examples([query_scene(run, query), *retrieve(run, query, k)], image_root(run), run)
     with atomic_path(path) as tmp:
@@ -233,10 +234,10 @@ def _add_retrieve_command(commands) -> None:
 
 
 def _cmd_status(args: argparse.Namespace) -> int:
-    """Every run folder as fresh, stale or missing (sglib.runs.status), without training."""
+    """Every run folder as fresh, stale or missing (sglib.runs.store.status), without training."""
     from sglib.core import paths
     from sglib.core.config import profile_config
-    from sglib.runs.status import status
+    from sglib.runs.store.status import status
 
     folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
     if not args.costs and (args.only or args.workers is not None):
@@ -259,9 +260,9 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
 def _print_costs(config, folder: Path, as_json: bool, notebooks: list[str] | None, workers: int | None) -> int:
     """Recorded training seconds per study of the runs in ``folder``, and the least wall time
-    their training takes on the pool's workers (sglib.runs.costs)."""
-    from sglib.runs.costs import least_training_seconds, recorded_runs, study_costs
-    from sglib.runs.runner import default_workers
+    their training takes on the pool's workers (sglib.runs.studies.costs)."""
+    from sglib.runs.studies.costs import least_training_seconds, recorded_runs, study_costs
+    from sglib.runs.execution.runner import default_workers
 
     workers = workers or default_workers()
     runs = recorded_runs(config, folder, notebooks)

@@ -1,7 +1,7 @@
 """``sglib reproduce``: papermill runs the numbered notebooks (docs/design.md).
 
 First every run the chosen notebooks use and that is missing or stale (every run with
-``force``) is trained on one pool (:func:`sglib.runs.plan.train_notebook_runs`); the
+``force``) is trained on one pool (:func:`sglib.runs.studies.plan.train_notebook_runs`); the
 notebooks then find their runs cached and tabulate and plot, two at a time (one lane per
 worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for it, except those
 that read saved runs only, which run beside it. Each
@@ -79,7 +79,7 @@ STARTS_FIRST = ("15", "09")
 
 
 def notebook_number(notebook: Path) -> str:
-    """``"05"`` for ``05_pf_url_baselines.ipynb``: what :mod:`sglib.runs.plan` keys studies by."""
+    """``"05"`` for ``05_pf_url_baselines.ipynb``: what :mod:`sglib.runs.studies.plan` keys studies by."""
     return notebook.stem.split("_", 1)[0]
 
 
@@ -110,7 +110,7 @@ def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) ->
             cwd=str(paths.REPO_ROOT),
             execution_timeout=cell_timeout,
             progress_bar=False,
-            stderr_file=sys.stderr,  # live training progress (sglib.runs.experiments) as the notebook runs
+            stderr_file=sys.stderr,  # live training progress (sglib.runs.execution.experiments) as the notebook runs
         )
     except PapermillExecutionError as error:
         return {"failed": {"cell_index": error.cell_index, "source": error.source or "", "ename": error.ename,
@@ -148,8 +148,8 @@ def run(
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     from sglib import session
-    from sglib.runs import plan
-    from sglib.runs.runner import default_workers
+    from sglib.runs.studies import plan
+    from sglib.runs.execution.runner import default_workers
 
     chosen = select(only, start_from)
     parameters = {"PROFILE": profile, "ROAD_ROOT": road_root, "FORCE": False, **(extra or {})}
@@ -159,7 +159,8 @@ def run(
     out_dir = paths.build_dir() / "notebooks" / label
     out_dir.mkdir(parents=True, exist_ok=True)
     total = time.perf_counter()
-    trained = plan.train_notebook_runs(session.setup(profile, road_root), [notebook_number(p) for p in chosen], force=force)
+    config, store = session.setup(profile, road_root)
+    trained = plan.train_notebook_runs(store, config, [notebook_number(p) for p in chosen], force=force)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
     seconds: dict[Path, float] = {}

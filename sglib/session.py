@@ -7,13 +7,12 @@ SGLIB_RESULTS / SGLIB_FIGURES say otherwise, so it can never overwrite them.
 
 from __future__ import annotations
 
-from sglib.core import paths
 from sglib.core.config import Config, profile_config
+from sglib.runs.store.results import ResultsStore
 
 
-def setup(profile: str | None = None, road_root: str | None = None) -> Config:
-    """The run config of a notebook: ``profile`` or SGLIB_PROFILE (default ``paper``); routes
-    this process's outputs through :func:`sglib.core.paths.route_outputs` (the guard)."""
+def setup(profile: str | None = None, road_root: str | None = None) -> tuple[Config, ResultsStore]:
+    """The run config of a notebook (``profile`` or SGLIB_PROFILE, default ``paper``) and
+    its results store, decided once by the guard (:meth:`ResultsStore.for_config`)."""
     config = profile_config(profile, **({"data": {"road_root": road_root}} if road_root else {}))
-    paths.route_outputs(config)
-    return config
+    return config, ResultsStore.for_config(config)

@@ -5,13 +5,13 @@ byte for byte; one verdict line per file, non-zero exit status on any difference
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import tempfile
 from pathlib import Path
 
 from sglib.core import paths
 from sglib.core.config import MODES, Config, profile_config
+from sglib.runs.store.results import ResultsStore
 
 TABLE = "table_f1_seed0.md"
 
@@ -41,7 +41,7 @@ def compare(fresh: Path, committed: Path, files: list[str], log=print) -> bool:
 def cpu_hint(committed_environment: Path) -> str | None:
     """One line when the committed run was made on another kind of CPU (or does not say),
     the usual reason for differences: float rounding follows the CPU's kernels."""
-    from sglib.runs.results import cpu_kind
+    from sglib.runs.store.provenance import cpu_kind
 
     here = cpu_kind()
     try:
@@ -60,25 +60,19 @@ def verify(profile: str = "paper", *, committed: Path | None = None, road_root: 
     """Retrain and compare; returns 0 when every file matches, 1 otherwise."""
     from sglib.data.dataset import load_sequences
     from sglib.report import tables
-    from sglib.runs import experiments
+    from sglib.runs.execution import experiments
 
     if config is None:
         config = profile_config(profile, **({"data": {"road_root": road_root}} if road_root else {}))
     committed = Path(committed) if committed else paths.results_dir(config)
     scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))
-    previous = {k: os.environ.get(k) for k in ("SGLIB_RESULTS", "SGLIB_FIGURES")}
-    os.environ["SGLIB_RESULTS"], os.environ["SGLIB_FIGURES"] = str(scratch / "results"), str(scratch / "figures")
+    store = ResultsStore(scratch / "results", scratch / "figures")
     try:
-        runs = experiments.paper_runs(config, load_sequences(config), force=True)
+        runs = experiments.paper_runs(store, config, load_sequences(config), force=True)
         label = "real ROAD" if config.data.road_root else f"mini-ROAD ({config.profile} profile)"
-        tables.write_f1_table(runs, dataset_label=label)
-        same = compare(scratch / "results", committed, compared_files(runs), log)
+        tables.write_f1_table(store, runs, dataset_label=label)
+        same = compare(store.root, committed, compared_files(runs), log)
     finally:
-        for k, v in previous.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
         shutil.rmtree(scratch, ignore_errors=True)
     log("verify: " + ("all files identical" if same else f"differences against {committed}"))
     hint = None if same else cpu_hint(committed / runs["pretrain"] / "environment.json")

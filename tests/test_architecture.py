@@ -12,7 +12,10 @@ from pathlib import Path
 import pytest
 
 SGLIB = Path(__file__).resolve().parent.parent / "sglib"
-STAGES = ("core", "synth", "data", "models", "learn", "analysis", "runs", "report")
+#: The stages in order; runs/ is itself a row of four (the store below execution below studies
+#: below reports, docs/architecture.md).
+STAGES = ("core", "synth", "data", "models", "learn", "analysis", "runs.store", "runs.execution", "runs.studies",
+          "runs.reports", "report")
 TOP = len(STAGES)  # cli, reproduce, session, __main__: on top of every stage
 MAX_LINES = 400
 
@@ -24,8 +27,11 @@ def module_name(path: Path) -> str:
 
 def stage_of(module: str) -> int:
     """Stage index of ``sglib.<stage>...``; top-level modules and the package itself are on top."""
-    parts = module.split(".")
-    return STAGES.index(parts[1]) if len(parts) > 1 and parts[1] in STAGES else TOP
+    parts = module.split(".")[1:]
+    for length in (2, 1):
+        if ".".join(parts[:length]) in STAGES:
+            return STAGES.index(".".join(parts[:length]))
+    return TOP
 
 
 def imported_modules(path: Path) -> set[tuple[str, str | None]]:

@@ -1,4 +1,4 @@
-"""Recorded training seconds per study (sglib.runs.costs, ``sglib status --costs``)."""
+"""Recorded training seconds per study (sglib.runs.studies.costs, ``sglib status --costs``)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import json
 
 from sglib import cli
 from sglib.core.config import profile_config
-from sglib.runs import plan, studies
-from sglib.runs.costs import least_training_seconds, recorded_runs, study_costs
+from sglib.runs.studies import plan, designs
+from sglib.runs.studies.costs import least_training_seconds, recorded_runs, study_costs
 
 
 def _save_run(results, name: str, seconds: float) -> None:
@@ -28,7 +28,7 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     rows = {row["study"]: row for row in study_costs(recorded_runs(config, results))}
     assert list(rows) == list(plan.PLANNERS)
     assert rows["pretrain"] == {"study": "pretrain", "runs": 1, "saved": 1, "seconds": 70.0}
-    seeds = studies.PlannedRuns()
+    seeds = designs.PlannedRuns()
     studies.plan_seeds(config, seeds)
     assert rows["seeds"] == {"study": "seeds", "runs": len(seeds.jobs) - 1, "saved": 1, "seconds": 20.0}
     assert rows["ablations"]["saved"] == 1 and rows["ablations"]["seconds"] == 5.5

@@ -33,7 +33,7 @@ import pytest
 import torch
 
 from sglib.learn import distributed
-from sglib.runs import experiments
+from sglib.runs.execution import experiments
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.data.depth import load_rgb, normalise_rid
@@ -53,7 +53,7 @@ import os, sys
 from pathlib import Path
 import numpy as np
 from sglib.learn import distributed
-from sglib.runs import experiments
+from sglib.runs.execution import experiments
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.learn.distributed import predict_frame_rids, record_steps

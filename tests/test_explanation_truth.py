@@ -1,4 +1,4 @@
-"""Explainers against ground truth over a saved run (sglib.runs.explanation_truth) on the
+"""Explainers against ground truth over a saved run (sglib.runs.reports.explanation_truth) on the
 hand-written fixture with a hand-written causes.json; without it, only the
 ground-truth-free measures."""
 
@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import json
 
-from sglib.runs import experiments
-from sglib.runs.explanation_truth import explanation_truth
+from sglib.runs.execution import experiments
+from sglib.runs.reports.explanation_truth import explanation_truth
 
 
 def test_report_with_and_without_causes(fixture_workspace, road_copy):

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 import torch
 
-from sglib.runs import experiments, explanation_report, results
+from sglib.runs.execution import experiments
+from sglib.runs.reports import explanation_report
+from sglib.runs.store import results
 from sglib.analysis import fidelity
 from sglib.data.batch import SequenceBatch
 from sglib.learn.metrics import f1_scores

@@ -1,5 +1,5 @@
 """The output guard (sglib.core.paths): only the canonical run writes into paper_results/
-and figures/; a retraining replaces its run folder only when complete (sglib.runs.results)."""
+and figures/; a retraining replaces its run folder only when complete (sglib.runs.store.results)."""
 
 from __future__ import annotations
 
@@ -65,7 +65,8 @@ def test_cli_train_on_a_road_folder_leaves_paper_results_untouched(routed, road_
 def test_interrupted_retrain_keeps_previous_run(fixture_workspace, monkeypatch):
     import pytorch_lightning as pl
 
-    from sglib.runs import experiments, results
+    from sglib.runs.execution import experiments
+    from sglib.runs.store import results
 
     config, ds = fixture_workspace()
     name = experiments.pretrain(config, ds)
@@ -109,7 +110,7 @@ def test_committed_results_are_trained_from_committed_code_only(routed, monkeypa
     change outside those stages lets it start."""
     import subprocess
 
-    from sglib.runs import results
+    from sglib.runs.store import results
 
     checkout = routed / "checkout"
     (checkout / "sglib" / "learn").mkdir(parents=True)

@@ -1,12 +1,13 @@
-"""Planning every run of the notebooks (sglib.runs.plan), the runner's order and what it
-retrains (sglib.runs.runner), and mini-ROAD's recipe keys (sglib.data.dataset)."""
+"""Planning every run of the notebooks (sglib.runs.studies.plan), the runner's order and what it
+retrains (sglib.runs.execution.runner), and mini-ROAD's recipe keys (sglib.data.dataset)."""
 
 from __future__ import annotations
 
 from sglib.core.config import profile_config
 from sglib.data import dataset
-from sglib.runs import plan, runner, studies
-from sglib.runs.runner import Job, jobs_to_train, priorities
+from sglib.runs.studies import plan, designs
+from sglib.runs.execution import runner
+from sglib.runs.execution.runner import Job, jobs_to_train, priorities
 from sglib.synth import mini_road_folder
 
 
@@ -22,7 +23,7 @@ def test_planned_jobs_name_each_run_once():
     assert by_name["sslmap-level2-pretrain"].config.data.synth_level == 2
     # the union of the studies: every run a study plans is in the plan
     for planner in (studies.plan_ablations, studies.plan_label_efficiency, studies.plan_seeds, studies.plan_video_split):
-        runs = studies.PlannedRuns()
+        runs = designs.PlannedRuns()
         planner(config, runs)
         assert set(runs.jobs) <= set(by_name)
     only_05 = {j.name for j in plan.planned_jobs(config, ["05"])}

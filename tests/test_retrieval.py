@@ -13,7 +13,8 @@ import pytest
 
 from sglib import cli
 from sglib.core import paths
-from sglib.runs import results, similar_scenes
+from sglib.runs.store import results
+from sglib.runs.reports import similar_scenes
 from sglib.analysis import retrieval
 from sglib.core import stats
 from sglib.core.atomic import write_json

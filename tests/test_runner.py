@@ -1,4 +1,4 @@
-"""The study runner (sglib.runs.runner): a process pool gives the same runs as a serial run,
+"""The study runner (sglib.runs.execution.runner): a process pool gives the same runs as a serial run,
 cached runs are skipped, and progress is reported."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 
-from sglib.runs import results
-from sglib.runs.runner import Job, run_jobs
+from sglib.runs.store import results
+from sglib.runs.execution.runner import Job, run_jobs
 
 
 def _jobs(config):
@@ -58,8 +58,8 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path, monkeypat
 
 def test_reading_cached_runs_does_not_import_lightning():
     """Lightning takes ~5 s to import and only training needs it: the modules that plan, key and
-    read runs (what every notebook and ``sglib status`` import) leave it to sglib.runs.fit and
-    sglib.runs.sweep_trial, which import it when a run trains."""
+    read runs (what every notebook and ``sglib status`` import) leave it to sglib.runs.execution.fit and
+    sglib.runs.execution.sweep_trial, which import it when a run trains."""
     readers = ("plan", "status", "experiments", "studies", "headline", "ssl_map", "sweep", "results")
     code = (f"import sys; import {', '.join('sglib.runs.' + m for m in readers)}; "
             "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.train') if m in sys.modules])")

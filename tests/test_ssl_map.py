@@ -1,4 +1,4 @@
-"""The map of where SSL helps (sglib.runs.ssl_map): its grid, reuse of main runs, table, differences."""
+"""The map of where SSL helps (sglib.runs.studies.ssl_map): its grid, reuse of main runs, table, differences."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ import pytest
 from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.learn.metrics import f1_scores
-from sglib.runs import experiments, results, ssl_map
-from sglib.runs.studies import PlannedRuns
+from sglib.runs.execution import experiments
+from sglib.runs.store import results
+from sglib.runs.studies import ssl_map
+from sglib.runs.studies.designs import PlannedRuns
 
 ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}}
 

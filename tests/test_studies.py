@@ -1,4 +1,4 @@
-"""Studies beyond the paper (sglib.runs.studies) on the hand-written ROAD fixture, smoke sizes, 1 epoch."""
+"""Studies beyond the paper (sglib.runs.studies.designs) on the hand-written ROAD fixture, smoke sizes, 1 epoch."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sglib.runs import experiments, headline, results, studies
+from sglib.runs.execution import experiments
+from sglib.runs.studies import headline, designs
+from sglib.runs.store import results
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
 from sglib.core.config import F1_COLUMNS as COLUMNS
@@ -18,7 +20,7 @@ from sglib.report import tables
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 # smoke sizes; one seed where the test is not about seeds, to stay fast
-ONE_SEED = {**studies.STUDY_SIZES["smoke"], "seeds": 1, "label_seeds": 1, "split_seeds": 1}
+ONE_SEED = {**designs.STUDY_SIZES["smoke"], "seeds": 1, "label_seeds": 1, "split_seeds": 1}
 DEFAULTS = {"conv": "mrgin", "pooling": "sag", "temporal": "lstm_attn", "augment": "both"}  # the paper's encoder
 
 
@@ -50,14 +52,14 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     pretrained = experiments.pretrain(config, ds)
     experiments.downstream(config, ds, "pf", pretrained=pretrained)
     stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")}
-    study = studies.ablations(config)
+    study = designs.ablations(config)
     tables.write_seed_table(study['table'])
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     defaults = [c for c in study["cells"] if c.labels["default"]]
     assert [c.labels["factor"] for c in defaults] == ["conv", "pooling", "temporal", "augment"]
     assert all(c.runs == ("pf",) and c.labels["pretrain"] == ("pretrain",) for c in defaults)
     rows = _csv(folder, "table_ablations")
-    sizes = studies.STUDY_SIZES["smoke"]["ablations"]
+    sizes = designs.STUDY_SIZES["smoke"]["ablations"]
     assert list(rows[0]) == ["factor", "setting", "PF run", *_value_columns(("weighted F1", "Δ vs default"))]
     assert [(r["factor"], r["setting"].split()[0]) for r in rows] == [
         (f, s) for f, alternatives in sizes.items() for s in (DEFAULTS[f], *alternatives)]
@@ -71,9 +73,9 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
 
 def test_label_efficiency_table_and_subsets(workspace):
     config, ds, folder = workspace
-    study = studies.label_efficiency(config, sizes=ONE_SEED)
+    study = designs.label_efficiency(config, sizes=ONE_SEED)
     tables.write_seed_table(study['table'])
-    fractions = studies.STUDY_SIZES["smoke"]["label_fractions"]
+    fractions = designs.STUDY_SIZES["smoke"]["label_fractions"]
     rows = _csv(folder, "table_label_efficiency")
     assert list(rows[0]) == ["label fraction", "labelled sequences", *_value_columns(("Baseline (No Aug.)", "URL", "PF"))]
     assert [float(r["label fraction"]) for r in rows] == list(fractions)
@@ -105,7 +107,7 @@ def test_subsample_labels_is_nested_and_stratified():
 
 def test_seed_table_mean_std_from_per_seed_metrics(workspace):
     config, ds, folder = workspace
-    study = studies.seeds_table(config)
+    study = designs.seeds_table(config)
     tables.write_seed_table(study['table'])
     rows = _csv(folder, "table_f1_seeds")
     assert list(rows[0]) == ["method", *_value_columns(COLUMNS, seeds=2)]
@@ -119,7 +121,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
             metrics = json.loads(originals[run])
             metrics["f1"][0], metrics["weighted_f1"] = stop, weighted
             (folder / run / "metrics.json").write_text(json.dumps(metrics))
-        tables.write_seed_table(studies.seeds_table(config)['table'])
+        tables.write_seed_table(designs.seeds_table(config)['table'])
         row = next(r for r in _csv(folder, "table_f1_seeds") if r["method"] == "PF")
         assert row["seeds"] == "2"
         assert float(row["Weighted Avg."]) == pytest.approx(0.65, abs=1e-4)
@@ -134,7 +136,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
 
 def test_headline_tables_over_seeds(workspace):
     config, ds, folder = workspace
-    study = studies.seeds_table(config)
+    study = designs.seeds_table(config)
     summary = headline.headline(config, ds, study["cells"])
     pf = summary["methods"]["pf"]
     assert summary["seeds"] == 2 and pf["rows"]["all"].shape == (2, 8) and pf["stability"].shape == (2,)
@@ -152,7 +154,7 @@ def test_headline_tables_over_seeds(workspace):
 
 def test_video_split_keeps_each_video_on_one_side(workspace):
     config, ds, folder = workspace
-    study = studies.video_split(config, ds, sizes=ONE_SEED)
+    study = designs.video_split(config, ds, sizes=ONE_SEED)
     tables.write_seed_table(study['table'])
     rows = _csv(folder, "table_f1_video_split")
     assert list(rows[0]) == ["split", "method", *_value_columns(COLUMNS)]
@@ -172,7 +174,7 @@ def test_video_split_keeps_each_video_on_one_side(workspace):
 
 
 def test_study_sizes_per_profile():
-    paper = studies.study_sizes(profile_config("paper"))
+    paper = designs.study_sizes(profile_config("paper"))
     assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 3
     assert {f: len(v) for f, v in paper["ablations"].items()} == {"conv": 2, "pooling": 1, "temporal": 2, "augment": 3}
-    assert studies.study_sizes(profile_config("smoke"))["seeds"] == 2
+    assert designs.study_sizes(profile_config("smoke"))["seeds"] == 2

@@ -13,9 +13,9 @@ import pytest
 import torch
 
 from sglib.core import paths
-from sglib.runs import results
+from sglib.runs.store import results
 from sglib import cli
-from sglib.runs import sweep, sweep_trial
+from sglib.runs.execution import sweep, sweep_trial
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.core.errors import InputError

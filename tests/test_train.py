@@ -13,7 +13,8 @@ import torch
 import torch.nn.functional as F
 
 from sglib.core.config import MODES
-from sglib.runs import experiments, results
+from sglib.runs.execution import experiments
+from sglib.runs.store import results
 from sglib.data.datamodule import class_weights, eval_loader, train_loader
 from sglib.learn.train import ActionPrediction, ContrastivePretraining, make_trainer
 

@@ -1,4 +1,4 @@
-"""``sglib verify`` (sglib.verify) and ``sglib status`` (sglib.runs.status) on the road_mini fixture."""
+"""``sglib verify`` (sglib.verify) and ``sglib status`` (sglib.runs.store.status) on the road_mini fixture."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import shutil
 
 from sglib import verify as verify_mod
 from sglib.core import paths
-from sglib.runs import experiments, results
-from sglib.runs.status import status
+from sglib.runs.execution import experiments
+from sglib.runs.store import results
+from sglib.runs.store.status import status
 
 
 def test_verify_identical_and_tampered(fixture_workspace, tmp_path):

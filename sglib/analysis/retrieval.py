@@ -19,7 +19,7 @@ label, from a run's ``embeddings.npz`` only:
 
 Confidence intervals are seeded percentile bootstraps over queries (:func:`resample`,
 :func:`interval`; shared with :mod:`sglib.analysis.fidelity`). This module computes on
-arrays; :mod:`sglib.runs.similar_scenes` scores saved runs and lists one query's nearest
+arrays; :mod:`sglib.runs.reports.similar_scenes` scores saved runs and lists one query's nearest
 training scenes (``sglib retrieve``).
 """
 

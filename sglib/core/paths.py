@@ -28,10 +28,6 @@ def cache_dir() -> Path:
 CANONICAL_PROFILE = "paper"
 _CANONICAL = {"SGLIB_RESULTS": "paper_results", "SGLIB_FIGURES": "figures"}
 
-#: The process-wide output label set by :func:`route_outputs` (None: the canonical run);
-#: exported as SGLIB_ROUTE so that worker processes inherit it.
-_route: str | None = os.environ.get("SGLIB_ROUTE") or None
-
 
 class OutputGuardError(InputError):
     """A non-canonical run tried to write into the committed paper_results/ or figures/."""
@@ -49,20 +45,11 @@ def output_label(config) -> str | None:
     return None if profile == CANONICAL_PROFILE else profile
 
 
-def route_outputs(config) -> str | None:
-    """Route every later config-less path of this process (results, figures, tables) to
-    ``config``'s outputs; returns its label (None: canonical)."""
-    global _route
-    _route = output_label(config)
-    os.environ["SGLIB_ROUTE"] = _route or ""
-    return _route
-
-
 def _output_dir(env: str, kind: str, config) -> Path:
-    """The guard: where outputs of ``config`` (or of the routed run) go. Only the canonical
-    run may resolve to the committed folder; any other goes under build/<label>/<kind>
-    unless the environment names a folder, and a folder inside the committed one is refused."""
-    label = _route if config is None else output_label(config)
+    """The guard: where outputs of ``config`` go. Only the canonical run may resolve to the
+    committed folder; any other goes under build/<label>/<kind> unless the environment names
+    a folder, and a folder inside the committed one is refused."""
+    label = output_label(config)
     committed = REPO_ROOT / _CANONICAL[env]
     if os.environ.get(env):
         folder = _env_path(env, committed)
@@ -78,13 +65,14 @@ def committed_results_dir() -> Path:
     return REPO_ROOT / _CANONICAL["SGLIB_RESULTS"]
 
 
-def results_dir(config=None) -> Path:
-    """Trained runs and tables: paper_results/ for the canonical run, else
-    build/<label>/results. Env: SGLIB_RESULTS. ``config``: route by it instead of the process route."""
+def results_dir(config) -> Path:
+    """Trained runs and tables of ``config``: paper_results/ for the canonical run, else
+    build/<label>/results. Env: SGLIB_RESULTS. Entry points hold it as a
+    :class:`sglib.runs.store.results.ResultsStore`."""
     return _output_dir("SGLIB_RESULTS", "results", config)
 
 
-def figures_dir(config=None) -> Path:
+def figures_dir(config) -> Path:
     """Rendered figures, PNG and PDF: figures/ or build/<label>/figures. Env: SGLIB_FIGURES."""
     return _output_dir("SGLIB_FIGURES", "figures", config)
 
@@ -96,8 +84,3 @@ def build_dir() -> Path:
 
 def notebooks_dir() -> Path:
     return REPO_ROOT / "notebooks"
-
-
-def explanations_dir() -> Path:
-    """<results>/explanations/: fidelity, contrastivity and retrieval results."""
-    return results_dir() / "explanations"

@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import csv
 import io
+from pathlib import Path
 
 import numpy as np
 
-from sglib.core import paths
-from sglib.runs import results
-from sglib.core.atomic import write_text
+from sglib.runs.store.results import ResultsStore
+from sglib.core.atomic import write_json, write_text
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
+from sglib.core.stats import CONFIDENCE, ci_table
 
 
 #: Published values of Kochakarn et al. (ICRA 2023), Table "Per-class and weighted F1
@@ -25,12 +26,12 @@ PAPER_F1 = {
 }
 
 
-def table_rows(runs: dict[str, str]) -> list[tuple[str, tuple[float | None, ...]]]:
+def table_rows(store: ResultsStore, runs: dict[str, str]) -> list[tuple[str, tuple[float | None, ...]]]:
     """(row title, per-class F1 + weighted F1) for each mode in the paper's row order; a
     class with no validation sample has no F1 (None, shown as n/a)."""
     rows = []
     for mode in MODES:
-        metrics = results.load_metrics(runs[mode])
+        metrics = store.load_metrics(runs[mode])
         f1 = tuple(v if n else None for v, n in zip(metrics["f1"], metrics["support"]))
         rows.append((MODE_TITLES[mode], f1 + (metrics["weighted_f1"],)))
     return rows
@@ -67,14 +68,14 @@ def _latex(body, caption: str) -> str:
     return f"% {caption}\n" + "\n".join(lines) + "\n"
 
 
-def write_f1_table(runs: dict[str, str], dataset_label: str, stem: str = "table_f1_seed0") -> dict[str, str]:
+def write_f1_table(store: ResultsStore, runs: dict[str, str], dataset_label: str, stem: str = "table_f1_seed0") -> dict[str, str]:
     """The five runs of one seed in the paper's layout, beside the paper's published values
     (what ``sglib verify`` retrains and compares); returns the markdown text."""
-    ours = table_rows(runs)
+    ours = table_rows(store, runs)
     paper = list(PAPER_F1.items())
     ours_title = f"sglib on {dataset_label} (validation split)"
     paper_title = "Published in the paper (real ROAD), for reference"
-    folder = paths.results_dir()
+    folder = store.root
     markdown = _markdown(ours_title, ours) + "\n" + _markdown(paper_title, paper)
     write_text(folder / f"{stem}.csv", _csv([(ours_title, ours), (paper_title, paper)]))
     write_text(folder / f"{stem}.md", markdown)
@@ -99,8 +100,8 @@ def _num(value: float) -> str:
     return "" if np.isnan(value) else f"{value:.4f}"
 
 
-def write_seed_table(table) -> str:
-    """Write a study's table (:class:`sglib.runs.studies.SeedTable`) as
+def write_seed_table(store: ResultsStore, table) -> str:
+    """Write a study's table (:class:`sglib.runs.studies.designs.SeedTable`) as
     paper_results/<stem>.{csv,md}; ``rows`` are (key values, (seeds, columns) array).
 
     The CSV has the key columns, ``seeds``, then ``<column>`` (mean), ``<column> std`` and
@@ -122,7 +123,7 @@ def write_seed_table(table) -> str:
         lines.append("| " + " | ".join((*map(str, key_values), *(_fmt(m, s) for m, s in zip(mean, std)))) + " |")
     lines += ["", f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else 'one seed per cell'}.", *notes]
     markdown = "\n".join(lines) + "\n"
-    folder = paths.results_dir()
+    folder = store.root
     write_text(folder / f"{stem}.csv", out.getvalue())
     write_text(folder / f"{stem}.md", markdown)
     return markdown
@@ -140,13 +141,13 @@ def _difference(d: dict) -> str:
     return f"{d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
 
 
-def write_headline_tables(h: dict, dataset_label: str) -> str:
-    """The headline table (:func:`sglib.runs.headline.headline`) as paper_results/table_f1.{csv,md,tex}
+def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str) -> str:
+    """The headline table (:func:`sglib.runs.studies.headline.headline`) as paper_results/table_f1.{csv,md,tex}
     (per-class and weighted F1, mean ± std over seeds, with each seed's values in the CSV,
     the stability column and the reference predictors, PF against each method under it, the
     paper's values after it) and table_f1_transitions.{csv,md}; returns the markdown."""
-    from sglib.runs.headline import STABILITY_EPOCHS  # here, not at the top: they import torch (0.14 -> 2 s to import this module)
-    from sglib.runs.studies import SeedTable
+    from sglib.runs.studies.headline import STABILITY_EPOCHS  # here, not at the top: they import torch (0.14 -> 2 s to import this module)
+    from sglib.runs.studies.designs import SeedTable
 
     methods, seeds = h["methods"], h["seeds"]
     stability = f"stability (last {STABILITY_EPOCHS} epochs)"
@@ -160,23 +161,23 @@ def write_headline_tables(h: dict, dataset_label: str) -> str:
     notes += [f"- PF - {MODE_TITLES[m]}: " + "; ".join(f"{SUBSET_TITLES[s]} {_difference(d)}" for s, d in paired.items())
               for m, paired in h["paired"].items()]
     title = f"sglib on {dataset_label} (validation split), mean ± std over {seeds} seeds"
-    markdown = write_seed_table(SeedTable("table_f1", title, ("method",), (*COLUMNS, stability), rows, tuple(notes)))
+    markdown = write_seed_table(store, SeedTable("table_f1", title, ("method",), (*COLUMNS, stability), rows, tuple(notes)))
     paper = list(PAPER_F1.items())
     paper_markdown = _markdown("Published in the paper (real ROAD), for reference", paper)
-    folder = paths.results_dir()
+    folder = store.root
     write_text(folder / "table_f1.md", markdown + "\n" + paper_markdown)
     means = [(MODE_TITLES[m], tuple(None if np.isnan(v) else float(v) for v in methods[m]["rows"]["all"].mean(0))) for m in MODES if m in methods]
     write_text(folder / "table_f1.tex", _latex(means, title) + "\n" + _latex(paper, "Published in the paper (real ROAD)"))
     transitions = [((SUBSET_TITLES[s], MODE_TITLES[m]), methods[m]["rows"][s]) for s in ("transition", "steady", "all") for m in MODES if m in methods]
     transitions += [((SUBSET_TITLES[s], REFERENCE_TITLES[name]), r[s]) for s in ("transition", "steady", "all") for name, r in h["references"].items()]
     counts = ", ".join(f"{SUBSET_TITLES[s]}: {n[s]}" for s in ("transition", "steady", "all"))
-    write_seed_table(SeedTable("table_f1_transitions", "Per-class and weighted F1 on transition and steady windows",
+    write_seed_table(store, SeedTable("table_f1_transitions", "Per-class and weighted F1 on transition and steady windows",
                                ("windows", "method"), COLUMNS, transitions,
                                (f"Transition: the label (next frame's ego action) differs from the ego action of the window's last frame. Windows: {counts}.",)))
     return markdown + "\n" + paper_markdown
 
 
-def write_proximity_confusion(counts, frames: int):
+def write_proximity_confusion(store: ResultsStore, counts, frames: int):
     """Box counts, exact proximity (rows) against estimated proximity (columns)
     (:func:`sglib.data.rids.proximity_confusion`), as paper_results/table_proximity_confusion.{csv,md};
     returns the table as a DataFrame with the row shares."""
@@ -192,7 +193,74 @@ def write_proximity_confusion(counts, frames: int):
              "| | " + " | ".join(table.columns) + " | share kept |", "|---" * (len(table.columns) + 2) + "|"]
     lines += [f"| {name} | " + " | ".join(f"{v:,}" for v in row) + f" | {shares[i, i]:.3f} |" for i, (name, row) in enumerate(zip(table.index, counts))]
     lines += ["", f"{counts.sum():,} boxes of {frames:,} window frames; agreement {agreement:.3f}."]
-    folder = paths.results_dir()
+    folder = store.root
     write_text(folder / "table_proximity_confusion.csv", table.to_csv())
     write_text(folder / "table_proximity_confusion.md", "\n".join(lines) + "\n")
     return table.assign(**{"share kept": np.diag(shares)})
+
+
+def _ssl_interval(row: dict, subset: str) -> str:
+    value, (lo, hi) = row[f"diff_{subset}"], row[f"diff_{subset}_ci"]
+    return "n/a" if value != value else f"{value:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+def write_ssl_map_table(store: ResultsStore, rows: list[dict], stem: str = "table_ssl_map") -> str:
+    """Where SSL helps (:func:`sglib.runs.studies.ssl_map.differences`) as <stem>.csv (values
+    with interval bounds) and .md; returns the markdown."""
+    plain = ("level", "fraction", "sampling", "seeds", "n_all", "n_transition", "pf_all", "baseline_all",
+             "pf_transition", "baseline_transition")
+    csv_text = ci_table(rows, plain, ("diff_all", "diff_transition"))
+    lines = ["**Where SSL helps: PF minus Baseline (No Aug.) weighted F1 [95 % paired bootstrap]**", "",
+             "| level | label fraction | sampling | seeds | PF / baseline, all windows | PF - baseline, all windows | transition windows (n) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {r['pf_all']:.3f} / {r['baseline_all']:.3f} | "
+                     f"{_ssl_interval(r, 'all')} | {_ssl_interval(r, 'transition')} ({r['n_transition']}) |")
+    lines += ["", "Validation split; intervals resample validation windows within each seed and average over seeds."]
+    markdown = "\n".join(lines) + "\n"
+    folder = store.root
+    write_text(folder / f"{stem}.csv", csv_text)
+    write_text(folder / f"{stem}.md", markdown)
+    return markdown
+
+def write_explanation_tables(store: ResultsStore, report: dict) -> None:
+    """The CSV tables of an explanation report in the store's explanations/: fidelity.csv and
+    contrastivity.csv (:func:`sglib.runs.reports.explanation_report.explanation_report`), or
+    groundtruth.csv and faithfulness.csv (:func:`sglib.runs.reports.explanation_truth.explanation_truth`)."""
+    from sglib.analysis.faithfulness import MEASURES
+    from sglib.analysis.groundtruth import METRICS
+
+    tables = {
+        "fidelity": (("method", "kind", "k", "measure", "sequences", "removed_salient", "removed_random"), ("salient", "random", "gap")),
+        "contrastivity": (("method", "profile", "sequences", "empty_profiles"), ("between", "within", "excess")),
+        "groundtruth": (("method", "explainer", "class", "windows", "chance_precision"), METRICS),
+        "faithfulness": (("method", "explainer", "class", "windows"), MEASURES),
+    }
+    for name, (plain, with_ci) in tables.items():
+        if report.get(name):
+            write_text(store.explanations_dir / f"{name}.csv", ci_table(report[name], plain, with_ci))
+
+
+def write_retrieval_table(store: ResultsStore, rows: list[dict], ks, *, n_boot: int, seed: int) -> None:
+    """Retrieval scores (:func:`sglib.runs.reports.similar_scenes.retrieval_table`) as the
+    store's explanations/retrieval.{csv,json}."""
+    from sglib.analysis.retrieval import METRIC
+
+    folder = store.explanations_dir
+    write_text(folder / "retrieval.csv", ci_table(rows, ("method", "variant", "metric", "queries"),
+                                                  (*(f"p@{k}" for k in ks), "mAP", "macro_mAP", "chance")))
+    write_json(folder / "retrieval.json", {"ks": list(ks), "metric": METRIC, "bootstrap": n_boot, "seed": seed,
+                                           "confidence": CONFIDENCE, "rows": rows})
+
+
+def write_sweep_table(store: ResultsStore, study) -> Path:
+    """A sweep's trials (:func:`sglib.runs.execution.sweep.sweep_history`) as the store's
+    sweeps/<study>.csv (scalar columns) and .json (all), written atomically."""
+    from sglib.runs.execution.sweep import sweep_history
+
+    table = sweep_history(study)
+    base = store.sweeps_dir / study.study_name
+    scalars = table.drop(columns=["val_loss_per_epoch"], errors="ignore")
+    write_text(base.with_suffix(".csv"), scalars.to_csv(index=False))
+    write_text(base.with_suffix(".json"), table.to_json(orient="records", indent=2) + "\n")
+    return base.with_suffix(".csv")

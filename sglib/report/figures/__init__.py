@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sglib.core import paths
-
 import matplotlib as mpl
 
 from sglib.core.config import MODES
+from sglib.runs.store.results import ResultsStore
 
 PROXIMITY_COLOURS = {"visible": "#2ca02c", "near": "#ff7f0e", "near_collision": "#d62728"}
 
@@ -36,11 +35,11 @@ def short_name(av_label: str) -> str:
     return av_label.split("-", 1)[-1]
 
 
-def save(fig, name: str) -> list[Path]:
-    """Write ``figures/<name>.png`` and ``.pdf``; returns both paths."""
+def save(store: ResultsStore, fig, name: str) -> list[Path]:
+    """Write ``<store's figures>/<name>.png`` and ``.pdf``; returns both paths."""
     from sglib.core.atomic import atomic_path
 
-    folder = paths.figures_dir()
+    folder = store.figures
     written = []
     for ext in ("png", "pdf"):
         target = folder / f"{name}.{ext}"

@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib import cm, colors
 
-from sglib.runs import results
+from sglib.runs.store.results import ResultsStore
 from sglib.data.dataset import dataset_location
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, short_name
 
@@ -95,12 +95,12 @@ class SavedAttention:
     image_root: Path | None
 
     @classmethod
-    def load(cls, run: str, *, with_images: bool = True) -> "SavedAttention":
-        root = dataset_location(results.load_data_config(run)) if with_images else None
+    def load(cls, store: ResultsStore, run: str, *, with_images: bool = True) -> "SavedAttention":
+        root = dataset_location(store.load_data_config(run)) if with_images else None
         return cls(
-            predictions=results.load_arrays(run, "predictions.npz"),
-            attention=results.load_arrays(run, "attention.npz"),
-            class_names=results.load_metrics(run)["classes"],
+            predictions=store.load_arrays(run, "predictions.npz"),
+            attention=store.load_arrays(run, "attention.npz"),
+            class_names=store.load_metrics(run)["classes"],
             image_root=root,
         )
 

@@ -144,7 +144,7 @@ def retrieval_bars(rows: list[dict], ks=(1, 5, 10)):
 
 def retrieval_examples(scenes: list, root: Path, run: str):
     """The last frame of a validation query (``scenes[0]``) and of its nearest training
-    scenes (:func:`sglib.runs.similar_scenes.retrieve`), with label, video, frame and cosine
+    scenes (:func:`sglib.runs.reports.similar_scenes.retrieve`), with label, video, frame and cosine
     distance; frames are read from ``root`` (the run's ROAD folder), grey where absent."""
     import cv2
 

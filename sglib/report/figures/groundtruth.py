@@ -1,5 +1,5 @@
 """Figures of notebook 15: explainers against mini-ROAD's ground-truth causes
-(:func:`sglib.runs.explanation_truth.explanation_truth`), drawn from its saved report."""
+(:func:`sglib.runs.reports.explanation_truth.explanation_truth`), drawn from its saved report."""
 
 from __future__ import annotations
 

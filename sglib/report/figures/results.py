@@ -6,7 +6,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sglib.runs import results
+from sglib.runs.store.results import ResultsStore
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.core.config import SHORT_CLASS_NAMES
 from sglib.core.errors import InputError
@@ -18,14 +18,14 @@ def row_labels(counts: np.ndarray, names=SHORT_CLASS_NAMES) -> list[str]:
     return [f"{name} (n={int(n)})" for name, n in zip(names, counts)]
 
 
-def confusion_matrices(runs: dict[str, str]):
+def confusion_matrices(store: ResultsStore, runs: dict[str, str]):
     """2x2 grid: No Aug., Aug., URL, PF; rows = true class with its count n, columns =
     predicted; rows without validation windows are hatched and marked, not shown as 0.00."""
     import seaborn as sns
 
     fig, axes = plt.subplots(2, 2, figsize=(DOUBLE_COLUMN, 6.4))
     for ax, mode in zip(axes.flat, MODES):
-        metrics = results.load_metrics(runs[mode])
+        metrics = store.load_metrics(runs[mode])
         matrix = np.asarray(metrics["confusion_normalised"], dtype=float)
         counts = np.asarray(metrics["confusion"]).sum(axis=1)
         empty = counts == 0
@@ -58,15 +58,15 @@ UMAP_PANELS = (
 )
 
 
-def umap_panels(runs: dict[str, str], point_size: float = 1.5):
+def umap_panels(store: ResultsStore, runs: dict[str, str], point_size: float = 1.5):
     """The paper's six UMAP panels of the 20-d embeddings (2-d maps cached with each of the
     paper's runs); panel (f) is coloured by video, with its own legend of the videos."""
     fig, axes = plt.subplots(2, 3, figsize=(DOUBLE_COLUMN, 5.4))
     palette = plt.get_cmap("tab10")
     for k, (ax, (mode, part, colour_by, title)) in enumerate(zip(axes.flat, UMAP_PANELS)):
-        data = results.load_arrays(runs[mode], "embeddings.npz")
+        data = store.load_arrays(runs[mode], "embeddings.npz")
         if f"{part}_umap" not in data:
-            raise InputError(f"{results.run_dir(runs[mode]) / 'embeddings.npz'}: no UMAP map (only the paper's runs carry one)")
+            raise InputError(f"{store.run_dir(runs[mode]) / 'embeddings.npz'}: no UMAP map (only the paper's runs carry one)")
         xy, key = data[f"{part}_umap"], data[f"{part}_{colour_by}"]
         if colour_by == "label":
             for c, name in enumerate(SHORT_CLASS_NAMES):

@@ -1,4 +1,4 @@
-"""Figures of the map of where SSL helps (sglib.runs.ssl_map): PF minus Baseline (No Aug.)
+"""Figures of the map of where SSL helps (sglib.runs.studies.ssl_map): PF minus Baseline (No Aug.)
 weighted F1 over difficulty level and share of labels, from the study's rows."""
 
 from __future__ import annotations

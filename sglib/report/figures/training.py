@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 
-from sglib.runs import results
+from sglib.runs.store.results import ResultsStore
 
 
-def loss_curves(runs: dict[str, str], title: str):
+def loss_curves(store: ResultsStore, runs: dict[str, str], title: str):
     """Train and validation loss per epoch of each run, one panel per run."""
     fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 3.4), squeeze=False)
     for ax, (label, run) in zip(axes[0], runs.items()):
-        history = results.load_metrics(run)["history"]
+        history = store.load_metrics(run)["history"]
         for key, style in (("train_loss", "-"), ("val_loss", "--")):
             points = [(h["epoch"], h[key]) for h in history if key in h]
             if points:

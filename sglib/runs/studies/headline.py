@@ -1,6 +1,6 @@
 """The headline comparison (paper, Table "Per-class and weighted F1 scores"), seeds first.
 
-From the main runs trained on several seeds (:func:`sglib.runs.studies.seeds_table`): per
+From the main runs trained on several seeds (:func:`sglib.runs.studies.designs.seeds_table`): per
 method and seed the per-class and weighted F1 of the last epoch (no model selection on
 validation), the stability of each run (the spread, max - min, of its validation weighted F1
 over its last :data:`STABILITY_EPOCHS` epochs), F1 on *transition* and *steady* windows
@@ -22,16 +22,16 @@ from sglib.core.config import MODES, Config
 from sglib.core.stats import pooled_paired_difference
 from sglib.data.dataset import SequenceDataset, split_indices
 from sglib.learn.metrics import f1_scores, weighted_f1_rows
-from sglib.runs import results
+from sglib.runs.store.results import ResultsStore
 
 STABILITY_EPOCHS = 5
 SUBSETS = ("all", "transition", "steady")
 
 
-def stability(run: str, epochs: int = STABILITY_EPOCHS) -> float:
+def stability(store: ResultsStore, run: str, epochs: int = STABILITY_EPOCHS) -> float:
     """max - min of the run's validation weighted F1 over its last ``epochs`` epochs (NaN if
     the run logged none)."""
-    values = [e["val_weighted_f1"] for e in results.load_metrics(run)["history"] if "val_weighted_f1" in e][-epochs:]
+    values = [e["val_weighted_f1"] for e in store.load_metrics(run)["history"] if "val_weighted_f1" in e][-epochs:]
     return float(np.ptp(values)) if values else float("nan")
 
 
@@ -41,14 +41,14 @@ def _scores_row(scores: dict) -> list[float]:
     return [*f1, scores["weighted_f1"]]
 
 
-def headline(config: Config, dataset: SequenceDataset, cells: list) -> dict:
+def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cells: list) -> dict:
     """Everything the headline tables show; ``cells`` are the seeds table's cells (one per
     mode, its runs one per seed)."""
     runs = {c.labels["mode"]: c.runs for c in cells}
     num_classes = len(dataset.class_names)
     train, val = split_indices(config, dataset)
     last = last_frame_actions(dataset, val)
-    predictions = {m: [results.load_arrays(run, "predictions.npz") for run in runs[m]] for m in MODES if m in runs}
+    predictions = {m: [store.load_arrays(run, "predictions.npz") for run in runs[m]] for m in MODES if m in runs}
     for mode, saved in predictions.items():
         for run, p in zip(runs[mode], saved):
             if not np.array_equal(p["index"], val):

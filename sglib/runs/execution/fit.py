@@ -1,5 +1,5 @@
 """Training one run with Lightning into its staging folder (paper, Experimental Setup):
-what :func:`sglib.runs.experiments.pretrain` and :func:`~sglib.runs.experiments.downstream`
+what :func:`sglib.runs.execution.experiments.pretrain` and :func:`~sglib.runs.execution.experiments.downstream`
 do when their cache key misses.
 
 It is a module of its own because Lightning takes ~5 s to import: the experiments module
@@ -20,12 +20,14 @@ import torch
 from sglib.analysis.projection import umap_2d
 from sglib.analysis.transitions import last_frame_actions
 from sglib.core.config import Config
+from sglib.core.errors import InputError
 from sglib.data.datamodule import WindowDataModule
 from sglib.data.dataset import SequenceDataset, data_inputs, split_indices, subsample_labels
 from sglib.data.graphs import gather_ranges
 from sglib.learn.metrics import confusion_matrix, f1_scores, majority_baseline, normalised_confusion
 from sglib.learn.train import ActionPrediction, ContrastivePretraining, find_lr, make_trainer, predict
-from sglib.runs import progress, results
+from sglib.runs.execution import progress
+from sglib.runs.store.results import ResultsStore, save_arrays
 
 
 def prepare_process(config: Config) -> None:
@@ -59,25 +61,34 @@ def _embeddings(module, dataset, train, val, seed: int, with_map: bool) -> tuple
     return arrays, val_out
 
 
-def pretrain(config: Config, dataset: SequenceDataset, name: str, key: str, code: str) -> None:
-    """Contrastive pretraining (Eq. 1) on the training split, saved as run ``name`` under ``key``."""
+def pretraining_setup(config: Config, dataset: SequenceDataset, folder) -> tuple[ContrastivePretraining, pl.Trainer, WindowDataModule]:
+    """The module, trainer (writing into ``folder``) and data of a contrastive pretraining
+    (Eq. 1; paper, Training and Network Specifications) on the training split, seeded."""
     train, val = split_indices(config, dataset)
-    folder = results.staging_dir(name, config)
-    inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "pretrain"}
     prepare_process(config)
     p = config.pretrain
     module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
-    trainer = make_trainer(config, folder, p.epochs)
+    data = WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False)
+    return module, make_trainer(config, folder, p.epochs), data
+
+
+def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, name: str, key: str, code: str) -> None:
+    """Contrastive pretraining (Eq. 1) on the training split, saved in ``store`` as run ``name`` under ``key``."""
+    folder = store.staging_dir(name)
+    inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "pretrain"}
+    module, trainer, data = pretraining_setup(config, dataset, folder)
+    train, val = data.train, data.val
+    p = config.pretrain
     if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
-        results.start_run(name, key, config.to_dict(), inputs)
+        store.start_run(name, key, config.to_dict(), inputs)
     started = time.perf_counter()
     progress.report(f"training {name} (pretrain, {p.epochs} epochs) ...")
-    trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
+    trainer.fit(module, datamodule=data)
     seconds = time.perf_counter() - started
     if not trainer.is_global_zero:
         return
     embeddings, _ = _embeddings(module, dataset, train, val, config.seed, with_map=False)  # no figure maps a pretraining
-    results.save_arrays(folder / "embeddings.npz", **embeddings)
+    save_arrays(folder / "embeddings.npz", **embeddings)
     history = _epoch_history(folder)
     metrics = {
         "kind": "pretrain",
@@ -90,11 +101,11 @@ def pretrain(config: Config, dataset: SequenceDataset, name: str, key: str, code
         "final_val_loss": history[-1].get("val_loss") if history else None,
         "history": history,
     }
-    results.finish_run(folder, metrics, config.seed)
+    store.finish_run(folder, metrics, config.seed)
     progress.report(f"finished {name} in {time.perf_counter() - started:.1f} s")
 
 
-def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, key: str, code: str, *,
+def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mode: str, name: str, key: str, code: str, *,
                pretrained: str | None, pretrained_key: str | None, with_map: bool) -> None:
     """The action predictor in ``mode`` (Eq. 2), evaluated on the validation split, saved as run
     ``name`` under ``key``; ``with_map`` adds the 2-d UMAP of its embeddings."""
@@ -103,7 +114,7 @@ def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, k
     epochs, lr, wd = (d.baseline_epochs, d.baseline_lr, d.baseline_weight_decay) if baseline else (d.epochs, d.lr, d.weight_decay)
     train, val = split_indices(config, dataset)
     train = subsample_labels(dataset.labels.numpy(), train, d.label_fraction, config.seed)
-    folder = results.staging_dir(name, config)
+    folder = store.staging_dir(name)
     inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "downstream",
               "pretrained_key": pretrained_key}
     prepare_process(config)
@@ -121,11 +132,14 @@ def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, k
         encoder_lr=d.encoder_lr if mode == "pf" else None,
     )
     if pretrained:
-        source = ContrastivePretraining.load_from_checkpoint(results.run_dir(pretrained, config) / "model.ckpt", map_location="cpu")
+        checkpoint = store.checkpoint(pretrained)
+        if checkpoint is None:
+            raise InputError(f"{store.run_dir(pretrained)}: no checkpoint to fine-tune from; retrain {pretrained!r} (sglib reproduce --force)")
+        source = ContrastivePretraining.load_from_checkpoint(checkpoint, map_location="cpu")
         module.encoder.load_state_dict(source.encoder.state_dict())
     trainer = make_trainer(config, folder, epochs)
     if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
-        results.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained}, inputs)
+        store.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained}, inputs)
     data = WindowDataModule(dataset, train, val, d.batch_size, seed=config.seed, weighted=d.class_weighted_sampling)
     if d.find_lr:
         lr = find_lr(make_trainer(config, folder / "lr_find", epochs), module, data.train_dataloader(), data.val_dataloader())
@@ -142,10 +156,10 @@ def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, k
     num_classes = len(dataset.class_names)
     scores = f1_scores(y_true, y_pred, num_classes)
     counts = confusion_matrix(y_true, y_pred, num_classes)
-    results.save_arrays(folder / "predictions.npz", index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"],
+    save_arrays(folder / "predictions.npz", index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"],
                         last_action=last_frame_actions(dataset, val))  # what transition scores need, without the dataset
-    results.save_arrays(folder / "embeddings.npz", **embeddings)
-    results.save_arrays(folder / "attention.npz", **_attention_arrays(dataset, val, val_out))
+    save_arrays(folder / "embeddings.npz", **embeddings)
+    save_arrays(folder / "attention.npz", **_attention_arrays(dataset, val, val_out))
     metrics = {
         "kind": "downstream",
         "mode": mode,
@@ -163,7 +177,7 @@ def downstream(config: Config, dataset: SequenceDataset, mode: str, name: str, k
         "seconds": seconds,
         "history": _epoch_history(folder),
     }
-    results.finish_run(folder, metrics, config.seed)
+    store.finish_run(folder, metrics, config.seed)
     progress.report(f"finished {name} in {time.perf_counter() - started:.1f} s")
 
 

@@ -11,19 +11,17 @@ from typing import NamedTuple
 import numpy as np
 
 from sglib.analysis.retrieval import CUTOFFS, METRIC, VARIANTS, cosine_distances, ranking_scores, summarise
-from sglib.core.atomic import write_json, write_text
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.core.errors import InputError
-from sglib.core.paths import explanations_dir
-from sglib.core.stats import BOOTSTRAP, CONFIDENCE, ci_table
+from sglib.core.stats import BOOTSTRAP
 from sglib.data.dataset import dataset_location, load_annotations
 from sglib.data.windows import make_windows
-from sglib.runs import results
+from sglib.runs.store.results import ResultsStore
 
 
-def run_scores(run: str, ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0) -> dict[str, dict]:
+def run_scores(store: ResultsStore, run: str, ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0) -> dict[str, dict]:
     """Both variants for one run, from its ``embeddings.npz`` only."""
-    e = _embeddings(run)
+    e = _embeddings(store, run)
     out = {}
     for variant in VARIANTS:
         gallery = "train" if variant == "val->train" else "val"
@@ -33,21 +31,14 @@ def run_scores(run: str, ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0) 
     return out
 
 
-def retrieval_table(runs: dict[str, str], ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0) -> list[dict]:
-    """Scores of PF, URL and both baselines (both variants), written to
-    ``paper_results/explanations/retrieval.{json,csv}``; returns the rows.
-
-    Recomputed on every call: it reads embeddings only and takes seconds.
-    """
+def retrieval_table(store: ResultsStore, runs: dict[str, str], ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0) -> list[dict]:
+    """Scores of PF, URL and both baselines (both variants), one row each (written by
+    :func:`sglib.report.tables.write_retrieval_table`). Recomputed on every call: it reads
+    embeddings only and takes seconds."""
     rows = []
     for mode in (m for m in MODES if m in runs):
-        for variant, scores in run_scores(runs[mode], ks, n_boot=n_boot, seed=seed).items():
+        for variant, scores in run_scores(store, runs[mode], ks, n_boot=n_boot, seed=seed).items():
             rows.append({"method": MODE_TITLES[mode], "mode": mode, "run": runs[mode], "variant": variant, "metric": METRIC, **scores})
-    folder = explanations_dir()
-    write_text(folder / "retrieval.csv", ci_table(rows, ("method", "variant", "metric", "queries"),
-                                                  (*(f"p@{k}" for k in ks), "mAP", "macro_mAP", "chance")))
-    write_json(folder / "retrieval.json", {"ks": list(ks), "metric": METRIC, "bootstrap": n_boot, "seed": seed,
-                                           "confidence": CONFIDENCE, "rows": rows})
     return rows
 
 
@@ -62,23 +53,22 @@ class Scene(NamedTuple):
     frames: tuple[int, ...]
 
 
-def _embeddings(run: str) -> dict[str, np.ndarray]:
-    path = results.run_dir(run) / "embeddings.npz"
-    if not (results.run_dir(run) / results.MARKER).is_file() or not path.is_file():
-        raise InputError(f"{results.run_dir(run)}: no complete run {run!r} with embeddings.npz; run notebooks 04-05 first")
-    return results.load_arrays(run, "embeddings.npz")
+def _embeddings(store: ResultsStore, run: str) -> dict[str, np.ndarray]:
+    if not store.has_run(run) or not (store.run_dir(run) / "embeddings.npz").is_file():
+        raise InputError(f"{store.run_dir(run)}: no complete run {run!r} with embeddings.npz; train it first (sglib reproduce)")
+    return store.load_arrays(run, "embeddings.npz")
 
 
-def image_root(run: str) -> Path:
+def image_root(store: ResultsStore, run: str) -> Path:
     """The ROAD folder the run was trained on (its ``rgb-images/`` hold the frames); found
     from the run's saved config, never built."""
-    return dataset_location(results.load_data_config(run))
+    return dataset_location(store.load_data_config(run))
 
 
-def _windows(run: str):
+def _windows(store: ResultsStore, run: str):
     """The run's annotations and windows, checked against its saved embeddings."""
-    e = _embeddings(run)
-    d = results.load_data_config(run)
+    e = _embeddings(store, run)
+    d = store.load_data_config(run)
     ann, _ = load_annotations(d)
     windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
     for part in ("train", "val"):
@@ -100,17 +90,17 @@ def _check_query(e: dict, query_index: int) -> None:
         raise InputError(f"query {query_index} out of range: the run has {n} validation sequences (0..{n - 1})")
 
 
-def query_scene(run: str, query_index: int) -> Scene:
+def query_scene(store: ResultsStore, run: str, query_index: int) -> Scene:
     """Validation sequence ``query_index`` (its position in the run's validation split)."""
-    ann, windows, e = _windows(run)
+    ann, windows, e = _windows(store, run)
     _check_query(e, query_index)
     return _scene(ann, windows, int(e["val_index"][query_index]), 0.0)
 
 
-def retrieve(run: str, query_index: int, k: int = 5) -> list[Scene]:
+def retrieve(store: ResultsStore, run: str, query_index: int, k: int = 5) -> list[Scene]:
     """The ``k`` training scenes nearest (cosine distance) to validation sequence
     ``query_index`` of ``run``, nearest first."""
-    ann, windows, e = _windows(run)
+    ann, windows, e = _windows(store, run)
     _check_query(e, query_index)
     gallery = len(e["train_index"])
     if not 1 <= k <= gallery:
@@ -120,10 +110,10 @@ def retrieve(run: str, query_index: int, k: int = 5) -> list[Scene]:
     return [_scene(ann, windows, int(e["train_index"][j]), distance[j]) for j in nearest]
 
 
-def choose_query(run: str, quantile: float = 0.5) -> int:
+def choose_query(store: ResultsStore, run: str, quantile: float = 0.5) -> int:
     """Validation position whose val->train AP sits at ``quantile`` of all queries' APs
     (0.5: a typical query; 1: the best), so examples are chosen by a criterion, not an id."""
-    e = _embeddings(run)
+    e = _embeddings(store, run)
     ap = ranking_scores(cosine_distances(e["val_embedding"], e["train_embedding"]), e["val_label"], e["train_label"], ks=(1,))["ap"]
     valid = np.flatnonzero(~np.isnan(ap))
     if not len(valid):

@@ -1,6 +1,6 @@
 """The independent runs of studies on a process pool, with live progress.
 
-A study (:mod:`sglib.runs.studies`, :mod:`sglib.runs.plan`) plans its runs as
+A study (:mod:`sglib.runs.studies.designs`, :mod:`sglib.runs.studies.plan`) plans its runs as
 :class:`Job` s; :func:`run_jobs` trains the missing ones. A run starts as soon as the
 pretraining it fine-tunes is done (no wave of pretrainings first), the longest chain of
 work first (:func:`priorities`), so that the workers stay busy to the end. Each run seeds
@@ -20,11 +20,12 @@ import os
 import time
 from dataclasses import dataclass
 
-from sglib.core import paths
 from sglib.core.config import Config
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
-from sglib.runs import experiments, progress, results, sweep
+from sglib.runs.execution import experiments, progress, sweep
+from sglib.runs.store import keys
+from sglib.runs.store.results import ResultsStore
 
 BACKENDS = ("loky", "dask")
 
@@ -32,7 +33,7 @@ BACKENDS = ("loky", "dask")
 @dataclass(frozen=True)
 class Job:
     """One run: ``mode`` is ``pretrain``, a downstream mode, or ``sweep`` (the profile's
-    pretraining sweep, :func:`sglib.runs.sweep.complete_sweep`, as one job); PF and URL
+    pretraining sweep, :func:`sglib.runs.execution.sweep.complete_sweep`, as one job); PF and URL
     name the pretraining run they start from."""
 
     mode: str
@@ -56,17 +57,17 @@ def dataset_key(config: Config, memo: dict | None = None) -> str:
     return memo[which]
 
 
-def is_cached(job: Job, memo: dict | None = None) -> bool:
-    """Whether a complete run with the job's current cache key exists (no training)."""
+def is_cached(store: ResultsStore, job: Job, memo: dict | None = None) -> bool:
+    """Whether a complete run with the job's current cache key exists in ``store`` (no training)."""
     key_of_data = dataset_key(job.config, memo)
     if job.mode == "sweep":
-        return sweep.pending_trials(job.config, key_of_data) == 0
+        return sweep.pending_trials(store, job.config, key_of_data) == 0
     if job.mode == "pretrain":
-        key = experiments.pretrain_key(job.config, key_of_data, code_fingerprint("pretrain"))
+        key = keys.pretrain_key(job.config, key_of_data, code_fingerprint("pretrain"))
     else:
-        pretrained_key = results.load_config(job.pretrained, job.config)["key"] if job.pretrained else None
-        key = experiments.downstream_key(job.config, key_of_data, code_fingerprint("downstream"), job.mode, pretrained_key)
-    return results.is_complete(job.name, key, job.config)
+        pretrained_key = store.load_config(job.pretrained)["key"] if job.pretrained else None
+        key = keys.downstream_key(job.config, key_of_data, code_fingerprint("downstream"), job.mode, pretrained_key)
+    return store.is_complete(job.name, key)
 
 
 #: Relative cost of one epoch of each kind of run on the full training split (this
@@ -112,7 +113,8 @@ _datasets: dict = {}  # per worker process: the dataset of each data/graph confi
 
 
 def _environment() -> dict[str, str]:
-    """The parent's SGLIB_* variables (results, cache and build folders), for the workers."""
+    """The parent's SGLIB_* variables (cache and build folders) that loky sets in its workers; a
+    changed set starts new workers (a pooled process may have served another study before)."""
     return {k: v for k, v in os.environ.items() if k.startswith("SGLIB_")}
 
 
@@ -126,21 +128,16 @@ def _dataset(config: Config):
     return _datasets[memo]
 
 
-def _train(job: Job, force: bool, environment: dict[str, str]) -> tuple[str, float]:
-    """Train one job in a worker (a pooled process may have served another study before:
-    it takes the parent's SGLIB_* variables and the job's output route); returns (name, seconds)."""
-    for name in [k for k in os.environ if k.startswith("SGLIB_")]:
-        del os.environ[name]
-    os.environ.update(environment)
-    paths.route_outputs(job.config)
+def _train(store: ResultsStore, job: Job, force: bool) -> tuple[str, float]:
+    """Train one job into ``store`` in a worker; returns (name, seconds)."""
     started = time.perf_counter()
     dataset = _dataset(job.config)
     if job.mode == "sweep":
-        sweep.complete_sweep(job.config, dataset, force=force)
+        sweep.complete_sweep(store, job.config, dataset, force=force)
     elif job.mode == "pretrain":
-        experiments.pretrain(job.config, dataset, force=force, name=job.name)
+        experiments.pretrain(store, job.config, dataset, force=force, name=job.name)
     else:
-        experiments.downstream(job.config, dataset, job.mode, pretrained=job.pretrained, force=force, name=job.name)
+        experiments.downstream(store, job.config, dataset, job.mode, pretrained=job.pretrained, force=force, name=job.name)
     return job.name, time.perf_counter() - started
 
 
@@ -163,7 +160,7 @@ def _executor(backend: str, workers: int) -> tuple[cf.Executor, int]:
             return _InProcess(), 1
         from joblib.externals.loky import get_reusable_executor
 
-        return get_reusable_executor(max_workers=workers, timeout=60), workers
+        return get_reusable_executor(max_workers=workers, timeout=60, env=_environment()), workers
     if backend == "dask":
         from distributed import get_client
 
@@ -172,26 +169,30 @@ def _executor(backend: str, workers: int) -> tuple[cf.Executor, int]:
     raise ValueError(f"unknown runner backend {backend!r}; choose from {', '.join(BACKENDS)}")
 
 
-def jobs_to_train(jobs: list[Job], force: bool = False) -> list[Job]:
-    """The jobs to train: all with ``force``; else the uncached ones and the PF/URL runs of
-    pretrainings that are retrained (or absent)."""
-    retrained: set[str] = set()
-    todo, memo = [], {}
-    for job in sorted(jobs, key=lambda j: j.pretrained is not None):  # pretrainings decide their dependents
-        absent = job.pretrained is not None and not (results.run_dir(job.pretrained, job.config) / results.MARKER).is_file()
-        if force or job.pretrained in retrained or absent or not is_cached(job, memo):
-            todo.append(job)
-            retrained.add(job.name)
-    return todo
+def jobs_to_train(store: ResultsStore, jobs: list[Job], force: bool = False) -> list[Job]:
+    """The jobs to train into ``store``: all with ``force``; else the uncached ones, the PF/URL
+    runs of pretrainings that are retrained (or absent), and the cached pretrainings whose
+    checkpoint a PF/URL run to train needs but no longer has (a run keeps only what its kind
+    keeps, :meth:`ResultsStore.keep_checkpoint`)."""
+    ordered = sorted(jobs, key=lambda j: j.pretrained is not None)  # pretrainings decide their dependents
+    todo: dict[str, Job] = {}
+    memo: dict = {}
+    for job in ordered:
+        absent = job.pretrained is not None and not store.has_run(job.pretrained)
+        if force or job.pretrained in todo or absent or not is_cached(store, job, memo):
+            todo[job.name] = job
+    needed = {j.pretrained for j in todo.values() if j.pretrained and j.pretrained not in todo and store.checkpoint(j.pretrained) is None}
+    return [job for job in ordered if job.name in todo or job.name in needed]
 
 
-def run_jobs(jobs: list[Job], *, force: bool = False, workers: int | None = None, backend: str = "loky") -> None:
-    """Train every job that is not cached (all of them with ``force``) on ``workers``
+def run_jobs(store: ResultsStore, jobs: list[Job], *, force: bool = False, workers: int | None = None,
+             backend: str = "loky") -> None:
+    """Train every job that is not cached in ``store`` (all of them with ``force``) on ``workers``
     processes of ``backend``: a PF/URL run starts when its pretraining is done, the longest
     chain first; prints each run as it ends, with runs done / total, elapsed time and an
     estimate of the time left (from the planned costs)."""
     workers = workers or default_workers()
-    todo = jobs_to_train(jobs, force)
+    todo = jobs_to_train(store, jobs, force)
     if not todo:
         return
     for job in todo:  # built here, once: workers then only read the caches (and start no process pool of their own)
@@ -208,7 +209,7 @@ def run_jobs(jobs: list[Job], *, force: bool = False, workers: int | None = None
         ready = sorted((j for j in waiting.values() if j.pretrained not in pending), key=lambda j: -priority[j.name])
         for job in ready[: slots - len(running)]:
             del waiting[job.name]
-            running[executor.submit(_train, job, force, _environment())] = job
+            running[executor.submit(_train, store, job, force)] = job
         finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
         for future in finished:
             job = running.pop(future)

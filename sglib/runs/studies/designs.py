@@ -21,8 +21,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sglib.runs import results
-from sglib.runs.runner import Job, run_jobs
+from sglib.runs.store import results
+from sglib.runs.store.results import ResultsStore
+from sglib.runs.execution.runner import Job, run_jobs
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, PretrainConfig
 from sglib.data.dataset import SequenceDataset, split_indices
 from sglib.core.errors import InputError
@@ -79,15 +80,15 @@ class Cell:
     labels: dict
     runs: tuple[str, ...]
 
-    def values(self, key: str = "weighted_f1") -> np.ndarray:
-        """The metric ``key`` of each seed's run."""
-        return np.array([results.load_metrics(run)[key] for run in self.runs], dtype=np.float64)
+    def values(self, store: ResultsStore, key: str = "weighted_f1") -> np.ndarray:
+        """The metric ``key`` of each seed's run in ``store``."""
+        return np.array([store.load_metrics(run)[key] for run in self.runs], dtype=np.float64)
 
-    def f1_rows(self) -> np.ndarray:
+    def f1_rows(self, store: ResultsStore) -> np.ndarray:
         """(seeds, 8): per-class F1 (NaN for a class without validation samples), weighted F1."""
         rows = []
         for run in self.runs:
-            m = results.load_metrics(run)
+            m = store.load_metrics(run)
             f1 = np.where(np.asarray(m["support"]) > 0, m["f1"], np.nan)
             rows.append([*f1, m["weighted_f1"]])
         return np.array(rows, dtype=np.float64)
@@ -124,16 +125,24 @@ class PlannedRuns:
     def downstream(self, config: Config, mode: str, name: str, pretrained: str | None = None) -> str:
         return self.add(Job(mode, config, name, pretrained))
 
-    def main(self, config: Config, prefix: str | None = None) -> dict[str, str]:
-        """Pretraining and the four methods; no ``prefix``: the names of :func:`experiments.paper_runs`."""
-        names = {b: results.run_name(f"{prefix}-{b}" if prefix else b, config) for b in ("pretrain", *MODES)}
-        self.pretrain(config, names["pretrain"])
+    def main(self, cell: Config, main: Config | None = None, prefix: str = "") -> dict[str, str]:
+        """Pretraining and the four methods of ``cell``, named by :func:`cell_name` (no ``main``:
+        the names of :func:`sglib.runs.execution.experiments.paper_runs`)."""
+        names = {b: cell_name(b, prefix, cell, main or cell) for b in ("pretrain", *MODES)}
+        self.pretrain(cell, names["pretrain"])
         for mode in MODES:
-            self.downstream(config, mode, names[mode], names["pretrain"] if mode in ("pf", "url") else None)
+            self.downstream(cell, mode, names[mode], names["pretrain"] if mode in ("pf", "url") else None)
         return names
 
-    def train(self) -> None:
-        run_jobs(list(self.jobs.values()), force=self.force, workers=self.workers)
+    def train(self, store: ResultsStore) -> None:
+        run_jobs(store, list(self.jobs.values()), force=self.force, workers=self.workers)
+
+
+def cell_name(base: str, prefix: str, cell: Config, main: Config) -> str:
+    """The run name of ``base`` (``pretrain`` or a mode) in a study cell: the main run's own
+    name when the cell's config equals the main one (it is that run, never trained twice),
+    else ``<prefix>-<base>``; seeds add ``-seedN``."""
+    return results.run_name(base if cell == main else f"{prefix}-{base}", main)
 
 
 def seed_configs(config: Config, seeds: int) -> list[Config]:
@@ -175,15 +184,15 @@ def plan_ablations(config: Config, runner: PlannedRuns, sizes: dict | None = Non
             pf_runs, pretrain_runs = [], []
             for seeded in seed_configs(config, sizes["ablation_seeds"]):
                 cell = seeded.override(**_ablation_override(seeded, factor, setting))
-                base = "" if cell == seeded else f"ablation-{factor}-{setting}-"
-                pretrain_runs.append(runner.pretrain(cell, results.run_name(f"{base}pretrain", seeded)))
-                pf_runs.append(runner.downstream(cell, "pf", results.run_name(f"{base}pf", seeded), pretrain_runs[-1]))
+                prefix = f"ablation-{factor}-{setting}"
+                pretrain_runs.append(runner.pretrain(cell, cell_name("pretrain", prefix, cell, seeded)))
+                pf_runs.append(runner.downstream(cell, "pf", cell_name("pf", prefix, cell, seeded), pretrain_runs[-1]))
             block.append(Cell({"factor": factor, "setting": setting, "default": setting == default, "pretrain": tuple(pretrain_runs)}, tuple(pf_runs)))
         blocks.append(block)
     return blocks
 
 
-def ablations(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def ablations(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
     """PF with one encoder factor changed at a time (paper, Conclusion, Encoder Design):
     convolution (mrgin | rgcn | rgat), pooling (sag | none), temporal module
     (lstm_attn | mean | last) and the pretraining augmentations (both | node_drop |
@@ -197,12 +206,12 @@ def ablations(config: Config, *, force: bool = False, sizes: dict | None = None,
     """
     runner = PlannedRuns(force, workers)
     blocks = plan_ablations(config, runner, sizes)
-    runner.train()
+    runner.train(store)
     cells, rows = [], []
     for block in blocks:
-        reference = block[0].values().mean()
+        reference = block[0].values(store).mean()
         for cell in block:
-            f1 = cell.values()
+            f1 = cell.values(store)
             rows.append(((cell.labels["factor"], cell.labels["setting"] + (" (default)" if cell.labels["default"] else ""),
                           " ".join(cell.runs)), np.stack([f1, f1 - reference], axis=1)))
         cells += block
@@ -224,13 +233,13 @@ def plan_label_efficiency(config: Config, runner: PlannedRuns, sizes: dict | Non
             runs = []
             for seeded, pre in zip(seeded_configs, pretrained):
                 cell = seeded.override(downstream={"label_fraction": fraction})
-                base = mode if cell == seeded else f"labels-{fraction:.2f}-{mode}"
-                runs.append(runner.downstream(cell, mode, results.run_name(base, seeded), pre if mode in ("pf", "url") else None))
+                name = cell_name(mode, f"labels-{fraction:.2f}", cell, seeded)
+                runs.append(runner.downstream(cell, mode, name, pre if mode in ("pf", "url") else None))
             cells.append(Cell({"fraction": fraction, "mode": mode}, tuple(runs)))
     return cells
 
 
-def label_efficiency(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def label_efficiency(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
     """Weighted F1 of PF, URL and Baseline (No Aug.) trained on a class-stratified share of
     the training labels (DownstreamConfig.label_fraction; :func:`dataset.subsample_labels`).
     The encoder of PF and URL is pretrained once, without labels, on all training graphs
@@ -242,12 +251,12 @@ def label_efficiency(config: Config, *, force: bool = False, sizes: dict | None 
     sizes = sizes or study_sizes(config)
     runner = PlannedRuns(force, workers)
     cells = plan_label_efficiency(config, runner, sizes)
-    runner.train()
+    runner.train(store)
     rows = []
     for fraction in sizes["label_fractions"]:
         row = [c for c in cells if c.labels["fraction"] == fraction]
-        train = int(results.load_metrics(row[0].runs[0])["train_sequences"])
-        rows.append(((f"{fraction:g}", train), np.stack([c.values() for c in row], axis=1)))
+        train = int(store.load_metrics(row[0].runs[0])["train_sequences"])
+        rows.append(((f"{fraction:g}", train), np.stack([c.values(store) for c in row], axis=1)))
     table = SeedTable("table_label_efficiency", "Weighted F1 against the share of training labels",
                            ("label fraction", "labelled sequences"), tuple(MODE_TITLES[m] for m in LABEL_MODES), rows)
     return {"cells": cells, "table": table}
@@ -261,7 +270,7 @@ def plan_seeds(config: Config, runner: PlannedRuns, sizes: dict | None = None) -
     return [Cell({"mode": m, "split": config.data.split}, tuple(names[m] for names in per_seed)) for m in MODES]
 
 
-def seeds_table(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def seeds_table(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
     """The paper's F1 table (Results, Downstream Task) over several training seeds: each seed
     pretrains and trains all four methods again on the same split (DataConfig.split_seed is
     fixed), so the spread is that of the training, not of the split. Seed ``config.seed`` is
@@ -271,8 +280,8 @@ def seeds_table(config: Config, *, force: bool = False, sizes: dict | None = Non
     """
     runner = PlannedRuns(force, workers)
     cells = plan_seeds(config, runner, sizes)
-    runner.train()
-    rows = [((MODE_TITLES[c.labels["mode"]],), c.f1_rows()) for c in cells]
+    runner.train(store)
+    rows = [((MODE_TITLES[c.labels["mode"]],), c.f1_rows(store)) for c in cells]
     table = SeedTable("table_f1_seeds", "Per-class and weighted F1 over seeds", ("method",), COLUMNS, rows)
     return {"cells": cells, "table": table}
 
@@ -302,12 +311,12 @@ def plan_video_split(config: Config, runner: PlannedRuns, sizes: dict | None = N
         per_seed = []
         for seeded in seed_configs(config, sizes["split_seeds"]):
             cell = seeded.override(data={"split": split})
-            per_seed.append(runner.main(cell, None if cell == seeded else f"split-{split}"))
+            per_seed.append(runner.main(cell, seeded, f"split-{split}"))
         cells += [Cell({"mode": mode, "split": split}, tuple(names[mode] for names in per_seed)) for mode in MODES]
     return cells
 
 
-def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
+def video_split(store: ResultsStore, config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
                 workers: int | None = None) -> dict:
     """The F1 table on a split by video (ROAD split_ids train_1 / val_1) beside the paper's
     random 80/20 split of windows, over the same seeds.
@@ -326,10 +335,10 @@ def video_split(config: Config, dataset: SequenceDataset, *, force: bool = False
     report = split_report(config, dataset)
     runner = PlannedRuns(force, workers)
     cells = plan_video_split(config, runner, sizes)
-    runner.train()
+    runner.train(store)
     titles = {"random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
               "video": f"video {report['train_split']}/{report['val_split']}"}
-    rows = [((titles[c.labels["split"]], MODE_TITLES[c.labels["mode"]]), c.f1_rows()) for c in cells]
+    rows = [((titles[c.labels["split"]], MODE_TITLES[c.labels["mode"]]), c.f1_rows(store)) for c in cells]
     absent = ", ".join(report["absent_from_val"]) or "none"
     notes = (f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",
              f"Validation windows per class on the split by video: {report['val_support']}.")

@@ -1,7 +1,7 @@
-"""One trial of the pretraining sweep (:mod:`sglib.runs.sweep`): Eq. 1 trained with Lightning,
+"""One trial of the pretraining sweep (:mod:`sglib.runs.execution.sweep`): Eq. 1 trained with Lightning,
 reporting each epoch's validation InfoNCE to Optuna's pruner.
 
-A module of its own because Lightning takes ~5 s to import: :func:`sglib.runs.sweep.run_sweep`
+A module of its own because Lightning takes ~5 s to import: :func:`sglib.runs.execution.sweep.run_sweep`
 imports it when trials train, so reading a finished study (notebook 14, ``sglib status``)
 does not.
 """
@@ -10,17 +10,13 @@ from __future__ import annotations
 
 import shutil
 import time
-from dataclasses import asdict
 
 import optuna
 import pytorch_lightning as pl
 
 from sglib.core.config import Config, stable_hash
-from sglib.data.dataset import split_indices
-from sglib.data.datamodule import WindowDataModule
-from sglib.learn.train import ContrastivePretraining, make_trainer
-from sglib.runs import results
-from sglib.runs.fit import prepare_process
+from sglib.runs.execution.fit import pretraining_setup
+from sglib.runs.store.results import ResultsStore
 
 
 def trial_run_name(study_name: str, number: int) -> str:
@@ -49,27 +45,23 @@ class ValLossPruning(pl.Callback):
         self.history.append({"epoch": trainer.current_epoch, **{k: float(metrics[k]) for k in ("train_loss", "val_loss") if k in metrics}})
 
 
-def train_trial(config: Config, dataset, trial: optuna.Trial) -> float:
-    """Pretrain (Eq. 1) with ``config`` into the trial's run folder; the last epoch's
-    validation loss, or :class:`optuna.TrialPruned` when the pruner stopped it."""
+def train_trial(store: ResultsStore, config: Config, dataset, trial: optuna.Trial) -> float:
+    """Pretrain (Eq. 1) with ``config`` into the trial's run folder in ``store``; the last
+    epoch's validation loss, or :class:`optuna.TrialPruned` when the pruner stopped it."""
     name = trial_run_name(trial.study.study_name, trial.number)
     trial.set_user_attr("run", name)
-    train, val = split_indices(config, dataset)
     key = stable_hash({"dataset": dataset.key, "config": config.to_dict()})
-    folder = results.start_run(name, key, {**config.to_dict(), "study": trial.study.study_name, "trial": trial.number})
-    prepare_process(config)
-    p = config.pretrain
-    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
-    trainer = make_trainer(config, folder, p.epochs)
+    folder = store.start_run(name, key, {**config.to_dict(), "study": trial.study.study_name, "trial": trial.number})
+    module, trainer, data = pretraining_setup(config, dataset, folder)
     pruning = ValLossPruning(trial)
     trainer.callbacks.append(pruning)
     started = time.perf_counter()
-    trainer.fit(module, datamodule=WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False))
+    trainer.fit(module, datamodule=data)
     if pruning.pruned_at is not None:  # a pruned trial keeps no run folder: its staging folder goes
         shutil.rmtree(folder, ignore_errors=True)
         raise optuna.TrialPruned(f"val_loss above the median at epoch {pruning.pruned_at}")
     value = pruning.history[-1]["val_loss"]
     metrics = {"kind": "sweep_trial", "study": trial.study.study_name, "trial": trial.number, "params": trial.params,
                "final_val_loss": value, "seconds": time.perf_counter() - started, "history": pruning.history}
-    results.finish_run(folder, metrics, config.seed)
+    store.finish_run(folder, metrics, config.seed)
     return value

@@ -31,14 +31,12 @@ from functools import partial
 import numpy as np
 
 from sglib.analysis.transitions import transition_masks
-from sglib.core import paths
-from sglib.core.atomic import write_text
 from sglib.core.config import Config
 from sglib.core.errors import InputError
-from sglib.core.stats import ci_table, pooled_paired_difference
+from sglib.core.stats import pooled_paired_difference
 from sglib.learn.metrics import f1_scores, weighted_f1_rows
-from sglib.runs import results
-from sglib.runs.studies import Cell, PlannedRuns, seed_configs
+from sglib.runs.store.results import ResultsStore
+from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, seed_configs
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
@@ -49,7 +47,6 @@ STUDY_SIZES = {
 SSL_MAP_MODES = ("baseline_no_aug", "pf")
 SAMPLINGS = ("weighted", "plain")  # class-weighted sampling (the config's default) or plain
 SUBSETS = ("all", "transition")
-STEM = "table_ssl_map"
 
 
 def ssl_map_sizes(config: Config) -> dict:
@@ -65,12 +62,11 @@ def level_config(config: Config, level: int) -> Config:
     return config.override(data={"synth_level": level})
 
 
-def _base(level: int, fraction: float, sampling: str, mode: str, same_as_main: bool) -> str:
-    """Run base name of one cell: the main or label-efficiency name at level 0 where it applies."""
+def _prefix(level: int, fraction: float, sampling: str) -> str:
+    """Run name prefix of one cell (:func:`cell_name`): the label-efficiency study's at level 0 where it applies."""
     if level == 0 and sampling == "weighted":
-        return mode if same_as_main else f"labels-{fraction:.2f}-{mode}"
-    what = "plain" if sampling == "plain" else f"labels-{fraction:.2f}"
-    return f"sslmap-level{level}-{what}-{mode}"
+        return f"labels-{fraction:.2f}"
+    return f"sslmap-level{level}-{'plain' if sampling == 'plain' else f'labels-{fraction:.2f}'}"
 
 
 def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[Cell]:
@@ -85,9 +81,7 @@ def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list
         seeded_configs = seed_configs(base_config, sizes["seeds"][level])
         pre = []
         for seeded in seeded_configs:
-            main_seeded = config.override(seed=seeded.seed)
-            name = "pretrain" if seeded == main_seeded else f"sslmap-level{level}-pretrain"
-            pre.append(runner.pretrain(seeded, results.run_name(name, seeded)))
+            pre.append(runner.pretrain(seeded, cell_name("pretrain", f"sslmap-level{level}", seeded, config.override(seed=seeded.seed))))
         for fraction in sizes["fractions"]:
             for sampling in SAMPLINGS if fraction == 1.0 else ("weighted",):
                 for mode in SSL_MAP_MODES:
@@ -97,8 +91,7 @@ def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list
                         if sampling == "plain":
                             downstream["class_weighted_sampling"] = False
                         cell = seeded.override(downstream=downstream)
-                        same = cell == config.override(seed=seeded.seed)
-                        name = results.run_name(_base(level, fraction, sampling, mode, same), seeded)
+                        name = cell_name(mode, _prefix(level, fraction, sampling), cell, config.override(seed=seeded.seed))
                         runs.append(runner.downstream(cell, mode, name, pretrained if mode == "pf" else None))
                     cells.append(Cell({"level": level, "fraction": fraction, "sampling": sampling, "mode": mode,
                                        "pretrain": tuple(pre)}, tuple(runs)))
@@ -134,7 +127,7 @@ def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], l
     return out
 
 
-def differences(config: Config, cells: list[Cell]) -> list[dict]:
+def differences(store: ResultsStore, config: Config, cells: list[Cell]) -> list[dict]:
     """One row per (level, fraction, sampling): the differences of :func:`cell_differences`,
     from the runs' predictions.npz alone (validation windows, labels and the ego action of
     each window's last frame), so no dataset is loaded."""
@@ -143,9 +136,9 @@ def differences(config: Config, cells: list[Cell]) -> list[dict]:
     for level, fraction, sampling in keys:
         pair = {c.labels["mode"]: c for c in cells
                 if (c.labels["level"], c.labels["fraction"], c.labels["sampling"]) == (level, fraction, sampling)}
-        saved = {m: [results.load_arrays(run, "predictions.npz") for run in pair[m].runs] for m in SSL_MAP_MODES}
+        saved = {m: [store.load_arrays(run, "predictions.npz") for run in pair[m].runs] for m in SSL_MAP_MODES}
         first = saved["pf"][0]
-        num_classes = len(results.load_metrics(pair["pf"].runs[0])["classes"])
+        num_classes = len(store.load_metrics(pair["pf"].runs[0])["classes"])
         d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes,
                              seed=config.seed)
         row = {"level": level, "fraction": fraction, "sampling": sampling, "seeds": len(pair["pf"].runs),
@@ -160,35 +153,11 @@ def differences(config: Config, cells: list[Cell]) -> list[dict]:
     return rows
 
 
-def _interval(row: dict, subset: str) -> str:
-    value, (lo, hi) = row[f"diff_{subset}"], row[f"diff_{subset}_ci"]
-    return "n/a" if value != value else f"{value:+.3f} [{lo:+.3f}, {hi:+.3f}]"
-
-
-def write_table(rows: list[dict], stem: str = STEM) -> str:
-    """paper_results/<stem>.csv (values with interval bounds) and .md; returns the markdown."""
-    plain = ("level", "fraction", "sampling", "seeds", "n_all", "n_transition", "pf_all", "baseline_all",
-             "pf_transition", "baseline_transition")
-    csv_text = ci_table(rows, plain, ("diff_all", "diff_transition"))
-    lines = ["**Where SSL helps: PF minus Baseline (No Aug.) weighted F1 [95 % paired bootstrap]**", "",
-             "| level | label fraction | sampling | seeds | PF / baseline, all windows | PF - baseline, all windows | transition windows (n) |",
-             "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {r['pf_all']:.3f} / {r['baseline_all']:.3f} | "
-                     f"{_interval(r, 'all')} | {_interval(r, 'transition')} ({r['n_transition']}) |")
-    lines += ["", "Validation split; intervals resample validation windows within each seed and average over seeds."]
-    markdown = "\n".join(lines) + "\n"
-    folder = paths.results_dir()
-    write_text(folder / f"{stem}.csv", csv_text)
-    write_text(folder / f"{stem}.md", markdown)
-    return markdown
-
-
-def ssl_map(config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def ssl_map(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
     """Plan, train the missing runs (all levels on one pool) and compute the map; returns
     ``cells``, ``rows`` (:func:`differences`) and ``sizes``."""
     sizes = sizes or ssl_map_sizes(config)
     runner = PlannedRuns(force, workers)
     cells = plan(config, runner, sizes)
-    runner.train()
-    return {"cells": cells, "rows": differences(config, cells), "sizes": sizes}
+    runner.train(store)
+    return {"cells": cells, "rows": differences(store, config, cells), "sizes": sizes}

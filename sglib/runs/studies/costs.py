@@ -1,7 +1,7 @@
 """What retraining each study costs, from the seconds its saved runs recorded.
 
 Every run's ``metrics.json`` holds ``seconds``, the time of its ``trainer.fit``; the sweep's
-table holds each trial's duration. Summed per study of :func:`sglib.runs.plan.planned_studies`
+table holds each trial's duration. Summed per study of :func:`sglib.runs.studies.plan.planned_studies`
 (a run two studies share counts once, in the first), they tell where ``sglib reproduce
 --force`` spends its training time and what leaving a study out would save, without
 training anything. Predictions, UMAP maps, saving and the dataset builds come on top.
@@ -10,32 +10,33 @@ training anything. Predictions, UMAP maps, saving and the dataset builds come on
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from sglib.core.config import Config
-from sglib.runs import plan, results, sweep
-from sglib.runs.runner import Job
-from sglib.runs.studies import PlannedRuns
+from sglib.runs.execution import sweep
+from sglib.runs.execution.runner import Job
+from sglib.runs.store.results import ResultsStore
+from sglib.runs.studies import plan
+from sglib.runs.studies.designs import PlannedRuns
 
 #: Per study, its runs with the fit seconds their saved runs recorded (None: not saved).
 RecordedRuns = dict[str, list[tuple[Job, float | None]]]
 
 
-def _recorded_seconds(job, folder: Path) -> float | None:
-    """The fit seconds the saved run of ``job`` in ``folder`` recorded (the sweep: its trials'), None when absent."""
+def _recorded_seconds(job, store: ResultsStore) -> float | None:
+    """The fit seconds the saved run of ``job`` in ``store`` recorded (the sweep: its trials'), None when absent."""
     try:
         if job.mode == "sweep":
-            trials = json.loads((sweep.sweeps_dir(folder) / f"{sweep.profile_study(job.config)}.json").read_text())
+            trials = json.loads((store.sweeps_dir / f"{sweep.profile_study(job.config)}.json").read_text())
             return float(sum(t["duration_s"] or 0.0 for t in trials))
-        return float(json.loads((folder / job.name / results.MARKER).read_text())["seconds"])
+        return float(store.load_metrics(job.name)["seconds"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def recorded_runs(config: Config, folder: Path, notebooks: list[str] | None = None) -> RecordedRuns:
+def recorded_runs(store: ResultsStore, config: Config, notebooks: list[str] | None = None) -> RecordedRuns:
     """Per study of the notebooks (numbers; None: all) of ``config``, in planning order: its
     runs, each under the first study that plans it, with the seconds its saved run in the
-    results ``folder`` recorded (None when not saved). Planned and read once."""
+    ``store`` recorded (None when not saved). Planned and read once."""
     counted: set[str] = set()
     runs = {}
     for study in plan.planned_studies(config, notebooks):
@@ -43,7 +44,7 @@ def recorded_runs(config: Config, folder: Path, notebooks: list[str] | None = No
         plan.PLANNERS[study](config, runner)
         jobs = [job for name, job in runner.jobs.items() if name not in counted]
         counted.update(job.name for job in jobs)
-        runs[study] = [(job, _recorded_seconds(job, folder)) for job in jobs]
+        runs[study] = [(job, _recorded_seconds(job, store)) for job in jobs]
     return runs
 
 

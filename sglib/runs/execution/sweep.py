@@ -9,23 +9,25 @@ and a trial whose loss is worse than the median of earlier trials at that epoch 
 Each trial trains into its own run folder, ``<results>/sweeps/<study>/trial-NNN``, so
 the main pretraining run is never touched. The study lives in a database: SQLite at
 ``<results>/sweeps/<study>.db`` by default, or any URL Optuna's RDB storage takes
-(several workers can share one, docs/distributed.md). After every trial the results
-table is rewritten atomically beside it as ``<study>.csv`` and ``<study>.json``. A trial
-itself trains in :mod:`sglib.runs.sweep_trial`.
+(several workers can share one, docs/distributed.md). Its table (``<study>.csv`` and
+``.json``) is written by :func:`sglib.report.tables.write_sweep_table`, after every trial
+when the caller passes it as ``on_trial``. A trial itself trains in
+:mod:`sglib.runs.execution.sweep_trial`. Optuna is imported when a study opens, so the
+runner can plan a sweep job without it.
 """
 
 from __future__ import annotations
 
 import re
-from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
-import optuna
-import pandas as pd
-
-from sglib.core import paths
-from sglib.core.atomic import write_text
 from sglib.core.config import Config, stable_hash
 from sglib.core.errors import InputError
+from sglib.runs.store.results import ResultsStore
+
+if TYPE_CHECKING:
+    import optuna
+    import pandas as pd
 
 TRIALS = 13  # the paper's number of sweep runs
 STARTUP_TRIALS = 5  # random trials before TPE models the search space
@@ -52,21 +54,24 @@ def overrides(params: dict) -> dict:
     }
 
 
-def sweeps_dir(results_dir: Path | None = None) -> Path:
-    """``<results>/sweeps/``: the studies' databases and tables (the routed results folder by default)."""
-    return (results_dir or paths.results_dir()) / "sweeps"
-
-
 def profile_study(config: Config) -> str:
     """The name of the profile's own study (notebook 14's), e.g. ``pretrain-paper``."""
     return f"pretrain-{config.profile}"
 
 
-def default_storage(study_name: str) -> str:
-    return f"sqlite:///{sweeps_dir() / f'{study_name}.db'}"
+def default_storage(store: ResultsStore, study_name: str) -> str:
+    return f"sqlite:///{store.sweeps_dir / f'{study_name}.db'}"
+
+
+def _optuna():
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
 
 
 def _existing_trials(storage: str, study_name: str) -> int:
+    optuna = _optuna()
     try:
         return len(optuna.load_study(study_name=study_name, storage=storage).get_trials(deepcopy=False))
     except KeyError:
@@ -78,8 +83,9 @@ def _base_key(config: Config, dataset_key: str) -> str:
     return stable_hash({"dataset": dataset_key, "config": {k: v for k, v in config.to_dict().items() if k != "trainer"}})
 
 
-def open_study(config: Config, dataset, *, storage: str | None = None, study_name: str | None = None, sampler_seed: int = 0) -> optuna.Study:
-    """Create or load (``load_if_exists``) the sweep study of ``config`` on ``dataset``.
+def open_study(store: ResultsStore, config: Config, dataset, *, storage: str | None = None, study_name: str | None = None,
+               sampler_seed: int = 0) -> optuna.Study:
+    """Create or load (``load_if_exists``) the sweep study of ``config`` on ``dataset`` (SQLite in ``store`` by default).
 
     The sampler's seed is drawn from ``sampler_seed`` and the number of trials already
     stored, so a resumed sweep does not repeat its first trials; concurrent workers need
@@ -89,9 +95,9 @@ def open_study(config: Config, dataset, *, storage: str | None = None, study_nam
     if not re.fullmatch(r"[A-Za-z0-9._-]+", study_name):
         raise InputError(f"study name {study_name!r}: use letters, digits, '.', '_' and '-' only")
     if storage is None:
-        storage = default_storage(study_name)
-        sweeps_dir().mkdir(parents=True, exist_ok=True)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+        storage = default_storage(store, study_name)
+        store.sweeps_dir.mkdir(parents=True, exist_ok=True)
+    optuna = _optuna()
     seed = int(stable_hash([sampler_seed, _existing_trials(storage, study_name)]), 16) % 2**31
     study = optuna.create_study(
         study_name=study_name,
@@ -114,6 +120,8 @@ def open_study(config: Config, dataset, *, storage: str | None = None, study_nam
 def sweep_history(study: optuna.Study) -> pd.DataFrame:
     """One row per trial: number, state, value, the five hyperparameters, epochs reported,
     run folder, start and duration; ``val_loss_per_epoch`` holds the reported losses."""
+    import pandas as pd
+
     rows = []
     for t in study.get_trials(deepcopy=False):
         rows.append({
@@ -130,17 +138,8 @@ def sweep_history(study: optuna.Study) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def write_table(study: optuna.Study) -> Path:
-    """``<results>/sweeps/<study>.csv`` (scalar columns) and ``.json`` (all), written atomically."""
-    table = sweep_history(study)
-    base = sweeps_dir() / study.study_name
-    scalars = table.drop(columns=["val_loss_per_epoch"], errors="ignore")
-    write_text(base.with_suffix(".csv"), scalars.to_csv(index=False))
-    write_text(base.with_suffix(".json"), table.to_json(orient="records", indent=2) + "\n")
-    return base.with_suffix(".csv")
-
-
 def run_sweep(
+    store: ResultsStore,
     config: Config,
     dataset,
     *,
@@ -149,25 +148,28 @@ def run_sweep(
     study_name: str | None = None,
     timeout: float | None = None,
     sampler_seed: int = 0,
+    on_trial: Callable[[optuna.Study], object] | None = None,
 ) -> optuna.Study:
-    """Run ``trials`` more trials (or until ``timeout`` seconds) of the pretraining sweep."""
+    """Run ``trials`` more trials (or until ``timeout`` seconds) of the pretraining sweep;
+    ``on_trial(study)`` after each trial and at the end (e.g. writing its table)."""
     from sglib.data.dataset import split_indices
-    from sglib.runs import sweep_trial  # Lightning, only when trials train (sglib.runs.sweep_trial)
+    from sglib.runs.execution import sweep_trial  # Lightning, only when trials train (sglib.runs.execution.sweep_trial)
 
     val = split_indices(config, dataset)[1]
     if len(val) < 2:
         raise InputError(f"the validation split has {len(val)} sequence(s); validation InfoNCE needs at least 2")
-    study = open_study(config, dataset, storage=storage, study_name=study_name, sampler_seed=sampler_seed)
+    study = open_study(store, config, dataset, storage=storage, study_name=study_name, sampler_seed=sampler_seed)
     try:
         study.optimize(
-            lambda trial: sweep_trial.train_trial(config.override(**suggest(trial)), dataset, trial),
+            lambda trial: sweep_trial.train_trial(store, config.override(**suggest(trial)), dataset, trial),
             n_trials=trials,
             timeout=timeout,
-            callbacks=[lambda study, trial: write_table(study)],
+            callbacks=[lambda study, trial: on_trial(study)] if on_trial else [],
             gc_after_trial=True,
         )
     finally:
-        write_table(study)
+        if on_trial:
+            on_trial(study)
     return study
 
 
@@ -175,15 +177,14 @@ def run_sweep(
 PROFILE_TRIALS = {"paper": TRIALS, "smoke": 2}
 
 
-def pending_trials(config: Config, dataset_key: str) -> int:
+def pending_trials(store: ResultsStore, config: Config, dataset_key: str) -> int:
     """Trials :func:`complete_sweep` would run for ``config`` without ``force`` (all of them
     when the stored study is missing or was made for other data or settings); no training."""
     name = profile_study(config)
-    if not (sweeps_dir() / f"{name}.db").is_file():
+    if not (store.sweeps_dir / f"{name}.db").is_file():
         return PROFILE_TRIALS[config.profile]
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
-        study = optuna.load_study(study_name=name, storage=default_storage(name))
+        study = _optuna().load_study(study_name=name, storage=default_storage(store, name))
     except KeyError:
         return PROFILE_TRIALS[config.profile]
     if study.user_attrs.get("base_key") != _base_key(config, dataset_key):
@@ -191,12 +192,13 @@ def pending_trials(config: Config, dataset_key: str) -> int:
     return max(PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False)), 0)
 
 
-def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.Study:
+def complete_sweep(store: ResultsStore, config: Config, dataset, *, force: bool = False) -> optuna.Study:
     """The profile's sweep in the default storage, running only the trials it still lacks
     (``force`` deletes the study first and runs them all); what notebook 14 calls."""
-    name = profile_study(config)
-    if force and name in (optuna.get_all_study_names(default_storage(name)) if (sweeps_dir() / f"{name}.db").is_file() else []):
-        optuna.delete_study(study_name=name, storage=default_storage(name))
-    study = open_study(config, dataset, study_name=name)
+    name, storage = profile_study(config), default_storage(store, profile_study(config))
+    optuna = _optuna()
+    if force and name in (optuna.get_all_study_names(storage) if (store.sweeps_dir / f"{name}.db").is_file() else []):
+        optuna.delete_study(study_name=name, storage=storage)
+    study = open_study(store, config, dataset, study_name=name)
     missing = PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False))
-    return run_sweep(config, dataset, trials=missing, study_name=name) if missing > 0 else study
+    return run_sweep(store, config, dataset, trials=missing, study_name=name) if missing > 0 else study

@@ -6,13 +6,12 @@ unfaithfulness of each window's top-:data:`EXPLANATION_SIZE` agents), overall an
 class, with 95% bootstrap intervals over windows (notebook 15).
 
 On real ROAD there is no ``causes.json``: only the ground-truth-free measures are computed.
-Results go to ``<results>/explanations/groundtruth.{json,csv}`` (the JSON last, as the cache
-marker, keyed by the runs' cache keys and the parameters).
+The report is cached in the store as ``explanations/groundtruth.json``, keyed by the runs'
+cache keys and the parameters; its tables are :func:`sglib.report.tables.write_explanation_tables`.
 """
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
@@ -21,20 +20,18 @@ import torch
 from sglib.analysis.explainers import CHUNK, EXPLAINERS, MODEL_FREE, explain_windows, subset_predictions
 from sglib.analysis.faithfulness import MEASURES, faithfulness_summary
 from sglib.analysis.groundtruth import METRICS, groundtruth_summary, label_nodes_by_window, node_keys
-from sglib.core.atomic import write_json, write_text
 from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.fingerprint import file_digest
-from sglib.core.paths import explanations_dir
-from sglib.core.stats import BOOTSTRAP, ci_table
+from sglib.core.stats import BOOTSTRAP
 from sglib.data.dataset import dataset_location
-from sglib.runs import results
-from sglib.runs.explanation_report import load_model
+from sglib.runs.store.results import ResultsStore
 from sglib.synth.causes import CAUSES_FILE, load_causes, window_causes
 
 EXPLANATION_SIZE = 3  # agents per window in S for the ground-truth-free measures
 EXAMPLE_EXPLAINERS = ("sagpool", "gnnexplainer")  # drawn beside the causes of the example windows
 EXAMPLE_CLASSES = ("AV-Stop", "AV-Mov")  # one example window of each
 FORMAT = 1
+REPORT = "groundtruth"  # explanations/groundtruth.json
 
 
 def window_cause_sets(causes: dict, dataset, indices: np.ndarray) -> list[dict]:
@@ -103,28 +100,24 @@ def _summaries(rows: list, base: dict, values: dict, classes: np.ndarray, names:
             rows.append({**base, "class": scope, **values(mask)})
 
 
-def explanation_truth(config: Config, dataset, runs: dict[str, str], *, explainers=EXPLAINERS,
+def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict[str, str], *, explainers=EXPLAINERS,
                       n_boot: int = BOOTSTRAP, force: bool = False) -> dict:
     """Scores of every explainer for each method in ``runs`` (cached; see the module docstring)."""
     modes = [m for m in MODES if m in runs]
     params = {"explainers": list(explainers), "size": EXPLANATION_SIZE, "bootstrap": n_boot, "seed": config.seed}
     root = dataset_location(config.data)
     sidecar = root / CAUSES_FILE
-    key = stable_hash({"runs": {m: results.load_config(runs[m])["key"] for m in modes}, "params": params, "format": FORMAT,
+    key = stable_hash({"runs": {m: store.load_config(runs[m])["key"] for m in modes}, "params": params, "format": FORMAT,
                        "causes": file_digest(sidecar) if sidecar.is_file() else None})
-    folder = explanations_dir()
-    marker = folder / "groundtruth.json"
-    if not force and marker.is_file():
-        cached = json.loads(marker.read_text())
-        if cached.get("key") == key:
-            return cached
+    if not force and (cached := store.cached_report(REPORT, key)):
+        return cached
     causes = load_causes(root)
     names = dataset.class_names
     report = {"key": key, "params": params, "ground_truth": causes is not None, "groundtruth": [], "faithfulness": [],
               "examples": [], "seconds": {}}
     for mode in modes:
-        model = load_model(runs[mode])
-        index = results.load_arrays(runs[mode], "predictions.npz")["index"]
+        model = store.load_model(runs[mode])
+        index = store.load_arrays(runs[mode], "predictions.npz")["index"]
         classes = dataset.labels[index].numpy()
         keys = node_keys(dataset, index)
         cause = decoy = None
@@ -160,16 +153,11 @@ def explanation_truth(config: Config, dataset, runs: dict[str, str], *, explaine
             if mode == "pf" and method in EXAMPLE_EXPLAINERS:
                 example_scores[method] = scores.score
         if example_scores and cause is not None:
-            saved = results.load_arrays(runs[mode], "predictions.npz")
+            saved = store.load_arrays(runs[mode], "predictions.npz")
             windows = len(index)
             has_cause = np.bincount(keys["window"][cause], minlength=windows) > 0
             has_decoy = np.bincount(keys["window"][decoy], minlength=windows) > 0
-            attention = results.load_arrays(runs[mode], "attention.npz")
+            attention = store.load_arrays(runs[mode], "attention.npz")
             report["examples"] = [_example(p, keys, cause, decoy, example_scores, attention)
                                   for p in choose_examples(saved["probs"], classes, names, has_cause, has_decoy)]
-    if report["groundtruth"]:
-        write_text(folder / "groundtruth.csv", ci_table(report["groundtruth"], ("method", "explainer", "class", "windows", "chance_precision"), METRICS))
-    write_text(folder / "faithfulness.csv", ci_table(report["faithfulness"], ("method", "explainer", "class", "windows"), MEASURES))
-    report = json.loads(json.dumps(report, default=float).replace("NaN", "null"))
-    write_json(marker, report)
-    return report
+    return store.save_report(REPORT, report)

@@ -14,7 +14,7 @@ from pathlib import Path
 from sglib.core import config as cfg
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
-from sglib.runs import experiments, plan, results
+from sglib.runs.store import keys, results
 
 SECTIONS = {"data": cfg.DataConfig, "graph": cfg.GraphConfig, "model": cfg.ModelConfig, "pretrain": cfg.PretrainConfig,
             "downstream": cfg.DownstreamConfig, "trainer": cfg.TrainerConfig}
@@ -28,8 +28,8 @@ def config_from_dict(saved: dict) -> cfg.Config:
 
 def _key_of(config: cfg.Config, inputs: dict, saved: dict) -> str:
     if inputs["kind"] == "pretrain":
-        return experiments.pretrain_key(config, inputs["dataset"], inputs["code"])
-    return experiments.downstream_key(config, inputs["dataset"], inputs["code"], saved["mode"], inputs.get("pretrained_key"))
+        return keys.pretrain_key(config, inputs["dataset"], inputs["code"])
+    return keys.downstream_key(config, inputs["dataset"], inputs["code"], saved["mode"], inputs.get("pretrained_key"))
 
 
 def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | None = None) -> tuple[str, str]:
@@ -70,12 +70,10 @@ def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | No
     return "fresh", ""
 
 
-def status(results_dir: Path, profile: str = "paper", expected_config: cfg.Config | None = None) -> list[dict]:
+def status(results_dir: Path, planned: dict[str, cfg.Config], profile: str = "paper") -> list[dict]:
     """One entry per run folder (and per planned but missing run), pretraining first; the
-    runs the profile's notebooks plan (:func:`sglib.runs.plan.planned_jobs`) are also checked
-    against their planned config."""
-    expected_config = expected_config or cfg.profile_config(profile)
-    planned = {job.name: job.config for job in plan.planned_jobs(expected_config) if job.mode != "sweep"}
+    ``planned`` runs (name -> config: those the profile's studies plan,
+    :func:`sglib.runs.studies.plan.planned_configs`) are also checked against their config."""
     folders = sorted((p for p in results_dir.iterdir() if p.is_dir() and (p / "config.json").is_file()
                       and results.STAGING not in p.name and results.TRASH not in p.name), key=lambda p: ("pretrain" not in p.name, p.name)) \
         if results_dir.is_dir() else []

@@ -1,0 +1,74 @@
+"""Explanation metrics of saved runs (fidelity and contrastivity, :mod:`sglib.analysis.fidelity`)
+over their validation sequences, cached in the store's explanations/ (``fidelity.json`` last,
+as the cache marker; per-sequence arrays and the D matrices in ``fidelity.npz``), recomputed
+only when a run's cache key or a parameter changes, or with ``force``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sglib.analysis.fidelity import CHUNK, DRAWS, OCCLUDED_AGENTS, MAX_PROB_DIFFERENCE, ATTENTION_PROFILES, FORMAT, contrastivity, fidelity_rows, run_occlusions
+from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
+from sglib.core.errors import InputError
+from sglib.core.proximity import PROXIMITY_CLASSES
+from sglib.core.stats import BOOTSTRAP, CONFIDENCE
+from sglib.runs.store.results import ResultsStore, save_arrays
+
+REPORT = "fidelity"  # explanations/fidelity.json and .npz
+
+
+def _cells(dataset) -> list[str]:
+    return [f"{a}/{p}" for a in dataset.ann.labels["agent"] for p in PROXIMITY_CLASSES]
+
+
+def _num_agent_classes(dataset) -> int:
+    names = dataset.store.feature_names
+    count = sum(n.startswith("agent:") for n in names)
+    if names[:count] != [f"agent:{a}" for a in dataset.ann.labels["agent"]]:
+        raise InputError("node features do not start with the agent classes; rebuild the graph cache")
+    return count
+
+
+def explanation_report(store: ResultsStore, config: Config, dataset, runs: dict[str, str], *, ks=OCCLUDED_AGENTS,
+                       draws: int = DRAWS, n_boot: int = BOOTSTRAP, force: bool = False) -> dict:
+    """Fidelity and contrastivity of PF, URL and both baselines (those of :data:`MODES` in
+    ``runs``) on their validation sequences; cached in ``store``'s explanations/ (``fidelity.json``
+    and ``.npz``; its tables: :func:`sglib.report.tables.write_explanation_tables`)."""
+    modes = [m for m in MODES if m in runs]
+    params = {"ks": list(ks), "draws": draws, "bootstrap": n_boot, "confidence": CONFIDENCE, "seed": config.seed}
+    key = stable_hash({"runs": {m: [runs[m], store.run_key(runs[m])] for m in modes}, "params": params, "format": FORMAT})
+    if not force and (cached := store.cached_report(REPORT, key, f"{REPORT}.npz")):
+        return cached
+    num_classes, num_agents = len(dataset.class_names), _num_agent_classes(dataset)
+    report = {"key": key, "params": params, "runs": {m: runs[m] for m in modes}, "classes": dataset.class_names,
+              "cells": _cells(dataset), "fidelity": [], "contrastivity": [], "checks": {}}
+    arrays = {}
+    for mode in modes:
+        run = runs[mode]
+        saved = store.load_arrays(run, "predictions.npz")
+        index = saved["index"]
+        if not np.array_equal(dataset.labels[index].numpy(), saved["y_true"]):
+            raise InputError(f"run {run!r}: the dataset changed since training (labels differ from predictions.npz)")
+        model = store.load_model(run)
+        batches = (dataset.collate(index[i : i + CHUNK]) for i in range(0, len(index), CHUNK))
+        outcomes = run_occlusions(model, batches, num_agents, ks=ks, draws=draws, seed=config.seed)
+        difference = float(np.abs(outcomes["probs"] - saved["probs"]).max())
+        if difference > MAX_PROB_DIFFERENCE:
+            raise InputError(f"run {run!r}: model.ckpt does not reproduce predictions.npz (probabilities differ by {difference:.2g})")
+        report["checks"][mode] = {"max_prob_difference_to_saved": difference}
+        for row in fidelity_rows(outcomes, num_classes, ks=ks, n_boot=n_boot, seed=config.seed):
+            report["fidelity"].append({"method": MODE_TITLES[mode], "mode": mode, **row})
+        for profile in ATTENTION_PROFILES:
+            c = contrastivity(outcomes[f"profile_{profile}"], outcomes["pred"], num_classes, n_boot=n_boot, seed=config.seed)
+            arrays[f"{mode}_{profile}_matrix"], arrays[f"{mode}_{profile}_pairs"] = c.pop("matrix"), c.pop("pairs")
+            report["contrastivity"].append({"method": MODE_TITLES[mode], "mode": mode, "profile": profile, **c})
+        arrays.update({f"{mode}_{name}": value for name, value in outcomes.items()})
+    save_arrays(store.explanations_dir / f"{REPORT}.npz", **arrays)
+    return store.save_report(REPORT, report)
+
+
+def contrastivity_matrices(store: ResultsStore, report: dict, profile: str = "kept") -> dict[str, np.ndarray]:
+    """The class-pair matrices D of a report, by mode (from ``fidelity.npz``)."""
+    with np.load(store.explanations_dir / f"{REPORT}.npz") as data:
+        return {m: data[f"{m}_{profile}_matrix"] for m in MODES if m in report["runs"]}

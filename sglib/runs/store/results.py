@@ -1,0 +1,256 @@
+"""The results store: ``paper_results/<run>/`` (or ``build/<label>/results/<run>/``), what
+one training run leaves behind (docs/design.md, Results layout).
+
+A run folder holds ``config.json`` (with the cache key), ``predictions.npz``,
+``embeddings.npz``, ``attention.npz``, ``environment.json``, CSV logs, ``metrics.json`` and,
+for the runs whose model is loaded again (:data:`CHECKPOINTED_RUNS`), ``model.ckpt``. Every
+file is written atomically and ``metrics.json`` is written last: it marks the run complete,
+so an interrupted run is never trusted as a cache hit.
+
+An entry point (a CLI command, a notebook's :func:`sglib.session.setup`, ``sglib verify``)
+decides the store once, through the guard (:meth:`ResultsStore.for_config`), and passes it
+down; no module reads the destination from a global.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sglib.core import paths
+from sglib.core.atomic import atomic_path, write_json
+from sglib.core.config import MODES, Config, DataConfig, section_from_dict
+from sglib.core.errors import InputError
+from sglib.runs.store.provenance import environment, uncommitted_code
+
+MARKER = "metrics.json"
+CHECKPOINT = "model.ckpt"
+STAGING = ".staging-"
+TRASH = ".trash-"
+
+#: The runs whose model a notebook or command loads again (explanations, fidelity, verify):
+#: the paper's five under their seed-0 names. Every other run keeps metrics, predictions,
+#: embeddings and attention only; a pretraining's checkpoint then lives in the machine's
+#: cache (:meth:`ResultsStore.checkpoint`) for the PF/URL runs that start from it.
+CHECKPOINTED_RUNS = frozenset(("pretrain", *MODES))
+
+
+def run_name(base: str, config: Config) -> str:
+    """Run folder name: ``base`` for seed 0, ``base-seedN`` otherwise."""
+    return base if config.seed == 0 else f"{base}-seed{config.seed}"
+
+
+def run_names(config: Config) -> dict[str, str]:
+    """Names of the pretraining run and the four downstream runs of a config's seed."""
+    return {"pretrain": run_name("pretrain", config), **{mode: run_name(mode, config) for mode in MODES}}
+
+
+def default_token() -> str:
+    """One id per training: SGLIB_RUN_TOKEN (set by the CLI for the DDP ranks it launches), else the process id."""
+    return os.environ.get("SGLIB_RUN_TOKEN") or str(os.getpid())
+
+
+def save_arrays(path: Path, **arrays) -> None:
+    """A compressed .npz, byte-reproducible: fixed member timestamps (np.savez stamps now),
+    so a retraining with the same results writes the same bytes (``sglib verify``)."""
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+            for key, value in arrays.items():
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with archive.open(info, "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+
+
+def _pid_alive(pid: str) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ValueError, ProcessLookupError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@dataclass(frozen=True)
+class ResultsStore:
+    """One results folder (``root``) and its figures folder: where each run lives, what a run
+    keeps, staging and swap, completeness, and reading a saved run back."""
+
+    root: Path
+    figures: Path
+    token: str = field(default_factory=default_token)
+
+    @classmethod
+    def for_config(cls, config) -> "ResultsStore":
+        """The store of ``config``'s outputs, as the guard decides (:func:`sglib.core.paths.results_dir`):
+        paper_results/ for the canonical run only."""
+        return cls(paths.results_dir(config), paths.figures_dir(config))
+
+    @property
+    def committed(self) -> bool:
+        """Whether this is the checkout's committed paper_results/."""
+        return self.root == paths.committed_results_dir()
+
+    @property
+    def explanations_dir(self) -> Path:
+        """Fidelity, contrastivity, ground-truth and retrieval results."""
+        return self.root / "explanations"
+
+    @property
+    def sweeps_dir(self) -> Path:
+        """The hyperparameter sweeps' databases and tables."""
+        return self.root / "sweeps"
+
+    def run_dir(self, name: str) -> Path:
+        return self.root / name
+
+    def staging_dir(self, name: str) -> Path:
+        """Where a (re)training of ``name`` writes until :meth:`finish_run` swaps it in."""
+        return self.root / f"{name}{STAGING}{self.token}"
+
+    def has_run(self, name: str) -> bool:
+        """Whether run ``name`` finished (its marker exists)."""
+        return (self.run_dir(name) / MARKER).is_file()
+
+    def is_complete(self, name: str, key: str) -> bool:
+        """True when run ``name`` finished with the cache ``key`` (same data, config, seed and code)."""
+        try:
+            saved = self.load_config(name)
+        except (OSError, ValueError):
+            return False
+        return saved.get("key") == key and self.has_run(name)
+
+    def require_runs(self, config: Config) -> dict[str, str]:
+        """The run names of ``config``, checked complete (figures never train)."""
+        names = run_names(config)
+        missing = [n for n in names.values() if not self.has_run(n)]
+        if missing:
+            raise InputError(f"{self.root}: missing run(s) {', '.join(missing)}; train them first (sglib reproduce)")
+        return names
+
+    def _clear_leftovers(self, name: str) -> None:
+        """Staging and trash folders of ``name`` left by dead processes."""
+        if not self.root.is_dir():
+            return
+        for marker in (STAGING, TRASH):
+            for old in self.root.glob(f"{name}{marker}*"):
+                if old.name != f"{name}{marker}{self.token}" and not _pid_alive(old.name.rsplit("-", 1)[-1]):
+                    shutil.rmtree(old, ignore_errors=True)
+
+    def start_run(self, name: str, key: str, config: dict, inputs: dict | None = None) -> Path:
+        """A fresh staging folder for run ``name`` holding its config (with the cache ``key``
+        and the key's ``inputs``, what ``sglib status`` re-checks); the previous run stays
+        untouched until :meth:`finish_run` replaces it.
+
+        The committed results come from committed code only: a run into them while the code
+        it depends on has uncommitted changes is refused (:func:`uncommitted_code`)."""
+        if self.committed and (changed := uncommitted_code()):
+            raise paths.OutputGuardError(f"{self.run_dir(name)}: the committed results are trained from committed code only; "
+                                         f"{', '.join(changed[:3])}{' ...' if len(changed) > 3 else ''} changed: commit first, "
+                                         "or set SGLIB_RESULTS")
+        self._clear_leftovers(name)
+        folder = self.staging_dir(name)
+        shutil.rmtree(folder, ignore_errors=True)
+        write_json(folder / "config.json", {"key": key, **config, **({"key_inputs": inputs} if inputs else {})})
+        return folder
+
+    def finish_run(self, folder: Path, metrics: dict, seed: int) -> Path:
+        """Keep what the run's kind keeps (:meth:`keep_checkpoint`), write the environment and
+        the marker, then swap the staging folder in by rename (old run -> trash name, staging
+        -> final, trash deleted); returns the run folder."""
+        final = self.root / folder.name.split(STAGING)[0]
+        self.keep_checkpoint(folder, final.name)
+        write_json(folder / "environment.json", environment(seed))
+        write_json(folder / MARKER, metrics)
+        if final == folder:
+            return folder
+        trash = self.root / f"{final.name}{TRASH}{self.token}"
+        shutil.rmtree(trash, ignore_errors=True)
+        if final.exists():
+            os.rename(final, trash)
+        os.rename(folder, final)
+        shutil.rmtree(trash, ignore_errors=True)
+        return final
+
+    def keep_checkpoint(self, folder: Path, name: str) -> None:
+        """A run of :data:`CHECKPOINTED_RUNS` keeps ``model.ckpt``; a pretraining's moves to
+        the cache under its key (its PF/URL runs start from it); any other is deleted."""
+        checkpoint = folder / CHECKPOINT
+        if name in CHECKPOINTED_RUNS or not checkpoint.is_file():
+            return
+        saved = json.loads((folder / "config.json").read_text())
+        if saved.get("key_inputs", {}).get("kind") == "pretrain":
+            cached = cached_checkpoint(saved["key"])
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(checkpoint, cached)
+        else:
+            checkpoint.unlink()
+
+    def checkpoint(self, name: str) -> Path | None:
+        """The checkpoint of run ``name``: in its folder, else in the cache under its key; None when neither exists."""
+        here = self.run_dir(name) / CHECKPOINT
+        if here.is_file():
+            return here
+        try:
+            cached = cached_checkpoint(self.load_config(name)["key"])
+        except (OSError, ValueError, KeyError):
+            return None
+        return cached if cached.is_file() else None
+
+    def cached_report(self, name: str, key: str, *beside: str) -> dict | None:
+        """The report ``explanations/<name>.json`` when it was computed under ``key`` (and the
+        files ``beside`` it exist); None when it must be computed again."""
+        folder = self.explanations_dir
+        try:
+            cached = json.loads((folder / f"{name}.json").read_text())
+        except (OSError, ValueError):
+            return None
+        return cached if cached.get("key") == key and all((folder / f).is_file() for f in beside) else None
+
+    def save_report(self, name: str, report: dict) -> dict:
+        """Write ``explanations/<name>.json`` (numpy scalars as floats, NaN as null) and return
+        it as written, so a fresh and a cached report are the same object."""
+        written = json.loads(json.dumps(report, default=float), parse_constant=lambda c: None if c == "NaN" else float(c))
+        write_json(self.explanations_dir / f"{name}.json", written)
+        return written
+
+    def run_key(self, name: str) -> str:
+        """The cache key of the complete run ``name``."""
+        if not self.has_run(name):
+            raise InputError(f"{self.run_dir(name)}: missing run {name!r}; train it first (sglib reproduce)")
+        return self.load_config(name)["key"]
+
+    def load_arrays(self, name: str, file: str) -> dict[str, np.ndarray]:
+        with np.load(self.run_dir(name) / file, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+
+    def load_config(self, name: str) -> dict:
+        return json.loads((self.run_dir(name) / "config.json").read_text())
+
+    def load_data_config(self, name: str) -> DataConfig:
+        """The data config a saved run was trained with."""
+        return section_from_dict(DataConfig, self.load_config(name)["data"])
+
+    def load_metrics(self, name: str) -> dict:
+        return json.loads((self.run_dir(name) / MARKER).read_text())
+
+    def load_model(self, name: str):
+        """The Lightning module of a saved downstream run (its ``model.ckpt``), in eval mode."""
+        from sglib.learn.train import ActionPrediction
+
+        path = self.checkpoint(name)
+        if path is None or not self.has_run(name):
+            raise InputError(f"{self.run_dir(name)}: no complete run {name!r} with {CHECKPOINT}; train it first (sglib reproduce)")
+        return ActionPrediction.load_from_checkpoint(path, map_location="cpu").eval()
+
+
+def cached_checkpoint(key: str) -> Path:
+    """Where the checkpoint of a run that does not keep one in its folder lives: the machine's cache, by key."""
+    return paths.cache_dir() / "checkpoints" / f"{key}.ckpt"
