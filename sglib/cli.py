@@ -2,7 +2,9 @@
 
 Every argparse definition lives here. To add a command, write ``_cmd_<group>_<name>(args)
 -> int`` and an ``_add_<name>_command(commands)`` listed in :func:`build_parser`; keep heavy
-imports inside the command so ``sglib --help`` stays fast.
+imports inside the command so ``sglib --help`` stays fast. Options several commands take
+(--profile, --road-root, --seed) come from :func:`_shared_options`, and every command builds
+its config with :func:`_config_from_args`.
 Bad input raises :class:`~sglib.core.errors.InputError`; :func:`main` prints it on one line
 to stderr and returns 2.
 """
@@ -17,6 +19,35 @@ from pathlib import Path
 from sglib import __version__
 from sglib.core.config import PROFILE_NAMES
 from sglib.core.errors import InputError
+
+
+def _shared_options(*names: str, profile_default: str | None = "paper", road_root_required: bool = False,
+                    seed_help: str = "seed") -> argparse.ArgumentParser:
+    """A parent parser (``parents=[...]``) with the shared options among ``names`` ("profile",
+    "road-root", "seed"); ``profile_default`` None means SGLIB_PROFILE, else paper."""
+    parser = argparse.ArgumentParser(add_help=False)
+    if "profile" in names:
+        default = "SGLIB_PROFILE, else paper" if profile_default is None else profile_default
+        parser.add_argument("--profile", choices=PROFILE_NAMES, default=profile_default, help=f"run profile (default: {default})")
+    if "road-root" in names:
+        parser.add_argument("--road-root", metavar="DIR", required=road_root_required, help=(
+            "ROAD root folder (holding road_trainval_v1.0.json) or the JSON file itself" if road_root_required
+            else "the real ROAD dataset in DIR (its root folder) instead of mini-ROAD"))
+    if "seed" in names:
+        parser.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default 0)")
+    return parser
+
+
+def _config_from_args(args: argparse.Namespace, **overrides):
+    """The one config of a command: its --profile, --road-root and --seed where it has them,
+    then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
+    from sglib.core.config import profile_config
+
+    if "seed" in args:
+        overrides.setdefault("seed", args.seed)
+    if getattr(args, "road_root", None):
+        overrides["data"] = {**overrides.get("data", {}), "road_root": args.road_root}
+    return profile_config(getattr(args, "profile", None), **overrides)
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
@@ -39,9 +70,8 @@ def _add_data_commands(commands) -> None:
     data = commands.add_parser("data", help="inspect a ROAD dataset")
     data_commands = data.add_subparsers(dest="data_command", required=True, metavar="COMMAND")
     summary = data_commands.add_parser(
-        "summary", help="frames, boxes, samples and label counts of a ROAD annotation file")
-    summary.add_argument("--road-root", required=True, metavar="DIR",
-                         help="ROAD root folder (holding road_trainval_v1.0.json) or the JSON file itself")
+        "summary", help="frames, boxes, samples and label counts of a ROAD annotation file",
+        parents=[_shared_options("road-root", road_root_required=True)])
     summary.add_argument("--downsample", type=int, default=5, metavar="D", help="keep every d-th frame (default 5)")
     summary.add_argument("--seq-len", type=int, default=5, metavar="N", help="frames per sample window (default 5)")
     summary.add_argument("--stride", type=int, default=None, metavar="S",
@@ -50,9 +80,8 @@ def _add_data_commands(commands) -> None:
                          help="skip and count malformed boxes instead of failing")
     summary.add_argument("--json", action="store_true", help="print one JSON object")
     summary.set_defaults(func=_cmd_data_summary)
-    build = data_commands.add_parser("build", help="generate the embedded synthetic dataset (mini-ROAD) into the cache")
-    build.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    build.add_argument("--seed", type=int, default=0)
+    build = data_commands.add_parser("build", help="generate the embedded synthetic dataset (mini-ROAD) into the cache",
+                                     parents=[_shared_options("profile", "seed", seed_help="mini-ROAD generator seed")])
     build.set_defaults(func=_cmd_data_build)
 
 
@@ -89,11 +118,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _add_reproduce_command(commands) -> None:
-    parser = commands.add_parser("reproduce", help="regenerate every table and figure (papermill over notebooks/)")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    parser = commands.add_parser("reproduce", help="regenerate every table and figure (papermill over notebooks/)",
+                                 parents=[_shared_options("profile", "road-root")])
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks (name or number, e.g. 07_umap or 07)")
     parser.add_argument("--from", dest="start_from", metavar="NAME", help="run from this notebook on")
-    parser.add_argument("--road-root", metavar="DIR", help="run on the real ROAD dataset in DIR instead of mini-ROAD")
     parser.add_argument("--force", action="store_true", help="retrain even when cached results exist")
     parser.add_argument("-p", "--parameter", action="append", default=[], metavar="NAME=VALUE",
                         help="extra notebook parameter (JSON value); unknown names are rejected")
@@ -106,12 +134,11 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
     from pytorch_lightning.utilities import rank_zero_only
 
     from sglib.data.dataset import load_sequences
-    from sglib.learn.distributed import pretrain_config
+    from sglib.learn.distributed import per_process_batch
     from sglib.runs import experiments, results
 
-    config = pretrain_config(args.profile, road_root=args.road_root, batch_size=args.batch_size,
-                             accelerator=args.accelerator, devices=args.devices, strategy=args.strategy,
-                             num_nodes=args.num_nodes)
+    trainer = {"accelerator": args.accelerator, "devices": args.devices, "strategy": args.strategy, "num_nodes": args.num_nodes}
+    config = per_process_batch(_config_from_args(args, trainer=trainer), args.batch_size)
     name = experiments.pretrain(config, load_sequences(config), force=args.force)
     rank_zero_only(print)(results.run_dir(name, config))
     return 0
@@ -121,9 +148,8 @@ def _add_train_command(commands) -> None:
     train = commands.add_parser("train", help="train models (one device or several with Lightning DDP)")
     train_commands = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
     pretrain = train_commands.add_parser(
-        "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)")
-    pretrain.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    pretrain.add_argument("--road-root", metavar="DIR", help="train on the real ROAD dataset in DIR instead of mini-ROAD")
+        "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)",
+        parents=[_shared_options("profile", "road-root")])
     pretrain.add_argument("--accelerator", choices=("cpu", "gpu", "auto"), default="cpu")
     pretrain.add_argument("--devices", type=int, default=1, metavar="N", help="processes (devices) per node (default 1)")
     pretrain.add_argument("--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto")
@@ -139,13 +165,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import optuna
 
     from sglib.core import paths
-    from sglib.core.config import profile_config
     from sglib.data.dataset import load_sequences
     from sglib.runs.sweep import run_sweep, sweeps_dir
 
-    config = profile_config(args.profile, seed=args.seed)
-    if args.road_root:
-        config = config.override(data={"road_root": args.road_root})
+    config = _config_from_args(args)
     paths.route_outputs(config)  # the guard: only the canonical run writes into paper_results/
     study = run_sweep(config, load_sequences(config), trials=args.trials, storage=args.storage, study_name=args.study_name,
                       timeout=args.timeout, sampler_seed=args.sampler_seed)
@@ -160,26 +183,26 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _add_sweep_command(commands) -> None:
     trials = 13  # the paper's 13 sweep runs (Hyperparameter Tuning); sglib.runs.sweep imports Optuna
-    parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    parser.add_argument("--road-root", metavar="DIR", help="sweep on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)",
+                                 parents=[_shared_options("profile", "road-root", "seed", seed_help="training seed of every trial")])
     parser.add_argument("--trials", type=int, default=trials, metavar="N", help=f"trials to add to the study (default {trials}, as the paper)")
     parser.add_argument("--storage", metavar="URL",
                         help="Optuna database URL shared by workers (default: sqlite under <results>/sweeps/)")
     parser.add_argument("--study-name", metavar="NAME", help="study name (default pretrain-<profile>)")
     parser.add_argument("--timeout", type=float, metavar="S", help="stop starting trials after S seconds")
-    parser.add_argument("--seed", type=int, default=0, help="training seed of every trial (default 0)")
     parser.add_argument("--sampler-seed", type=int, default=0, metavar="S",
                         help="TPE sampler seed; give each concurrent worker its own (default 0)")
     parser.set_defaults(func=_cmd_sweep)
 
+
 def _cmd_retrieve(args: argparse.Namespace) -> int:
     """The k training scenes nearest to one validation sequence (sglib.runs.similar_scenes.retrieve)."""
-    from sglib import session
+    from sglib.core import paths
     from sglib.runs import results
     from sglib.runs.similar_scenes import METRIC, query_scene, retrieve
 
-    config = session.setup(args.profile, args.road_root)
+    config = _config_from_args(args)
+    paths.route_outputs(config)  # the guard, as in a notebook (sglib.session.setup)
     run = results.run_names(config).get(args.run, args.run)
     scenes = retrieve(run, args.query, args.k)
     query = query_scene(run, args.query)
@@ -199,34 +222,30 @@ def _frames(scene) -> str:
 
 
 def _save_figure(run: str, query: int, k: int, path: Path) -> None:
-    from sglib.core.atomic import atomic_path
-
-    suffix = path.suffix.lstrip(".").lower()
-    if suffix not in ("png", "pdf", "svg"):
-        raise InputError(f"{path}: unsupported figure format {suffix!r} (use .png, .pdf or .svg)")
+    """The query's and the neighbours' last frames, saved to ``path`` (sglib.report.figures.save)."""
     import matplotlib
 
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
+    from sglib.report.figures import save
     from sglib.report.figures.explanations import retrieval_examples
     from sglib.runs.similar_scenes import image_root, query_scene, retrieve
 
     fig = retrieval_examples([query_scene(run, query), *retrieve(run, query, k)], image_root(run), run)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=suffix, dpi=150, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        save(fig, path=path)
+    finally:
+        plt.close(fig)
 
 
 def _add_retrieve_command(commands) -> None:
-    parser = commands.add_parser("retrieve", help="training scenes nearest to a validation sequence in the embedding")
+    parser = commands.add_parser("retrieve", help="training scenes nearest to a validation sequence in the embedding",
+                                 parents=[_shared_options("profile", "road-root", profile_default=None)])
     parser.add_argument("--run", default="pf", metavar="RUN",
                         help="pf, url, baseline_aug, baseline_no_aug, pretrain, or a run folder name (default pf)")
     parser.add_argument("--query", type=int, required=True, metavar="N", help="position in the run's validation split")
     parser.add_argument("--k", type=int, default=5, metavar="K", help="neighbours to list (default 5)")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default=None,
-                        help="results of this profile (default: SGLIB_PROFILE, else paper)")
-    parser.add_argument("--road-root", metavar="DIR", help="results of a run on the real ROAD dataset in DIR")
     parser.add_argument("--figure", metavar="PATH", help="also draw the query's and the neighbours' last frames to PATH")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_cmd_retrieve)
@@ -235,10 +254,10 @@ def _add_retrieve_command(commands) -> None:
 def _cmd_status(args: argparse.Namespace) -> int:
     """Every run folder as fresh, stale or missing (sglib.runs.status), without training."""
     from sglib.core import paths
-    from sglib.core.config import profile_config
     from sglib.runs.status import status
 
-    folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
+    config = _config_from_args(args)
+    folder = Path(args.results) if args.results else paths.results_dir(config)
     if not args.costs and (args.only or args.workers is not None):
         raise InputError("sglib status: --only and --workers go with --costs")
     if args.workers is not None and args.workers < 1:
@@ -247,7 +266,7 @@ def _cmd_status(args: argparse.Namespace) -> int:
         from sglib import reproduce
 
         notebooks = [reproduce.notebook_number(p) for p in reproduce.select(args.only)] if args.only else None
-        return _print_costs(profile_config(args.profile), folder, args.json, notebooks, args.workers)
+        return _print_costs(config, folder, args.json, notebooks, args.workers)
     rows = status(folder, args.profile)
     if args.json:
         print(json.dumps({"results": str(folder), "runs": rows}, indent=2))
@@ -280,8 +299,8 @@ def _print_costs(config, folder: Path, as_json: bool, notebooks: list[str] | Non
 
 
 def _add_status_command(commands) -> None:
-    parser = commands.add_parser("status", help="list run folders as fresh, stale or missing, without training")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    parser = commands.add_parser("status", help="list run folders as fresh, stale or missing, without training",
+                                 parents=[_shared_options("profile")])
     parser.add_argument("--results", metavar="DIR", help="results folder (default: the profile's)")
     parser.add_argument("--costs", action="store_true",
                         help="instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)")
@@ -295,13 +314,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     """Retrain the paper's five runs into a temporary folder and compare with the committed ones."""
     from sglib.verify import verify
 
-    return verify(args.profile, committed=Path(args.committed) if args.committed else None, road_root=args.road_root)
+    return verify(committed=Path(args.committed) if args.committed else None, config=_config_from_args(args))
 
 
 def _add_verify_command(commands) -> None:
-    parser = commands.add_parser("verify", help="retrain the five paper runs and compare predictions and F1 table byte for byte")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    parser.add_argument("--road-root", metavar="DIR", help="train on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser = commands.add_parser("verify", help="retrain the five paper runs and compare predictions and F1 table byte for byte",
+                                 parents=[_shared_options("profile", "road-root")])
     parser.add_argument("--committed", metavar="DIR", help="folder to compare with (default: paper_results/)")
     parser.set_defaults(func=_cmd_verify)
 

@@ -7,7 +7,8 @@ stream, and :meth:`sglib.learn.train.ContrastivePretraining.contrastive_loss` ga
 process's projections, so each process computes InfoNCE over the whole global batch and
 DDP's averaged gradient is the one-device gradient of that batch.
 
-- :func:`pretrain_config`: a profile's config with trainer options and the per-process batch.
+- :func:`pretrain_config`: a profile's config with trainer options and the per-process batch
+  (:func:`per_process_batch`).
 - :func:`record_steps`: a few pretraining steps under any strategy, recording each rank's
   initial and final parameters, its batches, losses and synchronised gradients.
 - :class:`FrameImages` + :class:`DepthPredictor`: box RIDs (paper, Data Preprocessing) through
@@ -52,6 +53,12 @@ def pretrain_config(
     config = profile_config(profile, trainer=trainer)
     if road_root:
         config = config.override(data={"road_root": road_root})
+    return per_process_batch(config, batch_size)
+
+
+def per_process_batch(config: Config, batch_size: int | None = None) -> Config:
+    """``config`` with the per-process pretraining batch that keeps the global batch at
+    ``batch_size`` (default: the config's) over its devices x nodes."""
     total = batch_size or config.pretrain.batch_size
     processes = world_size(config.trainer)
     if total % processes:

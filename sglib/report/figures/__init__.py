@@ -1,7 +1,8 @@
 """Every figure of the paper and of the data notebooks, drawn from saved data only.
 
 Each function returns a matplotlib Figure; :func:`save` writes it to figures/ as PNG and
-PDF. Result figures (confusion matrices, UMAP, attention) read paper_results/ only.
+PDF, or to one path. Result figures (confusion matrices, UMAP, attention) read
+paper_results/ only.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from sglib.core import paths
 import matplotlib as mpl
 
 from sglib.core.config import MODES
+from sglib.core.errors import InputError
 
 PROXIMITY_COLOURS = {"visible": "#2ca02c", "near": "#ff7f0e", "near_collision": "#d62728"}
 
@@ -36,16 +38,25 @@ def short_name(av_label: str) -> str:
     return av_label.split("-", 1)[-1]
 
 
-def save(fig, name: str) -> list[Path]:
-    """Write ``figures/<name>.png`` and ``.pdf``; returns both paths."""
+#: The formats :func:`save` writes to a path of its own.
+FORMATS = ("png", "pdf", "svg")
+
+
+def save(fig, name: str | None = None, *, path: str | Path | None = None) -> list[Path]:
+    """Write ``figures/<name>.png`` and ``.pdf``, or only ``path`` in the format of its suffix
+    (one of :data:`FORMATS`, else InputError); returns the paths written."""
     from sglib.core.atomic import atomic_path
 
-    folder = paths.figures_dir()
-    written = []
-    for ext in ("png", "pdf"):
-        target = folder / f"{name}.{ext}"
+    if path is None:
+        targets = [(paths.figures_dir() / f"{name}.{ext}", ext) for ext in ("png", "pdf")]
+    else:
+        path = Path(path)
+        ext = path.suffix.lstrip(".").lower()
+        if ext not in FORMATS:
+            raise InputError(f"{path}: unsupported figure format {ext!r} (use .png, .pdf or .svg)")
+        targets = [(path, ext)]
+    for target, ext in targets:
         with atomic_path(target) as tmp:
             # no creation date in the PDF: the same results give the same bytes
             fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if ext == "pdf" else None)
-        written.append(target)
-    return written
+    return [target for target, _ in targets]

@@ -1,0 +1,82 @@
+"""The command line's shared options (one parent parser), its one config builder and figure saving."""
+
+import argparse
+
+import matplotlib
+
+matplotlib.use("agg")
+import matplotlib.pyplot as plt
+import pytest
+
+from sglib import cli
+from sglib.core.errors import InputError
+from sglib.report import figures
+
+#: The shared options each subcommand takes, and the least argv it needs besides them.
+SHARED = {
+    ("data", "summary"): ({"--road-root"}, ["--road-root", "/data/road"]),
+    ("data", "build"): ({"--profile", "--seed"}, []),
+    ("reproduce",): ({"--profile", "--road-root"}, []),
+    ("train", "pretrain"): ({"--profile", "--road-root"}, []),
+    ("sweep",): ({"--profile", "--road-root", "--seed"}, []),
+    ("retrieve",): ({"--profile", "--road-root"}, ["--query", "0"]),
+    ("status",): ({"--profile"}, []),
+    ("verify",): ({"--profile", "--road-root"}, []),
+}
+GIVEN = {"--profile": ("profile", "smoke"), "--road-root": ("road_root", "/data/road"), "--seed": ("seed", "3")}
+
+
+def _leaves(parser, prefix=()):
+    """(command words, parser) of every subcommand."""
+    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+    if sub is None:
+        yield prefix, parser
+        return
+    for name, child in sub.choices.items():
+        yield from _leaves(child, (*prefix, name))
+
+
+def test_every_subcommand_takes_the_shared_options_from_the_parent():
+    taken, helps = {}, {}
+    for words, parser in _leaves(cli.build_parser()):
+        actions = {a.option_strings[0]: a for a in parser._actions if a.option_strings and a.option_strings[0] in GIVEN}
+        if actions:
+            taken[words] = set(actions)
+        for flag, action in actions.items():
+            helps.setdefault((flag, action.required, action.default), set()).add(action.help)
+    assert taken == {words: flags for words, (flags, _) in SHARED.items()}
+    # one definition each: the same help wherever the option has the same default
+    assert all(len(texts) == 1 for key, texts in helps.items() if key[0] != "--seed"), helps
+    parser = cli.build_parser()
+    for words, (flags, argv) in SHARED.items():
+        defaults = vars(parser.parse_args([*words, *argv]))
+        assert defaults.get("profile", "none") == ("none" if "--profile" not in flags else None if words == ("retrieve",) else "paper")
+        assert defaults.get("seed", 0) == 0
+        given = vars(parser.parse_args([*words, *argv, *(x for f in sorted(flags) for x in (f, GIVEN[f][1]))]))
+        assert {GIVEN[f][0]: str(given[GIVEN[f][0]]) for f in flags} == {GIVEN[f][0]: GIVEN[f][1] for f in flags}
+
+
+def test_one_config_builder(monkeypatch):
+    parser = cli.build_parser()
+    config = cli._config_from_args(parser.parse_args(["sweep", "--profile", "smoke", "--road-root", "/r", "--seed", "3"]))
+    assert (config.profile, config.data.road_root, config.seed) == ("smoke", "/r", 3)
+    monkeypatch.setenv("SGLIB_PROFILE", "smoke")
+    assert cli._config_from_args(parser.parse_args(["retrieve", "--query", "0"])).profile == "smoke"  # as before
+    assert cli._config_from_args(parser.parse_args(["status"])).profile == "paper"  # --profile defaults to paper here
+    seen = {}
+    monkeypatch.setattr("sglib.verify.verify", lambda committed, config: seen.update(config=config) or 0)
+    assert cli.main(["verify", "--profile", "smoke", "--road-root", "/r"]) == 0
+    assert (seen["config"].profile, seen["config"].data.road_root) == ("smoke", "/r")
+
+
+def test_save_to_a_path_checks_the_format(tmp_path, monkeypatch):
+    monkeypatch.setenv("SGLIB_FIGURES", str(tmp_path / "figures"))
+    fig = plt.figure()
+    try:
+        assert figures.save(fig, "x") == [tmp_path / "figures" / "x.png", tmp_path / "figures" / "x.pdf"]
+        assert figures.save(fig, path=tmp_path / "a.SVG") == [tmp_path / "a.SVG"] and (tmp_path / "a.SVG").stat().st_size
+        with pytest.raises(InputError, match="unsupported figure format 'gif'"):
+            figures.save(fig, path=tmp_path / "a.gif")
+        assert not (tmp_path / "a.gif").exists()
+    finally:
+        plt.close(fig)
