@@ -2,7 +2,9 @@
 
 Every argparse definition lives here. To add a command, write ``_cmd_<group>_<name>(args)
 -> int`` and an ``_add_<name>_command(commands)`` listed in :func:`build_parser`; keep heavy
-imports inside the command so ``sglib --help`` stays fast.
+imports inside the command so ``sglib --help`` stays fast. Options several commands take
+(--profile, --road-root, --seed) come from :func:`_shared_options`, and every command builds
+its config with :func:`_config_from_args`.
 Bad input raises :class:`~sglib.core.errors.InputError`; :func:`main` prints it on one line
 to stderr and returns 2.
 """
@@ -11,12 +13,50 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 from sglib import __version__
 from sglib.core.config import PROFILE_NAMES
 from sglib.core.errors import InputError
+
+
+def _shared_options(*names: str, profile_default: str | None = "paper", road_root_required: bool = False,
+                    seed_help: str = "seed") -> argparse.ArgumentParser:
+    """A parent parser (``parents=[...]``) with the shared options among ``names`` ("profile",
+    "road-root", "seed"); ``profile_default`` None means SGLIB_PROFILE, else paper."""
+    parser = argparse.ArgumentParser(add_help=False)
+    if "profile" in names:
+        default = "SGLIB_PROFILE, else paper" if profile_default is None else profile_default
+        parser.add_argument("--profile", choices=PROFILE_NAMES, default=profile_default, help=f"run profile (default: {default})")
+    if "road-root" in names:
+        parser.add_argument("--road-root", metavar="DIR", required=road_root_required, help=(
+            "ROAD root folder (holding road_trainval_v1.0.json) or the JSON file itself" if road_root_required
+            else "the real ROAD dataset in DIR (its root folder) instead of mini-ROAD"))
+    if "seed" in names:
+        parser.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default 0)")
+    return parser
+
+
+def _config_from_args(args: argparse.Namespace, **overrides):
+    """The one config of a command: its --profile, --road-root and --seed where it has them,
+    then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
+    from sglib.core.config import profile_config
+
+    if "seed" in args:
+        overrides.setdefault("seed", args.seed)
+    if getattr(args, "road_root", None):
+        overrides["data"] = {**overrides.get("data", {}), "road_root": args.road_root}
+    return profile_config(getattr(args, "profile", None), **overrides)
+
+
+def _store(config, results: str | None = None):
+    """The results store of a command, decided once by the guard (``--results DIR``: that folder)."""
+    from sglib.runs.store.results import ResultsStore
+
+    store = ResultsStore.for_config(config)
+    return ResultsStore(Path(results), store.figures) if results else store
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
@@ -39,9 +79,8 @@ def _add_data_commands(commands) -> None:
     data = commands.add_parser("data", help="inspect a ROAD dataset")
     data_commands = data.add_subparsers(dest="data_command", required=True, metavar="COMMAND")
     summary = data_commands.add_parser(
-        "summary", help="frames, boxes, samples and label counts of a ROAD annotation file")
-    summary.add_argument("--road-root", required=True, metavar="DIR",
-                         help="ROAD root folder (holding road_trainval_v1.0.json) or the JSON file itself")
+        "summary", help="frames, boxes, samples and label counts of a ROAD annotation file",
+        parents=[_shared_options("road-root", road_root_required=True)])
     summary.add_argument("--downsample", type=int, default=5, metavar="D", help="keep every d-th frame (default 5)")
     summary.add_argument("--seq-len", type=int, default=5, metavar="N", help="frames per sample window (default 5)")
     summary.add_argument("--stride", type=int, default=None, metavar="S",
@@ -50,9 +89,8 @@ def _add_data_commands(commands) -> None:
                          help="skip and count malformed boxes instead of failing")
     summary.add_argument("--json", action="store_true", help="print one JSON object")
     summary.set_defaults(func=_cmd_data_summary)
-    build = data_commands.add_parser("build", help="generate the embedded synthetic dataset (mini-ROAD) into the cache")
-    build.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    build.add_argument("--seed", type=int, default=0)
+    build = data_commands.add_parser("build", help="generate the embedded synthetic dataset (mini-ROAD) into the cache",
+                                     parents=[_shared_options("profile", "seed", seed_help="mini-ROAD generator seed")])
     build.set_defaults(func=_cmd_data_build)
 
 
@@ -89,11 +127,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _add_reproduce_command(commands) -> None:
-    parser = commands.add_parser("reproduce", help="regenerate every table and figure (papermill over notebooks/)")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    parser = commands.add_parser("reproduce", help="regenerate every table and figure (papermill over notebooks/)",
+                                 parents=[_shared_options("profile", "road-root")])
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks (name or number, e.g. 07_umap or 07)")
     parser.add_argument("--from", dest="start_from", metavar="NAME", help="run from this notebook on")
-    parser.add_argument("--road-root", metavar="DIR", help="run on the real ROAD dataset in DIR instead of mini-ROAD")
     parser.add_argument("--force", action="store_true", help="retrain even when cached results exist")
     parser.add_argument("-p", "--parameter", action="append", default=[], metavar="NAME=VALUE",
                         help="extra notebook parameter (JSON value); unknown names are rejected")
@@ -106,15 +143,14 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
     from pytorch_lightning.utilities import rank_zero_only
 
     from sglib.data.dataset import load_sequences
-    from sglib.learn.distributed import pretrain_config
+    from sglib.learn.distributed import per_process_batch
     from sglib.runs.execution import experiments
-    from sglib.runs.store import results
 
-    config = pretrain_config(args.profile, road_root=args.road_root, batch_size=args.batch_size,
-                             accelerator=args.accelerator, devices=args.devices, strategy=args.strategy,
-                             num_nodes=args.num_nodes)
-    name = experiments.pretrain(config, load_sequences(config), force=args.force)
-    rank_zero_only(print)(results.run_dir(name, config))
+    trainer = {"accelerator": args.accelerator, "devices": args.devices, "strategy": args.strategy, "num_nodes": args.num_nodes}
+    config = per_process_batch(_config_from_args(args, trainer=trainer), args.batch_size)
+    store = _store(config)
+    name = experiments.pretrain(store, config, load_sequences(config), force=args.force)
+    rank_zero_only(print)(store.run_dir(name))
     return 0
 
 
@@ -122,9 +158,8 @@ def _add_train_command(commands) -> None:
     train = commands.add_parser("train", help="train models (one device or several with Lightning DDP)")
     train_commands = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
     pretrain = train_commands.add_parser(
-        "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)")
-    pretrain.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    pretrain.add_argument("--road-root", metavar="DIR", help="train on the real ROAD dataset in DIR instead of mini-ROAD")
+        "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)",
+        parents=[_shared_options("profile", "road-root")])
     pretrain.add_argument("--accelerator", choices=("cpu", "gpu", "auto"), default="cpu")
     pretrain.add_argument("--devices", type=int, default=1, metavar="N", help="processes (devices) per node (default 1)")
     pretrain.add_argument("--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto")
@@ -139,19 +174,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     """Optuna sweep of the pretraining hyperparameters; prints the best trial."""
     import optuna
 
-    from sglib.core import paths
-    from sglib.core.config import profile_config
     from sglib.data.dataset import load_sequences
-    from sglib.runs.execution.sweep import run_sweep, sweeps_dir
+    from sglib.report.tables import write_sweep_table
+    from sglib.runs.execution.sweep import run_sweep
 
-    config = profile_config(args.profile, seed=args.seed)
-    if args.road_root:
-        config = config.override(data={"road_root": args.road_root})
-    paths.route_outputs(config)  # the guard: only the canonical run writes into paper_results/
-    study = run_sweep(config, load_sequences(config), trials=args.trials, storage=args.storage, study_name=args.study_name,
-                      timeout=args.timeout, sampler_seed=args.sampler_seed)
+    config = _config_from_args(args)
+    store = _store(config)
+    study = run_sweep(store, config, load_sequences(config), trials=args.trials, storage=args.storage, study_name=args.study_name,
+                      timeout=args.timeout, sampler_seed=args.sampler_seed, on_trial=lambda s: write_sweep_table(store, s))
     finished = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
-    print(f"{len(study.trials)} trials ({len(finished)} complete); table: {sweeps_dir() / study.study_name}.csv")
+    print(f"{len(study.trials)} trials ({len(finished)} complete); table: {store.sweeps_dir / study.study_name}.csv")
     if finished:
         best = study.best_trial
         print(f"best: trial {best.number}, val_loss {best.value:.4f}, run {best.user_attrs.get('run')}")
@@ -161,31 +193,30 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _add_sweep_command(commands) -> None:
     trials = 13  # the paper's 13 sweep runs (Hyperparameter Tuning); sglib.runs.execution.sweep imports Optuna
-    parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    parser.add_argument("--road-root", metavar="DIR", help="sweep on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)",
+                                 parents=[_shared_options("profile", "road-root", "seed", seed_help="training seed of every trial")])
     parser.add_argument("--trials", type=int, default=trials, metavar="N", help=f"trials to add to the study (default {trials}, as the paper)")
     parser.add_argument("--storage", metavar="URL",
                         help="Optuna database URL shared by workers (default: sqlite under <results>/sweeps/)")
     parser.add_argument("--study-name", metavar="NAME", help="study name (default pretrain-<profile>)")
     parser.add_argument("--timeout", type=float, metavar="S", help="stop starting trials after S seconds")
-    parser.add_argument("--seed", type=int, default=0, help="training seed of every trial (default 0)")
     parser.add_argument("--sampler-seed", type=int, default=0, metavar="S",
                         help="TPE sampler seed; give each concurrent worker its own (default 0)")
     parser.set_defaults(func=_cmd_sweep)
 
+
 def _cmd_retrieve(args: argparse.Namespace) -> int:
     """The k training scenes nearest to one validation sequence (sglib.runs.reports.similar_scenes.retrieve)."""
-    from sglib import session
-    from sglib.runs.store import results
     from sglib.runs.reports.similar_scenes import METRIC, query_scene, retrieve
+    from sglib.runs.store.results import run_names
 
-    config = session.setup(args.profile, args.road_root)
-    run = results.run_names(config).get(args.run, args.run)
-    scenes = retrieve(run, args.query, args.k)
-    query = query_scene(run, args.query)
+    config = _config_from_args(args)
+    store = _store(config)
+    run = run_names(config).get(args.run, args.run)
+    scenes = retrieve(store, run, args.query, args.k)
+    query = query_scene(store, run, args.query)
     if args.figure:
-        _save_figure(run, args.query, args.k, Path(args.figure))
+        _save_figure(store, run, args.query, args.k, Path(args.figure))
     if args.json:
         print(json.dumps({"run": run, "metric": METRIC, "query": query._asdict(), "neighbours": [s._asdict() for s in scenes]}, indent=2))
     else:
@@ -199,35 +230,31 @@ def _frames(scene) -> str:
     return ",".join(map(str, scene.frames))
 
 
-def _save_figure(run: str, query: int, k: int, path: Path) -> None:
-    from sglib.core.atomic import atomic_path
-
-    suffix = path.suffix.lstrip(".").lower()
-    if suffix not in ("png", "pdf", "svg"):
-        raise InputError(f"{path}: unsupported figure format {suffix!r} (use .png, .pdf or .svg)")
+def _save_figure(store, run: str, query: int, k: int, path: Path) -> None:
+    """The query's and the neighbours' last frames, saved to ``path`` (sglib.report.figures.save_as)."""
     import matplotlib
 
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
+    from sglib.report.figures import save_as
     from sglib.report.figures.explanations import retrieval_examples
     from sglib.runs.reports.similar_scenes import image_root, query_scene, retrieve
 
-    fig = retrieval_examples([query_scene(run, query), *retrieve(run, query, k)], image_root(run), run)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=suffix, dpi=150, bbox_inches="tight")
-    plt.close(fig)
+    fig = retrieval_examples([query_scene(store, run, query), *retrieve(store, run, query, k)], image_root(store, run), run)
+    try:
+        save_as(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def _add_retrieve_command(commands) -> None:
-    parser = commands.add_parser("retrieve", help="training scenes nearest to a validation sequence in the embedding")
+    parser = commands.add_parser("retrieve", help="training scenes nearest to a validation sequence in the embedding",
+                                 parents=[_shared_options("profile", "road-root", profile_default=None)])
     parser.add_argument("--run", default="pf", metavar="RUN",
                         help="pf, url, baseline_aug, baseline_no_aug, pretrain, or a run folder name (default pf)")
     parser.add_argument("--query", type=int, required=True, metavar="N", help="position in the run's validation split")
     parser.add_argument("--k", type=int, default=5, metavar="K", help="neighbours to list (default 5)")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default=None,
-                        help="results of this profile (default: SGLIB_PROFILE, else paper)")
-    parser.add_argument("--road-root", metavar="DIR", help="results of a run on the real ROAD dataset in DIR")
     parser.add_argument("--figure", metavar="PATH", help="also draw the query's and the neighbours' last frames to PATH")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_cmd_retrieve)
@@ -235,11 +262,11 @@ def _add_retrieve_command(commands) -> None:
 
 def _cmd_status(args: argparse.Namespace) -> int:
     """Every run folder as fresh, stale or missing (sglib.runs.store.status), without training."""
-    from sglib.core import paths
-    from sglib.core.config import profile_config
     from sglib.runs.store.status import status
+    from sglib.runs.studies.plan import planned_configs
 
-    folder = Path(args.results) if args.results else paths.results_dir(profile_config(args.profile))
+    config = _config_from_args(args)
+    store = _store(config, args.results)
     if not args.costs and (args.only or args.workers is not None):
         raise InputError("sglib status: --only and --workers go with --costs")
     if args.workers is not None and args.workers < 1:
@@ -248,24 +275,24 @@ def _cmd_status(args: argparse.Namespace) -> int:
         from sglib import reproduce
 
         notebooks = [reproduce.notebook_number(p) for p in reproduce.select(args.only)] if args.only else None
-        return _print_costs(profile_config(args.profile), folder, args.json, notebooks, args.workers)
-    rows = status(folder, args.profile)
+        return _print_costs(store, config, args.json, notebooks, args.workers)
+    rows = status(store.root, planned_configs(config), args.profile)
     if args.json:
-        print(json.dumps({"results": str(folder), "runs": rows}, indent=2))
+        print(json.dumps({"results": str(store.root), "runs": rows}, indent=2))
     else:
         for row in rows:
             print(f"{row['state']:<8} {row['run']}" + (f"  ({row['reason']})" if row["reason"] else ""))
     return 0
 
 
-def _print_costs(config, folder: Path, as_json: bool, notebooks: list[str] | None, workers: int | None) -> int:
-    """Recorded training seconds per study of the runs in ``folder``, and the least wall time
+def _print_costs(store, config, as_json: bool, notebooks: list[str] | None, workers: int | None) -> int:
+    """Recorded training seconds per study of the runs in ``store``, and the least wall time
     their training takes on the pool's workers (sglib.runs.studies.costs)."""
     from sglib.runs.studies.costs import least_training_seconds, recorded_runs, study_costs
     from sglib.runs.execution.runner import default_workers
 
     workers = workers or default_workers()
-    runs = recorded_runs(config, folder, notebooks)
+    runs = recorded_runs(store, config, notebooks)
     rows = study_costs(runs)
     total = round(sum(r["seconds"] for r in rows), 1)
     least = least_training_seconds(runs, workers)
@@ -281,8 +308,8 @@ def _print_costs(config, folder: Path, as_json: bool, notebooks: list[str] | Non
 
 
 def _add_status_command(commands) -> None:
-    parser = commands.add_parser("status", help="list run folders as fresh, stale or missing, without training")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
+    parser = commands.add_parser("status", help="list run folders as fresh, stale or missing, without training",
+                                 parents=[_shared_options("profile")])
     parser.add_argument("--results", metavar="DIR", help="results folder (default: the profile's)")
     parser.add_argument("--costs", action="store_true",
                         help="instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)")
@@ -296,13 +323,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     """Retrain the paper's five runs into a temporary folder and compare with the committed ones."""
     from sglib.verify import verify
 
-    return verify(args.profile, committed=Path(args.committed) if args.committed else None, road_root=args.road_root)
+    return verify(committed=Path(args.committed) if args.committed else None, config=_config_from_args(args))
 
 
 def _add_verify_command(commands) -> None:
-    parser = commands.add_parser("verify", help="retrain the five paper runs and compare predictions and F1 table byte for byte")
-    parser.add_argument("--profile", choices=PROFILE_NAMES, default="paper")
-    parser.add_argument("--road-root", metavar="DIR", help="train on the real ROAD dataset in DIR instead of mini-ROAD")
+    parser = commands.add_parser("verify", help="retrain the five paper runs and compare predictions and F1 table byte for byte",
+                                 parents=[_shared_options("profile", "road-root")])
     parser.add_argument("--committed", metavar="DIR", help="folder to compare with (default: paper_results/)")
     parser.set_defaults(func=_cmd_verify)
 
@@ -320,7 +346,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one sglib command; returns the exit status (2 for bad input or usage)."""
+    """Run one sglib command; returns the exit status (2 for bad input or usage). The one
+    place that sets a variable for child processes: SGLIB_RUN_TOKEN, so that the DDP ranks
+    Lightning launches stage into the same run folder (:func:`sglib.runs.store.results.default_token`)."""
+    os.environ.setdefault("SGLIB_RUN_TOKEN", str(os.getpid()))
     try:
         argv = sys.argv[1:] if argv is None else argv
         args = build_parser().parse_args(argv)

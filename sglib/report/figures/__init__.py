@@ -1,7 +1,8 @@
 """Every figure of the paper and of the data notebooks, drawn from saved data only.
 
 Each function returns a matplotlib Figure; :func:`save` writes it to figures/ as PNG and
-PDF. Result figures (confusion matrices, UMAP, attention) read paper_results/ only.
+PDF, or to one path. Result figures (confusion matrices, UMAP, attention) read
+paper_results/ only.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from pathlib import Path
 import matplotlib as mpl
 
 from sglib.core.config import MODES
+from sglib.core.errors import InputError
 from sglib.runs.store.results import ResultsStore
 
 PROXIMITY_COLOURS = {"visible": "#2ca02c", "near": "#ff7f0e", "near_collision": "#d62728"}
@@ -35,16 +37,24 @@ def short_name(av_label: str) -> str:
     return av_label.split("-", 1)[-1]
 
 
-def save(store: ResultsStore, fig, name: str) -> list[Path]:
-    """Write ``<store's figures>/<name>.png`` and ``.pdf``; returns both paths."""
+#: The formats :func:`save_as` writes.
+FORMATS = ("png", "pdf", "svg")
+
+
+def save_as(fig, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` in the format of its suffix (one of :data:`FORMATS`, else
+    InputError), atomically; a PDF carries no creation date, so the same results give the same bytes."""
     from sglib.core.atomic import atomic_path
 
-    folder = store.figures
-    written = []
-    for ext in ("png", "pdf"):
-        target = folder / f"{name}.{ext}"
-        with atomic_path(target) as tmp:
-            # no creation date in the PDF: the same results give the same bytes
-            fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if ext == "pdf" else None)
-        written.append(target)
-    return written
+    path = Path(path)
+    ext = path.suffix.lstrip(".").lower()
+    if ext not in FORMATS:
+        raise InputError(f"{path}: unsupported figure format {ext!r} (use .png, .pdf or .svg)")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if ext == "pdf" else None)
+    return path
+
+
+def save(store: ResultsStore, fig, name: str) -> list[Path]:
+    """Write ``<store's figures>/<name>.png`` and ``.pdf``; returns both paths."""
+    return [save_as(fig, store.figures / f"{name}.{ext}") for ext in ("png", "pdf")]
