@@ -47,7 +47,7 @@ def bench_pretraining(profile: str, rounds: int, threads: int, batch_size: int =
     from sglib.data.augment import augment
     from sglib.learn.losses import info_nce
     from sglib.models import split_sequences
-    from sglib.learn.train import ContrastivePretraining
+    from sglib.learn.modules import ContrastivePretraining
 
     config, ds = _dataset(profile)
     torch.manual_seed(0)
@@ -146,7 +146,7 @@ def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200)
     """Latency of one sequence's forward pass with its node and temporal attention."""
     import torch
 
-    from sglib.learn.train import ActionPrediction
+    from sglib.learn.modules import ActionPrediction
 
     config, ds = _dataset(profile)
     torch.set_num_threads(threads)

@@ -42,7 +42,7 @@ from sglib.learn.distributed import FrameImages, pretrain_config, predict_frame_
 from sglib.core.errors import InputError
 from sglib.learn.losses import info_nce
 from sglib.data.road import load_annotations
-from sglib.learn.train import ContrastivePretraining, _views_generator
+from sglib.learn.modules import ContrastivePretraining, _views_generator
 from test_depth import offline, tiny_dpt  # noqa: F401 (fixtures)
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"

@@ -14,7 +14,7 @@ from torch import nn
 from sglib.analysis import explainers, groundtruth
 from sglib.core.config import ModelConfig
 from sglib.data.batch import SequenceBatch
-from sglib.learn.train import ActionPrediction
+from sglib.learn.modules import ActionPrediction
 from sglib.models.encoder import split_sequences
 from star_batches import star_batch
 

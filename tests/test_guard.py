@@ -114,7 +114,7 @@ def test_committed_results_are_trained_from_committed_code_only(routed, monkeypa
     checkout = routed / "checkout"
     (checkout / "sglib" / "learn").mkdir(parents=True)
     (checkout / "sglib" / "report").mkdir()
-    (checkout / "sglib" / "learn" / "train.py").write_text("x = 1\n")
+    (checkout / "sglib" / "learn" / "modules.py").write_text("x = 1\n")
     (checkout / "sglib" / "report" / "tables.py").write_text("y = 1\n")
     git = ["git", "-C", str(checkout), "-c", "user.name=t", "-c", "user.email=t@t"]
     for command in (["init", "-q"], ["add", "-A"], ["commit", "-qm", "base"]):
@@ -124,9 +124,9 @@ def test_committed_results_are_trained_from_committed_code_only(routed, monkeypa
     (checkout / "sglib" / "report" / "tables.py").write_text("y = 2\n")  # no run depends on it
     assert results.uncommitted_code() == []
     assert results.start_run("pretrain", "key", config).parent == checkout / "paper_results"
-    (checkout / "sglib" / "learn" / "train.py").write_text("x = 2\n")
-    assert results.uncommitted_code() == ["sglib/learn/train.py"]
-    with pytest.raises(paths.OutputGuardError, match="sglib/learn/train.py changed: commit first"):
+    (checkout / "sglib" / "learn" / "modules.py").write_text("x = 2\n")
+    assert results.uncommitted_code() == ["sglib/learn/modules.py"]
+    with pytest.raises(paths.OutputGuardError, match="sglib/learn/modules.py changed: commit first"):
         results.start_run("pretrain", "key", config)
     monkeypatch.setenv("SGLIB_RESULTS", str(routed / "elsewhere"))
     assert results.start_run("pretrain", "key", config).parent == routed / "elsewhere"

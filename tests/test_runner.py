@@ -62,6 +62,6 @@ def test_reading_cached_runs_does_not_import_lightning():
     sglib.runs.sweep_trial, which import it when a run trains."""
     readers = ("plan", "status", "experiments", "studies", "headline", "ssl_map", "sweep", "results")
     code = (f"import sys; import {', '.join('sglib.runs.' + m for m in readers)}; "
-            "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.train') if m in sys.modules])")
+            "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.modules') if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from sglib.core.config import MODES
 from sglib.runs import experiments, results
 from sglib.data.datamodule import class_weights, eval_loader, train_loader
-from sglib.learn.train import ActionPrediction, ContrastivePretraining, make_trainer
+from sglib.learn.modules import ActionPrediction, ContrastivePretraining, make_trainer
 
 
 

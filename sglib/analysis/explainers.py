@@ -5,7 +5,7 @@ Every explainer works on a collated :class:`~sglib.data.batch.SequenceBatch` of 
 and returns an (N,) float tensor over the batch's nodes: a score for every agent node
 (higher = more important for the model's predicted class) and NaN at the ego nodes, which
 are never explained. ``model(batch)`` returns ``(logits, out)`` with ``out.node_scores``
-(N,) and ``out.temporal_weights`` (B, T), as :class:`~sglib.learn.train.ActionPrediction`.
+(N,) and ``out.temporal_weights`` (B, T), as :class:`~sglib.learn.modules.ActionPrediction`.
 
 - ``sagpool``: the paper's spatial explanation weighted by its temporal one: node ``i`` of
   frame ``t`` of window ``s`` scores ``node_scores[i] * temporal_weights[s, t]`` (SAGPool's

@@ -134,7 +134,7 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
     """Predictions of ``model`` on each batch before and after every occlusion.
 
     ``model(batch)`` returns ``(logits, out)`` with ``out.node_scores``, ``out.kept`` and
-    ``out.temporal_weights`` (as :class:`~sglib.learn.train.ActionPrediction`). Returns per
+    ``out.temporal_weights`` (as :class:`~sglib.learn.modules.ActionPrediction`). Returns per
     sequence ``y_true``, ``pred``, ``probs``; for ``spatial`` (one row per k) and
     ``temporal`` (one row), ``<kind>_salient_{pred,prob,removed}`` (rows, S) and
     ``<kind>_random_{...}`` (rows, draws, S), where ``prob`` is the probability of the

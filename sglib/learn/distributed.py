@@ -3,7 +3,7 @@
 The paper pretrains with batch 256 (Experimental Setup); under DDP that batch is the
 *global* one: each of the W processes draws ``batch / W`` sequences (Lightning's
 DistributedSampler shards the training split), augments them from its own generator
-stream, and :meth:`sglib.learn.train.ContrastivePretraining.contrastive_loss` gathers every
+stream, and :meth:`sglib.learn.modules.ContrastivePretraining.contrastive_loss` gathers every
 process's projections, so each process computes InfoNCE over the whole global batch and
 DDP's averaged gradient is the one-device gradient of that batch.
 
@@ -29,7 +29,7 @@ from sglib.core.config import Config, TrainerConfig, profile_config
 from sglib.data.depth import load_rgb
 from sglib.data.rids import median_in_boxes
 from sglib.core.errors import InputError
-from sglib.learn.train import device_options
+from sglib.learn.modules import device_options
 
 
 def world_size(trainer: TrainerConfig) -> int:
@@ -99,7 +99,7 @@ def record_steps(config: Config, dataset, indices: np.ndarray, steps: int, folde
     from dataclasses import asdict
 
     from sglib.data.datamodule import train_loader
-    from sglib.learn.train import ContrastivePretraining
+    from sglib.learn.modules import ContrastivePretraining
 
     folder = Path(folder)
     pl.seed_everything(config.seed, workers=True, verbose=False)

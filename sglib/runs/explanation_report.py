@@ -23,7 +23,7 @@ from sglib.runs import results
 
 def load_model(run: str):
     """The trained ActionPrediction module of a complete run, in eval mode, on the CPU."""
-    from sglib.learn.train import ActionPrediction
+    from sglib.learn.modules import ActionPrediction
 
     path = results.run_dir(run) / "model.ckpt"
     if not (results.run_dir(run) / results.MARKER).is_file() or not path.is_file():

@@ -24,7 +24,7 @@ from sglib.data.datamodule import WindowDataModule
 from sglib.data.dataset import SequenceDataset, data_inputs, split_indices, subsample_labels
 from sglib.data.graphs import gather_ranges
 from sglib.learn.metrics import confusion_matrix, f1_scores, majority_baseline, normalised_confusion
-from sglib.learn.train import ActionPrediction, ContrastivePretraining, find_lr, make_trainer, predict
+from sglib.learn.modules import ActionPrediction, ContrastivePretraining, find_lr, make_trainer, predict
 from sglib.runs import progress, results
 
 

@@ -18,7 +18,7 @@ import pytorch_lightning as pl
 from sglib.core.config import Config, stable_hash
 from sglib.data.dataset import split_indices
 from sglib.data.datamodule import WindowDataModule
-from sglib.learn.train import ContrastivePretraining, make_trainer
+from sglib.learn.modules import ContrastivePretraining, make_trainer
 from sglib.runs import results
 from sglib.runs.fit import prepare_process
 
