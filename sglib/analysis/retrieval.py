@@ -18,7 +18,7 @@ label, from a run's ``embeddings.npz`` only:
   ranking's expected precision@k).
 
 Confidence intervals are seeded percentile bootstraps over queries (:func:`resample`,
-:func:`interval`; shared with :mod:`sglib.analysis.fidelity`). This module computes on
+:func:`interval`; shared with :mod:`sglib.analysis.occlusion`). This module computes on
 arrays; :mod:`sglib.runs.similar_scenes` scores saved runs and lists one query's nearest
 training scenes (``sglib retrieve``).
 """

@@ -1,5 +1,5 @@
 """Bootstrap confidence intervals over sequences and CSV tables with intervals, shared by
-the explanation metrics (sglib.analysis.fidelity) and the retrieval metrics (sglib.analysis.retrieval),
+the explanation metrics (sglib.analysis.occlusion) and the retrieval metrics (sglib.analysis.retrieval),
 and the paired bootstrap of a metric's difference between two predictors."""
 
 from __future__ import annotations

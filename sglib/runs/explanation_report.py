@@ -1,4 +1,4 @@
-"""Explanation metrics of saved runs (fidelity and contrastivity, :mod:`sglib.analysis.fidelity`)
+"""Explanation metrics of saved runs (fidelity and contrastivity, :mod:`sglib.analysis.occlusion`)
 over their validation sequences, cached in ``paper_results/explanations/`` (``fidelity.json``
 last, as the cache marker; CSV tables; per-sequence arrays and the D matrices in
 ``fidelity.npz``), recomputed only when a run's cache key or a parameter changes, or with
@@ -11,7 +11,7 @@ import json
 
 import numpy as np
 
-from sglib.analysis.fidelity import CHUNK, DRAWS, OCCLUDED_AGENTS, MAX_PROB_DIFFERENCE, ATTENTION_PROFILES, FORMAT, contrastivity, fidelity_rows, run_occlusions
+from sglib.analysis.occlusion import CHUNK, DRAWS, OCCLUDED_AGENTS, MAX_PROB_DIFFERENCE, ATTENTION_PROFILES, FORMAT, contrastivity, fidelity_rows, run_occlusions
 from sglib.core.atomic import write_json, write_text
 from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError

@@ -1,4 +1,4 @@
-"""Fidelity and contrastivity (sglib.analysis.fidelity): occlusion on collated batches, salient vs
+"""Fidelity and contrastivity (sglib.analysis.occlusion): occlusion on collated batches, salient vs
 random with a model whose output depends on one agent class, hand-computed
 contrastivity, and the cached report of a real run on the road_mini fixture."""
 
@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from sglib.runs import experiments, explanation_report, results
-from sglib.analysis import fidelity
+from sglib.analysis import occlusion
 from sglib.data.batch import SequenceBatch
 from sglib.learn.metrics import f1_scores
 from star_batches import star_batch
@@ -89,9 +89,9 @@ def workspace(fixture_workspace):
 def test_occlusion_removes_exactly_the_chosen_nodes_and_their_edges(workspace):
     _, ds = workspace
     for batch in (ds.collate(list(range(len(ds)))), random_scenes(3)):
-        drop = fidelity.top_agents(batch, torch.rand(batch.num_nodes, generator=torch.Generator().manual_seed(0)), 1)
+        drop = occlusion.top_agents(batch, torch.rand(batch.num_nodes, generator=torch.Generator().manual_seed(0)), 1)
         assert drop.any() and not (drop & batch.is_ego).any()
-        occluded = fidelity.occlude(batch, drop)
+        occluded = occlusion.occlude(batch, drop)
         occluded.validate()
         kept = (~drop).nonzero().view(-1)
         assert occluded.num_nodes == batch.num_nodes - int(drop.sum())
@@ -99,15 +99,15 @@ def test_occlusion_removes_exactly_the_chosen_nodes_and_their_edges(workspace):
         expected = {e for e in _edge_set(batch, torch.arange(batch.num_nodes)) if not (drop[e[0]] or drop[e[1]])}
         assert _edge_set(occluded, kept) == expected and len(expected) == occluded.edge_index.shape[1]
     with pytest.raises(ValueError, match="ego"):
-        fidelity.occlude(batch, batch.is_ego.clone())
+        occlusion.occlude(batch, batch.is_ego.clone())
 
 
 def test_top_agents_take_the_highest_scores_of_each_frame_and_never_the_ego():
     batch = make_batch([[[0, 1, 2], [3]]])  # nodes: 0 ego, 1-3 agents | 4 ego, 5 agent
     scores = torch.tensor([9.0, 0.1, 0.7, 0.5, 9.0, 0.2])
-    assert fidelity.top_agents(batch, scores, 1).nonzero().view(-1).tolist() == [2, 5]
-    assert fidelity.top_agents(batch, scores, 2).nonzero().view(-1).tolist() == [2, 3, 5]
-    assert fidelity.top_agents(batch, scores, 5).nonzero().view(-1).tolist() == [1, 2, 3, 5]  # all agents, no ego
+    assert occlusion.top_agents(batch, scores, 1).nonzero().view(-1).tolist() == [2, 5]
+    assert occlusion.top_agents(batch, scores, 2).nonzero().view(-1).tolist() == [2, 3, 5]
+    assert occlusion.top_agents(batch, scores, 5).nonzero().view(-1).tolist() == [1, 2, 3, 5]  # all agents, no ego
 
 
 def test_random_agents_are_k_per_frame_nested_and_uniform():
@@ -117,7 +117,7 @@ def test_random_agents_are_k_per_frame_nested_and_uniform():
     hits = torch.zeros(batch.num_nodes)
     for _ in range(400):
         key = torch.rand(batch.num_nodes, generator=generator)
-        one, two = fidelity.top_agents(batch, key, 1), fidelity.top_agents(batch, key, 2)
+        one, two = occlusion.top_agents(batch, key, 1), occlusion.top_agents(batch, key, 2)
         assert torch.equal(torch.bincount(batch.batch[two], minlength=batch.num_graphs), agents.clamp(max=2))
         assert not (one & ~two).any()
         hits += one
@@ -128,9 +128,9 @@ def test_random_agents_are_k_per_frame_nested_and_uniform():
 
 def test_frame_agents_mask_one_whole_frame_per_sequence():
     batch = make_batch([[[0], [1, 2]], [[3, 4], [5]]])
-    mask = fidelity.frame_agents(batch, torch.tensor([1, 0]))
+    mask = occlusion.frame_agents(batch, torch.tensor([1, 0]))
     assert mask.nonzero().view(-1).tolist() == [3, 4, 6, 7]
-    occluded = fidelity.occlude(batch, mask)
+    occluded = occlusion.occlude(batch, mask)
     occluded.validate()
     assert torch.bincount(occluded.batch, minlength=4).tolist() == [2, 1, 1, 2]  # frames masked to the ego alone
 
@@ -141,7 +141,7 @@ def test_matched_frames_remove_as_many_agents_from_a_frame_that_has_them():
     batch = make_batch([[[0, 1], [2], [3, 4, 5]], [[0], [1, 2, 3], [4]]])
     attended = torch.tensor([0, 1])
     for seed in range(5):
-        drop, valid = fidelity.matched_frames(batch, attended, torch.Generator().manual_seed(seed))
+        drop, valid = occlusion.matched_frames(batch, attended, torch.Generator().manual_seed(seed))
         assert valid.tolist() == [True, False]
         t, seq = batch.batch % 3, batch.batch // 3
         assert int(drop.sum()) == 2 and set(t[drop].tolist()) == {2} and set(seq[drop].tolist()) == {0}
@@ -150,12 +150,12 @@ def test_matched_frames_remove_as_many_agents_from_a_frame_that_has_them():
 
 def test_matched_temporal_gap_is_computed_on_matched_sequences_only():
     batches = [random_scenes(10), random_scenes(11)]
-    outcomes = fidelity.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1,), draws=3, seed=0)
+    outcomes = occlusion.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1,), draws=3, seed=0)
     valid = outcomes["temporal_matched_valid"]
     assert 0 < valid.sum() < len(valid)
     removed_salient = outcomes["temporal_salient_removed"][0][valid]
     assert np.array_equal(outcomes["temporal_matched_random_removed"][0][:, valid], np.broadcast_to(removed_salient, (3, valid.sum())))
-    rows = {(r["kind"], r["measure"]): r for r in fidelity.fidelity_rows(outcomes, 2, ks=(1,), n_boot=100)}
+    rows = {(r["kind"], r["measure"]): r for r in occlusion.fidelity_rows(outcomes, 2, ks=(1,), n_boot=100)}
     matched = rows[("temporal_matched", "prob_drop")]
     assert matched["sequences"] == int(valid.sum())
     assert matched["removed_salient"] == pytest.approx(matched["removed_random"])
@@ -163,13 +163,13 @@ def test_matched_temporal_gap_is_computed_on_matched_sequences_only():
 
 def test_faithful_attention_beats_random_occlusion_and_unfaithful_does_not():
     batches = [random_scenes(10), random_scenes(11)]
-    faithful = fidelity.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
-    unfaithful = fidelity.run_occlusions(CarModel(False), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
+    faithful = occlusion.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
+    unfaithful = occlusion.run_occlusions(CarModel(False), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
     assert faithful["spatial_salient_prob"].shape == (2, 80) and faithful["spatial_random_prob"].shape == (2, 3, 80)
     # equal occlusion budgets in space, by construction
     assert np.array_equal(faithful["spatial_salient_removed"], faithful["spatial_random_removed"][:, 0])
-    good = {(r["kind"], r["k"], r["measure"]): r for r in fidelity.fidelity_rows(faithful, 2, ks=(1, 2), n_boot=200)}
-    bad = {(r["kind"], r["k"], r["measure"]): r for r in fidelity.fidelity_rows(unfaithful, 2, ks=(1, 2), n_boot=200)}
+    good = {(r["kind"], r["k"], r["measure"]): r for r in occlusion.fidelity_rows(faithful, 2, ks=(1, 2), n_boot=200)}
+    bad = {(r["kind"], r["k"], r["measure"]): r for r in occlusion.fidelity_rows(unfaithful, 2, ks=(1, 2), n_boot=200)}
     for key in (("spatial", 1, "prob_drop"), ("spatial", 2, "prob_drop"), ("temporal", None, "prob_drop")):
         assert good[key]["gap"] > 0 and good[key]["gap_ci"][0] > 0, good[key]
         assert good[key]["salient"] > good[key]["random"] > 0
@@ -178,7 +178,7 @@ def test_faithful_attention_beats_random_occlusion_and_unfaithful_does_not():
     low, high = bad[("temporal", None, "prob_drop")]["gap_ci"]
     assert low < 0 < high  # frames of many non-cars: no evidence either way
     assert good[("spatial", 2, "flip_rate")]["salient"] >= good[("spatial", 2, "flip_rate")]["random"]
-    again = fidelity.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
+    again = occlusion.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
     assert all(np.array_equal(again[k], v) for k, v in faithful.items())
 
 
@@ -187,8 +187,8 @@ def test_weighted_f1_matches_the_table_metric():
     y, pred = rng.integers(0, 5, size=(3, 60)), rng.integers(0, 5, size=(3, 60))
     pred[0] = y[0]
     expected = [f1_scores(y[i], pred[i], 7)["weighted_f1"] for i in range(3)]
-    np.testing.assert_allclose(fidelity.weighted_f1(y, pred, 7), expected)
-    assert fidelity.weighted_f1(y[0], pred[0], 7) == pytest.approx(1.0)
+    np.testing.assert_allclose(occlusion.weighted_f1(y, pred, 7), expected)
+    assert occlusion.weighted_f1(y[0], pred[0], 7) == pytest.approx(1.0)
 
 
 def test_contrastivity_against_hand_computed_jaccard_distances():
@@ -196,7 +196,7 @@ def test_contrastivity_against_hand_computed_jaccard_distances():
     profiles[0, [0, 1]] = profiles[1, [0, 1]] = True  # predicted 0
     profiles[2, [2]] = profiles[3, [1, 2]] = True  # predicted 1
     y_pred = np.array([0, 0, 1, 1, 0])  # sequence 4 has an empty profile: left out
-    c = fidelity.contrastivity(profiles, y_pred, 3, n_boot=300, seed=1)
+    c = occlusion.contrastivity(profiles, y_pred, 3, n_boot=300, seed=1)
     # d(0,1)=0, d(2,3)=1/2, d(0,2)=d(1,2)=1, d(0,3)=d(1,3)=2/3
     assert c["sequences"] == 4 and c["empty_profiles"] == 1
     assert c["within"] == pytest.approx(0.25) and c["between"] == pytest.approx(5 / 6)
@@ -204,10 +204,10 @@ def test_contrastivity_against_hand_computed_jaccard_distances():
     np.testing.assert_allclose(c["matrix"][:2, :2], [[0, 5 / 6], [5 / 6, 0.5]])
     assert np.isnan(c["matrix"][2]).all() and c["pairs"][0].tolist() == [2, 4, 0]
     assert c["excess_ci"][0] <= c["excess_ci"][1]
-    assert fidelity.contrastivity(profiles, y_pred, 3, n_boot=300, seed=1)["excess_ci"] == c["excess_ci"]
+    assert occlusion.contrastivity(profiles, y_pred, 3, n_boot=300, seed=1)["excess_ci"] == c["excess_ci"]
     # bootstrap draws of one sequence do not pair with themselves
-    sums, pairs = fidelity._pair_means(np.array([[0, 0, 2]]), np.array([0, 0, 1, 2]),
-                                       fidelity.jaccard_distances(profiles[:4][[0, 2, 3]]), y_pred[:4], 3)
+    sums, pairs = occlusion._pair_means(np.array([[0, 0, 2]]), np.array([0, 0, 1, 2]),
+                                        occlusion.jaccard_distances(profiles[:4][[0, 2, 3]]), y_pred[:4], 3)
     assert pairs[0, 0, 0] == 0 and pairs[0, 0, 1] == 2
 
 
@@ -217,7 +217,7 @@ def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, monk
     runs = {"baseline_no_aug": run}
     report = explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50)
     assert report["checks"]["baseline_no_aug"]["max_prob_difference_to_saved"] < 1e-5
-    assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {(k, m) for k in ("spatial", "temporal", "temporal_matched") for m in fidelity.MEASURES}
+    assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {(k, m) for k in ("spatial", "temporal", "temporal_matched") for m in occlusion.MEASURES}
     assert [r["profile"] for r in report["contrastivity"]] == ["kept", "present"]
     folder = results.paths.results_dir() / "explanations"
     assert json.loads((folder / "fidelity.json").read_text())["key"] == report["key"]

@@ -1,4 +1,4 @@
-"""Quantitative explanation metrics: fidelity and contrastivity (paper, Conclusion:
+"""Occlusion fidelity and contrastivity (paper, Conclusion:
 Explanations, after Pope et al. 2019, "Explainability Methods for Graph Convolutional
 Neural Networks"), for the spatial (SAGPool score) and temporal (LSTM-attn) attention of
 paper, Explainability Analysis.
@@ -38,7 +38,7 @@ scene-content reference: kept-profile contrastivity no higher than it means the 
 adds no class-specific selection to what the scenes already contain.
 
 Intervals: 95% seeded percentile bootstrap over sequences (paired for gaps). This module
-computes on a model and batches; :mod:`sglib.runs.explanations` runs it over saved runs.
+computes on a model and batches; :mod:`sglib.runs.explanation_report` runs it over saved runs.
 """
 
 from __future__ import annotations
