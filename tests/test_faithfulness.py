@@ -15,9 +15,9 @@ from sglib.analysis import explainers, faithfulness
 
 def test_fidelity_and_characterization_by_hand():
     pred = np.array([1, 1, 0, 2])
-    plus, minus = faithfulness.fidelity(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]))
+    plus, minus = faithfulness.fidelity_plus_minus(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]))
     assert plus.tolist() == [1, 0, 0, 1] and minus.tolist() == [0, 0, 1, 0]
-    plus, minus = faithfulness.fidelity(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]), y=np.array([1, 0, 0, 0]))
+    plus, minus = faithfulness.fidelity_plus_minus(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]), y=np.array([1, 0, 0, 0]))
     # right on G: [1, 0, 1, 0]; right on G minus S: [0, 0, 1, 0]; on G_S: [1, 0, 0, 0]
     assert plus.tolist() == [1, 0, 0, 0] and minus.tolist() == [0, 0, 1, 0]
     assert faithfulness.characterization(0.5, 0.5) == pytest.approx(0.5)

@@ -121,7 +121,7 @@ def _frozen(model: nn.Module):
 
 
 @torch.no_grad()
-def predict(model, batch: SequenceBatch) -> tuple[Tensor, Tensor]:
+def pred_and_probs(model, batch: SequenceBatch) -> tuple[Tensor, Tensor]:
     """``(pred (B,), probs (B, C))`` of ``model`` on ``batch``."""
     model.eval()
     probs = torch.softmax(model(batch)[0].float(), 1)
@@ -260,7 +260,7 @@ def _explain_windows(method, model, dataset, indices, chunk, seed, box_rid, devi
         began = time.perf_counter()
         if needs_model:
             batch = batch.to(device)
-            pred, probs = predict(model, batch)
+            pred, probs = pred_and_probs(model, batch)
             score = explain(method, model, batch, seed=seed + number, **options)
             parts["pred"].append(pred.cpu().numpy())
             parts["probs"].append(probs.cpu().numpy())
@@ -314,9 +314,9 @@ def subset_predictions(model, batch: SequenceBatch, score: Tensor, k: int, *, ho
 
     def run(drop):
         if how == "remove":
-            return predict(model, remove_nodes(batch, drop))[1].cpu().numpy()
-        return predict(model, batch.replace(x=batch.x * (~drop).unsqueeze(1).to(batch.x.dtype)))[1].cpu().numpy()
+            return pred_and_probs(model, remove_nodes(batch, drop))[1].cpu().numpy()
+        return pred_and_probs(model, batch.replace(x=batch.x * (~drop).unsqueeze(1).to(batch.x.dtype)))[1].cpu().numpy()
 
     size = torch.bincount((batch.batch // batch.seq_len)[chosen], minlength=batch.num_sequences)
-    return {"full": predict(model, batch)[1].cpu().numpy(), "complement": run(chosen),
+    return {"full": pred_and_probs(model, batch)[1].cpu().numpy(), "complement": run(chosen),
             "explanation": run(agents & ~chosen), "size": size.cpu().numpy()}

@@ -30,8 +30,8 @@ MEASURES = ("fidelity_plus", "fidelity_minus", "characterization", "unfaithfulne
 _EPS = 1e-12
 
 
-def fidelity(pred: np.ndarray, pred_complement: np.ndarray, pred_explanation: np.ndarray,
-             y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def fidelity_plus_minus(pred: np.ndarray, pred_complement: np.ndarray, pred_explanation: np.ndarray,
+                        y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-window fidelity+ and fidelity- (B,) as 0/1 floats, from the predicted classes on
     G, G minus S and G_S; with labels ``y`` the phenomenon form."""
     pred, comp, expl = (np.asarray(a) for a in (pred, pred_complement, pred_explanation))
@@ -71,7 +71,7 @@ def faithfulness_summary(probs: np.ndarray, probs_complement: np.ndarray, probs_
     on G, G minus S and G_S (``full``, ``complement``, ``explanation`` of
     :func:`~sglib.analysis.explainers.subset_predictions`); ``windows`` is B."""
     probs, comp, expl = (np.asarray(a, dtype=np.float64) for a in (probs, probs_complement, probs_explanation))
-    plus, minus = fidelity(probs.argmax(1), comp.argmax(1), expl.argmax(1), y)
+    plus, minus = fidelity_plus_minus(probs.argmax(1), comp.argmax(1), expl.argmax(1), y)
     kl = kl_divergence(probs, expl)
     idx = resample(len(plus), n_boot, seed)
 
@@ -90,5 +90,5 @@ def per_window(probs: np.ndarray, probs_complement: np.ndarray, probs_explanatio
                y: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Per-window fidelity+, fidelity- and KL (B,), for paired comparisons between explainers."""
     probs, comp, expl = (np.asarray(a, dtype=np.float64) for a in (probs, probs_complement, probs_explanation))
-    plus, minus = fidelity(probs.argmax(1), comp.argmax(1), expl.argmax(1), y)
+    plus, minus = fidelity_plus_minus(probs.argmax(1), comp.argmax(1), expl.argmax(1), y)
     return {"fidelity_plus": plus, "fidelity_minus": minus, "kl": kl_divergence(probs, expl)}

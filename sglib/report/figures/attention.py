@@ -20,7 +20,7 @@ from sglib.data.dataset import dataset_location
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, short_name
 
 
-def frame_agents(attention: dict, seq_len: int, position: int, t: int) -> np.ndarray:
+def frame_agent_classes(attention: dict, seq_len: int, position: int, t: int) -> np.ndarray:
     """Agent class ids of the nodes of frame ``t`` of sequence ``position`` (-1: ego)."""
     g = position * seq_len + t
     return attention["node_agent"][int(attention["node_ptr"][g]) : int(attention["node_ptr"][g + 1])]
@@ -52,7 +52,7 @@ def choose_figure1(predictions: dict, attention: dict, class_names: list[str], *
     label = class_names.index(true_class)
     correct = np.flatnonzero((predictions["y_true"] == label) & (predictions["y_pred"] == label))
     frames = {int(i): most_attended_frame(attention, int(i)) for i in correct}
-    shown = {i: frame_agents(attention, seq_len, i, t) for i, t in frames.items()}
+    shown = {i: frame_agent_classes(attention, seq_len, i, t) for i, t in frames.items()}
     candidates = np.array([i for i in shown if (shown[i] >= 0).sum() >= min_agents], dtype=np.int64)
     if not len(candidates):
         raise LookupError(f"no correct {true_class} sequence with {min_agents} agents in its most attended frame")
@@ -79,7 +79,7 @@ def choose_wrong_move(predictions: dict, attention: dict, class_names: list[str]
                  wrong & (y_true == class_names.index(true_class)), wrong):
         candidates = np.flatnonzero(mask)
         if len(candidates):
-            preferred = np.array([any((frame_agents(attention, seq_len, int(i), t) == preferred_id).any()
+            preferred = np.array([any((frame_agent_classes(attention, seq_len, int(i), t) == preferred_id).any()
                                       for t in range(seq_len)) for i in candidates], dtype=bool)
             return _ranked(predictions, candidates, preferred)
     raise LookupError("no wrong prediction in the validation split")
