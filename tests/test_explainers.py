@@ -11,7 +11,7 @@ import pytest
 import torch
 from torch import nn
 
-from sglib.analysis import explainers, groundtruth
+from sglib.analysis import explainers, groundtruth, occlusion
 from sglib.core.config import ModelConfig
 from sglib.data.batch import SequenceBatch
 from sglib.learn.modules import ActionPrediction
@@ -224,7 +224,7 @@ def test_explain_windows_lines_up_with_the_node_keys(dataset):
 def test_top_agents_per_window_and_subset_predictions():
     batch, cause = feature_scenes(6, windows=10)
     score = cause.float() + 0.01 * torch.arange(batch.num_nodes)
-    chosen = explainers.top_agents_per_window(batch, explainers._agents_only(batch, score), 2)
+    chosen = occlusion.top_agents(batch, explainers._agents_only(batch, score), 2, per_window=True)
     window = batch.batch // batch.seq_len
     assert not bool(chosen[batch.is_ego].any())
     agents_per_window = torch.bincount(window[~batch.is_ego], minlength=10)

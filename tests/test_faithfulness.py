@@ -10,7 +10,7 @@ from test_explainers import FeatureModel, feature_scenes
 from torch_geometric.explain import Explainer, Explanation, GNNExplainer
 from torch_geometric.explain import metric as pyg_metric
 
-from sglib.analysis import explainers, faithfulness
+from sglib.analysis import explainers, faithfulness, occlusion
 
 
 def test_fidelity_and_characterization_by_hand():
@@ -69,7 +69,7 @@ def test_array_metrics_equal_pyg_fidelity_and_unfaithfulness_with_hard_masks():
     explainer = Explainer(model=explainers.SequenceModel(model, batch), algorithm=GNNExplainer(epochs=1),
                           explanation_type="model", node_mask_type="object",
                           model_config=dict(mode="multiclass_classification", task_level="graph", return_type="raw"))
-    chosen = explainers.top_agents_per_window(batch, score, k)
+    chosen = occlusion.top_agents(batch, score, k, per_window=True)
     logits = explainer.get_prediction(batch.x, batch.edge_index)
 
     def pyg_explanation(mask):

@@ -46,6 +46,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from sglib.analysis.occlusion import top_agents
 from sglib.data.batch import SequenceBatch, remove_nodes
 from sglib.data.graphs import gather_ranges
 
@@ -283,21 +284,6 @@ def _explain_windows(method, model, dataset, indices, chunk, seed, box_rid, devi
 
 # -- predictions on explanation subsets (for fidelity) -----------------------------------------
 
-def top_agents_per_window(batch: SequenceBatch, score: Tensor, k: int) -> Tensor:
-    """(N,) bool: the ``min(k, agents)`` agent nodes of each window (over its T frames) with
-    the highest ``score`` (ties: lower node id first); the ego is never chosen."""
-    window = (batch.batch // batch.seq_len).cpu()
-    agents = (~batch.is_ego.cpu()).nonzero().view(-1)
-    key = torch.nan_to_num(score.cpu()[agents].float(), nan=-float("inf"))
-    order = agents[torch.argsort(key, descending=True, stable=True)]
-    order = order[torch.argsort(window[order], stable=True)]
-    sizes = torch.bincount(window[order], minlength=batch.num_sequences)
-    rank = torch.arange(order.numel()) - (torch.cumsum(sizes, 0) - sizes)[window[order]]
-    chosen = torch.zeros(batch.num_nodes, dtype=torch.bool)
-    chosen[order[rank < k]] = True
-    return chosen
-
-
 @torch.no_grad()
 def subset_predictions(model, batch: SequenceBatch, score: Tensor, k: int, *, how: str = "remove") -> dict[str, np.ndarray]:
     """Class probabilities (B, C) of ``model`` on the full windows (``full``), without the
@@ -309,7 +295,7 @@ def subset_predictions(model, batch: SequenceBatch, score: Tensor, k: int, *, ho
     does with a hard node mask. Also returns ``size``, the agents in S per window."""
     if how not in ("remove", "mask"):
         raise ValueError(f"how must be 'remove' or 'mask', got {how!r}")
-    chosen = top_agents_per_window(batch, score, k).to(batch.x.device)
+    chosen = top_agents(batch, score, k, per_window=True).to(batch.x.device)
     agents = ~batch.is_ego
 
     def run(drop):

@@ -75,18 +75,22 @@ def occlude(batch: SequenceBatch, drop: Tensor) -> SequenceBatch:
     return remove_nodes(batch, drop)
 
 
-def top_agents(batch: SequenceBatch, key: Tensor, k: int | Tensor, among: Tensor | None = None) -> Tensor:
-    """(N,) bool: in each graph, the ``min(k, agents)`` agent nodes with the highest ``key``
-    (ties: lower node id first); ``k`` is one number or one per graph, ``among`` restricts
-    the candidates. The ego is never chosen. With a uniform random ``key`` this draws k
-    agents per frame uniformly at random."""
-    agents = (~batch.is_ego & (True if among is None else among)).nonzero().view(-1)
-    order = agents[torch.argsort(key[agents], descending=True, stable=True)]
-    order = order[torch.argsort(batch.batch[order], stable=True)]
-    graph = batch.batch[order]
-    sizes = torch.bincount(graph, minlength=batch.num_graphs)
-    rank = torch.arange(order.numel()) - (torch.cumsum(sizes, 0) - sizes)[graph]
-    limit = k[graph] if isinstance(k, Tensor) else k
+def top_agents(batch: SequenceBatch, key: Tensor, k: int | Tensor, among: Tensor | None = None, *,
+               per_window: bool = False) -> Tensor:
+    """(N,) bool, on the CPU: in each graph (each window of T graphs with ``per_window``), the
+    ``min(k, agents)`` agent nodes with the highest ``key`` (NaN lowest; ties: lower node id
+    first); ``k`` is one number or one per graph or window, ``among`` restricts the
+    candidates. The ego is never chosen. With a uniform random ``key`` this draws k agents
+    per frame uniformly at random."""
+    group = (batch.batch // batch.seq_len if per_window else batch.batch).cpu()
+    agents = (~batch.is_ego.cpu() & (True if among is None else among.cpu())).nonzero().view(-1)
+    score = torch.nan_to_num(key.cpu()[agents].float(), nan=-float("inf"))
+    order = agents[torch.argsort(score, descending=True, stable=True)]
+    order = order[torch.argsort(group[order], stable=True)]
+    group = group[order]
+    sizes = torch.bincount(group, minlength=batch.num_sequences if per_window else batch.num_graphs)
+    rank = torch.arange(order.numel()) - (torch.cumsum(sizes, 0) - sizes)[group]
+    limit = k.cpu()[group] if isinstance(k, Tensor) else k
     chosen = torch.zeros(batch.num_nodes, dtype=torch.bool)
     chosen[order[rank < limit]] = True
     return chosen
