@@ -14,7 +14,6 @@ import torch
 from sglib.runs import experiments, explanation_report, results
 from sglib.analysis import occlusion
 from sglib.data.batch import SequenceBatch
-from sglib.learn.metrics import f1_scores
 from star_batches import star_batch
 
 NUM_AGENTS = 10  # agent columns of the node features (ROAD's reduced agent classes)
@@ -180,15 +179,6 @@ def test_faithful_attention_beats_random_occlusion_and_unfaithful_does_not():
     assert good[("spatial", 2, "flip_rate")]["salient"] >= good[("spatial", 2, "flip_rate")]["random"]
     again = occlusion.run_occlusions(CarModel(True), batches, NUM_AGENTS, ks=(1, 2), draws=3, seed=0)
     assert all(np.array_equal(again[k], v) for k, v in faithful.items())
-
-
-def test_weighted_f1_matches_the_table_metric():
-    rng = np.random.default_rng(0)
-    y, pred = rng.integers(0, 5, size=(3, 60)), rng.integers(0, 5, size=(3, 60))
-    pred[0] = y[0]
-    expected = [f1_scores(y[i], pred[i], 7)["weighted_f1"] for i in range(3)]
-    np.testing.assert_allclose(occlusion.weighted_f1(y, pred, 7), expected)
-    assert occlusion.weighted_f1(y[0], pred[0], 7) == pytest.approx(1.0)
 
 
 def test_contrastivity_against_hand_computed_jaccard_distances():

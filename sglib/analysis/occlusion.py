@@ -52,6 +52,7 @@ from torch import Tensor
 from sglib.data.batch import SequenceBatch, remove_nodes
 from sglib.core.proximity import NUM_PROXIMITY
 from sglib.core.stats import BOOTSTRAP, interval, resample
+from sglib.learn.metrics import weighted_f1_rows
 
 OCCLUDED_AGENTS = (1, 2, 3)  # k: agents occluded per frame
 DRAWS = 5
@@ -198,32 +199,16 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
 
 # -- fidelity ------------------------------------------------------------------------------
 
-def weighted_f1(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> np.ndarray:
-    """Support-weighted F1 (as :func:`sglib.learn.metrics.f1_scores`) of each row of ``(..., S)``
-    label and prediction arrays, vectorised over the leading axes."""
-    y_true, y_pred = np.broadcast_arrays(np.asarray(y_true), np.asarray(y_pred))
-    lead = y_true.shape[:-1]
-    rows = int(np.prod(lead))
-    flat = (np.arange(rows)[:, None] * num_classes + y_true.reshape(rows, -1)) * num_classes + y_pred.reshape(rows, -1)
-    counts = np.bincount(flat.ravel(), minlength=rows * num_classes**2).reshape(rows, num_classes, num_classes)
-    tp = np.diagonal(counts, axis1=1, axis2=2).astype(np.float64)
-    support = counts.sum(2)
-    denom = support + counts.sum(1)
-    f1 = np.divide(2 * tp, denom, out=np.zeros_like(tp), where=denom > 0)
-    total = support.sum(1)
-    return np.divide((f1 * support).sum(1), total, out=np.zeros(rows), where=total > 0).reshape(lead)
-
-
 def _measures(o: dict, kind: str, row: int, idx: np.ndarray, num_classes: int) -> dict[str, dict[str, np.ndarray]]:
     """Each measure for salient and random occlusion, on the sequence resamples ``idx`` (B, S)."""
     y, pred, before = o["y_true"][idx], o["pred"][idx], o["probs"][np.arange(len(o["pred"])), o["pred"]][idx]
-    f1 = weighted_f1(y, pred, num_classes)
+    f1 = weighted_f1_rows(y, pred, num_classes)
     out = {m: {} for m in MEASURES}
     for which in ("salient", "random"):
         p_pred, p_prob = o[f"{kind}_{which}_pred"][row], o[f"{kind}_{which}_prob"][row]
         if which == "salient":
             p_pred, p_prob = p_pred[None], p_prob[None]
-        out["f1_drop"][which] = (f1 - weighted_f1(y, p_pred[:, idx], num_classes)).mean(0)
+        out["f1_drop"][which] = (f1 - weighted_f1_rows(y, p_pred[:, idx], num_classes)).mean(0)
         out["prob_drop"][which] = (before - p_prob[:, idx]).mean(-1).mean(0)
         out["flip_rate"][which] = (pred != p_pred[:, idx]).mean(-1).mean(0)
     for m in MEASURES:

@@ -34,15 +34,17 @@ def f1_scores(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> dict:
 
 
 def weighted_f1_rows(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> np.ndarray:
-    """The weighted F1 of :func:`f1_scores` for every row of (R, n) label arrays at once (the
-    same numbers, bit for bit: e.g. the R samples of a bootstrap, in one call)."""
-    y_true, y_pred = np.asarray(y_true, dtype=np.int64), np.asarray(y_pred, dtype=np.int64)
-    rows = len(y_true)
-    flat = (np.arange(rows)[:, None] * num_classes**2 + y_true * num_classes + y_pred).ravel()
+    """The weighted F1 of :func:`f1_scores` for every row of (..., n) label and prediction
+    arrays at once, broadcast against each other over the leading axes (the same numbers,
+    bit for bit: e.g. the R samples of a bootstrap, in one call)."""
+    y_true, y_pred = np.broadcast_arrays(np.asarray(y_true, dtype=np.int64), np.asarray(y_pred, dtype=np.int64))
+    lead, n = y_true.shape[:-1], y_true.shape[-1]
+    rows = int(np.prod(lead))
+    flat = (np.arange(rows)[:, None] * num_classes**2 + y_true.reshape(rows, n) * num_classes + y_pred.reshape(rows, n)).ravel()
     counts = np.bincount(flat, minlength=rows * num_classes**2).reshape(rows, num_classes, num_classes)
     f1, support, _ = _class_f1(counts)
     total = support.sum(axis=-1)
-    return np.divide((f1 * support).sum(axis=-1), total, out=np.zeros(rows), where=total > 0)
+    return np.divide((f1 * support).sum(axis=-1), total, out=np.zeros(rows), where=total > 0).reshape(lead)
 
 
 def majority_baseline(y_train: np.ndarray, y_val: np.ndarray, num_classes: int) -> dict:
