@@ -98,10 +98,8 @@ def _mini_road_depth(data: DataConfig) -> dict | None:
     """The depth part of a mini-ROAD key where the backend needs no file to name it
     (its exact maps come with the recipe): ``auto`` is ``estimated`` there."""
     name = "estimated" if data.depth_backend == "auto" else data.depth_backend
-    if name == "estimated":
-        return {"backend": name, "tag": depth.EstimatedDepth.tag(data.synth_seed)}
-    if name in ("files", "ground"):
-        return {"backend": name, "tag": depth.FileDepth.cache_tag if name == "files" else name}
+    if name in ("estimated", "files", "ground"):
+        return {"backend": name, "tag": depth.resolved_backend_tag(name, data.synth_seed)}
     return None
 
 

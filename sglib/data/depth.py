@@ -309,13 +309,18 @@ def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
     return "estimated" if (ann.root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
 
 
-def backend_tag(name: str, ann, dpt_weights: str | None = None) -> str:
-    """The cache tag of the backend ``name`` resolves to, without building it (only
-    ``ann.root`` is read): what a dataset cache key should hold besides the inputs' digests."""
-    name = resolve_backend(name, ann, dpt_weights)
+def resolved_backend_tag(name: str, seed: int) -> str:
+    """The cache tag of backend ``name`` (not ``auto``) on the dataset of ``seed``: what a
+    dataset cache key should hold besides the inputs' digests."""
     if name == "estimated":
-        return EstimatedDepth.tag(dataset_seed(ann))
+        return EstimatedDepth.tag(seed)
     return FileDepth.cache_tag if name == "files" else name
+
+
+def backend_tag(name: str, ann, dpt_weights: str | None = None) -> str:
+    """:func:`resolved_backend_tag` of the backend ``name`` resolves to, without building it
+    (only ``ann.root`` is read)."""
+    return resolved_backend_tag(resolve_backend(name, ann, dpt_weights), dataset_seed(ann))
 
 
 def make_backend(name: str, ann, dpt_weights: str | None = None):
