@@ -27,6 +27,12 @@ BOX_VALUE_MAX = 1.01
 _NUMBER_TYPES = (int, float)
 
 
+def frame_image_path(root: Path | str, video: str, frame: int) -> Path:
+    """The image of frame ``frame`` (1-based) of ``video`` in the ROAD folder ``root``:
+    root/rgb-images/<video>/<frame:05d>.jpg (docs/road_format.md)."""
+    return Path(root) / "rgb-images" / video / f"{int(frame):05d}.jpg"
+
+
 @dataclass
 class FrameTable:
     """One row per frame entry in the file; videos in sorted order, frames in numeric order."""
@@ -73,9 +79,8 @@ class RoadAnnotations:
     skipped_boxes: int  # bad boxes skipped under skip_bad_boxes=True
 
     def image_path(self, row: int) -> Path:
-        """The frame image of FrameTable row ``row``: root/rgb-images/<video>/<frame:05d>.jpg."""
-        video = self.videos[int(self.frames.video[row])]
-        return self.root / "rgb-images" / video / f"{int(self.frames.frame[row]):05d}.jpg"
+        """The :func:`frame_image_path` of FrameTable row ``row``."""
+        return frame_image_path(self.root, self.videos[int(self.frames.video[row])], self.frames.frame[row])
 
 
 class _Problem(Exception):

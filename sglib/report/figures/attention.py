@@ -17,6 +17,7 @@ from matplotlib import cm, colors
 
 from sglib.runs import results
 from sglib.data.dataset import dataset_location
+from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, short_name
 
 
@@ -143,7 +144,7 @@ class SavedAttention:
         if self.image_root is not None:
             import cv2
 
-            loaded = cv2.imread(str(self.image_root / "rgb-images" / video / f"{number:05d}.jpg"), cv2.IMREAD_COLOR)
+            loaded = cv2.imread(str(frame_image_path(self.image_root, video, number)), cv2.IMREAD_COLOR)
             image = None if loaded is None else cv2.cvtColor(loaded, cv2.COLOR_BGR2RGB)
         return {
             "boxes": a["node_box"][nodes],

@@ -9,6 +9,7 @@ import numpy as np
 from pathlib import Path
 
 from sglib.core.config import MODE_TITLES, MODES
+from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, MODE_COLOURS, short_name
 
 SALIENT, RANDOM = "#d62728", "0.45"
@@ -150,7 +151,7 @@ def retrieval_examples(scenes: list, root: Path, run: str):
 
     fig, axes = plt.subplots(1, len(scenes), figsize=(DOUBLE_COLUMN, 1.9), squeeze=False)
     for i, (ax, scene) in enumerate(zip(axes[0], scenes)):
-        path = root / "rgb-images" / scene.video / f"{scene.frames[-1]:05d}.jpg"
+        path = frame_image_path(root, scene.video, scene.frames[-1])
         image = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
         if image is None:
             ax.set_facecolor("0.85")

@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from sglib.core.config import MODE_TITLES, MODES
+from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
 
 EXPLAINER_TITLES = {"sagpool": "SAGPool x attention", "sagpool_frame": "SAGPool (per frame)", "gnnexplainer": "GNNExplainer",
@@ -52,7 +53,7 @@ def example_windows(examples: list[dict], root: Path):
     for row, example in zip(axes, examples):
         t = int(np.argmax(example["temporal_weights"]))
         frame = np.asarray(example["frame"]) == t
-        path = Path(root) / "rgb-images" / example["video"] / f"{example['frames'][t]:05d}.jpg"
+        path = frame_image_path(root, example["video"], example["frames"][t])
         image = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
         for ax, explainer in zip(row, explainers):
             if image is not None:
