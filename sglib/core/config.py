@@ -121,7 +121,17 @@ class Config:
         return replace(self, **changes)
 
 
-PROFILE_NAMES = ("paper", "smoke")
+#: The config of each profile (module docstring).
+PROFILES = {
+    "paper": Config(),
+    "smoke": Config(
+        profile="smoke",
+        data=DataConfig(synth_profile="smoke"),
+        pretrain=PretrainConfig(epochs=2, batch_size=64),
+        downstream=DownstreamConfig(epochs=2, baseline_epochs=2),
+    ),
+}
+PROFILE_NAMES = tuple(PROFILES)
 
 #: The downstream modes in the paper's table order (Experimental Setup).
 MODES = ("baseline_no_aug", "baseline_aug", "url", "pf")
@@ -134,19 +144,17 @@ MODE_TITLES = {"baseline_no_aug": "Baseline (No Aug.)", "baseline_aug": "Baselin
 
 def profile_config(profile: str | None = None, **overrides) -> Config:
     """The config of a profile: ``None`` reads SGLIB_PROFILE (default ``paper``)."""
-    profile = profile or os.environ.get("SGLIB_PROFILE", "paper")
-    if profile == "paper":
-        config = Config()
-    elif profile == "smoke":
-        config = Config(
-            profile="smoke",
-            data=DataConfig(synth_profile="smoke"),
-            pretrain=PretrainConfig(epochs=2, batch_size=64),
-            downstream=DownstreamConfig(epochs=2, baseline_epochs=2),
-        )
-    else:
-        raise InputError(f"unknown profile {profile!r} (choose from {', '.join(PROFILE_NAMES)})")
+    config = for_profile(PROFILES, profile or os.environ.get("SGLIB_PROFILE", "paper"), "config")
     return config.override(**overrides) if overrides else config
+
+
+def for_profile(table: dict, profile: str, what: str):
+    """The entry of ``profile`` in a ``table`` keyed by profile name; an unknown profile is
+    an InputError naming ``what`` the table holds and the profiles it knows."""
+    try:
+        return table[profile]
+    except KeyError:
+        raise InputError(f"no {what} for profile {profile!r} (known: {', '.join(table)})") from None
 
 
 def section_from_dict(cls, values: dict):

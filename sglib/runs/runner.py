@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 
 from sglib.core import paths
-from sglib.core.config import Config
+from sglib.core.config import Config, for_profile
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
 from sglib.runs import experiments, progress, results, sweep
@@ -81,7 +81,7 @@ def estimated_seconds(job: Job) -> float:
     c = job.config
     conv = CONV_COST.get(c.model.conv, 1.0)
     if job.mode == "sweep":
-        return sweep.PROFILE_TRIALS.get(c.profile, sweep.TRIALS) * c.pretrain.epochs * EPOCH_SECONDS["pretrain"] * 0.6
+        return for_profile(sweep.PROFILE_TRIALS, c.profile, "sweep trials") * c.pretrain.epochs * EPOCH_SECONDS["pretrain"] * 0.6
     if job.mode == "pretrain":
         return c.pretrain.epochs * EPOCH_SECONDS["pretrain"] * conv
     d = c.downstream

@@ -33,7 +33,7 @@ import numpy as np
 from sglib.analysis.transitions import transition_masks
 from sglib.core import paths
 from sglib.core.atomic import write_text
-from sglib.core.config import Config
+from sglib.core.config import Config, for_profile
 from sglib.core.errors import InputError
 from sglib.core.stats import ci_table, pooled_paired_difference
 from sglib.learn.metrics import f1_scores, weighted_f1_rows
@@ -54,10 +54,7 @@ STEM = "table_ssl_map"
 
 def ssl_map_sizes(config: Config) -> dict:
     """The :data:`STUDY_SIZES` entry of the config's profile."""
-    try:
-        return STUDY_SIZES[config.profile]
-    except KeyError:
-        raise InputError(f"no ssl-map sizes for profile {config.profile!r} (known: {', '.join(STUDY_SIZES)})") from None
+    return for_profile(STUDY_SIZES, config.profile, "ssl-map sizes")
 
 
 def level_config(config: Config, level: int) -> Config:

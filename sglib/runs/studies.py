@@ -23,7 +23,7 @@ import numpy as np
 
 from sglib.runs import results
 from sglib.runs.runner import Job, run_jobs
-from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, PretrainConfig
+from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, PretrainConfig, for_profile
 from sglib.data.dataset import SequenceDataset, split_indices
 from sglib.core.errors import InputError
 
@@ -66,10 +66,7 @@ AUGMENTATIONS = {"both": (True, True), "node_drop": (True, False), "proximity_sh
 
 def study_sizes(config: Config) -> dict:
     """The :data:`STUDY_SIZES` entry of the config's profile."""
-    try:
-        return STUDY_SIZES[config.profile]
-    except KeyError:
-        raise InputError(f"no study sizes for profile {config.profile!r} (known: {', '.join(STUDY_SIZES)})") from None
+    return for_profile(STUDY_SIZES, config.profile, "study sizes")
 
 
 @dataclass(frozen=True)

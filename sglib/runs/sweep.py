@@ -24,7 +24,7 @@ import pandas as pd
 
 from sglib.core import paths
 from sglib.core.atomic import write_text
-from sglib.core.config import Config, stable_hash
+from sglib.core.config import Config, for_profile, stable_hash
 from sglib.core.errors import InputError
 
 TRIALS = 13  # the paper's number of sweep runs
@@ -180,15 +180,15 @@ def pending_trials(config: Config, dataset_key: str) -> int:
     when the stored study is missing or was made for other data or settings); no training."""
     name = profile_study(config)
     if not (sweeps_dir() / f"{name}.db").is_file():
-        return PROFILE_TRIALS[config.profile]
+        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
         study = optuna.load_study(study_name=name, storage=default_storage(name))
     except KeyError:
-        return PROFILE_TRIALS[config.profile]
+        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
     if study.user_attrs.get("base_key") != _base_key(config, dataset_key):
-        return PROFILE_TRIALS[config.profile]
-    return max(PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False)), 0)
+        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
+    return max(for_profile(PROFILE_TRIALS, config.profile, "sweep trials") - len(study.get_trials(deepcopy=False)), 0)
 
 
 def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.Study:
@@ -198,5 +198,5 @@ def complete_sweep(config: Config, dataset, *, force: bool = False) -> optuna.St
     if force and name in (optuna.get_all_study_names(default_storage(name)) if (sweeps_dir() / f"{name}.db").is_file() else []):
         optuna.delete_study(study_name=name, storage=default_storage(name))
     study = open_study(config, dataset, study_name=name)
-    missing = PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False))
+    missing = for_profile(PROFILE_TRIALS, config.profile, "sweep trials") - len(study.get_trials(deepcopy=False))
     return run_sweep(config, dataset, trials=missing, study_name=name) if missing > 0 else study
