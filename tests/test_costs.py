@@ -29,7 +29,7 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     assert list(rows) == list(plan.PLANNERS)
     assert rows["pretrain"] == {"study": "pretrain", "runs": 1, "saved": 1, "seconds": 70.0}
     seeds = designs.PlannedRuns()
-    studies.plan_seeds(config, seeds)
+    designs.plan_seeds(config, seeds)
     assert rows["seeds"] == {"study": "seeds", "runs": len(seeds.jobs) - 1, "saved": 1, "seconds": 20.0}
     assert rows["ablations"]["saved"] == 1 and rows["ablations"]["seconds"] == 5.5
     assert rows["sweep"] == {"study": "sweep", "runs": 1, "saved": 1, "seconds": 3.0}

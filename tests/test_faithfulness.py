@@ -10,14 +10,14 @@ from test_explainers import FeatureModel, feature_scenes
 from torch_geometric.explain import Explainer, Explanation, GNNExplainer
 from torch_geometric.explain import metric as pyg_metric
 
-from sglib.analysis import explainers, faithfulness
+from sglib.analysis import explainers, faithfulness, occlusion
 
 
 def test_fidelity_and_characterization_by_hand():
     pred = np.array([1, 1, 0, 2])
-    plus, minus = faithfulness.fidelity(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]))
+    plus, minus = faithfulness.fidelity_plus_minus(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]))
     assert plus.tolist() == [1, 0, 0, 1] and minus.tolist() == [0, 0, 1, 0]
-    plus, minus = faithfulness.fidelity(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]), y=np.array([1, 0, 0, 0]))
+    plus, minus = faithfulness.fidelity_plus_minus(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]), y=np.array([1, 0, 0, 0]))
     # right on G: [1, 0, 1, 0]; right on G minus S: [0, 0, 1, 0]; on G_S: [1, 0, 0, 0]
     assert plus.tolist() == [1, 0, 0, 0] and minus.tolist() == [0, 0, 1, 0]
     assert faithfulness.characterization(0.5, 0.5) == pytest.approx(0.5)
@@ -69,7 +69,7 @@ def test_array_metrics_equal_pyg_fidelity_and_unfaithfulness_with_hard_masks():
     explainer = Explainer(model=explainers.SequenceModel(model, batch), algorithm=GNNExplainer(epochs=1),
                           explanation_type="model", node_mask_type="object",
                           model_config=dict(mode="multiclass_classification", task_level="graph", return_type="raw"))
-    chosen = explainers.top_agents_per_window(batch, score, k)
+    chosen = occlusion.top_agents(batch, score, k, per_window=True)
     logits = explainer.get_prediction(batch.x, batch.edge_index)
 
     def pyg_explanation(mask):

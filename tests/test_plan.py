@@ -22,7 +22,7 @@ def test_planned_jobs_name_each_run_once():
     assert by_name["ablation-conv-rgat-pf"].pretrained == "ablation-conv-rgat-pretrain"
     assert by_name["sslmap-level2-pretrain"].config.data.synth_level == 2
     # the union of the studies: every run a study plans is in the plan
-    for planner in (studies.plan_ablations, studies.plan_label_efficiency, studies.plan_seeds, studies.plan_video_split):
+    for planner in (designs.plan_ablations, designs.plan_label_efficiency, designs.plan_seeds, designs.plan_video_split):
         runs = designs.PlannedRuns()
         planner(config, runs)
         assert set(runs.jobs) <= set(by_name)

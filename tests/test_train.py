@@ -16,7 +16,7 @@ from sglib.core.config import MODES
 from sglib.runs.execution import experiments
 from sglib.runs.store import results
 from sglib.data.datamodule import class_weights, eval_loader, train_loader
-from sglib.learn.train import ActionPrediction, ContrastivePretraining, make_trainer
+from sglib.learn.modules import ActionPrediction, ContrastivePretraining, make_trainer
 
 
 

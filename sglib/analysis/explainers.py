@@ -5,7 +5,7 @@ Every explainer works on a collated :class:`~sglib.data.batch.SequenceBatch` of 
 and returns an (N,) float tensor over the batch's nodes: a score for every agent node
 (higher = more important for the model's predicted class) and NaN at the ego nodes, which
 are never explained. ``model(batch)`` returns ``(logits, out)`` with ``out.node_scores``
-(N,) and ``out.temporal_weights`` (B, T), as :class:`~sglib.learn.train.ActionPrediction`.
+(N,) and ``out.temporal_weights`` (B, T), as :class:`~sglib.learn.modules.ActionPrediction`.
 
 - ``sagpool``: the paper's spatial explanation weighted by its temporal one: node ``i`` of
   frame ``t`` of window ``s`` scores ``node_scores[i] * temporal_weights[s, t]`` (SAGPool's
@@ -46,6 +46,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from sglib.analysis.occlusion import top_agents
 from sglib.data.batch import SequenceBatch, remove_nodes
 from sglib.data.graphs import gather_ranges
 
@@ -121,7 +122,7 @@ def _frozen(model: nn.Module):
 
 
 @torch.no_grad()
-def predict(model, batch: SequenceBatch) -> tuple[Tensor, Tensor]:
+def pred_and_probs(model, batch: SequenceBatch) -> tuple[Tensor, Tensor]:
     """``(pred (B,), probs (B, C))`` of ``model`` on ``batch``."""
     model.eval()
     probs = torch.softmax(model(batch)[0].float(), 1)
@@ -260,7 +261,7 @@ def _explain_windows(method, model, dataset, indices, chunk, seed, box_rid, devi
         began = time.perf_counter()
         if needs_model:
             batch = batch.to(device)
-            pred, probs = predict(model, batch)
+            pred, probs = pred_and_probs(model, batch)
             score = explain(method, model, batch, seed=seed + number, **options)
             parts["pred"].append(pred.cpu().numpy())
             parts["probs"].append(probs.cpu().numpy())
@@ -283,21 +284,6 @@ def _explain_windows(method, model, dataset, indices, chunk, seed, box_rid, devi
 
 # -- predictions on explanation subsets (for fidelity) -----------------------------------------
 
-def top_agents_per_window(batch: SequenceBatch, score: Tensor, k: int) -> Tensor:
-    """(N,) bool: the ``min(k, agents)`` agent nodes of each window (over its T frames) with
-    the highest ``score`` (ties: lower node id first); the ego is never chosen."""
-    window = (batch.batch // batch.seq_len).cpu()
-    agents = (~batch.is_ego.cpu()).nonzero().view(-1)
-    key = torch.nan_to_num(score.cpu()[agents].float(), nan=-float("inf"))
-    order = agents[torch.argsort(key, descending=True, stable=True)]
-    order = order[torch.argsort(window[order], stable=True)]
-    sizes = torch.bincount(window[order], minlength=batch.num_sequences)
-    rank = torch.arange(order.numel()) - (torch.cumsum(sizes, 0) - sizes)[window[order]]
-    chosen = torch.zeros(batch.num_nodes, dtype=torch.bool)
-    chosen[order[rank < k]] = True
-    return chosen
-
-
 @torch.no_grad()
 def subset_predictions(model, batch: SequenceBatch, score: Tensor, k: int, *, how: str = "remove") -> dict[str, np.ndarray]:
     """Class probabilities (B, C) of ``model`` on the full windows (``full``), without the
@@ -309,14 +295,14 @@ def subset_predictions(model, batch: SequenceBatch, score: Tensor, k: int, *, ho
     does with a hard node mask. Also returns ``size``, the agents in S per window."""
     if how not in ("remove", "mask"):
         raise ValueError(f"how must be 'remove' or 'mask', got {how!r}")
-    chosen = top_agents_per_window(batch, score, k).to(batch.x.device)
+    chosen = top_agents(batch, score, k, per_window=True).to(batch.x.device)
     agents = ~batch.is_ego
 
     def run(drop):
         if how == "remove":
-            return predict(model, remove_nodes(batch, drop))[1].cpu().numpy()
-        return predict(model, batch.replace(x=batch.x * (~drop).unsqueeze(1).to(batch.x.dtype)))[1].cpu().numpy()
+            return pred_and_probs(model, remove_nodes(batch, drop))[1].cpu().numpy()
+        return pred_and_probs(model, batch.replace(x=batch.x * (~drop).unsqueeze(1).to(batch.x.dtype)))[1].cpu().numpy()
 
     size = torch.bincount((batch.batch // batch.seq_len)[chosen], minlength=batch.num_sequences)
-    return {"full": predict(model, batch)[1].cpu().numpy(), "complement": run(chosen),
+    return {"full": pred_and_probs(model, batch)[1].cpu().numpy(), "complement": run(chosen),
             "explanation": run(agents & ~chosen), "size": size.cpu().numpy()}

@@ -21,7 +21,7 @@ from __future__ import annotations
 import re
 from typing import TYPE_CHECKING, Callable
 
-from sglib.core.config import Config, stable_hash
+from sglib.core.config import Config, for_profile, stable_hash
 from sglib.core.errors import InputError
 from sglib.runs.store.results import ResultsStore
 
@@ -182,14 +182,14 @@ def pending_trials(store: ResultsStore, config: Config, dataset_key: str) -> int
     when the stored study is missing or was made for other data or settings); no training."""
     name = profile_study(config)
     if not (store.sweeps_dir / f"{name}.db").is_file():
-        return PROFILE_TRIALS[config.profile]
+        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
     try:
         study = _optuna().load_study(study_name=name, storage=default_storage(store, name))
     except KeyError:
-        return PROFILE_TRIALS[config.profile]
+        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
     if study.user_attrs.get("base_key") != _base_key(config, dataset_key):
-        return PROFILE_TRIALS[config.profile]
-    return max(PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False)), 0)
+        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
+    return max(for_profile(PROFILE_TRIALS, config.profile, "sweep trials") - len(study.get_trials(deepcopy=False)), 0)
 
 
 def complete_sweep(store: ResultsStore, config: Config, dataset, *, force: bool = False) -> optuna.Study:
@@ -200,5 +200,5 @@ def complete_sweep(store: ResultsStore, config: Config, dataset, *, force: bool 
     if force and name in (optuna.get_all_study_names(storage) if (store.sweeps_dir / f"{name}.db").is_file() else []):
         optuna.delete_study(study_name=name, storage=storage)
     study = open_study(store, config, dataset, study_name=name)
-    missing = PROFILE_TRIALS[config.profile] - len(study.get_trials(deepcopy=False))
+    missing = for_profile(PROFILE_TRIALS, config.profile, "sweep trials") - len(study.get_trials(deepcopy=False))
     return run_sweep(store, config, dataset, trials=missing, study_name=name) if missing > 0 else study

@@ -1,4 +1,4 @@
-"""Explanation metrics of saved runs (fidelity and contrastivity, :mod:`sglib.analysis.fidelity`)
+"""Explanation metrics of saved runs (fidelity and contrastivity, :mod:`sglib.analysis.occlusion`)
 over their validation sequences, cached in the store's explanations/ (``fidelity.json`` last,
 as the cache marker; per-sequence arrays and the D matrices in ``fidelity.npz``), recomputed
 only when a run's cache key or a parameter changes, or with ``force``.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sglib.analysis.fidelity import CHUNK, DRAWS, OCCLUDED_AGENTS, MAX_PROB_DIFFERENCE, ATTENTION_PROFILES, FORMAT, contrastivity, fidelity_rows, run_occlusions
+from sglib.analysis.occlusion import CHUNK, DRAWS, OCCLUDED_AGENTS, MAX_PROB_DIFFERENCE, ATTENTION_PROFILES, FORMAT, contrastivity, fidelity_rows, run_occlusions
 from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.core.proximity import PROXIMITY_CLASSES

@@ -243,7 +243,7 @@ class ResultsStore:
 
     def load_model(self, name: str):
         """The Lightning module of a saved downstream run (its ``model.ckpt``), in eval mode."""
-        from sglib.learn.train import ActionPrediction
+        from sglib.learn.modules import ActionPrediction
 
         path = self.checkpoint(name)
         if path is None or not self.has_run(name):

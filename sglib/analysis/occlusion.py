@@ -1,4 +1,4 @@
-"""Quantitative explanation metrics: fidelity and contrastivity (paper, Conclusion:
+"""Occlusion fidelity and contrastivity (paper, Conclusion:
 Explanations, after Pope et al. 2019, "Explainability Methods for Graph Convolutional
 Neural Networks"), for the spatial (SAGPool score) and temporal (LSTM-attn) attention of
 paper, Explainability Analysis.
@@ -38,7 +38,7 @@ scene-content reference: kept-profile contrastivity no higher than it means the 
 adds no class-specific selection to what the scenes already contain.
 
 Intervals: 95% seeded percentile bootstrap over sequences (paired for gaps). This module
-computes on a model and batches; :mod:`sglib.runs.explanations` runs it over saved runs.
+computes on a model and batches; :mod:`sglib.runs.explanation_report` runs it over saved runs.
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ from torch import Tensor
 from sglib.data.batch import SequenceBatch, remove_nodes
 from sglib.core.proximity import NUM_PROXIMITY
 from sglib.core.stats import BOOTSTRAP, interval, resample
+from sglib.learn.metrics import weighted_f1_rows
 
 OCCLUDED_AGENTS = (1, 2, 3)  # k: agents occluded per frame
 DRAWS = 5
@@ -75,18 +76,22 @@ def occlude(batch: SequenceBatch, drop: Tensor) -> SequenceBatch:
     return remove_nodes(batch, drop)
 
 
-def top_agents(batch: SequenceBatch, key: Tensor, k: int | Tensor, among: Tensor | None = None) -> Tensor:
-    """(N,) bool: in each graph, the ``min(k, agents)`` agent nodes with the highest ``key``
-    (ties: lower node id first); ``k`` is one number or one per graph, ``among`` restricts
-    the candidates. The ego is never chosen. With a uniform random ``key`` this draws k
-    agents per frame uniformly at random."""
-    agents = (~batch.is_ego & (True if among is None else among)).nonzero().view(-1)
-    order = agents[torch.argsort(key[agents], descending=True, stable=True)]
-    order = order[torch.argsort(batch.batch[order], stable=True)]
-    graph = batch.batch[order]
-    sizes = torch.bincount(graph, minlength=batch.num_graphs)
-    rank = torch.arange(order.numel()) - (torch.cumsum(sizes, 0) - sizes)[graph]
-    limit = k[graph] if isinstance(k, Tensor) else k
+def top_agents(batch: SequenceBatch, key: Tensor, k: int | Tensor, among: Tensor | None = None, *,
+               per_window: bool = False) -> Tensor:
+    """(N,) bool, on the CPU: in each graph (each window of T graphs with ``per_window``), the
+    ``min(k, agents)`` agent nodes with the highest ``key`` (NaN lowest; ties: lower node id
+    first); ``k`` is one number or one per graph or window, ``among`` restricts the
+    candidates. The ego is never chosen. With a uniform random ``key`` this draws k agents
+    per frame uniformly at random."""
+    group = (batch.batch // batch.seq_len if per_window else batch.batch).cpu()
+    agents = (~batch.is_ego.cpu() & (True if among is None else among.cpu())).nonzero().view(-1)
+    score = torch.nan_to_num(key.cpu()[agents].float(), nan=-float("inf"))
+    order = agents[torch.argsort(score, descending=True, stable=True)]
+    order = order[torch.argsort(group[order], stable=True)]
+    group = group[order]
+    sizes = torch.bincount(group, minlength=batch.num_sequences if per_window else batch.num_graphs)
+    rank = torch.arange(order.numel()) - (torch.cumsum(sizes, 0) - sizes)[group]
+    limit = k.cpu()[group] if isinstance(k, Tensor) else k
     chosen = torch.zeros(batch.num_nodes, dtype=torch.bool)
     chosen[order[rank < limit]] = True
     return chosen
@@ -134,7 +139,7 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
     """Predictions of ``model`` on each batch before and after every occlusion.
 
     ``model(batch)`` returns ``(logits, out)`` with ``out.node_scores``, ``out.kept`` and
-    ``out.temporal_weights`` (as :class:`~sglib.learn.train.ActionPrediction`). Returns per
+    ``out.temporal_weights`` (as :class:`~sglib.learn.modules.ActionPrediction`). Returns per
     sequence ``y_true``, ``pred``, ``probs``; for ``spatial`` (one row per k) and
     ``temporal`` (one row), ``<kind>_salient_{pred,prob,removed}`` (rows, S) and
     ``<kind>_random_{...}`` (rows, draws, S), where ``prob`` is the probability of the
@@ -194,32 +199,16 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
 
 # -- fidelity ------------------------------------------------------------------------------
 
-def weighted_f1(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> np.ndarray:
-    """Support-weighted F1 (as :func:`sglib.learn.metrics.f1_scores`) of each row of ``(..., S)``
-    label and prediction arrays, vectorised over the leading axes."""
-    y_true, y_pred = np.broadcast_arrays(np.asarray(y_true), np.asarray(y_pred))
-    lead = y_true.shape[:-1]
-    rows = int(np.prod(lead))
-    flat = (np.arange(rows)[:, None] * num_classes + y_true.reshape(rows, -1)) * num_classes + y_pred.reshape(rows, -1)
-    counts = np.bincount(flat.ravel(), minlength=rows * num_classes**2).reshape(rows, num_classes, num_classes)
-    tp = np.diagonal(counts, axis1=1, axis2=2).astype(np.float64)
-    support = counts.sum(2)
-    denom = support + counts.sum(1)
-    f1 = np.divide(2 * tp, denom, out=np.zeros_like(tp), where=denom > 0)
-    total = support.sum(1)
-    return np.divide((f1 * support).sum(1), total, out=np.zeros(rows), where=total > 0).reshape(lead)
-
-
 def _measures(o: dict, kind: str, row: int, idx: np.ndarray, num_classes: int) -> dict[str, dict[str, np.ndarray]]:
     """Each measure for salient and random occlusion, on the sequence resamples ``idx`` (B, S)."""
     y, pred, before = o["y_true"][idx], o["pred"][idx], o["probs"][np.arange(len(o["pred"])), o["pred"]][idx]
-    f1 = weighted_f1(y, pred, num_classes)
+    f1 = weighted_f1_rows(y, pred, num_classes)
     out = {m: {} for m in MEASURES}
     for which in ("salient", "random"):
         p_pred, p_prob = o[f"{kind}_{which}_pred"][row], o[f"{kind}_{which}_prob"][row]
         if which == "salient":
             p_pred, p_prob = p_pred[None], p_prob[None]
-        out["f1_drop"][which] = (f1 - weighted_f1(y, p_pred[:, idx], num_classes)).mean(0)
+        out["f1_drop"][which] = (f1 - weighted_f1_rows(y, p_pred[:, idx], num_classes)).mean(0)
         out["prob_drop"][which] = (before - p_prob[:, idx]).mean(-1).mean(0)
         out["flip_rate"][which] = (pred != p_pred[:, idx]).mean(-1).mean(0)
     for m in MEASURES:
