@@ -172,6 +172,7 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, 
     from joblib.externals.loky import get_reusable_executor
 
     from sglib.runs.execution.runner import Job, run_jobs
+    from sglib.runs.store.results import ResultsStore
 
     config, ds = _dataset(profile)
     config = config.override(downstream={"baseline_epochs": epochs}, trainer={"num_threads": threads})
@@ -179,9 +180,8 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, 
     seconds = {}
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as folder:
-            os.environ["SGLIB_RESULTS"] = folder
             started = time.perf_counter()
-            run_jobs(jobs, workers=workers)
+            run_jobs(ResultsStore(Path(folder) / "results", Path(folder) / "figures"), jobs, workers=workers)
             seconds[workers] = time.perf_counter() - started
     get_reusable_executor().shutdown(wait=True)  # idle workers would keep this process alive
     return {"runs": runs, "epochs": epochs, "serial_s": seconds[1], "two_workers_s": seconds[2],
@@ -209,7 +209,7 @@ def main(argv=None) -> int:
     context = multiprocessing.get_context("spawn")
     from importlib import metadata
 
-    from sglib.runs.store.results import cpu_kind
+    from sglib.runs.store.provenance import cpu_kind
 
     out = {
         "machine": {"platform": platform.platform(), "cpu": cpu_kind(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},

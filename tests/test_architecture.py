@@ -94,6 +94,13 @@ def test_no_import_cycle():
     assert cycles(import_graph()) == []
 
 
+def test_docs_architecture_names_every_module():
+    """docs/architecture.md lists each module of sglib (as `stage.module`) in its tables."""
+    text = (SGLIB.parent / "docs" / "architecture.md").read_text()
+    names = [module_name(p).removeprefix("sglib.") for p in sorted(SGLIB.rglob("*.py")) if p.name != "__init__.py"]
+    assert [n for n in names if f"`{n}`" not in text] == []
+
+
 def test_no_file_longer_than_400_lines():
     long = {str(p.relative_to(SGLIB)): n for p in SGLIB.rglob("*.py") if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert long == {}
@@ -111,6 +118,17 @@ def test_the_check_catches_a_later_stage_import(tmp_path, monkeypatch, source, e
     (fake / "data" / "x.py").write_text(source)
     monkeypatch.setattr(__import__(__name__), "SGLIB", fake)
     assert stage_violations(import_graph()) == expected
+
+
+def test_the_check_orders_the_four_stages_of_runs(tmp_path, monkeypatch):
+    fake = tmp_path / "sglib"
+    for stage in ("store", "execution", "studies"):
+        (fake / "runs" / stage).mkdir(parents=True)
+    (fake / "runs" / "execution" / "fit.py").write_text("from sglib.runs.store import results\n")
+    (fake / "runs" / "store" / "results.py").write_text("from sglib.runs.execution import fit\n")
+    (fake / "runs" / "studies" / "plan.py").write_text("from sglib.runs.execution.fit import x\n")
+    monkeypatch.setattr(__import__(__name__), "SGLIB", fake)
+    assert stage_violations(import_graph()) == ["sglib.runs.store.results (stage runs.store) imports sglib.runs.execution.fit"]
 
 
 def test_the_check_catches_a_cycle(tmp_path, monkeypatch):

@@ -180,16 +180,16 @@ PROFILE_TRIALS = {"paper": TRIALS, "smoke": 2}
 def pending_trials(store: ResultsStore, config: Config, dataset_key: str) -> int:
     """Trials :func:`complete_sweep` would run for ``config`` without ``force`` (all of them
     when the stored study is missing or was made for other data or settings); no training."""
-    name = profile_study(config)
+    name, trials = profile_study(config), for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
     if not (store.sweeps_dir / f"{name}.db").is_file():
-        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
+        return trials
     try:
         study = _optuna().load_study(study_name=name, storage=default_storage(store, name))
     except KeyError:
-        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
+        return trials
     if study.user_attrs.get("base_key") != _base_key(config, dataset_key):
-        return for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
-    return max(for_profile(PROFILE_TRIALS, config.profile, "sweep trials") - len(study.get_trials(deepcopy=False)), 0)
+        return trials
+    return max(trials - len(study.get_trials(deepcopy=False)), 0)
 
 
 def complete_sweep(store: ResultsStore, config: Config, dataset, *, force: bool = False) -> optuna.Study:
