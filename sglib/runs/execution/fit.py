@@ -61,6 +61,14 @@ def _embeddings(module, dataset, train, val, seed: int, with_map: bool) -> tuple
     return arrays, val_out
 
 
+def _fit(trainer: pl.Trainer, module, data, message: str) -> float | None:
+    """``trainer.fit`` after a progress line; its seconds, or None on a DDP rank other than 0 (which writes nothing)."""
+    progress.report(message)
+    started = time.perf_counter()
+    trainer.fit(module, datamodule=data)
+    return time.perf_counter() - started if trainer.is_global_zero else None
+
+
 def pretraining_setup(config: Config, dataset: SequenceDataset, folder) -> tuple[ContrastivePretraining, pl.Trainer, WindowDataModule]:
     """The module, trainer (writing into ``folder``) and data of a contrastive pretraining
     (Eq. 1; paper, Training and Network Specifications) on the training split, seeded."""
@@ -82,10 +90,8 @@ def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, name
     if trainer.is_global_zero:  # under DDP only rank 0 writes the run folder
         store.start_run(name, key, config.to_dict(), inputs)
     started = time.perf_counter()
-    progress.report(f"training {name} (pretrain, {p.epochs} epochs) ...")
-    trainer.fit(module, datamodule=data)
-    seconds = time.perf_counter() - started
-    if not trainer.is_global_zero:
+    seconds = _fit(trainer, module, data, f"training {name} (pretrain, {p.epochs} epochs) ...")
+    if seconds is None:
         return
     embeddings, _ = _embeddings(module, dataset, train, val, config.seed, with_map=False)  # no figure maps a pretraining
     save_arrays(folder / "embeddings.npz", **embeddings)
@@ -144,10 +150,8 @@ def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mo
     if d.find_lr:
         lr = find_lr(make_trainer(config, folder / "lr_find", epochs), module, data.train_dataloader(), data.val_dataloader())
     started = time.perf_counter()
-    progress.report(f"training {name} ({mode}, {epochs} epochs) ...")
-    trainer.fit(module, datamodule=data)
-    seconds = time.perf_counter() - started
-    if not trainer.is_global_zero:
+    seconds = _fit(trainer, module, data, f"training {name} ({mode}, {epochs} epochs) ...")
+    if seconds is None:
         return
 
     embeddings, val_out = _embeddings(module, dataset, train, val, config.seed, with_map=with_map)
