@@ -70,13 +70,18 @@ def test_one_config_builder(monkeypatch):
 
 
 def test_save_to_a_path_checks_the_format(tmp_path, monkeypatch):
+    from sglib.core.config import profile_config
+    from sglib.runs.store.results import ResultsStore
+
     monkeypatch.setenv("SGLIB_FIGURES", str(tmp_path / "figures"))
+    monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
+    store = ResultsStore.for_config(profile_config("smoke"))
     fig = plt.figure()
     try:
-        assert figures.save(fig, "x") == [tmp_path / "figures" / "x.png", tmp_path / "figures" / "x.pdf"]
-        assert figures.save(fig, path=tmp_path / "a.SVG") == [tmp_path / "a.SVG"] and (tmp_path / "a.SVG").stat().st_size
+        assert figures.save(store, fig, "x") == [tmp_path / "figures" / "x.png", tmp_path / "figures" / "x.pdf"]
+        assert figures.save_as(fig, tmp_path / "a.SVG") == tmp_path / "a.SVG" and (tmp_path / "a.SVG").stat().st_size
         with pytest.raises(InputError, match="unsupported figure format 'gif'"):
-            figures.save(fig, path=tmp_path / "a.gif")
+            figures.save_as(fig, tmp_path / "a.gif")
         assert not (tmp_path / "a.gif").exists()
     finally:
         plt.close(fig)

@@ -8,6 +8,7 @@ from sglib import cli
 from sglib.core.config import profile_config
 from sglib.runs.studies import plan, designs
 from sglib.runs.studies.costs import least_training_seconds, recorded_runs, study_costs
+from sglib.runs.store.results import ResultsStore
 
 
 def _save_run(results, name: str, seconds: float) -> None:
@@ -25,7 +26,8 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     (results / "sweeps" / "pretrain-paper.json").write_text(json.dumps([{"duration_s": 3.0}, {"duration_s": None}]))
 
     config = profile_config("paper")
-    rows = {row["study"]: row for row in study_costs(recorded_runs(config, results))}
+    store = ResultsStore(results, tmp_path / "figures")
+    rows = {row["study"]: row for row in study_costs(recorded_runs(store, config))}
     assert list(rows) == list(plan.PLANNERS)
     assert rows["pretrain"] == {"study": "pretrain", "runs": 1, "saved": 1, "seconds": 70.0}
     seeds = designs.PlannedRuns()
@@ -39,7 +41,7 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     assert cli.main(["status", "--costs", "--json", "--results", str(results)]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["seconds"] == 98.5 and printed["studies"] == list(rows.values())
-    on_road = study_costs(recorded_runs(profile_config("paper", data={"road_root": str(tmp_path)}), results))
+    on_road = study_costs(recorded_runs(store, profile_config("paper", data={"road_root": str(tmp_path)})))
     assert "ssl_map" not in {row["study"] for row in on_road}
 
 
@@ -50,11 +52,12 @@ def test_least_training_time_is_the_larger_of_the_shared_out_work_and_the_longes
     _save_run(results, "url", 10.0)
     _save_run(results, "baseline_aug", 50.0)  # independent
     config = profile_config("paper")
+    store = ResultsStore(results, tmp_path / "figures")
 
-    assert least_training_seconds(recorded_runs(config, results, ["05"]), workers=1) == 150.0  # all of it, one after another
-    assert least_training_seconds(recorded_runs(config, results, ["05"]), workers=2) == 90.0  # pretrain then pf, beside the rest
-    assert least_training_seconds(recorded_runs(config, results, ["05"]), workers=8) == 90.0
-    assert least_training_seconds(recorded_runs(config, results, ["12"]), workers=1) == 100.0  # full labels: the main runs; the rest unsaved
+    assert least_training_seconds(recorded_runs(store, config, ["05"]), workers=1) == 150.0  # all of it, one after another
+    assert least_training_seconds(recorded_runs(store, config, ["05"]), workers=2) == 90.0  # pretrain then pf, beside the rest
+    assert least_training_seconds(recorded_runs(store, config, ["05"]), workers=8) == 90.0
+    assert least_training_seconds(recorded_runs(store, config, ["12"]), workers=1) == 100.0  # full labels: the main runs; the rest unsaved
 
     assert cli.main(["status", "--costs", "--json", "--results", str(results), "--only", "05_pf_url_baselines", "--workers", "1"]) == 0
     printed = json.loads(capsys.readouterr().out)

@@ -165,7 +165,7 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
                               "--strategy", "ddp", "--accelerator", "cpu", "--batch-size", "8", "--force"])
     seen = {}
     monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")
-    monkeypatch.setattr(experiments, "pretrain", lambda config, dataset, force: seen.update(config=config, force=force) or "pretrain")
+    monkeypatch.setattr(experiments, "pretrain", lambda store, config, dataset, force: seen.update(store=store, config=config, force=force) or "pretrain")
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     assert args.func(args) == 0
     config = seen["config"]

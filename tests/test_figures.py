@@ -94,21 +94,24 @@ class FakeCell:
         self.labels = {"factor": factor, "setting": setting, "default": default}
         self._values = np.array(values, dtype=float)
 
-    def values(self):
+    def values(self, store):
         return self._values
 
 
-def test_ablation_differences_are_relative_to_the_default():
+def test_ablation_differences_are_relative_to_the_default(tmp_path):
     from sglib.report.figures.studies import ablation_differences, ablation_bars
+    from sglib.runs.store.results import ResultsStore
+
+    store = ResultsStore(tmp_path / "results", tmp_path / "figures")
 
     cells = [FakeCell("conv", "mrgin", True, [0.8, 0.9]), FakeCell("conv", "rgcn", False, [0.7]),
              FakeCell("pooling", "sag", True, [0.85]), FakeCell("pooling", "none", False, [0.9])]
-    diffs = ablation_differences(cells)
+    diffs = ablation_differences(store, cells)
     assert diffs["conv"]["delta"] == pytest.approx([0.0, -0.15])
     assert diffs["conv"]["spread"] == pytest.approx(np.std([0.8, 0.9], ddof=1))
     assert diffs["pooling"]["spread"] == 0.0 and diffs["pooling"]["err"] == [0.0, 0.0]
-    assert ablation_differences(cells, spread=0.02)["pooling"]["spread"] == 0.02
-    plt.close(ablation_bars(cells))
+    assert ablation_differences(store, cells, spread=0.02)["pooling"]["spread"] == 0.02
+    plt.close(ablation_bars(store, cells))
 
 
 def test_encoder_architecture_is_traced_from_a_forward_pass():

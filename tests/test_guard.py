@@ -1,5 +1,6 @@
-"""The output guard (sglib.core.paths): only the canonical run writes into paper_results/
-and figures/; a retraining replaces its run folder only when complete (sglib.runs.store.results)."""
+"""The output guard (sglib.core.paths, ResultsStore.for_config): only the canonical run writes
+into paper_results/ and figures/; a store decided by an entry point is where everything below
+it writes; a retraining replaces its run folder only when complete (sglib.runs.store.results)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 
 from sglib.core import paths
 from sglib.core.config import profile_config
+from sglib.runs.store.results import ResultsStore
 
 
 def _tree(folder):
@@ -23,8 +25,6 @@ def routed(monkeypatch, tmp_path):
     monkeypatch.delenv("SGLIB_FIGURES", raising=False)
     monkeypatch.setenv("SGLIB_BUILD", str(tmp_path / "build"))
     monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(paths, "_route", None)
-    monkeypatch.setenv("SGLIB_ROUTE", "")
     return tmp_path
 
 
@@ -35,10 +35,16 @@ def test_labels_and_routes(routed):
     assert paths.results_dir(profile_config("paper")) == paths.REPO_ROOT / "paper_results"
     assert paths.results_dir(profile_config("smoke")) == routed / "build" / "smoke" / "results"
     assert paths.figures_dir(profile_config("smoke").to_dict()) == routed / "build" / "smoke" / "figures"
-    paths.route_outputs(profile_config("smoke"))
-    assert paths.figures_dir() == routed / "build" / "smoke" / "figures"
-    paths.route_outputs(profile_config("paper"))
-    assert paths.figures_dir() == paths.REPO_ROOT / "figures"
+    smoke = ResultsStore.for_config(profile_config("smoke"))
+    assert (smoke.root, smoke.figures) == (routed / "build" / "smoke" / "results", routed / "build" / "smoke" / "figures")
+    assert not smoke.committed and smoke.explanations_dir == smoke.root / "explanations" and smoke.sweeps_dir == smoke.root / "sweeps"
+    paper = ResultsStore.for_config(profile_config("paper"))
+    assert (paper.root, paper.figures) == (paths.REPO_ROOT / "paper_results", paths.REPO_ROOT / "figures")
+    assert paper.committed
+    assert smoke.figures == routed / "build" / "smoke" / "figures"  # one store's choice does not move another's
+    with pytest.raises(TypeError):
+        paths.figures_dir()  # no process-wide route: the destination always comes from a config
+    assert not hasattr(paths, "route_outputs")
 
 
 def test_non_canonical_run_refused_in_paper_results(routed, monkeypatch):
@@ -46,6 +52,15 @@ def test_non_canonical_run_refused_in_paper_results(routed, monkeypatch):
     with pytest.raises(paths.OutputGuardError):
         paths.results_dir(profile_config("smoke"))
     assert paths.results_dir(profile_config("paper")) == paths.REPO_ROOT / "paper_results"
+    with pytest.raises(paths.OutputGuardError):
+        ResultsStore.for_config(profile_config("smoke"))
+    with pytest.raises(paths.OutputGuardError):
+        ResultsStore.for_config(profile_config("paper", data={"road_root": "/x"}))
+    assert ResultsStore.for_config(profile_config("paper")).committed
+    monkeypatch.setenv("SGLIB_RESULTS", str(routed / "elsewhere"))
+    monkeypatch.setenv("SGLIB_FIGURES", str(paths.REPO_ROOT / "figures" / "inside"))
+    with pytest.raises(paths.OutputGuardError):
+        ResultsStore.for_config(profile_config("smoke"))  # a folder inside the committed figures/ too
 
 
 def test_cli_train_on_a_road_folder_leaves_paper_results_untouched(routed, road_copy, capsys):
@@ -69,8 +84,10 @@ def test_interrupted_retrain_keeps_previous_run(fixture_workspace, monkeypatch):
     from sglib.runs.store import results
 
     config, ds = fixture_workspace()
-    name = experiments.pretrain(config, ds)
-    folder = results.run_dir(name, config)
+    store = ResultsStore.for_config(config)
+    name = experiments.pretrain(store, config, ds)
+    folder = store.run_dir(name)
+    assert folder.parent == store.root
     before = _tree(folder)
 
     def broken_fit(self, *args, **kwargs):
@@ -79,14 +96,14 @@ def test_interrupted_retrain_keeps_previous_run(fixture_workspace, monkeypatch):
 
     monkeypatch.setattr(pl.Trainer, "fit", broken_fit)
     with pytest.raises(RuntimeError, match="killed midway"):
-        experiments.pretrain(config, ds, force=True)
+        experiments.pretrain(store, config, ds, force=True)
     assert _tree(folder) == before
-    assert results.is_complete(name, results.load_config(name, config)["key"], config)
-    monkeypatch.undo()
+    assert store.is_complete(name, store.load_config(name)["key"])
+    monkeypatch.undo()  # SGLIB_RESULTS is gone: the store, decided once, still says where the run goes
     monkeypatch.setenv("SGLIB_CACHE", str(folder.parent.parent / "cache"))
-    monkeypatch.setenv("SGLIB_RESULTS", str(folder.parent))
-    experiments.pretrain(config, ds, force=True)  # a completed retraining swaps in, leaving no staging/trash
+    experiments.pretrain(store, config, ds, force=True)  # a completed retraining swaps in, leaving no staging/trash
     assert sorted(p.name for p in folder.parent.iterdir() if p.name.startswith(name)) == [name]
+    assert store.is_complete(name, store.load_config(name)["key"])
 
 
 def test_sweep_retrieve_and_a_notebook_on_the_fixture_leave_committed_results_untouched(routed, road_copy, capsys):
@@ -110,7 +127,7 @@ def test_committed_results_are_trained_from_committed_code_only(routed, monkeypa
     change outside those stages lets it start."""
     import subprocess
 
-    from sglib.runs.store import results
+    from sglib.runs.store import provenance
 
     checkout = routed / "checkout"
     (checkout / "sglib" / "learn").mkdir(parents=True)
@@ -123,11 +140,15 @@ def test_committed_results_are_trained_from_committed_code_only(routed, monkeypa
     monkeypatch.setattr(paths, "REPO_ROOT", checkout)
     config = profile_config("paper").to_dict()
     (checkout / "sglib" / "report" / "tables.py").write_text("y = 2\n")  # no run depends on it
-    assert results.uncommitted_code() == []
-    assert results.start_run("pretrain", "key", config).parent == checkout / "paper_results"
+    assert provenance.uncommitted_code() == []
+    store = ResultsStore.for_config(config)
+    assert store.committed
+    assert store.start_run("pretrain", "key", config).parent == checkout / "paper_results"
     (checkout / "sglib" / "learn" / "modules.py").write_text("x = 2\n")
-    assert results.uncommitted_code() == ["sglib/learn/modules.py"]
+    assert provenance.uncommitted_code() == ["sglib/learn/modules.py"]
     with pytest.raises(paths.OutputGuardError, match="sglib/learn/modules.py changed: commit first"):
-        results.start_run("pretrain", "key", config)
+        store.start_run("pretrain", "key", config)
     monkeypatch.setenv("SGLIB_RESULTS", str(routed / "elsewhere"))
-    assert results.start_run("pretrain", "key", config).parent == routed / "elsewhere"
+    elsewhere = ResultsStore.for_config(config)
+    assert not elsewhere.committed
+    assert elsewhere.start_run("pretrain", "key", config).parent == routed / "elsewhere"

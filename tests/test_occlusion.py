@@ -13,7 +13,8 @@ import torch
 
 from sglib.runs.execution import experiments
 from sglib.runs.reports import explanation_report
-from sglib.runs.store import results
+from sglib.report import tables
+from sglib.runs.store.results import ResultsStore
 from sglib.analysis import occlusion
 from sglib.data.batch import SequenceBatch
 from star_batches import star_batch
@@ -205,25 +206,27 @@ def test_contrastivity_against_hand_computed_jaccard_distances():
 
 def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, monkeypatch):
     config, ds = workspace
-    run = experiments.downstream(config, ds, "baseline_no_aug")
+    store = ResultsStore.for_config(config)
+    run = experiments.downstream(store, config, ds, "baseline_no_aug")
     runs = {"baseline_no_aug": run}
-    report = explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50)
+    report = explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50)
     assert report["checks"]["baseline_no_aug"]["max_prob_difference_to_saved"] < 1e-5
     assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {(k, m) for k in ("spatial", "temporal", "temporal_matched") for m in occlusion.MEASURES}
     assert [r["profile"] for r in report["contrastivity"]] == ["kept", "present"]
-    folder = results.paths.results_dir() / "explanations"
+    tables.write_explanation_tables(store, report)
+    folder = store.explanations_dir
     assert json.loads((folder / "fidelity.json").read_text())["key"] == report["key"]
     assert "gap_lo" in (folder / "fidelity.csv").read_text().splitlines()[0]
-    assert explanation_report.contrastivity_matrices(report)["baseline_no_aug"].shape == (7, 7)
+    assert explanation_report.contrastivity_matrices(store, report)["baseline_no_aug"].shape == (7, 7)
 
     def no_recompute(*args, **kwargs):
         raise AssertionError("recomputed")
 
     monkeypatch.setattr(explanation_report, "run_occlusions", no_recompute)
-    assert explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50) == report
+    assert explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50) == report
     with pytest.raises(AssertionError, match="recomputed"):
-        explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50, force=True)
-    saved = results.load_config(run)
-    (results.run_dir(run) / "config.json").write_text(json.dumps({**saved, "key": "retrained"}))
+        explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50, force=True)
+    saved = store.load_config(run)
+    (store.run_dir(run) / "config.json").write_text(json.dumps({**saved, "key": "retrained"}))
     with pytest.raises(AssertionError, match="recomputed"):
-        explanation_report.explanation_report(config, ds, runs, ks=(1,), draws=2, n_boot=50)
+        explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50)

@@ -8,6 +8,7 @@ from sglib.data import dataset
 from sglib.runs.studies import plan, designs
 from sglib.runs.execution import runner
 from sglib.runs.execution.runner import Job, jobs_to_train, priorities
+from sglib.runs.store.results import ResultsStore
 from sglib.synth import mini_road_folder
 
 
@@ -46,17 +47,18 @@ def test_priorities_put_the_longest_chain_first():
 
 def test_jobs_to_train_follow_their_pretraining(fixture_workspace):
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    store = ResultsStore.for_config(config)
     jobs = [Job("pretrain", config, "pretrain"), Job("pf", config, "pf", "pretrain"), Job("baseline_no_aug", config, "baseline_no_aug")]
     def names(todo):
         return sorted(j.name for j in todo)
 
-    assert names(jobs_to_train(jobs)) == ["baseline_no_aug", "pf", "pretrain"]  # nothing cached yet
-    runner.run_jobs(jobs, workers=1)
-    assert jobs_to_train(jobs) == []
-    assert names(jobs_to_train(jobs, force=True)) == ["baseline_no_aug", "pf", "pretrain"]
+    assert names(jobs_to_train(store, jobs)) == ["baseline_no_aug", "pf", "pretrain"]  # nothing cached yet
+    runner.run_jobs(store, jobs, workers=1)
+    assert jobs_to_train(store, jobs) == []
+    assert names(jobs_to_train(store, jobs, force=True)) == ["baseline_no_aug", "pf", "pretrain"]
     other = config.override(pretrain={"epochs": 2})  # a new pretraining key: its PF retrains too
     changed = [Job("pretrain", other, "pretrain"), jobs[1], jobs[2]]
-    assert names(jobs_to_train(changed)) == ["pf", "pretrain"]
+    assert names(jobs_to_train(store, changed)) == ["pf", "pretrain"]
 
 
 def test_mini_road_runs_are_keyed_by_recipe_without_generating(tmp_path, monkeypatch):

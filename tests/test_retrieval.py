@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from sglib import cli
-from sglib.core import paths
+from sglib.report import tables
 from sglib.runs.store import results
+from sglib.runs.store.results import ResultsStore
 from sglib.runs.reports import similar_scenes
 from sglib.analysis import retrieval
 from sglib.core import stats
@@ -76,13 +77,15 @@ def test_bootstrap_helpers_are_seeded():
 @pytest.fixture()
 def fake_run(tmp_path, monkeypatch):
     """Run 'pf' of the smoke profile on road_mini: windows 0 (video A, frames 1-21, next
-    action TurRht), 1 (A, 26-46, Mov), 2 (C, 1-21, Stop); validation queries = windows 1, 2."""
+    action TurRht), 1 (A, 26-46, Mov), 2 (C, 1-21, Stop); validation queries = windows 1, 2.
+    Returns (its store, the run name)."""
     root = tmp_path / "road"
     shutil.copytree(FIXTURE, root)
     for name in ("SGLIB_CACHE", "SGLIB_RESULTS", "SGLIB_FIGURES"):
         monkeypatch.setenv(name, str(tmp_path / name.lower()))
     config = profile_config("smoke", data={"road_root": str(root)})
-    folder = results.run_dir("pf")
+    store = ResultsStore.for_config(config)
+    folder = store.run_dir("pf")
     write_json(folder / "config.json", {"key": "k", **config.to_dict(), "mode": "pf"})
     results.save_arrays(
         folder / "embeddings.npz",
@@ -91,31 +94,34 @@ def fake_run(tmp_path, monkeypatch):
         val_index=np.array([1, 2]), val_embedding=_angles(0, 15), val_label=np.array([1, 0]), val_video=np.array([0, 2]),
     )
     write_json(folder / results.MARKER, {"kind": "downstream"})
-    return "pf"
+    return store, "pf"
 
 
 def test_retrieve_returns_the_nearest_training_scenes(fake_run):
-    scenes = similar_scenes.retrieve(fake_run, 0, k=3)
+    store, fake_run = fake_run
+    scenes = similar_scenes.retrieve(store, fake_run, 0, k=3)
     assert [s.window for s in scenes] == [2, 0, 0]
     np.testing.assert_allclose([s.distance for s in scenes], 1 - np.cos(np.radians([10, 40, 80])))
     assert scenes[0] == similar_scenes.Scene(2, scenes[0].distance, "AV-Stop", "2015-02-03-08-45-10_stereo_centre_02", (1, 6, 11, 16, 21))
     assert scenes[1].label == "AV-TurRht" and scenes[1].frames == (1, 6, 11, 16, 21)
-    assert similar_scenes.query_scene(fake_run, 0) == similar_scenes.Scene(1, 0.0, "AV-Mov", "2014-06-25-16-45-34_stereo_centre_02", (26, 31, 36, 41, 46))
+    assert similar_scenes.query_scene(store, fake_run, 0) == similar_scenes.Scene(1, 0.0, "AV-Mov", "2014-06-25-16-45-34_stereo_centre_02", (26, 31, 36, 41, 46))
     with pytest.raises(InputError, match="out of range"):
-        similar_scenes.retrieve(fake_run, 2, k=1)
+        similar_scenes.retrieve(store, fake_run, 2, k=1)
     with pytest.raises(InputError, match="k must be in 1..3"):
-        similar_scenes.retrieve(fake_run, 0, k=4)
+        similar_scenes.retrieve(store, fake_run, 0, k=4)
     with pytest.raises(InputError, match="no complete run"):
-        similar_scenes.retrieve("url", 0)
+        similar_scenes.retrieve(store, "url", 0)
 
 
 def test_retrieval_table_is_written_from_embeddings(fake_run):
-    rows = similar_scenes.retrieval_table({"pf": fake_run}, ks=(1,), n_boot=20)
+    store, fake_run = fake_run
+    rows = similar_scenes.retrieval_table(store, {"pf": fake_run}, ks=(1,), n_boot=20)
+    tables.write_retrieval_table(store, rows, (1,), n_boot=20, seed=0)
     assert [r["variant"] for r in rows] == list(retrieval.VARIANTS)
     # query 0 (Mov) has no relevant scene anywhere; query 1 (Stop) finds the Stop training scene first
     assert rows[0]["queries"] == 1 and rows[0]["mAP"] == 1.0 and rows[0]["p@1"] == 1.0
     assert rows[1]["queries"] == 0 and rows[1]["mAP"] is None
-    folder = paths.explanations_dir()
+    folder = store.explanations_dir
     assert json.loads((folder / "retrieval.json").read_text())["rows"] == rows
     assert (folder / "retrieval.csv").read_text().splitlines()[1].startswith("PF,val->train,cosine,1,1.0000,")
 

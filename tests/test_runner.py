@@ -1,5 +1,6 @@
 """The study runner (sglib.runs.execution.runner): a process pool gives the same runs as a serial run,
-cached runs are skipped, and progress is reported."""
+cached runs are skipped, progress is reported, the store the parent decided is where workers
+write, and only the paper's runs keep a checkpoint in their folder."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import sys
 
 import numpy as np
 
+from sglib.runs.execution.runner import Job, jobs_to_train, run_jobs
 from sglib.runs.store import results
-from sglib.runs.execution.runner import Job, run_jobs
+from sglib.runs.store.results import ResultsStore
 
 
 def _jobs(config):
@@ -19,24 +21,25 @@ def _jobs(config):
             Job("pf", seeds[1], "pf-seed1", "pretrain-seed1")]
 
 
-def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, monkeypatch, capsys):
+def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, capsys):
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
     saved = {}
     for workers in (1, 2):
         folder = tmp_path / f"results-{workers}"
-        monkeypatch.setenv("SGLIB_RESULTS", str(folder))
-        run_jobs(_jobs(config), workers=workers)
+        store = ResultsStore(folder, tmp_path / f"figures-{workers}")  # not SGLIB_RESULTS: the workers write where the parent decided
+        run_jobs(store, _jobs(config), workers=workers)
         saved[workers] = {run: (folder / run / "predictions.npz").read_bytes() for run in ("baseline_no_aug", "pf-seed1")}
-        assert results.is_complete("pretrain-seed1", results.load_config("pretrain-seed1")["key"])
+        assert store.is_complete("pretrain-seed1", store.load_config("pretrain-seed1")["key"])
     assert saved[1] == saved[2]
+    assert not (tmp_path / "results").exists(), "a worker wrote to the environment's folder, not the store it was given"
     err = capsys.readouterr().err
     assert "[3/3]" in err and "left" in err
-    run_jobs(_jobs(config), workers=2)  # everything cached: nothing to train, no output
+    run_jobs(store, _jobs(config), workers=2)  # everything cached: nothing to train, no output
     assert "run(s) to train" not in capsys.readouterr().err
     assert np.load(tmp_path / "results-2" / "pf-seed1" / "predictions.npz")["y_pred"].shape[0] > 0
 
 
-def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path, monkeypatch):
+def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path):
     """The same jobs on joblib's Dask backend (a local dask.distributed cluster stands in for
     a SLURM or cloud cluster, docs/distributed.md) give byte-identical runs."""
     from dask.distributed import Client, LocalCluster
@@ -46,21 +49,52 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path, monkeypat
     saved = {}
     for backend in ("loky", "dask"):
         folder = tmp_path / f"results-{backend}"
-        monkeypatch.setenv("SGLIB_RESULTS", str(folder))
+        store = ResultsStore(folder, tmp_path / f"figures-{backend}")
         if backend == "dask":
             with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster):
-                run_jobs(jobs, workers=2, backend="dask")
+                run_jobs(store, jobs, workers=2, backend="dask")
         else:
-            run_jobs(jobs, workers=1)
+            run_jobs(store, jobs, workers=1)
         saved[backend] = (folder / "baseline_no_aug" / "predictions.npz").read_bytes()
     assert saved["loky"] == saved["dask"]
+    assert not (tmp_path / "results").exists(), "the dask worker wrote to the environment's folder, not the store it was given"
+
+
+def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, tmp_path):
+    """A pretraining outside CHECKPOINTED_RUNS keeps its checkpoint in the cache (by key), a
+    downstream run outside them keeps none; a PF/URL run that must retrain after that cached
+    checkpoint is gone brings its pretraining back into the plan."""
+    config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    store = ResultsStore.for_config(config)
+    jobs = _jobs(config)
+    assert "pretrain-seed1" not in results.CHECKPOINTED_RUNS and "pf-seed1" not in results.CHECKPOINTED_RUNS
+    run_jobs(store, jobs, workers=1)
+    assert store.root == tmp_path / "results"
+
+    cached = results.cached_checkpoint(store.run_key("pretrain-seed1"))
+    assert not (store.run_dir("pretrain-seed1") / results.CHECKPOINT).exists()
+    assert cached.is_file() and store.checkpoint("pretrain-seed1") == cached
+    assert not (store.run_dir("pf-seed1") / results.CHECKPOINT).exists() and store.checkpoint("pf-seed1") is None
+    assert (store.run_dir("baseline_no_aug") / results.CHECKPOINT).is_file()  # one of the paper's five
+    assert jobs_to_train(store, jobs) == []
+
+    cached.unlink()
+    assert store.checkpoint("pretrain-seed1") is None
+    assert jobs_to_train(store, jobs) == [], "no dependent retrains: the pretraining is not retrained for nothing"
+    (store.run_dir("pf-seed1") / results.MARKER).unlink()  # the PF run must retrain, from a checkpoint that is gone
+    assert [j.name for j in jobs_to_train(store, jobs)] == ["pretrain-seed1", "pf-seed1"]
+    run_jobs(store, jobs, workers=1)
+    assert cached.is_file() and store.has_run("pf-seed1")
+    assert not (store.run_dir("pretrain-seed1") / results.CHECKPOINT).exists()
+    assert jobs_to_train(store, jobs) == []
 
 
 def test_reading_cached_runs_does_not_import_lightning():
     """Lightning takes ~5 s to import and only training needs it: the modules that plan, key and
     read runs (what every notebook and ``sglib status`` import) leave it to sglib.runs.execution.fit and
     sglib.runs.execution.sweep_trial, which import it when a run trains."""
-    readers = ("plan", "status", "experiments", "studies", "headline", "ssl_map", "sweep", "results")
+    readers = ("studies.plan", "store.status", "execution.experiments", "execution.runner", "studies.designs",
+               "studies.headline", "studies.ssl_map", "execution.sweep", "store.results", "store.keys", "store.provenance")
     code = (f"import sys; import {', '.join('sglib.runs.' + m for m in readers)}; "
             "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.modules') if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -11,7 +11,9 @@ from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.learn.metrics import f1_scores
 from sglib.runs.execution import experiments
+from sglib.report import tables
 from sglib.runs.store import results
+from sglib.runs.store.results import ResultsStore
 from sglib.runs.studies import ssl_map
 from sglib.runs.studies.designs import PlannedRuns
 
@@ -77,22 +79,28 @@ def test_cell_differences_hand_made():
 
 def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
-    folder = tmp_path / "results"
-    pretrained = experiments.pretrain(config, ds)
+    store = ResultsStore.for_config(config)
+    folder = store.root
+    assert folder == tmp_path / "results"
+    pretrained = experiments.pretrain(store, config, ds)
     for mode in ssl_map.SSL_MAP_MODES:
-        experiments.downstream(config, ds, mode, pretrained=pretrained if mode == "pf" else None)
+        experiments.downstream(store, config, ds, mode, pretrained=pretrained if mode == "pf" else None)
     stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "model.ckpt", folder / "baseline_no_aug" / "model.ckpt",
                                                 folder / "pretrain" / "model.ckpt")}
-    study = ssl_map.ssl_map(config, sizes=ONE_LEVEL, workers=1)
+    study = ssl_map.ssl_map(store, config, sizes=ONE_LEVEL, workers=1)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     assert [(r["level"], r["fraction"], r["sampling"]) for r in study["rows"]] == [
         (0, 0.25, "weighted"), (0, 1.0, "weighted"), (0, 1.0, "plain")]
     main = study["rows"][1]
     assert main["pf_runs"] == "pf" and main["baseline_runs"] == "baseline_no_aug"
-    assert main["pf_all"] == pytest.approx(results.load_metrics("pf")["weighted_f1"])
+    assert main["pf_all"] == pytest.approx(store.load_metrics("pf")["weighted_f1"])
     assert main["diff_all"] == pytest.approx(main["pf_all"] - main["baseline_all"])
-    assert not results.load_config("sslmap-level0-plain-pf")["downstream"]["class_weighted_sampling"]
-    markdown = ssl_map.write_table(study["rows"])
+    assert not store.load_config("sslmap-level0-plain-pf")["downstream"]["class_weighted_sampling"]
+    assert not (folder / "sslmap-level0-plain-pf" / results.CHECKPOINT).exists()  # a study run keeps no checkpoint
+    again = ssl_map.differences(store, config, study["cells"])  # from the saved predictions alone, no training
+    assert [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again] == [
+        (r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]]
+    markdown = tables.write_ssl_map_table(store, study["rows"])
     assert markdown.count("\n| 0 |") == 3
     with open(folder / "table_ssl_map.csv") as handle:
         rows = list(csv.DictReader(handle))

@@ -13,6 +13,7 @@ import pytest
 from sglib.runs.execution import experiments
 from sglib.runs.studies import headline, designs
 from sglib.runs.store import results
+from sglib.runs.store.results import ResultsStore
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
 from sglib.core.config import F1_COLUMNS as COLUMNS
@@ -26,7 +27,7 @@ DEFAULTS = {"conv": "mrgin", "pooling": "sag", "temporal": "lstm_attn", "augment
 
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory):
-    """One results folder for the module, so the studies share the main runs as in a notebook."""
+    """One results store for the module, so the studies share the main runs as in a notebook."""
     tmp = tmp_path_factory.mktemp("studies")
     shutil.copytree(FIXTURE, tmp / "road")
     with pytest.MonkeyPatch.context() as patch:
@@ -34,7 +35,9 @@ def workspace(tmp_path_factory):
         patch.setenv("SGLIB_RESULTS", str(tmp / "results"))
         config = profile_config("smoke", data={"road_root": str(tmp / "road")}, pretrain={"epochs": 1},
                                 downstream={"epochs": 1, "baseline_epochs": 1})
-        yield config, load_sequences(config), tmp / "results"
+        store = ResultsStore.for_config(config)
+        assert store.root == tmp / "results"
+        yield config, load_sequences(config), store
 
 
 def _csv(folder: Path, stem: str) -> list[dict]:
@@ -48,12 +51,13 @@ def _value_columns(names, seeds: int = 1) -> list[str]:
 
 
 def test_ablation_default_cell_reuses_main_pf_run(workspace):
-    config, ds, folder = workspace
-    pretrained = experiments.pretrain(config, ds)
-    experiments.downstream(config, ds, "pf", pretrained=pretrained)
+    config, ds, store = workspace
+    folder = store.root
+    pretrained = experiments.pretrain(store, config, ds)
+    experiments.downstream(store, config, ds, "pf", pretrained=pretrained)
     stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")}
-    study = designs.ablations(config)
-    tables.write_seed_table(study['table'])
+    study = designs.ablations(store, config)
+    tables.write_seed_table(store, study['table'])
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     defaults = [c for c in study["cells"] if c.labels["default"]]
     assert [c.labels["factor"] for c in defaults] == ["conv", "pooling", "temporal", "augment"]
@@ -65,16 +69,21 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
         (f, s) for f, alternatives in sizes.items() for s in (DEFAULTS[f], *alternatives)]
     assert rows[0]["PF run"] == "pf" and float(rows[0]["Δ vs default"]) == 0.0
     # each alternative trained its own encoder with the factor changed, under its own name
-    augment = results.load_config("ablation-augment-none-pretrain")
+    augment = store.load_config("ablation-augment-none-pretrain")
     assert augment["pretrain"]["node_drop"] == 0.0 and augment["pretrain"]["proximity_shift"] == 0.0
-    assert results.load_config("ablation-conv-rgcn-pretrain")["model"]["conv"] == "rgcn"
-    assert results.load_config("ablation-conv-rgcn-pf")["pretrained"] == "ablation-conv-rgcn-pretrain"
+    assert store.load_config("ablation-conv-rgcn-pretrain")["model"]["conv"] == "rgcn"
+    assert store.load_config("ablation-conv-rgcn-pf")["pretrained"] == "ablation-conv-rgcn-pretrain"
+    # study runs keep no checkpoint in their folder: the pretraining's lives in the cache, by key
+    assert not (folder / "ablation-conv-rgcn-pretrain" / results.CHECKPOINT).exists()
+    assert store.checkpoint("ablation-conv-rgcn-pretrain") == results.cached_checkpoint(store.run_key("ablation-conv-rgcn-pretrain"))
+    assert not (folder / "ablation-conv-rgcn-pf" / results.CHECKPOINT).exists()
 
 
 def test_label_efficiency_table_and_subsets(workspace):
-    config, ds, folder = workspace
-    study = designs.label_efficiency(config, sizes=ONE_SEED)
-    tables.write_seed_table(study['table'])
+    config, ds, store = workspace
+    folder = store.root
+    study = designs.label_efficiency(store, config, sizes=ONE_SEED)
+    tables.write_seed_table(store, study['table'])
     fractions = designs.STUDY_SIZES["smoke"]["label_fractions"]
     rows = _csv(folder, "table_label_efficiency")
     assert list(rows[0]) == ["label fraction", "labelled sequences", *_value_columns(("Baseline (No Aug.)", "URL", "PF"))]
@@ -84,9 +93,9 @@ def test_label_efficiency_table_and_subsets(workspace):
     for cell in study["cells"]:
         seed0 = cell.runs[0]
         assert cell.labels["fraction"] < 1 or seed0 == cell.labels["mode"]  # fraction 1: the main runs
-        assert results.load_metrics(seed0)["train_sequences"] == len(subsample_labels(labels, train, cell.labels["fraction"], 0))
+        assert store.load_metrics(seed0)["train_sequences"] == len(subsample_labels(labels, train, cell.labels["fraction"], 0))
         if cell.labels["mode"] != "baseline_no_aug":
-            assert results.load_config(seed0)["pretrained"] == "pretrain"  # pretrained once, on all training graphs
+            assert store.load_config(seed0)["pretrained"] == "pretrain"  # pretrained once, on all training graphs
 
 
 def test_subsample_labels_is_nested_and_stratified():
@@ -106,9 +115,10 @@ def test_subsample_labels_is_nested_and_stratified():
 
 
 def test_seed_table_mean_std_from_per_seed_metrics(workspace):
-    config, ds, folder = workspace
-    study = designs.seeds_table(config)
-    tables.write_seed_table(study['table'])
+    config, ds, store = workspace
+    folder = store.root
+    study = designs.seeds_table(store, config)
+    tables.write_seed_table(store, study['table'])
     rows = _csv(folder, "table_f1_seeds")
     assert list(rows[0]) == ["method", *_value_columns(COLUMNS, seeds=2)]
     assert [r["method"] for r in rows] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"]
@@ -121,7 +131,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
             metrics = json.loads(originals[run])
             metrics["f1"][0], metrics["weighted_f1"] = stop, weighted
             (folder / run / "metrics.json").write_text(json.dumps(metrics))
-        tables.write_seed_table(designs.seeds_table(config)['table'])
+        tables.write_seed_table(store, designs.seeds_table(store, config)['table'])
         row = next(r for r in _csv(folder, "table_f1_seeds") if r["method"] == "PF")
         assert row["seeds"] == "2"
         assert float(row["Weighted Avg."]) == pytest.approx(0.65, abs=1e-4)
@@ -135,15 +145,16 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
 
 
 def test_headline_tables_over_seeds(workspace):
-    config, ds, folder = workspace
-    study = designs.seeds_table(config)
-    summary = headline.headline(config, ds, study["cells"])
+    config, ds, store = workspace
+    folder = store.root
+    study = designs.seeds_table(store, config)
+    summary = headline.headline(store, config, ds, study["cells"])
     pf = summary["methods"]["pf"]
     assert summary["seeds"] == 2 and pf["rows"]["all"].shape == (2, 8) and pf["stability"].shape == (2,)
     assert pf["n"]["transition"] + pf["n"]["steady"] <= summary["validation_windows"]
     assert set(summary["paired"]) == {"baseline_no_aug", "baseline_aug", "url"}
     assert set(summary["references"]) == {"majority", "continue", "boosted_tree"}
-    markdown = tables.write_headline_tables(summary, "test data")
+    markdown = tables.write_headline_tables(store, summary, "test data")
     assert "PF - Baseline (No Aug.): all windows" in markdown and "oracle reference" in markdown
     rows = _csv(folder, "table_f1")
     assert [r["method"] for r in rows][:4] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"] and len(rows) == 7
@@ -153,9 +164,10 @@ def test_headline_tables_over_seeds(workspace):
 
 
 def test_video_split_keeps_each_video_on_one_side(workspace):
-    config, ds, folder = workspace
-    study = designs.video_split(config, ds, sizes=ONE_SEED)
-    tables.write_seed_table(study['table'])
+    config, ds, store = workspace
+    folder = store.root
+    study = designs.video_split(store, config, ds, sizes=ONE_SEED)
+    tables.write_seed_table(store, study['table'])
     rows = _csv(folder, "table_f1_video_split")
     assert list(rows[0]) == ["split", "method", *_value_columns(COLUMNS)]
     assert len(rows) == 8 and {r["split"] for r in rows} == {"random 80%/20%", "video train_1/val_1"}
@@ -168,7 +180,7 @@ def test_video_split_keeps_each_video_on_one_side(workspace):
     assert "AV-Mov" in report["absent_from_val"] and "AV-Stop" not in report["absent_from_val"]
     pf = next(c for c in study["cells"] if c.labels == {"mode": "pf", "split": "video"})
     assert pf.runs == ("split-video-pf",)
-    saved = results.load_arrays(pf.runs[0], "embeddings.npz")
+    saved = store.load_arrays(pf.runs[0], "embeddings.npz")
     assert not set(saved["train_video"]) & set(saved["val_video"])
     assert next(r for r in rows if r["split"].startswith("video") and r["method"] == "PF")["Mov"] == ""  # absent: n/a
 

@@ -12,8 +12,9 @@ import pandas as pd
 import pytest
 import torch
 
-from sglib.core import paths
+from sglib.report import tables
 from sglib.runs.store import results
+from sglib.runs.store.results import ResultsStore
 from sglib import cli
 from sglib.runs.execution import sweep, sweep_trial
 from sglib.core.config import profile_config
@@ -26,13 +27,20 @@ DONE = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
 
 @pytest.fixture()
 def workspace(fixture_workspace):
-    return fixture_workspace(data={"stride": 1})  # 10 windows: 8 train, 2 validation
+    config, dataset = fixture_workspace(data={"stride": 1})  # 10 windows: 8 train, 2 validation
+    return config, dataset, ResultsStore.for_config(config)
+
+
+def _write_table(store):
+    """What ``sglib sweep`` passes as ``on_trial``: the study's table after each trial."""
+    return lambda study: tables.write_sweep_table(store, study)
 
 
 def test_sweep_trains_trials_and_resumes(workspace, tmp_path):
-    config, dataset = workspace
-    sweep.run_sweep(config, dataset, trials=2, study_name="t")
+    config, dataset, store = workspace
+    sweep.run_sweep(store, config, dataset, trials=2, study_name="t", on_trial=_write_table(store))
     db = tmp_path / "results" / "sweeps" / "t.db"
+    assert store.sweeps_dir / "t.db" == db
     assert db.is_file()
     stored = optuna.load_study(study_name="t", storage=f"sqlite:///{db}")
     assert len(stored.trials) == 2 and all(t.state in DONE for t in stored.trials)
@@ -46,14 +54,14 @@ def test_sweep_trains_trials_and_resumes(workspace, tmp_path):
     for trial in stored.trials:  # each trial its own run, with the sampled settings
         run = trial.user_attrs["run"]
         assert run == f"sweeps/t/trial-{trial.number:03d}"
-        saved = results.load_config(run)
+        saved = store.load_config(run)
         assert saved["model"]["num_layers"] == trial.params["num_layers"] and saved["pretrain"]["lr"] == trial.params["lr"]
         if trial.state == optuna.trial.TrialState.COMPLETE:
-            assert results.load_metrics(run)["final_val_loss"] == trial.value
+            assert store.load_metrics(run)["final_val_loss"] == trial.value
     assert not (tmp_path / "results" / "pretrain").exists(), "trials must not write the main pretraining run"
 
     # a rerun on the same database adds trials, with new settings
-    again = sweep.run_sweep(config, dataset, trials=2, storage=f"sqlite:///{db}", study_name="t")
+    again = sweep.run_sweep(store, config, dataset, trials=2, storage=f"sqlite:///{db}", study_name="t", on_trial=_write_table(store))
     assert [t.number for t in again.trials] == [0, 1, 2, 3] and all(t.state in DONE for t in again.trials)
     assert again.trials[2].params != again.trials[0].params
     assert len(pd.read_csv(tmp_path / "results" / "sweeps" / "t.csv")) == 4
@@ -64,7 +72,7 @@ def test_sweep_trains_trials_and_resumes(workspace, tmp_path):
     assert best.model.num_layers == again.best_params["num_layers"] and best.pretrain.weight_decay == again.best_params["weight_decay"]
 
     with pytest.raises(InputError, match="other data or settings"):
-        sweep.open_study(config.override(seed=1), dataset, study_name="t")
+        sweep.open_study(store, config.override(seed=1), dataset, study_name="t")
 
 
 def test_pruning_callback_reports_and_stops():
@@ -97,9 +105,12 @@ def test_sweep_command_and_names(monkeypatch, tmp_path):
     assert (args.trials, args.storage, args.study_name, args.timeout, args.func) == (3, "sqlite:///x.db", "s1", 60.0, cli._cmd_sweep)
     assert parser.parse_args(["sweep"]).trials == 13
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path))
-    assert sweep.default_storage("s1") == f"sqlite:///{paths.results_dir() / 'sweeps' / 's1.db'}"
+    store = ResultsStore.for_config(profile_config("smoke"))
+    assert store.sweeps_dir == tmp_path / "sweeps"
+    assert sweep.default_storage(store, "s1") == f"sqlite:///{tmp_path / 'sweeps' / 's1.db'}"
     with pytest.raises(InputError, match="study name"):
-        sweep.open_study(profile_config("smoke"), SimpleNamespace(key="k"), study_name="../escape")
+        sweep.open_study(store, profile_config("smoke"), SimpleNamespace(key="k"), study_name="../escape")
+    assert not store.sweeps_dir.exists()
 
 
 def test_sweep_needs_two_validation_sequences(tmp_path, monkeypatch):
@@ -109,31 +120,34 @@ def test_sweep_needs_two_validation_sequences(tmp_path, monkeypatch):
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     config = profile_config("smoke", data={"road_root": str(root)})  # 3 windows: 1 for validation
     with pytest.raises(InputError, match="at least 2"):
-        sweep.run_sweep(config, load_sequences(config), trials=1, study_name="tiny")
+        sweep.run_sweep(ResultsStore.for_config(config), config, load_sequences(config), trials=1, study_name="tiny")
     assert not (tmp_path / "results" / "sweeps" / "tiny.db").exists()
 
 
 def test_a_pruned_trial_stops_early_and_leaves_no_complete_run(workspace, tmp_path, monkeypatch):
-    config, dataset = workspace
+    config, dataset, store = workspace
     config = config.override(pretrain={"epochs": 3})
     monkeypatch.setattr(optuna.trial.Trial, "should_prune", lambda trial: trial.number == 1)  # the pruner's verdict
-    study = sweep.run_sweep(config, dataset, trials=2, study_name="p")
+    study = sweep.run_sweep(store, config, dataset, trials=2, study_name="p", on_trial=_write_table(store))
     done, pruned = study.trials
     assert done.state == optuna.trial.TrialState.COMPLETE and len(done.intermediate_values) == 3
     assert pruned.state == optuna.trial.TrialState.PRUNED and len(pruned.intermediate_values) == 1
-    assert (results.run_dir(done.user_attrs["run"]) / results.MARKER).is_file()
-    assert not (results.run_dir(pruned.user_attrs["run"]) / results.MARKER).exists()
-    sweep_folder = results.run_dir(pruned.user_attrs["run"]).parent
+    assert (store.run_dir(done.user_attrs["run"]) / results.MARKER).is_file()
+    assert not (store.run_dir(pruned.user_attrs["run"]) / results.MARKER).exists()
+    assert not (store.run_dir(done.user_attrs["run"]) / results.CHECKPOINT).exists(), "a trial keeps no checkpoint"
+    sweep_folder = store.run_dir(pruned.user_attrs["run"]).parent
     assert not [p.name for p in sweep_folder.iterdir() if results.STAGING in p.name], "a pruned trial leaves no staging folder"
     assert pd.read_csv(tmp_path / "results" / "sweeps" / "p.csv")["state"].tolist() == ["COMPLETE", "PRUNED"]
 
 
 def test_complete_sweep_runs_only_missing_trials(workspace):
-    config, ds = workspace
-    study = sweep.complete_sweep(config, ds)
+    config, ds, store = workspace
+    assert sweep.pending_trials(store, config, ds.key) == sweep.PROFILE_TRIALS["smoke"]
+    study = sweep.complete_sweep(store, config, ds)
     assert len(study.trials) == sweep.PROFILE_TRIALS["smoke"]
+    assert sweep.pending_trials(store, config, ds.key) == 0
     first = [t.params for t in study.trials]
-    again = sweep.complete_sweep(config, ds)
+    again = sweep.complete_sweep(store, config, ds)
     assert [t.params for t in again.trials] == first, "a complete sweep is a cache hit"
-    forced = sweep.complete_sweep(config, ds, force=True)
+    forced = sweep.complete_sweep(store, config, ds, force=True)
     assert len(forced.trials) == sweep.PROFILE_TRIALS["smoke"]

@@ -8,6 +8,7 @@ import csv
 from sglib.report import tables
 from sglib.core.atomic import write_json
 from sglib.core.config import MODE_TITLES, MODES
+from sglib.runs.store.results import ResultsStore
 
 
 def _fake_runs(tmp_path, monkeypatch):
@@ -25,7 +26,8 @@ def _fake_runs(tmp_path, monkeypatch):
 
 def test_f1_table_layout_and_reference_values(tmp_path, monkeypatch):
     runs = _fake_runs(tmp_path, monkeypatch)
-    out = tables.write_f1_table(runs, dataset_label="test data")
+    store = ResultsStore(tmp_path, tmp_path / "figures")
+    out = tables.write_f1_table(store, runs, dataset_label="test data")
     rows = list(csv.DictReader(open(tmp_path / "table_f1_seed0.csv")))
     ours = [r for r in rows if r["source"].startswith("sglib")]
     paper = [r for r in rows if r["source"].startswith("Published")]

@@ -14,7 +14,8 @@ import torch.nn.functional as F
 
 from sglib.core.config import MODES
 from sglib.runs.execution import experiments
-from sglib.runs.store import results
+from sglib.runs.store import provenance, results
+from sglib.runs.store.results import ResultsStore
 from sglib.data.datamodule import class_weights, eval_loader, train_loader
 from sglib.learn.modules import ActionPrediction, ContrastivePretraining, make_trainer
 
@@ -118,35 +119,37 @@ def test_checkpoint_round_trip_gives_identical_outputs(workspace, tmp_path, kind
 
 def test_runs_are_cached_and_deterministic(workspace):
     config, ds = workspace
-    runs = experiments.paper_runs(config, ds)
-    metrics = {m: results.load_metrics(r) for m, r in runs.items()}
-    stamp = (results.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns
-    assert experiments.paper_runs(config, ds) == runs
-    assert (results.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns == stamp, "a cache hit must not retrain"
-    forced = experiments.paper_runs(config, ds, force=True)
+    store = ResultsStore.for_config(config)
+    runs = experiments.paper_runs(store, config, ds)
+    metrics = {m: store.load_metrics(r) for m, r in runs.items()}
+    stamp = (store.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns
+    assert experiments.paper_runs(store, config, ds) == runs
+    assert (store.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns == stamp, "a cache hit must not retrain"
+    forced = experiments.paper_runs(store, config, ds, force=True)
     for mode, run in forced.items():
-        again = results.load_metrics(run)
+        again = store.load_metrics(run)
         if mode != "pretrain":
             assert again["f1"] == metrics[mode]["f1"]
         assert again["history"] == metrics[mode]["history"], f"{mode}: same seed must give the same losses"
     for name in ("config.json", "predictions.npz", "embeddings.npz", "attention.npz", "model.ckpt", "environment.json"):
-        assert (results.run_dir(runs["pf"]) / name).is_file()
-    env = json.loads((results.run_dir(runs["pf"]) / "environment.json").read_text())
+        assert (store.run_dir(runs["pf"]) / name).is_file()
+    env = json.loads((store.run_dir(runs["pf"]) / "environment.json").read_text())
     assert env["seed"] == config.seed and env["packages"]["torch"].startswith("2.13.0")
-    assert env["cpu"] == results.cpu_kind(), "a run records the CPU kind it was made on"
+    assert env["cpu"] == provenance.cpu_kind(), "a run records the CPU kind it was made on"
 
 
 def test_umap_maps_only_for_the_papers_runs(workspace):
     """The paper's downstream runs carry the 2-d UMAP map the UMAP figure draws; a study run
     under its own name and every pretraining keep the 20-d embeddings only."""
     config, ds = workspace
-    runs = experiments.paper_runs(config, ds)
-    study = experiments.downstream(config, ds, "baseline_no_aug", name="labels-1.00-baseline_no_aug")
+    store = ResultsStore.for_config(config)
+    runs = experiments.paper_runs(store, config, ds)
+    study = experiments.downstream(store, config, ds, "baseline_no_aug", name="labels-1.00-baseline_no_aug")
     for mode in MODES:
-        e = results.load_arrays(runs[mode], "embeddings.npz")
+        e = store.load_arrays(runs[mode], "embeddings.npz")
         assert e["train_umap"].shape == (len(e["train_index"]), 2) and e["val_umap"].shape == (len(e["val_index"]), 2)
     for run in (runs["pretrain"], study):
-        e = results.load_arrays(run, "embeddings.npz")
+        e = store.load_arrays(run, "embeddings.npz")
         assert "train_umap" not in e and "val_umap" not in e
         assert e["train_embedding"].shape == (len(e["train_index"]), config.model.embedding_size)
     assert experiments.has_umap_map("pf", "pf-seed2", config.override(seed=2))
@@ -155,11 +158,12 @@ def test_umap_maps_only_for_the_papers_runs(workspace):
 
 def test_interrupted_run_is_not_trusted(workspace):
     config, ds = workspace
-    name = experiments.pretrain(config, ds)
-    key = results.load_config(name)["key"]
-    assert results.is_complete(name, key)
-    (results.run_dir(name) / results.MARKER).unlink()
-    assert not results.is_complete(name, key)
+    store = ResultsStore.for_config(config)
+    name = experiments.pretrain(store, config, ds)
+    key = store.load_config(name)["key"]
+    assert store.is_complete(name, key)
+    (store.run_dir(name) / results.MARKER).unlink()
+    assert not store.is_complete(name, key)
 
 
 class _LoggedEveryStep(ActionPrediction):

@@ -6,22 +6,24 @@ import json
 import shutil
 
 from sglib import verify as verify_mod
-from sglib.core import paths
 from sglib.runs.execution import experiments
-from sglib.runs.store import results
+from sglib.runs.store import provenance, results
+from sglib.runs.store.results import ResultsStore
 from sglib.runs.store.status import status
+from sglib.runs.studies.plan import planned_configs
 
 
 def test_verify_identical_and_tampered(fixture_workspace, tmp_path):
     from sglib.report import tables
 
     config, ds = fixture_workspace()
-    runs = experiments.paper_runs(config, ds)
-    tables.write_f1_table(runs, dataset_label="real ROAD")  # what verify labels a road_root run
+    store = ResultsStore.for_config(config)
+    runs = experiments.paper_runs(store, config, ds)
+    tables.write_f1_table(store, runs, dataset_label="real ROAD")  # what verify labels a road_root run
     committed = tmp_path / "committed"
     for rel in verify_mod.compared_files(runs):
         (committed / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(paths.results_dir(config) / rel, committed / rel)
+        shutil.copy(store.root / rel, committed / rel)
     lines = []
     assert verify_mod.verify(config=config, committed=committed, log=lines.append) == 0, "\n".join(lines)
     assert sum(line.startswith("identical") for line in lines) == 5
@@ -30,25 +32,25 @@ def test_verify_identical_and_tampered(fixture_workspace, tmp_path):
     data[-30] ^= 0xFF
     pf.write_bytes(bytes(data))
     lines = []
-    assert not verify_mod.compare(paths.results_dir(config), committed, verify_mod.compared_files(runs), lines.append)
+    assert not verify_mod.compare(store.root, committed, verify_mod.compared_files(runs), lines.append)
     assert any(line.startswith("DIFFERENT") and "pf/predictions.npz" in line for line in lines)
 
     # status: all fresh, then a changed annotation file makes every run stale (data)
-    rows = {r["run"]: r for r in status(paths.results_dir(config), "smoke", config)}
+    rows = {r["run"]: r for r in status(store.root, planned_configs(config), "smoke")}
     assert all(rows[n]["state"] == "fresh" for n in runs.values()), rows
     ann = ds.ann.root / "road_trainval_v1.0.json"
     ann.write_text(ann.read_text() + " ")
-    rows = {r["run"]: r for r in status(paths.results_dir(config), "smoke", config)}
+    rows = {r["run"]: r for r in status(store.root, planned_configs(config), "smoke")}
     assert rows["pretrain"]["state"] == "stale" and rows["pretrain"]["reason"].startswith("data"), rows
-    (paths.results_dir(config) / runs["pretrain"] / results.MARKER).unlink()
-    shutil.rmtree(paths.results_dir(config) / runs["url"])
-    rows = {r["run"]: r for r in status(paths.results_dir(config), "smoke", config)}
+    (store.root / runs["pretrain"] / results.MARKER).unlink()
+    shutil.rmtree(store.root / runs["url"])
+    rows = {r["run"]: r for r in status(store.root, planned_configs(config), "smoke")}
     assert rows["url"]["state"] == "missing"
 
 
 def test_verify_names_the_cpu_of_the_committed_runs(tmp_path):
     env = tmp_path / "environment.json"
-    here = results.cpu_kind()
+    here = provenance.cpu_kind()
     assert here["torch_capability"] and here["model"]
     env.write_text(json.dumps({"cpu": here}))
     assert verify_mod.cpu_hint(env) is None

@@ -134,8 +134,8 @@ def _train(store: ResultsStore, job: Job, force: bool) -> tuple[str, float]:
     dataset = _dataset(job.config)
     if job.mode == "sweep":
         sweep.complete_sweep(store, job.config, dataset, force=force)
-    elif job.mode == "pretrain":
-        experiments.pretrain(store, job.config, dataset, force=force, name=job.name)
+    elif job.mode == "pretrain":  # planned with its checkpoint gone (jobs_to_train): a cache hit would not bring it back
+        experiments.pretrain(store, job.config, dataset, force=force or store.checkpoint(job.name) is None, name=job.name)
     else:
         experiments.downstream(store, job.config, dataset, job.mode, pretrained=job.pretrained, force=force, name=job.name)
     return job.name, time.perf_counter() - started

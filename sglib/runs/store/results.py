@@ -165,13 +165,13 @@ class ResultsStore:
         """Keep what the run's kind keeps (:meth:`keep_checkpoint`), write the environment and
         the marker, then swap the staging folder in by rename (old run -> trash name, staging
         -> final, trash deleted); returns the run folder."""
-        final = self.root / folder.name.split(STAGING)[0]
-        self.keep_checkpoint(folder, final.name)
+        final = folder.with_name(folder.name.split(STAGING)[0])  # beside its staging folder: a name may hold folders (sweeps/<study>/trial-NNN)
+        self.keep_checkpoint(folder, final.relative_to(self.root).as_posix())
         write_json(folder / "environment.json", environment(seed))
         write_json(folder / MARKER, metrics)
         if final == folder:
             return folder
-        trash = self.root / f"{final.name}{TRASH}{self.token}"
+        trash = final.with_name(f"{final.name}{TRASH}{self.token}")
         shutil.rmtree(trash, ignore_errors=True)
         if final.exists():
             os.rename(final, trash)

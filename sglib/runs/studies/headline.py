@@ -60,7 +60,7 @@ def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cell
             "runs": list(runs[mode]),
             "rows": {s: np.array([_scores_row(scores[s]) for scores in per_seed]) for s in SUBSETS},
             "n": {s: per_seed[0][s]["n"] for s in SUBSETS},
-            "stability": np.array([stability(run) for run in runs[mode]]),
+            "stability": np.array([stability(store, run) for run in runs[mode]]),
         }
 
     def weighted(y, pred):
