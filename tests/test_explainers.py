@@ -3,6 +3,7 @@ and on a real (untrained) encoder for the batching invariants."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict
 from types import SimpleNamespace
 
@@ -195,7 +196,16 @@ def test_gnnexplainer_is_seeded_and_covers_every_agent():
 
 @pytest.fixture()
 def dataset(fixture_workspace):
-    return fixture_workspace()[1]
+    return fixture_workspace(data={"stride": 1})[1]  # 10 windows: every other one makes 2 chunks of 3
+
+
+def by_chunk(method, model, dataset, indices, chunk, **options) -> np.ndarray:
+    """The agent-node scores of ``explain`` on each chunk's batch alone (seeded by chunk number)."""
+    parts = []
+    for number, start in enumerate(range(0, len(indices), chunk)):
+        batch = dataset.collate(indices[start : start + chunk])
+        parts.append(explainers.explain(method, model, batch, seed=number, **options)[~batch.is_ego].numpy())
+    return np.concatenate(parts)
 
 
 def test_explain_windows_lines_up_with_the_node_keys(dataset):
@@ -203,13 +213,24 @@ def test_explain_windows_lines_up_with_the_node_keys(dataset):
     model = real_model(dataset.num_features)
     keys = groundtruth.node_keys(dataset, indices)
     batch = dataset.collate(indices)
+    _, probs = explainers.pred_and_probs(model, batch)
     for method in ("sagpool", "nearest", "random", "integrated_gradients"):
-        result = explainers.explain_windows(method, model, dataset, indices, chunk=3, n_steps=4) if method == "integrated_gradients" \
-            else explainers.explain_windows(method, model, dataset, indices, chunk=3)
+        options = {"n_steps": 4} if method == "integrated_gradients" else {}
+        began = time.perf_counter()
+        result = explainers.explain_windows(method, model, dataset, indices, chunk=3, **options)
+        elapsed = time.perf_counter() - began
         assert len(result.score) == int((~batch.is_ego).sum()) == len(keys["box_id"])
         assert np.array_equal(result.window, keys["window"]) and np.array_equal(result.frame, keys["frame"])
-        assert np.array_equal(result.box_row, keys["box_row"]) and np.isfinite(result.score).all()
-        assert result.seconds >= 0 and len(result.index) == len(indices)
+        assert np.array_equal(result.box_row, keys["box_row"]) and np.array_equal(result.index, indices)
+        # each node's score is its own: the score explain() gives it on its chunk alone, in key order
+        alone = by_chunk(method, None if method in explainers.MODEL_FREE else model, dataset, indices, 3, **options)
+        np.testing.assert_allclose(result.score, alone, rtol=1e-5, atol=1e-7, err_msg=method)
+        if method in explainers.MODEL_FREE:
+            assert (result.pred == -1).all() and result.probs.shape == (len(indices), 0)
+        else:  # the predictions of every window, in window order
+            np.testing.assert_allclose(result.probs, probs.numpy(), rtol=1e-5, atol=1e-7)
+            assert np.array_equal(result.pred, probs.argmax(1).numpy())
+        assert 0 < result.seconds <= elapsed  # the explainer calls were timed, within the call's wall time
     whole = explainers.explain_windows("sagpool", model, dataset, indices, threads=2)
     assert torch.get_num_threads() == 1  # restored
     chunked = explainers.explain_windows("sagpool", model, dataset, indices, chunk=3)
@@ -225,9 +246,24 @@ def test_top_agents_per_window_and_subset_predictions():
     batch, cause = feature_scenes(6, windows=10)
     score = cause.float() + 0.01 * torch.arange(batch.num_nodes)
     chosen = occlusion.top_agents(batch, explainers._agents_only(batch, score), 2, per_window=True)
-    window = batch.batch // batch.seq_len
-    assert not bool(chosen[batch.is_ego].any())
-    agents_per_window = torch.bincount(window[~batch.is_ego], minlength=10)
-    assert torch.equal(torch.bincount(window[chosen], minlength=10), agents_per_window.clamp(max=2))
-    out = explainers.subset_predictions(FeatureModel(), batch, score, 2)
-    assert {k: v.shape for k, v in out.items()} == {"full": (10, 2), "complement": (10, 2), "explanation": (10, 2), "size": (10,)}
+    window, agent = batch.batch // batch.seq_len, ~batch.is_ego
+    top = torch.zeros_like(chosen)  # each window's two highest-scored agents, one window at a time
+    for s in range(10):
+        nodes = (agent & (window == s)).nonzero().view(-1)
+        top[nodes[score[nodes].argsort(descending=True)[:2]]] = True
+    assert torch.equal(chosen, top)
+    # FeatureModel by hand: P(class 1) = sigmoid(sum over the window's kept agents of x_cause - 0.2 x other features)
+    node = batch.x[:, CAUSE].double() - 0.2 * batch.x[:, 1:EGO].double().sum(1)
+
+    def probs(kept):
+        p1 = torch.sigmoid(torch.zeros(10, dtype=torch.float64).index_add(0, window, node * kept))
+        return torch.stack([1 - p1, p1], 1).numpy()
+
+    expected = {"full": probs(agent), "complement": probs(agent & ~chosen), "explanation": probs(chosen)}
+    for how in ("remove", "mask"):
+        out = explainers.subset_predictions(FeatureModel(), batch, score, 2, how=how)
+        assert set(out) == {*expected, "size"}
+        for name, value in expected.items():
+            np.testing.assert_allclose(out[name], value, rtol=0, atol=1e-6, err_msg=f"{how}: {name}")
+        assert np.array_equal(out["size"], torch.bincount(window[agent], minlength=10).clamp(max=2).numpy())
+    assert (expected["complement"][:, 1] < expected["full"][:, 1]).all()  # the top agents are causes: removing them counts

@@ -23,6 +23,7 @@ from sglib.models import (
     RGAT,
     RGCN,
     MultiRelationalGINConv,
+    NoPool,
     ProjectionHead,
     SAGPool,
     SceneGraphEncoder,
@@ -360,20 +361,49 @@ def test_state_dict_round_trip():
     assert torch.equal(a.temporal_weights, c.temporal_weights)
 
 
+#: the layer each option of SceneGraphEncoder names
+LAYERS = {"mrgin": MultiRelationalGINConv, "rgcn": RGCN, "rgat": RGAT, "sag": SAGPool, "none": NoPool,
+          "lstm_attn": LSTMAttention, "mean": LSTMMean, "last": LSTMLast}
+
+
 @pytest.mark.parametrize("temporal", TEMPORALS)
 @pytest.mark.parametrize("pooling", POOLINGS)
 @pytest.mark.parametrize("conv", CONVS)
 def test_all_options_forward_backward(conv, pooling, temporal):
+    """Each option builds the layer it names, and backward gives the loss's true gradient, in
+    every parameter: along a random direction it matches central finite differences (float64,
+    the same dropout masks at every evaluation)."""
     torch.manual_seed(8)
-    enc = SceneGraphEncoder(F_IN, conv=conv, pooling=pooling, temporal=temporal, dropout=0.2)
-    head = ProjectionHead()
-    z1 = head(enc(make_batch(seed=1)).context)
-    z2 = head(enc(make_batch(seed=2)).context)
-    loss = info_nce(z1, z2)
-    loss.backward()
-    assert torch.isfinite(loss)
-    for name, p in list(enc.named_parameters()) + list(head.named_parameters()):
-        assert p.grad is not None and torch.isfinite(p.grad).all(), name
+    enc = SceneGraphEncoder(F_IN, conv=conv, pooling=pooling, temporal=temporal, dropout=0.2).double()
+    head = ProjectionHead().double()
+    assert {type(c) for c in enc.convs} == {LAYERS[conv]} and type(enc.pool) is LAYERS[pooling]
+    assert type(enc.temporal) is LAYERS[temporal]
+    named = list(enc.named_parameters()) + list(head.named_parameters())
+    with torch.no_grad():  # off the zero biases, whose ReLU kinks (ego-only graphs) finite differences straddle
+        for _, p in named:
+            p.add_(0.01 * torch.randn_like(p))
+    batches = [make_batch(seed=seed) for seed in (1, 2)]
+    batches = [b.replace(x=b.x.double()) for b in batches]
+
+    def loss():
+        torch.manual_seed(9)
+        return info_nce(*(head(enc(b).context) for b in batches))
+
+    loss().backward()
+    for name, p in named:  # every parameter takes part
+        assert p.grad is not None and torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0, name
+    direction = [torch.randn_like(p) for _, p in named]
+    slope = sum(float((p.grad * d).sum()) for (_, p), d in zip(named, direction))
+
+    def moved(step):
+        with torch.no_grad():
+            for (_, p), d in zip(named, direction):
+                p.add_(step * d)
+            return float(loss())
+
+    eps = 1e-8  # small: a step that crosses a ReLU kink would skew the difference
+    up, down = moved(eps), moved(-2 * eps)
+    assert (up - down) / (2 * eps) == pytest.approx(slope, rel=1e-5, abs=1e-6)
 
 
 def test_unknown_options_raise():
