@@ -274,8 +274,8 @@ def _cmd_status(args: argparse.Namespace) -> int:
     if args.costs:
         from sglib import reproduce
 
-        notebooks = [reproduce.notebook_number(p) for p in reproduce.select(args.only)] if args.only else None
-        return _print_costs(store, config, args.json, notebooks, args.workers)
+        studies = reproduce.studies_of([reproduce.notebook_number(p) for p in reproduce.select(args.only)]) if args.only else None
+        return _print_costs(store, config, args.json, studies, args.workers)
     rows = status(store.root, planned_configs(config), args.profile)
     if args.json:
         print(json.dumps({"results": str(store.root), "runs": rows}, indent=2))
@@ -285,14 +285,14 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_costs(store, config, as_json: bool, notebooks: list[str] | None, workers: int | None) -> int:
+def _print_costs(store, config, as_json: bool, studies: list[str] | None, workers: int | None) -> int:
     """Recorded training seconds per study of the runs in ``store``, and the least wall time
     their training takes on the pool's workers (sglib.runs.studies.costs)."""
     from sglib.runs.studies.costs import least_training_seconds, recorded_runs, study_costs
     from sglib.runs.execution.runner import default_workers
 
     workers = workers or default_workers()
-    runs = recorded_runs(store, config, notebooks)
+    runs = recorded_runs(store, config, studies)
     rows = study_costs(runs)
     total = round(sum(r["seconds"] for r in rows), 1)
     least = least_training_seconds(runs, workers)

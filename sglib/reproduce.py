@@ -1,7 +1,7 @@
 """``sglib reproduce``: papermill runs the numbered notebooks (docs/design.md).
 
 First every run the chosen notebooks use and that is missing or stale (every run with
-``force``) is trained on one pool (:func:`sglib.runs.studies.plan.train_notebook_runs`); the
+``force``) is trained on one pool (:func:`sglib.runs.studies.plan.train_studies`); the
 notebooks then find their runs cached and tabulate and plot, two at a time (one lane per
 worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for it, except those
 that read saved runs only, which run beside it. Each
@@ -65,6 +65,25 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
         raise InputError(f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} (declared: {', '.join(sorted(declared))})")
 
 
+#: The studies (:data:`sglib.runs.studies.plan.PLANNERS`) whose runs each notebook (by number)
+#: trains or reads; notebooks 06-10 and 15 read the main runs, which notebook 05's seeds include.
+NOTEBOOK_STUDIES = {
+    "04": ("pretrain",),
+    "05": ("seeds",),
+    "06": ("seeds",),
+    "07": ("seeds",),
+    "08": ("seeds",),
+    "09": ("seeds",),
+    "10": ("seeds",),
+    "11": ("ablations",),
+    "12": ("label_efficiency",),
+    "13": ("seeds", "video_split"),
+    "14": ("sweep",),
+    "15": ("seeds",),
+    "16": ("ssl_map",),
+}
+
+
 #: The notebook that builds the dataset the others read: it starts first.
 BUILDS_DATASET = ("01",)
 #: Notebooks that read saved runs only, never the dataset: they run beside notebook 01 (its
@@ -76,6 +95,11 @@ READS_RUNS_ONLY = ("06", "07", "11", "12", "16")
 #: every validation window: about 70 s and 35 s, against 3-22 s for the rest), started first
 #: so that the lanes finish together.
 STARTS_FIRST = ("15", "09")
+
+
+def studies_of(numbers: list[str]) -> list[str]:
+    """The studies the notebooks ``numbers`` need (:data:`NOTEBOOK_STUDIES`), each once."""
+    return list(dict.fromkeys(s for n in numbers for s in NOTEBOOK_STUDIES.get(n, ())))
 
 
 def notebook_number(notebook: Path) -> str:
@@ -160,7 +184,7 @@ def run(
     out_dir.mkdir(parents=True, exist_ok=True)
     total = time.perf_counter()
     config, store = session.setup(profile, road_root)
-    trained = plan.train_notebook_runs(store, config, [notebook_number(p) for p in chosen], force=force)
+    trained = plan.train_studies(store, config, studies_of([notebook_number(p) for p in chosen]), force=force)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
     seconds: dict[Path, float] = {}

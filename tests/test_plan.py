@@ -3,7 +3,11 @@ retrains (sglib.runs.execution.runner), and mini-ROAD's recipe keys (sglib.data.
 
 from __future__ import annotations
 
+import pytest
+
+from sglib import reproduce
 from sglib.core.config import profile_config
+from sglib.core.errors import InputError
 from sglib.data import dataset
 from sglib.runs.studies import plan, designs
 from sglib.runs.execution import runner
@@ -27,11 +31,14 @@ def test_planned_jobs_name_each_run_once():
         runs = designs.PlannedRuns()
         planner(config, runs)
         assert set(runs.jobs) <= set(by_name)
-    only_05 = {j.name for j in plan.planned_jobs(config, ["05"])}
+    only_05 = {j.name for j in plan.planned_jobs(config, ["seeds"])}
     assert only_05 == {f"{m}{s}" for m in ("pretrain", "baseline_no_aug", "baseline_aug", "url", "pf")
                        for s in ("", "-seed1", "-seed2")}
     on_road = plan.planned_jobs(profile_config("paper", data={"road_root": "/somewhere"}))
     assert not any(j.name.startswith("sslmap-") for j in on_road)
+    assert reproduce.studies_of(["05", "13", "06"]) == ["seeds", "video_split"]  # the notebooks' studies, each once
+    with pytest.raises(InputError, match="unknown study sed"):
+        plan.planned_jobs(config, ["sed"])
 
 
 def test_priorities_put_the_longest_chain_first():

@@ -33,13 +33,13 @@ def _recorded_seconds(job, store: ResultsStore) -> float | None:
         return None
 
 
-def recorded_runs(store: ResultsStore, config: Config, notebooks: list[str] | None = None) -> RecordedRuns:
-    """Per study of the notebooks (numbers; None: all) of ``config``, in planning order: its
+def recorded_runs(store: ResultsStore, config: Config, studies: list[str] | None = None) -> RecordedRuns:
+    """Per study of ``studies`` (None: all) of ``config``, in planning order: its
     runs, each under the first study that plans it, with the seconds its saved run in the
     ``store`` recorded (None when not saved). Planned and read once."""
     counted: set[str] = set()
     runs = {}
-    for study in plan.planned_studies(config, notebooks):
+    for study in plan.planned_studies(config, studies):
         runner = PlannedRuns()
         plan.PLANNERS[study](config, runner)
         jobs = [job for name, job in runner.jobs.items() if name not in counted]
