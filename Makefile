@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test unit nbval reproduce verify status bench clean site site-check site-smoke
+.PHONY: venv test unit nbval reproduce verify noise-floor status bench clean site site-check site-smoke
 
 venv: $(STAMP)
 
@@ -36,9 +36,15 @@ test: unit nbval
 reproduce: venv
 	$(VENV)/bin/sglib reproduce --profile paper $(if $(FORCE),--force)
 
-# Retrain the five paper runs in a temporary folder; compare predictions and F1 table byte for byte.
+# Retrain the five paper runs in a temporary folder; compare each run's F1 with the committed
+# one (within the committed seed spread; `sglib verify --exact`: byte for byte).
 verify: venv
 	$(VENV)/bin/sglib verify --profile paper
+
+# The same retrain on torch's default (non-vectorised) kernels: its F1 deltas are the noise
+# floor of the decision rule (docs/statistics.md).
+noise-floor: venv
+	ATEN_CPU_CAPABILITY=default $(VENV)/bin/sglib verify --profile paper --json benchmarks/noise_floor.json
 
 status: venv
 	$(VENV)/bin/sglib status

@@ -323,13 +323,17 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     """Retrain the paper's five runs into a temporary folder and compare with the committed ones."""
     from sglib.verify import verify
 
-    return verify(committed=Path(args.committed) if args.committed else None, config=_config_from_args(args))
+    return verify(committed=Path(args.committed) if args.committed else None, config=_config_from_args(args),
+                  exact=args.exact, json_path=Path(args.json) if args.json else None)
 
 
 def _add_verify_command(commands) -> None:
-    parser = commands.add_parser("verify", help="retrain the five paper runs and compare predictions and F1 table byte for byte",
+    parser = commands.add_parser("verify", help="retrain the five paper runs and compare their F1 and predictions with the committed ones",
                                  parents=[_shared_options("profile", "road-root")])
     parser.add_argument("--committed", metavar="DIR", help="folder to compare with (default: paper_results/)")
+    parser.add_argument("--exact", action="store_true",
+                        help="byte identity of every compared file (predictions.npz, F1 table) decides the exit status")
+    parser.add_argument("--json", metavar="PATH", help="also write the per-run rows and both CPU kinds to PATH")
     parser.set_defaults(func=_cmd_verify)
 
 

@@ -62,17 +62,19 @@ def test_cell_differences_hand_made():
     last = np.array([1, 1, 1, 1, 0, 0, 0, 1])
     pf = {"index": np.arange(8), "y_true": y, "y_pred": y.copy()}  # perfect
     base = {"index": np.arange(8), "y_true": y, "y_pred": np.array([1, 1, 1, 1, 0, 0, 0, 1])}  # carries `last` forward
-    d = ssl_map.cell_differences([pf], [base], last, 2, n_boot=200)
+    d = ssl_map.cell_differences([pf], [base], last, 2)
     expected_all = 1.0 - f1_scores(y, base["y_pred"], 2)["weighted_f1"]
     assert d["all"]["difference"] == pytest.approx(expected_all) and d["all"]["n"] == 8
     assert d["transition"]["n"] == 3
     assert d["transition"]["difference"] == pytest.approx(1.0)  # the baseline misses every transition
-    lo, hi = d["all"]["ci"]
-    assert lo <= d["all"]["difference"] <= hi
-    assert d["transition"]["ci"] == (pytest.approx(1.0), pytest.approx(1.0))
-    # pooled over two seeds: the mean of the per-seed differences
-    d2 = ssl_map.cell_differences([pf, pf], [base, pf], last, 2, n_boot=50)
+    assert np.isnan(d["all"]["ci"]).all()  # one seed: no interval over seeds
+    # two seeds: the per-seed differences, their mean and the t-interval over them
+    d2 = ssl_map.cell_differences([pf, pf], [base, pf], last, 2)
+    assert d2["all"]["differences"] == pytest.approx([expected_all, 0.0])
     assert d2["all"]["difference"] == pytest.approx(expected_all / 2)
+    half = expected_all / 2 * 12.706204736174707  # t_{0.975, 1} x the standard error of two values a apart (a / 2)
+    assert d2["all"]["ci"] == (pytest.approx(expected_all / 2 - half), pytest.approx(expected_all / 2 + half))
+    assert d2["all"]["probability_of_improvement"] == pytest.approx(0.75)  # PF 1.0 twice against (w < 1, 1.0): wins 2 pairs, ties 2
     with pytest.raises(ValueError):
         ssl_map.cell_differences([pf], [{**base, "index": np.arange(1, 9)}], last, 2)
 
@@ -97,9 +99,9 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
     assert main["diff_all"] == pytest.approx(main["pf_all"] - main["baseline_all"])
     assert not store.load_config("sslmap-level0-plain-pf")["downstream"]["class_weighted_sampling"]
     assert not (folder / "sslmap-level0-plain-pf" / results.CHECKPOINT).exists()  # a study run keeps no checkpoint
-    again = ssl_map.differences(store, config, study["cells"])  # from the saved predictions alone, no training
-    assert [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again] == [
-        (r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]]
+    again = ssl_map.differences(store, study["cells"])  # from the saved predictions alone, no training
+    np.testing.assert_equal([(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again],
+                            [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]])  # NaN equals NaN
     markdown = tables.write_ssl_map_table(store, study["rows"])
     assert markdown.count("\n| 0 |") == 3
     with open(folder / "table_ssl_map.csv") as handle:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from sglib.runs.execution import experiments
+from sglib.analysis.evidence import finding
 from sglib.runs.studies import headline, designs
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
@@ -154,8 +155,12 @@ def test_headline_tables_over_seeds(workspace):
     assert pf["n"]["transition"] + pf["n"]["steady"] <= summary["validation_windows"]
     assert set(summary["paired"]) == {"baseline_no_aug", "baseline_aug", "url"}
     assert set(summary["references"]) == {"majority", "continue", "boosted_tree"}
-    markdown = tables.write_headline_tables(store, summary, "test data")
-    assert "PF - Baseline (No Aug.): all windows" in markdown and "oracle reference" in markdown
+    weighted = {m: summary["methods"][m]["rows"]["all"][:, -1] for m in ("pf", "url")}
+    pf_url = summary["paired"]["url"]["all"]  # seed by seed: the per-seed differences of the weighted F1
+    assert pf_url["differences"] == pytest.approx((weighted["pf"] - weighted["url"]).tolist()) and pf_url["n"] == 2
+    markdown = tables.write_headline_tables(store, summary, "test data", floor=0.01)
+    assert "PF - Baseline (No Aug.), all windows" in markdown and "oracle reference" in markdown
+    assert finding("PF", "URL", pf_url, 0.01, where="on all windows") in markdown  # the decision rule's sentence, not typed
     rows = _csv(folder, "table_f1")
     assert [r["method"] for r in rows][:4] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"] and len(rows) == 7
     assert {"Weighted Avg. seed1", "stability (last 5 epochs)"} <= set(rows[0])
@@ -187,6 +192,6 @@ def test_video_split_keeps_each_video_on_one_side(workspace):
 
 def test_study_sizes_per_profile():
     paper = designs.study_sizes(profile_config("paper"))
-    assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 3
+    assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 5
     assert {f: len(v) for f, v in paper["ablations"].items()} == {"conv": 2, "pooling": 1, "temporal": 2, "augment": 3}
     assert designs.study_sizes(profile_config("smoke"))["seeds"] == 2

@@ -6,14 +6,20 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 from pathlib import Path
 
 import numpy as np
 
-from sglib.runs.store.results import ResultsStore
+from sglib.core import paths
 from sglib.core.atomic import write_json, write_text
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
 from sglib.core.stats import CONFIDENCE, ci_table
+from sglib.runs.store.results import ResultsStore
+
+
+#: What a table or figure of one seed per cell says of itself (docs/statistics.md).
+ONE_SEED = "one seed per cell: not evidence"
 
 
 #: Published values of Kochakarn et al. (ICRA 2023), Table "Per-class and weighted F1
@@ -121,7 +127,7 @@ def write_seed_table(store: ResultsStore, table) -> str:
         writer.writerow([*key_values, len(per_seed), *(v for j, (m, s) in enumerate(zip(mean, std))
                                                        for v in (_num(m), _num(s), *map(_num, padded[:, j])))])
         lines.append("| " + " | ".join((*map(str, key_values), *(_fmt(m, s) for m, s in zip(mean, std)))) + " |")
-    lines += ["", f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else 'one seed per cell'}.", *notes]
+    lines += ["", f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else f'{ONE_SEED}'}.", *notes]
     markdown = "\n".join(lines) + "\n"
     folder = store.root
     write_text(folder / f"{stem}.csv", out.getvalue())
@@ -136,17 +142,30 @@ REFERENCE_TITLES = {"majority": "majority class (reference)",
 SUBSET_TITLES = {"all": "all windows", "transition": "transition windows", "steady": "steady windows"}
 
 
-def _difference(d: dict) -> str:
-    lo, hi = d["ci"]
-    return f"{d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+#: What ``make noise-floor`` records: the paper's runs retrained on another kernel dispatch
+#: against the committed ones (``sglib verify --json``), the noise floor of the decision rule.
+NOISE_FLOOR_FILE = paths.REPO_ROOT / "benchmarks" / "noise_floor.json"
 
 
-def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str) -> str:
+def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
+    """The decision rule's noise floor (:func:`sglib.analysis.evidence.noise_floor`) from the
+    weighted-F1 deltas in ``path``; its minimum while none is recorded."""
+    from sglib.analysis.evidence import noise_floor
+
+    try:
+        runs = json.loads(path.read_text())["runs"]
+    except (OSError, ValueError, KeyError):
+        return noise_floor([])
+    return noise_floor([r["difference"] for r in runs])
+
+
+def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floor: float | None = None) -> str:
     """The headline table (:func:`sglib.runs.studies.headline.headline`) as paper_results/table_f1.{csv,md,tex}
     (per-class and weighted F1, mean ± std over seeds, with each seed's values in the CSV,
     the stability column and the reference predictors, PF against each method under it, the
     paper's values after it) and table_f1_transitions.{csv,md}; returns the markdown."""
     from sglib.runs.studies.headline import STABILITY_EPOCHS  # here, not at the top: they import torch (0.14 -> 2 s to import this module)
+    from sglib.analysis.evidence import findings_markdown
     from sglib.runs.studies.designs import SeedTable
 
     methods, seeds = h["methods"], h["seeds"]
@@ -154,12 +173,17 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str) -> s
     rows = [((MODE_TITLES[m],), np.column_stack([methods[m]["rows"]["all"], methods[m]["stability"]])) for m in MODES if m in methods]
     rows += [((REFERENCE_TITLES[name],), np.column_stack([r["all"], [np.nan]])) for name, r in h["references"].items()]
     n = methods["pf"]["n"] if "pf" in methods else next(iter(methods.values()))["n"]
+    floor = measured_noise_floor() if floor is None else floor
     notes = [f"Last epoch of every run (no model selection on validation); {h['validation_windows']} validation windows, "
              f"{n['transition']} of them transitions. Stability: max - min of the validation weighted F1 over a run's last "
              f"{STABILITY_EPOCHS} epochs, mean over seeds. References: one fit on the same split.",
-             "", f"PF minus each method, weighted F1, 95% paired bootstrap over validation windows within each seed, pooled over {seeds} seeds:", ""]
-    notes += [f"- PF - {MODE_TITLES[m]}: " + "; ".join(f"{SUBSET_TITLES[s]} {_difference(d)}" for s, d in paired.items())
-              for m, paired in h["paired"].items()]
+             "", f"PF minus each method, weighted F1, seed by seed: each seed's difference, the mean [95% t-interval over "
+             f"{seeds} seeds] and P(PF > method) over seed pairs (docs/statistics.md):", ""]
+    notes += [f"- PF - {MODE_TITLES[m]}, {SUBSET_TITLES[s]}: {_per_seed(d)}; {_seed_interval(d)}; "
+              f"P(improvement) {d['probability_of_improvement']:.2f}" for m, paired in h["paired"].items() for s, d in paired.items()]
+    notes += ["", "What the decision rule finds:", "",
+              findings_markdown([{"name_a": "PF", "name_b": MODE_TITLES[m], "comparison": d, "floor": floor,
+                                  "where": f"on {SUBSET_TITLES[s]}"} for m, paired in h["paired"].items() for s, d in paired.items()])]
     title = f"sglib on {dataset_label} (validation split), mean ± std over {seeds} seeds"
     markdown = write_seed_table(store, SeedTable("table_f1", title, ("method",), (*COLUMNS, stability), rows, tuple(notes)))
     paper = list(PAPER_F1.items())
@@ -199,29 +223,50 @@ def write_proximity_confusion(store: ResultsStore, counts, frames: int):
     return table.assign(**{"share kept": np.diag(shares)})
 
 
-def _ssl_interval(row: dict, subset: str) -> str:
-    value, (lo, hi) = row[f"diff_{subset}"], row[f"diff_{subset}_ci"]
-    return "n/a" if value != value else f"{value:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+def _seed_interval(d: dict) -> str:
+    """``+0.012 [-0.004, +0.028]``: a seed comparison's mean difference and t-interval (n/a when undefined)."""
+    value, (lo, hi) = d["difference"], d["ci"]
+    if value != value:
+        return "n/a"
+    return f"{value:+.3f} [{lo:+.3f}, {hi:+.3f}]" if lo == lo else f"{value:+.3f} [no interval]"
 
 
-def write_ssl_map_table(store: ResultsStore, rows: list[dict], stem: str = "table_ssl_map") -> str:
+def _per_seed(d: dict) -> str:
+    return ", ".join(f"{x:+.3f}" for x in d["differences"])
+
+
+def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | None = None, stem: str = "table_ssl_map") -> str:
     """Where SSL helps (:func:`sglib.runs.studies.ssl_map.differences`) as <stem>.csv (values
-    with interval bounds) and .md; returns the markdown."""
+    with interval bounds and each seed's difference) and .md, with the decision rule's
+    findings (:func:`sglib.analysis.evidence.findings_markdown`; noise floor ``floor``, default
+    :func:`measured_noise_floor`); returns the markdown."""
+    from sglib.analysis.evidence import findings_markdown
+
+    floor = measured_noise_floor() if floor is None else floor
     plain = ("level", "fraction", "sampling", "seeds", "n_all", "n_transition", "pf_all", "baseline_all",
-             "pf_transition", "baseline_transition")
-    csv_text = ci_table(rows, plain, ("diff_all", "diff_transition"))
-    lines = ["**Where SSL helps: PF minus Baseline (No Aug.) weighted F1 [95 % paired bootstrap]**", "",
-             "| level | label fraction | sampling | seeds | PF / baseline, all windows | PF - baseline, all windows | transition windows (n) |",
-             "|---|---|---|---|---|---|---|"]
+             "pf_transition", "baseline_transition", "p_improvement_all", "p_improvement_transition")
+    csv_rows = [{**r, "seeds_diff_all": " ".join(f"{x:.4f}" for x in r["diff_all_per_seed"])} for r in rows]
+    csv_text = ci_table(csv_rows, (*plain, "seeds_diff_all"), ("diff_all", "diff_transition"))
+    lines = ["**Where SSL helps: PF minus Baseline (No Aug.) weighted F1, seed by seed [95 % t-interval over seeds]**", "",
+             "| level | label fraction | sampling | seeds | PF / baseline, all windows | PF - baseline, all windows | per seed | "
+             "P(PF > baseline) | transition windows (n) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        d = r["comparison_all"]
         lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {r['pf_all']:.3f} / {r['baseline_all']:.3f} | "
-                     f"{_ssl_interval(r, 'all')} | {_ssl_interval(r, 'transition')} ({r['n_transition']}) |")
-    lines += ["", "Validation split; intervals resample validation windows within each seed and average over seeds."]
+                     f"{_seed_interval(d)} | {_per_seed(d)} | {d['probability_of_improvement']:.2f} | "
+                     f"{_seed_interval(r['comparison_transition'])} ({r['n_transition']}) |")
+    findings = [{"name_a": "PF", "name_b": "Baseline (No Aug.)", "comparison": r["comparison_all"], "floor": floor,
+                 "where": f"on all windows at level {r['level']}, label fraction {r['fraction']:g}, {r['sampling']} sampling"}
+                for r in rows]
+    lines += ["", "Validation split; each seed trains both methods on the same split, the interval is over the per-seed "
+              "differences (docs/statistics.md).", "", "What the decision rule finds:", "",
+              findings_markdown(findings)]
     markdown = "\n".join(lines) + "\n"
     folder = store.root
     write_text(folder / f"{stem}.csv", csv_text)
     write_text(folder / f"{stem}.md", markdown)
     return markdown
+
 
 def write_explanation_tables(store: ResultsStore, report: dict) -> None:
     """The CSV tables of an explanation report in the store's explanations/: fidelity.csv and

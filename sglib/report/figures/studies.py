@@ -9,11 +9,17 @@ import numpy as np
 from sglib.runs.store.results import ResultsStore
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, SINGLE_COLUMN
+from sglib.report.tables import ONE_SEED
 
 
 def _mean_err(values: np.ndarray) -> tuple[float, float]:
     """Mean and sample std (0 for one seed, so no error bar is drawn)."""
     return float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else 0.0
+
+
+def _seeds_note(title: str, cells) -> str:
+    """``title``, marked when every cell has one seed (docs/statistics.md: not evidence)."""
+    return f"{title}\n({ONE_SEED})" if all(len(c.runs) == 1 for c in cells) else title
 
 
 def label_efficiency(store: ResultsStore, cells):
@@ -34,7 +40,7 @@ def label_efficiency(store: ResultsStore, cells):
     ax.minorticks_off()
     ax.set_xlabel("share of training labels (log scale)")
     ax.set_ylabel("weighted F1 (validation)")
-    ax.set_title("Label efficiency")
+    ax.set_title(_seeds_note("Label efficiency", cells))
     ax.legend(frameon=False)
     fig.tight_layout()
     return fig
@@ -83,7 +89,7 @@ def ablation_bars(store: ResultsStore, cells, pf_seed_runs=()):
         ax.set_xticks(x, d["settings"], rotation=30, ha="right")
         ax.set_title(f"{factor}\n(default F1 {d['base']:.3f})")
     axes[0, 0].set_ylabel("Δ weighted F1 vs default")
-    fig.suptitle("PF ablations: difference from the default (grey: default ± seed std)")
+    fig.suptitle(_seeds_note("PF ablations: difference from the default (grey: default ± seed std)", cells))
     fig.tight_layout()
     return fig
 
@@ -108,6 +114,6 @@ def seed_spread(store: ResultsStore, cells, title: str = "Weighted F1 over seeds
         handles = [plt.Line2D([], [], marker="s", ls="", color="black", mfc="white" if k else "black", label=f"split: {s}")
                    for k, s in enumerate(splits)]
         ax.legend(handles=handles, frameon=False)
-    ax.set_title(title)
+    ax.set_title(_seeds_note(title, cells))
     fig.tight_layout()
     return fig

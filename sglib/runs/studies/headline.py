@@ -5,27 +5,25 @@ method and seed the per-class and weighted F1 of the last epoch (no model select
 validation), the stability of each run (the spread, max - min, of its validation weighted F1
 over its last :data:`STABILITY_EPOCHS` epochs), F1 on *transition* and *steady* windows
 (:mod:`sglib.analysis.transitions`), the reference predictors on the same split
-(:mod:`sglib.analysis.reference`), and PF against each other method as a paired bootstrap
-over validation windows within each seed, pooled over seeds
-(:func:`sglib.core.stats.pooled_paired_difference`).
+(:mod:`sglib.analysis.reference`), and PF against each other method seed by seed: the
+per-seed weighted F1 differences, their t-interval and the probability of improvement
+(:func:`sglib.analysis.evidence.seed_comparison`; docs/statistics.md).
 """
 
 from __future__ import annotations
 
-from functools import partial
-
 import numpy as np
 
+from sglib.analysis.evidence import seed_comparison
 from sglib.analysis.reference import reference_scores
-from sglib.analysis.transitions import last_frame_actions, transition_masks, transition_scores
+from sglib.analysis.transitions import last_frame_actions, transition_scores
 from sglib.core.config import MODES, Config
-from sglib.core.stats import pooled_paired_difference
 from sglib.data.dataset import SequenceDataset, split_indices
-from sglib.learn.metrics import f1_scores, weighted_f1_rows
 from sglib.runs.store.results import ResultsStore
 
 STABILITY_EPOCHS = 5
 SUBSETS = ("all", "transition", "steady")
+COMPARED = ("all", "transition")  # the subsets PF is compared on, seed by seed
 
 
 def stability(store: ResultsStore, run: str, epochs: int = STABILITY_EPOCHS) -> float:
@@ -63,17 +61,8 @@ def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cell
             "stability": np.array([stability(store, run) for run in runs[mode]]),
         }
 
-    def weighted(y, pred):
-        return f1_scores(y, pred, num_classes)["weighted_f1"]
-
-    y_val = dataset.labels.numpy()[val]
-    subsets = dict(zip(("transition", "steady"), transition_masks(y_val, last)), all=np.ones(len(val), dtype=bool))
-    paired = {}
-    for mode in (m for m in MODES if m != "pf" and m in predictions and "pf" in predictions):
-        pairs = list(zip(predictions["pf"], predictions[mode]))
-        paired[mode] = {s: pooled_paired_difference(weighted, [(y_val[mask], a["y_pred"][mask], b["y_pred"][mask]) for a, b in pairs],
-                                                    seed=config.seed, metric_rows=partial(weighted_f1_rows, num_classes=num_classes))
-                        for s, mask in subsets.items() if s != "steady" and mask.any()}
+    paired = {mode: {s: seed_comparison(methods["pf"]["rows"][s][:, -1], methods[mode]["rows"][s][:, -1]) for s in COMPARED}
+              for mode in MODES if mode != "pf" and mode in methods and "pf" in methods}
     references = {name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
                   for name, scores in reference_scores(dataset, train, val, config.seed).items()}
     return {"methods": methods, "paired": paired, "references": references, "seeds": len(cells[0].runs),

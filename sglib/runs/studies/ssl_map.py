@@ -9,15 +9,14 @@ plain instead of class-weighted sampling (DownstreamConfig.class_weighted_sampli
 
 Per cell it reports PF minus baseline weighted F1 on all validation windows and on the
 *transition* windows (label differs from the ego action of the window's last frame:
-:func:`sglib.analysis.transitions.transition_masks`), with a 95 % paired bootstrap interval
-over validation windows, each seed resampled within itself and the differences averaged over
-seeds (:func:`sglib.core.stats.pooled_paired_difference`), read from each run's
+:func:`sglib.analysis.transitions.transition_masks`), seed by seed: the per-seed differences,
+their t-interval over seeds and the probability of improvement
+(:func:`sglib.analysis.evidence.seed_comparison`; docs/statistics.md), read from each run's
 predictions.npz.
 
 Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0
-with 3 seeds at level 0 and 2 at levels 1 and 2 -- a budget choice: the full grid would be 3
-seeds everywhere. One seed at levels 1-2 is too few: the seed spread there is as large as
-the differences (README, "Where, if anywhere, self-supervision helps"). Level-0 cells reuse
+on 5 seeds at every level, so that each cell's claim rests on seed-level evidence
+(docs/statistics.md). Level-0 cells reuse
 the runs of the other studies where their config is the same: the main runs (fraction 1.0:
 ``pf``, ``baseline_no_aug``, ``pretrain``) and the label-efficiency runs (``labels-0.05-pf``,
 ...), so they never retrain. Other cells are named ``sslmap-level<L>-...`` (seeds add
@@ -26,21 +25,19 @@ the runs of the other studies where their config is the same: the main runs (fra
 
 from __future__ import annotations
 
-from functools import partial
-
 import numpy as np
 
+from sglib.analysis.evidence import seed_comparison
 from sglib.analysis.transitions import transition_masks
 from sglib.core.config import Config, for_profile
 from sglib.core.errors import InputError
-from sglib.core.stats import pooled_paired_difference
-from sglib.learn.metrics import f1_scores, weighted_f1_rows
+from sglib.learn.metrics import f1_scores
 from sglib.runs.store.results import ResultsStore
 from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, seed_configs
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
-    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 3, 1: 2, 2: 2}},
+    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 5, 1: 5, 2: 5}},
     "smoke": {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 1, 1: 1}},
 }
 #: The compared methods: the supervised baseline, then PF.
@@ -96,35 +93,30 @@ def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list
 
 
 def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], last_actions: np.ndarray,
-                     num_classes: int, seed: int = 0, n_boot: int = 1000) -> dict:
-    """PF minus baseline weighted F1 on all and on transition windows, pooled over seeds.
+                     num_classes: int) -> dict:
+    """PF minus baseline weighted F1 on all and on transition windows, seed by seed.
 
-    ``*_predictions``: per seed, the arrays of predictions.npz (``index``, ``y_true``,
-    ``y_pred``) on the same validation windows; ``last_actions``: the ego action of each
-    validation window's last frame. Returns per subset the
-    :func:`~sglib.core.stats.pooled_paired_difference` dict plus ``n`` (windows).
+    ``*_predictions``: per seed (paired by position), the arrays of predictions.npz
+    (``index``, ``y_true``, ``y_pred``) on the same validation windows; ``last_actions``: the
+    ego action of each validation window's last frame. Returns per subset the
+    :func:`~sglib.analysis.evidence.seed_comparison` of the per-seed weighted F1 plus ``n`` (windows).
     """
-    def weighted(y, pred):
-        return f1_scores(y, pred, num_classes)["weighted_f1"]
-
-    out = {}
     y_true = np.asarray(pf_predictions[0]["y_true"])
     masks = {"all": np.ones(len(y_true), bool), "transition": transition_masks(y_true, last_actions)[0]}
     for a, b in zip(pf_predictions, base_predictions):
         if not (np.array_equal(a["index"], b["index"]) and np.array_equal(a["y_true"], y_true)
                 and np.array_equal(b["y_true"], y_true)):
             raise ValueError("PF and baseline runs were validated on different windows")
-    for subset, mask in masks.items():
-        if not mask.any():
-            out[subset] = {"difference": float("nan"), "ci": (float("nan"), float("nan")), "n": 0}
-            continue
-        runs = [(y_true[mask], np.asarray(a["y_pred"])[mask], np.asarray(b["y_pred"])[mask])
-                for a, b in zip(pf_predictions, base_predictions)]
-        out[subset] = {**pooled_paired_difference(weighted, runs, n_boot=n_boot, seed=seed, metric_rows=partial(weighted_f1_rows, num_classes=num_classes)), "n": int(mask.sum())}
-    return out
+
+    def per_seed(saved: list[dict], mask: np.ndarray) -> list[float]:
+        return [f1_scores(y_true[mask], np.asarray(p["y_pred"])[mask], num_classes)["weighted_f1"] if mask.any() else float("nan")
+                for p in saved]
+
+    return {subset: {**seed_comparison(per_seed(pf_predictions, mask), per_seed(base_predictions, mask)), "n": int(mask.sum())}
+            for subset, mask in masks.items()}
 
 
-def differences(store: ResultsStore, config: Config, cells: list[Cell]) -> list[dict]:
+def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
     """One row per (level, fraction, sampling): the differences of :func:`cell_differences`,
     from the runs' predictions.npz alone (validation windows, labels and the ego action of
     each window's last frame), so no dataset is loaded."""
@@ -136,16 +128,18 @@ def differences(store: ResultsStore, config: Config, cells: list[Cell]) -> list[
         saved = {m: [store.load_arrays(run, "predictions.npz") for run in pair[m].runs] for m in SSL_MAP_MODES}
         first = saved["pf"][0]
         num_classes = len(store.load_metrics(pair["pf"].runs[0])["classes"])
-        d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes,
-                             seed=config.seed)
+        d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes)
         row = {"level": level, "fraction": fraction, "sampling": sampling, "seeds": len(pair["pf"].runs),
                "pf_runs": " ".join(pair["pf"].runs), "baseline_runs": " ".join(pair["baseline_no_aug"].runs)}
         for subset in SUBSETS:
             row[f"n_{subset}"] = d[subset]["n"]
-            row[f"pf_{subset}"] = d[subset].get("a", float("nan"))
-            row[f"baseline_{subset}"] = d[subset].get("b", float("nan"))
+            row[f"pf_{subset}"] = d[subset]["mean_a"]
+            row[f"baseline_{subset}"] = d[subset]["mean_b"]
             row[f"diff_{subset}"] = d[subset]["difference"]
             row[f"diff_{subset}_ci"] = d[subset]["ci"]
+            row[f"diff_{subset}_per_seed"] = d[subset]["differences"]
+            row[f"p_improvement_{subset}"] = d[subset]["probability_of_improvement"]
+            row[f"comparison_{subset}"] = d[subset]
         rows.append(row)
     return rows
 
@@ -157,4 +151,4 @@ def ssl_map(store: ResultsStore, config: Config, *, force: bool = False, sizes: 
     runner = PlannedRuns(force, workers)
     cells = plan(config, runner, sizes)
     runner.train(store)
-    return {"cells": cells, "rows": differences(store, config, cells), "sizes": sizes}
+    return {"cells": cells, "rows": differences(store, cells), "sizes": sizes}
