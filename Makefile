@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test unit nbval reproduce verify noise-floor status bench clean site site-check site-smoke
+.PHONY: venv test unit nbval reproduce verify noise-floor status bench docs clean site site-check site-smoke
 
 venv: $(STAMP)
 
@@ -51,6 +51,11 @@ status: venv
 
 bench: venv
 	$(PY) benchmarks/run.py --profile paper --output benchmarks/results.json
+
+# docs/results.md from the committed tables and benchmarks (sglib.report.summary); run it after
+# `make reproduce` or `make bench`. tests/test_docs.py fails while the page is stale.
+docs: venv
+	$(PY) -m sglib.report.summary --out docs/results.md
 
 # The companion as a static site (sglib/site.py, docs/site/conf.py): the executed notebooks
 # of the last `sglib reproduce` run (newest build/notebooks/<label>/, or NOTEBOOKS=DIR),
