@@ -1,4 +1,4 @@
-"""Look-ups the notebooks show (sglib.data.explore)."""
+"""The augmented views notebook 04 shows (sglib.analysis.views)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import torch
 
 from sglib.core.proximity import VISIBLE
 from sglib.data.augment import augment
-from sglib.data.explore import augmented_views
+from sglib.analysis.views import augmented_views
 from tests.test_augment import make_batch
 
 
