@@ -5,15 +5,20 @@
 it with myst-nb into ``build/site/``: README.md as the landing page, whose figure map
 ("Every figure of the paper, and where it is") links each paper figure to its file and to
 its notebook's page, one page per notebook (its saved outputs: figures and tables; nothing
-is executed), and docs/*.md. Sphinx runs with ``-W --keep-going -n``: a reference that
+is executed; papermill's injected-parameters cell folded into the parameters cell, so that
+the parameters show once, with the run's values), and docs/*.md. Sphinx runs with ``-W --keep-going -n``: a reference that
 does not resolve or an image that is missing fails the build. ``python -m sglib.site check
 DIR`` then reads every built page and fails on an ``src``/``href`` that points inside the
-site at a file (or anchor) that does not exist (:func:`broken_links`).
+site at a file (or anchor) that does not exist (:func:`broken_links`), and on an absolute
+path of the machine that built it (the checkout, the Python installation, the home folder:
+:func:`leaked_paths`) in any page.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
+import os
 import re
 import shutil
 import sys
@@ -26,6 +31,8 @@ from sglib.core.errors import InputError
 
 CONF_DIR = paths.REPO_ROOT / "docs" / "site"
 FIGURE_MAP = "### Every figure of the paper, and where it is"
+#: The README sections whose tables get their figures and notebook numbers linked.
+LINKED_SECTIONS = (FIGURE_MAP, "### Beyond the paper")
 
 
 # --------------------------------------------------------------------------- staging
@@ -56,15 +63,14 @@ def _figure_cell(name: str, figures: Path) -> str:
     return " ".join(links)
 
 
-def landing_page(readme: str, notebooks: dict[str, str], figures: Path) -> str:
-    """README.md with its figure map linked: ``figures/NAME`` -> the figure, the notebook
-    number -> its page; then the table of contents."""
+def landing_page(readme: str, notebooks: dict[str, str], figures: Path, design_notes: bool = True) -> str:
+    """README.md with its figure map (and the "Beyond the paper" table,
+    :data:`LINKED_SECTIONS`) linked: ``figures/NAME`` -> the figure, the notebook number ->
+    its page; then the table of contents (the design notes docs/*.md when ``design_notes``)."""
     lines, inside = readme.splitlines(), False
     for i, line in enumerate(lines):
-        if line.strip() == FIGURE_MAP:
-            inside = True
-        elif inside and line.startswith("#"):
-            inside = False
+        if line.startswith("#"):
+            inside = line.strip().startswith(LINKED_SECTIONS)
         if not (inside and line.startswith("|") and not line.startswith("|---")):
             continue
         cells = line.strip().strip("|").split("|")
@@ -79,13 +85,67 @@ def landing_page(readme: str, notebooks: dict[str, str], figures: Path) -> str:
         lines[i] = "|" + "|".join(cells) + "|"
     toc = ["", "```{toctree}", ":maxdepth: 1", ":caption: Notebooks", ""]
     toc += [f"notebooks/{stem}" for stem in notebooks.values()]
-    toc += ["```", "", "```{toctree}", ":maxdepth: 1", ":caption: Design notes", ":glob:", "", "docs/*", "```", ""]
+    toc += ["```", ""]
+    if design_notes:
+        toc += ["```{toctree}", ":maxdepth: 1", ":caption: Design notes", ":glob:", "", "docs/*", "```", ""]
     return "\n".join(lines) + "\n" + "\n".join(toc)
 
 
-def stage(notebooks: Path, figures: Path, src: Path) -> Path:
-    """Write the Sphinx source folder ``src`` (emptied first) from executed notebooks,
-    a figures folder, README.md and docs/*.md."""
+def _tagged(cell, tag: str) -> bool:
+    return tag in cell.get("metadata", {}).get("tags", [])
+
+
+def _assignments(source: str) -> dict[str, ast.Assign] | None:
+    """The top-level ``NAME = value`` statements of a cell by name; None when it does not parse."""
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:
+        return None
+    return {node.targets[0].id: node for node in tree.body
+            if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)}
+
+
+def fold_parameters(notebook: dict) -> dict:
+    """The notebook with papermill's ``injected-parameters`` cell folded into the cell tagged
+    ``parameters``: each parameter the run set to another value than the default reads
+    ``NAME = value  # this run (default: ...)``, the parameter's comments stay, and the
+    injected cell goes, so that the page shows the parameters once, as the run used them.
+    A notebook without an injected cell is returned as it is; one whose cells do not parse
+    as plain assignments keeps the injected cell only (the values the run used)."""
+    cells = notebook["cells"]
+    injected = next((c for c in cells if _tagged(c, "injected-parameters")), None)
+    declared = next((c for c in cells if _tagged(c, "parameters")), None)
+    if injected is None or declared is None:
+        return notebook
+    source = "".join(declared["source"]) if isinstance(declared["source"], list) else declared["source"]
+    injected_source = "".join(injected["source"]) if isinstance(injected["source"], list) else injected["source"]
+    defaults, values = _assignments(source), _assignments(injected_source)
+    starts = [node.lineno for node in (defaults or {}).values()]
+    if defaults is None or values is None or not set(values) <= set(defaults) or len(set(starts)) < len(starts):
+        cells.remove(declared)
+        return notebook
+    lines = source.splitlines()
+    # bottom-up, so that the line numbers of the statements above stay valid
+    for name, node in sorted(defaults.items(), key=lambda item: -item[1].lineno):
+        if name not in values:
+            continue
+        value = ast.get_source_segment(injected_source, values[name].value)
+        default = ast.get_source_segment(source, node.value)
+        if ast.dump(values[name].value) == ast.dump(node.value):
+            continue
+        default = default if "\n" not in default else "see the notebook"
+        lines[node.lineno - 1:node.end_lineno] = [f"{name} = {value}  # this run (default: {default})"]
+    declared["source"] = "\n".join(lines)
+    cells.remove(injected)
+    return notebook
+
+
+def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None, docs: Path | None = None) -> Path:
+    """Write the Sphinx source folder ``src`` (emptied first) from executed notebooks (their
+    parameters folded: :func:`fold_parameters`), a figures folder, README.md and docs/*.md
+    (``readme`` and ``docs``: the checkout's unless given; ``docs`` may not exist)."""
+    import nbformat
+
     executed = sorted(notebooks.glob("[0-9][0-9]_*.ipynb"))
     if not executed:
         raise InputError(f"no executed notebooks in {notebooks}")
@@ -93,14 +153,18 @@ def stage(notebooks: Path, figures: Path, src: Path) -> Path:
         shutil.rmtree(src)
     (src / "notebooks").mkdir(parents=True)
     for notebook in executed:
-        shutil.copy2(notebook, src / "notebooks" / notebook.name)
-    shutil.copytree(paths.REPO_ROOT / "docs", src / "docs", ignore=shutil.ignore_patterns("site", "*.py"))
+        page = fold_parameters(nbformat.read(str(notebook), as_version=4))
+        nbformat.write(page, str(src / "notebooks" / notebook.name))
+    docs = paths.REPO_ROOT / "docs" if docs is None else docs
+    design_notes = docs.is_dir() and any(docs.glob("*.md"))
+    if design_notes:
+        shutil.copytree(docs, src / "docs", ignore=shutil.ignore_patterns("site", "*.py"))
     (src / "figures").mkdir()
     for figure in sorted(figures.glob("*.png")) + sorted(figures.glob("*.pdf")) if figures.is_dir() else []:
         shutil.copy2(figure, src / "figures" / figure.name)
     by_number = {p.stem.split("_", 1)[0]: p.stem for p in executed}
-    readme = (paths.REPO_ROOT / "README.md").read_text()
-    (src / "index.md").write_text(landing_page(readme, by_number, figures))
+    text = (readme or paths.REPO_ROOT / "README.md").read_text()
+    (src / "index.md").write_text(landing_page(text, by_number, figures, design_notes))
     return src
 
 
@@ -185,14 +249,45 @@ def broken_links(site: Path) -> list[str]:
     return broken
 
 
+def machine_paths() -> list[str]:
+    """The absolute paths of this machine that no page may show: the checkout, the Python
+    installation (the virtual environment and its base), the home folder, and the output
+    folders the environment names (``SGLIB_RESULTS``, ``SGLIB_FIGURES``, ``SGLIB_BUILD``)."""
+    found = [paths.REPO_ROOT, Path(sys.prefix), Path(sys.base_prefix), Path.home()]
+    found += [Path(os.environ[name]) for name in ("SGLIB_RESULTS", "SGLIB_FIGURES", "SGLIB_BUILD", "SGLIB_CACHE")
+              if os.environ.get(name)]
+    # longest first, so that a page names the most specific prefix it leaks
+    return sorted({str(p.resolve()) for p in found if str(p.resolve()) != "/"}, key=len, reverse=True)
+
+
+def leaked_paths(site: Path, prefixes: list[str] | None = None) -> list[str]:
+    """Every page of ``site`` that shows an absolute path under one of ``prefixes``
+    (default: :func:`machine_paths`): a warning's file name, a printed path. Empty: none."""
+    prefixes = machine_paths() if prefixes is None else prefixes
+    leaks = []
+    for page in sorted(Path(site).rglob("*.html")):
+        text = page.read_text(errors="replace")
+        for prefix in prefixes:
+            at = text.find(prefix + "/")
+            if at >= 0:
+                shown = text[at:at + 80].split("<")[0].split()[0] if text[at:at + 80].split() else prefix
+                leaks.append(f"{page.relative_to(site)}: shows {shown!r} (under {prefix})")
+                break
+    return leaks
+
+
 def check(site: Path, log=print) -> int:
-    """Print the broken internal references of ``site``; 0 when there are none."""
+    """Print the broken internal references of ``site`` and its pages that show a path of
+    this machine; 0 when there are none."""
     broken = broken_links(site)
     for line in broken:
         log(f"broken: {line}")
+    leaks = leaked_paths(site)
+    for line in leaks:
+        log(f"machine path: {line}")
     pages = len(list(Path(site).rglob("*.html")))
-    log(f"{site}: {pages} page(s), {len(broken)} broken internal reference(s)")
-    return 1 if broken else 0
+    log(f"{site}: {pages} page(s), {len(broken)} broken internal reference(s), {len(leaks)} page(s) showing a machine path")
+    return 1 if broken or leaks else 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -56,3 +56,222 @@ def test_figure_map_links_figures_and_notebook_pages(tmp_path):
     assert "[99](notebooks/99_missing.ipynb)" in page  # a notebook the run lacks fails the Sphinx build
     assert "| a | `figures/x` | 07 |" in page  # only the figure map is rewritten
     assert "notebooks/07_umap\n" in page  # the table of contents
+
+
+# --------------------------------------------------------------------------- a real build
+
+import base64
+import html
+import json
+import re
+import shutil
+import struct
+import subprocess
+import zlib
+from html.parser import HTMLParser
+
+import nbformat
+import pytest
+
+TABLE = "| method | weighted F1 |\n|---|---|\n| PF | 0.71 ± 0.02 |\n| URL | 0.65 ± 0.03 |\n"
+#: what a page must never show: a machine's absolute paths
+ABSOLUTE = re.compile(r"(?<![\w.:/])/(tmp|root|home|work|usr|opt|var)/")
+
+
+def tiny_png(width: int = 8, height: int = 6) -> bytes:
+    """A valid RGB PNG (a red rectangle), without an image library."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    rows = b"".join(b"\x00" + b"\xcc\x22\x22" * width for _ in range(height))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b""))
+
+
+def executed_notebook() -> nbformat.NotebookNode:
+    """What papermill leaves of a notebook: its parameters cell, the injected one after it,
+    a Markdown table output, a figure and a stream."""
+    v4 = nbformat.v4
+    cells = [
+        v4.new_markdown_cell("# 05 A synthetic notebook\nIts outputs as a reproduce run saves them."),
+        v4.new_code_cell("# profile: paper or smoke (None: the SGLIB_PROFILE variable, else paper)\nPROFILE = None\n"
+                         "# retrain even when cached results exist\nFORCE = False", metadata={"tags": ["parameters"]}),
+        v4.new_code_cell('# Parameters\nPROFILE = "smoke"\nFORCE = False\n', metadata={"tags": ["injected-parameters"]}),
+        v4.new_code_cell("Markdown(tables.write_headline_tables(store, summary, label))", execution_count=3, outputs=[
+            v4.new_output("execute_result", execution_count=3,
+                          data={"text/markdown": TABLE, "text/plain": "<IPython.core.display.Markdown object>"})]),
+        v4.new_code_cell("figures.show(fig)", execution_count=4, outputs=[
+            v4.new_output("stream", name="stdout", text="saved figures/05_fig.png\n"),
+            v4.new_output("display_data", data={"image/png": base64.b64encode(tiny_png()).decode(),
+                                                "text/plain": "<Figure size 800x600 with 1 Axes>"})]),
+    ]
+    notebook = v4.new_notebook(cells=cells)
+    notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    return notebook
+
+
+README = "\n".join(["# sglib", "", "The companion.", "", "## The paper", "", site.FIGURE_MAP, "", "| paper | file | notebook |", "|---|---|---|",
+                    "| Fig. synthetic | `figures/05_fig` | 05 |", "", "## Install", "", "`make test`", ""])
+
+
+class _Text(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.parts: list[str] = []
+        self.images: list[str] = []
+        self.skip = 0
+
+    def handle_starttag(self, tag, attrs):
+        if tag in ("script", "style"):
+            self.skip += 1
+        if tag == "img":
+            self.images.append(dict(attrs).get("src", ""))
+
+    def handle_endtag(self, tag):
+        if tag in ("script", "style"):
+            self.skip -= 1
+
+    def handle_data(self, data):
+        if not self.skip:
+            self.parts.append(data)
+
+
+def page_text(path: Path) -> _Text:
+    parser = _Text()
+    parser.feed(path.read_text())
+    return parser
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """The site of one synthetic executed notebook, rendered by Sphinx with docs/site/conf.py."""
+    root = tmp_path_factory.mktemp("site")
+    (root / "run").mkdir()
+    nbformat.write(executed_notebook(), str(root / "run" / "05_synthetic.ipynb"))
+    (root / "figures").mkdir()
+    (root / "figures" / "05_fig.png").write_bytes(tiny_png())
+    (root / "README.md").write_text(README)
+    src = site.stage(root / "run", root / "figures", root / "src", readme=root / "README.md", docs=root / "no-docs")
+    out = root / "html"
+    assert site.sphinx(src, out, root / "doctrees") == 0, "sphinx-build -W failed on the synthetic site"
+    return out
+
+
+def test_fold_parameters_keeps_one_cell_with_the_run_values():
+    notebook = site.fold_parameters(executed_notebook())
+    assert not [c for c in notebook.cells if "injected-parameters" in c.metadata.get("tags", [])]
+    (declared,) = [c for c in notebook.cells if "parameters" in c.metadata.get("tags", [])]
+    assert declared.source.splitlines() == [
+        "# profile: paper or smoke (None: the SGLIB_PROFILE variable, else paper)",
+        'PROFILE = "smoke"  # this run (default: None)',
+        "# retrain even when cached results exist",
+        "FORCE = False",
+    ]
+    bare = executed_notebook()
+    bare.cells = [c for c in bare.cells if "injected-parameters" not in c.metadata.get("tags", [])]
+    assert site.fold_parameters(bare) == bare  # not executed by papermill: as it is
+
+
+def test_markdown_table_output_is_an_html_table(built):
+    page = (built / "notebooks" / "05_synthetic.html").read_text()
+    assert "|---" not in page and "| PF |" not in page, "a Markdown table output rendered as text"
+    tables = re.findall(r"<table.*?</table>", page, flags=re.S)
+    assert any("PF" in t and "0.71 ± 0.02" in t and "<th" in t for t in tables), tables
+
+
+def test_figure_output_is_an_image_that_exists(built):
+    page = built / "notebooks" / "05_synthetic.html"
+    images = page_text(page).images
+    assert images, "the PNG output is not on the page"
+    for src in images:
+        assert (page.parent / src).is_file(), src
+        assert (page.parent / src).read_bytes().startswith(b"\x89PNG")
+
+
+def test_parameters_are_shown_once(built):
+    text = "".join(page_text(built / "notebooks" / "05_synthetic.html").parts)
+    assert len(re.findall(r"PROFILE\s*=", text)) == 1, text
+    assert 'PROFILE = "smoke"  # this run (default: None)' in text
+    assert "# Parameters" not in text
+
+
+def test_no_page_shows_a_machine_path(built):
+    for page in built.rglob("*.html"):
+        text = "".join(page_text(page).parts)
+        assert not ABSOLUTE.search(text), f"{page.name}: {ABSOLUTE.search(text).group(0)}"
+    assert site.leaked_paths(built, [str(built.parent)]) == []
+    assert site.check(built, log=lambda _: None) == 0
+
+
+def test_landing_page_links_the_figure_map(built):
+    index = (built / "index.html").read_text()
+    assert 'href="notebooks/05_synthetic.html"' in index
+    assert re.search(r'href="_downloads/[0-9a-f]+/05_fig\.png"', index), "the figure map's figure link"
+    assert "<table" in index
+
+
+def test_leaked_paths_are_found(tmp_path):
+    fake_site(tmp_path, extra="<pre>/opt/venv/lib/tqdm/auto.py:21: TqdmWarning: IProgress not found</pre>")
+    leaks = site.leaked_paths(tmp_path, ["/opt/venv"])
+    assert leaks == ["index.html: shows '/opt/venv/lib/tqdm/auto.py:21:' (under /opt/venv)"]
+    assert site.leaked_paths(tmp_path, ["/elsewhere"]) == []
+
+
+# --------------------------------------------------------------------------- in a browser
+
+#: Injected at the end of a copy of a page: once it loaded, writes what the browser shows
+#: (each table's size and rows, each image's natural size) into the DOM for --dump-dom.
+PROBE = """<script>
+window.addEventListener('load', function () {
+  var out = {tables: [], images: [], text: document.body.innerText};
+  document.querySelectorAll('table').forEach(function (t) {
+    var box = t.getBoundingClientRect(), style = getComputedStyle(t);
+    out.tables.push({rows: t.rows.length, width: box.width, height: box.height, text: t.innerText,
+                     visible: box.width > 0 && box.height > 0 && style.display !== 'none' && style.visibility !== 'hidden'});
+  });
+  document.querySelectorAll('img').forEach(function (i) {
+    out.images.push({src: i.getAttribute('src'), loaded: i.complete && i.naturalWidth > 0, width: i.naturalWidth});
+  });
+  var pre = document.createElement('pre');
+  pre.id = 'sglib-probe';
+  pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+});
+</script>"""
+
+
+def chromium() -> str:
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if not found:
+        pytest.skip("chromium not installed: the browser check needs Debian's `chromium` "
+                    "(apt-get install --no-install-recommends chromium; .ci/run tries it)")
+    return found
+
+
+def in_browser(page: Path, profile: Path) -> dict:
+    """What headless Chromium shows of ``page``: its tables and images (:data:`PROBE`)."""
+    probe = page.with_name(f"_probe_{page.name}")
+    probe.write_text(page.read_text().replace("</body>", PROBE + "</body>"))
+    try:
+        done = subprocess.run(
+            [chromium(), "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage",
+             "--no-first-run", f"--user-data-dir={profile}", "--virtual-time-budget=10000", "--dump-dom",
+             probe.as_uri()], capture_output=True, text=True, timeout=120)
+    finally:
+        probe.unlink()
+    found = re.search(r'<pre id="sglib-probe">(.*?)</pre>', done.stdout, flags=re.S)
+    assert found, f"chromium showed no probe (rc {done.returncode}): {done.stderr[-2000:]}"
+    return json.loads(html.unescape(found.group(1)))
+
+
+def test_browser_shows_the_table_and_the_images(built, tmp_path):
+    shown = in_browser(built / "notebooks" / "05_synthetic.html", tmp_path / "profile")
+    assert "|---" not in shown["text"] and "| PF |" not in shown["text"]
+    (table,) = [t for t in shown["tables"] if "PF" in t["text"]]
+    assert table["visible"] and table["rows"] == 3, table
+    assert shown["images"] and all(i["loaded"] and i["width"] == 8 for i in shown["images"]), shown["images"]
+    assert len(re.findall(r"PROFILE\s*=", shown["text"])) == 1
+
+    index = in_browser(built / "index.html", tmp_path / "profile")
+    (figure_map,) = [t for t in index["tables"] if "Fig. synthetic" in t["text"]]
+    assert figure_map["visible"] and figure_map["rows"] == 2, figure_map
+    assert all(i["loaded"] for i in index["images"]), index["images"]

@@ -15,6 +15,10 @@ extensions = ["myst_nb"]
 nb_execution_mode = "off"
 nb_merge_streams = True
 nb_output_stderr = "show"
+# A text/markdown output (``Markdown(tables.write_...)``) is parsed as GitHub-flavoured
+# Markdown, as GitHub and JupyterLab show it: myst-nb's default, "commonmark", has no
+# pipe tables, so every table became one paragraph of pipes.
+nb_render_markdown_format = "gfm"
 myst_heading_anchors = 3
 
 # Every internal reference must resolve (run with -W --keep-going -n).
