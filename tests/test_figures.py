@@ -93,6 +93,7 @@ class FakeCell:
     def __init__(self, factor, setting, default, values):
         self.labels = {"factor": factor, "setting": setting, "default": default}
         self._values = np.array(values, dtype=float)
+        self.runs = tuple(f"run{k}" for k in range(len(values)))  # one run per seed
 
     def values(self, store):
         return self._values
@@ -100,6 +101,7 @@ class FakeCell:
 
 def test_ablation_differences_are_relative_to_the_default(tmp_path):
     from sglib.report.figures.studies import ablation_differences, ablation_bars
+    from sglib.report.tables import ONE_SEED
     from sglib.runs.store.results import ResultsStore
 
     store = ResultsStore(tmp_path / "results", tmp_path / "figures")
@@ -111,7 +113,12 @@ def test_ablation_differences_are_relative_to_the_default(tmp_path):
     assert diffs["conv"]["spread"] == pytest.approx(np.std([0.8, 0.9], ddof=1))
     assert diffs["pooling"]["spread"] == 0.0 and diffs["pooling"]["err"] == [0.0, 0.0]
     assert ablation_differences(store, cells, spread=0.02)["pooling"]["spread"] == 0.02
-    plt.close(ablation_bars(store, cells))
+    fig = ablation_bars(store, cells)
+    assert ONE_SEED not in fig._suptitle.get_text()  # a cell with two seeds
+    plt.close(fig)
+    fig = ablation_bars(store, cells[2:])
+    assert ONE_SEED in fig._suptitle.get_text()  # every cell one seed: the figure says it is not evidence
+    plt.close(fig)
 
 
 def test_encoder_architecture_is_traced_from_a_forward_pass():

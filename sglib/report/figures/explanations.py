@@ -11,6 +11,7 @@ from pathlib import Path
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, MODE_COLOURS, short_name
+from sglib.report.tables import ONE_SEED
 
 SALIENT, RANDOM = "#d62728", "0.45"
 MEASURE_LABELS = {"prob_drop": "drop in p(predicted class)", "f1_drop": "drop in weighted F1", "flip_rate": "prediction flip rate"}
@@ -57,7 +58,7 @@ def fidelity_curves(report: dict, measures=("prob_drop", "f1_drop")):
             if j == 0:
                 ax.set_ylabel(MEASURE_LABELS[measure])
     axes[0, 0].legend(frameon=False)
-    fig.suptitle("Spatial fidelity on the validation split (95% bootstrap bands)")
+    fig.suptitle(f"Spatial fidelity on the validation split (95% bootstrap bands over windows; {ONE_SEED})")
     fig.tight_layout()
     return fig
 
@@ -78,7 +79,7 @@ def temporal_fidelity(report: dict, measures=("prob_drop", "f1_drop")):
         ax.set_xticks(x, [MODE_TITLES[m].replace(" (", "\n(") for m in modes])
         ax.set_ylabel(MEASURE_LABELS[measure])
     axes[0, 0].legend(frameon=False)
-    fig.suptitle("Temporal fidelity: frame replaced by an ego-only graph (95% bootstrap intervals)")
+    fig.suptitle(f"Temporal fidelity: frame replaced by an ego-only graph (95% bootstrap intervals over windows; {ONE_SEED})")
     fig.tight_layout()
     return fig
 
@@ -109,7 +110,7 @@ def contrastivity_heatmaps(report: dict, matrices: dict[str, np.ndarray], profil
         ax.set_ylabel("predicted class")
         ax.tick_params(axis="x", rotation=45)
         ax.tick_params(axis="y", rotation=0)
-    fig.suptitle(f"Contrastivity of spatial attention\n({profile} agents by class x proximity; Jaccard distance)")
+    fig.suptitle(f"Contrastivity of spatial attention\n({profile} agents by class x proximity; Jaccard distance; {ONE_SEED})")
     fig.subplots_adjust(left=0.1, right=0.89, bottom=0.08, top=0.89, wspace=0.35, hspace=0.45)
     return fig
 
@@ -139,6 +140,7 @@ def retrieval_bars(rows: list[dict], ks=(1, 5, 10)):
     # the legend sits below the panels, never over the bars
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False, bbox_to_anchor=(0.5, -0.01))
+    fig.suptitle(f"Retrieval of scenes with the same next ego action ({ONE_SEED})")
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
 

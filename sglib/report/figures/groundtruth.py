@@ -11,6 +11,7 @@ import numpy as np
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
+from sglib.report.tables import ONE_SEED
 
 EXPLAINER_TITLES = {"sagpool": "SAGPool x attention", "sagpool_frame": "SAGPool (per frame)", "gnnexplainer": "GNNExplainer",
                     "integrated_gradients": "Integrated Gradients", "nearest": "nearest first", "random": "random"}
@@ -38,6 +39,7 @@ def explainer_bars(report: dict, metrics=("auroc", "precision@1")):
         ax.set_ylabel(metric)
         ax.set_ylim(0, 1)
     axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.02), ncol=len(modes), frameon=False)
+    fig.suptitle(f"Explainers against the recorded causes (95% bootstrap intervals over windows; {ONE_SEED})", y=1.08)
     fig.tight_layout()
     return fig
 
