@@ -33,7 +33,7 @@ def test_planned_jobs_name_each_run_once():
         assert set(runs.jobs) <= set(by_name)
     only_05 = {j.name for j in plan.planned_jobs(config, ["seeds"])}
     assert only_05 == {f"{m}{s}" for m in ("pretrain", "baseline_no_aug", "baseline_aug", "url", "pf")
-                       for s in ("", "-seed1", "-seed2", "-seed3", "-seed4")}
+                       for s in ("", "-seed1", "-seed2")}
     on_road = plan.planned_jobs(profile_config("paper", data={"road_root": "/somewhere"}))
     assert not any(j.name.startswith("sslmap-") for j in on_road)
     assert reproduce.studies_of(["05", "13", "06"]) == ["seeds", "video_split"]  # the notebooks' studies, each once

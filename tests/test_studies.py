@@ -192,6 +192,6 @@ def test_video_split_keeps_each_video_on_one_side(workspace):
 
 def test_study_sizes_per_profile():
     paper = designs.study_sizes(profile_config("paper"))
-    assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 5
+    assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 3
     assert {f: len(v) for f, v in paper["ablations"].items()} == {"conv": 2, "pooling": 1, "temporal": 2, "augment": 3}
     assert designs.study_sizes(profile_config("smoke"))["seeds"] == 2

@@ -30,8 +30,8 @@ from sglib.core.errors import InputError
 
 #: Study sizes per profile (the grid of docs/statistics.md, "The grid"). ``ablations``: the
 #: alternatives tried per factor, one factor at a time from the config's own setting;
-#: ``seeds``: seeds of the main table (five in the paper profile: a comparison a sentence
-#: interprets needs seed-level evidence); ``ablation_seeds``, ``label_seeds``,
+#: ``seeds``: seeds of the main table (the comparisons the decision rule speaks about);
+#: ``ablation_seeds``, ``label_seeds``,
 #: ``split_seeds``: seeds of the ablation, label-efficiency and video-split tables (one in
 #: the paper profile, so that the whole reproduction stays within a laptop's hour: those
 #: tables say "one seed: not evidence" and no finding is drawn from them).
@@ -46,7 +46,7 @@ STUDY_SIZES = {
         "ablation_seeds": 1,
         "label_fractions": (0.01, 0.05, 0.10, 0.25, 1.0),
         "label_seeds": 1,
-        "seeds": 5,
+        "seeds": 3,
         "split_seeds": 1,
     },
     "smoke": {
