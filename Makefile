@@ -20,7 +20,8 @@ unit: venv
 	$(PY) -m pytest -q tests
 
 # Notebooks run in order under the smoke profile, writing into throw-away folders so
-# that committed paper_results/ and figures/ are never overwritten; then the site is built
+# that committed paper_results/ and figures/ are never overwritten (--nbval-lax: their committed
+# paper outputs are not compared, only cells marked # NBVAL_CHECK_OUTPUT, of which there are none); then the site is built
 # from the notebooks and that run's figures and checked for broken links and missing figures.
 nbval: venv
 	@tmp=$$(mktemp -d); \
@@ -32,7 +33,8 @@ nbval: venv
 
 test: unit nbval
 
-# `make reproduce FORCE=1` retrains even where cached runs exist.
+# `make reproduce FORCE=1` retrains even where cached runs exist. Writes each executed notebook
+# back into notebooks/ with its outputs (sglib.executed), deterministically: a rerun changes no file.
 reproduce: venv
 	$(VENV)/bin/sglib reproduce --profile paper $(if $(FORCE),--force)
 
@@ -69,7 +71,8 @@ site-check: venv
 	$(PY) -m sglib.site check $(SITE)
 
 # The site with every notebook's outputs from a smoke reproduce (a second execution of the
-# notebooks, so not part of `make test`, whose nbval step builds the site without outputs).
+# notebooks, so not part of `make test`, whose nbval step builds the site from the committed
+# notebooks, with the paper run's outputs).
 site-smoke: venv
 	@tmp=$$(mktemp -d); \
 	export SGLIB_PROFILE=smoke SGLIB_RESULTS=$$tmp/results SGLIB_FIGURES=$$tmp/figures SGLIB_BUILD=$$tmp/build; \

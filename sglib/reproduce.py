@@ -6,7 +6,9 @@ notebooks then find their runs cached and tabulate and plot, two at a time (one 
 worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for it, except those
 that read saved runs only, which run beside it. Each
 notebook runs with kernel python3 and the repository root as working directory; executed
-copies go to ``build/notebooks/<profile>/``. One progress line per notebook; the first
+copies go to ``build/notebooks/<profile>/``; the canonical run (the committed store: profile
+``paper`` on mini-ROAD) also writes each one back into ``notebooks/`` in its deterministic form
+(:mod:`sglib.executed`), any other run never writes there. One progress line per notebook; the first
 failing notebook stops the run and names its failing cell. Parameters a notebook does not declare in its
 ``parameters`` cell are rejected before anything runs.
 """
@@ -171,7 +173,7 @@ def run(
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    from sglib import session
+    from sglib import executed, session
     from sglib.runs.studies import plan
     from sglib.runs.execution.runner import default_workers
 
@@ -193,6 +195,8 @@ def run(
         if "failed" in result:
             raise _failure(notebook, out_dir / notebook.name, result["failed"])
         seconds[notebook] = result["seconds"]
+        if store.committed:  # the canonical run only: notebooks/ shows its outputs (sglib.executed)
+            executed.write_committed(out_dir / notebook.name, notebook)
         log(f"[{len(seconds)}/{len(chosen)}] {notebook.stem}: {result['seconds']:.1f} s")
 
     def arguments(notebook: Path) -> tuple:

@@ -41,7 +41,7 @@ def test_repository_notebooks_are_numbered_and_declare_the_parameters():
         nb = json.loads(notebook.read_text())
         assert nb["metadata"]["kernelspec"]["name"] == "python3"
         assert sum("parameters" in c["metadata"].get("tags", []) for c in nb["cells"]) == 1
-        assert not any(c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code"), "commit notebooks without outputs"
+        assert not any("injected-parameters" in c["metadata"].get("tags", []) for c in nb["cells"])  # outputs: test_executed
 
 
 def test_select_by_name_number_and_from():
