@@ -38,3 +38,12 @@ def test_f1_table_layout_and_reference_values(tmp_path, monkeypatch):
     assert "n/a" in out["markdown"] and "n/a" in (tmp_path / "table_f1_seed0.tex").read_text()
     assert paper[3]["Weighted Avg."] == "0.874" and paper[0]["Stop"] == "0.571"
     assert "sglib on test data" in (tmp_path / "table_f1_seed0.md").read_text()
+
+
+def test_interval_text_formats_values_and_missing_intervals():
+    assert tables.interval_text(0.1234, [0.1, 0.15]) == "0.123 [0.100, 0.150]"
+    assert tables.interval_text(0.05, (-0.01, 0.1), signed=True) == "+0.050 [-0.010, +0.100]"
+    assert tables.interval_text(0.05, [None, None]) == "0.050 [no interval]"
+    assert tables.interval_text(0.05, [float("nan"), 0.1]) == "0.050 [no interval]"
+    assert tables.interval_text(None, [0.0, 1.0]) == "n/a"
+    assert tables.interval_text(float("nan"), None) == "n/a"

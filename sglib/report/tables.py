@@ -231,6 +231,21 @@ def _seed_interval(d: dict) -> str:
     return f"{value:+.3f} [{lo:+.3f}, {hi:+.3f}]" if lo == lo else f"{value:+.3f} [no interval]"
 
 
+def interval_text(value, ci, signed: bool = False) -> str:
+    """``0.123 [0.100, 0.150]``: a value and its interval as the notebooks print them (three
+    decimals; ``signed``: with a sign). A missing value (None or NaN) gives ``n/a``, a missing
+    bound (an interval that could not be computed, saved as None or NaN) ``[no interval]``."""
+    def missing(x) -> bool:
+        return x is None or x != x
+
+    spec = "+.3f" if signed else ".3f"
+    if missing(value):
+        return "n/a"
+    if ci is None or any(missing(b) for b in ci):
+        return f"{value:{spec}} [no interval]"
+    return f"{value:{spec}} [{ci[0]:{spec}}, {ci[1]:{spec}}]"
+
+
 def _per_seed(d: dict) -> str:
     return ", ".join(f"{x:+.3f}" for x in d["differences"])
 
