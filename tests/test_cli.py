@@ -64,9 +64,10 @@ def test_one_config_builder(monkeypatch):
     assert cli._config_from_args(parser.parse_args(["retrieve", "--query", "0"])).profile == "smoke"  # as before
     assert cli._config_from_args(parser.parse_args(["status"])).profile == "paper"  # --profile defaults to paper here
     seen = {}
-    monkeypatch.setattr("sglib.verify.verify", lambda committed, config: seen.update(config=config) or 0)
+    monkeypatch.setattr("sglib.verify.verify", lambda committed, config, **options: seen.update(config=config, **options) or 0)
     assert cli.main(["verify", "--profile", "smoke", "--road-root", "/r"]) == 0
     assert (seen["config"].profile, seen["config"].data.road_root) == ("smoke", "/r")
+    assert seen["exact"] is False and seen["json_path"] is None  # --exact and --json reach verify
 
 
 def test_save_to_a_path_checks_the_format(tmp_path, monkeypatch):
