@@ -64,13 +64,13 @@ def test_cell_differences_hand_made():
     base = {"index": np.arange(8), "y_true": y, "y_pred": np.array([1, 1, 1, 1, 0, 0, 0, 1])}  # carries `last` forward
     d = ssl_map.cell_differences([pf], [base], last, 2)
     expected_all = 1.0 - f1_scores(y, base["y_pred"], 2)["weighted_f1"]
-    assert d["all"]["difference"] == pytest.approx(expected_all) and d["all"]["n"] == 8
-    assert d["transition"]["n"] == 3
+    assert d["all"]["difference"] == pytest.approx(expected_all) and d["all"]["windows"] == 8
+    assert d["transition"]["windows"] == 3 and d["all"]["n"] == 1  # one seed
     assert d["transition"]["difference"] == pytest.approx(1.0)  # the baseline misses every transition
     assert np.isnan(d["all"]["ci"]).all()  # one seed: no interval over seeds
     # two seeds: the per-seed differences, their mean and the t-interval over them
     d2 = ssl_map.cell_differences([pf, pf], [base, pf], last, 2)
-    assert d2["all"]["differences"] == pytest.approx([expected_all, 0.0])
+    assert d2["all"]["differences"] == pytest.approx([expected_all, 0.0]) and d2["all"]["n"] == 2
     assert d2["all"]["difference"] == pytest.approx(expected_all / 2)
     half = expected_all / 2 * 12.706204736174707  # t_{0.975, 1} x the standard error of two values a apart (a / 2)
     assert d2["all"]["ci"] == (pytest.approx(expected_all / 2 - half), pytest.approx(expected_all / 2 + half))
@@ -103,6 +103,7 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
     np.testing.assert_equal([(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again],
                             [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]])  # NaN equals NaN
     markdown = tables.write_ssl_map_table(store, study["rows"])
+    assert markdown.count("over 1 seed (") == 3  # each cell's finding counts its seeds, not its windows
     assert markdown.count("\n| 0 |") == 3
     with open(folder / "table_ssl_map.csv") as handle:
         rows = list(csv.DictReader(handle))

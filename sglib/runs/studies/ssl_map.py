@@ -100,7 +100,8 @@ def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], l
     ``*_predictions``: per seed (paired by position), the arrays of predictions.npz
     (``index``, ``y_true``, ``y_pred``) on the same validation windows; ``last_actions``: the
     ego action of each validation window's last frame. Returns per subset the
-    :func:`~sglib.analysis.evidence.seed_comparison` of the per-seed weighted F1 plus ``n`` (windows).
+    :func:`~sglib.analysis.evidence.seed_comparison` of the per-seed weighted F1 (its ``n``: seeds)
+    plus ``windows`` (validation windows in the subset).
     """
     y_true = np.asarray(pf_predictions[0]["y_true"])
     masks = {"all": np.ones(len(y_true), bool), "transition": transition_masks(y_true, last_actions)[0]}
@@ -113,7 +114,7 @@ def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], l
         return [f1_scores(y_true[mask], np.asarray(p["y_pred"])[mask], num_classes)["weighted_f1"] if mask.any() else float("nan")
                 for p in saved]
 
-    return {subset: {**seed_comparison(per_seed(pf_predictions, mask), per_seed(base_predictions, mask)), "n": int(mask.sum())}
+    return {subset: {**seed_comparison(per_seed(pf_predictions, mask), per_seed(base_predictions, mask)), "windows": int(mask.sum())}
             for subset, mask in masks.items()}
 
 
@@ -133,7 +134,7 @@ def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
         row = {"level": level, "fraction": fraction, "sampling": sampling, "seeds": len(pair["pf"].runs),
                "pf_runs": " ".join(pair["pf"].runs), "baseline_runs": " ".join(pair["baseline_no_aug"].runs)}
         for subset in SUBSETS:
-            row[f"n_{subset}"] = d[subset]["n"]
+            row[f"n_{subset}"] = d[subset]["windows"]
             row[f"pf_{subset}"] = d[subset]["mean_a"]
             row[f"baseline_{subset}"] = d[subset]["mean_b"]
             row[f"diff_{subset}"] = d[subset]["difference"]
