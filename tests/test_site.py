@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from sglib import site
+from sglib.core import paths
 
 PAGE = """<html><head><link rel="stylesheet" href="_static/style.css"></head><body>
 <h1 id="top">Index</h1>
@@ -274,4 +275,22 @@ def test_browser_shows_the_table_and_the_images(built, tmp_path):
     index = in_browser(built / "index.html", tmp_path / "profile")
     (figure_map,) = [t for t in index["tables"] if "Fig. synthetic" in t["text"]]
     assert figure_map["visible"] and figure_map["rows"] == 2, figure_map
+    assert all(i["loaded"] for i in index["images"]), index["images"]
+
+
+@pytest.fixture(scope="module")
+def real_site(tmp_path_factory):
+    """The site of the committed, executed notebooks and figures (what a reader browses)."""
+    root = tmp_path_factory.mktemp("real-site")
+    return site.build(notebooks=paths.notebooks_dir(), figures=paths.REPO_ROOT / "figures", out=root / "html")
+
+
+def test_browser_shows_the_headline_table_of_notebook_05(real_site, tmp_path):
+    page = in_browser(real_site / "notebooks" / "05_pf_url_baselines.html", tmp_path / "profile")
+    headline = [t for t in page["tables"] if "Weighted Avg." in t["text"] and "stability" in t["text"]]
+    assert headline and all(t["visible"] and t["rows"] >= 5 for t in headline), page["tables"]
+    assert "|---" not in page["text"]
+    assert page["images"] and all(i["loaded"] for i in page["images"]), page["images"]
+    index = in_browser(real_site / "index.html", tmp_path / "profile")
+    assert any(t["visible"] and "Per-class and weighted F1 scores" in t["text"] for t in index["tables"]), index["tables"]  # the figure map
     assert all(i["loaded"] for i in index["images"]), index["images"]
