@@ -10,6 +10,7 @@ no output that names a path of the machine that ran it, no widget state; so a fr
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import sys
@@ -24,6 +25,7 @@ WIDGET = "application/vnd.jupyter.widget-view+json"
 _MACHINE_PATH = re.compile(r"(?<![\w.~])/(?:tmp|root|home|work|Users|var|private|opt|usr|mnt)/|\bat 0x[0-9a-f]{6,}\b")
 
 
+@functools.cache
 def _machine_strings() -> tuple[str, ...]:
     """The absolute folders of this machine an output must not name (checkout, Python, home)."""
     folders = {str(paths.REPO_ROOT), sys.prefix, sys.base_prefix, os.path.expanduser("~")}

@@ -179,7 +179,7 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
              f"{STABILITY_EPOCHS} epochs, mean over seeds. References: one fit on the same split.",
              "", f"PF minus each method, weighted F1, seed by seed: each seed's difference, the mean [95% t-interval over "
              f"{seeds} seeds] and P(PF > method) over seed pairs (docs/statistics.md):", ""]
-    notes += [f"- PF - {MODE_TITLES[m]}, {SUBSET_TITLES[s]}: {_per_seed(d)}; {_seed_interval(d)}; "
+    notes += [f"- PF - {MODE_TITLES[m]}, {SUBSET_TITLES[s]}: {_per_seed(d)}; {interval_text(d['difference'], d['ci'], signed=True)}; "
               f"P(improvement) {d['probability_of_improvement']:.2f}" for m, paired in h["paired"].items() for s, d in paired.items()]
     notes += ["", "What the decision rule finds:", "",
               findings_markdown([{"name_a": "PF", "name_b": MODE_TITLES[m], "comparison": d, "floor": floor,
@@ -223,14 +223,6 @@ def write_proximity_confusion(store: ResultsStore, counts, frames: int):
     return table.assign(**{"share kept": np.diag(shares)})
 
 
-def _seed_interval(d: dict) -> str:
-    """``+0.012 [-0.004, +0.028]``: a seed comparison's mean difference and t-interval (n/a when undefined)."""
-    value, (lo, hi) = d["difference"], d["ci"]
-    if value != value:
-        return "n/a"
-    return f"{value:+.3f} [{lo:+.3f}, {hi:+.3f}]" if lo == lo else f"{value:+.3f} [no interval]"
-
-
 def interval_text(value, ci, signed: bool = False) -> str:
     """``0.123 [0.100, 0.150]``: a value and its interval as the notebooks print them (three
     decimals; ``signed``: with a sign). A missing value (None or NaN) gives ``n/a``, a missing
@@ -268,8 +260,8 @@ def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | No
     for r in rows:
         d = r["comparison_all"]
         lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {r['pf_all']:.3f} / {r['baseline_all']:.3f} | "
-                     f"{_seed_interval(d)} | {_per_seed(d)} | {d['probability_of_improvement']:.2f} | "
-                     f"{_seed_interval(r['comparison_transition'])} ({r['n_transition']}) |")
+                     f"{interval_text(d['difference'], d['ci'], signed=True)} | {_per_seed(d)} | {d['probability_of_improvement']:.2f} | "
+                     f"{interval_text(r['comparison_transition']['difference'], r['comparison_transition']['ci'], signed=True)} ({r['n_transition']}) |")
     findings = [{"name_a": "PF", "name_b": "Baseline (No Aug.)", "comparison": r["comparison_all"], "floor": floor,
                  "where": f"on all windows at level {r['level']}, label fraction {r['fraction']:g}, {r['sampling']} sampling"}
                 for r in rows]
