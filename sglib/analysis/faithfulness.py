@@ -15,16 +15,14 @@ Per window i, with y-hat the prediction on G (``model`` explanations, PyG's
   KL(p(G_S) || p(G)) of the class probabilities (PyG's ``unfaithfulness`` formula, with S
   kept as a hard subset rather than a soft feature mask; lower is better).
 
-Every figure comes with a 95% seeded percentile bootstrap interval over windows; the
-bootstrap recomputes characterization and unfaithfulness from each resample's means.
+:func:`faithfulness_values` gives one model's figures; the report's intervals are over
+training seeds (docs/statistics.md, issue 25).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
-
-from sglib.core.stats import BOOTSTRAP, CONFIDENCE, interval, resample
 
 MEASURES = ("fidelity_plus", "fidelity_minus", "characterization", "unfaithfulness")
 _EPS = 1e-12
@@ -64,31 +62,24 @@ def unfaithfulness(kl: np.ndarray) -> np.ndarray:
     return 1.0 - np.exp(-np.asarray(kl, dtype=np.float64).mean(-1))
 
 
-def faithfulness_summary(probs: np.ndarray, probs_complement: np.ndarray, probs_explanation: np.ndarray, *,
-                         y: np.ndarray | None = None, n_boot: int = BOOTSTRAP, seed: int = 0,
-                         confidence: float = CONFIDENCE) -> dict[str, dict]:
-    """Each of :data:`MEASURES` as ``{"value", "ci"}`` from the class probabilities (B, C)
-    on G, G minus S and G_S (``full``, ``complement``, ``explanation`` of
-    :func:`~sglib.analysis.explainers.subset_predictions`); ``windows`` is B."""
-    probs, comp, expl = (np.asarray(a, dtype=np.float64) for a in (probs, probs_complement, probs_explanation))
-    plus, minus = fidelity_plus_minus(probs.argmax(1), comp.argmax(1), expl.argmax(1), y)
-    kl = kl_divergence(probs, expl)
-    idx = resample(len(plus), n_boot, seed)
-
-    def stats(rows):
-        p, m = plus[rows].mean(-1), minus[rows].mean(-1)
-        return {"fidelity_plus": p, "fidelity_minus": m, "characterization": characterization(p, m),
-                "unfaithfulness": unfaithfulness(kl[rows])}
-
-    point, boot = stats(np.arange(len(plus))), stats(idx)
-    out = {name: {"value": float(point[name]), "ci": list(interval(boot[name], confidence))} for name in MEASURES}
-    out["windows"] = int(len(plus))
-    return out
-
-
 def per_window(probs: np.ndarray, probs_complement: np.ndarray, probs_explanation: np.ndarray,
                y: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Per-window fidelity+, fidelity- and KL (B,), for paired comparisons between explainers."""
+    """Per-window fidelity+, fidelity- and KL (B,), from the class probabilities (B, C) on G,
+    G minus S and G_S."""
     probs, comp, expl = (np.asarray(a, dtype=np.float64) for a in (probs, probs_complement, probs_explanation))
     plus, minus = fidelity_plus_minus(probs.argmax(1), comp.argmax(1), expl.argmax(1), y)
     return {"fidelity_plus": plus, "fidelity_minus": minus, "kl": kl_divergence(probs, expl)}
+
+
+def faithfulness_values(probs: np.ndarray, probs_complement: np.ndarray, probs_explanation: np.ndarray, *,
+                        y: np.ndarray | None = None) -> dict[str, float]:
+    """Each of :data:`MEASURES` of one model over its B windows, from the class probabilities
+    (B, C) on G, G minus S and G_S (``full``, ``complement``, ``explanation`` of
+    :func:`~sglib.analysis.explainers.subset_predictions`), and ``windows`` (B). NaN without
+    windows. Intervals come from the seeds (:mod:`sglib.analysis.evidence`)."""
+    w = per_window(probs, probs_complement, probs_explanation, y)
+    if not len(w["kl"]):
+        return {**dict.fromkeys(MEASURES, float("nan")), "windows": 0}
+    plus, minus = float(w["fidelity_plus"].mean()), float(w["fidelity_minus"].mean())
+    return {"fidelity_plus": plus, "fidelity_minus": minus, "characterization": float(characterization(plus, minus)),
+            "unfaithfulness": float(unfaithfulness(w["kl"])), "windows": int(len(w["kl"]))}

@@ -1,12 +1,14 @@
-"""Explanations scored against ground-truth causes (issue "Does the attention explain?").
+"""Explanations scored against ground-truth causes (issue "Does the attention explain?";
+issue 25, item 5: against the action the causes drive).
 
-A frame's causes are the boxes that drive the ego's next action; its decoys are boxes
-made to look important (e.g. near) that do not. They come as
-``{video: {frame_key: {"causes": [box ids], "decoys": [box ids]}}}`` (the ``causes.json``
-sidecar of a generated dataset, read by ``sglib.synth.causes.load_causes``), with
+A frame's causes are the boxes that drive an ego action; its decoys are boxes made to look
+important (e.g. near) that do not. They come as
+``{video: {frame_key: {"causes": [box ids], "decoys": [box ids], "action": name}}}`` (the
+``causes.json`` sidecar of a generated dataset, read by ``sglib.synth.causes.load_causes``;
+``action``, present inside a cue interval, names the ego action those causes drive), with
 ``frame_key`` the ROAD frame number as a string; or as one ``{"causes", "decoys"}`` set of
 box ids per window (``sglib.synth.causes.window_causes`` makes them: the union over the
-window's frames).
+window's frames, the causes only over frames whose action is the one asked for).
 :func:`node_keys` names every agent node of a collated batch (video, frame key, box id)
 and :func:`label_nodes` / :func:`label_nodes_by_window` turn either form into per-node
 cause and decoy flags.
@@ -16,15 +18,17 @@ windows with at least one cause:
 
 - ``auroc``: area under the ROC curve of the scores with the causes as positives and every
   other agent node as negatives (PyG's ``groundtruth_metrics``; ties count one half).
-  Undefined (NaN) when every agent node is a cause;
+  Undefined (NaN) when every agent node is a cause: such windows are counted
+  (``windows_undefined``), not dropped silently;
 - ``precision@k``: share of causes among the window's top ``min(k, agents)`` nodes; ties at
   the cut are shared out, i.e. the expected value under random tie-breaking;
 - ``decoy_first``: 1 when some decoy outranks every cause (the top-scored node among causes
   and decoys is a decoy), expected value under random tie-breaking; only on windows with
   at least one decoy.
 
-Every figure is the mean over windows with a 95% seeded percentile bootstrap interval over
-windows (:func:`mean_interval`). Pure functions on arrays, except :func:`node_keys`.
+:func:`groundtruth_summary` gives one model's means over windows and the window counts; the
+intervals are over training seeds (:mod:`sglib.analysis.evidence`, docs/statistics.md).
+Pure functions on arrays, except :func:`node_keys`.
 """
 
 from __future__ import annotations
@@ -33,8 +37,6 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
-
-from sglib.core.stats import BOOTSTRAP, CONFIDENCE, interval, resample
 
 KS = (1, 3)
 METRICS = ("auroc", *(f"precision@{k}" for k in KS), "decoy_first")
@@ -173,38 +175,28 @@ def decoy_first(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window:
 
 # -- summaries --------------------------------------------------------------------------------
 
-def mean_interval(values: np.ndarray, *, n_boot: int = BOOTSTRAP, seed: int = 0,
-                  confidence: float = CONFIDENCE) -> dict:
-    """Mean of the non-NaN ``values`` with its bootstrap interval over them, and their count."""
-    values = np.asarray(values, dtype=np.float64)
-    values = values[~np.isnan(values)]
-    if not len(values):
-        return {"value": float("nan"), "ci": [float("nan"), float("nan")], "windows": 0}
-    boot = values[resample(len(values), n_boot, seed)].mean(1)
-    return {"value": float(values.mean()), "ci": list(interval(boot, confidence)), "windows": int(len(values))}
-
-
-def groundtruth_scores(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray,
-                       num_windows: int, *, ks=KS) -> dict[str, np.ndarray]:
-    """Per-window ``auroc``, ``precision@k`` for each of ``ks`` and ``decoy_first`` (W,)."""
-    out = {"auroc": window_auroc(score, cause, window, num_windows)}
-    for k in ks:
-        out[f"precision@{k}"] = precision_at_k(score, cause, window, num_windows, k)
-    out["decoy_first"] = decoy_first(score, cause, decoy, window, num_windows)
-    return out
+#: The counts of a summary: windows with a cause of the scored action; of those, windows with a
+#: defined AUROC (``scored``) and without one (``undefined``: every agent node a cause), and
+#: windows with a cause and a decoy (what ``decoy_first`` is the mean over).
+COUNTS = ("windows_with_cause", "windows_scored", "windows_undefined", "windows_with_decoy")
 
 
 def groundtruth_summary(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray,
-                        num_windows: int, *, ks=KS, n_boot: int = BOOTSTRAP, seed: int = 0) -> dict[str, dict]:
-    """Each metric of :func:`groundtruth_scores` as ``{"value", "ci", "windows"}``; also the
-    count of windows with a cause (``windows_with_cause``) and ``chance_precision``, the
-    expected precision@k of a random ranking (the share of causes among a window's agents,
-    averaged over windows with a cause; the same for every k). Chance AUROC is 0.5."""
+                        num_windows: int, *, ks=KS) -> dict:
+    """One model's figures: each metric of :func:`groundtruth_scores` as the mean over the
+    windows where it is defined (NaN where none is), the :data:`COUNTS`, and
+    ``chance_precision``, the expected precision@k of a random ranking (the share of causes
+    among a window's agents, averaged over windows with a cause; the same for every k).
+    Chance AUROC is 0.5. Intervals come from the seeds (:mod:`sglib.analysis.evidence`), not
+    from these windows, which are far from independent (docs/statistics.md)."""
     per_window = groundtruth_scores(score, cause, decoy, window, num_windows, ks=ks)
-    out = {name: mean_interval(values, n_boot=n_boot, seed=seed) for name, values in per_window.items()}
-    groups = _groups(window, num_windows)
+    out = {name: float(np.nanmean(v)) if (~np.isnan(v)).any() else float("nan") for name, v in per_window.items()}
     cause = np.asarray(cause, dtype=bool)
-    share = np.array([cause[n].mean() if cause[n].any() else np.nan for n in groups])
-    out["windows_with_cause"] = int((~np.isnan(share)).sum())
-    out["chance_precision"] = float(np.nanmean(share)) if out["windows_with_cause"] else float("nan")
+    share = np.array([cause[n].mean() if cause[n].any() else np.nan for n in _groups(window, num_windows)])
+    with_cause = ~np.isnan(share)
+    scored = ~np.isnan(per_window["auroc"])
+    out.update(windows_with_cause=int(with_cause.sum()), windows_scored=int(scored.sum()),
+               windows_undefined=int((with_cause & ~scored).sum()),
+               windows_with_decoy=int((~np.isnan(per_window["decoy_first"])).sum()),
+               chance_precision=float(np.nanmean(share)) if with_cause.any() else float("nan"))
     return out

@@ -1,44 +1,73 @@
 """Do the explanations explain? Every explainer of :mod:`sglib.analysis.explainers` on the
-validation windows of saved runs, scored against mini-ROAD's recorded causes
-(:mod:`sglib.analysis.groundtruth`; a window's causes are the union over its frames) and
-without ground truth (:mod:`sglib.analysis.faithfulness`: fidelity+/-, characterization,
+validation windows of every seed's model of each method (the seeds study,
+:func:`sglib.runs.studies.designs.plan_seeds`), scored against mini-ROAD's recorded causes
+of the action they drive (:mod:`sglib.analysis.groundtruth`; issue 25, item 5) and without
+ground truth (:mod:`sglib.analysis.faithfulness`: fidelity+/-, characterization,
 unfaithfulness of each window's top-:data:`EXPLANATION_SIZE` agents), overall and per ego
-class, with 95% bootstrap intervals over windows (notebook 15).
+class (notebook 15).
+
+A window's causes are those of the action of :data:`TARGETS` (``window_causes(...,
+action=...)``): its true next-frame action (``y_true``, what the tables lead with) or the
+model's predicted one, the action the explainers explain; decoys are the window's decoys
+whatever the action. Each cell is the mean over seeds of the per-model mean over windows,
+with the t-interval over seeds (:func:`sglib.analysis.evidence.seed_comparison`), every
+seed's value, and per seed the window counts of :data:`sglib.analysis.groundtruth.COUNTS`
+and ``windows_other_action`` (windows whose recorded causes all drive another action).
+:func:`explainer_comparisons` lists the comparisons a sentence interprets; the decision rule
+words them (:func:`sglib.report.tables.explanation_findings`).
 
 On real ROAD there is no ``causes.json``: only the ground-truth-free measures are computed.
-The report is cached in the store as ``explanations/groundtruth.json``, keyed by the runs'
-cache keys and the parameters; its tables are :func:`sglib.report.tables.write_explanation_tables`.
+The report is cached in the store as ``explanations/groundtruth.json``, keyed by every run's
+cache key, the parameters and the sidecar; its tables are
+:func:`sglib.report.tables.write_explanation_tables`.
 """
 
 from __future__ import annotations
 
 import time
+from collections import defaultdict
 
 import numpy as np
 import torch
 
+from sglib.analysis.evidence import seed_comparison
 from sglib.analysis.explainers import CHUNK, EXPLAINERS, MODEL_FREE, explain_windows, subset_predictions
-from sglib.analysis.faithfulness import MEASURES, faithfulness_summary
-from sglib.analysis.groundtruth import METRICS, groundtruth_summary, label_nodes_by_window, node_keys
+from sglib.analysis.faithfulness import MEASURES, faithfulness_values
+from sglib.analysis.groundtruth import COUNTS, METRICS, groundtruth_summary, label_nodes_by_window, node_keys
 from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
+from sglib.core.errors import InputError
 from sglib.core.fingerprint import file_digest
-from sglib.core.stats import BOOTSTRAP
 from sglib.data.dataset import dataset_location
 from sglib.runs.store.results import ResultsStore
+from sglib.runs.studies.designs import PlannedRuns, plan_seeds
 from sglib.synth.causes import CAUSES_FILE, load_causes, window_causes
 
 EXPLANATION_SIZE = 3  # agents per window in S for the ground-truth-free measures
 EXAMPLE_EXPLAINERS = ("sagpool", "gnnexplainer")  # drawn beside the causes of the example windows
 EXAMPLE_CLASSES = ("AV-Stop", "AV-Mov")  # one example window of each
-FORMAT = 1
+#: Whose causes a window is scored against: the action of its true label or of the prediction.
+TARGETS = {"true": "the true next action", "predicted": "the predicted action"}
+EXPLAINER_TITLES = {"sagpool": "SAGPool x attention", "sagpool_frame": "SAGPool (per frame)", "gnnexplainer": "GNNExplainer",
+                    "integrated_gradients": "Integrated Gradients", "nearest": "nearest first", "random": "random"}
+#: The baseline PF's explanations are compared with (the same seed trains both).
+BASELINE = "baseline_no_aug"
+FORMAT = 2
 REPORT = "groundtruth"  # explanations/groundtruth.json
 
 
-def window_cause_sets(causes: dict, dataset, indices: np.ndarray) -> list[dict]:
-    """The causes and decoys of each window (the union over its frames' entries)."""
+def seed_runs(config: Config, sizes: dict | None = None) -> dict[str, tuple[str, ...]]:
+    """Each method's downstream runs over the seeds study's seeds, seed ``config.seed`` (the
+    main run) first; nothing is trained here."""
+    return {c.labels["mode"]: c.runs for c in plan_seeds(config, PlannedRuns(), sizes)}
+
+
+def window_cause_sets(causes: dict, dataset, indices: np.ndarray, actions=None) -> list[dict]:
+    """The causes and decoys of each window (the union over its frames' entries); with
+    ``actions`` (one class name per window), only the causes of that action."""
     ann, rows = dataset.ann, dataset.windows.rows[indices]
-    return [window_causes(causes, ann.videos[int(ann.frames.video[r[0]])], [str(int(f)) for f in ann.frames.frame[r]])
-            for r in rows]
+    actions = [None] * len(rows) if actions is None else actions
+    return [window_causes(causes, ann.videos[int(ann.frames.video[r[0]])], [str(int(f)) for f in ann.frames.frame[r]],
+                          action=action) for r, action in zip(rows, actions)]
 
 
 def _full_scores(batch, agent_scores: np.ndarray) -> torch.Tensor:
@@ -93,71 +122,150 @@ def _example(position: int, keys: dict, cause: np.ndarray, decoy: np.ndarray, sc
             "agent_names": [str(a) for a in attention["agent_names"]]}
 
 
-def _summaries(rows: list, base: dict, values: dict, classes: np.ndarray, names: list[str]) -> None:
-    """One row per scope (all windows, then each ego class with windows) of ``values(mask)``."""
-    for scope, mask in [("all", np.ones(len(classes), dtype=bool))] + [(n, classes == c) for c, n in enumerate(names)]:
-        if mask.any():
-            rows.append({**base, "class": scope, **values(mask)})
+def _scopes(classes: np.ndarray, names: list[str]):
+    """(scope, window mask): all windows, then each ego class that has windows."""
+    yield "all", np.ones(len(classes), dtype=bool)
+    for c, name in enumerate(names):
+        if (classes == c).any():
+            yield name, classes == c
 
 
-def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict[str, str], *, explainers=EXPLAINERS,
-                      n_boot: int = BOOTSTRAP, force: bool = False) -> dict:
-    """Scores of every explainer for each method in ``runs`` (cached; see the module docstring)."""
+def _windows_with(flags: np.ndarray, window: np.ndarray, windows: int) -> np.ndarray:
+    """(W,) bool: windows with at least one flagged node."""
+    return np.bincount(window[flags], minlength=windows) > 0
+
+
+def _truth_cells(score: np.ndarray, keys: dict, labels: dict, targets: dict, any_cause: np.ndarray, names: list[str]):
+    """((target, scope), one model's ground-truth summary) for each target and scope; a scope
+    of a target's classes holds the windows whose causes of that class's action are scored."""
+    windows = len(any_cause)
+    for target, classes in targets.items():
+        cause, decoy = labels[target]
+        has_cause = _windows_with(cause, keys["window"], windows)
+        for scope, mask in _scopes(classes, names):
+            nodes = mask[keys["window"]]
+            positions = np.flatnonzero(mask)
+            window = np.searchsorted(positions, keys["window"][nodes])
+            summary = groundtruth_summary(score[nodes], cause[nodes], decoy[nodes], window, len(positions))
+            yield (target, scope), {**summary, "windows_other_action": int((mask & any_cause & ~has_cause).sum())}
+
+
+def over_seeds(per_seed: list[dict | None], measures, counts) -> dict:
+    """One cell from its per-seed figures (None: the seed had no window in the cell), seeds in
+    run order: each of ``measures`` as the mean over the seeds where it is defined, its
+    t-interval over them (``<m>_ci``, that of :func:`sglib.analysis.evidence.seed_comparison`
+    against 0; NaN under 2 seeds) and every seed's value (``<m>_per_seed``, NaN where
+    undefined); each of ``counts`` as its per-seed list; ``seeds``: the seeds defining the
+    first measure."""
+    out = {}
+    for i, m in enumerate(measures):
+        values = [float("nan") if s is None or s[m] is None else float(s[m]) for s in per_seed]
+        c = seed_comparison(values, np.zeros(len(values)))
+        out.update({m: c["mean_a"], f"{m}_ci": list(c["ci"]), f"{m}_per_seed": values})
+        if i == 0:
+            out["seeds"] = c["n"]
+    out.update({n: [0 if s is None else int(s[n]) for s in per_seed] for n in counts})
+    return out
+
+
+def _aggregate(cells: dict, seeds: int, measures, counts) -> list[dict]:
+    """Rows of :func:`over_seeds` from {(mode, explainer, *scope): {seed position: figures}}."""
+    rows = []
+    for (mode, explainer, *scope), by_seed in cells.items():
+        row = over_seeds([by_seed.get(k) for k in range(seeds)], measures, counts)
+        where = dict(zip(("target", "class") if len(scope) == 2 else ("class",), scope))
+        rows.append({**where, "method": MODE_TITLES[mode], "mode": mode, "explainer": explainer, **row})
+    return rows
+
+
+def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, *, explainers=EXPLAINERS,
+                      force: bool = False) -> dict:
+    """Scores of every explainer for each method in ``runs`` (mode -> its runs, one per seed,
+    paired by position across methods, as :func:`seed_runs`; cached, see the module docstring)."""
     modes = [m for m in MODES if m in runs]
-    params = {"explainers": list(explainers), "size": EXPLANATION_SIZE, "bootstrap": n_boot, "seed": config.seed}
+    runs = {m: (runs[m],) if isinstance(runs[m], str) else tuple(runs[m]) for m in modes}
+    seeds = {len(r) for r in runs.values()}
+    if len(seeds) != 1:
+        raise InputError(f"every method needs the same number of seeds (paired by seed): {', '.join(f'{m} {len(r)}' for m, r in runs.items())}")
+    seeds = seeds.pop()
+    params = {"explainers": list(explainers), "size": EXPLANATION_SIZE, "targets": list(TARGETS)}
     root = dataset_location(config.data)
     sidecar = root / CAUSES_FILE
-    key = stable_hash({"runs": {m: store.load_config(runs[m])["key"] for m in modes}, "params": params, "format": FORMAT,
-                       "causes": file_digest(sidecar) if sidecar.is_file() else None})
+    key = stable_hash({"runs": {m: [[r, store.run_key(r)] for r in runs[m]] for m in modes}, "params": params,
+                       "format": FORMAT, "causes": file_digest(sidecar) if sidecar.is_file() else None})
     if not force and (cached := store.cached_report(REPORT, key)):
         return cached
     causes = load_causes(root)
     names = dataset.class_names
-    report = {"key": key, "params": params, "ground_truth": causes is not None, "groundtruth": [], "faithfulness": [],
-              "examples": [], "seconds": {}}
+    truth, faithful = defaultdict(dict), defaultdict(dict)
+    report = {"key": key, "params": params, "runs": {m: list(r) for m, r in runs.items()}, "seeds": seeds,
+              "ground_truth": causes is not None, "examples": [], "seconds": {}}
     for mode in modes:
-        model = store.load_model(runs[mode])
-        index = store.load_arrays(runs[mode], "predictions.npz")["index"]
-        classes = dataset.labels[index].numpy()
-        keys = node_keys(dataset, index)
-        cause = decoy = None
-        if causes is not None:
-            cause, decoy = label_nodes_by_window(keys["window"], keys["box_id"], window_cause_sets(causes, dataset, index))
-        example_scores = {}
-        for method in explainers:
-            started = time.perf_counter()
-            scores = explain_windows(method, model if method not in MODEL_FREE else None, dataset, index, seed=config.seed, threads=1)
-            if not np.array_equal(scores.box_row, keys["box_row"]):
-                raise RuntimeError(f"{method}: node order differs from the ground-truth labels")
-            base = {"method": MODE_TITLES[mode], "mode": mode, "explainer": method}
-            if cause is not None:
-                def truth(mask):
-                    nodes = mask[keys["window"]]
-                    positions = np.flatnonzero(mask)
-                    window = np.searchsorted(positions, keys["window"][nodes])
-                    s = groundtruth_summary(scores.score[nodes], cause[nodes], decoy[nodes], window, len(positions),
-                                            n_boot=n_boot, seed=config.seed)
-                    return {"windows": s["windows_with_cause"], "chance_precision": s["chance_precision"],
-                            **{f"{m}": s[m]["value"] for m in METRICS}, **{f"{m}_ci": s[m]["ci"] for m in METRICS}}
-
-                _summaries(report["groundtruth"], base, truth, classes, names)
-            probs = _faithfulness(model, dataset, index, scores)
-
-            def faithful(mask):
-                s = faithfulness_summary(probs["full"][mask], probs["complement"][mask], probs["explanation"][mask],
-                                         n_boot=n_boot, seed=config.seed)
-                return {"windows": s["windows"], **{m: s[m]["value"] for m in MEASURES}, **{f"{m}_ci": s[m]["ci"] for m in MEASURES}}
-
-            _summaries(report["faithfulness"], base, faithful, classes, names)
-            report["seconds"][f"{mode}/{method}"] = time.perf_counter() - started
-            if mode == "pf" and method in EXAMPLE_EXPLAINERS:
-                example_scores[method] = scores.score
-        if example_scores and cause is not None:
-            saved = store.load_arrays(runs[mode], "predictions.npz")
-            windows = len(index)
-            has_cause = np.bincount(keys["window"][cause], minlength=windows) > 0
-            has_decoy = np.bincount(keys["window"][decoy], minlength=windows) > 0
-            attention = store.load_arrays(runs[mode], "attention.npz")
-            report["examples"] = [_example(p, keys, cause, decoy, example_scores, attention)
-                                  for p in choose_examples(saved["probs"], classes, names, has_cause, has_decoy)]
+        for position, run in enumerate(runs[mode]):
+            saved = store.load_arrays(run, "predictions.npz")
+            index, y_true = saved["index"], saved["y_true"]
+            if not np.array_equal(dataset.labels[index].numpy(), y_true):
+                raise InputError(f"run {run!r}: the dataset changed since training (labels differ from predictions.npz)")
+            model, seed = store.load_model(run), int(store.load_config(run)["seed"])
+            keys = node_keys(dataset, index)
+            targets = {"true": y_true, "predicted": saved["y_pred"]}
+            labels, any_cause = {}, None
+            if causes is not None:
+                labels = {t: label_nodes_by_window(keys["window"], keys["box_id"],
+                                                   window_cause_sets(causes, dataset, index, [names[c] for c in y]))
+                          for t, y in targets.items()}
+                any_cause = _windows_with(label_nodes_by_window(keys["window"], keys["box_id"], window_cause_sets(causes, dataset, index))[0],
+                                          keys["window"], len(index))
+            example_scores = {}
+            for method in explainers:
+                started = time.perf_counter()
+                scores = explain_windows(method, model if method not in MODEL_FREE else None, dataset, index, seed=seed, threads=1)
+                if not np.array_equal(scores.box_row, keys["box_row"]):
+                    raise RuntimeError(f"{method}: node order differs from the ground-truth labels")
+                if causes is not None:
+                    for scope, cell in _truth_cells(scores.score, keys, labels, targets, any_cause, names):
+                        truth[(mode, method, *scope)][position] = cell
+                probs = _faithfulness(model, dataset, index, scores)
+                for scope, mask in _scopes(y_true, names):
+                    faithful[(mode, method, scope)][position] = faithfulness_values(
+                        probs["full"][mask], probs["complement"][mask], probs["explanation"][mask])
+                report["seconds"][f"{run}/{method}"] = time.perf_counter() - started
+                if mode == "pf" and position == 0 and method in EXAMPLE_EXPLAINERS:
+                    example_scores[method] = scores.score
+            if example_scores and causes is not None:
+                cause, decoy = labels["true"]
+                report["examples"] = [_example(p, keys, cause, decoy, example_scores, store.load_arrays(run, "attention.npz"))
+                                      for p in choose_examples(saved["probs"], y_true, names, _windows_with(cause, keys["window"], len(index)),
+                                                               _windows_with(decoy, keys["window"], len(index)))]
+    report["groundtruth"] = _aggregate(truth, seeds, (*METRICS, "chance_precision"), (*COUNTS, "windows_other_action"))
+    report["faithfulness"] = _aggregate(faithful, seeds, MEASURES, ("windows",))
     return store.save_report(REPORT, report)
+
+
+def explainer_comparisons(report: dict, metric: str = "auroc", target: str = "true") -> list[dict]:
+    """The comparisons of ``metric`` on all windows (causes of ``target``) that notebook 15
+    interprets, seed by seed (:func:`sglib.analysis.evidence.seed_comparison`), as rows of
+    :func:`sglib.analysis.evidence.findings_markdown` without the floor: for each method its
+    two explainers of highest mean (which ranks first), SAGPool x attention against
+    GNNExplainer (the paper's explanation against PyG's), and for each model explainer PF
+    against :data:`BASELINE` (seed i of both trained with the same seed)."""
+    cells = {(r["mode"], r["explainer"]): r for r in report["groundtruth"] if r["target"] == target and r["class"] == "all"}
+    what = f"{metric} against the causes of {TARGETS[target]}"
+
+    def compare(a: dict, b: dict, name_a: str, name_b: str, where: str) -> dict:
+        return {"name_a": name_a, "name_b": name_b, "metric": what, "where": where,
+                "comparison": seed_comparison(a[f"{metric}_per_seed"], b[f"{metric}_per_seed"])}
+
+    rows = []
+    for mode in (m for m in MODES if m in report["runs"]):
+        got = {e: r for (m, e), r in cells.items() if m == mode and r[metric] is not None}
+        ranked = sorted(got, key=lambda e: -got[e][metric])
+        pairs = [tuple(ranked[:2])] if len(ranked) > 1 else []
+        if {"sagpool", "gnnexplainer"} <= set(got) and {"sagpool", "gnnexplainer"} != set(ranked[:2]):
+            pairs.append(("sagpool", "gnnexplainer"))
+        rows += [compare(got[a], got[b], EXPLAINER_TITLES[a], EXPLAINER_TITLES[b], f"for {MODE_TITLES[mode]}") for a, b in pairs]
+    for explainer in (e for e in report["params"]["explainers"] if e not in MODEL_FREE):
+        if ("pf", explainer) in cells and (BASELINE, explainer) in cells:
+            rows.append(compare(cells[("pf", explainer)], cells[(BASELINE, explainer)], MODE_TITLES["pf"], MODE_TITLES[BASELINE],
+                                f"with {EXPLAINER_TITLES[explainer]} explanations"))
+    return rows
