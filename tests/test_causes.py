@@ -17,7 +17,8 @@ import pytest
 from sglib.core.errors import InputError
 from sglib.synth import build as synth
 from sglib.synth.camera import observe
-from sglib.synth.causes import CAUSES_FILE, frame_causes, load_causes, window_causes
+from sglib.synth import vocab as V
+from sglib.synth.causes import ACTION, CAUSES_FILE, CAUSES_VERSION, frame_causes, load_causes, window_causes
 from sglib.synth.params import FPS, LEAD_AGENTS, MOV, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
 from sglib.synth.world import World
 
@@ -90,6 +91,25 @@ def test_each_episode_has_its_causes_before_and_during_the_action(episode, label
     assert not any(causes[t] for t in range(t1, world.n))
 
 
+@pytest.mark.parametrize("episode, action", [
+    ({"kind": "lead", "stop": 150}, "AV-Stop"),
+    ({"kind": "overtake", "len": 80}, "AV-Ovtak"),
+    ({"kind": "junction", "turn": "L", "turn_len": 80, "stop": 0, "cause": None}, "AV-TurLft"),
+], ids=["lead", "overtake", "turn"])
+def test_each_cue_frame_names_the_action_it_ends_with(episode, action):
+    world = World(np.random.default_rng(1), 60 * FPS, [episode], 9.0).simulate()
+    entries = frame_causes(world, observe(world), np.ones(world.n, bool))
+    owned = np.zeros(world.n, bool)
+    for start, end, _ in world.cues:
+        owned[max(start, 0):max(end, 0)] = True
+    assert [ACTION in entries[str(t + 1)] for t in range(world.n)] == owned.tolist()
+    named = {e[ACTION] for e in entries.values() if e["causes"]}
+    assert action in named, named
+    for t, entry in ((int(k) - 1, e) for k, e in entries.items() if ACTION in e):
+        ends = [end for start, end, _ in world.cues if start <= t < end]
+        assert entry[ACTION] in {V.AV_ACTION_LABELS[world.label[min(e, world.n) - 1]] for e in ends}
+
+
 def test_an_uncaused_stop_has_no_causes():
     world, _, causes = one_episode({"kind": "none", "stop": 120})
     assert (world.label == STOP).any() and not caused_tracks(causes)
@@ -157,7 +177,7 @@ def test_sidecar_changes_no_other_file(smoke, smoke_off):
         if rel.name not in (CAUSES_FILE, synth.META_FILE):
             assert (smoke / rel).read_bytes() == (smoke_off / rel).read_bytes(), rel
     meta_on, meta_off = (json.loads((r / synth.META_FILE).read_text()) for r in (smoke, smoke_off))
-    assert meta_on.pop("causes") == CAUSES_FILE and "causes" not in meta_off
+    assert meta_on.pop("causes") == CAUSES_FILE and meta_on.pop("causes_version") == CAUSES_VERSION and "causes" not in meta_off
     assert {k: v for k, v in meta_on.items() if k != "build_seconds"} == \
         {k: v for k, v in meta_off.items() if k != "build_seconds"}
 
@@ -174,6 +194,22 @@ def test_ensure_dataset_adds_the_sidecar_to_an_older_build(smoke, smoke_off, tmp
     assert (old / synth.ANNOTATION_FILE).read_bytes() == before
     assert json.loads((old / synth.META_FILE).read_text())["causes"] == CAUSES_FILE
     assert sorted(p.name for p in old.iterdir()) == sorted([CAUSES_FILE, synth.ANNOTATION_FILE, synth.META_FILE])
+
+
+def test_ensure_dataset_rewrites_a_sidecar_of_another_version(smoke, tmp_path, monkeypatch):
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path))
+    old = synth.mini_road_folder("smoke", 0)
+    old.mkdir(parents=True)
+    for name in (synth.ANNOTATION_FILE, CAUSES_FILE):
+        shutil.copy(smoke / name, old / name)
+    meta = json.loads((smoke / synth.META_FILE).read_text())
+    meta["causes_version"] = CAUSES_VERSION - 1
+    (old / synth.META_FILE).write_text(json.dumps(meta))
+    stale = {v: {k: {"causes": e["causes"], "decoys": e["decoys"]} for k, e in f.items()} for v, f in load_causes(smoke).items()}
+    (old / CAUSES_FILE).write_text(json.dumps(stale))  # a version-1 sidecar: no actions
+    synth.ensure_dataset("smoke", 0)
+    assert (old / CAUSES_FILE).read_bytes() == (smoke / CAUSES_FILE).read_bytes()
+    assert json.loads((old / synth.META_FILE).read_text())["causes_version"] == CAUSES_VERSION
 
 
 def test_adding_the_sidecar_refuses_a_build_of_another_generator(smoke_off, tmp_path, monkeypatch):
@@ -200,6 +236,12 @@ def test_window_causes_is_the_union_over_its_frames(smoke):
     assert {kind: set(ids) for kind, ids in union.items()} == want
     assert union["causes"] and len(union["causes"]) == len(set(union["causes"]))
     assert window_causes(causes, video, []) == {"causes": [], "decoys": []}
+    action = causes[video][frames[0]][ACTION]
+    only = window_causes(causes, video, frames, action=action)
+    assert set(only["causes"]) == {b for f in frames if causes[video].get(f, {}).get(ACTION) == action
+                                   for b in causes[video][f]["causes"]}
+    assert set(only["decoys"]) == want["decoys"]
+    assert window_causes(causes, video, frames, action="no such action")["causes"] == []
     with pytest.raises(InputError, match="no video"):
         window_causes(causes, "nope", frames)
 
@@ -209,9 +251,11 @@ def test_window_causes_is_the_union_over_its_frames(smoke):
     ("[]", "expected an object"),
     ('{"v": []}', "expected an object of frames"),
     ('{"v": {"x": {"causes": [], "decoys": []}}}', "frame keys"),
-    ('{"v": {"1": {"causes": []}}}', "exactly the keys"),
+    ('{"v": {"1": {"causes": []}}}', "the keys .causes. and .decoys."),
     ('{"v": {"1": {"causes": [3], "decoys": []}}}', "lists of box ids"),
     ('{"v": {"1": {"causes": ["b1"], "decoys": ["b1"]}}}', "both a cause and a decoy"),
+    ('{"v": {"1": {"causes": [], "decoys": [], "action": 3}}}', "an action name"),
+    ('{"v": {"1": {"causes": [], "decoys": [], "why": "x"}}}', "optionally 'action'"),
 ])
 def test_load_causes_rejects_malformed_files(tmp_path, text, message):
     (tmp_path / CAUSES_FILE).write_text(text)

@@ -36,7 +36,7 @@ from sglib.core.errors import InputError
 from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_from_rid
 from sglib.synth.annotations import annotated_mask, annotator_labels, video_record
 from sglib.synth.camera import HEIGHT, WIDTH, observe
-from sglib.synth.causes import CAUSES_FILE, frame_causes, write_causes
+from sglib.synth.causes import CAUSES_FILE, CAUSES_VERSION, frame_causes, write_causes
 from sglib.synth.difficulty import BOUNDARIES, DECOYS, HIDE, JITTER, check_level, hide_cues, jitter_cues, shift_boundaries, stream
 from sglib.synth.render import KEEP_EVERY, render_video
 from sglib.synth.params import DECOY_RATE, FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
@@ -294,7 +294,7 @@ def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True
             **({"level": level} if level else {}), "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,
             "counts": total, "per_video": per_video, "build_seconds": round(time.perf_counter() - start, 2)}
     if causes:
-        meta["causes"] = CAUSES_FILE
+        meta.update(causes=CAUSES_FILE, causes_version=CAUSES_VERSION)
     write_json(root / META_FILE, meta)
     return root
 
@@ -320,11 +320,12 @@ def ensure_dataset(profile: str = "paper", seed: int = 0, level: int = 0) -> Pat
 
     Built in a temporary sibling folder and renamed into place when complete, so an
     interrupted build is never found; a concurrent build that finishes first wins. A complete
-    build without the causes sidecar (made before it existed) gets it added.
+    build without the causes sidecar, or with one of another
+    :data:`~sglib.synth.causes.CAUSES_VERSION`, gets it (re)written.
     """
     final = mini_road_folder(profile, seed, level)
     if (final / META_FILE).is_file():
-        if not (final / CAUSES_FILE).is_file():
+        if not (final / CAUSES_FILE).is_file() or _causes_version(final) != CAUSES_VERSION:
             add_causes(final, profile, seed, level)
         return final
     if final.exists():
@@ -342,6 +343,14 @@ def ensure_dataset(profile: str = "paper", seed: int = 0, level: int = 0) -> Pat
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return final
+
+
+def _causes_version(root: Path) -> int | None:
+    """The causes sidecar version a build's metadata records (None: unreadable or unrecorded)."""
+    try:
+        return json.loads((root / META_FILE).read_text(encoding="utf-8")).get("causes_version")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def add_causes(root: Path, profile: str, seed: int, level: int = 0) -> Path:
@@ -362,6 +371,6 @@ def add_causes(root: Path, profile: str, seed: int, level: int = 0) -> Path:
             raise InputError(f"{root}: video {name} is not what this generator builds for {profile!r} seed {seed}; "
                              f"delete the folder to rebuild")
     path = write_causes(root, [(name, text) for name, text, _, _ in results])
-    meta["causes"] = CAUSES_FILE
+    meta.update(causes=CAUSES_FILE, causes_version=CAUSES_VERSION)
     write_json(root / META_FILE, meta)
     return path
