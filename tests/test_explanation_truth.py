@@ -1,6 +1,8 @@
-"""Explainers against ground truth over a saved run (sglib.runs.reports.explanation_truth) on the
-hand-written fixture with a hand-written causes.json; without it, only the
-ground-truth-free measures."""
+"""Explainers against ground truth over saved runs (sglib.runs.reports.explanation_truth): on the
+hand-written fixture with hand-written causes.json sidecars whose causes drive the window's true
+action, another action, or every agent; over two seeds; without a sidecar only the
+ground-truth-free measures. Then the seed-level cells and the comparisons the decision rule words,
+on hand-made per-seed values whose answer is known."""
 
 from __future__ import annotations
 
@@ -8,22 +10,36 @@ import json
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from sglib.analysis.explainers import explain_windows
-from sglib.analysis.groundtruth import node_keys
+from sglib.analysis.groundtruth import COUNTS, node_keys
+from sglib.report import tables
 from sglib.runs.execution import experiments
-from sglib.runs.reports.explanation_truth import explanation_truth
+from sglib.runs.reports.explanation_truth import explainer_comparisons, explanation_truth, over_seeds
 from sglib.runs.store.results import ResultsStore
 
 VIDEO_A = "2014-06-25-16-45-34_stereo_centre_02"
-#: validation = video A (val_3; train_3 = B and C): its window [1..21] holds the fixture's only agents
-#: seen in several per window, A01b1 (proximity class 1), A06b1 (1), A06b2 (2), A11b1 (2),
-#: A21b1 (1), A21b2 (0); its window [26..46] has none (tests/fixtures/road_mini/README.md)
+#: validation = video A (val_3; train_3 = B and C): its window [1..21] (label AV-TurRht) holds the
+#: fixture's only agents seen in several per window, A01b1 (proximity class 1), A06b1 (1), A06b2 (2),
+#: A11b1 (2), A21b1 (1), A21b2 (0); its window [26..46] has none (tests/fixtures/road_mini/README.md)
 VAL_A = {"split": "video", "train_split": "train_3", "val_split": "val_3"}
+TRUE_ACTION = "AV-TurRht"
+
+
+def sidecar(causes: dict[str, list[str]], decoys: dict[str, list[str]], action: str | None) -> dict:
+    """Per-frame entries of video A: ``causes`` and ``decoys`` by frame key, every frame with causes
+    naming ``action`` (None: a frame outside every cue, no action)."""
+    frames = {}
+    for key in sorted({*causes, *decoys}, key=int):
+        entry = {"causes": causes.get(key, []), "decoys": decoys.get(key, [])}
+        frames[key] = {**entry, "action": action} if action and entry["causes"] else entry
+    return frames
+
+
 #: the two nearest agents (class 2) are the causes and the farthest (class 0) a decoy
-NEAREST_CAUSES = {"6": {"causes": ["A06b2"], "decoys": []}, "11": {"causes": ["A11b1"], "decoys": []},
-                  "21": {"causes": [], "decoys": ["A21b2"]}}
-SWAPPED = {frame: {"causes": entry["decoys"], "decoys": entry["causes"]} for frame, entry in NEAREST_CAUSES.items()}
+NEAREST = ({"6": ["A06b2"], "11": ["A11b1"]}, {"21": ["A21b2"]})
+EVERY_AGENT = ({"1": ["A01b1"], "6": ["A06b1", "A06b2"], "11": ["A11b1"], "21": ["A21b1", "A21b2"]}, {})
 METRIC_NAMES = ("auroc", "precision@1", "precision@3", "decoy_first", "chance_precision")
 
 
@@ -33,28 +49,95 @@ def mann_whitney(score: np.ndarray, cause: np.ndarray) -> float:
     return float(((diff > 0) + 0.5 * (diff == 0)).mean())
 
 
-def test_report_with_and_without_causes(fixture_workspace, road_copy):
+def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspace, road_copy):
     config, ds = fixture_workspace(data=VAL_A, downstream={"epochs": 1, "baseline_epochs": 1})
     store = ResultsStore.for_config(config)
-    run = experiments.downstream(store, config, ds, "baseline_no_aug")
+    runs = tuple(experiments.downstream(store, c, ds, "baseline_no_aug") for c in (config, config.override(seed=1)))
     explainers = ("sagpool", "nearest", "random")
-    plain = explanation_truth(store, config, ds, {"baseline_no_aug": run}, explainers=explainers, n_boot=50)
-    assert not plain["ground_truth"] and plain["groundtruth"] == []
-    assert {r["explainer"] for r in plain["faithfulness"]} == set(explainers)
-    index = store.load_arrays(run, "predictions.npz")["index"]
+    plain = explanation_truth(store, config, ds, {"baseline_no_aug": runs}, explainers=explainers)
+    assert not plain["ground_truth"] and plain["groundtruth"] == [] and plain["seeds"] == 2
+    overall = [r for r in plain["faithfulness"] if r["class"] == "all"]
+    assert {r["explainer"] for r in overall} == set(explainers) and all(r["windows"] == [2, 2] for r in overall)
+    assert tables.explanation_findings(plain, 0.01).startswith("- No recorded causes")
+    index = store.load_arrays(runs[0], "predictions.npz")["index"]
     keys = node_keys(ds, index)
     assert list(keys["box_id"]) == ["A01b1", "A06b1", "A06b2", "A11b1", "A21b1", "A21b2"]
-    model = store.load_model(run)
-    scores = {m: explain_windows(m, model if m == "sagpool" else None, ds, index, seed=config.seed).score for m in explainers}
-    # nearest ranks by proximity class: the right causes score perfectly, the swapped ones as badly as can be
-    for entries, nearest in ((NEAREST_CAUSES, (1.0, 1.0, 2 / 3, 0.0, 2 / 6)), (SWAPPED, (0.0, 0.0, 0.0, 1.0, 1 / 6))):
-        sidecar = {video: entries if video == VIDEO_A else {} for video in ds.ann.videos}  # it covers every video
-        (road_copy / "causes.json").write_text(json.dumps(sidecar))
-        report = explanation_truth(store, config, ds, {"baseline_no_aug": run}, explainers=explainers, n_boot=50)
+    assert ds.class_names[int(ds.labels[index[0]])] == TRUE_ACTION
+    sagpool = [explain_windows("sagpool", store.load_model(r), ds, index).score for r in runs]
+
+    def report_for(causes, decoys, action):
+        side = {video: sidecar(causes, decoys, action) if video == VIDEO_A else {} for video in ds.ann.videos}
+        (road_copy / "causes.json").write_text(json.dumps(side))
+        report = explanation_truth(store, config, ds, {"baseline_no_aug": runs}, explainers=explainers)
         assert report["ground_truth"] and report["key"] != plain["key"]  # the sidecar is part of the key
-        overall = {r["explainer"]: r for r in report["groundtruth"] if r["class"] == "all"}
-        assert set(overall) == set(explainers) and all(r["windows"] == 1 for r in overall.values())
-        assert [overall["nearest"][m] for m in METRIC_NAMES] == pytest.approx(nearest, abs=1e-9)
-        cause = np.isin(keys["box_id"], [b for e in entries.values() for b in e["causes"]])
-        for method in explainers:
-            assert overall[method]["auroc"] == pytest.approx(mann_whitney(scores[method], cause), abs=1e-6), method
+        return {r["explainer"]: r for r in report["groundtruth"] if r["class"] == "all" and r["target"] == "true"}, report
+
+    # causes of the true action: nearest ranks by proximity class and scores perfectly, on both seeds alike
+    cells, report = report_for(*NEAREST, TRUE_ACTION)
+    assert set(cells) == set(explainers)
+    for r in cells.values():
+        assert [r[n] for n in (*COUNTS, "windows_other_action")] == [[1, 1], [1, 1], [0, 0], [1, 1], [0, 0]]
+    nearest = cells["nearest"]
+    assert [nearest[m] for m in METRIC_NAMES] == pytest.approx((1.0, 1.0, 2 / 3, 0.0, 2 / 6), abs=1e-9)
+    assert nearest["seeds"] == 2 and nearest["auroc_per_seed"] == [1.0, 1.0] and nearest["auroc_ci"] == [1.0, 1.0]
+    cause = np.isin(keys["box_id"], ["A06b2", "A11b1"])
+    expected = [mann_whitney(s, cause) for s in sagpool]  # each seed explains its own model
+    assert cells["sagpool"]["auroc_per_seed"] == pytest.approx(expected, abs=1e-6)
+    assert cells["sagpool"]["auroc"] == pytest.approx(np.mean(expected), abs=1e-6)
+    assert report["seeds"] == 2 and set(report["runs"]["baseline_no_aug"]) == set(runs)
+    per_class = {r["class"]: r["windows_with_cause"] for r in report["groundtruth"] if r["target"] == "true"}
+    assert per_class == {"all": [1, 1], TRUE_ACTION: [1, 1], "AV-Mov": [0, 0]}  # the AV-Mov window has no causes, counted
+    markdown = tables.write_explanation_tables(store, report, floor=0.01)
+    assert "over 2 seeds" in markdown and (store.explanations_dir / "groundtruth.csv").is_file()
+
+    # the same causes driving another action: no cause of the true action, the window counted apart
+    cells, _ = report_for(*NEAREST, "AV-Stop")
+    assert all(r[n] == [0, 0] for r in cells.values() for n in COUNTS)
+    assert all(r["windows_other_action"] == [1, 1] and r["auroc"] is None and r["seeds"] == 0 for r in cells.values())
+
+    # every agent a cause: a window with causes whose AUROC is undefined, counted and not scored
+    cells, _ = report_for(*EVERY_AGENT, TRUE_ACTION)
+    for r in cells.values():
+        assert r["windows_with_cause"] == [1, 1] and r["windows_scored"] == [0, 0] and r["windows_undefined"] == [1, 1]
+        assert r["auroc"] is None and r["precision@1"] == pytest.approx(1.0)
+
+
+def test_over_seeds_is_the_t_interval_of_the_seeds_values_and_counts_missing_seeds():
+    per_seed = [{"auroc": 0.7, "n": 10}, {"auroc": 0.8, "n": 12}, None, {"auroc": float("nan"), "n": 3}, {"auroc": 0.9, "n": 9}]
+    cell = over_seeds(per_seed, ("auroc",), ("n",))
+    values = np.array([0.7, 0.8, 0.9])
+    assert cell["seeds"] == 3 and cell["auroc"] == pytest.approx(0.8) and cell["n"] == [10, 12, 0, 3, 9]
+    assert cell["auroc_ci"] == pytest.approx(scipy.stats.t.interval(0.95, 2, loc=0.8, scale=scipy.stats.sem(values)))
+    assert np.isnan(cell["auroc_per_seed"][2]) and np.isnan(cell["auroc_per_seed"][3])
+    assert all(np.isnan(over_seeds([{"auroc": 0.7, "n": 1}], ("auroc",), ("n",))["auroc_ci"]))  # one seed: no interval
+
+
+def _cell(mode: str, explainer: str, values, target: str = "true") -> dict:
+    return {"target": target, "class": "all", "mode": mode, "explainer": explainer, "auroc": float(np.mean(values)),
+            "auroc_per_seed": list(values)}
+
+
+def test_the_comparisons_the_rule_words_on_values_with_a_known_answer():
+    seeds = [0.90, 0.91, 0.93, 0.92, 0.94]
+    report = {"runs": {"baseline_no_aug": [], "pf": []}, "params": {"explainers": ["sagpool", "gnnexplainer", "nearest"]},
+              "groundtruth": [
+                  _cell("pf", "sagpool", seeds), _cell("pf", "gnnexplainer", [0.60, 0.62, 0.61, 0.63, 0.60]),
+                  _cell("pf", "nearest", [0.88, 0.95, 0.87, 0.96, 0.90]),  # second by mean, level with the first
+                  _cell("baseline_no_aug", "sagpool", [0.80, 0.81, 0.83, 0.82, 0.84]),
+                  _cell("baseline_no_aug", "gnnexplainer", [0.70, 0.52, 0.75, 0.51, 0.72]),
+                  _cell("baseline_no_aug", "nearest", [0.50] * 5),
+                  _cell("pf", "gnnexplainer", [0.99] * 5, target="predicted")]}  # another target: not compared
+    rows = explainer_comparisons(report)
+    named = [(r["where"], r["name_a"], r["name_b"]) for r in rows]
+    assert named == [("for Baseline (No Aug.)", "SAGPool x attention", "GNNExplainer"),  # first and second by mean
+                     ("for PF", "SAGPool x attention", "nearest first"),
+                     ("for PF", "SAGPool x attention", "GNNExplainer"),
+                     ("with SAGPool x attention explanations", "PF", "Baseline (No Aug.)"),
+                     ("with GNNExplainer explanations", "PF", "Baseline (No Aug.)")]
+    assert rows[3]["comparison"]["differences"] == pytest.approx([0.1] * 5)
+    findings = tables.explanation_findings(report, floor=0.01).splitlines()
+    assert len(findings) == 5 and all("auroc against the causes of the true next action" in f for f in findings)
+    assert findings[1].startswith("- SAGPool x attention and nearest first are level")  # its interval includes 0
+    assert findings[2].startswith("- SAGPool x attention is better than GNNExplainer")
+    assert findings[3].startswith("- PF is better than Baseline (No Aug.)") and "over 5 seeds" in findings[3]
+    assert tables.explanation_findings(report, floor=0.5).count("are level") == 5  # none exceeds a large floor

@@ -45,17 +45,16 @@ def test_explaining_with_the_causes_is_faithful_and_with_distractors_not():
     k = int(torch.bincount(window[cause], minlength=batch.num_sequences).max())
     good = explainers.subset_predictions(model, batch, causes_first, k)
     bad = explainers.subset_predictions(model, batch, causes_last, 1)
-    good_summary = faithfulness.faithfulness_summary(good["full"], good["complement"], good["explanation"], n_boot=100)
-    bad_summary = faithfulness.faithfulness_summary(bad["full"], bad["complement"], bad["explanation"], n_boot=100)
+    good_summary = faithfulness.faithfulness_values(good["full"], good["complement"], good["explanation"])
+    bad_summary = faithfulness.faithfulness_values(bad["full"], bad["complement"], bad["explanation"])
     # without its causes a window's class-1 logit is <= 0: every prediction flips; causes alone keep it
-    assert good_summary["fidelity_plus"]["value"] == 1.0 and good_summary["fidelity_minus"]["value"] == 0.0
-    assert good_summary["characterization"]["value"] == pytest.approx(1.0)
-    assert good_summary["unfaithfulness"]["value"] < bad_summary["unfaithfulness"]["value"]
+    assert good_summary["fidelity_plus"] == 1.0 and good_summary["fidelity_minus"] == 0.0
+    assert good_summary["characterization"] == pytest.approx(1.0)
+    assert good_summary["unfaithfulness"] < bad_summary["unfaithfulness"]
     # removing one distractor raises the class-1 logit: no flip
-    assert bad_summary["fidelity_plus"]["value"] == 0.0 and bad_summary["characterization"]["value"] == 0.0
+    assert bad_summary["fidelity_plus"] == 0.0 and bad_summary["characterization"] == 0.0
     assert good_summary["windows"] == batch.num_sequences
-    lo, hi = bad_summary["unfaithfulness"]["ci"]
-    assert lo <= bad_summary["unfaithfulness"]["value"] <= hi
+    assert faithfulness.faithfulness_values(good["full"][:0], good["complement"][:0], good["explanation"][:0])["windows"] == 0
 
 
 def test_array_metrics_equal_pyg_fidelity_and_unfaithfulness_with_hard_masks():
@@ -64,7 +63,7 @@ def test_array_metrics_equal_pyg_fidelity_and_unfaithfulness_with_hard_masks():
     score = explainers.random_scores(batch, seed=0)
     k = 2
     ours = explainers.subset_predictions(model, batch, score, k, how="mask")
-    summary = faithfulness.faithfulness_summary(ours["full"], ours["complement"], ours["explanation"], n_boot=50)
+    summary = faithfulness.faithfulness_values(ours["full"], ours["complement"], ours["explanation"])
 
     explainer = Explainer(model=explainers.SequenceModel(model, batch), algorithm=GNNExplainer(epochs=1),
                           explanation_type="model", node_mask_type="object",
@@ -83,7 +82,7 @@ def test_array_metrics_equal_pyg_fidelity_and_unfaithfulness_with_hard_masks():
     plus, _ = pyg_metric.fidelity(explainer, pyg_explanation(chosen))
     _, minus = pyg_metric.fidelity(explainer, pyg_explanation(chosen | batch.is_ego))
     gef = pyg_metric.unfaithfulness(explainer, pyg_explanation(chosen | batch.is_ego))
-    assert summary["fidelity_plus"]["value"] == pytest.approx(plus)
-    assert summary["fidelity_minus"]["value"] == pytest.approx(minus)
-    assert summary["unfaithfulness"]["value"] == pytest.approx(gef, abs=1e-5)
+    assert summary["fidelity_plus"] == pytest.approx(plus)
+    assert summary["fidelity_minus"] == pytest.approx(minus)
+    assert summary["unfaithfulness"] == pytest.approx(gef, abs=1e-5)
     assert 0 < plus < 1 and 0 < minus < 1  # a non-trivial case

@@ -81,23 +81,23 @@ def test_labels_from_a_hand_made_causes_dict_and_from_window_sets():
     assert cause.tolist() == [False, False, False, True, False]
 
 
-def test_summary_means_intervals_and_chance():
-    score = np.array([2.0, 1.0, 0.0, 1.0, 2.0, 0.0, 5.0])
-    cause = np.array([1, 0, 0, 1, 0, 0, 0], dtype=bool)
-    decoy = np.array([0, 1, 0, 0, 1, 0, 0], dtype=bool)
-    window = np.array([0, 0, 0, 1, 1, 1, 2])
-    out = gt.groundtruth_summary(score, cause, decoy, window, 3, n_boot=200)
-    assert out["auroc"]["value"] == pytest.approx(0.75) and out["auroc"]["windows"] == 2  # 1.0 and 0.5
-    assert out["precision@1"]["value"] == pytest.approx(0.5)
-    assert out["precision@3"]["value"] == pytest.approx(1 / 3)
-    assert out["decoy_first"]["value"] == pytest.approx(0.5)
-    assert out["windows_with_cause"] == 2 and out["chance_precision"] == pytest.approx(1 / 3)
-    lo, hi = out["auroc"]["ci"]
-    assert 0.5 <= lo <= 0.75 <= hi <= 1.0
-    empty = gt.mean_interval(np.array([np.nan]))
-    assert np.isnan(empty["value"]) and empty["windows"] == 0
-    again = gt.groundtruth_summary(score, cause, decoy, window, 3, n_boot=200)
-    assert again == out
+def test_summary_means_and_counts_with_an_undefined_auroc():
+    score = np.array([2.0, 1.0, 0.0, 1.0, 2.0, 0.0, 5.0, 3.0, 4.0])
+    cause = np.array([1, 0, 0, 1, 0, 0, 0, 1, 1], dtype=bool)
+    decoy = np.array([0, 1, 0, 0, 1, 0, 0, 0, 0], dtype=bool)
+    window = np.array([0, 0, 0, 1, 1, 1, 2, 3, 3])
+    # window 0: AUROC 1, top node a cause; 1: AUROC 0.5, a decoy first; 2: no cause;
+    # 3: every agent a cause: AUROC undefined, still a window with a cause (precision 1)
+    out = gt.groundtruth_summary(score, cause, decoy, window, 4)
+    assert out["auroc"] == pytest.approx(0.75)
+    assert out["precision@1"] == pytest.approx(2 / 3)  # 1, 0, 1
+    assert out["precision@3"] == pytest.approx((1 / 3 + 1 / 3 + 2 / 2) / 3)
+    assert out["decoy_first"] == pytest.approx(0.5)
+    assert out["chance_precision"] == pytest.approx((1 / 3 + 1 / 3 + 1) / 3)
+    assert {k: out[k] for k in gt.COUNTS} == {"windows_with_cause": 3, "windows_scored": 2, "windows_undefined": 1,
+                                               "windows_with_decoy": 2}
+    none = gt.groundtruth_summary(score[6:7], cause[6:7], decoy[6:7], np.array([0]), 1)
+    assert np.isnan(none["auroc"]) and np.isnan(none["chance_precision"]) and none["windows_with_cause"] == 0
 
 
 @pytest.fixture()

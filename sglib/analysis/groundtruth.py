@@ -181,6 +181,16 @@ def decoy_first(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window:
 COUNTS = ("windows_with_cause", "windows_scored", "windows_undefined", "windows_with_decoy")
 
 
+def groundtruth_scores(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray,
+                       num_windows: int, *, ks=KS) -> dict[str, np.ndarray]:
+    """Per-window ``auroc``, ``precision@k`` for each of ``ks`` and ``decoy_first`` (W,)."""
+    out = {"auroc": window_auroc(score, cause, window, num_windows)}
+    for k in ks:
+        out[f"precision@{k}"] = precision_at_k(score, cause, window, num_windows, k)
+    out["decoy_first"] = decoy_first(score, cause, decoy, window, num_windows)
+    return out
+
+
 def groundtruth_summary(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray,
                         num_windows: int, *, ks=KS) -> dict:
     """One model's figures: each metric of :func:`groundtruth_scores` as the mean over the

@@ -11,16 +11,15 @@ import numpy as np
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
-from sglib.report.tables import ONE_SEED
-
-EXPLAINER_TITLES = {"sagpool": "SAGPool x attention", "sagpool_frame": "SAGPool (per frame)", "gnnexplainer": "GNNExplainer",
-                    "integrated_gradients": "Integrated Gradients", "nearest": "nearest first", "random": "random"}
+from sglib.report.tables import count_text, interval_text
+from sglib.runs.reports.explanation_truth import EXPLAINER_TITLES, TARGETS
 
 
-def explainer_bars(report: dict, metrics=("auroc", "precision@1")):
-    """Each metric (all windows with a cause) per explainer and method, with 95% intervals;
-    the dashed line is chance (AUROC 0.5; precision@k: the share of causes among agents)."""
-    rows = [r for r in report["groundtruth"] if r["class"] == "all"]
+def explainer_bars(report: dict, metrics=("auroc", "precision@1"), target: str = "true"):
+    """Each metric (all windows with a cause of ``target``'s action) per explainer and method:
+    the mean over seeds with its 95% t-interval over seeds, each seed a dot; the dashed line
+    is chance (AUROC 0.5; precision@k: the share of causes among agents)."""
+    rows = [r for r in report["groundtruth"] if r["class"] == "all" and r["target"] == target]
     explainers = list(dict.fromkeys(r["explainer"] for r in rows))
     modes = [m for m in MODES if any(r["mode"] == m for r in rows)]
     fig, axes = plt.subplots(1, len(metrics), figsize=(DOUBLE_COLUMN, 2.6), squeeze=False)
@@ -31,15 +30,20 @@ def explainer_bars(report: dict, metrics=("auroc", "precision@1")):
             values = np.array([got[e][metric] if e in got and got[e][metric] is not None else np.nan for e in explainers])
             ci = np.array([got[e][f"{metric}_ci"] if e in got else [np.nan, np.nan] for e in explainers], dtype=float)
             err = np.abs(np.vstack([values - ci[:, 0], ci[:, 1] - values]))
-            ax.bar(np.arange(len(explainers)) + (j - (len(modes) - 1) / 2) * width, values, width, yerr=err,
-                   color=MODE_COLOURS[mode], label=MODE_TITLES[mode], capsize=1.5, error_kw={"linewidth": 0.6})
+            x = np.arange(len(explainers)) + (j - (len(modes) - 1) / 2) * width
+            ax.bar(x, values, width, yerr=np.nan_to_num(err), color=MODE_COLOURS[mode], label=MODE_TITLES[mode], capsize=1.5,
+                   error_kw={"linewidth": 0.6})
+            for xi, e in zip(x, explainers):
+                seeds = np.array(got[e][f"{metric}_per_seed"] if e in got else [], dtype=float)
+                ax.plot(np.full(len(seeds), xi), seeds, ".", color="0.15", markersize=2)
         chance = 0.5 if metric == "auroc" else np.nanmean([r["chance_precision"] for r in rows])
         ax.axhline(chance, color="0.3", linestyle="--", linewidth=0.8)
         ax.set_xticks(np.arange(len(explainers)), [EXPLAINER_TITLES.get(e, e) for e in explainers], rotation=30, ha="right")
         ax.set_ylabel(metric)
         ax.set_ylim(0, 1)
     axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.02), ncol=len(modes), frameon=False)
-    fig.suptitle(f"Explainers against the recorded causes (95% bootstrap intervals over windows; {ONE_SEED})", y=1.08)
+    fig.suptitle(f"Explainers against the causes of {TARGETS[target]} (mean over {report['seeds']} seeds, "
+                 "95% t-intervals over seeds, dots: seeds)", y=1.08)
     fig.tight_layout()
     return fig
 
@@ -86,11 +90,14 @@ def example_windows(examples: list[dict], root: Path):
     return fig
 
 
-def per_class_table(report: dict, metric: str = "auroc"):
-    """(explainer x method) rows of ``metric`` per ego class, as a DataFrame for the notebook."""
+def per_class_table(report: dict, metric: str = "auroc", target: str = "true"):
+    """(explainer x method) rows of ``metric`` per ego class (the class whose action's causes
+    are scored), each cell the mean [95% t-interval over seeds] and, after ``n =``, the
+    windows scored per seed; a DataFrame for the notebook."""
     import pandas as pd
 
-    rows = report["groundtruth"]
-    frame = pd.DataFrame([{"method": r["method"], "explainer": r["explainer"], "class": short_name(r["class"]) if r["class"] != "all" else "all",
-                           metric: r[metric], "windows": r["windows"]} for r in rows])
-    return frame.pivot_table(index=["explainer", "method"], columns="class", values=metric)
+    rows = [r for r in report["groundtruth"] if r["target"] == target]
+    frame = pd.DataFrame([{"method": r["method"], "explainer": EXPLAINER_TITLES.get(r["explainer"], r["explainer"]),
+                           "class": short_name(r["class"]) if r["class"] != "all" else "all",
+                           metric: f"{interval_text(r[metric], r[f'{metric}_ci'])} n = {count_text(r['windows_scored'])}"} for r in rows])
+    return frame.pivot(index=["explainer", "method"], columns="class", values=metric)
