@@ -136,7 +136,7 @@ def test_the_comparisons_the_rule_words_on_values_with_a_known_answer():
                      ("with GNNExplainer explanations", "PF", "Baseline (No Aug.)")]
     assert rows[3]["comparison"]["differences"] == pytest.approx([0.1] * 5)
     findings = tables.explanation_findings(report, floor=0.01).splitlines()
-    assert len(findings) == 5 and all("auroc against the causes of the true next action" in f for f in findings)
+    assert len(findings) == 5 and all("AUROC against the causes of the true next action" in f for f in findings)
     assert findings[1].startswith("- SAGPool x attention and nearest first are level")  # its interval includes 0
     assert findings[2].startswith("- SAGPool x attention is better than GNNExplainer")
     assert findings[3].startswith("- PF is better than Baseline (No Aug.)") and "over 5 seeds" in findings[3]

@@ -282,7 +282,7 @@ def count_text(per_seed) -> str:
 
 
 def _seed_values(values) -> str:
-    return " ".join("" if v is None or v != v else f"{v:.4f}" for v in values)
+    return " ".join("n/a" if v is None or v != v else f"{v:.4f}" for v in values)
 
 
 #: The window counts of a ground-truth cell as the tables name them (sglib.analysis.groundtruth.COUNTS).
@@ -310,7 +310,7 @@ def _truth_markdown(report: dict, floor: float) -> str:
         lines += [f"| {r['method']} | {EXPLAINER_TITLES.get(r['explainer'], r['explainer'])} | {r['seeds']} | "
                   f"{interval_text(r['auroc'], r['auroc_ci'])} | {_seed_values(r['auroc_per_seed'])} | "
                   f"{interval_text(r['precision@1'], r['precision@1_ci'])} | {interval_text(r['decoy_first'], r['decoy_first_ci'])} | "
-                  f"{interval_text(r['chance_precision'], None)} | {'; '.join(count_text(r[n]) for n in TRUTH_COUNTS)} |" for r in rows]
+                  f"{interval_text(r['chance_precision'], r['chance_precision_ci'])} | {'; '.join(count_text(r[n]) for n in TRUTH_COUNTS)} |" for r in rows]
         lines.append("")
     lines += ["A window's counts are per seed (a range where the seeds differ). Every seed explains its own model; seed i "
               "of two methods was trained with the same seed, and the comparisons are over the per-seed differences "

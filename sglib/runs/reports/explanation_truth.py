@@ -159,7 +159,7 @@ def over_seeds(per_seed: list[dict | None], measures, counts) -> dict:
     first measure."""
     out = {}
     for i, m in enumerate(measures):
-        values = [float("nan") if s is None or s[m] is None else float(s[m]) for s in per_seed]
+        values = [float("nan") if s is None else float(s[m]) for s in per_seed]
         c = seed_comparison(values, np.zeros(len(values)))
         out.update({m: c["mean_a"], f"{m}_ci": list(c["ci"]), f"{m}_per_seed": values})
         if i == 0:
@@ -168,14 +168,12 @@ def over_seeds(per_seed: list[dict | None], measures, counts) -> dict:
     return out
 
 
-def _aggregate(cells: dict, seeds: int, measures, counts) -> list[dict]:
-    """Rows of :func:`over_seeds` from {(mode, explainer, *scope): {seed position: figures}}."""
-    rows = []
-    for (mode, explainer, *scope), by_seed in cells.items():
-        row = over_seeds([by_seed.get(k) for k in range(seeds)], measures, counts)
-        where = dict(zip(("target", "class") if len(scope) == 2 else ("class",), scope))
-        rows.append({**where, "method": MODE_TITLES[mode], "mode": mode, "explainer": explainer, **row})
-    return rows
+def _aggregate(cells: dict, seeds: int, fields: tuple[str, ...], measures, counts) -> list[dict]:
+    """Rows of :func:`over_seeds` from {(mode, explainer, scope): {seed position: figures}},
+    the scope's parts named by ``fields``."""
+    return [{**dict(zip(fields, scope)), "method": MODE_TITLES[mode], "mode": mode, "explainer": explainer,
+             **over_seeds([by_seed.get(k) for k in range(seeds)], measures, counts)}
+            for (mode, explainer, scope), by_seed in cells.items()]
 
 
 def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, *, explainers=EXPLAINERS,
@@ -224,10 +222,10 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
                     raise RuntimeError(f"{method}: node order differs from the ground-truth labels")
                 if causes is not None:
                     for scope, cell in _truth_cells(scores.score, keys, labels, targets, any_cause, names):
-                        truth[(mode, method, *scope)][position] = cell
+                        truth[(mode, method, scope)][position] = cell
                 probs = _faithfulness(model, dataset, index, scores)
                 for scope, mask in _scopes(y_true, names):
-                    faithful[(mode, method, scope)][position] = faithfulness_values(
+                    faithful[(mode, method, (scope,))][position] = faithfulness_values(
                         probs["full"][mask], probs["complement"][mask], probs["explanation"][mask])
                 report["seconds"][f"{run}/{method}"] = time.perf_counter() - started
                 if mode == "pf" and position == 0 and method in EXAMPLE_EXPLAINERS:
@@ -237,8 +235,8 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
                 report["examples"] = [_example(p, keys, cause, decoy, example_scores, store.load_arrays(run, "attention.npz"))
                                       for p in choose_examples(saved["probs"], y_true, names, _windows_with(cause, keys["window"], len(index)),
                                                                _windows_with(decoy, keys["window"], len(index)))]
-    report["groundtruth"] = _aggregate(truth, seeds, (*METRICS, "chance_precision"), (*COUNTS, "windows_other_action"))
-    report["faithfulness"] = _aggregate(faithful, seeds, MEASURES, ("windows",))
+    report["groundtruth"] = _aggregate(truth, seeds, ("target", "class"), (*METRICS, "chance_precision"), (*COUNTS, "windows_other_action"))
+    report["faithfulness"] = _aggregate(faithful, seeds, ("class",), MEASURES, ("windows",))
     return store.save_report(REPORT, report)
 
 
@@ -250,7 +248,7 @@ def explainer_comparisons(report: dict, metric: str = "auroc", target: str = "tr
     GNNExplainer (the paper's explanation against PyG's), and for each model explainer PF
     against :data:`BASELINE` (seed i of both trained with the same seed)."""
     cells = {(r["mode"], r["explainer"]): r for r in report["groundtruth"] if r["target"] == target and r["class"] == "all"}
-    what = f"{metric} against the causes of {TARGETS[target]}"
+    what = f"{'AUROC' if metric == 'auroc' else metric} against the causes of {TARGETS[target]}"
 
     def compare(a: dict, b: dict, name_a: str, name_b: str, where: str) -> dict:
         return {"name_a": name_a, "name_b": name_b, "metric": what, "where": where,
