@@ -15,6 +15,7 @@ import scipy.stats
 from sglib.analysis.explainers import explain_windows
 from sglib.analysis.groundtruth import COUNTS, node_keys
 from sglib.report import tables
+from sglib.report.summary import results_summary
 from sglib.runs.execution import experiments
 from sglib.runs.reports.explanation_truth import explainer_comparisons, explanation_truth, over_seeds
 from sglib.runs.store.results import ResultsStore
@@ -89,6 +90,8 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
     assert per_class == {"all": [1, 1], TRUE_ACTION: [1, 1], "AV-Mov": [0, 0]}  # the AV-Mov window has no causes, counted
     markdown = tables.write_explanation_tables(store, report, floor=0.01)
     assert "over 2 seeds" in markdown and (store.explanations_dir / "groundtruth.csv").is_file()
+    page = results_summary(store.root, store.root / "no-benchmarks")  # docs/results.md reads the true action's cells
+    assert "| Baseline (No Aug.) | nearest | 2 | 1 | 1.000 [1.000, 1.000] |" in page
 
     # the same causes driving another action: no cause of the true action, the window counted apart
     cells, _ = report_for(*NEAREST, "AV-Stop")
