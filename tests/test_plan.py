@@ -32,8 +32,9 @@ def test_planned_jobs_name_each_run_once():
         planner(config, runs)
         assert set(runs.jobs) <= set(by_name)
     only_05 = {j.name for j in plan.planned_jobs(config, ["seeds"])}
-    assert only_05 == {f"{m}{s}" for m in ("pretrain", "baseline_no_aug", "baseline_aug", "url", "pf")
-                       for s in ("", "-seed1", "-seed2")}
+    seeds = designs.study_sizes(config)["seeds"]
+    assert seeds == 5 and only_05 == {f"{m}{'-seed%d' % s if s else ''}" for m in ("pretrain", "baseline_no_aug", "baseline_aug", "url", "pf")
+                                      for s in range(seeds)}
     on_road = plan.planned_jobs(profile_config("paper", data={"road_root": "/somewhere"}))
     assert not any(j.name.startswith("sslmap-") for j in on_road)
     assert reproduce.studies_of(["05", "13", "06"]) == ["seeds", "video_split"]  # the notebooks' studies, each once

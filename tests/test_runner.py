@@ -60,9 +60,16 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path):
     assert not (tmp_path / "results").exists(), "the dask worker wrote to the environment's folder, not the store it was given"
 
 
+def test_which_runs_keep_their_checkpoint_in_the_cache():
+    assert results.cached_model("sslmap-level1-pretrain-seed2", "pretrain") and results.cached_model("pf-seed3", "downstream")
+    assert results.cached_model("baseline_aug-seed1", "downstream")
+    for name in ("labels-0.05-pf-seed1", "sslmap-level1-labels-0.05-pf", "pf", "ablation-conv-rgcn-pf"):
+        assert not results.cached_model(name, "downstream"), name
+
+
 def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, tmp_path):
-    """A pretraining outside CHECKPOINTED_RUNS keeps its checkpoint in the cache (by key), a
-    downstream run outside them keeps none; a PF/URL run that must retrain after that cached
+    """A pretraining outside CHECKPOINTED_RUNS, and a method of the headline on another seed,
+    keep their checkpoint in the cache (by key); a PF/URL run that must retrain after that cached
     checkpoint is gone brings its pretraining back into the plan."""
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
     store = ResultsStore.for_config(config)
@@ -74,7 +81,8 @@ def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, tmp_path):
     cached = results.cached_checkpoint(store.run_key("pretrain-seed1"))
     assert not (store.run_dir("pretrain-seed1") / results.CHECKPOINT).exists()
     assert cached.is_file() and store.checkpoint("pretrain-seed1") == cached
-    assert not (store.run_dir("pf-seed1") / results.CHECKPOINT).exists() and store.checkpoint("pf-seed1") is None
+    assert not (store.run_dir("pf-seed1") / results.CHECKPOINT).exists()
+    assert store.checkpoint("pf-seed1") == results.cached_checkpoint(store.run_key("pf-seed1"))
     assert (store.run_dir("baseline_no_aug") / results.CHECKPOINT).is_file()  # one of the paper's five
     assert jobs_to_train(store, jobs) == []
 

@@ -115,6 +115,20 @@ def test_subsample_labels_is_nested_and_stratified():
     np.testing.assert_array_equal(previous, indices)
 
 
+def test_subsample_labels_of_relabelled_windows_differ_only_where_labels_do():
+    rng = np.random.default_rng(1)
+    labels = rng.permutation(np.repeat(np.arange(4), [600, 250, 100, 50]))
+    indices = np.sort(rng.choice(len(labels), 800, replace=False))
+    relabelled = labels.copy()
+    changed = rng.choice(indices, 20, replace=False)
+    relabelled[changed] = (relabelled[changed] + 1) % 4  # a few windows get another label (a harder level)
+    for fraction in (0.05, 0.25):
+        a, b = (subsample_labels(x, indices, fraction, seed=5) for x in (labels, relabelled))
+        assert len(np.setxor1d(a, b)) <= 2 * 20 + 8, fraction  # the changed windows, and a class boundary shift each
+        other_seed = subsample_labels(labels, indices, fraction, seed=6)
+        assert len(np.intersect1d(a, other_seed)) < 0.6 * len(a)  # the seed does choose the windows
+
+
 def test_seed_table_mean_std_from_per_seed_metrics(workspace):
     config, ds, store = workspace
     folder = store.root
@@ -192,6 +206,6 @@ def test_video_split_keeps_each_video_on_one_side(workspace):
 
 def test_study_sizes_per_profile():
     paper = designs.study_sizes(profile_config("paper"))
-    assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 3
+    assert paper["label_fractions"] == (0.01, 0.05, 0.10, 0.25, 1.0) and paper["seeds"] == 5
     assert {f: len(v) for f, v in paper["ablations"].items()} == {"conv": 2, "pooling": 1, "temporal": 2, "augment": 3}
     assert designs.study_sizes(profile_config("smoke"))["seeds"] == 2

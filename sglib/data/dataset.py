@@ -235,16 +235,21 @@ def load_sequences(config: Config) -> SequenceDataset:
 
 def subsample_labels(labels: np.ndarray, indices: np.ndarray, fraction: float, seed: int) -> np.ndarray:
     """A seeded, class-stratified share of ``indices``: ``ceil(fraction * n_c)`` of each class
-    (at least one), for label-efficiency studies. ``fraction = 1`` returns ``indices``."""
+    (at least one), for label-efficiency studies. ``fraction = 1`` returns ``indices``.
+
+    Each class takes its first windows in ONE seeded order of ``indices`` that ignores the
+    labels, so a smaller share is inside every larger one, and two label sets of the same
+    windows (mini-ROAD's difficulty levels relabel the same windows) give the same subsets
+    except where their labels differ."""
     if not 0.0 < fraction <= 1.0:
         raise InputError(f"label_fraction must be in (0, 1], got {fraction}")
     if fraction == 1.0:
         return indices
-    rng = np.random.default_rng(seed)
+    order = np.asarray(indices)[np.random.default_rng(seed).permutation(len(indices))]
     kept = []
     for c in np.unique(labels[indices]):
-        members = indices[labels[indices] == c]
-        kept.append(rng.permutation(members)[: max(1, int(np.ceil(fraction * len(members) - 1e-9)))])
+        members = order[labels[order] == c]
+        kept.append(members[: max(1, int(np.ceil(fraction * len(members) - 1e-9)))])
     return np.sort(np.concatenate(kept))
 
 

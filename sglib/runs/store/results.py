@@ -34,11 +34,19 @@ CHECKPOINT = "model.ckpt"
 STAGING = ".staging-"
 TRASH = ".trash-"
 
-#: The runs whose model a notebook or command loads again (explanations, fidelity, verify):
-#: the paper's five under their seed-0 names. Every other run keeps metrics, predictions,
-#: embeddings and attention only; a pretraining's checkpoint then lives in the machine's
-#: cache (:meth:`ResultsStore.checkpoint`) for the PF/URL runs that start from it.
+#: The runs that keep ``model.ckpt`` in their (committed) folder: the paper's five under their
+#: seed-0 names, whose models the notebooks and ``sglib verify`` load again. Every other run
+#: keeps metrics, predictions, embeddings and attention only; the checkpoint of a pretraining
+#: (its PF/URL runs start from it) and of the four methods on the other seeds (the explainers
+#: are compared over seeds) moves to the machine's cache (:meth:`ResultsStore.checkpoint`).
 CHECKPOINTED_RUNS = frozenset(("pretrain", *MODES))
+
+
+def cached_model(name: str, kind: str | None) -> bool:
+    """Whether run ``name`` (of key kind ``kind``) keeps its checkpoint in the cache: a
+    pretraining, or one of the four methods on a seed other than 0 (``<mode>-seedN``)."""
+    base, _, seed = name.rpartition("-seed")
+    return kind == "pretrain" or (base in MODES and seed.isdigit())
 
 
 def run_name(base: str, config: Config) -> str:
@@ -180,13 +188,13 @@ class ResultsStore:
         return final
 
     def keep_checkpoint(self, folder: Path, name: str) -> None:
-        """A run of :data:`CHECKPOINTED_RUNS` keeps ``model.ckpt``; a pretraining's moves to
-        the cache under its key (its PF/URL runs start from it); any other is deleted."""
+        """A run of :data:`CHECKPOINTED_RUNS` keeps ``model.ckpt``; one of :func:`cached_model`
+        moves it to the cache under its key; any other deletes it."""
         checkpoint = folder / CHECKPOINT
         if name in CHECKPOINTED_RUNS or not checkpoint.is_file():
             return
         saved = json.loads((folder / "config.json").read_text())
-        if saved.get("key_inputs", {}).get("kind") == "pretrain":
+        if cached_model(name, saved.get("key_inputs", {}).get("kind")):
             cached = cached_checkpoint(saved["key"])
             cached.parent.mkdir(parents=True, exist_ok=True)
             os.replace(checkpoint, cached)

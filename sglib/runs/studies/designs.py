@@ -46,7 +46,7 @@ STUDY_SIZES = {
         "ablation_seeds": 1,
         "label_fractions": (0.01, 0.05, 0.10, 0.25, 1.0),
         "label_seeds": 1,
-        "seeds": 3,
+        "seeds": 5,
         "split_seeds": 1,
     },
     "smoke": {

@@ -15,9 +15,9 @@ their t-interval over seeds and the probability of improvement
 predictions.npz.
 
 Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0
-with 3 seeds at level 0 and 2 at levels 1 and 2 (a budget choice); each cell's finding
-states its seed count, and with two seeds the t-interval is wide, so the decision rule
-calls a cell level unless its seeds agree closely (docs/statistics.md). Level-0 cells reuse
+on 5 seeds each (docs/statistics.md, "The grid"); each cell's finding states its seed
+count. The label subsets of a fraction are nested and, where the levels' labels agree,
+the same windows at every level (:func:`sglib.data.dataset.subsample_labels`). Level-0 cells reuse
 the runs of the other studies where their config is the same: the main runs (fraction 1.0:
 ``pf``, ``baseline_no_aug``, ``pretrain``) and the label-efficiency runs (``labels-0.05-pf``,
 ...), so they never retrain. Other cells are named ``sslmap-level<L>-...`` (seeds add
@@ -38,7 +38,7 @@ from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, seed_config
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
-    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 3, 1: 2, 2: 2}},
+    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 5, 1: 5, 2: 5}},
     "smoke": {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 1, 1: 1}},
 }
 #: The compared methods: the supervised baseline, then PF.
