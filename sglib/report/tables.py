@@ -159,6 +159,15 @@ def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
     return noise_floor([r["difference"] for r in runs])
 
 
+def headline_findings(h: dict, floor: float | None = None) -> list[dict]:
+    """The headline's comparisons (PF against each method, per compared subset) as rows of
+    :func:`sglib.analysis.evidence.findings_markdown`; noise floor ``floor``, default
+    :func:`measured_noise_floor`."""
+    floor = measured_noise_floor() if floor is None else floor
+    return [{"name_a": "PF", "name_b": MODE_TITLES[m], "comparison": d, "floor": floor, "where": f"on {SUBSET_TITLES[s]}"}
+            for m, paired in h["paired"].items() for s, d in paired.items()]
+
+
 def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floor: float | None = None) -> str:
     """The headline table (:func:`sglib.runs.studies.headline.headline`) as paper_results/table_f1.{csv,md,tex}
     (per-class and weighted F1, mean ± std over seeds, with each seed's values in the CSV,
@@ -173,7 +182,6 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     rows = [((MODE_TITLES[m],), np.column_stack([methods[m]["rows"]["all"], methods[m]["stability"]])) for m in MODES if m in methods]
     rows += [((REFERENCE_TITLES[name],), np.column_stack([r["all"], [np.nan]])) for name, r in h["references"].items()]
     n = methods["pf"]["n"] if "pf" in methods else next(iter(methods.values()))["n"]
-    floor = measured_noise_floor() if floor is None else floor
     notes = [f"Last epoch of every run (no model selection on validation); {h['validation_windows']} validation windows, "
              f"{n['transition']} of them transitions. Stability: max - min of the validation weighted F1 over a run's last "
              f"{STABILITY_EPOCHS} epochs, mean over seeds. References: one fit on the same split.",
@@ -181,9 +189,7 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
              f"{seeds} seeds] and P(PF > method) over seed pairs (docs/statistics.md):", ""]
     notes += [f"- PF - {MODE_TITLES[m]}, {SUBSET_TITLES[s]}: {_per_seed(d)}; {interval_text(d['difference'], d['ci'], signed=True)}; "
               f"P(improvement) {d['probability_of_improvement']:.2f}" for m, paired in h["paired"].items() for s, d in paired.items()]
-    notes += ["", "What the decision rule finds:", "",
-              findings_markdown([{"name_a": "PF", "name_b": MODE_TITLES[m], "comparison": d, "floor": floor,
-                                  "where": f"on {SUBSET_TITLES[s]}"} for m, paired in h["paired"].items() for s, d in paired.items()])]
+    notes += ["", "What the decision rule finds:", "", findings_markdown(headline_findings(h, floor))]
     title = f"sglib on {dataset_label} (validation split), mean ± std over {seeds} seeds"
     markdown = write_seed_table(store, SeedTable("table_f1", title, ("method",), (*COLUMNS, stability), rows, tuple(notes)))
     paper = list(PAPER_F1.items())
@@ -242,6 +248,15 @@ def _per_seed(d: dict) -> str:
     return ", ".join(f"{x:+.3f}" for x in d["differences"])
 
 
+def ssl_map_findings(rows: list[dict], floor: float | None = None) -> list[dict]:
+    """Each SSL-map row's comparison on all windows as a row of
+    :func:`sglib.analysis.evidence.findings_markdown` (noise floor as :func:`headline_findings`)."""
+    floor = measured_noise_floor() if floor is None else floor
+    return [{"name_a": "PF", "name_b": "Baseline (No Aug.)", "comparison": r["comparison_all"], "floor": floor,
+             "where": f"on all windows at level {r['level']}, label fraction {r['fraction']:g}, {r['sampling']} sampling"}
+            for r in rows]
+
+
 def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | None = None, stem: str = "table_ssl_map") -> str:
     """Where SSL helps (:func:`sglib.runs.studies.ssl_map.differences`) as <stem>.csv (values
     with interval bounds and each seed's difference) and .md, with the decision rule's
@@ -249,7 +264,6 @@ def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | No
     :func:`measured_noise_floor`); returns the markdown."""
     from sglib.analysis.evidence import findings_markdown
 
-    floor = measured_noise_floor() if floor is None else floor
     plain = ("level", "fraction", "sampling", "seeds", "n_all", "n_transition", "pf_all", "baseline_all",
              "pf_transition", "baseline_transition", "p_improvement_all", "p_improvement_transition")
     csv_rows = [{**r, "seeds_diff_all": " ".join(f"{x:.4f}" for x in r["diff_all_per_seed"])} for r in rows]
@@ -262,12 +276,9 @@ def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | No
         lines.append(f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | {r['pf_all']:.3f} / {r['baseline_all']:.3f} | "
                      f"{interval_text(d['difference'], d['ci'], signed=True)} | {_per_seed(d)} | {d['probability_of_improvement']:.2f} | "
                      f"{interval_text(r['comparison_transition']['difference'], r['comparison_transition']['ci'], signed=True)} ({r['n_transition']}) |")
-    findings = [{"name_a": "PF", "name_b": "Baseline (No Aug.)", "comparison": r["comparison_all"], "floor": floor,
-                 "where": f"on all windows at level {r['level']}, label fraction {r['fraction']:g}, {r['sampling']} sampling"}
-                for r in rows]
     lines += ["", "Validation split; each seed trains both methods on the same split, the interval is over the per-seed "
               "differences (docs/statistics.md).", "", "What the decision rule finds:", "",
-              findings_markdown(findings)]
+              findings_markdown(ssl_map_findings(rows, floor))]
     markdown = "\n".join(lines) + "\n"
     folder = store.root
     write_text(folder / f"{stem}.csv", csv_text)
