@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
+from sglib.analysis.evidence import findings_markdown
 from sglib.analysis.explainers import explain_windows
 from sglib.analysis.groundtruth import COUNTS, node_keys
 from sglib.report import tables
@@ -59,7 +60,7 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
     assert not plain["ground_truth"] and plain["groundtruth"] == [] and plain["seeds"] == 2
     overall = [r for r in plain["faithfulness"] if r["class"] == "all"]
     assert {r["explainer"] for r in overall} == set(explainers) and all(r["windows"] == [2, 2] for r in overall)
-    assert tables.explanation_findings(plain, 0.01).startswith("- No recorded causes")
+    assert tables.explanation_findings(plain, 0.01) == []  # no recorded causes: nothing compared
     index = store.load_arrays(runs[0], "predictions.npz")["index"]
     keys = node_keys(ds, index)
     assert list(keys["box_id"]) == ["A01b1", "A06b1", "A06b2", "A11b1", "A21b1", "A21b2"]
@@ -138,9 +139,9 @@ def test_the_comparisons_the_rule_words_on_values_with_a_known_answer():
                      ("with SAGPool x attention explanations", "PF", "Baseline (No Aug.)"),
                      ("with GNNExplainer explanations", "PF", "Baseline (No Aug.)")]
     assert rows[3]["comparison"]["differences"] == pytest.approx([0.1] * 5)
-    findings = tables.explanation_findings(report, floor=0.01).splitlines()
+    findings = findings_markdown(tables.explanation_findings(report, floor=0.01)).splitlines()
     assert len(findings) == 5 and all("AUROC against the causes of the true next action" in f for f in findings)
     assert findings[1].startswith("- SAGPool x attention and nearest first are level")  # its interval includes 0
     assert findings[2].startswith("- SAGPool x attention is better than GNNExplainer")
     assert findings[3].startswith("- PF is better than Baseline (No Aug.)") and "over 5 seeds" in findings[3]
-    assert tables.explanation_findings(report, floor=0.5).count("are level") == 5  # none exceeds a large floor
+    assert findings_markdown(tables.explanation_findings(report, floor=0.5)).count("are level") == 5  # none exceeds a large floor

@@ -310,6 +310,7 @@ def _seed_rows(rows: list[dict], measures, counts) -> list[dict]:
 def _truth_markdown(report: dict, floor: float) -> str:
     """groundtruth.md: each target's all-window cells (seed-level intervals, per-seed values,
     window counts) and the decision rule's findings."""
+    from sglib.analysis.evidence import findings_markdown
     from sglib.runs.reports.explanation_truth import EXPLAINER_TITLES, TARGETS
 
     lines = [f"**Explainers against the recorded causes: mean over {report['seeds']} seeds "
@@ -325,22 +326,19 @@ def _truth_markdown(report: dict, floor: float) -> str:
         lines.append("")
     lines += ["A window's counts are per seed (a range where the seeds differ). Every seed explains its own model; seed i "
               "of two methods was trained with the same seed, and the comparisons are over the per-seed differences "
-              "(docs/statistics.md).", "", "What the decision rule finds:", "", explanation_findings(report, floor)]
+              "(docs/statistics.md).", "", "What the decision rule finds:", "", findings_markdown(explanation_findings(report, floor))]
     return "\n".join(lines) + "\n"
 
 
-def explanation_findings(report: dict, floor: float | None = None) -> str:
-    """The decision rule's sentences on an explanation report
-    (:func:`sglib.runs.reports.explanation_truth.explainer_comparisons`, noise floor ``floor``,
-    default :func:`measured_noise_floor`), a Markdown list; notebook 15's "What this shows"."""
-    from sglib.analysis.evidence import findings_markdown
+def explanation_findings(report: dict, floor: float | None = None) -> list[dict]:
+    """The comparisons of an explanation report that a sentence interprets
+    (:func:`sglib.runs.reports.explanation_truth.explainer_comparisons`) as rows of
+    :func:`sglib.analysis.evidence.findings_markdown` (noise floor as :func:`headline_findings`);
+    none without recorded causes."""
     from sglib.runs.reports.explanation_truth import explainer_comparisons
 
     floor = measured_noise_floor() if floor is None else floor
-    rows = explainer_comparisons(report)
-    if not rows:
-        return "- No recorded causes (real ROAD): no explainer is compared against ground truth."
-    return findings_markdown([{**row, "floor": floor} for row in rows])
+    return [{**row, "floor": floor} for row in explainer_comparisons(report)]
 
 
 def write_explanation_tables(store: ResultsStore, report: dict, floor: float | None = None) -> str:
