@@ -33,4 +33,5 @@ html_title = "sglib: the reproducible companion"
 html_copy_source = False
 html_show_sourcelink = False
 html_show_sphinx = False  # no footer links out of the site
-html_static_path: list[str] = []
+html_static_path = ["_static"]  # sglib.css: wide tables scroll in the page column
+html_css_files = ["sglib.css"]
