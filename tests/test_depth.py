@@ -1,8 +1,10 @@
-"""sglib.core.proximity and sglib.data.depth: thresholds, box medians, the backends, the shared
-normalisation rule, the estimated backend's calibrated error model, caching."""
+"""sglib.core.proximity, sglib.data.depth and sglib.data.estimate: thresholds, box medians, the
+backends, the shared normalisation rule, the estimated backend's calibrated error model, the
+sharded RID cache and its provenance."""
 
 from __future__ import annotations
 
+import shutil
 import socket
 from fractions import Fraction
 
@@ -10,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sglib.data import depth, rids
+from sglib.data import depth, estimate as error_model, rids
 from sglib.data.depth import (
     DptDepth,
     EstimatedDepth,
@@ -279,23 +281,26 @@ def test_ground_rid_map_missing_image_names_the_file(road_copy):
 
 # --- DptDepth with a tiny random model -----------------------------------------------------
 
-@pytest.fixture(scope="module")
-def tiny_dpt(tmp_path_factory):
+def save_tiny_dpt(folder, seed: int = 0):
     """A randomly initialised, tiny DPT saved like a downloaded checkpoint (never downloaded)."""
     import torch
     from transformers import DPTConfig, DPTForDepthEstimation, DPTImageProcessor
 
-    folder = tmp_path_factory.mktemp("tiny-dpt")
     config = DPTConfig(
         hidden_size=32, num_hidden_layers=4, num_attention_heads=2, intermediate_size=37,
         image_size=32, patch_size=8, backbone_out_indices=[0, 1, 2, 3],
         neck_hidden_sizes=[8, 8, 16, 16], reassemble_factors=[4, 2, 1, 0.5], fusion_hidden_size=16,
     )
     with torch.random.fork_rng():  # seeded, without touching the other tests' RNG state
-        torch.manual_seed(0)
+        torch.manual_seed(seed)
         DPTForDepthEstimation(config).save_pretrained(folder)
     DPTImageProcessor(size={"height": 32, "width": 32}).save_pretrained(folder)
     return folder
+
+
+@pytest.fixture(scope="module")
+def tiny_dpt(tmp_path_factory):
+    return save_tiny_dpt(tmp_path_factory.mktemp("tiny-dpt"))
 
 
 @pytest.fixture
@@ -356,15 +361,75 @@ def test_dpt_folder_without_config_is_an_input_error(tmp_path, offline):
         DptDepth(tmp_path / "absent")
 
 
+def test_dpt_precision_and_device(tiny_dpt, offline):
+    import torch
+
+    images = [np.random.default_rng(6).integers(0, 256, (24, 40, 3), dtype=np.uint8)]
+    exact = DptDepth(tiny_dpt).rid_maps(images)[0]
+    mixed = DptDepth(tiny_dpt, precision="bf16-mixed", device="auto")
+    assert mixed.device == ("cuda" if torch.cuda.is_available() else "cpu")
+    (rid_map,) = mixed.rid_maps(images)
+    assert rid_map.dtype == np.float32 and rid_map.min() == 0.0 and rid_map.max() == 1.0
+    assert not np.array_equal(rid_map, exact) and np.abs(rid_map - exact).mean() < 0.1
+    with pytest.raises(InputError, match="precision"):
+        DptDepth(tiny_dpt, precision="8-true")
+    with pytest.raises(InputError, match="device"):
+        DptDepth(tiny_dpt, device="tpu")
+    with pytest.raises(InputError, match="batch size"):
+        DptDepth(tiny_dpt, batch_size=0)
+    if not torch.cuda.is_available():
+        with pytest.raises(InputError, match="no CUDA GPU"):
+            DptDepth(tiny_dpt, device="cuda")
+
+
+def test_dpt_cache_follows_the_weights_content(road_copy, tmp_path, offline, monkeypatch):
+    """Weights replaced under the same path: recomputed; moved with the same content: reused."""
+    from sglib.core.config import DataConfig
+    from sglib.data.dataset import depth_fingerprint
+
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    ann = load_annotations(road_copy)
+    rows = np.array([row_of(ann, A, f) for f in (1, 6)])
+    for seed, r in enumerate(rows):
+        write_jpg(ann.image_path(r), 24, 40, seed)
+    weights = save_tiny_dpt(tmp_path / "weights", seed=0)
+    backend = DptDepth(weights)
+    first = box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
+    key = depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(weights)), road_copy)
+
+    moved = tmp_path / "moved"
+    weights.rename(moved)
+    reused = DptDepth(moved)
+    assert rids.rid_cache_dir(ann, reused) == rids.rid_cache_dir(ann, backend)
+    monkeypatch.setattr(reused, "shard_rids", lambda ann, shards: pytest.fail("recomputed with the same weights"))
+    np.testing.assert_array_equal(box_rids(ann, rows, reused, rids.rid_cache_dir(ann, reused)), first)
+    assert depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(moved)), road_copy) == key
+
+    shutil.rmtree(moved)
+    save_tiny_dpt(moved, seed=1)  # other weights under the same path
+    replaced = DptDepth(moved)
+    assert rids.rid_cache_dir(ann, replaced) != rids.rid_cache_dir(ann, backend)
+    again = box_rids(ann, rows, replaced, rids.rid_cache_dir(ann, replaced))
+    assert not np.allclose(again[boxes_in(ann, rows)], first[boxes_in(ann, rows)])
+    assert depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(moved)), road_copy) != key
+    with pytest.raises(InputError, match="no DPT weights"):
+        depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(tmp_path / "absent")), road_copy)
+
+
 # --- make_backend --------------------------------------------------------------------------
 
-def test_make_backend_auto_picks_estimated_when_depth_exists(road_copy):
-    """auto on mini-ROAD estimates depth, as the paper's pipeline does; files stays the exact option."""
+def test_auto_estimates_on_mini_road_only(road_copy):
+    """auto simulates DPT's error on mini-ROAD only; a user's own maps are used as they are."""
     ann = load_annotations(road_copy)
     assert isinstance(make_backend("auto", ann), GroundDepth)
-    with pytest.raises(InputError, match="estimated"):
-        make_backend("estimated", ann)
     (road_copy / "depth").mkdir()
+    assert depth.resolve_backend("auto", ann) == "files" and isinstance(make_backend("auto", ann), FileDepth)
+    with pytest.raises(InputError, match="mini-ROAD only") as error:
+        make_backend("estimated", ann)
+    assert str(road_copy) in str(error.value) and "\n" not in str(error.value)
+    with pytest.raises(InputError, match="mini-ROAD only"):
+        depth.backend_tag("estimated", ann)
+    (road_copy / depth.MINI_ROAD_META).write_text("{}")
     assert isinstance(make_backend("auto", ann), EstimatedDepth)
     assert isinstance(make_backend("estimated", ann), EstimatedDepth)
     assert isinstance(make_backend("ground", ann), GroundDepth)
@@ -372,10 +437,21 @@ def test_make_backend_auto_picks_estimated_when_depth_exists(road_copy):
     assert depth.resolve_backend("auto", ann) == "estimated" and depth.resolve_backend("files", ann) == "files"
 
 
+def test_auto_on_a_folder_with_maps_never_simulates(road_copy):
+    """A user's maps under depth/ give the box medians of the stored maps, bit for bit."""
+    ann = load_annotations(road_copy)
+    write_depth_pngs(ann)
+    rows = box_rows_with_boxes(ann)
+    auto = make_backend("auto", ann)
+    for got, exact in zip(auto.frame_rids(ann, rows), FileDepth().frame_rids(ann, rows)):
+        np.testing.assert_array_equal(got, exact)
+
+
 def test_estimated_backend_takes_the_mini_road_seed(road_copy):
     ann = load_annotations(road_copy)
     (road_copy / "depth").mkdir()
-    assert make_backend("estimated", ann).seed == 0  # no MINI_ROAD.json
+    (road_copy / depth.MINI_ROAD_META).write_text("{}")
+    assert make_backend("estimated", ann).seed == 0  # no seed recorded
     (road_copy / depth.MINI_ROAD_META).write_text('{"seed": 7}')
     backend = make_backend("auto", ann)
     assert backend.seed == 7 and "seed7" in backend.cache_tag
@@ -396,21 +472,27 @@ def test_make_backend_errors(road_ann):
         make_backend("midas", road_ann)
 
 
-# --- box_rids caching ----------------------------------------------------------------------
+# --- box_rids: the sharded cache ----------------------------------------------------------
 
-class CountingBackend:
+class CountingBackend(depth.Backend):
     """A backend that records the rows it is asked for and returns a constant RID."""
 
     name = "counting"
 
-    def __init__(self, value: float):
+    def __init__(self, value: float, fail_after: int | None = None):
         self.value = value
+        self.fail_after = fail_after  # shards computed before an interruption
         self.calls: list[list[int]] = []
 
     def frame_rids(self, ann, rows):
+        if self.fail_after is not None and len(self.calls) == self.fail_after:
+            raise KeyboardInterrupt
         self.calls.append([int(r) for r in rows])
         ptr = ann.frames.box_ptr
         return [np.full(ptr[r + 1] - ptr[r], self.value, dtype=np.float32) for r in rows]
+
+    def input_digest(self, ann):
+        return None
 
 
 def boxes_in(ann, rows) -> np.ndarray:
@@ -420,13 +502,17 @@ def boxes_in(ann, rows) -> np.ndarray:
     return mask
 
 
+def shard_files(folder) -> list[str]:
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+
+
 def test_box_rids_cache_computes_only_new_frames(road_ann, tmp_path):
-    cache = tmp_path / "cache" / "depth" / "rids.npz"  # the folder does not exist yet
-    first_rows = [row_of(road_ann, A, f) for f in (11, 1, 6, 1, 16)]  # unsorted, repeated, one empty
+    cache = tmp_path / "cache" / "depth" / "key"  # the folder does not exist yet
+    first_rows = [row_of(road_ann, A, f) for f in (11, 1, 6, 1, 16)]  # unsorted, repeated, 16 without boxes
     backend = CountingBackend(0.25)
     rid = box_rids(road_ann, first_rows, backend, cache)
-    assert backend.calls == [sorted(set(first_rows))]
-    assert cache.is_file()
+    assert backend.calls == [[row_of(road_ann, A, f) for f in (1, 6, 11)]]  # one shard: video A
+    assert shard_files(cache) == [f"{road_ann.videos[A]}/1-11.npz"]
     first = boxes_in(road_ann, first_rows)
     assert (rid[first] == 0.25).all() and np.isnan(rid[~first]).all()
 
@@ -436,37 +522,79 @@ def test_box_rids_cache_computes_only_new_frames(road_ann, tmp_path):
 
     more_rows = first_rows + [row_of(road_ann, A, 21), row_of(road_ann, B, 6)]
     rid2 = box_rids(road_ann, more_rows, again, cache)
-    assert again.calls == [sorted([row_of(road_ann, A, 21), row_of(road_ann, B, 6)])]
+    assert again.calls == [[row_of(road_ann, A, 21)], [row_of(road_ann, B, 6)]]  # a shard per video
     new = boxes_in(road_ann, more_rows) & ~first
     assert (rid2[first] == 0.25).all() and (rid2[new] == 0.75).all()
     assert np.isnan(rid2[~(first | new)]).all()
+    assert len(shard_files(cache)) == 3
 
-    # without a cache file, every call computes
+    # without a cache folder, every call computes
     uncached = CountingBackend(0.5)
     box_rids(road_ann, first_rows, uncached)
     box_rids(road_ann, first_rows, uncached)
     assert len(uncached.calls) == 2
 
 
-def test_box_rids_cache_of_another_tag_is_recomputed(road_ann, tmp_path):
-    """A cache written under another normalisation, error model or seed (or none: old files) is redone."""
-    cache = tmp_path / "rids.npz"
-    rows = [row_of(road_ann, A, 1)]
+def test_shards_hold_at_most_shard_frames(road_ann, monkeypatch):
+    monkeypatch.setattr(rids, "SHARD_FRAMES", 2)
+    rows = box_rows_with_boxes(road_ann)
+    shards = rids.plan_shards(road_ann, rows[::-1])
+    assert np.array_equal(np.concatenate(shards), np.sort(rows))
+    assert all(len(s) <= 2 and len(set(road_ann.frames.video[s])) == 1 for s in shards)
+
+
+def test_box_rids_of_another_tag_or_other_boxes_are_recomputed(road_ann, tmp_path):
+    """A shard written under another normalisation, error model or seed is redone; so is a frame
+    whose boxes are not the annotation's (skip_bad_boxes), and an unreadable shard."""
+    cache = tmp_path / "rids"
+    rows = [row_of(road_ann, A, 1), row_of(road_ann, A, 6)]
     box_rids(road_ann, rows, CountingBackend(0.25), cache)
     tagged = CountingBackend(0.5)
     tagged.cache_tag = "counting/v2"
     assert (box_rids(road_ann, rows, tagged, cache)[boxes_in(road_ann, rows)] == 0.5).all()
     assert tagged.calls == [rows]
-    with open(cache, "wb") as handle:  # a cache from before tags: rid and done only
-        np.savez(handle, rid=np.zeros(len(road_ann.boxes.box), np.float32), done=np.ones(len(road_ann.frames), bool))
-    again = CountingBackend(0.75)
-    assert (box_rids(road_ann, rows, again, cache)[boxes_in(road_ann, rows)] == 0.75).all()
-    assert again.calls == [rows]
+
+    (shard,) = [p for p in cache.rglob("*.npz")]
+    with np.load(shard) as stored:
+        arrays = {k: stored[k] for k in stored.files}
+    arrays["box"] = arrays["box"].copy()
+    arrays["box"][0] += 0.01  # frame 1's box moved: its RID no longer applies; frame 6's does
+    with open(shard, "wb") as handle:
+        np.savez(handle, **arrays)
+    moved = CountingBackend(0.75)
+    moved.cache_tag = "counting/v2"
+    rid = box_rids(road_ann, rows, moved, cache)
+    assert moved.calls == [[rows[0]]]
+    assert (rid[boxes_in(road_ann, rows[:1])] == 0.75).all() and (rid[boxes_in(road_ann, rows[1:])] == 0.5).all()
+
+    for path in cache.rglob("*.npz"):
+        path.write_bytes(b"PK\x03\x04 half an archive")
+    broken = CountingBackend(0.125)
+    broken.cache_tag = "counting/v2"
+    assert (box_rids(road_ann, rows, broken, cache)[boxes_in(road_ann, rows)] == 0.125).all()
+    assert broken.calls == [rows]
 
 
-def test_box_rids_interrupted_write_leaves_no_partial_cache(road_ann, tmp_path, monkeypatch):
+def test_interrupted_box_rids_keeps_finished_shards(road_ann, tmp_path, monkeypatch):
+    """Interrupted after the first shard, a rerun computes only the missing shards, and the
+    result equals an uninterrupted run's."""
+    monkeypatch.setattr(rids, "SHARD_FRAMES", 2)
+    rows = box_rows_with_boxes(road_ann)
+    shards = rids.plan_shards(road_ann, rows)
+    assert len(shards) >= 3
+    cache = tmp_path / "rids"
+    with pytest.raises(KeyboardInterrupt):
+        box_rids(road_ann, rows, CountingBackend(0.25, fail_after=1), cache)
+    assert len(shard_files(cache)) == 1
+    rerun = CountingBackend(0.25)
+    rid = box_rids(road_ann, rows, rerun, cache)
+    assert rerun.calls == [s.tolist() for s in shards[1:]]
+    np.testing.assert_array_equal(rid, box_rids(road_ann, rows, CountingBackend(0.25), tmp_path / "whole"))
+    assert shard_files(cache) == shard_files(tmp_path / "whole")
+
+
+def test_interrupted_shard_write_leaves_no_partial_file(road_ann, tmp_path, monkeypatch):
     folder = tmp_path / "depth"
-    cache = folder / "rids.npz"
     rows = [row_of(road_ann, A, 1)]
 
     def interrupted(handle, **arrays):
@@ -474,25 +602,28 @@ def test_box_rids_interrupted_write_leaves_no_partial_cache(road_ann, tmp_path, 
         raise KeyboardInterrupt
 
     with monkeypatch.context() as patch:
-        patch.setattr(depth.np, "savez", interrupted)
+        patch.setattr(rids.np, "savez", interrupted)
         with pytest.raises(KeyboardInterrupt):
-            box_rids(road_ann, rows, CountingBackend(0.25), cache)
-    assert not cache.exists()
-    assert list(folder.iterdir()) == []  # no temp file left behind either
+            box_rids(road_ann, rows, CountingBackend(0.25), folder)
+    assert shard_files(folder) == []  # no shard, no temp file left behind either
+    retry = CountingBackend(0.25)
+    box_rids(road_ann, rows, retry, folder)
+    assert retry.calls == [rows] and len(shard_files(folder)) == 1
 
-    box_rids(road_ann, rows, CountingBackend(0.25), cache)
-    before = cache.read_bytes()
-    with monkeypatch.context() as patch:
-        patch.setattr(depth.np, "savez", interrupted)
-        with pytest.raises(KeyboardInterrupt):
-            box_rids(road_ann, rows + [row_of(road_ann, A, 6)], CountingBackend(0.75), cache)
-    assert cache.read_bytes() == before  # the old cache survives intact
-    assert sorted(p.name for p in folder.iterdir()) == ["rids.npz"]
 
-    retry = CountingBackend(0.75)
-    rid = box_rids(road_ann, rows + [row_of(road_ann, A, 6)], retry, cache)
-    assert retry.calls == [[row_of(road_ann, A, 6)]]  # frame 1 from the cache, frame 6 redone
-    assert (rid[boxes_in(road_ann, rows)] == 0.25).all()
+def test_rid_cache_dir_is_keyed_by_content_never_by_path(road_copy, tmp_path, monkeypatch):
+    """Maps replaced under the same path: another cache; the same maps in another folder: the same."""
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    ann = load_annotations(road_copy)
+    write_depth_pngs(ann, seed=0)
+    first = rids.rid_cache_dir(ann, FileDepth())
+    assert rids.rid_cache_dir(ann, FileDepth()) == first
+    assert rids.rid_cache_dir(ann, GroundDepth()) != first
+    copy = tmp_path / "elsewhere"
+    shutil.copytree(road_copy, copy)
+    assert rids.rid_cache_dir(load_annotations(copy), FileDepth()) == first
+    write_depth_pngs(ann, seed=1)
+    assert rids.rid_cache_dir(ann, FileDepth()) != first
 
 
 # --- estimated backend: the calibrated error model ----------------------------------------
@@ -517,26 +648,26 @@ def mini_road_frame() -> tuple[np.ndarray, np.ndarray]:
     return (inverse / inverse.max()).astype(np.float32), np.array(boxes) / [W, H, W, H]
 
 
-def estimate(truth, seed, scale=depth.ERROR_SCALE):
-    return normalise_rid(depth.simulate_estimate(truth, np.random.default_rng(seed), scale))
+def estimate(truth, seed, scale=error_model.ERROR_SCALE):
+    return normalise_rid(error_model.simulate_estimate(truth, np.random.default_rng(seed), scale))
 
 
 def test_mini_road_constants_match_the_generator():
     from sglib.synth.build import META_FILE
     from sglib.synth.camera import GROUND_MAX_INVD
 
-    assert depth.MINI_ROAD_NEAREST_M == pytest.approx(1 / GROUND_MAX_INVD, rel=1e-12)
+    assert error_model.MINI_ROAD_NEAREST_M == pytest.approx(1 / GROUND_MAX_INVD, rel=1e-12)
     assert depth.MINI_ROAD_META == META_FILE
-    assert depth.EVAL_MIN_RID == pytest.approx(1 / (80 * GROUND_MAX_INVD))
+    assert error_model.EVAL_MIN_RID == pytest.approx(1 / (80 * GROUND_MAX_INVD))
 
 
 def test_alignment_recovers_scale_and_shift_and_scores_an_affine_copy_exact():
     truth, boxes = mini_road_frame()
-    s, t = depth.align_scale_shift((truth - 0.3) / 2.5, truth)
+    s, t = error_model.align_scale_shift((truth - 0.3) / 2.5, truth)
     assert s == pytest.approx(2.5) and t == pytest.approx(0.3)
-    pixels, box_flags = depth.alignment_errors(4.0 * truth + 7.0, truth, boxes)
-    assert len(pixels) == (truth >= depth.EVAL_MIN_RID).sum() and not pixels.any() and not box_flags.any()
-    doubled, _ = depth.alignment_errors(np.where(np.arange(W) < W // 2, truth, 2 * truth), truth)
+    pixels, box_flags = error_model.alignment_errors(4.0 * truth + 7.0, truth, boxes)
+    assert len(pixels) == (truth >= error_model.EVAL_MIN_RID).sum() and not pixels.any() and not box_flags.any()
+    doubled, _ = error_model.alignment_errors(np.where(np.arange(W) < W // 2, truth, 2 * truth), truth)
     assert 0.2 < doubled.mean() < 0.8  # half the image off by a factor 2 is not alignable
 
 
@@ -545,16 +676,16 @@ def test_error_model_matches_dpt_large_kitti_delta():
     truth, boxes = mini_road_frame()
     pixel, box = [], []
     for seed in range(150):
-        p, b = depth.alignment_errors(estimate(truth, seed), truth, boxes)
+        p, b = error_model.alignment_errors(estimate(truth, seed), truth, boxes)
         pixel.append(p.mean())
         box.append(b)
-    assert depth.DPT_KITTI_DELTA == 0.0846
-    assert abs(np.mean(pixel) - depth.DPT_KITTI_DELTA) < 0.01
+    assert error_model.DPT_KITTI_DELTA == 0.0846
+    assert abs(np.mean(pixel) - error_model.DPT_KITTI_DELTA) < 0.01
     box = np.array(box)
     rid = median_in_boxes(truth, boxes)
     near, far = box[:, rid > 0.3].mean(), box[:, rid < 0.15].mean()
-    assert near < depth.DPT_KITTI_DELTA < far  # near boxes err less than pixels on average, far more
-    blur_only = np.mean([depth.alignment_errors(estimate(truth, s, scale=0.0), truth)[0].mean() for s in range(3)])
+    assert near < error_model.DPT_KITTI_DELTA < far  # near boxes err less than pixels on average, far more
+    blur_only = np.mean([error_model.alignment_errors(estimate(truth, s, scale=0.0), truth)[0].mean() for s in range(3)])
     assert blur_only < 0.02  # the calibrated share comes from the random error, not from the blur
 
 
@@ -562,7 +693,7 @@ def test_small_and_far_boxes_err_more():
     truth, boxes = mini_road_frame()
     rid = median_in_boxes(truth, boxes)
     height = (boxes[:, 3] - boxes[:, 1]) * H
-    flags = np.array([depth.alignment_errors(estimate(truth, seed), truth, boxes)[1] for seed in range(150)])
+    flags = np.array([error_model.alignment_errors(estimate(truth, seed), truth, boxes)[1] for seed in range(150)])
     far_small, near_large = (rid < 0.1) & (height < 16), (rid > 0.25) & (height > 30)
     assert far_small.sum() >= 3 and near_large.sum() >= 3
     assert flags[:, far_small].mean() > 5 * max(flags[:, near_large].mean(), 0.01)
@@ -574,7 +705,7 @@ def test_small_and_far_boxes_err_more():
 
 def test_estimate_is_affine_ambiguous_until_normalised():
     truth, _ = mini_road_frame()
-    raw = [depth.simulate_estimate(truth, np.random.default_rng(seed)) for seed in (0, 1)]
+    raw = [error_model.simulate_estimate(truth, np.random.default_rng(seed)) for seed in (0, 1)]
     assert all(r.min() > 0 or r.max() > 1.001 for r in raw)  # an arbitrary per-frame scale and shift
     assert abs(raw[0].max() - raw[1].max()) > 1e-3
     np.testing.assert_allclose(normalise_rid(3.5 * raw[0] - 2.0), normalise_rid(raw[0]), atol=1e-6)
@@ -605,10 +736,10 @@ def test_estimated_depth_is_deterministic_per_frame(road_copy):
     assert not np.array_equal(backend.rid_map(ann, rows[0]), EstimatedDepth(seed=4).rid_map(ann, rows[0]))
     exact = FileDepth().rid_map(ann, rows[0])
     assert not np.allclose(backend.rid_map(ann, rows[0]), exact, atol=1e-3)
-    draw = lambda: depth.frame_rng(3, ann.videos[A], 6).standard_normal(4)
+    draw = lambda: error_model.frame_rng(3, ann.videos[A], 6).standard_normal(4)
     np.testing.assert_array_equal(draw(), draw())
-    assert not np.array_equal(draw(), depth.frame_rng(3, ann.videos[A], 11).standard_normal(4))
-    assert not np.array_equal(draw(), depth.frame_rng(3, ann.videos[B], 6).standard_normal(4))
+    assert not np.array_equal(draw(), error_model.frame_rng(3, ann.videos[A], 11).standard_normal(4))
+    assert not np.array_equal(draw(), error_model.frame_rng(3, ann.videos[B], 6).standard_normal(4))
 
 
 def test_every_backend_normalises_through_one_function(road_copy, tiny_dpt, offline, monkeypatch):

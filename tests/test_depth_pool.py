@@ -58,16 +58,17 @@ def test_proximity_confusion_reuses_the_cached_rids(smoke_ann, tmp_path, monkeyp
     fresh = rids.proximity_confusion(smoke_ann, rows, exact, estimated)
     assert fresh.sum() == sum(smoke_ann.frames.box_ptr[r + 1] - smoke_ann.frames.box_ptr[r] for r in rows)
     np.testing.assert_array_equal(rids.proximity_confusion(smoke_ann, rows, exact, estimated, cached=True), fresh)
-    assert rids.rid_cache_file(smoke_ann, exact).is_file() and rids.rid_cache_file(smoke_ann, estimated).is_file()
+    assert rids.rid_cache_dir(smoke_ann, exact).is_dir() and rids.rid_cache_dir(smoke_ann, estimated).is_dir()
+    assert rids.rid_cache_dir(smoke_ann, exact) != rids.rid_cache_dir(smoke_ann, estimated)
     for backend in (exact, estimated):
-        monkeypatch.setattr(backend, "frame_rids", lambda ann, todo: pytest.fail("recomputed cached frames"))
+        monkeypatch.setattr(backend, "shard_rids", lambda ann, shards: pytest.fail("recomputed cached frames"))
     np.testing.assert_array_equal(rids.proximity_confusion(smoke_ann, rows[::-1], exact, estimated, cached=True), fresh)
 
 
-def test_rid_cache_file_is_the_cache_load_sequences_fills(fixture_workspace, monkeypatch):
+def test_rid_cache_dir_is_the_cache_load_sequences_fills(fixture_workspace, monkeypatch):
     config, ds = fixture_workspace()
     backend = depth.make_backend(config.data.depth_backend, ds.ann, config.data.dpt_weights)
-    assert rids.rid_cache_file(ds.ann, backend).is_file()
-    monkeypatch.setattr(backend, "frame_rids", lambda ann, todo: pytest.fail("recomputed cached frames"))
-    rid = rids.box_rids(ds.ann, np.unique(ds.windows.rows), backend, rids.rid_cache_file(ds.ann, backend))
+    assert rids.rid_cache_dir(ds.ann, backend).is_dir()
+    monkeypatch.setattr(backend, "shard_rids", lambda ann, shards: pytest.fail("recomputed cached frames"))
+    rid = rids.box_rids(ds.ann, np.unique(ds.windows.rows), backend, rids.rid_cache_dir(ds.ann, backend))
     assert np.isfinite(rid[ds.box_proximity() >= 0]).all()

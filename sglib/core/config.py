@@ -86,6 +86,7 @@ class TrainerConfig:
     devices: int | str = 1
     strategy: str = "auto"
     num_nodes: int = 1
+    precision: str = "32"  # Lightning's precision: 32, 16-mixed or bf16-mixed
     num_threads: int = 1  # small graph batches: a second thread gains little and loses much on a busy laptop
 
 

@@ -21,7 +21,7 @@ from sglib.synth import GENERATOR_VERSION, ensure_dataset, mini_road_folder
 from sglib.data import depth, rids, road
 from sglib.core import paths
 from sglib.core.atomic import atomic_path
-from sglib.core.fingerprint import code_fingerprint, file_digest, tree_digest
+from sglib.core.fingerprint import code_fingerprint, file_digest
 from sglib.data.batch import SequenceBatch
 from sglib.core.config import Config, DataConfig, stable_hash
 from sglib.core.errors import InputError
@@ -58,16 +58,15 @@ def annotation_file(data: DataConfig, build: bool = True) -> Path:
 
 
 def depth_fingerprint(data: DataConfig, root: Path) -> dict:
-    """What the depth of a data config depends on: the backend it resolves to and the
-    digest of its inputs (the depth files, or the DPT weights)."""
+    """What the depth of a data config depends on: the backend it resolves to, its tag and the
+    content digest of its inputs (the depth maps, or the DPT weights; never their path)."""
     where = SimpleNamespace(root=root)
     name = depth.resolve_backend(data.depth_backend, where, data.dpt_weights)
     out: dict = {"backend": name, "tag": depth.backend_tag(data.depth_backend, where, data.dpt_weights)}
     if name in ("files", "estimated") and (root / "depth").is_dir():
-        out["files"] = tree_digest(root / "depth")
+        out["files"] = depth.maps_digest(root)
     if name == "dpt" and data.dpt_weights:
-        weights = Path(data.dpt_weights).expanduser()
-        out["weights"] = tree_digest(weights) if weights.is_dir() else (file_digest(weights) if weights.is_file() else str(data.dpt_weights))
+        out["weights"] = depth.weights_digest(data.dpt_weights)
     return out
 
 
@@ -216,7 +215,7 @@ def load_sequences(config: Config) -> SequenceDataset:
     else:
         rows = np.unique(windows.rows)
         backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
-        rid = rids.box_rids(ann, rows, backend, rids.rid_cache_file(ann, backend, d.dpt_weights))
+        rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
         proximity = np.where(np.isnan(rid), -1, proximity_from_rid(np.nan_to_num(rid)))
         store = build_scene_graphs(ann, rows, proximity, config.graph.relations)
         with atomic_path(cache) as tmp:

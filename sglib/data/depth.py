@@ -7,31 +7,40 @@ its frame's inverse depth with ONE rule, :func:`normalise_rid`: per-frame min-ma
 - ``files``: the exact RID maps on disk, ``<root>/depth/<video>/NNNNN.png`` as uint16 =
   RID * 65535 (mini-ROAD ships the true RID of every frame the pipeline uses);
 - ``estimated``: what a monocular network would output for those exact maps
-  (:func:`simulate_estimate`, calibrated to DPT-Large's published zero-shot error);
+  (:func:`sglib.data.estimate.simulate_estimate`, calibrated to DPT-Large's published
+  zero-shot error);
 - ``dpt``: DPT-Large (MiDaS v3, Ranftl et al.) through transformers' ``DPTForDepthEstimation``
   from a local folder holding Intel/dpt-large weights (never downloaded);
 - ``ground``: a flat-ground estimate for users without weights: on a flat road seen by a
   level pinhole camera, inverse depth is proportional to the image row below the horizon,
   so a box's RID is ``(ymax - horizon) / (1 - horizon)`` of its bottom edge.
 
-``auto`` picks ``estimated`` where exact maps exist (mini-ROAD: the paper's pipeline
-estimates depth), else ``dpt`` with weights, else ``ground``; ``files`` stays selectable as
-the exact-depth option. Box RIDs, their pool and cache are :mod:`sglib.data.rids`.
+``auto`` picks ``estimated`` on mini-ROAD (a root with ``MINI_ROAD.json``: the paper's
+pipeline estimates depth), else ``files`` where a user's own maps exist under ``<root>/depth``
+(used as they are), else ``dpt`` with weights, else ``ground``; ``files`` stays selectable on
+mini-ROAD as the exact-depth option, and ``estimated`` is refused on any other folder. Every
+backend names what it reads besides the images by content (:meth:`input_digest`), never by
+path. Box RIDs, their pool and their sharded cache are :mod:`sglib.data.rids`.
 """
 
 from __future__ import annotations
 
 import json
-import zlib
 from pathlib import Path
 
 import numpy as np
 
 from sglib.core.errors import InputError
-from sglib.data.rids import map_frame_rids, median_in_boxes
+from sglib.core.fingerprint import tree_digest
+from sglib.data.estimate import ERROR_SCALE, frame_rng, simulate_estimate
+from sglib.data.rids import imap_frame_rids, map_frame_rids, median_in_boxes
 
 BACKENDS = ("files", "estimated", "ground", "dpt")
 DEFAULT_HORIZON = 0.5  # image row of the horizon, as a fraction of the height
+#: DPT's arithmetic: fp32, or a forward under torch.autocast (Lightning's precision names).
+PRECISIONS = ("32", "16-mixed", "bf16-mixed")
+MINI_ROAD_META = "MINI_ROAD.json"  # sglib.synth.build.META_FILE
+DEVICES = ("auto", "cpu", "cuda")
 
 
 def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: float | None = None) -> np.ndarray:
@@ -48,7 +57,36 @@ def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: flo
     return np.divide(shifted, high - low, out=np.empty(shifted.shape, np.float32), casting="unsafe")
 
 
-class GroundDepth:
+class Backend:
+    """What :func:`sglib.data.rids.box_rids` asks of a backend: ``name`` (and ``cache_tag``
+    where its RIDs depend on more than its name), ``frame_rids(ann, rows)``, the content
+    digest of what it reads besides the images (``input_digest(ann)``) and ``shard_rids``."""
+
+    def shard_rids(self, ann, shards: list[np.ndarray]):
+        """The box RIDs of each shard of frame rows in turn, as each is computed."""
+        return (self.frame_rids(ann, rows) for rows in shards)
+
+
+class PerFrameBackend(Backend):
+    """A backend with a ``rid_map(ann, row)`` per frame, computed on a process pool."""
+
+    def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
+        return map_frame_rids(self, ann, rows)
+
+    def shard_rids(self, ann, shards: list[np.ndarray]):
+        return imap_frame_rids(self, ann, shards)
+
+    def input_digest(self, ann) -> str:
+        """The content digest of the maps under ``<root>/depth`` (cached, :func:`tree_digest`)."""
+        return maps_digest(ann.root)
+
+
+def maps_digest(root: Path) -> str:
+    """Content digest of the depth maps of the ROAD folder ``root`` (its ``depth/`` tree)."""
+    return tree_digest(Path(root) / "depth")
+
+
+class GroundDepth(Backend):
     """Flat-ground RID from each box's bottom edge; needs no image."""
 
     name = "ground"
@@ -76,6 +114,10 @@ class GroundDepth:
         ptr = ann.frames.box_ptr
         return [np.clip(self._normalised(ann.boxes.box[ptr[r] : ptr[r + 1], 3]), 0.0, 1.0) for r in rows]
 
+    def input_digest(self, ann) -> None:
+        """Nothing but the boxes: the annotation file's digest names them."""
+        return None
+
 
 def _frame_label(ann, row: int) -> str:
     return f"video {ann.videos[ann.frames.video[row]]} frame {int(ann.frames.frame[row])}"
@@ -92,7 +134,7 @@ def load_rgb(ann, row: int) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
-class FileDepth:
+class FileDepth(PerFrameBackend):
     """RID maps stored as uint16 PNGs under ``<root>/depth/<video>/NNNNN.png``."""
 
     name = "files"
@@ -115,42 +157,92 @@ class FileDepth:
             )
         return normalise_rid(stored.astype(np.float32) / 65535.0)
 
-    def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
-        return map_frame_rids(self, ann, rows)
+
+def weights_digest(weights: str | Path) -> str:
+    """Content digest of a DPT weights folder (computed once per path, size and mtime, and
+    cached like the annotations' digest); a folder without ``config.json`` is an InputError."""
+    folder = Path(weights).expanduser()
+    if not (folder / "config.json").is_file():
+        raise InputError(f"{folder}: no DPT weights here (expected config.json and model weights)")
+    return tree_digest(folder)
 
 
-class DptDepth:
-    """DPT-Large (MiDaS v3) from a local folder: ``predicted_depth`` is relative inverse depth."""
+def torch_device(device: str) -> str:
+    """``auto`` -> ``cuda`` where CUDA is present, else ``cpu``; ``cuda`` without CUDA is an InputError."""
+    import torch
+
+    if device not in DEVICES:
+        raise InputError(f"unknown device {device!r} (choose from {', '.join(DEVICES)})")
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise InputError("device cuda asked for, but torch finds no CUDA GPU on this machine (use --device cpu or auto)")
+    return device
+
+
+def check_precision(precision: str) -> str:
+    if str(precision) not in PRECISIONS:
+        raise InputError(f"unknown precision {precision!r} (choose from {', '.join(PRECISIONS)})")
+    return str(precision)
+
+
+class DptDepth(Backend):
+    """DPT-Large (MiDaS v3) from a local folder: ``predicted_depth`` is relative inverse depth.
+
+    Three steps, so that an engine may run them apart (decode and :meth:`preprocess` in
+    loader workers, :meth:`predict` on a GPU, :meth:`postprocess` after): :meth:`frame_rids`
+    is their composition on batches of ``batch_size`` frames. ``precision`` (``32``,
+    ``16-mixed``, ``bf16-mixed``) runs the forward under ``torch.autocast``; like the device
+    it changes the rounding of the same model's estimate, not what is estimated, and is not
+    part of the cache tag (RIDs computed in 16-mixed on a GPU serve a later CPU build).
+    """
 
     name = "dpt"
 
-    def __init__(self, weights: str | Path, batch_size: int = 4, device: str = "cpu"):
+    def __init__(self, weights: str | Path, batch_size: int = 4, device: str = "cpu", precision: str = "32"):
         from transformers import DPTForDepthEstimation, DPTImageProcessor
 
         folder = Path(weights).expanduser()
-        if not (folder / "config.json").is_file():
-            raise InputError(f"{folder}: no DPT weights here (expected config.json and model weights)")
+        self.weights_digest = weights_digest(folder)
+        self.precision = check_precision(precision)
+        self.device = torch_device(device)
+        if batch_size < 1:
+            raise InputError(f"DPT batch size must be at least 1, got {batch_size}")
         try:
-            self.model = DPTForDepthEstimation.from_pretrained(folder, local_files_only=True).to(device).eval()
+            self.model = DPTForDepthEstimation.from_pretrained(folder, local_files_only=True).to(self.device).eval()
             self.processor = DPTImageProcessor.from_pretrained(folder, local_files_only=True)
         except (OSError, ValueError) as error:
             raise InputError(f"{folder}: cannot load DPT weights ({str(error).splitlines()[0]})") from None
         self.batch_size = batch_size
-        self.device = device
+
+    def input_digest(self, ann) -> str:
+        """The weights' content digest."""
+        return self.weights_digest
+
+    def preprocess(self, images: list[np.ndarray]):
+        """DPT's input tensor (N, 3, h, w) of RGB images, on the CPU."""
+        return self.processor(images=images, return_tensors="pt")["pixel_values"]
+
+    def predict(self, pixel_values):
+        """The model's inverse depth (N, h, w), float32, on the model's device."""
+        import torch
+
+        device = torch.device(self.device)
+        dtype = {"16-mixed": torch.float16, "bf16-mixed": torch.bfloat16}.get(self.precision)
+        with torch.inference_mode(), torch.autocast(device.type, dtype=dtype, enabled=dtype is not None):
+            return self.model(pixel_values=pixel_values.to(device)).predicted_depth.float()
+
+    def postprocess(self, inverse_depth, shape: tuple[int, int]) -> np.ndarray:
+        """One frame's normalised RID map at its image size ``shape`` from its :meth:`predict` output."""
+        import torch.nn.functional as F
+
+        resized = F.interpolate(inverse_depth[None, None], size=tuple(shape), mode="bicubic", align_corners=False)
+        return normalise_rid(resized[0, 0].cpu().numpy())
 
     def rid_maps(self, images: list[np.ndarray]) -> list[np.ndarray]:
         """Per-frame normalised RID maps, each at its image's resolution."""
-        import torch
-        import torch.nn.functional as F
-
-        inputs = self.processor(images=images, return_tensors="pt").to(self.device)
-        with torch.no_grad():
-            predicted = self.model(**inputs).predicted_depth
-        maps = []
-        for image, inverse_depth in zip(images, predicted):
-            resized = F.interpolate(inverse_depth[None, None], size=image.shape[:2], mode="bicubic", align_corners=False)
-            maps.append(normalise_rid(resized[0, 0].cpu().numpy()))
-        return maps
+        predicted = self.predict(self.preprocess(images))
+        return [self.postprocess(inverse_depth, image.shape[:2]) for image, inverse_depth in zip(images, predicted)]
 
     def rid_map(self, ann, row: int) -> np.ndarray:
         return self.rid_maps([load_rgb(ann, row)])[0]
@@ -169,82 +261,7 @@ class DptDepth:
         return out
 
 
-#: Ranftl et al. 2021, "Vision Transformers for Dense Prediction" (ICCV), Table 1, zero-shot
-#: transfer: DPT-Large on KITTI, 8.46 % of pixels with delta = max(d/d*, d*/d) > 1.25 after
-#: least-squares scale-and-shift alignment in inverse depth (the MiDaS protocol of Ranftl et
-#: al. 2020, TPAMI), ground truth capped at 80 m.
-DPT_KITTI_DELTA = 0.0846
-DELTA_THRESHOLD = 1.25
-#: mini-ROAD's camera sees the ground at its bottom row 2.16 m ahead, so RID = 2.16 m / z
-#: (sglib.synth.camera.GROUND_MAX_INVD; a test checks it; not imported, to load without synth).
-MINI_ROAD_NEAREST_M = 1.0 / ((240 - 0.5 - 0.42 * 240) / (200.0 * 1.5))
-MINI_ROAD_META = "MINI_ROAD.json"  # sglib.synth.build.META_FILE
-#: RID of KITTI's 80 m cap: pixels with a smaller true RID (and the sky) are not scored.
-EVAL_MIN_RID = MINI_ROAD_NEAREST_M / 80.0
-#: Error scale k, calibrated so that :func:`alignment_errors` finds DPT_KITTI_DELTA of scored
-#: pixels off by > 1.25: 8.43 % (mean over the 19,772 window frames with boxes of paper-seed0).
-ERROR_SCALE = 0.1022
-BLUR_SIGMA = 1.0 / 192  # of the image height: about two output pixels at DPT's 384-pixel input
-FIELD_ROWS = 6  # the smooth error fields vary over about 1/6 of the image height
-
-
-def frame_rng(seed: int, video: str, frame: int) -> np.random.Generator:
-    """The generator of one frame's estimate: a function of (seed, video name, frame number) only,
-    so a frame gets the same estimate whatever else is processed and in which order."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(video.encode()), int(frame)]))
-
-
-def smooth_field(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
-    """A zero-mean, unit-variance random field varying over ~1/FIELD_ROWS of the image (bicubic
-    upsampling of a coarse grid of normal draws)."""
-    import cv2
-
-    height, width = shape
-    coarse = rng.standard_normal((FIELD_ROWS + 1, max(1, round(FIELD_ROWS * width / height)) + 1))
-    field = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
-    field -= field.mean()
-    field /= max(float(np.sqrt(np.mean(field * field))), 1e-9)  # field.std(), bit for bit
-    return field
-
-
-def simulate_estimate(true_rid: np.ndarray, rng: np.random.Generator, scale: float = ERROR_SCALE) -> np.ndarray:
-    """A monocular network's raw output for a frame of true relative inverse depth ``true_rid``.
-
-    In inverse depth (the frame's maximum = 1), with ``k = scale``:
-
-    1. resolution: a Gaussian blur of ``BLUR_SIGMA`` image heights, so small boxes take in
-       the background around them (their median moves towards it);
-    2. relative error: ``* exp(k * smooth)``, a smooth field, so objects err as a whole
-       (DPT's output is smooth: no per-pixel speckle);
-    3. absolute error: ``+ k/10 * smooth``, a share of the frame's range, hence large relative
-       errors on far (small inverse depth) boxes; negative values clip to 0 (DPT's output is
-       non-negative);
-    4. affine ambiguity: a random per-frame scale and shift (DPT/MiDaS are trained scale-
-       and-shift invariant), which the per-frame min-max normalisation cancels exactly.
-
-    Only k is calibrated (ERROR_SCALE, to DPT_KITTI_DELTA); the split between the parts and
-    the blur are modelling assumptions.
-    """
-    import cv2
-
-    truth = np.asarray(true_rid, dtype=np.float64)
-    shape = truth.shape
-    blurred = cv2.GaussianBlur(truth, (0, 0), BLUR_SIGMA * shape[0])
-    # max(blurred * exp(k * smooth) + k/10 * smooth', 0) * exp(u) + v, in place (same draws, same bits)
-    inverse = smooth_field(rng, shape)
-    inverse *= scale
-    absolute = smooth_field(rng, shape)
-    absolute *= scale / 10
-    np.exp(inverse, out=inverse)
-    inverse *= blurred
-    inverse += absolute
-    np.maximum(inverse, 0.0, out=inverse)
-    inverse *= np.exp(rng.uniform(-3.0, 3.0))
-    inverse += rng.uniform(0.0, 10.0)
-    return inverse
-
-
-class EstimatedDepth:
+class EstimatedDepth(PerFrameBackend):
     """The exact mini-ROAD maps turned into a monocular estimate (:func:`simulate_estimate`),
     seeded per (seed, video, frame), then normalised like every backend."""
 
@@ -263,9 +280,6 @@ class EstimatedDepth:
         rng = frame_rng(self.seed, ann.videos[int(ann.frames.video[row])], int(ann.frames.frame[row]))
         return normalise_rid(simulate_estimate(self.exact.rid_map(ann, row), rng, self.scale))
 
-    def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
-        return map_frame_rids(self, ann, rows)
-
 
 def dataset_seed(ann) -> int:
     """The mini-ROAD build's seed (its MINI_ROAD.json), else 0."""
@@ -275,38 +289,27 @@ def dataset_seed(ann) -> int:
         return 0
 
 
-def align_scale_shift(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
-    """Least-squares ``(s, t)`` minimising ``sum (s * estimate + t - truth)^2`` (MiDaS's alignment)."""
-    design = np.stack([np.ravel(estimate), np.ones(np.size(estimate))], axis=1).astype(np.float64)
-    (s, t), *_ = np.linalg.lstsq(design, np.ravel(truth).astype(np.float64), rcond=None)
-    return float(s), float(t)
-
-
-def alignment_errors(estimate: np.ndarray, truth: np.ndarray, boxes: np.ndarray | None = None,
-                     floor: float = EVAL_MIN_RID) -> tuple[np.ndarray, np.ndarray]:
-    """delta > 1.25 flags of the scored pixels (``truth >= floor``) and of each box's median.
-
-    ``estimate`` is aligned to ``truth`` by :func:`align_scale_shift` over the scored pixels;
-    aligned values and box medians are clipped below at ``floor`` (the 80 m cap).
-    """
-    scored = truth >= floor
-    s, t = align_scale_shift(estimate[scored], truth[scored])
-
-    def bad(est: np.ndarray, true: np.ndarray) -> np.ndarray:
-        est, true = np.maximum(s * est + t, floor), np.maximum(true, floor)
-        return np.maximum(est / true, true / est) > DELTA_THRESHOLD
-
-    pixels = bad(estimate[scored], truth[scored])
-    boxes = np.zeros((0, 4)) if boxes is None else boxes
-    return pixels, bad(median_in_boxes(estimate, boxes), median_in_boxes(truth, boxes))
+def is_mini_road(root: Path) -> bool:
+    """Whether ``root`` is a mini-ROAD build (it holds ``MINI_ROAD.json``)."""
+    return (Path(root) / MINI_ROAD_META).is_file()
 
 
 def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
-    """The backend ``auto`` stands for: estimated if ``<root>/depth`` exists, else dpt with
-    weights, else ground; other names are returned as given."""
-    if name != "auto":
-        return name
-    return "estimated" if (ann.root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
+    """The backend ``auto`` stands for on ``ann.root``: ``estimated`` on mini-ROAD, else
+    ``files`` where ``<root>/depth`` holds the user's maps, else ``dpt`` with weights, else
+    ``ground``. Other names are returned as given; ``estimated`` (simulated DPT error on
+    exact maps) anywhere but on mini-ROAD, or an unknown name, is an InputError."""
+    root = Path(ann.root)
+    if name == "auto":
+        if is_mini_road(root):
+            return "estimated"
+        return "files" if (root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
+    if name == "estimated" and not is_mini_road(root):
+        raise InputError(f"{root}: depth backend 'estimated' simulates DPT's error on mini-ROAD's exact depth and is for "
+                         f"mini-ROAD only (no {MINI_ROAD_META} here); choose files (maps under depth/), dpt or ground")
+    if name not in BACKENDS:
+        raise InputError(f"unknown depth backend {name!r} (choose from auto, {', '.join(BACKENDS)})")
+    return name
 
 
 def resolved_backend_tag(name: str, seed: int) -> str:
@@ -323,9 +326,11 @@ def backend_tag(name: str, ann, dpt_weights: str | None = None) -> str:
     return resolved_backend_tag(resolve_backend(name, ann, dpt_weights), dataset_seed(ann))
 
 
-def make_backend(name: str, ann, dpt_weights: str | None = None):
+def make_backend(name: str, ann, dpt_weights: str | None = None, *, precision: str = "32", device: str = "auto",
+                 batch_size: int = 4):
     """Build a backend by name (see :func:`resolve_backend` for ``auto``); ``estimated`` is
-    seeded with the dataset's seed and needs the exact maps under ``<root>/depth``."""
+    seeded with the dataset's seed; ``dpt`` runs at ``precision`` on ``device`` (``auto``:
+    CUDA where present) in batches of ``batch_size``."""
     name = resolve_backend(name, ann, dpt_weights)
     if name == "files":
         return FileDepth()
@@ -335,8 +340,6 @@ def make_backend(name: str, ann, dpt_weights: str | None = None):
         return EstimatedDepth(seed=dataset_seed(ann))
     if name == "ground":
         return GroundDepth()
-    if name == "dpt":
-        if not dpt_weights:
-            raise InputError("depth backend 'dpt' needs dpt_weights: a local folder with Intel/dpt-large weights")
-        return DptDepth(dpt_weights)
-    raise InputError(f"unknown depth backend {name!r} (choose from auto, {', '.join(BACKENDS)})")
+    if not dpt_weights:
+        raise InputError("depth backend 'dpt' needs dpt_weights: a local folder with Intel/dpt-large weights")
+    return DptDepth(dpt_weights, batch_size=batch_size, device=device, precision=precision)

@@ -1,12 +1,22 @@
 """Box RIDs from any depth backend (:mod:`sglib.data.depth`): the median of the frame's RID
-map in each box, computed on a process pool, cached per frame, and exact-against-estimated
+map in each box, computed on a process pool, cached in shards, and exact-against-estimated
 proximity counts.
+
+The cache of one backend on one annotation file is a folder, :func:`rid_cache_dir`, keyed by
+the file's content, the backend's ``cache_tag`` and the content digest of what it reads
+besides the images (``input_digest``: depth maps or weights, never their path). It holds
+shards ``<video>/<first frame>-<last frame>.npz`` of at most :data:`SHARD_FRAMES` frames of
+one video, each written atomically by :func:`write_shard` once computed, so an interrupted
+computation keeps its finished shards and a rerun computes only the frames no shard holds.
+A shard keeps each frame's boxes beside their RIDs; :func:`read_shards` takes a frame's
+RIDs only where its boxes are the annotation's (``skip_bad_boxes`` may drop some).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import zipfile
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -21,6 +31,8 @@ from sglib.core.proximity import NUM_PROXIMITY, proximity_from_rid
 _EDGE_TOLERANCE = 1e-3  # pixels; float32 box coordinates err by < 1e-4 pixel on 4k images
 _ROWS_PER_WORKER = 64  # fewer rows per process than this run in one: a pool starts in ~0.4 s
 _CHUNKS_PER_WORKER = 8
+SHARD_FRAMES = 256  # frames of one video per cache shard
+CACHE_FORMAT = 2  # 1: one file per backend, written after the last frame
 _worker_state: tuple = ()  # (backend, annotations) of a pool process
 
 
@@ -56,20 +68,38 @@ def _median(values: np.ndarray):
 
 
 def map_frame_rids(backend, ann, rows: np.ndarray) -> list[np.ndarray]:
-    """Box medians of ``backend.rid_map`` per frame row; frames without boxes need no map.
+    """Box medians of ``backend.rid_map`` per frame row; frames without boxes need no map
+    (:func:`imap_frame_rids` of one shard)."""
+    return next(imap_frame_rids(backend, ann, [rows]))
 
-    Frames are independent (an estimate is seeded per frame), so chunks of rows run on a
-    pool of :func:`pool_workers` spawned processes, with the same result as in one; they see
-    ``ann``'s root, videos, frames and box coordinates only.
+
+def imap_frame_rids(backend, ann, shards: list[np.ndarray]):
+    """Yield the box medians of ``backend.rid_map`` per frame row of each shard (a list of
+    row arrays), in order, each as soon as it is computed.
+
+    Frames are independent (an estimate is seeded per frame), so chunks of rows run on one
+    pool of :func:`pool_workers` spawned processes for all shards, with the same result as
+    in one process; the processes see ``ann``'s root, videos, frames and box coordinates only.
     """
-    rows = np.asarray(rows, dtype=np.int64)
-    workers = min(pool_workers(), len(rows) // _ROWS_PER_WORKER)
+    shards = [np.asarray(rows, dtype=np.int64) for rows in shards]
+    total = sum(len(rows) for rows in shards)
+    workers = min(pool_workers(), total // _ROWS_PER_WORKER)
     if workers <= 1:
-        return _serial_rids(backend, ann, rows)
+        yield from (_serial_rids(backend, ann, rows) for rows in shards)
+        return
+    size = max(1, -(-total // (workers * _CHUNKS_PER_WORKER)))
+    chunks = [(i, piece) for i, rows in enumerate(shards) for piece in np.array_split(rows, max(1, -(-len(rows) // size)))]
     slim = SimpleNamespace(root=ann.root, videos=ann.videos, frames=ann.frames, boxes=SimpleNamespace(box=ann.boxes.box))
     with multiprocessing.get_context("spawn").Pool(workers, _worker_init, (backend, slim)) as pool:
-        parts = pool.map(_chunk_rids, np.array_split(rows, workers * _CHUNKS_PER_WORKER))
-    return [values for part in parts for values in part]
+        parts, current = [], 0
+        for (i, _), values in zip(chunks, pool.imap(_chunk_rids, [piece for _, piece in chunks])):
+            while i > current:  # shard ``current`` had all its chunks
+                yield [v for part in parts for v in part]
+                parts, current = [], current + 1
+            parts.append(values)
+        for _ in range(current, len(shards)):
+            yield [v for part in parts for v in part]
+            parts = []
 
 
 def pool_workers() -> int:
@@ -101,34 +131,92 @@ def _serial_rids(backend, ann, rows: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def box_rids(ann, rows: np.ndarray, backend, cache_file: Path | None = None) -> np.ndarray:
-    """RID of every box in ``ann.boxes`` for the frame ``rows`` (NaN elsewhere), cached per frame.
+def backend_tag(backend) -> str:
+    """What a backend's RIDs depend on besides its inputs: its ``cache_tag``, else its name."""
+    return str(getattr(backend, "cache_tag", backend.name))
 
-    The cache holds one RID per box, a done-flag per frame row and the backend's
-    ``cache_tag`` (its name if it has none): a cache written under another tag (another
-    normalisation, error model or seed) is recomputed. Only frames not yet done are
-    computed, and the file is replaced atomically.
-    """
-    n_boxes = len(ann.boxes.box)
-    rid = np.full(n_boxes, np.nan, dtype=np.float32)
-    done = np.zeros(len(ann.frames.frame), dtype=bool)
-    tag = str(getattr(backend, "cache_tag", backend.name))
-    if cache_file is not None and cache_file.is_file():
-        with np.load(cache_file) as cached:
-            same = "tag" in cached.files and str(cached["tag"]) == tag
-            if same and cached["rid"].shape == rid.shape and cached["done"].shape == done.shape:
-                rid, done = cached["rid"].copy(), cached["done"].copy()
+
+def plan_shards(ann, rows: np.ndarray) -> list[np.ndarray]:
+    """The frame ``rows`` (sorted, unique) cut into shards: runs of at most SHARD_FRAMES rows of one video."""
     rows = np.unique(np.asarray(rows, dtype=np.int64))
-    todo = rows[~done[rows]]
-    if len(todo):
-        ptr = ann.frames.box_ptr
-        for r, values in zip(todo, backend.frame_rids(ann, todo)):
-            rid[ptr[r] : ptr[r + 1]] = values
-        done[todo] = True
-        if cache_file is not None:
-            with atomic_path(cache_file) as tmp:
-                with open(tmp, "wb") as handle:
-                    np.savez(handle, rid=rid, done=done, tag=np.array(tag))
+    video = ann.frames.video[rows]
+    out = []
+    for v in np.unique(video):
+        mine = rows[video == v]
+        out.extend(mine[i : i + SHARD_FRAMES] for i in range(0, len(mine), SHARD_FRAMES))
+    return out
+
+
+def shard_path(folder: Path, ann, rows: np.ndarray) -> Path:
+    """The shard file of the rows ``rows`` (one video, sorted): ``<video>/<first>-<last>.npz``."""
+    frames = ann.frames.frame[rows]
+    return Path(folder) / ann.videos[int(ann.frames.video[rows[0]])] / f"{int(frames[0])}-{int(frames[-1])}.npz"
+
+
+def write_shard(folder: Path, ann, rows: np.ndarray, values: list[np.ndarray], tag: str) -> Path:
+    """Write the box RIDs ``values`` of the frame ``rows`` (one video) as a shard, atomically."""
+    rows = np.asarray(rows, dtype=np.int64)
+    ptr = ann.frames.box_ptr
+    path = shard_path(folder, ann, rows)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as handle:
+            np.savez(handle, tag=np.array(tag), frame=ann.frames.frame[rows].astype(np.int64),
+                     count=np.array([len(v) for v in values], dtype=np.int64),
+                     box=np.concatenate([ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows]).astype(np.float32).reshape(-1, 4),
+                     rid=np.concatenate([np.asarray(v, np.float32) for v in values]) if values else np.empty(0, np.float32))
+    return path
+
+
+def read_shards(folder: Path, ann, tag: str) -> tuple[np.ndarray, np.ndarray]:
+    """The cached RID of every box (NaN where none) and a done-flag per frame row, from the
+    shards in ``folder`` written under ``tag``. A frame counts as done only where the shard's
+    boxes are the annotation's; unreadable shards (never left by :func:`write_shard`) are skipped."""
+    rid = np.full(len(ann.boxes.box), np.nan, dtype=np.float32)
+    done = np.zeros(len(ann.frames.frame), dtype=bool)
+    ptr = ann.frames.box_ptr
+    for v, video in enumerate(ann.videos):
+        if not (Path(folder) / video).is_dir():
+            continue
+        rows_of = dict(zip(ann.frames.frame[ann.frames.video == v].tolist(), np.flatnonzero(ann.frames.video == v).tolist()))
+        for path in sorted((Path(folder) / video).glob("*.npz")):
+            try:
+                with np.load(path) as shard:
+                    if str(shard["tag"]) != tag:
+                        continue
+                    frames, counts, boxes, values = shard["frame"], shard["count"], shard["box"], shard["rid"]
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+                continue
+            starts = np.concatenate([[0], np.cumsum(counts)])
+            for frame, start, end in zip(frames.tolist(), starts[:-1], starts[1:]):
+                r = rows_of.get(frame)
+                if r is not None and np.array_equal(boxes[start:end], ann.boxes.box[ptr[r] : ptr[r + 1]]):
+                    rid[ptr[r] : ptr[r + 1]] = values[start:end]
+                    done[r] = True
+    return rid, done
+
+
+def box_rids(ann, rows: np.ndarray, backend, cache: Path | None = None) -> np.ndarray:
+    """RID of every box in ``ann.boxes`` for the frame ``rows`` (NaN elsewhere), cached in shards.
+
+    With a ``cache`` folder (:func:`rid_cache_dir`), frames its shards hold under the backend's
+    tag are read; the others are computed shard by shard (:func:`plan_shards`, through the
+    backend's ``shard_rids``), each shard written as soon as it is done. Frames without boxes
+    need nothing.
+    """
+    tag = backend_tag(backend)
+    rows = np.unique(np.asarray(rows, dtype=np.int64))
+    ptr = ann.frames.box_ptr
+    if cache is not None:
+        rid, done = read_shards(cache, ann, tag)
+    else:
+        rid, done = np.full(len(ann.boxes.box), np.nan, dtype=np.float32), np.zeros(len(ann.frames.frame), dtype=bool)
+    todo = rows[~done[rows] & (ptr[rows + 1] > ptr[rows])]
+    shards = plan_shards(ann, todo)
+    for shard, values in zip(shards, backend.shard_rids(ann, shards) if shards else ()):
+        for r, v in zip(shard, values):
+            rid[ptr[r] : ptr[r + 1]] = v
+        if cache is not None:
+            write_shard(cache, ann, shard, values, tag)
     return rid
 
 
@@ -136,21 +224,23 @@ def proximity_confusion(ann, rows, exact_backend, estimated_backend, cached: boo
     """(3, 3) box counts over the frames ``rows``: exact proximity on rows, estimated on columns.
 
     With ``cached``, each backend's box RIDs come from (and go to) the cache that
-    :func:`sglib.data.dataset.load_sequences` fills, :func:`rid_cache_file`.
+    :func:`sglib.data.dataset.load_sequences` fills, :func:`rid_cache_dir`.
     """
     rows = np.unique(np.asarray(rows, dtype=np.int64))
     in_rows = np.zeros(len(ann.frames.frame), dtype=bool)
     in_rows[rows] = True
     boxes = np.repeat(in_rows, np.diff(ann.frames.box_ptr))
-    exact, estimated = (box_rids(ann, rows, b, rid_cache_file(ann, b) if cached else None)[boxes]
+    exact, estimated = (box_rids(ann, rows, b, rid_cache_dir(ann, b) if cached else None)[boxes]
                         for b in (exact_backend, estimated_backend))
     flat = proximity_from_rid(exact) * NUM_PROXIMITY + proximity_from_rid(estimated)
     return np.bincount(flat, minlength=NUM_PROXIMITY**2).reshape(NUM_PROXIMITY, NUM_PROXIMITY)
 
 
-def rid_cache_file(ann, backend, dpt_weights: str | None = None) -> Path:
-    """The box-RID cache of ``backend`` on the annotation file ``ann.path`` (by content):
-    ``cache_dir()/depth/<key>.npz``, as :func:`sglib.data.dataset.load_sequences` names it."""
-    key = {"source": {"sha256": file_digest(ann.path)}, "backend": backend.name,
-           "weights": dpt_weights if backend.name == "dpt" else None}
-    return paths.cache_dir() / "depth" / f"{stable_hash(key)}.npz"
+def rid_cache_dir(ann, backend) -> Path:
+    """The sharded box-RID cache of ``backend`` on the annotation file ``ann.path``:
+    ``cache_dir()/depth/<key>/``, keyed by the file's content, the backend's tag and the
+    content digest of its inputs (``backend.input_digest(ann)``), as
+    :func:`sglib.data.dataset.load_sequences` and ``sglib depth`` name it."""
+    key = {"source": {"sha256": file_digest(ann.path)}, "tag": backend_tag(backend), "inputs": backend.input_digest(ann),
+           "format": CACHE_FORMAT}
+    return paths.cache_dir() / "depth" / stable_hash(key)

@@ -240,8 +240,9 @@ class ActionPrediction(_SequenceBatchTransfer, _EpochMeans, pl.LightningModule):
 
 
 def device_options(trainer: TrainerConfig) -> dict:
-    """The Lightning Trainer arguments that place a run on devices and nodes (DDP and all)."""
-    return {"accelerator": trainer.accelerator, "devices": trainer.devices, "strategy": trainer.strategy, "num_nodes": trainer.num_nodes}
+    """The Lightning Trainer arguments that place a run on devices and nodes (DDP and all) at its precision."""
+    return {"accelerator": trainer.accelerator, "devices": trainer.devices, "strategy": trainer.strategy, "num_nodes": trainer.num_nodes,
+            "precision": trainer.precision}
 
 
 def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
