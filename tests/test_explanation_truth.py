@@ -18,7 +18,7 @@ from sglib.analysis.groundtruth import COUNTS, node_keys
 from sglib.report import tables
 from sglib.report.summary import results_summary
 from sglib.runs.execution import experiments
-from sglib.runs.reports.explanation_truth import explainer_comparisons, explanation_truth, over_seeds
+from sglib.runs.reports.explanation_truth import EXAMPLE_CLASSES, choose_examples, explainer_comparisons, explanation_truth, over_seeds
 from sglib.runs.store.results import ResultsStore
 
 VIDEO_A = "2014-06-25-16-45-34_stereo_centre_02"
@@ -145,3 +145,14 @@ def test_the_comparisons_the_rule_words_on_values_with_a_known_answer():
     assert findings[2].startswith("- SAGPool x attention is better than GNNExplainer")
     assert findings[3].startswith("- PF is better than Baseline (No Aug.)") and "over 5 seeds" in findings[3]
     assert findings_markdown(tables.explanation_findings(report, floor=0.5)).count("are level") == 5  # none exceeds a large floor
+
+
+def test_examples_prefer_a_window_with_a_decoy_and_fall_back_to_one_with_a_cause():
+    names = list(EXAMPLE_CLASSES)
+    probs = np.array([[0.9, 0.1], [0.8, 0.2], [0.3, 0.7], [0.1, 0.9]])
+    classes = np.array([0, 0, 1, 1])
+    cause = np.array([True, True, False, True])
+    decoy = np.array([False, True, False, False])
+    assert choose_examples(probs, classes, names, cause, decoy) == [1, 3]
+    assert choose_examples(probs, classes, names, cause, np.zeros(4, bool)) == [0, 3]
+    assert choose_examples(probs, classes, names, np.zeros(4, bool), decoy) == []

@@ -93,14 +93,17 @@ def _faithfulness(model, dataset, indices: np.ndarray, scores) -> dict[str, np.n
 def choose_examples(probs: np.ndarray, classes: np.ndarray, names: list[str], cause_windows: np.ndarray,
                     decoy_windows: np.ndarray) -> list[int]:
     """Positions of the example windows: for each of :data:`EXAMPLE_CLASSES`, the correctly
-    predicted window of that class with a cause and a decoy, most confident first."""
+    predicted window of that class with a cause and a decoy (else with a cause only), most
+    confident first."""
     chosen = []
+    pred = probs.argmax(1)
     for name in EXAMPLE_CLASSES:
         label = names.index(name)
-        pred = probs.argmax(1)
-        candidates = np.flatnonzero((classes == label) & (pred == label) & cause_windows & decoy_windows)
-        if len(candidates):
-            chosen.append(int(candidates[np.argsort(-probs[candidates, label], kind="stable")[0]]))
+        right = (classes == label) & (pred == label) & cause_windows
+        for candidates in (np.flatnonzero(right & decoy_windows), np.flatnonzero(right)):
+            if len(candidates):
+                chosen.append(int(candidates[np.argsort(-probs[candidates, label], kind="stable")[0]]))
+                break
     return chosen
 
 
@@ -212,8 +215,8 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
                 labels = {t: label_nodes_by_window(keys["window"], keys["box_id"],
                                                    window_cause_sets(causes, dataset, index, [names[c] for c in y]))
                           for t, y in targets.items()}
-                any_cause = _windows_with(label_nodes_by_window(keys["window"], keys["box_id"], window_cause_sets(causes, dataset, index))[0],
-                                          keys["window"], len(index))
+                recorded = label_nodes_by_window(keys["window"], keys["box_id"], window_cause_sets(causes, dataset, index))
+                any_cause = _windows_with(recorded[0], keys["window"], len(index))
             example_scores = {}
             for method in explainers:
                 started = time.perf_counter()
@@ -231,10 +234,13 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
                 if mode == "pf" and position == 0 and method in EXAMPLE_EXPLAINERS:
                     example_scores[method] = scores.score
             if example_scores and causes is not None:
-                cause, decoy = labels["true"]
-                report["examples"] = [_example(p, keys, cause, decoy, example_scores, store.load_arrays(run, "attention.npz"))
-                                      for p in choose_examples(saved["probs"], y_true, names, _windows_with(cause, keys["window"], len(index)),
-                                                               _windows_with(decoy, keys["window"], len(index)))]
+                for cause, decoy in (labels["true"], recorded):  # the true action's causes, else every recorded one
+                    chosen = choose_examples(saved["probs"], y_true, names, _windows_with(cause, keys["window"], len(index)),
+                                             _windows_with(decoy, keys["window"], len(index)))
+                    if chosen:
+                        attention = store.load_arrays(run, "attention.npz")
+                        report["examples"] = [_example(p, keys, cause, decoy, example_scores, attention) for p in chosen]
+                        break
     report["groundtruth"] = _aggregate(truth, seeds, ("target", "class"), (*METRICS, "chance_precision"), (*COUNTS, "windows_other_action"))
     report["faithfulness"] = _aggregate(faithful, seeds, ("class",), MEASURES, ("windows",))
     return store.save_report(REPORT, report)
