@@ -25,7 +25,10 @@ from sglib.core.errors import InputError
 def _shared_options(*names: str, profile_default: str | None = "paper", road_root_required: bool = False,
                     seed_help: str = "seed") -> argparse.ArgumentParser:
     """A parent parser (``parents=[...]``) with the shared options among ``names`` ("profile",
-    "road-root", "seed"); ``profile_default`` None means SGLIB_PROFILE, else paper."""
+    "road-root", "seed", "depth": --depth-backend and --dpt-weights, "devices": --devices and
+    --precision, "trainer": --accelerator and those, "ddp": --strategy and --num-nodes); ``profile_default`` None means SGLIB_PROFILE, else paper."""
+    from sglib.session import ACCELERATORS, DEPTH_BACKENDS, PRECISIONS, WEIGHTS_VARIABLE
+
     parser = argparse.ArgumentParser(add_help=False)
     if "profile" in names:
         default = "SGLIB_PROFILE, else paper" if profile_default is None else profile_default
@@ -36,18 +39,40 @@ def _shared_options(*names: str, profile_default: str | None = "paper", road_roo
             else "the real ROAD dataset in DIR (its root folder) instead of mini-ROAD"))
     if "seed" in names:
         parser.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default 0)")
+    if "depth" in names:
+        parser.add_argument("--depth-backend", choices=DEPTH_BACKENDS, default="auto", help=(
+            "depth source: auto (mini-ROAD: estimated; else files where <root>/depth holds maps, dpt with weights, "
+            "else the flat-ground fallback), files, estimated (mini-ROAD only), dpt, ground (default auto)"))
+        parser.add_argument("--dpt-weights", metavar="DIR", help=f"local folder of Intel/dpt-large weights (default: {WEIGHTS_VARIABLE})")
+    if "trainer" in names:
+        parser.add_argument("--accelerator", choices=ACCELERATORS, default="cpu", help="training device kind (default cpu)")
+    if "trainer" in names or "devices" in names:
+        parser.add_argument("--devices", type=int, default=1, metavar="N", help="devices (processes) per node (default 1)")
+        parser.add_argument("--precision", choices=PRECISIONS, default="32", help="Lightning's precision names (default 32)")
+    if "ddp" in names:
+        parser.add_argument("--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto", help="Lightning strategy (default auto)")
+        parser.add_argument("--num-nodes", type=int, default=1, metavar="N", help="nodes (default 1)")
     return parser
 
 
 def _config_from_args(args: argparse.Namespace, **overrides):
-    """The one config of a command: its --profile, --road-root and --seed where it has them,
-    then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
+    """The one config of a command: its --profile, --road-root, --seed, depth and trainer
+    options where it has them (:func:`sglib.session.depth_settings`, :func:`sglib.session.trainer_settings`:
+    SGLIB_DPT_WEIGHTS is read here), then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
     from sglib.core.config import profile_config
+    from sglib.session import depth_settings, trainer_settings
 
     if "seed" in args:
         overrides.setdefault("seed", args.seed)
+    data = dict(overrides.get("data", {}))
     if getattr(args, "road_root", None):
-        overrides["data"] = {**overrides.get("data", {}), "road_root": args.road_root}
+        data["road_root"] = args.road_root
+    if "depth_backend" in args:
+        data.update(depth_settings(args.depth_backend, args.dpt_weights))
+    if data:
+        overrides["data"] = data
+    if "precision" in args and "accelerator" in args:
+        overrides["trainer"] = {**trainer_settings(args.accelerator, args.devices, args.precision), **overrides.get("trainer", {})}
     return profile_config(getattr(args, "profile", None), **overrides)
 
 
@@ -56,7 +81,7 @@ def _store(config, results: str | None = None):
     from sglib.runs.store.results import ResultsStore
 
     store = ResultsStore.for_config(config)
-    return ResultsStore(Path(results), store.figures) if results else store
+    return ResultsStore(Path(results), store.figures, depth_note=store.depth_note) if results else store
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
@@ -89,17 +114,52 @@ def _add_data_commands(commands) -> None:
                          help="skip and count malformed boxes instead of failing")
     summary.add_argument("--json", action="store_true", help="print one JSON object")
     summary.set_defaults(func=_cmd_data_summary)
-    build = data_commands.add_parser("build", help="generate the embedded synthetic dataset (mini-ROAD) into the cache",
-                                     parents=[_shared_options("profile", "seed", seed_help="mini-ROAD generator seed")])
+    build = data_commands.add_parser(
+        "build", help="build the scene graphs of a ROAD folder into the cache (after sglib depth), or generate mini-ROAD",
+        parents=[_shared_options("profile", "road-root", "seed", "depth", seed_help="mini-ROAD generator seed")])
     build.set_defaults(func=_cmd_data_build)
 
 
 def _cmd_data_build(args: argparse.Namespace) -> int:
-    """Build (or find cached) mini-ROAD and print its root folder."""
+    """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills; else mini-ROAD."""
+    from sglib.data.dataset import load_sequences
+    from sglib.session import announce_depth
     from sglib.synth import ensure_dataset
 
-    print(ensure_dataset(args.profile, args.seed))
+    if not args.road_root:
+        print(ensure_dataset(args.profile, args.seed))
+        return 0
+    config = _config_from_args(args, seed=0)
+    announce_depth(_store(config))
+    dataset = load_sequences(config)
+    print(f"{dataset.ann.root}: {len(dataset)} windows of {dataset.store.num_frames} frame graphs (dataset {dataset.key})")
     return 0
+
+
+def _cmd_depth(args: argparse.Namespace) -> int:
+    """Box RIDs of every window frame into the depth cache (sglib.learn.depth_engine.fill_cache)."""
+    from pytorch_lightning.utilities import rank_zero_only
+
+    from sglib.learn.depth_engine import fill_cache
+    from sglib.session import announce_depth
+
+    config = _config_from_args(args)
+    announce_depth(_store(config))
+    rank_zero_only(print)(fill_cache(config, device=args.device, devices=args.devices, strategy=args.strategy,
+                                     num_nodes=args.num_nodes, batch_size=args.batch_size, precision=args.precision,
+                                     workers=args.workers, progress_every=args.progress_every))
+    return 0
+
+
+def _add_depth_command(commands) -> None:
+    parser = commands.add_parser(
+        "depth", help="box RIDs of every window frame (DPT on one or several devices) into the depth cache, resumable",
+        parents=[_shared_options("profile", "road-root", "depth", "devices", "ddp")])
+    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where DPT runs (auto: CUDA where present)")
+    parser.add_argument("--batch-size", type=int, default=8, metavar="B", help="frames per DPT forward (default 8)")
+    parser.add_argument("--workers", type=int, default=2, metavar="N", help="DataLoader workers decoding and preprocessing frames (default 2)")
+    parser.add_argument("--progress-every", type=float, default=10.0, metavar="S", help="seconds between progress lines (default 10)")
+    parser.set_defaults(func=_cmd_depth)
 
 
 def _parse_assignment(text: str) -> tuple[str, object]:
@@ -117,9 +177,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from sglib import reproduce
 
     extra = dict(_parse_assignment(p) for p in args.parameter)
+    config = _config_from_args(args)  # checks the depth and trainer options, reads SGLIB_DPT_WEIGHTS
+    settings = {"depth_backend": config.data.depth_backend, "dpt_weights": config.data.dpt_weights,
+                "accelerator": args.accelerator, "devices": args.devices, "precision": args.precision}
     try:
         reproduce.run(args.profile, only=args.only, start_from=args.start_from, road_root=args.road_root,
-                      force=args.force, extra=extra, cell_timeout=args.cell_timeout)
+                      force=args.force, extra=extra, cell_timeout=args.cell_timeout, settings=settings)
     except reproduce.NotebookFailed as failure:
         print(f"sglib: {failure}", file=sys.stderr)
         return 1
@@ -128,7 +191,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _add_reproduce_command(commands) -> None:
     parser = commands.add_parser("reproduce", help="regenerate every table and figure (papermill over notebooks/)",
-                                 parents=[_shared_options("profile", "road-root")])
+                                 parents=[_shared_options("profile", "road-root", "depth", "trainer")])
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks (name or number, e.g. 07_umap or 07)")
     parser.add_argument("--from", dest="start_from", metavar="NAME", help="run from this notebook on")
     parser.add_argument("--force", action="store_true", help="retrain even when cached results exist")
@@ -146,8 +209,8 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
     from sglib.learn.distributed import per_process_batch
     from sglib.runs.execution import experiments
 
-    trainer = {"accelerator": args.accelerator, "devices": args.devices, "strategy": args.strategy, "num_nodes": args.num_nodes}
-    config = per_process_batch(_config_from_args(args, trainer=trainer), args.batch_size)
+    config = per_process_batch(_config_from_args(args, trainer={"strategy": args.strategy, "num_nodes": args.num_nodes}),
+                               args.batch_size)
     store = _store(config)
     name = experiments.pretrain(store, config, load_sequences(config), force=args.force)
     rank_zero_only(print)(store.run_dir(name))
@@ -159,11 +222,7 @@ def _add_train_command(commands) -> None:
     train_commands = train.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
     pretrain = train_commands.add_parser(
         "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)",
-        parents=[_shared_options("profile", "road-root")])
-    pretrain.add_argument("--accelerator", choices=("cpu", "gpu", "auto"), default="cpu")
-    pretrain.add_argument("--devices", type=int, default=1, metavar="N", help="processes (devices) per node (default 1)")
-    pretrain.add_argument("--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto")
-    pretrain.add_argument("--num-nodes", type=int, default=1, metavar="N", help="nodes (default 1)")
+        parents=[_shared_options("profile", "road-root", "depth", "trainer", "ddp")])
     pretrain.add_argument("--batch-size", type=int, metavar="B",
                           help="global batch, split evenly over devices x nodes (default: the profile's, 256 in paper)")
     pretrain.add_argument("--force", action="store_true", help="retrain even when a cached run exists")
@@ -194,7 +253,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _add_sweep_command(commands) -> None:
     trials = 13  # the paper's 13 sweep runs (Hyperparameter Tuning); sglib.runs.execution.sweep imports Optuna
     parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)",
-                                 parents=[_shared_options("profile", "road-root", "seed", seed_help="training seed of every trial")])
+                                 parents=[_shared_options("profile", "road-root", "seed", "depth", "trainer",
+                                                          seed_help="training seed of every trial")])
     parser.add_argument("--trials", type=int, default=trials, metavar="N", help=f"trials to add to the study (default {trials}, as the paper)")
     parser.add_argument("--storage", metavar="URL",
                         help="Optuna database URL shared by workers (default: sqlite under <results>/sweeps/)")
@@ -216,7 +276,9 @@ def _cmd_retrieve(args: argparse.Namespace) -> int:
     scenes = retrieve(store, run, args.query, args.k)
     query = query_scene(store, run, args.query)
     if args.figure:
-        _save_figure(store, run, args.query, args.k, Path(args.figure))
+        from sglib.report.figures.explanations import save_retrieval_examples
+
+        save_retrieval_examples(store, run, args.query, args.k, Path(args.figure))
     if args.json:
         print(json.dumps({"run": run, "metric": METRIC, "query": query._asdict(), "neighbours": [s._asdict() for s in scenes]}, indent=2))
     else:
@@ -228,24 +290,6 @@ def _cmd_retrieve(args: argparse.Namespace) -> int:
 
 def _frames(scene) -> str:
     return ",".join(map(str, scene.frames))
-
-
-def _save_figure(store, run: str, query: int, k: int, path: Path) -> None:
-    """The query's and the neighbours' last frames, saved to ``path`` (sglib.report.figures.save_as)."""
-    import matplotlib
-
-    matplotlib.use("agg")
-    import matplotlib.pyplot as plt
-
-    from sglib.report.figures import save_as
-    from sglib.report.figures.explanations import retrieval_examples
-    from sglib.runs.reports.similar_scenes import image_root, query_scene, retrieve
-
-    fig = retrieval_examples([query_scene(store, run, query), *retrieve(store, run, query, k)], image_root(store, run), run)
-    try:
-        save_as(fig, path)
-    finally:
-        plt.close(fig)
 
 
 def _add_retrieve_command(commands) -> None:
@@ -286,24 +330,12 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
 
 def _print_costs(store, config, as_json: bool, studies: list[str] | None, workers: int | None) -> int:
-    """Recorded training seconds per study of the runs in ``store``, and the least wall time
-    their training takes on the pool's workers (sglib.runs.studies.costs)."""
-    from sglib.runs.studies.costs import least_training_seconds, recorded_runs, study_costs
-    from sglib.runs.execution.runner import default_workers
+    """Recorded training seconds per study of the runs in ``store`` and the least wall time
+    their training takes on the pool's workers (sglib.runs.studies.costs.costs_report)."""
+    from sglib.runs.studies.costs import costs_lines, costs_report
 
-    workers = workers or default_workers()
-    runs = recorded_runs(store, config, studies)
-    rows = study_costs(runs)
-    total = round(sum(r["seconds"] for r in rows), 1)
-    least = least_training_seconds(runs, workers)
-    if as_json:
-        print(json.dumps({"studies": rows, "seconds": total, "workers": workers, "least_wall_seconds": least}, indent=2))
-        return 0
-    for row in rows:
-        print(f"{row['study']:<17} {row['runs']:>3} run(s), {row['saved']:>3} saved, {row['seconds']:>8.1f} s")
-    print(f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), {sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
-          "of training on one worker")
-    print(f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), before data and notebooks")
+    report = costs_report(store, config, studies, workers)
+    print(json.dumps(report, indent=2) if as_json else "\n".join(costs_lines(report)))
     return 0
 
 
@@ -329,7 +361,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 def _add_verify_command(commands) -> None:
     parser = commands.add_parser("verify", help="retrain the five paper runs and compare their F1 and predictions with the committed ones",
-                                 parents=[_shared_options("profile", "road-root")])
+                                 parents=[_shared_options("profile", "road-root", "depth", "trainer")])
     parser.add_argument("--committed", metavar="DIR", help="folder to compare with (default: paper_results/)")
     parser.add_argument("--exact", action="store_true",
                         help="byte identity of every compared file (predictions.npz, F1 table) decides the exit status")
@@ -343,7 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Explainable action prediction through self-supervision on scene graphs.")
     parser.add_argument("--version", action="version", version=f"sglib {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_data_commands, _add_reproduce_command, _add_train_command, _add_sweep_command, _add_retrieve_command,
+    for add in (_add_data_commands, _add_depth_command, _add_reproduce_command, _add_train_command, _add_sweep_command, _add_retrieve_command,
                 _add_status_command, _add_verify_command):
         add(commands)
     return parser

@@ -15,6 +15,7 @@ failing notebook stops the run and names its failing cell. Parameters a notebook
 
 from __future__ import annotations
 
+import inspect
 import sys
 import time
 from pathlib import Path
@@ -164,12 +165,16 @@ def run(
     extra: dict | None = None,
     cell_timeout: int = 3600,
     lanes: int | None = None,
+    settings: dict | None = None,
     log=print,
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks ``lanes`` at a
     time (default: the runner's workers) in :func:`execution_order`; one that reads the dataset
     starts once :data:`BUILDS_DATASET` finished (they only read cached runs, so their order
-    does not matter otherwise). Returns (name, seconds) per notebook in notebook order; the first failure stops the run (no new notebook starts)."""
+    does not matter otherwise). ``settings`` are :func:`sglib.session.setup`'s depth and trainer
+    keywords (depth_backend, dpt_weights, accelerator, devices, precision), passed to every
+    notebook as its upper-case parameter where not the default. Returns (name, seconds) per
+    notebook in notebook order; the first failure stops the run (no new notebook starts)."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -178,14 +183,17 @@ def run(
     from sglib.runs.execution.runner import default_workers
 
     chosen = select(only, start_from)
-    parameters = {"PROFILE": profile, "ROAD_ROOT": road_root, "FORCE": False, **(extra or {})}
+    defaults = {k: p.default for k, p in inspect.signature(session.setup).parameters.items() if p.kind is p.KEYWORD_ONLY}
+    settings = {k: v for k, v in (settings or {}).items() if v != defaults[k]}  # the notebooks declare the same defaults
+    parameters = {"PROFILE": profile, "ROAD_ROOT": road_root, "FORCE": False, **{k.upper(): v for k, v in settings.items()},
+                  **(extra or {})}
     for notebook in chosen:
         check_parameters(notebook, parameters)
     label = f"road-{profile}" if road_root else profile
     out_dir = paths.build_dir() / "notebooks" / label
     out_dir.mkdir(parents=True, exist_ok=True)
     total = time.perf_counter()
-    config, store = session.setup(profile, road_root)
+    config, store = session.setup(profile, road_root, **settings)
     trained = plan.train_studies(store, config, studies_of([notebook_number(p) for p in chosen]), force=force)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")

@@ -1,18 +1,78 @@
-"""What a notebook's first code cell calls: resolve the profile and where results go.
+"""What a notebook's first code cell calls: resolve the profile, the depth source, the
+training devices and where results go.
 
 The committed results are the ``paper`` profile on mini-ROAD. Any other run (the smoke
 profile, or real ROAD through ``road_root``) writes under ``build/<label>/`` unless
-SGLIB_RESULTS / SGLIB_FIGURES say otherwise, so it can never overwrite them.
+SGLIB_RESULTS / SGLIB_FIGURES say otherwise, so it can never overwrite them. The CLI builds
+its configs through the same :func:`depth_settings` and :func:`trainer_settings`.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+from pathlib import Path
+
 from sglib.core.config import Config, profile_config
+from sglib.core.errors import InputError
 from sglib.runs.store.results import ResultsStore
 
+ACCELERATORS = ("cpu", "gpu", "auto")
+PRECISIONS = ("32", "16-mixed", "bf16-mixed")
+DEPTH_BACKENDS = ("auto", "files", "estimated", "dpt", "ground")
+WEIGHTS_VARIABLE = "SGLIB_DPT_WEIGHTS"
 
-def setup(profile: str | None = None, road_root: str | None = None) -> tuple[Config, ResultsStore]:
-    """The run config of a notebook (``profile`` or SGLIB_PROFILE, default ``paper``) and
-    its results store, decided once by the guard (:meth:`ResultsStore.for_config`)."""
-    config = profile_config(profile, **({"data": {"road_root": road_root}} if road_root else {}))
-    return config, ResultsStore.for_config(config)
+
+def depth_settings(depth_backend: str = "auto", dpt_weights: str | None = None) -> dict:
+    """The data overrides that choose depth: ``depth_backend`` and the DPT weights folder
+    (``dpt_weights``, else the SGLIB_DPT_WEIGHTS variable, else none)."""
+    if depth_backend not in DEPTH_BACKENDS:
+        raise InputError(f"unknown depth backend {depth_backend!r} (choose from {', '.join(DEPTH_BACKENDS)})")
+    weights = dpt_weights or os.environ.get(WEIGHTS_VARIABLE) or None
+    return {"depth_backend": depth_backend, **({"dpt_weights": str(Path(weights).expanduser())} if weights else {})}
+
+
+def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str = "32") -> dict:
+    """The trainer overrides of a run on ``devices`` of ``accelerator`` at ``precision``; a GPU
+    asked for where torch finds none (or fewer than ``devices``), or 16-mixed on the CPU, is a
+    one-line InputError instead of a Lightning traceback."""
+    if accelerator not in ACCELERATORS:
+        raise InputError(f"unknown accelerator {accelerator!r} (choose from {', '.join(ACCELERATORS)})")
+    if str(precision) not in PRECISIONS:
+        raise InputError(f"unknown precision {precision!r} (choose from {', '.join(PRECISIONS)})")
+    if not isinstance(devices, int) or devices < 1:
+        raise InputError(f"devices must be a positive count, got {devices!r}")
+    if accelerator == "gpu":
+        import torch
+
+        found = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if found < devices:
+            raise InputError(f"accelerator gpu with {devices} device(s) asked for, but torch {torch.__version__} finds "
+                             f"{found} CUDA GPU(s) on this machine; use accelerator cpu")
+    if accelerator == "cpu" and precision == "16-mixed":
+        raise InputError("precision 16-mixed needs a GPU; on the CPU use 32 or bf16-mixed")
+    return {"accelerator": accelerator, "devices": devices, "precision": str(precision)}
+
+
+def announce_depth(store: ResultsStore, stream=None) -> None:
+    """Say loudly, on stderr, that a run's depth is the flat-ground fallback (its store's depth
+    note, which every table caption and figure title of the run repeats)."""
+    if store.depth_note:
+        rule = "!" * 78
+        print(f"{rule}\nsglib: {store.depth_note.upper()}: no DPT weights (--dpt-weights or {WEIGHTS_VARIABLE}) and no "
+              f"depth maps under <road root>/depth; proximities come from each box's bottom edge\n{rule}",
+              file=stream or sys.stderr, flush=True)
+
+
+def setup(profile: str | None = None, road_root: str | None = None, *, depth_backend: str = "auto",
+          dpt_weights: str | None = None, accelerator: str = "cpu", devices: int = 1,
+          precision: str = "32") -> tuple[Config, ResultsStore]:
+    """The run config of a notebook (``profile`` or SGLIB_PROFILE, default ``paper``) with its
+    depth source (:func:`depth_settings`) and training devices (:func:`trainer_settings`), and
+    its results store, decided once by the guard (:meth:`ResultsStore.for_config`); a flat-
+    ground depth is announced (:func:`announce_depth`)."""
+    data = {**({"road_root": road_root} if road_root else {}), **depth_settings(depth_backend, dpt_weights)}
+    config = profile_config(profile, data=data, trainer=trainer_settings(accelerator, devices, precision))
+    store = ResultsStore.for_config(config)
+    announce_depth(store)
+    return config, store

@@ -18,7 +18,7 @@ from sglib.core import paths
 from sglib.core.atomic import write_json
 from sglib.core.config import MODES, Config, profile_config
 from sglib.core.errors import InputError
-from sglib.runs.store.results import MARKER, ResultsStore, run_name, run_names
+from sglib.runs.store.results import MARKER, ResultsStore, depth_note, run_name, run_names
 
 TABLE = "table_f1_seed0.md"
 PREDICTIONS = "predictions.npz"
@@ -147,7 +147,7 @@ def verify(profile: str = "paper", *, committed: Path | None = None, road_root: 
     committed = Path(committed) if committed else paths.results_dir(config)
     require_committed(committed, run_names(config))
     scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))
-    store = ResultsStore(scratch / "results", scratch / "figures")
+    store = ResultsStore(scratch / "results", scratch / "figures", depth_note=depth_note(config.data))
     try:
         runs = experiments.paper_runs(store, config, load_sequences(config), force=True)
         label = "real ROAD" if config.data.road_root else f"mini-ROAD ({config.profile} profile)"

@@ -13,17 +13,22 @@ from sglib.core.errors import InputError
 from sglib.report import figures
 
 #: The shared options each subcommand takes, and the least argv it needs besides them.
+DEPTH, TRAINER, DDP = {"--depth-backend", "--dpt-weights"}, {"--accelerator", "--devices", "--precision"}, {"--strategy", "--num-nodes"}
 SHARED = {
     ("data", "summary"): ({"--road-root"}, ["--road-root", "/data/road"]),
-    ("data", "build"): ({"--profile", "--seed"}, []),
-    ("reproduce",): ({"--profile", "--road-root"}, []),
-    ("train", "pretrain"): ({"--profile", "--road-root"}, []),
-    ("sweep",): ({"--profile", "--road-root", "--seed"}, []),
+    ("data", "build"): ({"--profile", "--road-root", "--seed", *DEPTH}, []),
+    ("depth",): ({"--profile", "--road-root", *DEPTH, "--devices", "--precision", *DDP}, []),
+    ("reproduce",): ({"--profile", "--road-root", *DEPTH, *TRAINER}, []),
+    ("train", "pretrain"): ({"--profile", "--road-root", *DEPTH, *TRAINER, *DDP}, []),
+    ("sweep",): ({"--profile", "--road-root", "--seed", *DEPTH, *TRAINER}, []),
     ("retrieve",): ({"--profile", "--road-root"}, ["--query", "0"]),
     ("status",): ({"--profile"}, []),
-    ("verify",): ({"--profile", "--road-root"}, []),
+    ("verify",): ({"--profile", "--road-root", *DEPTH, *TRAINER}, []),
 }
-GIVEN = {"--profile": ("profile", "smoke"), "--road-root": ("road_root", "/data/road"), "--seed": ("seed", "3")}
+GIVEN = {"--profile": ("profile", "smoke"), "--road-root": ("road_root", "/data/road"), "--seed": ("seed", "3"),
+         "--depth-backend": ("depth_backend", "ground"), "--dpt-weights": ("dpt_weights", "/weights"),
+         "--accelerator": ("accelerator", "auto"), "--devices": ("devices", "2"), "--precision": ("precision", "bf16-mixed"),
+         "--strategy": ("strategy", "ddp"), "--num-nodes": ("num_nodes", "2")}
 
 
 def _leaves(parser, prefix=()):
@@ -68,6 +73,29 @@ def test_one_config_builder(monkeypatch):
     assert cli.main(["verify", "--profile", "smoke", "--road-root", "/r"]) == 0
     assert (seen["config"].profile, seen["config"].data.road_root) == ("smoke", "/r")
     assert seen["exact"] is False and seen["json_path"] is None  # --exact and --json reach verify
+
+
+def test_depth_and_trainer_options_reach_the_config(monkeypatch, capsys):
+    """--dpt-weights, else SGLIB_DPT_WEIGHTS (read by the config builder); --accelerator, --devices
+    and --precision; defaults leave the config as it was; no GPU where one is asked for: one line."""
+    from sglib.core.config import profile_config
+
+    parser = cli.build_parser()
+    monkeypatch.delenv("SGLIB_DPT_WEIGHTS", raising=False)
+    assert cli._config_from_args(parser.parse_args(["sweep", "--profile", "smoke"])) == profile_config("smoke")
+    monkeypatch.setenv("SGLIB_DPT_WEIGHTS", "/env/weights")
+    config = cli._config_from_args(parser.parse_args(["verify", "--depth-backend", "dpt", "--precision", "bf16-mixed"]))
+    assert (config.data.depth_backend, config.data.dpt_weights, config.trainer.precision) == ("dpt", "/env/weights", "bf16-mixed")
+    given = cli._config_from_args(parser.parse_args(["verify", "--dpt-weights", "/given"]))
+    assert given.data.dpt_weights == "/given"
+    import torch
+
+    if not torch.cuda.is_available():
+        assert cli.main(["sweep", "--profile", "smoke", "--accelerator", "gpu"]) == 2
+        err = capsys.readouterr().err
+        assert "finds 0 CUDA GPU(s)" in err and len(err.strip().splitlines()) == 1
+    assert cli.main(["verify", "--profile", "smoke", "--precision", "16-mixed"]) == 2
+    assert "16-mixed needs a GPU" in capsys.readouterr().err
 
 
 def test_save_to_a_path_checks_the_format(tmp_path, monkeypatch):

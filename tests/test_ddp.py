@@ -3,7 +3,7 @@
 The two ranks are launched as torchrun or SLURM launch them (docs/distributed.md): two
 processes started from outside with LOCAL_RANK, WORLD_SIZE, MASTER_ADDR and MASTER_PORT,
 running the ``ddp`` strategy; nothing is pickled to them. One launch serves both the
-pretraining and the depth-prediction checks.
+pretraining and the depth checks (``sglib depth``'s engine, sglib.learn.depth_engine).
 
 Under DDP each rank draws its own half of the global batch and its own augmentation
 stream; ContrastivePretraining gathers the projections of both ranks, so each rank's
@@ -19,6 +19,7 @@ differs from that of one process's sum.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import socket
@@ -32,59 +33,42 @@ import numpy as np
 import pytest
 import torch
 
-from sglib.learn import distributed
 from sglib.runs.execution import experiments
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
-from sglib.data.depth import load_rgb, normalise_rid
-from sglib.data.rids import median_in_boxes
-from sglib.learn.distributed import FrameImages, pretrain_config, predict_frame_rids
+from sglib.data import rids as rid_cache
+from sglib.data.depth import DptDepth
+from sglib.learn.depth_engine import predict_rids
+from sglib.learn.distributed import pretrain_config
 from sglib.core.errors import InputError
 from sglib.learn.losses import info_nce
 from sglib.data.road import load_annotations
 from sglib.learn.modules import ContrastivePretraining, _views_generator
-from test_depth import offline, tiny_dpt  # noqa: F401 (fixtures)
+from test_depth import save_tiny_dpt
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 STEPS = 3
 DATA = {"stride": 1}  # road_mini's 10 stride-1 windows
 RANK_SCRIPT = """
-import os, sys
+import json, os, sys
 from pathlib import Path
 import numpy as np
-from sglib.learn import distributed
-from sglib.runs.execution import experiments
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
-from sglib.learn.distributed import predict_frame_rids, record_steps
-from test_ddp import DATA, STEPS, FakeDepth
+from sglib.data.depth import DptDepth
+from sglib.learn.depth_engine import predict_rids
+from sglib.learn.distributed import record_steps
+from test_ddp import DATA, STEPS
 
-root, out = sys.argv[1], Path(sys.argv[2])
+root, out, weights = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
 config = profile_config("smoke", data={**DATA, "road_root": root}, pretrain={"batch_size": 4},
                         trainer={"accelerator": "cpu", "devices": 2, "strategy": "ddp"})
 dataset = load_sequences(config)
 record_steps(config, dataset, np.arange(8), STEPS, out)
-backend = FakeDepth()
-rids = predict_frame_rids(dataset.ann, np.unique(dataset.windows.rows), backend, config.trainer, out / "parts", batch_size=2)
-np.savez(out / f"rids{os.environ['LOCAL_RANK']}.npz", *rids, images=backend.images)
-one = [r for r in dataset.windows.rows.reshape(-1) if dataset.ann.frames.box_ptr[r + 1] > dataset.ann.frames.box_ptr[r]][:1]
-(single,) = predict_frame_rids(dataset.ann, one, FakeDepth(), config.trainer, out / "parts")  # one rank gets no frame
-np.save(out / f"single{os.environ['LOCAL_RANK']}.npy", single)
+done = predict_rids(dataset.ann, np.unique(dataset.windows.rows), DptDepth(weights, batch_size=2), out / "rids", config.trainer,
+                    workers=0)
+(out / f"depth{os.environ['LOCAL_RANK']}.json").write_text(json.dumps(done))
 """
-
-
-class FakeDepth:
-    """A depth backend without a model: RID = the normalised red channel."""
-
-    name = "fake"
-    device = "cpu"
-
-    def __init__(self):
-        self.images = 0
-
-    def rid_maps(self, images):
-        self.images += len(images)
-        return [normalise_rid(image[..., 0].astype(np.float32)) for image in images]
 
 
 def _copy_fixture(root: Path) -> Path:
@@ -114,7 +98,7 @@ def workspace(tmp_path, monkeypatch):
 def two_ranks(tmp_path_factory) -> Path:
     """Launch 2 ranks (gloo) on a copy of road_mini; their outputs are in the returned folder."""
     base = tmp_path_factory.mktemp("ddp")
-    root, out = _copy_fixture(base / "road"), base / "out"
+    root, out, weights = _copy_fixture(base / "road"), base / "out", save_tiny_dpt(base / "tiny-dpt")
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
@@ -132,7 +116,7 @@ def two_ranks(tmp_path_factory) -> Path:
         patch.setenv("SGLIB_CACHE", env["SGLIB_CACHE"])
         load_sequences(profile_config("smoke", data={**DATA, "road_root": str(root)}))
     ranks = [
-        subprocess.Popen([sys.executable, "-c", RANK_SCRIPT, str(root), str(out)], env={**env, "LOCAL_RANK": str(rank)},
+        subprocess.Popen([sys.executable, "-c", RANK_SCRIPT, str(root), str(out), str(weights)], env={**env, "LOCAL_RANK": str(rank)},
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         for rank in range(2)
     ]
@@ -246,53 +230,14 @@ def test_ddp_ranks_agree_and_match_one_process(two_ranks, workspace, one_thread)
         assert not torch.equal(first["final"][name], first["initial"][name]), f"{name} did not train"
 
 
-def _expected_rids(ann, rows, backend) -> list[np.ndarray]:
-    ptr = ann.frames.box_ptr
-    out = []
-    for row in rows:
-        boxes = ann.boxes.box[ptr[row] : ptr[row + 1]]
-        out.append(median_in_boxes(backend.rid_maps([load_rgb(ann, row)])[0], boxes) if len(boxes) else np.empty(0, np.float32))
-    return out
-
-
-def test_depth_predictor_on_one_device(workspace, tmp_path):
+def test_depth_on_two_ranks_equals_one_process(two_ranks, workspace):
+    """Each shard computed by one rank; the RIDs equal one process's, bit for bit."""
     config, dataset = workspace
     ann, rows = dataset.ann, np.unique(dataset.windows.rows)
-    frames = FrameImages(ann, rows)
-    assert 0 < len(frames) < len(rows)  # frames without boxes are skipped
-    backend = FakeDepth()
-    got = predict_frame_rids(ann, rows, backend, config.trainer, tmp_path / "parts", batch_size=3)
-    assert backend.images == len(frames)
-    for rids, expected in zip(got, _expected_rids(ann, rows, FakeDepth())):
-        np.testing.assert_array_equal(rids, expected)
-    assert not (tmp_path / "parts").exists()
-
-
-def test_depth_predictor_spreads_frames_over_two_ranks(two_ranks, workspace):
-    config, dataset = workspace
-    ann, rows = dataset.ann, np.unique(dataset.windows.rows)
-    expected = _expected_rids(ann, rows, FakeDepth())
-    seen = []
-    for rank in range(2):
-        with np.load(two_ranks / f"rids{rank}.npz") as part:
-            seen.append(int(part["images"]))
-            for i, rids in enumerate(expected):
-                np.testing.assert_array_equal(part[f"arr_{i}"], rids)  # every rank holds every frame's RIDs
-    assert min(seen) > 0 and sum(seen) == len(FrameImages(ann, rows))  # each frame predicted once
-    (row,) = FrameImages(ann, dataset.windows.rows.reshape(-1)).rows[:1]
-    for rank in range(2):
-        np.testing.assert_array_equal(np.load(two_ranks / f"single{rank}.npy"), _expected_rids(ann, [row], FakeDepth())[0])
-    assert not (two_ranks / "parts").exists()
-
-
-def test_depth_predictor_moves_a_dpt_model(workspace, tmp_path, tiny_dpt, offline):
-    from sglib.data.depth import DptDepth
-
-    config, dataset = workspace
-    ann, rows = dataset.ann, np.unique(dataset.windows.rows)
-    backend = DptDepth(tiny_dpt, batch_size=2)
-    predictor = distributed.DepthPredictor(backend)
-    assert sum(p.numel() for p in predictor.parameters()) == sum(p.numel() for p in backend.model.parameters()) > 0
-    got = predict_frame_rids(ann, rows, backend, config.trainer, tmp_path / "parts", batch_size=2)
-    for rids, expected in zip(got, backend.frame_rids(ann, rows)):
-        np.testing.assert_allclose(rids, expected, rtol=1e-5, atol=1e-6)
+    backend = DptDepth(two_ranks.parent / "tiny-dpt", batch_size=2)
+    one = predict_rids(ann, rows, backend, two_ranks.parent / "one", config.trainer, workers=0)
+    ranks = [json.loads((two_ranks / f"depth{r}.json").read_text()) for r in range(2)]
+    assert min(r["shards"] for r in ranks) > 0 and sum(r["shards"] for r in ranks) == one["shards"]
+    assert sum(r["frames"] for r in ranks) == one["frames"] > 0
+    for a, b in zip(rid_cache.read_shards(two_ranks / "rids", ann, "dpt"), rid_cache.read_shards(two_ranks.parent / "one", ann, "dpt")):
+        np.testing.assert_array_equal(a, b)

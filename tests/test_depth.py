@@ -305,15 +305,21 @@ def tiny_dpt(tmp_path_factory):
 
 @pytest.fixture
 def offline(monkeypatch):
-    """No network: HF offline mode, and any socket connection fails the test."""
+    """No network: HF offline mode, and any internet socket connection fails the test (local
+    sockets, e.g. of DataLoader workers, stay allowed)."""
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     monkeypatch.setenv("TRANSFORMERS_OFFLINE", "1")
+    connect, connect_ex = socket.socket.connect, socket.socket.connect_ex
 
-    def refuse(self, *args, **kwargs):
-        raise AssertionError(f"network access attempted: {args}")
+    def refusing(local):
+        def guarded(self, *args, **kwargs):
+            if self.family in (socket.AF_INET, socket.AF_INET6):
+                raise AssertionError(f"network access attempted: {args}")
+            return local(self, *args, **kwargs)
+        return guarded
 
-    monkeypatch.setattr(socket.socket, "connect", refuse)
-    monkeypatch.setattr(socket.socket, "connect_ex", refuse)
+    monkeypatch.setattr(socket.socket, "connect", refusing(connect))
+    monkeypatch.setattr(socket.socket, "connect_ex", refusing(connect_ex))
 
 
 def test_dpt_depth_with_a_tiny_random_model(tiny_dpt, offline, road_copy):

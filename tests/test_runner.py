@@ -99,3 +99,42 @@ def test_reading_cached_runs_does_not_import_lightning():
             "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.modules') if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def _visible_device(seconds: float) -> str:
+    """What a worker sees in CUDA_VISIBLE_DEVICES, after ``seconds`` (to keep it busy)."""
+    import os
+    import time
+
+    time.sleep(seconds)
+    return os.environ.get("CUDA_VISIBLE_DEVICES", "")
+
+
+def test_each_worker_gets_one_gpu_of_a_faked_two(monkeypatch):
+    """Runs on one GPU each, with 2 GPUs (faked): 2 workers, each seeing its own GPU only
+    through CUDA_VISIBLE_DEVICES (real loky processes); CPU runs: no GPU, as before."""
+    import torch
+
+    from sglib.core.config import profile_config
+    from sglib.runs.execution import runner
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    monkeypatch.delenv("CUDA_VISIBLE_DEVICES", raising=False)
+    cpu = profile_config("smoke")
+    gpu = cpu.override(trainer={"accelerator": "gpu"})
+    assert runner.job_gpus([Job("pretrain", cpu, "p")]) == []
+    assert runner.job_gpus([Job("pretrain", gpu.override(trainer={"devices": 2}), "p")]) == []  # a DDP run takes them all
+    assert runner.job_gpus([Job("pretrain", gpu, "p"), Job("pf", gpu, "pf", "p")]) == ["0", "1"]
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "3,5")
+    assert runner.visible_gpus() == ["3", "5"]
+
+    executor, slots = runner._executor("loky", 4, ["3", "5"])
+    assert slots == 2
+    try:
+        first, second = executor.submit(_visible_device, 0.5), executor.submit(_visible_device, 0.5)  # both busy at once
+        assert {executor.busy[first], executor.busy[second]} == set(executor.pools)
+        assert sorted((first.result(), second.result())) == ["3", "5"]
+    finally:
+        executor.shutdown()
+    assert runner._executor("loky", 4, [])[1] == 4  # CPU workers as always

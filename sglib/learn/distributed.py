@@ -1,4 +1,5 @@
-"""Pretraining and depth estimation on several devices with Lightning DDP (docs/distributed.md).
+"""Pretraining on several devices with Lightning DDP (docs/distributed.md; depth on several
+devices: :mod:`sglib.learn.depth_engine`).
 
 The paper pretrains with batch 256 (Experimental Setup); under DDP that batch is the
 *global* one: each of the W processes draws ``batch / W`` sequences (Lightning's
@@ -11,24 +12,18 @@ DDP's averaged gradient is the one-device gradient of that batch.
   (:func:`per_process_batch`).
 - :func:`record_steps`: a few pretraining steps under any strategy, recording each rank's
   initial and final parameters, its batches, losses and synchronised gradients.
-- :class:`FrameImages` + :class:`DepthPredictor`: box RIDs (paper, Data Preprocessing) through
-  Lightning's predict loop, so frames spread over devices; :func:`predict_frame_rids` runs it.
 """
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytorch_lightning as pl
 import torch
-from torch.utils.data import DataLoader, Dataset
 
 from sglib.core.atomic import atomic_path
 from sglib.core.config import Config, TrainerConfig, profile_config
-from sglib.data.depth import load_rgb
-from sglib.data.rids import median_in_boxes
 from sglib.core.errors import InputError
 from sglib.learn.modules import device_options
 
@@ -125,101 +120,3 @@ def record_steps(config: Config, dataset, indices: np.ndarray, steps: int, folde
     trainer.fit(module, train_loader(dataset, indices, config.pretrain.batch_size, seed=config.seed, weighted=False))
     trainer.strategy.barrier()
     return [torch.load(folder / f"rank{r}.pt", weights_only=True) for r in range(trainer.world_size)]
-
-
-class FrameImages(Dataset):
-    """The frames (FrameTable rows) that hold boxes, with their RGB image and boxes."""
-
-    def __init__(self, ann, rows: np.ndarray):
-        ptr = ann.frames.box_ptr
-        rows = np.asarray(rows, dtype=np.int64)
-        self.ann = ann
-        self.rows = rows[ptr[rows + 1] > ptr[rows]]
-
-    def __len__(self) -> int:
-        return len(self.rows)
-
-    def __getitem__(self, i: int) -> dict:
-        row = int(self.rows[i])
-        ptr = self.ann.frames.box_ptr
-        return {"row": row, "image": load_rgb(self.ann, row), "boxes": self.ann.boxes.box[ptr[row] : ptr[row + 1]]}
-
-    @staticmethod
-    def collate(items: list[dict]) -> list[dict]:
-        return items  # images differ in size: the backend batches them itself
-
-
-class DepthPredictor(pl.LightningModule):
-    """Box RIDs of a batch of :class:`FrameImages` from a backend's ``rid_maps(images)``
-    (e.g. :class:`sglib.data.depth.DptDepth`); ``predict_step`` returns ``(row, rids)`` pairs.
-
-    A backend whose ``model`` is a torch module has it registered here, so Lightning moves
-    it to each process's device; the backend's ``device`` attribute follows.
-    """
-
-    def __init__(self, backend):
-        super().__init__()
-        self.backend = backend
-        if isinstance(getattr(backend, "model", None), torch.nn.Module):
-            self.model = backend.model
-
-    def on_predict_start(self):
-        if hasattr(self.backend, "device"):
-            self.backend.device = self.device
-
-    def predict_step(self, batch: list[dict], batch_idx: int) -> list[tuple[int, np.ndarray]]:
-        maps = self.backend.rid_maps([item["image"] for item in batch])
-        return [(item["row"], median_in_boxes(rid_map, item["boxes"])) for item, rid_map in zip(batch, maps)]
-
-
-class _RankWriter(pl.callbacks.BasePredictionWriter):
-    """Each rank's ``(row, rids)`` pairs to ``folder/rank<r>.npz``, then a barrier."""
-
-    def __init__(self, folder: Path):
-        super().__init__(write_interval="epoch")
-        self.folder = folder
-
-    def write_on_epoch_end(self, trainer, pl_module, predictions, batch_indices):
-        pairs = [pair for batch in predictions for pair in batch]
-        rids = [r for _, r in pairs]
-        with atomic_path(self.folder / f"rank{trainer.global_rank}.npz") as tmp:
-            with open(tmp, "wb") as handle:
-                np.savez(
-                    handle,
-                    rows=np.array([row for row, _ in pairs], dtype=np.int64),
-                    counts=np.array([len(r) for r in rids], dtype=np.int64),
-                    rids=np.concatenate(rids).astype(np.float32) if rids else np.empty(0, np.float32),
-                )
-        trainer.strategy.barrier()
-
-
-def predict_frame_rids(
-    ann, rows: np.ndarray, backend, trainer: TrainerConfig, folder: str | Path, batch_size: int = 4
-) -> list[np.ndarray]:
-    """Box RIDs per row of ``rows`` (as ``backend.frame_rids``) with frames spread over the
-    devices of ``trainer``; ``folder`` (visible to every node) holds the ranks' parts
-    until they are merged. Frames without boxes need neither image nor model; fewer
-    frames than processes are computed by each process itself."""
-    folder = Path(folder)
-    frames = FrameImages(ann, rows)
-    runner = pl.Trainer(
-        **device_options(trainer),
-        logger=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        callbacks=[_RankWriter(folder)],
-    )
-    out = {int(r): np.empty(0, dtype=np.float32) for r in rows}
-    if len(frames) < runner.world_size:  # Lightning's predict sampler needs a frame per process
-        if len(frames):
-            out.update(DepthPredictor(backend).predict_step([frames[i] for i in range(len(frames))], 0))
-        return [out[int(r)] for r in rows]
-    loader = DataLoader(frames, batch_size=batch_size, shuffle=False, collate_fn=FrameImages.collate)
-    runner.predict(DepthPredictor(backend), loader, return_predictions=False)
-    for rank in range(runner.world_size):
-        with np.load(folder / f"rank{rank}.npz") as part:
-            out.update(zip(part["rows"].tolist(), np.split(part["rids"], np.cumsum(part["counts"])[:-1])))
-    runner.strategy.barrier()
-    if runner.is_global_zero:
-        shutil.rmtree(folder, ignore_errors=True)
-    return [out[int(r)] for r in rows]

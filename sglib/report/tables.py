@@ -22,6 +22,12 @@ from sglib.runs.store.results import ResultsStore
 ONE_SEED = "one seed per cell: not evidence"
 
 
+def caption(store: ResultsStore, title: str) -> str:
+    """The caption of a table of ``store``'s runs: ``title``, naming the store's depth note
+    (a flat-ground fallback, :func:`sglib.runs.store.results.depth_note`) where it has one."""
+    return f"{title} [{store.depth_note}]" if store.depth_note else title
+
+
 #: Published values of Kochakarn et al. (ICRA 2023), Table "Per-class and weighted F1
 #: scores for the action prediction task", measured on real ROAD. Reference data only.
 PAPER_F1 = {
@@ -79,7 +85,7 @@ def write_f1_table(store: ResultsStore, runs: dict[str, str], dataset_label: str
     (what ``sglib verify`` retrains and compares); returns the markdown text."""
     ours = table_rows(store, runs)
     paper = list(PAPER_F1.items())
-    ours_title = f"sglib on {dataset_label} (validation split)"
+    ours_title = caption(store, f"sglib on {dataset_label} (validation split)")
     paper_title = "Published in the paper (real ROAD), for reference"
     folder = store.root
     markdown = _markdown(ours_title, ours) + "\n" + _markdown(paper_title, paper)
@@ -115,6 +121,7 @@ def write_seed_table(store: ResultsStore, table) -> str:
     shows ``mean ± std``. Returns the markdown.
     """
     stem, title, keys, columns, rows, notes = table
+    title = caption(store, title)
     seeds = max(len(per_seed) for _, per_seed in rows)
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
@@ -191,7 +198,7 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     folder = store.root
     write_text(folder / "table_f1.md", markdown + "\n" + paper_markdown)
     means = [(MODE_TITLES[m], tuple(None if np.isnan(v) else float(v) for v in methods[m]["rows"]["all"].mean(0))) for m in MODES if m in methods]
-    write_text(folder / "table_f1.tex", _latex(means, title) + "\n" + _latex(paper, "Published in the paper (real ROAD)"))
+    write_text(folder / "table_f1.tex", _latex(means, caption(store, title)) + "\n" + _latex(paper, "Published in the paper (real ROAD)"))
     transitions = [((SUBSET_TITLES[s], MODE_TITLES[m]), methods[m]["rows"][s]) for s in ("transition", "steady", "all") for m in MODES if m in methods]
     transitions += [((SUBSET_TITLES[s], REFERENCE_TITLES[name]), r[s]) for s in ("transition", "steady", "all") for name, r in h["references"].items()]
     counts = ", ".join(f"{SUBSET_TITLES[s]}: {n[s]}" for s in ("transition", "steady", "all"))
@@ -213,7 +220,7 @@ def write_proximity_confusion(store: ResultsStore, counts, frames: int):
     table = pd.DataFrame(counts, index=[f"exact {p}" for p in PROXIMITY_CLASSES], columns=[f"estimated {p}" for p in PROXIMITY_CLASSES])
     agreement = np.trace(counts) / max(counts.sum(), 1)
     shares = counts / np.maximum(counts.sum(1, keepdims=True), 1)
-    lines = ["**Proximity of every box: exact depth (rows) against the estimated backend (columns)**", "",
+    lines = [f"**{caption(store, 'Proximity of every box: exact depth (rows) against the estimated backend (columns)')}**", "",
              "| | " + " | ".join(table.columns) + " | share kept |", "|---" * (len(table.columns) + 2) + "|"]
     lines += [f"| {name} | " + " | ".join(f"{v:,}" for v in row) + f" | {shares[i, i]:.3f} |" for i, (name, row) in enumerate(zip(table.index, counts))]
     lines += ["", f"{counts.sum():,} boxes of {frames:,} window frames; agreement {agreement:.3f}."]
@@ -254,7 +261,7 @@ def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | No
              "pf_transition", "baseline_transition", "p_improvement_all", "p_improvement_transition")
     csv_rows = [{**r, "seeds_diff_all": " ".join(f"{x:.4f}" for x in r["diff_all_per_seed"])} for r in rows]
     csv_text = ci_table(csv_rows, (*plain, "seeds_diff_all"), ("diff_all", "diff_transition"))
-    lines = ["**Where SSL helps: PF minus Baseline (No Aug.) weighted F1, seed by seed [95 % t-interval over seeds]**", "",
+    lines = [f"**{caption(store, 'Where SSL helps: PF minus Baseline (No Aug.) weighted F1, seed by seed [95 % t-interval over seeds]')}**", "",
              "| level | label fraction | sampling | seeds | PF / baseline, all windows | PF - baseline, all windows | per seed | "
              "P(PF > baseline) | transition windows (n) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -41,20 +41,31 @@ def short_name(av_label: str) -> str:
 FORMATS = ("png", "pdf", "svg")
 
 
-def save_as(fig, path: str | Path) -> Path:
+def note_in_title(fig, note: str | None) -> None:
+    """Add ``note`` (a run's :attr:`~sglib.runs.store.results.ResultsStore.depth_note`) to the
+    figure's title, once; None changes nothing."""
+    title = fig._suptitle.get_text() if fig._suptitle is not None else ""
+    if note and note not in title:
+        fig.suptitle(f"{title}\n{note}" if title else note, color="#b00000")
+
+
+def save_as(fig, path: str | Path, note: str | None = None) -> Path:
     """Write ``fig`` to ``path`` in the format of its suffix (one of :data:`FORMATS`, else
-    InputError), atomically; a PDF carries no creation date, so the same results give the same bytes."""
+    InputError), atomically, with ``note`` in its title (:func:`note_in_title`); a PDF carries
+    no creation date, so the same results give the same bytes."""
     from sglib.core.atomic import atomic_path
 
     path = Path(path)
     ext = path.suffix.lstrip(".").lower()
     if ext not in FORMATS:
         raise InputError(f"{path}: unsupported figure format {ext!r} (use .png, .pdf or .svg)")
+    note_in_title(fig, note)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if ext == "pdf" else None)
     return path
 
 
 def save(store: ResultsStore, fig, name: str) -> list[Path]:
-    """Write ``<store's figures>/<name>.png`` and ``.pdf``; returns both paths."""
-    return [save_as(fig, store.figures / f"{name}.{ext}") for ext in ("png", "pdf")]
+    """Write ``<store's figures>/<name>.png`` and ``.pdf``, naming the store's depth note in the
+    title; returns both paths."""
+    return [save_as(fig, store.figures / f"{name}.{ext}", store.depth_note) for ext in ("png", "pdf")]

@@ -168,3 +168,22 @@ def retrieval_examples(scenes: list, root: Path, run: str):
     fig.suptitle(f"{run}: nearest training scenes in the embedding (red: different ego action)")
     fig.tight_layout()
     return fig
+
+
+def save_retrieval_examples(store, run: str, query: int, k: int, path: Path) -> Path:
+    """:func:`retrieval_examples` of validation sequence ``query`` and its ``k`` neighbours in
+    run ``run`` of ``store``, saved to ``path`` (``sglib retrieve --figure``), the store's depth
+    note in its title."""
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    from sglib.report.figures import save_as
+    from sglib.runs.reports.similar_scenes import image_root, query_scene, retrieve
+
+    fig = retrieval_examples([query_scene(store, run, query), *retrieve(store, run, query, k)], image_root(store, run), run)
+    try:
+        return save_as(fig, path, store.depth_note)
+    finally:
+        plt.close(fig)

@@ -8,9 +8,10 @@ itself (``seed_everything``) and uses one torch thread, so the pool gives the sa
 a serial run; cached runs are skipped in the parent without starting a worker.
 
 Executors (``concurrent.futures`` interface): ``loky`` (joblib's reusable process pool,
-https://joblib.readthedocs.io; workers = cores or SGLIB_WORKERS, each loads a dataset once)
-or ``dask``: the executor of the current ``dask.distributed`` client, e.g. a cluster on
-SLURM (docs/distributed.md).
+https://joblib.readthedocs.io; workers = cores or SGLIB_WORKERS, each loads a dataset once;
+for runs on one GPU each, one worker per visible GPU that sees only its own through
+CUDA_VISIBLE_DEVICES, :func:`job_gpus`) or ``dask``: the executor of the current
+``dask.distributed`` client, e.g. a cluster on SLURM (docs/distributed.md).
 """
 
 from __future__ import annotations
@@ -153,11 +154,55 @@ class _InProcess(cf.Executor):
         return future
 
 
-def _executor(backend: str, workers: int) -> tuple[cf.Executor, int]:
-    """The executor of ``backend`` and how many jobs to keep in flight on it."""
+def visible_gpus() -> list[str]:
+    """The CUDA devices this process sees, as CUDA_VISIBLE_DEVICES names them (their indices
+    where it is unset); none without CUDA."""
+    import torch
+
+    count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    named = [d for d in os.environ.get("CUDA_VISIBLE_DEVICES", "").split(",") if d.strip()]
+    return (named or [str(i) for i in range(count)])[:count]
+
+
+def job_gpus(jobs: list[Job]) -> list[str]:
+    """The GPUs to give one worker each: the visible ones when the jobs train on one GPU each
+    (accelerator gpu or auto, devices 1), else none (CPU workers, as always)."""
+    on_gpu = jobs and all(j.config.trainer.accelerator in ("gpu", "auto") and j.config.trainer.devices == 1 for j in jobs)
+    return visible_gpus() if on_gpu else []
+
+
+class _OneGpuEach(cf.Executor):
+    """One single-process loky pool per GPU, its worker seeing that GPU only (as ``cuda:0``,
+    through CUDA_VISIBLE_DEVICES); a job goes to an idle one (the scheduler keeps at most one
+    job per GPU in flight)."""
+
+    def __init__(self, gpus: list[str]):
+        from joblib.externals.loky.process_executor import ProcessPoolExecutor
+
+        self.pools = [ProcessPoolExecutor(max_workers=1, timeout=60, env={**_environment(), "CUDA_VISIBLE_DEVICES": gpu})
+                      for gpu in gpus]
+        self.busy: dict[cf.Future, cf.Executor] = {}
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.busy = {f: pool for f, pool in self.busy.items() if not f.done()}
+        pool = next(p for p in self.pools if p not in self.busy.values())
+        future = pool.submit(fn, *args, **kwargs)
+        self.busy[future] = pool
+        return future
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False):
+        for pool in self.pools:
+            pool.shutdown(wait=wait)
+
+
+def _executor(backend: str, workers: int, gpus: list[str] = ()) -> tuple[cf.Executor, int]:
+    """The executor of ``backend`` and how many jobs to keep in flight on it; with ``gpus``
+    (loky, several workers), one worker per GPU, at most ``workers``."""
     if backend == "loky":
         if workers == 1:
             return _InProcess(), 1
+        if gpus:
+            return _OneGpuEach(list(gpus)[:workers]), min(workers, len(gpus))
         from joblib.externals.loky import get_reusable_executor
 
         return get_reusable_executor(max_workers=workers, timeout=60, env=_environment()), workers
@@ -197,7 +242,7 @@ def run_jobs(store: ResultsStore, jobs: list[Job], *, force: bool = False, worke
         return
     for job in todo:  # built here, once: workers then only read the caches (and start no process pool of their own)
         _dataset(job.config)
-    executor, slots = _executor(backend, min(workers, len(todo)))
+    executor, slots = _executor(backend, min(workers, len(todo)), job_gpus(todo))
     progress.report(f"{len(todo)} of {len(jobs)} run(s) to train on up to {slots} worker(s) ({backend})")
     priority = priorities(todo)
     waiting = {job.name: job for job in todo}

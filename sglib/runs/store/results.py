@@ -78,6 +78,26 @@ def _pid_alive(pid: str) -> bool:
     return True
 
 
+#: What every table and figure of a run on the flat-ground fallback says of its depth.
+FLAT_GROUND_NOTE = "depth: flat-ground estimate, not DPT"
+
+
+def depth_note(data: DataConfig) -> str | None:
+    """:data:`FLAT_GROUND_NOTE` where ``data``'s depth backend resolves to ``ground`` (real ROAD
+    without weights or depth maps, or ground asked for), else None; nothing is built or read
+    but the ROAD folder's listing (the embedded mini-ROAD's ``auto`` is ``estimated``)."""
+    from types import SimpleNamespace
+
+    from sglib.data import depth
+    from sglib.data.dataset import dataset_location
+
+    if not data.road_root:
+        name = "estimated" if data.depth_backend == "auto" else data.depth_backend
+    else:
+        name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=dataset_location(data)), data.dpt_weights)
+    return FLAT_GROUND_NOTE if name == "ground" else None
+
+
 @dataclass(frozen=True)
 class ResultsStore:
     """One results folder (``root``) and its figures folder: where each run lives, what a run
@@ -86,12 +106,13 @@ class ResultsStore:
     root: Path
     figures: Path
     token: str = field(default_factory=default_token)
+    depth_note: str | None = None  # named in every table caption and figure title (:func:`depth_note`)
 
     @classmethod
     def for_config(cls, config) -> "ResultsStore":
         """The store of ``config``'s outputs, as the guard decides (:func:`sglib.core.paths.results_dir`):
-        paper_results/ for the canonical run only."""
-        return cls(paths.results_dir(config), paths.figures_dir(config))
+        paper_results/ for the canonical run only; its tables and figures name a flat-ground depth."""
+        return cls(paths.results_dir(config), paths.figures_dir(config), depth_note=depth_note(config.data))
 
     @property
     def committed(self) -> bool:

@@ -13,7 +13,7 @@ import json
 
 from sglib.core.config import Config
 from sglib.runs.execution import sweep
-from sglib.runs.execution.runner import Job
+from sglib.runs.execution.runner import Job, default_workers
 from sglib.runs.store.results import ResultsStore
 from sglib.runs.studies import plan
 from sglib.runs.studies.designs import PlannedRuns
@@ -70,3 +70,23 @@ def least_training_seconds(runs: RecordedRuns, workers: int) -> float:
                 after[job.pretrained] = max(after.get(job.pretrained, 0.0), seconds[job.name])
     chain = max((seconds[name] + after.get(name, 0.0) for name in seconds), default=0.0)
     return round(max(sum(seconds.values()) / workers, chain), 1)
+
+
+def costs_report(store: ResultsStore, config: Config, studies: list[str] | None = None, workers: int | None = None) -> dict:
+    """``sglib status --costs``: the recorded seconds of each study's runs in ``store``, their
+    total, and the least wall time their training takes on ``workers`` (default: the pool's)."""
+    workers = workers or default_workers()
+    runs = recorded_runs(store, config, studies)
+    rows = study_costs(runs)
+    return {"studies": rows, "seconds": round(sum(r["seconds"] for r in rows), 1), "workers": workers,
+            "least_wall_seconds": least_training_seconds(runs, workers)}
+
+
+def costs_lines(report: dict) -> list[str]:
+    """:func:`costs_report` as the lines ``sglib status --costs`` prints."""
+    rows, total, workers, least = report["studies"], report["seconds"], report["workers"], report["least_wall_seconds"]
+    lines = [f"{row['study']:<17} {row['runs']:>3} run(s), {row['saved']:>3} saved, {row['seconds']:>8.1f} s" for row in rows]
+    lines.append(f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), {sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
+                 "of training on one worker")
+    lines.append(f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), before data and notebooks")
+    return lines
