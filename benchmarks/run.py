@@ -9,7 +9,13 @@
   to the cached graph store, over every annotated frame; JSON load and parse on their own;
 - latency of explaining one sequence (forward + node and temporal attention) on CPU;
 - the study runner: one grid of independent trainings, serial and on 2 workers;
+- ``sglib depth``'s engine (frames/s end to end: JPEG decode and DPT preprocessing in 2
+  loader workers, forward, post-processing, shard writes) against the model's forward alone
+  on the same batches, with a small random DPT on 1280x960 frames;
 - peak resident memory of each benchmark, each run in a fresh process.
+
+With ``--only``, the other sections (and the machine they were measured on) of an existing
+``--output`` file are kept; each section names its profile where it is not the file's.
 """
 
 from __future__ import annotations
@@ -188,8 +194,66 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, 
             "speedup": seconds[1] / seconds[2], "torch_threads": threads}
 
 
+def bench_depth(profile: str, rounds: int, threads: int, frames: int = 32, batch_size: int = 8, workers: int = 2) -> dict:
+    """``sglib depth``'s engine (:func:`sglib.learn.depth_engine.predict_rids`, one CPU process,
+    ``workers`` loader workers) on ``frames`` window frames with boxes of the profile's
+    annotations, written as random 1280x960 JPEGs (ROAD's size), through a small randomly
+    initialised DPT (hidden 256, 4 layers, 384x384 input; DPT-Large's layout at about 1/60 of
+    its parameters), against the model's forward alone on the same preprocessed batches
+    (after one warm-up batch); ``rounds`` is not used: one pass each."""
+    import shutil
+
+    import cv2
+    import numpy as np
+    import torch
+    from transformers import DPTConfig, DPTForDepthEstimation, DPTImageProcessor
+
+    from sglib.core.config import TrainerConfig, profile_config
+    from sglib.data import road
+    from sglib.data.dataset import dataset_root
+    from sglib.data.depth import DptDepth
+    from sglib.data.windows import make_windows
+    from sglib.learn.depth_engine import predict_rids
+
+    torch.set_num_threads(threads)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        root = tmp / "road"
+        root.mkdir()
+        shutil.copy(dataset_root(profile_config(profile).data) / road.ANNOTATION_FILE, root / road.ANNOTATION_FILE)
+        ann = road.load_annotations(root)
+        rows = np.unique(make_windows(ann).rows)
+        rows = rows[np.diff(ann.frames.box_ptr)[rows] > 0][:frames]
+        rng = np.random.default_rng(0)
+        for r in rows:
+            ann.image_path(r).parent.mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(ann.image_path(r)), rng.integers(0, 256, (960, 1280, 3), dtype=np.uint8))
+        config = DPTConfig(hidden_size=256, num_hidden_layers=4, num_attention_heads=4, intermediate_size=1024, image_size=384,
+                           patch_size=16, backbone_out_indices=[0, 1, 2, 3], neck_hidden_sizes=[32, 64, 128, 256], fusion_hidden_size=64)
+        torch.manual_seed(0)
+        DPTForDepthEstimation(config).save_pretrained(tmp / "dpt")
+        DPTImageProcessor(size={"height": 384, "width": 384}).save_pretrained(tmp / "dpt")
+        backend = DptDepth(tmp / "dpt", batch_size=batch_size)
+        batches = [backend.preprocess([cv2.cvtColor(cv2.imread(str(ann.image_path(r))), cv2.COLOR_BGR2RGB) for r in rows[i : i + batch_size]])
+                   for i in range(0, len(rows), batch_size)]
+        backend.predict(batches[0])  # warm-up
+        started = time.perf_counter()
+        done = predict_rids(ann, rows, backend, tmp / "rids", TrainerConfig(), workers=workers, progress_every=1e9)
+        engine_s = time.perf_counter() - started
+        started = time.perf_counter()
+        for pixel_values in batches:
+            backend.predict(pixel_values)
+        forward_s = time.perf_counter() - started
+    assert done["frames"] == len(rows)
+    return {"profile": profile, "frames": int(len(rows)), "frame_size": "1280x960", "batch_size": batch_size, "loader_workers": workers,
+            "dpt_parameters_m": sum(p.numel() for p in backend.model.parameters()) / 1e6, "engine_s": engine_s,
+            "forward_only_s": forward_s, "engine_frames_per_s": len(rows) / engine_s,
+            "forward_only_frames_per_s": len(rows) / forward_s, "engine_over_forward": forward_s / engine_s,
+            "torch_threads": threads}
+
+
 BENCHMARKS = {"pretraining": bench_pretraining, "graph_building": bench_graph_building, "explain": bench_explain,
-              "study_runner": bench_study_runner}
+              "study_runner": bench_study_runner, "depth": bench_depth}
 
 
 def _child(name: str, profile: str, rounds: int, threads: int, queue) -> None:
@@ -227,7 +291,9 @@ def main(argv=None) -> int:
     text = json.dumps(out, indent=2)
     print(text)
     if args.output:
-        Path(args.output).write_text(text + "\n")
+        kept = json.loads(Path(args.output).read_text()) if args.only and Path(args.output).is_file() else {}
+        written = {**kept, **{name: out[name] for name in args.only}} if kept else out
+        Path(args.output).write_text(json.dumps(written, indent=2) + "\n")
     return 0
 
 
