@@ -62,8 +62,11 @@ class ShardData(pl.LightningDataModule):
         self.ann, self.shards, self.processor, self.batch_size, self.workers = ann, shards, processor, batch_size, workers
 
     def predict_dataloader(self) -> DataLoader:
+        """Workers forked on Linux (they decode on the CPU only; a process started by spawn, as
+        ``ddp_spawn`` ranks are, would otherwise spawn its workers, seconds of imports each)."""
+        fork = "fork" if self.workers and sys.platform.startswith("linux") else None
         return DataLoader(ShardBatches(self.ann, self.shards, self.processor, self.batch_size), batch_size=None,
-                          num_workers=self.workers, prefetch_factor=4 if self.workers else None)
+                          num_workers=self.workers, prefetch_factor=4 if self.workers else None, multiprocessing_context=fork)
 
 
 class DepthModule(pl.LightningModule):

@@ -38,7 +38,7 @@ BENCHMARKS = (
     ("graph_building", "scene-graph building"),
     ("explain", "explaining one sequence"),
     ("study_runner", "study runner (serial against 2 workers)"),
-    ("depth", "`sglib depth` end to end against the DPT forward alone"),
+    ("depth", "`sglib depth` end to end against its DPT forward alone (random 1280x960 frames, a small random DPT)"),
 )
 
 
