@@ -77,10 +77,13 @@ def _config_from_args(args: argparse.Namespace, **overrides):
 
 
 def _store(config, results: str | None = None):
-    """The results store of a command, decided once by the guard (``--results DIR``: that folder)."""
+    """The results store of a command, decided once by the guard (``--results DIR``: that folder);
+    a flat-ground depth is announced here, once (:func:`sglib.session.announce_depth`)."""
     from sglib.runs.store.results import ResultsStore
+    from sglib.session import announce_depth
 
     store = ResultsStore.for_config(config)
+    announce_depth(store.depth_note)
     return ResultsStore(Path(results), store.figures, depth_note=store.depth_note) if results else store
 
 
@@ -123,14 +126,13 @@ def _add_data_commands(commands) -> None:
 def _cmd_data_build(args: argparse.Namespace) -> int:
     """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills; else mini-ROAD."""
     from sglib.data.dataset import load_sequences
-    from sglib.session import announce_depth
     from sglib.synth import ensure_dataset
 
     if not args.road_root:
         print(ensure_dataset(args.profile, args.seed))
         return 0
     config = _config_from_args(args, seed=0)
-    announce_depth(_store(config))
+    _store(config)  # announces a flat-ground depth
     dataset = load_sequences(config)
     print(f"{dataset.ann.root}: {len(dataset)} windows of {dataset.store.num_frames} frame graphs (dataset {dataset.key})")
     return 0
@@ -141,10 +143,9 @@ def _cmd_depth(args: argparse.Namespace) -> int:
     from pytorch_lightning.utilities import rank_zero_only
 
     from sglib.learn.depth_engine import fill_cache
-    from sglib.session import announce_depth
 
     config = _config_from_args(args)
-    announce_depth(_store(config))
+    _store(config)  # announces a flat-ground depth
     rank_zero_only(print)(fill_cache(config, device=args.device, devices=args.devices, strategy=args.strategy,
                                      num_nodes=args.num_nodes, batch_size=args.batch_size, precision=args.precision,
                                      workers=args.workers, progress_every=args.progress_every))

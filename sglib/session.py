@@ -54,12 +54,13 @@ def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str 
     return {"accelerator": accelerator, "devices": devices, "precision": str(precision)}
 
 
-def announce_depth(store: ResultsStore, stream=None) -> None:
-    """Say loudly, on stderr, that a run's depth is the flat-ground fallback (its store's depth
-    note, which every table caption and figure title of the run repeats)."""
-    if store.depth_note:
+def announce_depth(note: str | None, stream=None) -> None:
+    """Say loudly (on ``stream``, default stderr) that a run's depth is the flat-ground
+    fallback: its store's depth ``note``, which every table caption and figure title of the run
+    repeats; None says nothing."""
+    if note:
         rule = "!" * 78
-        print(f"{rule}\nsglib: {store.depth_note.upper()}: no DPT weights (--dpt-weights or {WEIGHTS_VARIABLE}) and no "
+        print(f"{rule}\nsglib: {note.upper()}: no DPT weights (--dpt-weights or {WEIGHTS_VARIABLE}) and no "
               f"depth maps under <road root>/depth; proximities come from each box's bottom edge\n{rule}",
               file=stream or sys.stderr, flush=True)
 
@@ -69,10 +70,12 @@ def setup(profile: str | None = None, road_root: str | None = None, *, depth_bac
           precision: str = "32") -> tuple[Config, ResultsStore]:
     """The run config of a notebook (``profile`` or SGLIB_PROFILE, default ``paper``) with its
     depth source (:func:`depth_settings`) and training devices (:func:`trainer_settings`), and
-    its results store, decided once by the guard (:meth:`ResultsStore.for_config`); a flat-
-    ground depth is announced (:func:`announce_depth`)."""
+    its results store, decided once by the guard (:meth:`ResultsStore.for_config`). A flat-
+    ground depth is announced on stdout (:func:`announce_depth`): in a notebook, in its first
+    cell's output; under ``sglib reproduce``, once on the console (papermill streams the
+    notebooks' stderr only)."""
     data = {**({"road_root": road_root} if road_root else {}), **depth_settings(depth_backend, dpt_weights)}
     config = profile_config(profile, data=data, trainer=trainer_settings(accelerator, devices, precision))
     store = ResultsStore.for_config(config)
-    announce_depth(store)
+    announce_depth(store.depth_note, sys.stdout)
     return config, store

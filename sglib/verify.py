@@ -19,6 +19,7 @@ from sglib.core.atomic import write_json
 from sglib.core.config import MODES, Config, profile_config
 from sglib.core.errors import InputError
 from sglib.runs.store.results import MARKER, ResultsStore, depth_note, run_name, run_names
+from sglib.session import announce_depth
 
 TABLE = "table_f1_seed0.md"
 PREDICTIONS = "predictions.npz"
@@ -148,6 +149,7 @@ def verify(profile: str = "paper", *, committed: Path | None = None, road_root: 
     require_committed(committed, run_names(config))
     scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))
     store = ResultsStore(scratch / "results", scratch / "figures", depth_note=depth_note(config.data))
+    announce_depth(store.depth_note)
     try:
         runs = experiments.paper_runs(store, config, load_sequences(config), force=True)
         label = "real ROAD" if config.data.road_root else f"mini-ROAD ({config.profile} profile)"

@@ -39,12 +39,12 @@ def test_flat_ground_is_named_only_where_depth_resolves_to_it(road_copy, outputs
 def test_setup_announces_the_fallback_once_and_reads_the_weights_variable(road_copy, outputs, monkeypatch, capsys):
     config, store = session.setup("smoke", str(road_copy))
     assert store.depth_note == FLAT_GROUND_NOTE
-    err = capsys.readouterr().err
-    assert err.count(FLAT_GROUND_NOTE.upper()) == 1
+    out = capsys.readouterr().out  # a notebook's first cell shows it; papermill streams stderr only
+    assert out.count(FLAT_GROUND_NOTE.upper()) == 1
     monkeypatch.setenv("SGLIB_DPT_WEIGHTS", str(outputs / "weights"))
     config, store = session.setup("smoke", str(road_copy))
     assert config.data.dpt_weights == str(outputs / "weights") and store.depth_note is None
-    assert capsys.readouterr().err == ""
+    assert capsys.readouterr().out == ""
     assert session.setup("smoke", str(road_copy), dpt_weights="/given")[0].data.dpt_weights == "/given"
 
 
