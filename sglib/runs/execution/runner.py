@@ -233,11 +233,13 @@ def jobs_to_train(store: ResultsStore, jobs: list[Job], force: bool = False) -> 
 def run_jobs(store: ResultsStore, jobs: list[Job], *, force: bool = False, workers: int | None = None,
              backend: str = "loky") -> None:
     """Train every job that is not cached in ``store`` (all of them with ``force``) on ``workers``
-    processes of ``backend``: a PF/URL run starts when its pretraining is done, the longest
-    chain first; prints each run as it ends, with runs done / total, elapsed time and an
+    processes of ``backend`` (runs on several devices: one at a time, here): a PF/URL run starts
+    when its pretraining is done, the longest chain first; prints each run as it ends, with runs done / total, elapsed time and an
     estimate of the time left (from the planned costs)."""
     workers = workers or default_workers()
     todo = jobs_to_train(store, jobs, force)
+    if any(job.config.trainer.devices != 1 for job in todo):
+        workers = 1  # a run on several devices takes them all: one at a time, in this process
     if not todo:
         return
     for job in todo:  # built here, once: workers then only read the caches (and start no process pool of their own)
