@@ -111,8 +111,10 @@ class ResultsStore:
     @classmethod
     def for_config(cls, config) -> "ResultsStore":
         """The store of ``config``'s outputs, as the guard decides (:func:`sglib.core.paths.results_dir`):
-        paper_results/ for the canonical run only; its tables and figures name a flat-ground depth."""
-        return cls(paths.results_dir(config), paths.figures_dir(config), depth_note=depth_note(config.data))
+        paper_results/ for the canonical run only; its tables and figures name a flat-ground depth.
+        ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+        data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
+        return cls(paths.results_dir(config), paths.figures_dir(config), depth_note=depth_note(data))
 
     @property
     def committed(self) -> bool:
