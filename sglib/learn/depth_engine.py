@@ -9,7 +9,7 @@ Data Preprocessing), on one device or several with Lightning's ``Trainer.predict
 - **Loaders.** One item of :class:`ShardBatches` is one batch of one shard: its JPEGs decoded
   and DPT's preprocessing done in a DataLoader worker (``workers``), the batches exactly those
   of :meth:`sglib.data.depth.DptDepth.frame_rids`, so the RIDs are the same.
-- **Devices.** Under DDP every process takes whole shards, round-robin (:class:`ShardData`);
+- **Devices.** Under DDP every process takes whole shards, round-robin (:func:`shards_of`);
   :class:`DepthModule` runs the model on its device, :class:`ShardWriter` (a
   ``BasePredictionWriter``) writes each shard atomically once its last batch is in, and
   :class:`Progress` prints frames/s and the time left.
