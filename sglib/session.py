@@ -15,7 +15,7 @@ from pathlib import Path
 
 from sglib.core.config import Config, profile_config
 from sglib.core.errors import InputError
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import FLAT_GROUND_NOTE, ResultsStore
 
 ACCELERATORS = ("cpu", "gpu", "auto")
 PRECISIONS = ("32", "16-mixed", "bf16-mixed")
@@ -56,9 +56,9 @@ def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str 
 
 def announce_depth(note: str | None, stream=None) -> None:
     """Say loudly (on ``stream``, default stderr) that a run's depth is the flat-ground
-    fallback: its store's depth ``note``, which every table caption and figure title of the run
-    repeats; None says nothing."""
-    if note:
+    fallback, where its store's depth ``note`` says so (every table caption and figure title
+    of the run repeats the note); any other note says nothing here."""
+    if note == FLAT_GROUND_NOTE:
         rule = "!" * 78
         print(f"{rule}\nsglib: {note.upper()}: no DPT weights (--dpt-weights or {WEIGHTS_VARIABLE}) and no "
               f"depth maps under <road root>/depth; proximities come from each box's bottom edge\n{rule}",

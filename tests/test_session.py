@@ -26,14 +26,18 @@ def outputs(tmp_path, monkeypatch):
     return tmp_path
 
 
-def test_flat_ground_is_named_only_where_depth_resolves_to_it(road_copy, outputs):
+def test_every_real_road_run_names_its_depth(road_copy, outputs, tmp_path):
+    from sglib.data.depth import weights_digest
+    from test_depth import save_tiny_dpt
+
     root = str(road_copy)
     assert depth_note(DataConfig(road_root=root)) == FLAT_GROUND_NOTE  # real ROAD, no weights, no maps
-    assert depth_note(DataConfig(road_root=root, dpt_weights="/w")) is None
-    assert depth_note(DataConfig()) is None  # the embedded mini-ROAD: estimated
+    weights = save_tiny_dpt(tmp_path / "weights")
+    assert depth_note(DataConfig(road_root=root, dpt_weights=str(weights))) == f"depth: DPT, weights {weights_digest(weights)[:12]}"
+    assert depth_note(DataConfig()) is None  # the embedded mini-ROAD: estimated, as the committed results
     assert depth_note(DataConfig(depth_backend="ground")) == FLAT_GROUND_NOTE
     (road_copy / "depth").mkdir()
-    assert depth_note(DataConfig(road_root=root)) is None  # the user's own maps
+    assert depth_note(DataConfig(road_root=root)) == "depth: the dataset's own maps (depth/)"
 
 
 def test_setup_announces_the_fallback_once_and_reads_the_weights_variable(road_copy, outputs, monkeypatch, capsys):
@@ -41,11 +45,15 @@ def test_setup_announces_the_fallback_once_and_reads_the_weights_variable(road_c
     assert store.depth_note == FLAT_GROUND_NOTE
     out = capsys.readouterr().out  # a notebook's first cell shows it; papermill streams stderr only
     assert out.count(FLAT_GROUND_NOTE.upper()) == 1
-    monkeypatch.setenv("SGLIB_DPT_WEIGHTS", str(outputs / "weights"))
+    from test_depth import save_tiny_dpt
+
+    weights = save_tiny_dpt(outputs / "weights")
+    monkeypatch.setenv("SGLIB_DPT_WEIGHTS", str(weights))
     config, store = session.setup("smoke", str(road_copy))
-    assert config.data.dpt_weights == str(outputs / "weights") and store.depth_note is None
-    assert capsys.readouterr().out == ""
-    assert session.setup("smoke", str(road_copy), dpt_weights="/given")[0].data.dpt_weights == "/given"
+    assert config.data.dpt_weights == str(weights) and store.depth_note.startswith("depth: DPT, weights ")
+    assert FLAT_GROUND_NOTE.upper() not in capsys.readouterr().out
+    given = save_tiny_dpt(outputs / "given", seed=1)
+    assert session.setup("smoke", str(road_copy), dpt_weights=str(given))[0].data.dpt_weights == str(given)
 
 
 def test_defaults_leave_the_config_as_before(outputs):

@@ -83,9 +83,10 @@ FLAT_GROUND_NOTE = "depth: flat-ground estimate, not DPT"
 
 
 def depth_note(data: DataConfig) -> str | None:
-    """:data:`FLAT_GROUND_NOTE` where ``data``'s depth backend resolves to ``ground`` (real ROAD
-    without weights or depth maps, or ground asked for), else None; nothing is built or read
-    but the ROAD folder's listing (the embedded mini-ROAD's ``auto`` is ``estimated``)."""
+    """The depth source every table caption and figure title of a run names: on real ROAD
+    always (:data:`FLAT_GROUND_NOTE`, DPT with its weights' digest, or the folder's own maps),
+    on the embedded mini-ROAD only a flat ground asked for (its ``auto`` is ``estimated``, the
+    committed results' depth). Reads the ROAD folder's listing and the weights' cached digest."""
     from types import SimpleNamespace
 
     from sglib.data import depth
@@ -93,9 +94,11 @@ def depth_note(data: DataConfig) -> str | None:
 
     if not data.road_root:
         name = "estimated" if data.depth_backend == "auto" else data.depth_backend
-    else:
-        name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=dataset_location(data)), data.dpt_weights)
-    return FLAT_GROUND_NOTE if name == "ground" else None
+        return FLAT_GROUND_NOTE if name == "ground" else None
+    name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=dataset_location(data)), data.dpt_weights)
+    if name == "dpt" and data.dpt_weights:
+        return f"depth: DPT, weights {depth.weights_digest(data.dpt_weights)[:12]}"
+    return {"ground": FLAT_GROUND_NOTE, "files": "depth: the dataset's own maps (depth/)"}.get(name, f"depth: {name}")
 
 
 @dataclass(frozen=True)
