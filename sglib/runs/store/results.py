@@ -86,6 +86,29 @@ def _pid_alive(pid: str) -> bool:
     return True
 
 
+#: What every table and figure of a run on the flat-ground fallback says of its depth.
+FLAT_GROUND_NOTE = "depth: flat-ground estimate, not DPT"
+
+
+def depth_note(data: DataConfig) -> str | None:
+    """The depth source every table caption and figure title of a run names: on real ROAD
+    always (:data:`FLAT_GROUND_NOTE`, DPT with its weights' digest, or the folder's own maps),
+    on the embedded mini-ROAD only a flat ground asked for (its ``auto`` is ``estimated``, the
+    committed results' depth). Reads the ROAD folder's listing and the weights' cached digest."""
+    from types import SimpleNamespace
+
+    from sglib.data import depth
+    from sglib.data.dataset import dataset_location
+
+    if not data.road_root:
+        name = "estimated" if data.depth_backend == "auto" else data.depth_backend
+        return FLAT_GROUND_NOTE if name == "ground" else None
+    name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=dataset_location(data)), data.dpt_weights)
+    if name == "dpt" and data.dpt_weights:
+        return f"depth: DPT, weights {depth.weights_digest(data.dpt_weights)[:12]}"
+    return {"ground": FLAT_GROUND_NOTE, "files": "depth: the dataset's own maps (depth/)"}.get(name, f"depth: {name}")
+
+
 @dataclass(frozen=True)
 class ResultsStore:
     """One results folder (``root``) and its figures folder: where each run lives, what a run
@@ -94,12 +117,15 @@ class ResultsStore:
     root: Path
     figures: Path
     token: str = field(default_factory=default_token)
+    depth_note: str | None = None  # named in every table caption and figure title (:func:`depth_note`)
 
     @classmethod
     def for_config(cls, config) -> "ResultsStore":
         """The store of ``config``'s outputs, as the guard decides (:func:`sglib.core.paths.results_dir`):
-        paper_results/ for the canonical run only."""
-        return cls(paths.results_dir(config), paths.figures_dir(config))
+        paper_results/ for the canonical run only; its tables and figures name a flat-ground depth.
+        ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+        data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
+        return cls(paths.results_dir(config), paths.figures_dir(config), depth_note=depth_note(data))
 
     @property
     def committed(self) -> bool:
