@@ -1,0 +1,20 @@
+encoder_lr: 0.001
+in_channels: 42
+lr: 0.02
+mode: pf
+model:
+  conv: mrgin
+  dropout: 0.0
+  embedding_size: 20
+  hidden_channels: 64
+  num_layers: 2
+  pool_ratio: 0.5
+  pooling: sag
+  projection_size: 32
+  temporal: lstm_attn
+node_drop: 0.2
+num_classes: 7
+num_relations: 3
+proximity_shift: 0.2
+seed: 3
+weight_decay: 1.0e-05
