@@ -152,3 +152,12 @@ def test_committed_results_are_trained_from_committed_code_only(routed, monkeypa
     elsewhere = ResultsStore.for_config(config)
     assert not elsewhere.committed
     assert elsewhere.start_run("pretrain", "key", config).parent == routed / "elsewhere"
+
+
+def test_a_fresh_report_and_its_cached_copy_are_the_same_object_in_the_same_order(tmp_path):
+    store = ResultsStore(tmp_path / "results", tmp_path / "figures")
+    report = {"key": "k", "checks": {"url": 1.0, "baseline_no_aug": float("nan"), "pf": 2}, "b": [1], "a": 0}
+    fresh = store.save_report("r", report)
+    cached = store.cached_report("r", "k")
+    assert fresh == cached and list(fresh) == list(cached) and list(fresh["checks"]) == list(cached["checks"])
+    assert fresh["checks"]["baseline_no_aug"] is None and store.cached_report("r", "other") is None

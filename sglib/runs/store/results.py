@@ -250,8 +250,9 @@ class ResultsStore:
 
     def save_report(self, name: str, report: dict) -> dict:
         """Write ``explanations/<name>.json`` (numpy scalars as floats, NaN as null) and return
-        it as written, so a fresh and a cached report are the same object."""
-        written = json.loads(json.dumps(report, default=float), parse_constant=lambda c: None if c == "NaN" else float(c))
+        it as written (keys sorted, as :func:`~sglib.core.atomic.write_json` writes them), so a
+        fresh and a cached report are the same object, in the same order."""
+        written = json.loads(json.dumps(report, default=float, sort_keys=True), parse_constant=lambda c: None if c == "NaN" else float(c))
         write_json(self.explanations_dir / f"{name}.json", written)
         return written
 
