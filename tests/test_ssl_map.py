@@ -17,12 +17,12 @@ from sglib.runs.store.results import ResultsStore
 from sglib.runs.studies import ssl_map
 from sglib.runs.studies.designs import PlannedRuns
 
-ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}}
+ONE_LEVEL = {"levels": (0,), "fractions": (0.25, 1.0), "seeds": {0: 1}, "samplings": ("weighted", "plain")}
 
 
 def test_grid_run_names_reuse_main_and_label_runs():
     config = profile_config("smoke")
-    sizes = {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 2, 1: 1}}
+    sizes = {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 2, 1: 1}, "samplings": ("weighted", "plain")}
     runner = PlannedRuns()
     cells = ssl_map.plan(config, runner, sizes=sizes)
     names = {(c.labels["level"], c.labels["fraction"], c.labels["sampling"], c.labels["mode"]): c.runs for c in cells}
@@ -53,7 +53,7 @@ def test_grid_run_names_reuse_main_and_label_runs():
 def test_levels_need_mini_road():
     config = profile_config("smoke", data={"road_root": "/somewhere"})
     with pytest.raises(InputError):
-        ssl_map.plan(config, PlannedRuns(), sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}})
+        ssl_map.plan(config, PlannedRuns(), sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}, "samplings": ("weighted",)})
 
 
 def test_cell_differences_hand_made():
@@ -110,3 +110,8 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
     assert len(rows) == 3
     assert list(rows[0])[:4] == ["level", "fraction", "sampling", "seeds"]
     assert {"diff_all", "diff_all_lo", "diff_all_hi", "diff_transition", "diff_transition_lo"} <= set(rows[0])
+
+
+def test_the_paper_map_has_no_plain_sampling_cells_and_smoke_keeps_them():
+    samplings = {p: {c.labels["sampling"] for c in ssl_map.plan(profile_config(p), PlannedRuns())} for p in ("paper", "smoke")}
+    assert samplings == {"paper": {"weighted"}, "smoke": {"weighted", "plain"}}

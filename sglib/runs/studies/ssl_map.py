@@ -4,8 +4,8 @@ For each mini-ROAD difficulty level (DataConfig.synth_level, docs/mini_road.md "
 fewer visible cues, more decoys, reaction-time jitter, noisier action boundaries), each share
 of training labels (DownstreamConfig.label_fraction) and each seed, the study trains
 Baseline (No Aug.) and PF; PF fine-tunes an encoder pretrained without labels on all
-training graphs of that level and seed. At label fraction 1.0 both are also trained with
-plain instead of class-weighted sampling (DownstreamConfig.class_weighted_sampling=False).
+training graphs of that level and seed. At label fraction 1.0 the sizes' ``samplings`` may add
+plain sampling to the class-weighted default (DownstreamConfig.class_weighted_sampling=False).
 
 Per cell it reports PF minus baseline weighted F1 on all validation windows and on the
 *transition* windows (label differs from the ego action of the window's last frame:
@@ -15,8 +15,8 @@ their t-interval over seeds and the probability of improvement
 predictions.npz.
 
 Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0
-on 5 seeds each (docs/statistics.md, "The grid"); each cell's finding states its seed
-count. The label subsets of a fraction are nested and, where the levels' labels agree,
+on 5 seeds each, with class-weighted sampling only (the plain-sampling cells were cut to fit the hour: docs/statistics.md, "The grid"; the smoke
+profile keeps them); each cell's finding states its seed count. The label subsets of a fraction are nested and, where the levels' labels agree,
 the same windows at every level (:func:`sglib.data.dataset.subsample_labels`). Level-0 cells reuse
 the runs of the other studies where their config is the same: the main runs (fraction 1.0:
 ``pf``, ``baseline_no_aug``, ``pretrain``) and the label-efficiency runs (``labels-0.05-pf``,
@@ -38,12 +38,11 @@ from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, seed_config
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
-    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 5, 1: 5, 2: 5}},
-    "smoke": {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 1, 1: 1}},
+    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 5, 1: 5, 2: 5}, "samplings": ("weighted",)},
+    "smoke": {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 1, 1: 1}, "samplings": ("weighted", "plain")},
 }
 #: The compared methods: the supervised baseline, then PF.
 SSL_MAP_MODES = ("baseline_no_aug", "pf")
-SAMPLINGS = ("weighted", "plain")  # class-weighted sampling (the config's default) or plain
 SUBSETS = ("all", "transition")
 
 
@@ -78,7 +77,7 @@ def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list
         for seeded in seeded_configs:
             pre.append(runner.pretrain(seeded, cell_name("pretrain", f"sslmap-level{level}", seeded, config.override(seed=seeded.seed))))
         for fraction in sizes["fractions"]:
-            for sampling in SAMPLINGS if fraction == 1.0 else ("weighted",):
+            for sampling in sizes["samplings"] if fraction == 1.0 else ("weighted",):
                 for mode in SSL_MAP_MODES:
                     runs = []
                     for seeded, pretrained in zip(seeded_configs, pre):
