@@ -168,8 +168,7 @@ def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
 
 def headline_findings(h: dict, floor: float | None = None) -> list[dict]:
     """The headline's comparisons (PF against each method, per compared subset) as rows of
-    :func:`sglib.analysis.evidence.findings_markdown`; noise floor ``floor``, default
-    :func:`measured_noise_floor`."""
+    :func:`sglib.analysis.evidence.findings_markdown` (``floor``: :func:`measured_noise_floor`)."""
     floor = measured_noise_floor() if floor is None else floor
     return [{"name_a": "PF", "name_b": MODE_TITLES[m], "comparison": d, "floor": floor, "where": f"on {SUBSET_TITLES[s]}"}
             for m, paired in h["paired"].items() for s, d in paired.items()]
@@ -256,8 +255,7 @@ def _per_seed(d: dict) -> str:
 
 
 def ssl_map_findings(rows: list[dict], floor: float | None = None) -> list[dict]:
-    """Each SSL-map row's comparison on all windows as a row of
-    :func:`sglib.analysis.evidence.findings_markdown` (noise floor as :func:`headline_findings`)."""
+    """Each SSL-map row's comparison on all windows as a finding row (as :func:`headline_findings`)."""
     floor = measured_noise_floor() if floor is None else floor
     return [{"name_a": "PF", "name_b": "Baseline (No Aug.)", "comparison": r["comparison_all"], "floor": floor,
              "where": f"on all windows at level {r['level']}, label fraction {r['fraction']:g}, {r['sampling']} sampling"}
