@@ -73,16 +73,12 @@ def _explanations(folder: Path) -> list[str]:
     out = []
     truth = folder / "groundtruth.csv"
     if truth.exists():
-        rows = [r for r in _rows(truth) if r["class"] == "all" and r.get("target", "true") == "true"]
-        over_seeds = bool(rows) and "seeds" in rows[0]  # a report over seeds (issue 25), else one seed's window bootstrap
-        about = ("causes of the true next action, mean over seeds with 95% t-intervals over seeds; windows: with causes"
-                 if over_seeds else "95% bootstrap intervals over windows")
+        rows = [r for r in _rows(truth) if r["class"] == "all" and r["target"] == "true"]
         out += ["### Explainers against mini-ROAD's ground-truth causes (notebook 15_explanations_vs_ground_truth)", "",
-                f"From `paper_results/explanations/{truth.name}`, all classes; {about}.", "",
-                _table(("method", "explainer", *(("seeds",) if over_seeds else ()), "windows", "AUROC", "precision@1", "decoy first",
-                        "chance precision"),
-                       [(r["method"], r["explainer"], *((r["seeds"],) if over_seeds else ()),
-                         r["windows_with_cause" if over_seeds else "windows"], _ci(r, "auroc"), _ci(r, "precision@1"),
+                f"From `paper_results/explanations/{truth.name}`, all classes; causes of the true next action, mean over "
+                "seeds with 95% t-intervals over seeds; windows: with causes.", "",
+                _table(("method", "explainer", "seeds", "windows", "AUROC", "precision@1", "decoy first", "chance precision"),
+                       [(r["method"], r["explainer"], r["seeds"], r["windows_with_cause"], _ci(r, "auroc"), _ci(r, "precision@1"),
                          _ci(r, "decoy_first"), f"{float(r['chance_precision']):.3f}") for r in rows]), ""]
     fidelity = folder / "fidelity.csv"
     if fidelity.exists():
