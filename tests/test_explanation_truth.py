@@ -105,6 +105,15 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
         assert r["windows_with_cause"] == [1, 1] and r["windows_scored"] == [0, 0] and r["windows_undefined"] == [1, 1]
         assert r["auroc"] is None and r["precision@1"] == pytest.approx(1.0)
 
+    # a retrain under the same key whose predictions differ (another CPU kind, --force) is not served the old report
+    _, before = report_for(*NEAREST, TRUE_ACTION)
+    key, identity = store.run_key(runs[0]), store.run_identity(runs[0])
+    saved = store.load_arrays(runs[0], "predictions.npz")
+    np.savez(store.run_dir(runs[0]) / "predictions.npz", **{**saved, "probs": saved["probs"] * (1 - 1e-6)})
+    assert store.run_key(runs[0]) == key and store.run_identity(runs[0]) != identity
+    _, after = report_for(*NEAREST, TRUE_ACTION)
+    assert after["key"] != before["key"]
+
 
 def test_over_seeds_is_the_t_interval_of_the_seeds_values_and_counts_missing_seeds():
     per_seed = [{"auroc": 0.7, "n": 10}, {"auroc": 0.8, "n": 12}, None, {"auroc": float("nan"), "n": 3}, {"auroc": 0.9, "n": 9}]

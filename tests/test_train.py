@@ -123,6 +123,8 @@ def test_runs_are_cached_and_deterministic(workspace):
     runs = experiments.paper_runs(store, config, ds)
     metrics = {m: store.load_metrics(r) for m, r in runs.items()}
     stamp = (store.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns
+    checkpoint = (store.run_dir(runs["pf"]) / "model.ckpt").read_bytes()
+    identity = store.run_identity(runs["pf"])
     assert experiments.paper_runs(store, config, ds) == runs
     assert (store.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns == stamp, "a cache hit must not retrain"
     forced = experiments.paper_runs(store, config, ds, force=True)
@@ -131,6 +133,10 @@ def test_runs_are_cached_and_deterministic(workspace):
         if mode != "pretrain":
             assert again["f1"] == metrics[mode]["f1"]
         assert again["history"] == metrics[mode]["history"], f"{mode}: same seed must give the same losses"
+    # the same bytes: the checkpoint keeps no callback state (ModelCheckpoint's staging path and pid)
+    assert (store.run_dir(forced["pf"]) / "model.ckpt").read_bytes() == checkpoint
+    assert "callbacks" not in torch.load(store.run_dir(forced["pf"]) / "model.ckpt", weights_only=False)
+    assert store.run_identity(forced["pf"]) == identity  # so the reports computed from it stay valid
     for name in ("config.json", "predictions.npz", "embeddings.npz", "attention.npz", "model.ckpt", "environment.json"):
         assert (store.run_dir(runs["pf"]) / name).is_file()
     env = json.loads((store.run_dir(runs["pf"]) / "environment.json").read_text())

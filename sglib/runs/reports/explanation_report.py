@@ -1,7 +1,9 @@
 """Explanation metrics of saved runs (fidelity and contrastivity, :mod:`sglib.analysis.occlusion`)
 over their validation sequences, cached in the store's explanations/ (``fidelity.json`` last,
 as the cache marker; per-sequence arrays and the D matrices in ``fidelity.npz``), recomputed
-only when a run's cache key or a parameter changes, or with ``force``.
+only when a run's identity (:meth:`ResultsStore.run_identity`: its cache key and its
+predictions' digest, so a retrain that changes the model's outputs) or a parameter changes,
+or with ``force``.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ def explanation_report(store: ResultsStore, config: Config, dataset, runs: dict[
     and ``.npz``; its tables: :func:`sglib.report.tables.write_explanation_tables`)."""
     modes = [m for m in MODES if m in runs]
     params = {"ks": list(ks), "draws": draws, "bootstrap": n_boot, "confidence": CONFIDENCE, "seed": config.seed}
-    key = stable_hash({"runs": {m: [runs[m], store.run_key(runs[m])] for m in modes}, "params": params, "format": FORMAT})
+    key = stable_hash({"runs": {m: store.run_identity(runs[m]) for m in modes}, "params": params, "format": FORMAT})
     if not force and (cached := store.cached_report(REPORT, key, f"{REPORT}.npz")):
         return cached
     num_classes, num_agents = len(dataset.class_names), _num_agent_classes(dataset)

@@ -18,7 +18,8 @@ words them (:func:`sglib.report.tables.explanation_findings`).
 
 On real ROAD there is no ``causes.json``: only the ground-truth-free measures are computed.
 The report is cached in the store as ``explanations/groundtruth.json``, keyed by every run's
-cache key, the parameters and the sidecar; its tables are
+identity (name, cache key, predictions' digest: :meth:`ResultsStore.run_identity`), the
+parameters and the sidecar; its tables are
 :func:`sglib.report.tables.write_explanation_tables`.
 """
 
@@ -192,7 +193,7 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
     params = {"explainers": list(explainers), "size": EXPLANATION_SIZE, "targets": list(TARGETS)}
     root = dataset_location(config.data)
     sidecar = root / CAUSES_FILE
-    key = stable_hash({"runs": {m: [[r, store.run_key(r)] for r in runs[m]] for m in modes}, "params": params,
+    key = stable_hash({"runs": {m: [store.run_identity(r) for r in runs[m]] for m in modes}, "params": params,
                        "format": FORMAT, "causes": file_digest(sidecar) if sidecar.is_file() else None})
     if not force and (cached := store.cached_report(REPORT, key)):
         return cached

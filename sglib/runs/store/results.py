@@ -27,6 +27,7 @@ from sglib.core import paths
 from sglib.core.atomic import atomic_path, write_json
 from sglib.core.config import MODES, Config, DataConfig, section_from_dict
 from sglib.core.errors import InputError
+from sglib.core.fingerprint import file_digest
 from sglib.runs.store.provenance import environment, uncommitted_code
 
 MARKER = "metrics.json"
@@ -217,7 +218,10 @@ class ResultsStore:
         """A run of :data:`CHECKPOINTED_RUNS` keeps ``model.ckpt``; one of :func:`cached_model`
         moves it to the cache under its key; any other deletes it."""
         checkpoint = folder / CHECKPOINT
-        if name in CHECKPOINTED_RUNS or not checkpoint.is_file():
+        if not checkpoint.is_file():
+            return
+        drop_callback_states(checkpoint)
+        if name in CHECKPOINTED_RUNS:
             return
         saved = json.loads((folder / "config.json").read_text())
         if cached_model(name, saved.get("key_inputs", {}).get("kind")):
@@ -256,6 +260,13 @@ class ResultsStore:
         write_json(self.explanations_dir / f"{name}.json", written)
         return written
 
+    def run_identity(self, name: str) -> list[str]:
+        """What a report computed from run ``name`` depends on: its name, cache key and the
+        sha256 of its ``predictions.npz``. A retrain under the same key (``--force``, another
+        CPU kind) that changes the model's outputs changes the identity; one that reproduces
+        them byte for byte keeps it."""
+        return [name, self.run_key(name), file_digest(self.run_dir(name) / "predictions.npz")]
+
     def run_key(self, name: str) -> str:
         """The cache key of the complete run ``name``."""
         if not self.has_run(name):
@@ -284,6 +295,19 @@ class ResultsStore:
         if path is None or not self.has_run(name):
             raise InputError(f"{self.run_dir(name)}: no complete run {name!r} with {CHECKPOINT}; train it first (sglib reproduce)")
         return ActionPrediction.load_from_checkpoint(path, map_location="cpu").eval()
+
+
+def drop_callback_states(checkpoint: Path) -> None:
+    """Rewrite a Lightning checkpoint without its callback states. ModelCheckpoint's records
+    the staging folder (with the writing process's id), so two byte-identical trainings would
+    leave checkpoints that differ; loading a model (:meth:`ResultsStore.load_model`, a PF run's
+    pretrained encoder) never reads them."""
+    import torch
+
+    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    if state.pop("callbacks", None) is not None:
+        with atomic_path(checkpoint) as tmp, open(tmp, "wb") as handle:
+            torch.save(state, handle)  # a file object: the archive's records are named "archive/", not after the temporary file
 
 
 def cached_checkpoint(key: str) -> Path:
