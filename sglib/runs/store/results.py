@@ -216,15 +216,17 @@ class ResultsStore:
 
     def keep_checkpoint(self, folder: Path, name: str) -> None:
         """A run of :data:`CHECKPOINTED_RUNS` keeps ``model.ckpt``; one of :func:`cached_model`
-        moves it to the cache under its key; any other deletes it."""
+        moves it to the cache under its key; any other deletes it. A kept one loses its callback
+        states (:func:`drop_callback_states`)."""
         checkpoint = folder / CHECKPOINT
         if not checkpoint.is_file():
             return
-        drop_callback_states(checkpoint)
         if name in CHECKPOINTED_RUNS:
+            drop_callback_states(checkpoint)
             return
         saved = json.loads((folder / "config.json").read_text())
         if cached_model(name, saved.get("key_inputs", {}).get("kind")):
+            drop_callback_states(checkpoint)
             cached = cached_checkpoint(saved["key"])
             cached.parent.mkdir(parents=True, exist_ok=True)
             os.replace(checkpoint, cached)
