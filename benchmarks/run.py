@@ -187,7 +187,7 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, 
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as folder:
             started = time.perf_counter()
-            run_jobs(ResultsStore(Path(folder) / "results", Path(folder) / "figures"), jobs, workers=workers)
+            run_jobs(ResultsStore.for_config(config, Path(folder) / "results", Path(folder) / "figures"), jobs, workers=workers)
             seconds[workers] = time.perf_counter() - started
     get_reusable_executor().shutdown(wait=True)  # idle workers would keep this process alive
     return {"runs": runs, "epochs": epochs, "serial_s": seconds[1], "two_workers_s": seconds[2],

@@ -82,9 +82,9 @@ def _store(config, results: str | None = None):
     from sglib.runs.store.results import ResultsStore
     from sglib.session import announce_depth
 
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, results)
     announce_depth(store.depth_note)
-    return ResultsStore(Path(results), store.figures, depth_note=store.depth_note) if results else store
+    return store
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
@@ -321,7 +321,7 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
         studies = reproduce.studies_of([reproduce.notebook_number(p) for p in reproduce.select(args.only)]) if args.only else None
         return _print_costs(store, config, args.json, studies, args.workers)
-    rows = status(store.root, planned_configs(config), args.profile)
+    rows = status(store, planned_configs(config), args.profile)
     if args.json:
         print(json.dumps({"results": str(store.root), "runs": rows}, indent=2))
     else:

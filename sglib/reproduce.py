@@ -4,7 +4,8 @@ First every run the chosen notebooks use and that is missing or stale (every run
 ``force``) is trained on one pool (:func:`sglib.runs.studies.plan.train_studies`); the
 notebooks then find their runs cached and tabulate and plot, two at a time (one lane per
 worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for it, except those
-that read saved runs only, which run beside it. Each
+that read saved runs only, which run beside it (what each notebook reads is declared once, in
+:mod:`sglib.runs.store.graph`). Each
 notebook runs with kernel python3 and the repository root as working directory; executed
 copies go to ``build/notebooks/<profile>/``; the canonical run (the committed store: profile
 ``paper`` on mini-ROAD) also writes each one back into ``notebooks/`` in its deterministic form
@@ -15,12 +16,14 @@ failing notebook stops the run and names its failing cell. Parameters a notebook
 
 from __future__ import annotations
 
+import functools
 import inspect
 import sys
 import time
 from pathlib import Path
 
 from sglib.core import paths
+from sglib.runs.store import graph
 from sglib.core.errors import InputError
 
 
@@ -68,56 +71,79 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
         raise InputError(f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} (declared: {', '.join(sorted(declared))})")
 
 
-#: The studies (:data:`sglib.runs.studies.plan.PLANNERS`) whose runs each notebook (by number)
-#: trains or reads; notebooks 06-10 and 15 read the main runs, which notebook 05's seeds include.
-NOTEBOOK_STUDIES = {
-    "04": ("pretrain",),
-    "05": ("seeds",),
-    "06": ("seeds",),
-    "07": ("seeds",),
-    "08": ("seeds",),
-    "09": ("seeds",),
-    "10": ("seeds",),
-    "11": ("ablations",),
-    "12": ("label_efficiency",),
-    "13": ("seeds", "video_split"),
-    "14": ("sweep",),
-    "15": ("seeds",),
-    "16": ("ssl_map",),
-}
-
-
-#: The notebook that builds the dataset the others read: it starts first.
-BUILDS_DATASET = ("01",)
-#: Notebooks that read saved runs only, never the dataset: they run beside notebook 01 (its
-#: pools leave a core idle between phases) instead of waiting for it. Listing one wrongly
-#: costs time only: it would build the dataset beside 01, and concurrent builds are safe
-#: (:func:`sglib.synth.build.ensure_dataset`, atomic cache files).
-READS_RUNS_ONLY = ("06", "07", "11", "12", "16")
-#: The longest of the others when their explanations are not cached yet (15 and 09 explain
-#: every validation window: about 70 s and 35 s, against 3-22 s for the rest), started first
-#: so that the lanes finish together.
-STARTS_FIRST = ("15", "09")
-
-
 def studies_of(numbers: list[str]) -> list[str]:
-    """The studies the notebooks ``numbers`` need (:data:`NOTEBOOK_STUDIES`), each once."""
-    return list(dict.fromkeys(s for n in numbers for s in NOTEBOOK_STUDIES.get(n, ())))
+    """The studies the notebooks ``numbers`` need, each once (:func:`sglib.runs.store.graph.studies_of`)."""
+    return graph.studies_of(numbers)
 
 
 def notebook_number(notebook: Path) -> str:
-    """``"05"`` for ``05_pf_url_baselines.ipynb``: what :mod:`sglib.runs.studies.plan` keys studies by."""
+    """``"05"`` for ``05_pf_url_baselines.ipynb``: what the declared graph names notebooks by."""
     return notebook.stem.split("_", 1)[0]
 
 
+def builds_dataset(number: str) -> bool:
+    """Whether notebook ``number`` is the first to read the dataset: it builds it, and the
+    others that read it wait (concurrent builds are safe, only wasteful:
+    :func:`sglib.synth.build.ensure_dataset` writes atomic cache files)."""
+    readers = [notebook_number(p) for p in notebooks() if graph.reads_dataset(notebook_number(p))]
+    return bool(readers) and number == readers[0]
+
+
 def execution_order(chosen: list[Path]) -> list[Path]:
-    """The order notebooks start in: :data:`BUILDS_DATASET`, then :data:`READS_RUNS_ONLY`,
-    then :data:`STARTS_FIRST`, then the rest, each group in notebook order."""
+    """The order notebooks start in: the dataset's builder, then those that read saved runs
+    only (they run beside it: its pools leave a core idle between phases), then those whose
+    report loads models (the longest when it is not cached), then the rest, each group in
+    notebook order (all from the declared graph, :mod:`sglib.runs.store.graph`)."""
     def rank(notebook: Path) -> tuple[bool, bool, bool]:
         number = notebook_number(notebook)
-        return number not in BUILDS_DATASET, number not in READS_RUNS_ONLY, number not in STARTS_FIRST
+        return not builds_dataset(number), graph.reads_dataset(number), not graph.loads_models(number)
 
     return sorted(chosen, key=rank)
+
+
+def stale_report_models(store, config, numbers: list[str]) -> frozenset[str]:
+    """The runs whose models the reports of notebooks ``numbers`` will load: those of every
+    declared report (:func:`sglib.runs.store.graph.reports_of`) not cached under its current
+    key. The planner rebuilds those whose checkpoint is gone (a clone without the machine's cache)."""
+    import importlib
+
+    models: set[str] = set()
+    for report in graph.reports_of(numbers):
+        module = importlib.import_module(report.producer.rpartition(".")[0])
+        if not module.is_cached(store, config):
+            models |= module.models_read(config)
+    return frozenset(models)
+
+
+@functools.cache
+def kernel_manager_class() -> type:
+    """The kernel manager papermill starts each notebook's kernel with: jupyter_client's
+    AsyncKernelManager over local IPC sockets (nothing listens on TCP, so ipykernel has no
+    unencrypted port to warn about), and without the interrupt jupyter_client sends a kernel
+    before shutting it down (papermill shuts down only an idle kernel, whose ipykernel then
+    logs a KeyboardInterrupt as an ERROR on every successful notebook). Each kernel's sockets
+    are files of their own in Jupyter's runtime folder, removed when it shuts down."""
+    import uuid
+
+    from jupyter_client import AsyncKernelManager
+    from jupyter_core.paths import jupyter_runtime_dir
+    from traitlets import default
+
+    class NotebookKernelManager(AsyncKernelManager):
+        @default("transport")
+        def _default_transport(self) -> str:
+            return "ipc"
+
+        @default("ip")
+        def _default_ip(self) -> str:  # socket files of its own (jupyter_client's default is ./kernel-ipc-N)
+            Path(jupyter_runtime_dir()).mkdir(parents=True, exist_ok=True)
+            return str(Path(jupyter_runtime_dir()) / f"sglib-kernel-{uuid.uuid4().hex}")
+
+        async def _async_interrupt_kernel(self) -> None:
+            if not self.shutting_down:
+                await super()._async_interrupt_kernel()
+
+    return NotebookKernelManager
 
 
 def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:
@@ -137,6 +163,7 @@ def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) ->
             cwd=str(paths.REPO_ROOT),
             execution_timeout=cell_timeout,
             progress_bar=False,
+            kernel_manager_class=kernel_manager_class(),
             stderr_file=sys.stderr,  # live training progress (sglib.runs.execution.experiments) as the notebook runs
         )
     except PapermillExecutionError as error:
@@ -170,7 +197,7 @@ def run(
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks ``lanes`` at a
     time (default: the runner's workers) in :func:`execution_order`; one that reads the dataset
-    starts once :data:`BUILDS_DATASET` finished (they only read cached runs, so their order
+    starts once the dataset's builder (:func:`builds_dataset`) finished (they only read cached runs, so their order
     does not matter otherwise). ``settings`` are :func:`sglib.session.setup`'s depth and trainer
     keywords (depth_backend, dpt_weights, accelerator, devices, precision), passed to every
     notebook as its upper-case parameter where not the default. Returns (name, seconds) per
@@ -194,7 +221,9 @@ def run(
     out_dir.mkdir(parents=True, exist_ok=True)
     total = time.perf_counter()
     config, store = session.setup(profile, road_root, **settings)
-    trained = plan.train_studies(store, config, studies_of([notebook_number(p) for p in chosen]), force=force)
+    numbers = [notebook_number(p) for p in chosen]
+    models = stale_report_models(store, config, numbers)
+    trained = plan.train_studies(store, config, studies_of(numbers), force=force, models=models)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
     seconds: dict[Path, float] = {}
@@ -211,10 +240,10 @@ def run(
         return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
 
     waiting = execution_order(chosen)
-    building = [p for p in chosen if notebook_number(p) in BUILDS_DATASET]
+    building = [p for p in chosen if builds_dataset(notebook_number(p))]
 
     def ready(notebook: Path) -> bool:  # the dataset is built, or the notebook does not read it
-        return notebook in building or notebook_number(notebook) in READS_RUNS_ONLY or all(p in seconds for p in building)
+        return notebook in building or not graph.reads_dataset(notebook_number(notebook)) or all(p in seconds for p in building)
 
     lanes = min(lanes or default_workers(), len(chosen))
     if lanes <= 1:

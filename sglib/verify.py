@@ -18,11 +18,10 @@ from sglib.core import paths
 from sglib.core.atomic import write_json
 from sglib.core.config import MODES, Config, profile_config
 from sglib.core.errors import InputError
-from sglib.runs.store.results import MARKER, ResultsStore, depth_note, run_name, run_names
+from sglib.runs.store.results import ENVIRONMENT, MARKER, PREDICTIONS, ResultsStore, run_name, run_names
 from sglib.session import announce_depth
 
 TABLE = "table_f1_seed0.md"
-PREDICTIONS = "predictions.npz"
 TOLERANCE_MIN = 0.01
 
 
@@ -115,7 +114,7 @@ def report(fresh: ResultsStore, committed: Path, config: Config, runs: dict[str,
     from sglib.runs.store.provenance import cpu_kind
 
     require_committed(committed, runs)
-    rows = compare_runs(fresh, ResultsStore(committed, committed), config, runs)
+    rows = compare_runs(fresh, ResultsStore.for_config(config, committed), config, runs)
     for line in format_rows(rows):
         log(line)
     a, b = fresh.root / TABLE, committed / TABLE
@@ -127,7 +126,7 @@ def report(fresh: ResultsStore, committed: Path, config: Config, runs: dict[str,
         failed = any(r["verdict"] == "different" for r in rows)
         log(f"{TABLE}: {table} (informational; bytes decide only with --exact)")
         log("verify: " + (f"F1 outside the tolerance against {committed}" if failed else "every run identical or equivalent"))
-    environment = committed / runs[MODES[0]] / "environment.json"
+    environment = committed / runs[MODES[0]] / ENVIRONMENT
     if any(r["verdict"] != "identical" for r in rows) and (hint := cpu_hint(environment)):
         log(hint)
     if json_path:
@@ -148,7 +147,7 @@ def verify(profile: str = "paper", *, committed: Path | None = None, road_root: 
     committed = Path(committed) if committed else paths.results_dir(config)
     require_committed(committed, run_names(config))
     scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))
-    store = ResultsStore(scratch / "results", scratch / "figures", depth_note=depth_note(config.data))
+    store = ResultsStore.for_config(config, scratch / "results", scratch / "figures")
     announce_depth(store.depth_note)
     try:
         runs = experiments.paper_runs(store, config, load_sequences(config), force=True)

@@ -28,7 +28,7 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     config = profile_config("paper")
     store = ResultsStore(results, tmp_path / "figures")
     rows = {row["study"]: row for row in study_costs(recorded_runs(store, config))}
-    assert list(rows) == list(plan.PLANNERS)
+    assert list(rows) == list(plan.planners())
     assert rows["pretrain"] == {"study": "pretrain", "runs": 1, "saved": 1, "seconds": 70.0}
     seeds = designs.PlannedRuns()
     designs.plan_seeds(config, seeds)

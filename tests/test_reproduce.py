@@ -10,6 +10,7 @@ import pytest
 
 from sglib.core import paths
 from sglib import reproduce
+from sglib.runs.store import graph
 from sglib.cli import main
 from sglib.core.errors import InputError
 
@@ -60,7 +61,7 @@ def test_unknown_parameter_is_rejected_before_anything_runs(notebook_dir, capsys
     assert "unknown parameter" in capsys.readouterr().err
 
 
-def test_runs_in_order_and_reports_each_notebook(notebook_dir, tmp_path):
+def test_runs_in_order_and_reports_each_notebook(notebook_dir, tmp_path, capfd):
     marker = tmp_path / "order.txt"
     for i in (1, 2):
         _notebook(notebook_dir / f"0{i}_step.ipynb", f"open({str(marker)!r}, 'a').write(f'{i}:{{PROFILE}};')")
@@ -70,6 +71,8 @@ def test_runs_in_order_and_reports_each_notebook(notebook_dir, tmp_path):
     assert marker.read_text() == "1:smoke;2:smoke;"
     assert lines[0].startswith("[1/2] 01_step:") and lines[-1].startswith("done: 2 notebook(s)")
     assert (tmp_path / "build" / "notebooks" / "smoke" / "02_step.ipynb").is_file()
+    kernel_lines = [line for line in capfd.readouterr().err.splitlines() if "WARNING" in line or "ERROR" in line]
+    assert kernel_lines == [], "a successful run prints no kernel warning or error (reproduce.kernel_manager_class)"
 
 
 def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_path, capsys):
@@ -84,8 +87,11 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
 
 
 def test_notebooks_that_read_runs_only_run_beside_the_dataset_build(notebook_dir, tmp_path, monkeypatch):
-    """A READS_RUNS_ONLY notebook starts while notebook 01 still runs; the others wait for 01."""
-    monkeypatch.setattr(reproduce, "READS_RUNS_ONLY", ("03",))
+    """A notebook the graph declares reading saved runs only starts while notebook 01 still
+    runs; the others wait for 01."""
+    declared = {f"notebook:{n}": graph.Result(f"notebook:{n}", "notebook", "-", "-", "committed", reads)
+                for n, reads in (("01", ("dataset",)), ("02", ("dataset",)), ("03", ("study:seeds",)))}
+    monkeypatch.setattr(graph, "BY_NAME", {**graph.BY_NAME, **declared})
     beside, built = tmp_path / "03-started", tmp_path / "01-done"
     _notebook(notebook_dir / "01_build.ipynb",
               f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(beside)!r}).exists(): break\n    time.sleep(0.1)\n"
@@ -97,9 +103,48 @@ def test_notebooks_that_read_runs_only_run_beside_the_dataset_build(notebook_dir
     assert built.read_text() == "True"
 
 
-def test_notebooks_that_read_runs_only_do_not_load_the_dataset():
-    """What READS_RUNS_ONLY promises, for the repository's notebooks: no call that loads or
-    locates the dataset."""
-    for notebook in reproduce.select(only=list(reproduce.READS_RUNS_ONLY)):
+def test_every_notebook_is_declared_in_the_graph_and_every_declared_notebook_exists():
+    numbers = [reproduce.notebook_number(p) for p in reproduce.notebooks()]
+    declared = [r.name.split(":")[1] for r in graph.RESULTS if r.kind == "notebook"]
+    assert numbers == declared
+    assert all(graph.notebook_result(n).producer == f"notebooks/{p.name}" for n, p in zip(numbers, reproduce.notebooks()))
+    assert all(read in graph.BY_NAME for r in graph.RESULTS for read in r.reads)
+
+
+def test_notebooks_the_graph_says_read_runs_only_do_not_load_the_dataset():
+    """What the graph declares (no ``dataset`` among a notebook's reads), for the repository's
+    notebooks: no call that loads or locates the dataset."""
+    runs_only = [reproduce.notebook_number(p) for p in reproduce.notebooks()
+                 if not graph.reads_dataset(reproduce.notebook_number(p))]
+    assert runs_only == ["06", "07", "11", "12", "16"]
+    for notebook in reproduce.select(only=runs_only):
         source = "\n".join("".join(c["source"]) for c in json.loads(notebook.read_text())["cells"] if c["cell_type"] == "code")
         assert not any(call in source for call in ("load_sequences", "load_annotations", "dataset_location", "dataset_root")), notebook.name
+
+
+def test_a_report_whose_models_are_gone_is_rebuilt_by_reproduce(tmp_path, monkeypatch):
+    """A clone whose cache lacks the models of seeds other than 0 (they live in the machine's
+    cache only) and whose explanation report is stale: ``sglib reproduce --only 15`` retrains
+    the runs whose models the report loads, and notebook 15 runs (smoke profile)."""
+    from sglib import session
+    from sglib.runs.execution.runner import jobs_to_train
+    from sglib.runs.reports import explanation_truth
+    from sglib.runs.studies import plan
+
+    for variable, folder in (("SGLIB_RESULTS", "results"), ("SGLIB_FIGURES", "figures"), ("SGLIB_BUILD", "build")):
+        monkeypatch.setenv(variable, str(tmp_path / folder))
+    config, store = session.setup("smoke")
+    plan.train_studies(store, config, ["seeds"], workers=1)
+    gone = {run for run in explanation_truth.models_read(config) | {"pretrain-seed1"}
+            if graph.checkpoint_home(run, None if "pretrain" not in run else "pretrain") == "cache"}
+    for run in gone:
+        store.checkpoint(run).unlink()
+    assert gone and all(store.checkpoint(run) is None for run in gone)
+    jobs = plan.planned_jobs(config, ["seeds"])
+    assert jobs_to_train(store, jobs) == [], "every run is cached: without a stale report nothing is retrained"
+    models = reproduce.stale_report_models(store, config, ["15"])
+    assert models == explanation_truth.models_read(config)
+    assert {job.name for job in jobs_to_train(store, jobs, models=models)} == gone
+    reproduce.run("smoke", only=["15"], lanes=1, log=lambda _: None)
+    assert all(store.checkpoint(run) is not None for run in gone)
+    assert explanation_truth.is_cached(store, config)

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 
 from sglib.runs.execution.runner import Job, jobs_to_train, run_jobs
-from sglib.runs.store import results
+from sglib.runs.store import graph, results
 from sglib.runs.store.results import ResultsStore
 
 
@@ -60,21 +60,22 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path):
     assert not (tmp_path / "results").exists(), "the dask worker wrote to the environment's folder, not the store it was given"
 
 
-def test_which_runs_keep_their_checkpoint_in_the_cache():
-    assert results.cached_model("sslmap-level1-pretrain-seed2", "pretrain") and results.cached_model("pf-seed3", "downstream")
-    assert results.cached_model("baseline_aug-seed1", "downstream")
-    for name in ("labels-0.05-pf-seed1", "sslmap-level1-labels-0.05-pf", "pf", "ablation-conv-rgcn-pf"):
-        assert not results.cached_model(name, "downstream"), name
+def test_where_the_declared_graph_keeps_each_runs_checkpoint():
+    assert graph.checkpoint_home("sslmap-level1-pretrain-seed2", "pretrain") == "cache"
+    assert graph.checkpoint_home("pf-seed3", "downstream") == graph.checkpoint_home("baseline_aug-seed1", "downstream") == "cache"
+    assert graph.checkpoint_home("pf", "downstream") == graph.checkpoint_home("pretrain", "pretrain") == "committed"
+    for name in ("labels-0.05-pf-seed1", "sslmap-level1-labels-0.05-pf", "ablation-conv-rgcn-pf"):
+        assert graph.checkpoint_home(name, "downstream") == "discarded", name
 
 
 def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, tmp_path):
-    """A pretraining outside CHECKPOINTED_RUNS, and a method of the headline on another seed,
+    """A pretraining other than the main one, and a method of the headline on another seed,
     keep their checkpoint in the cache (by key); a PF/URL run that must retrain after that cached
-    checkpoint is gone brings its pretraining back into the plan."""
+    checkpoint is gone brings its pretraining back into the plan, and a run whose model a stale
+    report needs is trained again when its cached checkpoint is gone, to the same bytes."""
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
     store = ResultsStore.for_config(config)
     jobs = _jobs(config)
-    assert "pretrain-seed1" not in results.CHECKPOINTED_RUNS and "pf-seed1" not in results.CHECKPOINTED_RUNS
     run_jobs(store, jobs, workers=1)
     assert store.root == tmp_path / "results"
 
@@ -95,6 +96,14 @@ def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, tmp_path):
     assert cached.is_file() and store.has_run("pf-seed1")
     assert not (store.run_dir("pretrain-seed1") / results.CHECKPOINT).exists()
     assert jobs_to_train(store, jobs) == []
+
+    model = store.checkpoint("pf-seed1")
+    before = (model.read_bytes(), (store.run_dir("pf-seed1") / results.PREDICTIONS).read_bytes())
+    model.unlink()
+    assert jobs_to_train(store, jobs) == [], "nothing reads the model: nothing is rebuilt"
+    assert [j.name for j in jobs_to_train(store, jobs, models=frozenset({"pf-seed1"}))] == ["pf-seed1"]
+    run_jobs(store, jobs, workers=1, models=frozenset({"pf-seed1"}))
+    assert (model.read_bytes(), (store.run_dir("pf-seed1") / results.PREDICTIONS).read_bytes()) == before
 
 
 def test_reading_cached_runs_does_not_import_lightning():

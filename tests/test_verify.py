@@ -68,15 +68,15 @@ def test_verify_identical_and_tampered(committed_runs, tmp_path):
     assert any(line.startswith("DIFFERENT") and "pf/predictions.npz" in line for line in lines)
 
     # status: all fresh, then a changed annotation file makes every run stale (data)
-    rows = {r["run"]: r for r in status(store.root, planned_configs(config), "smoke")}
+    rows = {r["run"]: r for r in status(store, planned_configs(config), "smoke")}
     assert all(rows[n]["state"] == "fresh" for n in runs.values()), rows
     ann = ds.ann.root / "road_trainval_v1.0.json"
     ann.write_text(ann.read_text() + " ")
-    rows = {r["run"]: r for r in status(store.root, planned_configs(config), "smoke")}
+    rows = {r["run"]: r for r in status(store, planned_configs(config), "smoke")}
     assert rows["pretrain"]["state"] == "stale" and rows["pretrain"]["reason"].startswith("data"), rows
     (store.root / runs["pretrain"] / results.MARKER).unlink()
     shutil.rmtree(store.root / runs["url"])
-    rows = {r["run"]: r for r in status(store.root, planned_configs(config), "smoke")}
+    rows = {r["run"]: r for r in status(store, planned_configs(config), "smoke")}
     assert rows["url"]["state"] == "missing"
 
 

@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib import cm, colors
 
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import ATTENTION, PREDICTIONS, ResultsStore
 from sglib.data.dataset import dataset_location
 from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, short_name
@@ -99,8 +99,8 @@ class SavedAttention:
     def load(cls, store: ResultsStore, run: str, *, with_images: bool = True) -> "SavedAttention":
         root = dataset_location(store.load_data_config(run)) if with_images else None
         return cls(
-            predictions=store.load_arrays(run, "predictions.npz"),
-            attention=store.load_arrays(run, "attention.npz"),
+            predictions=store.load_arrays(run, PREDICTIONS),
+            attention=store.load_arrays(run, ATTENTION),
             class_names=store.load_metrics(run)["classes"],
             image_root=root,
         )

@@ -6,7 +6,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import EMBEDDINGS, ResultsStore
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.core.config import SHORT_CLASS_NAMES
 from sglib.core.errors import InputError
@@ -64,7 +64,7 @@ def umap_panels(store: ResultsStore, runs: dict[str, str], point_size: float = 1
     fig, axes = plt.subplots(2, 3, figsize=(DOUBLE_COLUMN, 5.4))
     palette = plt.get_cmap("tab10")
     for k, (ax, (mode, part, colour_by, title)) in enumerate(zip(axes.flat, UMAP_PANELS)):
-        data = store.load_arrays(runs[mode], "embeddings.npz")
+        data = store.load_arrays(runs[mode], EMBEDDINGS)
         if f"{part}_umap" not in data:
             raise InputError(f"{store.run_dir(runs[mode]) / 'embeddings.npz'}: no UMAP map (only the paper's runs carry one)")
         xy, key = data[f"{part}_umap"], data[f"{part}_{colour_by}"]

@@ -27,7 +27,7 @@ from sglib.data.graphs import gather_ranges
 from sglib.learn.metrics import confusion_matrix, f1_scores, majority_baseline, normalised_confusion
 from sglib.learn.modules import ActionPrediction, ContrastivePretraining, find_lr, make_trainer, predict
 from sglib.runs.execution import progress
-from sglib.runs.store.results import ResultsStore, save_arrays
+from sglib.runs.store.results import ATTENTION, EMBEDDINGS, PREDICTIONS, ResultsStore, save_arrays
 
 
 def prepare_process(config: Config) -> None:
@@ -94,7 +94,7 @@ def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, name
     if seconds is None:
         return
     embeddings, _ = _embeddings(module, dataset, train, val, config.seed, with_map=False)  # no figure maps a pretraining
-    save_arrays(folder / "embeddings.npz", **embeddings)
+    save_arrays(folder / EMBEDDINGS, **embeddings)
     history = _epoch_history(folder)
     metrics = {
         "kind": "pretrain",
@@ -160,10 +160,10 @@ def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mo
     num_classes = len(dataset.class_names)
     scores = f1_scores(y_true, y_pred, num_classes)
     counts = confusion_matrix(y_true, y_pred, num_classes)
-    save_arrays(folder / "predictions.npz", index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"],
+    save_arrays(folder / PREDICTIONS, index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"],
                         last_action=last_frame_actions(dataset, val))  # what transition scores need, without the dataset
-    save_arrays(folder / "embeddings.npz", **embeddings)
-    save_arrays(folder / "attention.npz", **_attention_arrays(dataset, val, val_out))
+    save_arrays(folder / EMBEDDINGS, **embeddings)
+    save_arrays(folder / ATTENTION, **_attention_arrays(dataset, val, val_out))
     metrics = {
         "kind": "downstream",
         "mode": mode,

@@ -130,13 +130,14 @@ def _dataset(config: Config):
 
 
 def _train(store: ResultsStore, job: Job, force: bool) -> tuple[str, float]:
-    """Train one job into ``store`` in a worker; returns (name, seconds)."""
+    """Train one job into ``store`` in a worker (``force``: even if cached, as for a run whose
+    checkpoint is needed and gone: a cache hit would not bring it back); returns (name, seconds)."""
     started = time.perf_counter()
     dataset = _dataset(job.config)
     if job.mode == "sweep":
         sweep.complete_sweep(store, job.config, dataset, force=force)
-    elif job.mode == "pretrain":  # planned with its checkpoint gone (jobs_to_train): a cache hit would not bring it back
-        experiments.pretrain(store, job.config, dataset, force=force or store.checkpoint(job.name) is None, name=job.name)
+    elif job.mode == "pretrain":
+        experiments.pretrain(store, job.config, dataset, force=force, name=job.name)
     else:
         experiments.downstream(store, job.config, dataset, job.mode, pretrained=job.pretrained, force=force, name=job.name)
     return job.name, time.perf_counter() - started
@@ -214,11 +215,21 @@ def _executor(backend: str, workers: int, gpus: list[str] = ()) -> tuple[cf.Exec
     raise ValueError(f"unknown runner backend {backend!r}; choose from {', '.join(BACKENDS)}")
 
 
-def jobs_to_train(store: ResultsStore, jobs: list[Job], force: bool = False) -> list[Job]:
+def models_to_rebuild(store: ResultsStore, jobs: list[Job], models: frozenset[str] = frozenset()) -> set[str]:
+    """The runs among ``jobs`` whose checkpoint is needed and gone (kept in the machine's
+    cache, :func:`sglib.runs.store.graph.checkpoint_home`, so a fresh clone lacks it): the
+    pretrainings of the PF/URL runs to train, and the runs of ``models`` (a stale report
+    will load them)."""
+    names = {j.name for j in jobs}
+    needed = {j.pretrained for j in jobs if j.pretrained} | set(models)
+    return {name for name in needed & names if store.checkpoint(name) is None}
+
+
+def jobs_to_train(store: ResultsStore, jobs: list[Job], force: bool = False,
+                  models: frozenset[str] = frozenset()) -> list[Job]:
     """The jobs to train into ``store``: all with ``force``; else the uncached ones, the PF/URL
-    runs of pretrainings that are retrained (or absent), and the cached pretrainings whose
-    checkpoint a PF/URL run to train needs but no longer has (a run keeps only what its kind
-    keeps, :meth:`ResultsStore.keep_checkpoint`)."""
+    runs of pretrainings that are retrained (or absent), and the cached runs whose checkpoint
+    is needed and gone: the pretrainings of PF/URL runs to train, and the runs of ``models``."""
     ordered = sorted(jobs, key=lambda j: j.pretrained is not None)  # pretrainings decide their dependents
     todo: dict[str, Job] = {}
     memo: dict = {}
@@ -226,18 +237,23 @@ def jobs_to_train(store: ResultsStore, jobs: list[Job], force: bool = False) -> 
         absent = job.pretrained is not None and not store.has_run(job.pretrained)
         if force or job.pretrained in todo or absent or not is_cached(store, job, memo):
             todo[job.name] = job
-    needed = {j.pretrained for j in todo.values() if j.pretrained and j.pretrained not in todo and store.checkpoint(j.pretrained) is None}
+    for job in ordered:
+        if job.name in models and job.name not in todo and store.checkpoint(job.name) is None:
+            todo[job.name] = job
+    needed = {j.pretrained for j in todo.values() if j.pretrained and j.pretrained not in todo
+              and store.checkpoint(j.pretrained) is None}
     return [job for job in ordered if job.name in todo or job.name in needed]
 
 
 def run_jobs(store: ResultsStore, jobs: list[Job], *, force: bool = False, workers: int | None = None,
-             backend: str = "loky") -> None:
+             backend: str = "loky", models: frozenset[str] = frozenset()) -> None:
     """Train every job that is not cached in ``store`` (all of them with ``force``) on ``workers``
     processes of ``backend`` (runs on several devices: one at a time, here): a PF/URL run starts
     when its pretraining is done, the longest chain first; prints each run as it ends, with runs done / total, elapsed time and an
     estimate of the time left (from the planned costs)."""
     workers = workers or default_workers()
-    todo = jobs_to_train(store, jobs, force)
+    todo = jobs_to_train(store, jobs, force, models)
+    rebuild = models_to_rebuild(store, todo, models)
     if any(job.config.trainer.devices != 1 for job in todo):
         workers = 1  # a run on several devices takes them all: one at a time, in this process
     if not todo:
@@ -256,7 +272,7 @@ def run_jobs(store: ResultsStore, jobs: list[Job], *, force: bool = False, worke
         ready = sorted((j for j in waiting.values() if j.pretrained not in pending), key=lambda j: -priority[j.name])
         for job in ready[: slots - len(running)]:
             del waiting[job.name]
-            running[executor.submit(_train, store, job, force)] = job
+            running[executor.submit(_train, store, job, force or job.name in rebuild)] = job
         finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
         for future in finished:
             job = running.pop(future)

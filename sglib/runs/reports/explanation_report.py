@@ -15,7 +15,7 @@ from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.core.proximity import PROXIMITY_CLASSES
 from sglib.core.stats import BOOTSTRAP, CONFIDENCE
-from sglib.runs.store.results import ResultsStore, save_arrays
+from sglib.runs.store.results import PREDICTIONS, ResultsStore, run_names, save_arrays
 
 REPORT = "fidelity"  # explanations/fidelity.json and .npz
 
@@ -32,14 +32,39 @@ def _num_agent_classes(dataset) -> int:
     return count
 
 
+def _params(config: Config, ks, draws: int, n_boot: int) -> dict:
+    return {"ks": list(ks), "draws": draws, "bootstrap": n_boot, "confidence": CONFIDENCE, "seed": config.seed}
+
+
+def report_key(store: ResultsStore, config: Config, runs: dict[str, str], ks=OCCLUDED_AGENTS, draws: int = DRAWS,
+               n_boot: int = BOOTSTRAP) -> str:
+    """The report's cache key: each method's run identity and the parameters (no model is loaded)."""
+    return stable_hash({"runs": {m: store.run_identity(runs[m]) for m in MODES if m in runs},
+                        "params": _params(config, ks, draws, n_boot), "format": FORMAT})
+
+
+def is_cached(store: ResultsStore, config: Config) -> bool:
+    """Whether notebook 09's report (the seed-0 run of each method) is cached under its current key."""
+    try:
+        key = report_key(store, config, run_names(config))
+    except InputError:  # a run is missing: it is trained first, and the report computed again
+        return False
+    return store.cached_report(REPORT, key, f"{REPORT}.npz") is not None
+
+
+def models_read(config: Config) -> set[str]:
+    """The runs whose models the report loads when it is computed again."""
+    return {name for mode, name in run_names(config).items() if mode in MODES}
+
+
 def explanation_report(store: ResultsStore, config: Config, dataset, runs: dict[str, str], *, ks=OCCLUDED_AGENTS,
                        draws: int = DRAWS, n_boot: int = BOOTSTRAP, force: bool = False) -> dict:
     """Fidelity and contrastivity of PF, URL and both baselines (those of :data:`MODES` in
     ``runs``) on their validation sequences; cached in ``store``'s explanations/ (``fidelity.json``
     and ``.npz``; its tables: :func:`sglib.report.tables.write_explanation_tables`)."""
     modes = [m for m in MODES if m in runs]
-    params = {"ks": list(ks), "draws": draws, "bootstrap": n_boot, "confidence": CONFIDENCE, "seed": config.seed}
-    key = stable_hash({"runs": {m: store.run_identity(runs[m]) for m in modes}, "params": params, "format": FORMAT})
+    params = _params(config, ks, draws, n_boot)
+    key = report_key(store, config, runs, ks, draws, n_boot)
     if not force and (cached := store.cached_report(REPORT, key, f"{REPORT}.npz")):
         return cached
     num_classes, num_agents = len(dataset.class_names), _num_agent_classes(dataset)
@@ -48,7 +73,7 @@ def explanation_report(store: ResultsStore, config: Config, dataset, runs: dict[
     arrays = {}
     for mode in modes:
         run = runs[mode]
-        saved = store.load_arrays(run, "predictions.npz")
+        saved = store.load_arrays(run, PREDICTIONS)
         index = saved["index"]
         if not np.array_equal(dataset.labels[index].numpy(), saved["y_true"]):
             raise InputError(f"run {run!r}: the dataset changed since training (labels differ from predictions.npz)")

@@ -39,7 +39,7 @@ from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.core.fingerprint import file_digest
 from sglib.data.dataset import dataset_location
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import ATTENTION, PREDICTIONS, ResultsStore
 from sglib.runs.studies.designs import PlannedRuns, plan_seeds
 from sglib.synth.causes import CAUSES_FILE, load_causes, window_causes
 
@@ -180,6 +180,32 @@ def _aggregate(cells: dict, seeds: int, fields: tuple[str, ...], measures, count
             for (mode, explainer, scope), by_seed in cells.items()]
 
 
+def _params(explainers) -> dict:
+    return {"explainers": list(explainers), "size": EXPLANATION_SIZE, "targets": list(TARGETS)}
+
+
+def report_key(store: ResultsStore, config: Config, runs: dict[str, tuple[str, ...]], explainers=EXPLAINERS) -> str:
+    """The report's cache key: every run's identity, the parameters and the causes sidecar's
+    digest (no model is loaded; :func:`is_cached` asks it before anything trains)."""
+    sidecar = dataset_location(config.data) / CAUSES_FILE
+    return stable_hash({"runs": {m: [store.run_identity(r) for r in runs[m]] for m in MODES if m in runs},
+                        "params": _params(explainers), "format": FORMAT,
+                        "causes": file_digest(sidecar) if sidecar.is_file() else None})
+
+
+def is_cached(store: ResultsStore, config: Config) -> bool:
+    """Whether notebook 15's report (every method over the seeds study) is cached under its current key."""
+    try:
+        return store.cached_report(REPORT, report_key(store, config, seed_runs(config))) is not None
+    except InputError:  # a run is missing: it is trained first, and the report computed again
+        return False
+
+
+def models_read(config: Config) -> set[str]:
+    """The runs whose models the report loads when it is computed again."""
+    return {run for runs in seed_runs(config).values() for run in runs}
+
+
 def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, *, explainers=EXPLAINERS,
                       force: bool = False) -> dict:
     """Scores of every explainer for each method in ``runs`` (mode -> its runs, one per seed,
@@ -190,21 +216,18 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
     if len(seeds) != 1:
         raise InputError(f"every method needs the same number of seeds (paired by seed): {', '.join(f'{m} {len(r)}' for m, r in runs.items())}")
     seeds = seeds.pop()
-    params = {"explainers": list(explainers), "size": EXPLANATION_SIZE, "targets": list(TARGETS)}
-    root = dataset_location(config.data)
-    sidecar = root / CAUSES_FILE
-    key = stable_hash({"runs": {m: [store.run_identity(r) for r in runs[m]] for m in modes}, "params": params,
-                       "format": FORMAT, "causes": file_digest(sidecar) if sidecar.is_file() else None})
+    params = _params(explainers)
+    key = report_key(store, config, runs, explainers)
     if not force and (cached := store.cached_report(REPORT, key)):
         return cached
-    causes = load_causes(root)
+    causes = load_causes(dataset_location(config.data))
     names = dataset.class_names
     truth, faithful = defaultdict(dict), defaultdict(dict)
     report = {"key": key, "params": params, "runs": {m: list(r) for m, r in runs.items()}, "seeds": seeds,
               "ground_truth": causes is not None, "examples": [], "seconds": {}}
     for mode in modes:
         for position, run in enumerate(runs[mode]):
-            saved = store.load_arrays(run, "predictions.npz")
+            saved = store.load_arrays(run, PREDICTIONS)
             index, y_true = saved["index"], saved["y_true"]
             if not np.array_equal(dataset.labels[index].numpy(), y_true):
                 raise InputError(f"run {run!r}: the dataset changed since training (labels differ from predictions.npz)")
@@ -239,7 +262,7 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
                     chosen = choose_examples(saved["probs"], y_true, names, _windows_with(cause, keys["window"], len(index)),
                                              _windows_with(decoy, keys["window"], len(index)))
                     if chosen:
-                        attention = store.load_arrays(run, "attention.npz")
+                        attention = store.load_arrays(run, ATTENTION)
                         report["examples"] = [_example(p, keys, cause, decoy, example_scores, attention) for p in chosen]
                         break
     report["groundtruth"] = _aggregate(truth, seeds, ("target", "class"), (*METRICS, "chance_precision"), (*COUNTS, "windows_other_action"))

@@ -16,7 +16,7 @@ from sglib.core.errors import InputError
 from sglib.core.stats import BOOTSTRAP
 from sglib.data.dataset import dataset_location, load_annotations
 from sglib.data.windows import make_windows
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import EMBEDDINGS, ResultsStore
 
 
 def run_scores(store: ResultsStore, run: str, ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0) -> dict[str, dict]:
@@ -54,9 +54,9 @@ class Scene(NamedTuple):
 
 
 def _embeddings(store: ResultsStore, run: str) -> dict[str, np.ndarray]:
-    if not store.has_run(run) or not (store.run_dir(run) / "embeddings.npz").is_file():
+    if not store.has_run(run) or not (store.run_dir(run) / EMBEDDINGS).is_file():
         raise InputError(f"{store.run_dir(run)}: no complete run {run!r} with embeddings.npz; train it first (sglib reproduce)")
-    return store.load_arrays(run, "embeddings.npz")
+    return store.load_arrays(run, EMBEDDINGS)
 
 
 def image_root(store: ResultsStore, run: str) -> Path:

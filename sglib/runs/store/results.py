@@ -3,7 +3,7 @@ one training run leaves behind (docs/design.md, Results layout).
 
 A run folder holds ``config.json`` (with the cache key), ``predictions.npz``,
 ``embeddings.npz``, ``attention.npz``, ``environment.json``, CSV logs, ``metrics.json`` and,
-for the runs whose model is loaded again (:data:`CHECKPOINTED_RUNS`), ``model.ckpt``. Every
+where the declared graph keeps it there (:func:`sglib.runs.store.graph.checkpoint_home`), ``model.ckpt``. Every
 file is written atomically and ``metrics.json`` is written last: it marks the run complete,
 so an interrupted run is never trusted as a cache hit.
 
@@ -28,26 +28,19 @@ from sglib.core.atomic import atomic_path, write_json
 from sglib.core.config import MODES, Config, DataConfig, section_from_dict
 from sglib.core.errors import InputError
 from sglib.core.fingerprint import file_digest
+from sglib.runs.store.graph import checkpoint_home
 from sglib.runs.store.provenance import environment, uncommitted_code
 
+#: The files of a run folder, named here only.
 MARKER = "metrics.json"
+CONFIG = "config.json"
 CHECKPOINT = "model.ckpt"
+PREDICTIONS = "predictions.npz"
+EMBEDDINGS = "embeddings.npz"
+ATTENTION = "attention.npz"
+ENVIRONMENT = "environment.json"
 STAGING = ".staging-"
 TRASH = ".trash-"
-
-#: The runs that keep ``model.ckpt`` in their (committed) folder: the paper's five under their
-#: seed-0 names, whose models the notebooks and ``sglib verify`` load again. Every other run
-#: keeps metrics, predictions, embeddings and attention only; the checkpoint of a pretraining
-#: (its PF/URL runs start from it) and of the four methods on the other seeds (the explainers
-#: are compared over seeds) moves to the machine's cache (:meth:`ResultsStore.checkpoint`).
-CHECKPOINTED_RUNS = frozenset(("pretrain", *MODES))
-
-
-def cached_model(name: str, kind: str | None) -> bool:
-    """Whether run ``name`` (of key kind ``kind``) keeps its checkpoint in the cache: a
-    pretraining, or one of the four methods on a seed other than 0 (``<mode>-seedN``)."""
-    base, _, seed = name.rpartition("-seed")
-    return kind == "pretrain" or (base in MODES and seed.isdigit())
 
 
 def run_name(base: str, config: Config) -> str:
@@ -121,12 +114,16 @@ class ResultsStore:
     depth_note: str | None = None  # named in every table caption and figure title (:func:`depth_note`)
 
     @classmethod
-    def for_config(cls, config) -> "ResultsStore":
-        """The store of ``config``'s outputs, as the guard decides (:func:`sglib.core.paths.results_dir`):
-        paper_results/ for the canonical run only; its tables and figures name a flat-ground depth.
-        ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+    def for_config(cls, config, root: Path | None = None, figures: Path | None = None) -> "ResultsStore":
+        """The store of ``config``'s outputs, the one way a store is made: as the guard decides
+        (:func:`sglib.core.paths.results_dir`: paper_results/ for the canonical run only), or
+        in the folders an entry point chose (``root``: ``--results DIR``, the scratch store of
+        ``sglib verify``; ``figures``, else the guard's); its tables and figures name the depth
+        source (:func:`depth_note`). ``config`` is a :class:`~sglib.core.config.Config` or its
+        ``to_dict()``."""
         data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
-        return cls(paths.results_dir(config), paths.figures_dir(config), depth_note=depth_note(data))
+        return cls(Path(root) if root else paths.results_dir(config), Path(figures) if figures else paths.figures_dir(config),
+                   depth_note=depth_note(data))
 
     @property
     def committed(self) -> bool:
@@ -170,14 +167,15 @@ class ResultsStore:
             raise InputError(f"{self.root}: missing run(s) {', '.join(missing)}; train them first (sglib reproduce)")
         return names
 
-    def _clear_leftovers(self, name: str) -> None:
-        """Staging and trash folders of ``name`` left by dead processes."""
+    def leftovers(self, name: str = "*") -> list[Path]:
+        """Staging and trash folders (of run ``name``; default: of every run) that a dead
+        process left: a training killed before :meth:`finish_run`. ``sglib status`` lists them;
+        the next training of the run removes them (:meth:`start_run`)."""
         if not self.root.is_dir():
-            return
-        for marker in (STAGING, TRASH):
-            for old in self.root.glob(f"{name}{marker}*"):
-                if old.name != f"{name}{marker}{self.token}" and not _pid_alive(old.name.rsplit("-", 1)[-1]):
-                    shutil.rmtree(old, ignore_errors=True)
+            return []
+        own = {f"{STAGING}{self.token}", f"{TRASH}{self.token}"}
+        return sorted(old for marker in (STAGING, TRASH) for old in self.root.glob(f"{name}{marker}*")
+                      if not any(old.name.endswith(o) for o in own) and not _pid_alive(old.name.rsplit("-", 1)[-1]))
 
     def start_run(self, name: str, key: str, config: dict, inputs: dict | None = None) -> Path:
         """A fresh staging folder for run ``name`` holding its config (with the cache ``key``
@@ -190,10 +188,11 @@ class ResultsStore:
             raise paths.OutputGuardError(f"{self.run_dir(name)}: the committed results are trained from committed code only; "
                                          f"{', '.join(changed[:3])}{' ...' if len(changed) > 3 else ''} changed: commit first, "
                                          "or set SGLIB_RESULTS")
-        self._clear_leftovers(name)
+        for old in self.leftovers(name):
+            shutil.rmtree(old, ignore_errors=True)
         folder = self.staging_dir(name)
         shutil.rmtree(folder, ignore_errors=True)
-        write_json(folder / "config.json", {"key": key, **config, **({"key_inputs": inputs} if inputs else {})})
+        write_json(folder / CONFIG, {"key": key, **config, **({"key_inputs": inputs} if inputs else {})})
         return folder
 
     def finish_run(self, folder: Path, metrics: dict, seed: int) -> Path:
@@ -202,7 +201,7 @@ class ResultsStore:
         -> final, trash deleted); returns the run folder."""
         final = folder.with_name(folder.name.split(STAGING)[0])  # beside its staging folder: a name may hold folders (sweeps/<study>/trial-NNN)
         self.keep_checkpoint(folder, final.relative_to(self.root).as_posix())
-        write_json(folder / "environment.json", environment(seed))
+        write_json(folder / ENVIRONMENT, environment(seed))
         write_json(folder / MARKER, metrics)
         if final == folder:
             return folder
@@ -215,23 +214,23 @@ class ResultsStore:
         return final
 
     def keep_checkpoint(self, folder: Path, name: str) -> None:
-        """A run of :data:`CHECKPOINTED_RUNS` keeps ``model.ckpt``; one of :func:`cached_model`
-        moves it to the cache under its key; any other deletes it. A kept one loses its callback
-        states (:func:`drop_callback_states`)."""
+        """Keep ``model.ckpt`` where the declared graph keeps run ``name``'s model
+        (:func:`~sglib.runs.store.graph.checkpoint_home`): in the run folder (committed), in the
+        cache under its key, or nowhere. A kept one loses its callback states
+        (:func:`drop_callback_states`)."""
         checkpoint = folder / CHECKPOINT
         if not checkpoint.is_file():
             return
-        if name in CHECKPOINTED_RUNS:
-            drop_callback_states(checkpoint)
+        saved = json.loads((folder / CONFIG).read_text())
+        home = checkpoint_home(name, saved.get("key_inputs", {}).get("kind"))
+        if home == "discarded":
+            checkpoint.unlink()
             return
-        saved = json.loads((folder / "config.json").read_text())
-        if cached_model(name, saved.get("key_inputs", {}).get("kind")):
-            drop_callback_states(checkpoint)
+        drop_callback_states(checkpoint)
+        if home == "cache":
             cached = cached_checkpoint(saved["key"])
             cached.parent.mkdir(parents=True, exist_ok=True)
             os.replace(checkpoint, cached)
-        else:
-            checkpoint.unlink()
 
     def checkpoint(self, name: str) -> Path | None:
         """The checkpoint of run ``name``: in its folder, else in the cache under its key; None when neither exists."""
@@ -267,7 +266,7 @@ class ResultsStore:
         sha256 of its ``predictions.npz``. A retrain under the same key (``--force``, another
         CPU kind) that changes the model's outputs changes the identity; one that reproduces
         them byte for byte keeps it."""
-        return [name, self.run_key(name), file_digest(self.run_dir(name) / "predictions.npz")]
+        return [name, self.run_key(name), file_digest(self.run_dir(name) / PREDICTIONS)]
 
     def run_key(self, name: str) -> str:
         """The cache key of the complete run ``name``."""
@@ -280,7 +279,7 @@ class ResultsStore:
             return {k: data[k] for k in data.files}
 
     def load_config(self, name: str) -> dict:
-        return json.loads((self.run_dir(name) / "config.json").read_text())
+        return json.loads((self.run_dir(name) / CONFIG).read_text())
 
     def load_data_config(self, name: str) -> DataConfig:
         """The data config a saved run was trained with."""

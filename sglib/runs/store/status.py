@@ -1,5 +1,6 @@
-"""``sglib status``: every run folder of the results dir as fresh, stale or missing, without
-training, loading a dataset or generating mini-ROAD (its runs are keyed by its recipe).
+"""``sglib status``: every run folder of a results store as fresh, stale or missing, and the
+folders a killed training left (leftover), without training, loading a dataset or generating
+mini-ROAD (its runs are keyed by its recipe).
 
 A run's config.json holds its key and the key's inputs (dataset digest, data file digests,
 code fingerprint, seed, pretrained key). Status recomputes only the cheap parts (cached
@@ -35,7 +36,7 @@ def _key_of(config: cfg.Config, inputs: dict, saved: dict) -> str:
 def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | None = None) -> tuple[str, str]:
     """(state, reason) of one run folder: fresh, stale (naming the changed input) or incomplete."""
     try:
-        saved = json.loads((folder / "config.json").read_text())
+        saved = json.loads((folder / results.CONFIG).read_text())
     except (OSError, ValueError):
         return "stale", "no readable config.json"
     if not (folder / results.MARKER).is_file():
@@ -60,7 +61,7 @@ def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | No
     pretrained = saved.get("pretrained")
     if pretrained:
         try:
-            key = json.loads((folder.parent / pretrained / "config.json").read_text()).get("key")
+            key = json.loads((folder.parent / pretrained / results.CONFIG).read_text()).get("key")
         except (OSError, ValueError):
             key = None
         if key != inputs.get("pretrained_key"):
@@ -70,17 +71,21 @@ def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | No
     return "fresh", ""
 
 
-def status(results_dir: Path, planned: dict[str, cfg.Config], profile: str = "paper") -> list[dict]:
-    """One entry per run folder (and per planned but missing run), pretraining first; the
+def status(store: results.ResultsStore, planned: dict[str, cfg.Config], profile: str = "paper") -> list[dict]:
+    """One entry per run folder of ``store`` (and per planned but missing run), pretraining
+    first, then one per folder a dead training left (:meth:`ResultsStore.leftovers`); the
     ``planned`` runs (name -> config: those the profile's studies plan,
     :func:`sglib.runs.studies.plan.planned_configs`) are also checked against their config."""
-    folders = sorted((p for p in results_dir.iterdir() if p.is_dir() and (p / "config.json").is_file()
-                      and results.STAGING not in p.name and results.TRASH not in p.name), key=lambda p: ("pretrain" not in p.name, p.name)) \
-        if results_dir.is_dir() else []
+    root = store.root
+    folders = sorted((p for p in root.iterdir() if p.is_dir() and (p / results.CONFIG).is_file()
+                      and results.STAGING not in p.name and results.TRASH not in p.name),
+                     key=lambda p: ("pretrain" not in p.name, p.name)) if root.is_dir() else []
     seen: dict[str, tuple[str, str]] = {}
     for folder in folders:
         seen[folder.name] = run_status(folder, planned.get(folder.name), seen)
     rows = [{"run": n, "state": s, "reason": r} for n, (s, r) in sorted(seen.items())]
     rows += [{"run": n, "state": "missing", "reason": f"planned by the {profile} profile's notebooks"}
              for n in planned if n not in seen]
+    rows += [{"run": p.name, "state": "leftover", "reason": "left by a killed training; the next training of the run "
+              "removes it"} for p in store.leftovers()]
     return rows

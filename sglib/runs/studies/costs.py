@@ -38,10 +38,10 @@ def recorded_runs(store: ResultsStore, config: Config, studies: list[str] | None
     runs, each under the first study that plans it, with the seconds its saved run in the
     ``store`` recorded (None when not saved). Planned and read once."""
     counted: set[str] = set()
-    runs = {}
+    runs, planners = {}, plan.planners()
     for study in plan.planned_studies(config, studies):
         runner = PlannedRuns()
-        plan.PLANNERS[study](config, runner)
+        planners[study](config, runner)
         jobs = [job for name, job in runner.jobs.items() if name not in counted]
         counted.update(job.name for job in jobs)
         runs[study] = [(job, _recorded_seconds(job, store)) for job in jobs]

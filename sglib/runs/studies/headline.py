@@ -19,7 +19,7 @@ from sglib.analysis.reference import reference_scores
 from sglib.analysis.transitions import last_frame_actions, transition_scores
 from sglib.core.config import MODES, Config
 from sglib.data.dataset import SequenceDataset, split_indices
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import PREDICTIONS, ResultsStore
 
 STABILITY_EPOCHS = 5
 SUBSETS = ("all", "transition", "steady")
@@ -46,7 +46,7 @@ def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cell
     num_classes = len(dataset.class_names)
     train, val = split_indices(config, dataset)
     last = last_frame_actions(dataset, val)
-    predictions = {m: [store.load_arrays(run, "predictions.npz") for run in runs[m]] for m in MODES if m in runs}
+    predictions = {m: [store.load_arrays(run, PREDICTIONS) for run in runs[m]] for m in MODES if m in runs}
     for mode, saved in predictions.items():
         for run, p in zip(runs[mode], saved):
             if not np.array_equal(p["index"], val):

@@ -33,7 +33,7 @@ from sglib.analysis.transitions import transition_masks
 from sglib.core.config import Config, for_profile
 from sglib.core.errors import InputError
 from sglib.learn.metrics import f1_scores
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import PREDICTIONS, ResultsStore
 from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, seed_configs
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
@@ -126,7 +126,7 @@ def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
     for level, fraction, sampling in keys:
         pair = {c.labels["mode"]: c for c in cells
                 if (c.labels["level"], c.labels["fraction"], c.labels["sampling"]) == (level, fraction, sampling)}
-        saved = {m: [store.load_arrays(run, "predictions.npz") for run in pair[m].runs] for m in SSL_MAP_MODES}
+        saved = {m: [store.load_arrays(run, PREDICTIONS) for run in pair[m].runs] for m in SSL_MAP_MODES}
         first = saved["pf"][0]
         num_classes = len(store.load_metrics(pair["pf"].runs[0])["classes"])
         d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes)

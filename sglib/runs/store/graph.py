@@ -1,0 +1,187 @@
+"""The declared graph of results: every kind of result sglib makes, declared once.
+
+Each :class:`Result` says what produces it (a dotted name, resolved only when it is run),
+what its key covers, where it is kept (``committed`` in git, the machine's ``cache``, or
+``discarded``) and which results it reads. ``sglib reproduce`` (which studies a notebook
+needs, which notebooks wait for the dataset, which start first), the training planner
+(which studies exist, which models a stale report must have back), the keep policy of
+checkpoints (:func:`checkpoint_home`) and ``sglib status`` are derived from :data:`RESULTS`;
+no other module lists what depends on what (docs/architecture.md, "The declared graph").
+
+A small declared registry rather than an engine (Snakemake, doit): the pipeline's
+scheduling already lives in the process pool of :mod:`sglib.runs.execution.runner`, and
+its keys are content digests that an engine's file timestamps would not replace. The graph
+sits in the store's stage, the lowest that reads it (the keep policy), and names producers
+of later stages as strings, so declaring a result imports nothing.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Callable
+
+from sglib.core.config import MODES
+
+KINDS = ("dataset", "runs", "checkpoints", "report", "tables", "figures", "notebook")
+PLACES = ("committed", "cache", "discarded")
+
+
+@dataclass(frozen=True)
+class Result:
+    """One kind of result: ``name`` (``study:seeds``, ``report:groundtruth``, ``notebook:15``),
+    its ``kind`` (:data:`KINDS`), its producer, what its key covers, where it is ``kept``
+    (:data:`PLACES`) and the results it ``reads``. A checkpoint result also says which runs'
+    models it holds (``holds(run_name, run_kind)``); a report, the models it loads when it is
+    computed again (``models``: ``"paper"`` for the seed-0 runs, ``"seeds"`` for every seed)."""
+
+    name: str
+    kind: str
+    producer: str
+    key: str
+    kept: str
+    reads: tuple[str, ...] = ()
+    holds: Callable[[str, str | None], bool] | None = None
+    models: str | None = None
+
+    def resolve(self):
+        """The producing function (imported now)."""
+        module, _, function = self.producer.rpartition(".")
+        return getattr(importlib.import_module(module), function)
+
+
+def _paper_model(name: str, kind: str | None) -> bool:
+    """The pretraining and the four methods under their seed-0 names (the paper's runs)."""
+    return name in ("pretrain", *MODES)
+
+
+def _seed_model(name: str, kind: str | None) -> bool:
+    """One of the four methods on a seed other than 0 (``<mode>-seedN``)."""
+    base, _, seed = name.rpartition("-seed")
+    return base in MODES and seed.isdigit()
+
+
+def _pretraining(name: str, kind: str | None) -> bool:
+    return kind == "pretrain"
+
+
+_RUN_KEY = "its data, the config sections it uses, its seed, its code and (PF, URL) its pretraining's key"
+_REPORT_KEY = "the identity of every run it reads (name, key, digest of predictions.npz) and its parameters"
+
+#: Every result, producers before readers. Studies are the groups of runs a notebook needs.
+RESULTS: tuple[Result, ...] = (
+    Result("dataset", "dataset", "sglib.data.dataset.load_sequences",
+           "mini-ROAD: its generator's code and seed; ROAD: its annotation and depth digests; the graph config", "cache"),
+    Result("study:pretrain", "runs", "sglib.runs.studies.plan.plan_pretraining", _RUN_KEY, "committed", ("dataset",)),
+    Result("study:seeds", "runs", "sglib.runs.studies.designs.plan_seeds", _RUN_KEY, "committed", ("dataset",)),
+    Result("study:ablations", "runs", "sglib.runs.studies.designs.plan_ablations", _RUN_KEY, "committed", ("dataset",)),
+    Result("study:label_efficiency", "runs", "sglib.runs.studies.designs.plan_label_efficiency", _RUN_KEY, "committed",
+           ("dataset",)),
+    Result("study:video_split", "runs", "sglib.runs.studies.designs.plan_video_split", _RUN_KEY, "committed", ("dataset",)),
+    Result("study:sweep", "runs", "sglib.runs.studies.plan.plan_sweep", "each trial's run key and the sampler's seed",
+           "committed", ("dataset",)),
+    Result("study:ssl_map", "runs", "sglib.runs.studies.ssl_map.plan", _RUN_KEY, "committed", ("dataset",)),
+    Result("checkpoint:paper", "checkpoints", "sglib.runs.execution.experiments.paper_runs", "its run's key", "committed",
+           ("study:seeds",), holds=_paper_model),
+    Result("checkpoint:seeds", "checkpoints", "sglib.runs.execution.experiments.downstream", "its run's key", "cache",
+           ("study:seeds",), holds=_seed_model),
+    Result("checkpoint:pretraining", "checkpoints", "sglib.runs.execution.experiments.pretrain", "its run's key", "cache",
+           ("dataset",), holds=_pretraining),
+    Result("report:fidelity", "report", "sglib.runs.reports.explanation_report.explanation_report", _REPORT_KEY,
+           "committed", ("study:seeds", "checkpoint:paper", "dataset"), models="paper"),
+    Result("report:groundtruth", "report", "sglib.runs.reports.explanation_truth.explanation_truth",
+           f"{_REPORT_KEY}, and the digest of causes.json", "committed",
+           ("study:seeds", "checkpoint:paper", "checkpoint:seeds", "dataset"), models="seeds"),
+    Result("tables", "tables", "sglib.report.tables", "none: rewritten from the results they show", "committed",
+           ("study:seeds",)),
+    Result("figures", "figures", "sglib.report.figures", "none: redrawn from the results they show", "committed",
+           ("study:seeds",)),
+    Result("notebook:01", "notebook", "notebooks/01_data_and_depth.ipynb", "none: executed again", "committed",
+           ("dataset",)),
+    Result("notebook:02", "notebook", "notebooks/02_graph_building.ipynb", "none: executed again", "committed",
+           ("dataset",)),
+    Result("notebook:03", "notebook", "notebooks/03_encoder.ipynb", "none: executed again", "committed", ("dataset",)),
+    Result("notebook:04", "notebook", "notebooks/04_pretraining.ipynb", "none: executed again", "committed",
+           ("study:pretrain", "dataset")),
+    Result("notebook:05", "notebook", "notebooks/05_pf_url_baselines.ipynb", "none: executed again", "committed",
+           ("study:seeds", "dataset")),
+    Result("notebook:06", "notebook", "notebooks/06_confusion_matrices.ipynb", "none: executed again", "committed",
+           ("study:seeds",)),
+    Result("notebook:07", "notebook", "notebooks/07_umap.ipynb", "none: executed again", "committed", ("study:seeds",)),
+    Result("notebook:08", "notebook", "notebooks/08_attention_figures.ipynb", "none: executed again", "committed",
+           ("study:seeds", "dataset")),
+    Result("notebook:09", "notebook", "notebooks/09_explanation_metrics.ipynb", "none: executed again", "committed",
+           ("report:fidelity", "dataset")),
+    Result("notebook:10", "notebook", "notebooks/10_retrieval.ipynb", "none: executed again", "committed",
+           ("study:seeds", "dataset")),
+    Result("notebook:11", "notebook", "notebooks/11_ablations.ipynb", "none: executed again", "committed",
+           ("study:ablations",)),
+    Result("notebook:12", "notebook", "notebooks/12_label_efficiency.ipynb", "none: executed again", "committed",
+           ("study:label_efficiency",)),
+    Result("notebook:13", "notebook", "notebooks/13_seeds_and_splits.ipynb", "none: executed again", "committed",
+           ("study:seeds", "study:video_split", "dataset")),
+    Result("notebook:14", "notebook", "notebooks/14_sweep.ipynb", "none: executed again", "committed",
+           ("study:sweep", "dataset")),
+    Result("notebook:15", "notebook", "notebooks/15_explanations_vs_ground_truth.ipynb", "none: executed again",
+           "committed", ("report:groundtruth", "dataset")),
+    Result("notebook:16", "notebook", "notebooks/16_where_ssl_helps.ipynb", "none: executed again", "committed",
+           ("study:ssl_map",)),
+)
+
+BY_NAME = {result.name: result for result in RESULTS}
+
+
+def _closure(names) -> list[str]:
+    """``names`` and every result they read, directly or not, each once (readers first)."""
+    seen: dict[str, None] = {}
+    todo = list(names)
+    while todo:
+        name = todo.pop(0)
+        if name not in seen:
+            seen[name] = None
+            todo.extend(BY_NAME[name].reads)
+    return list(seen)
+
+
+def notebook_result(number: str) -> Result:
+    """The declared notebook ``number`` (``"05"``); an undeclared notebook is an error."""
+    try:
+        return BY_NAME[f"notebook:{number}"]
+    except KeyError:
+        raise KeyError(f"notebook {number} is not declared in sglib.runs.store.graph.RESULTS") from None
+
+
+def studies() -> dict[str, Result]:
+    """Study name -> its declared result, in declaration order (the planning order)."""
+    return {r.name.split(":", 1)[1]: r for r in RESULTS if r.name.startswith("study:")}
+
+
+def studies_of(numbers) -> list[str]:
+    """The studies the notebooks ``numbers`` need, directly or through a report, in planning order."""
+    needed = set(_closure(f"notebook:{n}" for n in numbers if f"notebook:{n}" in BY_NAME))
+    return [name for name, result in studies().items() if result.name in needed]
+
+
+def reports_of(numbers) -> list[Result]:
+    """The reports the notebooks ``numbers`` read."""
+    needed = set(_closure(f"notebook:{n}" for n in numbers if f"notebook:{n}" in BY_NAME))
+    return [r for r in RESULTS if r.kind == "report" and r.name in needed]
+
+
+def reads_dataset(number: str) -> bool:
+    """Whether notebook ``number`` itself loads the dataset (it then waits for the build)."""
+    return "dataset" in notebook_result(number).reads
+
+
+def loads_models(number: str) -> bool:
+    """Whether notebook ``number`` reads a report that loads models (its slowest case)."""
+    return any(BY_NAME[r].models for r in notebook_result(number).reads if r in BY_NAME)
+
+
+def checkpoint_home(name: str, kind: str | None) -> str:
+    """Where the checkpoint of run ``name`` (of key kind ``kind``) is kept: the place of the
+    first checkpoint result that holds it, else ``discarded`` (nothing reads it)."""
+    for result in RESULTS:
+        if result.holds is not None and result.holds(name, kind):
+            return result.kept
+    return "discarded"
