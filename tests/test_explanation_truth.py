@@ -14,6 +14,7 @@ import scipy.stats
 
 from sglib.analysis.evidence import findings_markdown
 from sglib.analysis.explainers import explain_windows
+from sglib.analysis.families import declared
 from sglib.analysis.groundtruth import COUNTS, node_keys
 from sglib.report import tables
 from sglib.report.summary import results_summary
@@ -130,30 +131,48 @@ def _cell(mode: str, explainer: str, values, target: str = "true") -> dict:
             "auroc_per_seed": list(values)}
 
 
-def test_the_comparisons_the_rule_words_on_values_with_a_known_answer():
-    seeds = [0.90, 0.91, 0.93, 0.92, 0.94]
-    report = {"runs": {"baseline_no_aug": [], "pf": []}, "params": {"explainers": ["sagpool", "gnnexplainer", "nearest"]},
-              "groundtruth": [
-                  _cell("pf", "sagpool", seeds), _cell("pf", "gnnexplainer", [0.60, 0.62, 0.61, 0.63, 0.60]),
-                  _cell("pf", "nearest", [0.88, 0.95, 0.87, 0.96, 0.90]),  # second by mean, level with the first
-                  _cell("baseline_no_aug", "sagpool", [0.80, 0.81, 0.83, 0.82, 0.84]),
-                  _cell("baseline_no_aug", "gnnexplainer", [0.70, 0.52, 0.75, 0.51, 0.72]),
-                  _cell("baseline_no_aug", "nearest", [0.50] * 5),
-                  _cell("pf", "gnnexplainer", [0.99] * 5, target="predicted")]}  # another target: not compared
-    rows = explainer_comparisons(report)
-    named = [(r["where"], r["name_a"], r["name_b"]) for r in rows]
-    assert named == [("for Baseline (No Aug.)", "SAGPool x attention", "GNNExplainer"),  # first and second by mean
-                     ("for PF", "SAGPool x attention", "nearest first"),
-                     ("for PF", "SAGPool x attention", "GNNExplainer"),
-                     ("with SAGPool x attention explanations", "PF", "Baseline (No Aug.)"),
-                     ("with GNNExplainer explanations", "PF", "Baseline (No Aug.)")]
-    assert rows[3]["comparison"]["differences"] == pytest.approx([0.1] * 5)
-    findings = findings_markdown(tables.explanation_findings(report, floor=0.01)).splitlines()
-    assert len(findings) == 5 and all("AUROC against the causes of the true next action" in f for f in findings)
-    assert findings[1].startswith("- SAGPool x attention and nearest first are level")  # its interval includes 0
-    assert findings[2].startswith("- SAGPool x attention is better than GNNExplainer")
-    assert findings[3].startswith("- PF is better than Baseline (No Aug.)") and "over 5 seeds" in findings[3]
-    assert findings_markdown(tables.explanation_findings(report, floor=0.5)).count("are level") == 5  # none exceeds a large floor
+def _report(values: dict) -> dict:
+    cells = [_cell(mode, explainer, v) for (mode, explainer), v in values.items()]
+    other_target = _cell("pf", "gnnexplainer", [0.99] * 5, target="predicted")  # another target: not compared
+    return {"runs": {"baseline_no_aug": [], "pf": []}, "params": {"explainers": list(KNOWN_EXPLAINERS)},
+            "groundtruth": cells + [other_target]}
+
+
+KNOWN = {("pf", "sagpool"): [0.90, 0.91, 0.93, 0.92, 0.94], ("pf", "gnnexplainer"): [0.60, 0.62, 0.61, 0.63, 0.60],
+         ("pf", "nearest"): [0.88, 0.95, 0.87, 0.96, 0.90], ("pf", "random"): [0.50, 0.52, 0.49, 0.51, 0.50],
+         ("baseline_no_aug", "sagpool"): [0.80, 0.81, 0.83, 0.82, 0.84],
+         ("baseline_no_aug", "gnnexplainer"): [0.70, 0.52, 0.75, 0.51, 0.72],
+         ("baseline_no_aug", "nearest"): [0.50] * 5, ("baseline_no_aug", "random"): [0.50, 0.51, 0.49, 0.50, 0.50]}
+KNOWN_EXPLAINERS = ("sagpool", "gnnexplainer", "nearest", "random")
+
+
+def test_the_explainer_comparisons_are_the_declared_ones_whatever_their_values():
+    compared = explainer_comparisons(_report(KNOWN))
+    assert set(compared) == {"explainers_chance", "explainers_paper"}
+    for family, pairs in compared.items():
+        ran = [k for k in declared(family) if all(tuple(side.split("/")) in KNOWN for side in k[:2])]
+        assert list(pairs) == ran
+    assert len(compared["explainers_chance"]) == 10 and len(compared["explainers_paper"]) == 4
+    pf_baseline = compared["explainers_paper"][("pf/sagpool", "baseline_no_aug/sagpool", "")]
+    assert pf_baseline["differences"] == pytest.approx([0.1] * 5)
+    reversed_means = {k: [1 - x for x in v] for k, v in KNOWN.items()}  # every ranking turned over
+    reversed_pairs = {f: list(p) for f, p in explainer_comparisons(_report(reversed_means)).items()}
+    assert reversed_pairs == {f: list(p) for f, p in compared.items()}
+
+
+def test_the_rule_words_the_declared_comparisons_adjusted_within_each_family():
+    rows = tables.explanation_findings(_report(KNOWN), floor=0.01)
+    assert len(rows) == 14 and all(r["metric"] == "AUROC against the causes of the true next action" for r in rows)
+    assert {r["comparison"]["family_size"] for r in rows if r["family"] == "explainers_chance"} == {10}
+    by_pair = {(r["a"], r["b"]): r for r in rows}
+    assert by_pair[("pf/sagpool", "pf/nearest")]["verdict"] == "inconclusive"  # its interval includes 0
+    assert by_pair[("pf/sagpool", "pf/gnnexplainer")]["verdict"] == "better"
+    assert by_pair[("pf/sagpool", "baseline_no_aug/sagpool")]["verdict"] == "better"  # +0.1 on every seed
+    findings = findings_markdown(rows).splitlines()
+    assert findings[0].startswith("- SAGPool x attention is better than random in AUROC against the causes of the true "
+                                  "next action on all windows for Baseline (No Aug.)")
+    large_floor = tables.explanation_findings(_report(KNOWN), floor=0.5)
+    assert all(r["verdict"] != "better" for r in large_floor)
 
 
 def test_examples_prefer_a_window_with_a_decoy_and_fall_back_to_one_with_a_cause():

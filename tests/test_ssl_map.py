@@ -103,7 +103,9 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
     np.testing.assert_equal([(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again],
                             [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]])  # NaN equals NaN
     markdown = tables.write_ssl_map_table(store, study["rows"])
-    assert markdown.count("over 1 seed (") == 3  # each cell's finding counts its seeds, not its windows
+    assert markdown.count("**inconclusive**") == 6  # each cell on all and on transition windows, one seed: no interval
+    assert markdown.count("| ssl_map | PF - Baseline (No Aug.) | on all windows at level 0, ") == 3
+    assert "| 1 | " in markdown and "- nothing: every comparison is inconclusive." in markdown  # n counts seeds
     assert markdown.count("\n| 0 |") == 3
     with open(folder / "table_ssl_map.csv") as handle:
         rows = list(csv.DictReader(handle))

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from sglib.runs.execution import experiments
-from sglib.analysis.evidence import finding
 from sglib.runs.studies import headline, designs
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
@@ -168,15 +167,22 @@ def test_headline_tables_over_seeds(workspace):
     assert summary["seeds"] == 2 and pf["rows"]["all"].shape == (2, 8) and pf["stability"].shape == (2,)
     assert pf["n"]["transition"] + pf["n"]["steady"] <= summary["validation_windows"]
     assert set(summary["paired"]) == {"baseline_no_aug", "baseline_aug", "url"}
-    assert set(summary["references"]) == {"majority", "continue", "boosted_tree"}
+    assert set(summary["references"]) == {"majority", "continue", "boosted_tree", "boosted_tree_weighted"}
+    vs_majority = summary["against_references"]["pf"]["majority"]["all"]  # the reference's one value on every seed
+    assert vs_majority["b"] == [summary["references"]["majority"]["all"][0, -1]] * 2
     weighted = {m: summary["methods"][m]["rows"]["all"][:, -1] for m in ("pf", "url")}
     pf_url = summary["paired"]["url"]["all"]  # seed by seed: the per-seed differences of the weighted F1
     assert pf_url["differences"] == pytest.approx((weighted["pf"] - weighted["url"]).tolist()) and pf_url["n"] == 2
     markdown = tables.write_headline_tables(store, summary, "test data", floor=0.01)
     assert "PF - Baseline (No Aug.), all windows" in markdown and "oracle reference" in markdown
-    assert finding("PF", "URL", pf_url, 0.01, where="on all windows") in markdown  # the decision rule's sentence, not typed
+    decided = {(r["family"], r["a"], r["b"]): r for r in tables.headline_findings(summary, 0.01)}
+    assert len(decided) == 2 * 3 + 2 * 16  # the headline and reference families, on all and on transition windows
+    row = decided[("headline", "pf", "url")]
+    assert row["comparison"]["differences"] == pytest.approx(pf_url["differences"])
+    assert row["comparison"]["family_size"] == 3
+    assert "| headline | PF - URL | on all windows | 2 |" in markdown and f"**{row['verdict']}**" in markdown
     rows = _csv(folder, "table_f1")
-    assert [r["method"] for r in rows][:4] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"] and len(rows) == 7
+    assert [r["method"] for r in rows][:4] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"] and len(rows) == 8
     assert {"Weighted Avg. seed1", "stability (last 5 epochs)"} <= set(rows[0])
     transitions = _csv(folder, "table_f1_transitions")
     assert {r["windows"] for r in transitions} == {"transition windows", "steady windows", "all windows"}

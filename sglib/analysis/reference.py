@@ -10,7 +10,16 @@ validation window:
 - ``boosted_tree``: scikit-learn's HistGradientBoostingClassifier (default parameters,
   seeded) on label counts: for each of the window's n frames, the number of agents with
   each agent, action and location label and in each proximity class (no graph structure,
-  no ego label).
+  no ego label);
+- ``boosted_tree_weighted``: the same tree with the methods' class weighting (each training
+  window weighs 1 / the frequency of its class, as :func:`sglib.data.datamodule.class_weights`
+  weighs the downstream sampler; paper, Downstream Learning Task), since the weighting alone
+  moves weighted F1 (issue 32). The majority class has no weighted counterpart: under that
+  weighting every class weighs the same.
+
+With default parameters and fewer than 10 000 training windows the tree stops on no held-out
+split, so its seed draws nothing: one fit gives the value of every training seed
+(docs/statistics.md, "References and chance").
 
 :func:`reference_scores` gives their F1 (via sglib.learn.metrics) on all validation
 windows and on the transition and steady ones (:mod:`sglib.analysis.transitions`).
@@ -23,7 +32,7 @@ import numpy as np
 from sglib.analysis.transitions import last_frame_actions, transition_scores
 from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES
 
-PREDICTORS = ("majority", "continue", "boosted_tree")
+PREDICTORS = ("majority", "continue", "boosted_tree", "boosted_tree_weighted")
 
 
 def frame_label_counts(store) -> np.ndarray:
@@ -67,13 +76,17 @@ def continue_predictions(last_actions: np.ndarray, fallback: int) -> np.ndarray:
     return np.where(last_actions >= 0, last_actions, int(fallback))
 
 
-def boosted_tree_predictions(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray, seed: int = 0) -> np.ndarray:
+def boosted_tree_predictions(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray, seed: int = 0, *,
+                             class_weighted: bool = False) -> np.ndarray:
     """HistGradientBoostingClassifier (scikit-learn defaults, ``random_state=seed``) fitted on
-    the training features; its predictions for ``x_val``."""
+    the training features, each window weighing 1 / its class's training frequency when
+    ``class_weighted``; its predictions for ``x_val``."""
     from sklearn.ensemble import HistGradientBoostingClassifier
 
+    y_train = np.asarray(y_train, dtype=np.int64)
+    weight = 1.0 / np.bincount(y_train)[y_train] if class_weighted else None
     model = HistGradientBoostingClassifier(random_state=seed)
-    model.fit(np.asarray(x_train), np.asarray(y_train, dtype=np.int64))
+    model.fit(np.asarray(x_train), y_train, sample_weight=weight)
     return model.predict(np.asarray(x_val)).astype(np.int64)
 
 
@@ -82,12 +95,12 @@ def reference_predictions(dataset, train_idx, val_idx, seed: int = 0) -> dict[st
     labels = dataset.labels.numpy()
     y_train = labels[np.asarray(train_idx, dtype=np.int64)]
     majority = majority_predictions(y_train, len(val_idx), len(dataset.class_names))
+    x_train, x_val = window_features(dataset, train_idx), window_features(dataset, val_idx)
     return {
         "majority": majority,
         "continue": continue_predictions(last_frame_actions(dataset, val_idx), int(majority[0]) if len(majority) else 0),
-        "boosted_tree": boosted_tree_predictions(
-            window_features(dataset, train_idx), y_train, window_features(dataset, val_idx), seed
-        ),
+        "boosted_tree": boosted_tree_predictions(x_train, y_train, x_val, seed),
+        "boosted_tree_weighted": boosted_tree_predictions(x_train, y_train, x_val, seed, class_weighted=True),
     }
 
 

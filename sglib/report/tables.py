@@ -145,7 +145,8 @@ def write_seed_table(store: ResultsStore, table) -> str:
 #: Titles of the reference predictors (sglib.analysis.reference) in the headline tables.
 REFERENCE_TITLES = {"majority": "majority class (reference)",
                     "continue": "continue the current action (oracle reference: reads the ego's current label)",
-                    "boosted_tree": "gradient-boosted trees on per-frame label counts (reference)"}
+                    "boosted_tree": "gradient-boosted trees on per-frame label counts (reference)",
+                    "boosted_tree_weighted": "the same trees, class-weighted as the methods' sampling (reference)"}
 SUBSET_TITLES = {"all": "all windows", "transition": "transition windows", "steady": "steady windows"}
 
 
@@ -167,11 +168,54 @@ def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
 
 
 def headline_findings(h: dict, floor: float | None = None) -> list[dict]:
-    """The headline's comparisons (PF against each method, per compared subset) as rows of
-    :func:`sglib.analysis.evidence.findings_markdown` (``floor``: :func:`measured_noise_floor`)."""
+    """The headline's declared families (:data:`sglib.analysis.families.FAMILIES`: ``headline``,
+    ``headline_transitions``, ``references``, ``references_transitions``), each adjusted and
+    decided by :func:`sglib.analysis.families.decide` (``floor``: :func:`measured_noise_floor`);
+    rows of :func:`sglib.analysis.evidence.findings_markdown`."""
+    from sglib.analysis.families import decide
+
     floor = measured_noise_floor() if floor is None else floor
-    return [{"name_a": "PF", "name_b": MODE_TITLES[m], "comparison": d, "floor": floor, "where": f"on {SUBSET_TITLES[s]}"}
-            for m, paired in h["paired"].items() for s, d in paired.items()]
+    rows = []
+    for suffix, subset in (("", "all"), ("_transitions", "transition")):
+        rows += decide(f"headline{suffix}", {("pf", m, ""): d[subset] for m, d in h["paired"].items()}, floor)
+        rows += decide(f"references{suffix}", {(m, r, ""): d[subset] for m, refs in h["against_references"].items()
+                                               for r, d in refs.items()}, floor)
+    return rows
+
+
+def _number(p: float, spec: str = ".3f") -> str:
+    return "n/a" if p != p else f"{p:{spec}}"
+
+
+def comparisons_markdown(rows: list[dict]) -> str:
+    """The comparison table of decided rows (:func:`sglib.analysis.families.decide`): per
+    comparison its family, n (seeds), mean difference, family-adjusted interval at its Holm
+    confidence, adjusted p, P(improvement) with its bootstrap interval, floor, margin and verdict
+    (docs/statistics.md, "The decision rule")."""
+    lines = ["| family | comparison | windows | n | difference | adjusted interval (confidence) | adjusted p | "
+             "P(improvement) | floor | margin | verdict |", "|---" * 11 + "|"]
+    for r in rows:
+        c = r["comparison"]
+        improvement = interval_text(c["probability_of_improvement"], c["probability_of_improvement_ci"])
+        lo, hi = c["adjusted_ci"]
+        adjusted = "[no interval]" if lo != lo or hi != hi else f"[{lo:+.3f}, {hi:+.3f}]"
+        lines.append(f"| {r['family']} | {r['name_a']} - {r['name_b']} | {r['where']} | {c['n']} | "
+                     f"{_number(c['difference'], '+.3f')} | "
+                     f"{adjusted} ({100 * c['adjusted_confidence']:.1f} %, m = {c['family_size']}) | "
+                     f"{_number(c['p_adjusted'])} | {improvement} | {r['floor']:.3f} | {r['margin']:.3f} | "
+                     f"**{r['verdict']}** |")
+    return "\n".join(lines)
+
+
+def decision_notes(rows: list[dict]) -> list[str]:
+    """What a table says under it about its comparisons: the comparison table and the findings
+    (every comparison whose verdict is not inconclusive), both from the same decided rows."""
+    from sglib.analysis.evidence import findings_markdown
+
+    stated = [r for r in rows if r["verdict"] != "inconclusive"]
+    return ["", "The declared comparisons, adjusted by Holm within each family (docs/statistics.md):", "",
+            comparisons_markdown(rows), "", "What the decision rule finds:", "",
+            findings_markdown(stated) if stated else "- nothing: every comparison is inconclusive."]
 
 
 def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floor: float | None = None) -> str:
@@ -180,7 +224,6 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     the stability column and the reference predictors, PF against each method under it, the
     paper's values after it) and table_f1_transitions.{csv,md}; returns the markdown."""
     from sglib.runs.studies.headline import STABILITY_EPOCHS  # here, not at the top: they import torch (0.14 -> 2 s to import this module)
-    from sglib.analysis.evidence import findings_markdown
     from sglib.runs.studies.designs import SeedTable
 
     methods, seeds = h["methods"], h["seeds"]
@@ -190,12 +233,13 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     n = methods["pf"]["n"] if "pf" in methods else next(iter(methods.values()))["n"]
     notes = [f"Last epoch of every run (no model selection on validation); {h['validation_windows']} validation windows, "
              f"{n['transition']} of them transitions. Stability: max - min of the validation weighted F1 over a run's last "
-             f"{STABILITY_EPOCHS} epochs, mean over seeds. References: one fit on the same split.",
+             f"{STABILITY_EPOCHS} epochs, mean over seeds. References: one fit on the training windows of the "
+             "same split, the value of every seed (docs/statistics.md, References and chance).",
              "", f"PF minus each method, weighted F1, seed by seed: each seed's difference, the mean [95% t-interval over "
              f"{seeds} seeds] and P(PF > method) over seed pairs (docs/statistics.md):", ""]
     notes += [f"- PF - {MODE_TITLES[m]}, {SUBSET_TITLES[s]}: {_per_seed(d)}; {interval_text(d['difference'], d['ci'], signed=True)}; "
               f"P(improvement) {d['probability_of_improvement']:.2f}" for m, paired in h["paired"].items() for s, d in paired.items()]
-    notes += ["", "What the decision rule finds:", "", findings_markdown(headline_findings(h, floor))]
+    notes += decision_notes(headline_findings(h, floor))
     title = f"sglib on {dataset_label} (validation split), mean ± std over {seeds} seeds"
     markdown = write_seed_table(store, SeedTable("table_f1", title, ("method",), (*COLUMNS, stability), rows, tuple(notes)))
     paper = list(PAPER_F1.items())
@@ -254,21 +298,29 @@ def _per_seed(d: dict) -> str:
     return ", ".join(f"{x:+.3f}" for x in d["differences"])
 
 
+def ssl_map_cell(row: dict) -> str:
+    """The cell of an SSL-map row as its comparisons name it (the declared grid's cell)."""
+    return f"at level {row['level']}, label fraction {row['fraction']:g}, {row['sampling']} sampling"
+
+
 def ssl_map_findings(rows: list[dict], floor: float | None = None) -> list[dict]:
-    """Each SSL-map row's comparison on all windows as a finding row (as :func:`headline_findings`)."""
+    """The SSL map's declared families (``ssl_map``, ``ssl_map_transitions``) over the cells of
+    the study's grid, decided as :func:`headline_findings`."""
+    from sglib.analysis.families import decide
+
     floor = measured_noise_floor() if floor is None else floor
-    return [{"name_a": "PF", "name_b": "Baseline (No Aug.)", "comparison": r["comparison_all"], "floor": floor,
-             "where": f"on all windows at level {r['level']}, label fraction {r['fraction']:g}, {r['sampling']} sampling"}
-            for r in rows]
+    cells = [ssl_map_cell(r) for r in rows]
+    families = (("ssl_map", "all"), ("ssl_map_transitions", "transition"))
+    return [row for family, subset in families
+            for row in decide(family, {("pf", "baseline_no_aug", c): r[f"comparison_{subset}"]
+                                       for c, r in zip(cells, rows)}, floor, cells=cells)]
 
 
 def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | None = None, stem: str = "table_ssl_map") -> str:
     """Where SSL helps (:func:`sglib.runs.studies.ssl_map.differences`) as <stem>.csv (values
     with interval bounds and each seed's difference) and .md, with the decision rule's
-    findings (:func:`sglib.analysis.evidence.findings_markdown`; noise floor ``floor``, default
-    :func:`measured_noise_floor`); returns the markdown."""
-    from sglib.analysis.evidence import findings_markdown
-
+    comparisons and findings (:func:`decision_notes` of :func:`ssl_map_findings`; noise floor
+    ``floor``, default :func:`measured_noise_floor`); returns the markdown."""
     plain = ("level", "fraction", "sampling", "seeds", "n_all", "n_transition", "pf_all", "baseline_all",
              "pf_transition", "baseline_transition", "p_improvement_all", "p_improvement_transition")
     csv_rows = [{**r, "seeds_diff_all": " ".join(f"{x:.4f}" for x in r["diff_all_per_seed"])} for r in rows]
@@ -282,8 +334,8 @@ def write_ssl_map_table(store: ResultsStore, rows: list[dict], floor: float | No
                      f"{interval_text(d['difference'], d['ci'], signed=True)} | {_per_seed(d)} | {d['probability_of_improvement']:.2f} | "
                      f"{interval_text(r['comparison_transition']['difference'], r['comparison_transition']['ci'], signed=True)} ({r['n_transition']}) |")
     lines += ["", "Validation split; each seed trains both methods on the same split, the interval is over the per-seed "
-              "differences (docs/statistics.md).", "", "What the decision rule finds:", "",
-              findings_markdown(ssl_map_findings(rows, floor))]
+              "differences (unadjusted here; adjusted below, docs/statistics.md).",
+              *decision_notes(ssl_map_findings(rows, floor))]
     markdown = "\n".join(lines) + "\n"
     folder = store.root
     write_text(folder / f"{stem}.csv", csv_text)
@@ -315,8 +367,8 @@ def _seed_rows(rows: list[dict], measures, counts) -> list[dict]:
 def _truth_markdown(report: dict, floor: float) -> str:
     """groundtruth.md: each target's all-window cells (seed-level intervals, per-seed values,
     window counts) and the decision rule's findings."""
-    from sglib.analysis.evidence import findings_markdown
-    from sglib.runs.reports.explanation_truth import EXPLAINER_TITLES, TARGETS
+    from sglib.analysis.families import EXPLAINER_TITLES
+    from sglib.runs.reports.explanation_truth import TARGETS
 
     lines = [f"**Explainers against the recorded causes: mean over {report['seeds']} seeds "
              f"[95 % t-interval over seeds], all validation windows**", ""]
@@ -331,19 +383,20 @@ def _truth_markdown(report: dict, floor: float) -> str:
         lines.append("")
     lines += ["A window's counts are per seed (a range where the seeds differ). Every seed explains its own model; seed i "
               "of two methods was trained with the same seed, and the comparisons are over the per-seed differences "
-              "(docs/statistics.md).", "", "What the decision rule finds:", "", findings_markdown(explanation_findings(report, floor))]
+              "(docs/statistics.md).", *decision_notes(explanation_findings(report, floor))]
     return "\n".join(lines) + "\n"
 
 
 def explanation_findings(report: dict, floor: float | None = None) -> list[dict]:
-    """The comparisons of an explanation report that a sentence interprets
-    (:func:`sglib.runs.reports.explanation_truth.explainer_comparisons`) as rows of
-    :func:`sglib.analysis.evidence.findings_markdown` (noise floor as :func:`headline_findings`);
-    none without recorded causes."""
+    """The declared explainer families (``explainers_chance``, ``explainers_paper``) of an
+    explanation report (:func:`sglib.runs.reports.explanation_truth.explainer_comparisons`),
+    decided as :func:`headline_findings`; none without recorded causes."""
+    from sglib.analysis.families import decide
     from sglib.runs.reports.explanation_truth import explainer_comparisons
 
     floor = measured_noise_floor() if floor is None else floor
-    return [{**row, "floor": floor} for row in explainer_comparisons(report)]
+    return [row for family, compared in explainer_comparisons(report).items()
+            for row in decide(family, compared, floor)]
 
 
 def write_explanation_tables(store: ResultsStore, report: dict, floor: float | None = None) -> str:

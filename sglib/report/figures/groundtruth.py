@@ -8,11 +8,12 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from sglib.analysis.families import EXPLAINER_TITLES
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
 from sglib.report.tables import count_text, interval_text
-from sglib.runs.reports.explanation_truth import EXPLAINER_TITLES, TARGETS
+from sglib.runs.reports.explanation_truth import TARGETS
 
 
 def explainer_bars(report: dict, metrics=("auroc", "precision@1"), target: str = "true"):

@@ -13,8 +13,8 @@ whatever the action. Each cell is the mean over seeds of the per-model mean over
 with the t-interval over seeds (:func:`sglib.analysis.evidence.seed_comparison`), every
 seed's value, and per seed the window counts of :data:`sglib.analysis.groundtruth.COUNTS`
 and ``windows_other_action`` (windows whose recorded causes all drive another action).
-:func:`explainer_comparisons` lists the comparisons a sentence interprets; the decision rule
-words them (:func:`sglib.report.tables.explanation_findings`).
+:func:`explainer_comparisons` gives the declared comparisons (:mod:`sglib.analysis.families`);
+the decision rule adjusts and words them (:func:`sglib.report.tables.explanation_findings`).
 
 On real ROAD there is no ``causes.json``: only the ground-truth-free measures are computed.
 The report is cached in the store as ``explanations/groundtruth.json``, keyed by every run's
@@ -34,6 +34,7 @@ import torch
 from sglib.analysis.evidence import seed_comparison
 from sglib.analysis.explainers import CHUNK, EXPLAINERS, MODEL_FREE, explain_windows, subset_predictions
 from sglib.analysis.faithfulness import MEASURES, faithfulness_values
+from sglib.analysis.families import declared
 from sglib.analysis.groundtruth import COUNTS, METRICS, groundtruth_summary, label_nodes_by_window, node_keys
 from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
@@ -48,10 +49,8 @@ EXAMPLE_EXPLAINERS = ("sagpool", "gnnexplainer")  # drawn beside the causes of t
 EXAMPLE_CLASSES = ("AV-Stop", "AV-Mov")  # one example window of each
 #: Whose causes a window is scored against: the action of its true label or of the prediction.
 TARGETS = {"true": "the true next action", "predicted": "the predicted action"}
-EXPLAINER_TITLES = {"sagpool": "SAGPool x attention", "sagpool_frame": "SAGPool (per frame)", "gnnexplainer": "GNNExplainer",
-                    "integrated_gradients": "Integrated Gradients", "nearest": "nearest first", "random": "random"}
-#: The baseline PF's explanations are compared with (the same seed trains both).
-BASELINE = "baseline_no_aug"
+#: The declared families of explainer comparisons (sglib.analysis.families).
+EXPLAINER_FAMILIES = ("explainers_chance", "explainers_paper")
 FORMAT = 2
 REPORT = "groundtruth"  # explanations/groundtruth.json
 
@@ -247,30 +246,15 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
     return store.save_report(REPORT, report)
 
 
-def explainer_comparisons(report: dict, metric: str = "auroc", target: str = "true") -> list[dict]:
-    """The comparisons of ``metric`` on all windows (causes of ``target``) that notebook 15
-    interprets, seed by seed (:func:`sglib.analysis.evidence.seed_comparison`), as rows of
-    :func:`sglib.analysis.evidence.findings_markdown` without the floor: for each method its
-    two explainers of highest mean (which ranks first), SAGPool x attention against
-    GNNExplainer (the paper's explanation against PyG's), and for each model explainer PF
-    against :data:`BASELINE` (seed i of both trained with the same seed)."""
-    cells = {(r["mode"], r["explainer"]): r for r in report["groundtruth"] if r["target"] == target and r["class"] == "all"}
-    what = f"{'AUROC' if metric == 'auroc' else metric} against the causes of {TARGETS[target]}"
-
-    def compare(a: dict, b: dict, name_a: str, name_b: str, where: str) -> dict:
-        return {"name_a": name_a, "name_b": name_b, "metric": what, "where": where,
-                "comparison": seed_comparison(a[f"{metric}_per_seed"], b[f"{metric}_per_seed"])}
-
-    rows = []
-    for mode in (m for m in MODES if m in report["runs"]):
-        got = {e: r for (m, e), r in cells.items() if m == mode and r[metric] is not None}
-        ranked = sorted(got, key=lambda e: -got[e][metric])
-        pairs = [tuple(ranked[:2])] if len(ranked) > 1 else []
-        if {"sagpool", "gnnexplainer"} <= set(got) and {"sagpool", "gnnexplainer"} != set(ranked[:2]):
-            pairs.append(("sagpool", "gnnexplainer"))
-        rows += [compare(got[a], got[b], EXPLAINER_TITLES[a], EXPLAINER_TITLES[b], f"for {MODE_TITLES[mode]}") for a, b in pairs]
-    for explainer in (e for e in report["params"]["explainers"] if e not in MODEL_FREE):
-        if ("pf", explainer) in cells and (BASELINE, explainer) in cells:
-            rows.append(compare(cells[("pf", explainer)], cells[(BASELINE, explainer)], MODE_TITLES["pf"], MODE_TITLES[BASELINE],
-                                f"with {EXPLAINER_TITLES[explainer]} explanations"))
-    return rows
+def explainer_comparisons(report: dict, metric: str = "auroc", target: str = "true") -> dict[str, dict]:
+    """The declared explainer families (:data:`sglib.analysis.families.FAMILIES`:
+    ``explainers_chance``, ``explainers_paper``) on ``metric`` over all windows (causes of
+    ``target``), seed by seed (:func:`sglib.analysis.evidence.seed_comparison`; seed i of two
+    methods was trained with the same seed): family -> {(a, b, ""): comparison} for every declared
+    comparison whose two sides the report ran (its methods and explainers), whatever their values;
+    empty without recorded causes. :func:`sglib.analysis.families.decide` adjusts and words them."""
+    cells = {f"{r['mode']}/{r['explainer']}": r for r in report["groundtruth"]
+             if r["target"] == target and r["class"] == "all"}
+    return {family: {(a, b, cell): seed_comparison(cells[a][f"{metric}_per_seed"], cells[b][f"{metric}_per_seed"])
+                     for a, b, cell in declared(family) if a in cells and b in cells}
+            for family in EXPLAINER_FAMILIES if cells}

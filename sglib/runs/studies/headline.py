@@ -5,9 +5,11 @@ method and seed the per-class and weighted F1 of the last epoch (no model select
 validation), the stability of each run (the spread, max - min, of its validation weighted F1
 over its last :data:`STABILITY_EPOCHS` epochs), F1 on *transition* and *steady* windows
 (:mod:`sglib.analysis.transitions`), the reference predictors on the same split
-(:mod:`sglib.analysis.reference`), and PF against each other method seed by seed: the
-per-seed weighted F1 differences, their t-interval and the probability of improvement
-(:func:`sglib.analysis.evidence.seed_comparison`; docs/statistics.md).
+(:mod:`sglib.analysis.reference`), PF against each other method and every method against
+every reference, seed by seed: the per-seed weighted F1 differences, their t-interval and the
+probability of improvement (:func:`sglib.analysis.evidence.seed_comparison`), which
+:func:`sglib.report.tables.headline_findings` adjusts within the declared families
+(:mod:`sglib.analysis.families`; docs/statistics.md).
 """
 
 from __future__ import annotations
@@ -65,5 +67,15 @@ def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cell
               for mode in MODES if mode != "pf" and mode in methods and "pf" in methods}
     references = {name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
                   for name, scores in reference_scores(dataset, train, val, config.seed).items()}
-    return {"methods": methods, "paired": paired, "references": references, "seeds": len(cells[0].runs),
+    return {"methods": methods, "paired": paired, "references": references,
+            "against_references": against_references(methods, references), "seeds": len(cells[0].runs),
             "validation_windows": int(len(val)), "classes": dataset.class_names}
+
+
+def against_references(methods: dict, references: dict) -> dict:
+    """{mode: {reference: {subset: seed_comparison}}}: each method's per-seed weighted F1 against
+    the reference's, which is the same for every seed (a deterministic fit: docs/statistics.md,
+    "References and chance"), on each of :data:`COMPARED`."""
+    return {mode: {name: {s: seed_comparison(m["rows"][s][:, -1], np.repeat(ref[s][0, -1], len(m["rows"][s])))
+                          for s in COMPARED} for name, ref in references.items()}
+            for mode, m in methods.items()}
