@@ -107,6 +107,16 @@ def test_boosted_tree_learns_a_rule_in_the_counts():
     np.testing.assert_array_equal(pred, again)  # seeded
 
 
+def test_the_class_weighted_tree_weighs_each_class_alike():
+    # f = 0: 60 windows of class 0 and 20 of class 1; f = 1: 40 of class 0 and 5 of class 1. Plainly, class 0 wins
+    # both; with weights 1/100 and 1/25 class 1 holds 0.8 of its weight at f = 0 against class 0's 0.6.
+    x = np.repeat([[0.0], [1.0], [0.0], [1.0]], [60, 40, 20, 5], axis=0)
+    y = np.repeat([0, 0, 1, 1], [60, 40, 20, 5])
+    probe = np.array([[0.0], [1.0]])
+    assert boosted_tree_predictions(x, y, probe).tolist() == [0, 0]
+    assert boosted_tree_predictions(x, y, probe, class_weighted=True).tolist() == [1, 0]
+
+
 def test_reference_predictions_and_scores_on_the_toy_split():
     ds, change = toy_dataset(n=800, seed=1)
     train, val = np.arange(600), np.arange(600, 800)

@@ -188,6 +188,15 @@ def test_headline_tables_over_seeds(workspace):
     assert {r["windows"] for r in transitions} == {"transition windows", "steady windows", "all windows"}
 
 
+def test_every_method_is_held_against_each_reference_whose_value_is_that_of_every_seed():
+    methods = {"pf": {"rows": {"all": np.array([[0.1, 0.80], [0.2, 0.90]]), "transition": np.array([[0.0, 0.5], [0.0, 0.7]])}}}
+    references = {"continue": {"all": np.array([[0.3, 0.95]]), "transition": np.array([[0.0, 0.0]])}}
+    d = headline.against_references(methods, references)["pf"]["continue"]
+    assert set(d) == set(headline.COMPARED)
+    assert d["all"]["b"] == [0.95, 0.95] and d["all"]["differences"] == pytest.approx([-0.15, -0.05])
+    assert d["transition"]["differences"] == pytest.approx([0.5, 0.7])  # copying scores 0 on transitions
+
+
 def test_video_split_keeps_each_video_on_one_side(workspace):
     config, ds, store = workspace
     folder = store.root
