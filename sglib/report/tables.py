@@ -184,6 +184,7 @@ def headline_findings(h: dict, floor: float | None = None) -> list[dict]:
 
 
 def _number(p: float, spec: str = ".3f") -> str:
+    """A number of the comparison table (``n/a`` for NaN)."""
     return "n/a" if p != p else f"{p:{spec}}"
 
 
@@ -221,8 +222,8 @@ def decision_notes(rows: list[dict]) -> list[str]:
 def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floor: float | None = None) -> str:
     """The headline table (:func:`sglib.runs.studies.headline.headline`) as paper_results/table_f1.{csv,md,tex}
     (per-class and weighted F1, mean ± std over seeds, with each seed's values in the CSV,
-    the stability column and the reference predictors, PF against each method under it, the
-    paper's values after it) and table_f1_transitions.{csv,md}; returns the markdown."""
+    the stability column and the reference predictors, PF against each method and the declared
+    comparisons with their verdicts under it (:func:`decision_notes`), the paper's values after it) and table_f1_transitions.{csv,md}; returns the markdown."""
     from sglib.runs.studies.headline import STABILITY_EPOCHS  # here, not at the top: they import torch (0.14 -> 2 s to import this module)
     from sglib.runs.studies.designs import SeedTable
 
