@@ -6,12 +6,16 @@ from __future__ import annotations
 
 import hashlib
 import stat
+import subprocess
+import sys
 
 import pytest
 
 from sglib.core import paths
 from sglib.core.config import profile_config
+from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.status import status
 
 
 def _tree(folder):
@@ -161,3 +165,16 @@ def test_a_fresh_report_and_its_cached_copy_are_the_same_object_in_the_same_orde
     cached = store.cached_report("r", "k")
     assert fresh == cached and list(fresh) == list(cached) and list(fresh["checks"]) == list(cached["checks"])
     assert fresh["checks"]["baseline_no_aug"] is None and store.cached_report("r", "other") is None
+
+
+def test_a_killed_trainings_staging_folder_is_listed_by_status_and_removed_by_the_next_training(tmp_path):
+    store = ResultsStore.for_config(profile_config("smoke"), tmp_path / "results", tmp_path / "figures")
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    leftover = store.root / f"pretrain{results.STAGING}{dead.pid}"
+    (leftover / "checkpoints").mkdir(parents=True)
+    assert store.leftovers() == [leftover]
+    rows = status(store, {}, "smoke")
+    assert [(r["run"], r["state"]) for r in rows] == [(leftover.name, "leftover")]
+    store.start_run("pretrain", "key", {})
+    assert not leftover.exists() and store.leftovers() == []

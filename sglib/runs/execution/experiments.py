@@ -17,6 +17,15 @@ from sglib.runs.store.results import ResultsStore, run_name
 from sglib.runs.store.keys import downstream_key, pretrain_key
 
 
+#: The methods that start from a pretrained encoder (paper, Experimental Setup): PF fine-tunes it, URL freezes it.
+PRETRAINED_MODES = ("pf", "url")
+
+
+def needs_pretraining(mode: str) -> bool:
+    """Whether a downstream run of ``mode`` starts from a pretraining run."""
+    return mode in PRETRAINED_MODES
+
+
 def has_umap_map(mode: str, name: str, config: Config) -> bool:
     """Whether a downstream run gets a 2-d UMAP map: the paper's runs under their own names
     (those :func:`sglib.runs.store.results.run_names` gives, of any seed), which the UMAP figure
@@ -51,8 +60,8 @@ def downstream(
     """Train the action predictor in ``mode`` (Eq. 2) and evaluate it on the validation split."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; choose from {MODES}")
-    if (mode in ("pf", "url")) != (pretrained is not None):
-        raise ValueError(f"mode {mode!r} {'needs' if mode in ('pf', 'url') else 'takes no'} pretrained run")
+    if needs_pretraining(mode) != (pretrained is not None):
+        raise ValueError(f"mode {mode!r} {'needs' if needs_pretraining(mode) else 'takes no'} pretrained run")
     name = name or run_name(mode, config)
     pretrained_key = store.load_config(pretrained)["key"] if pretrained else None
     code = code_fingerprint("downstream")
@@ -70,5 +79,5 @@ def paper_runs(store: ResultsStore, config: Config, dataset: SequenceDataset, *,
     """Pretraining, then Baseline (No Aug.), Baseline (Aug.), URL and PF; cached."""
     names = {"pretrain": pretrain(store, config, dataset, force=force)}
     for mode in MODES:
-        names[mode] = downstream(store, config, dataset, mode, pretrained=names["pretrain"] if mode in ("pf", "url") else None, force=force)
+        names[mode] = downstream(store, config, dataset, mode, pretrained=names["pretrain"] if needs_pretraining(mode) else None, force=force)
     return names

@@ -23,6 +23,7 @@ import numpy as np
 
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
+from sglib.runs.execution.experiments import needs_pretraining
 from sglib.runs.execution.runner import Job, run_jobs
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, PretrainConfig, for_profile
 from sglib.data.dataset import SequenceDataset, split_indices
@@ -130,7 +131,7 @@ class PlannedRuns:
         names = {b: cell_name(b, prefix, cell, main or cell) for b in ("pretrain", *MODES)}
         self.pretrain(cell, names["pretrain"])
         for mode in MODES:
-            self.downstream(cell, mode, names[mode], names["pretrain"] if mode in ("pf", "url") else None)
+            self.downstream(cell, mode, names[mode], names["pretrain"] if needs_pretraining(mode) else None)
         return names
 
     def train(self, store: ResultsStore) -> None:
@@ -221,6 +222,12 @@ def ablations(store: ResultsStore, config: Config, *, force: bool = False, sizes
 
 
 # ------------------------------------------------------------------------ label efficiency
+def label_prefix(fraction: float) -> str:
+    """The name prefix of a run trained on a ``fraction`` of the labels (``labels-0.05``): the
+    SSL map's level-0 cells share runs with this study through it."""
+    return f"labels-{fraction:.2f}"
+
+
 def plan_label_efficiency(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[Cell]:
     """The label-efficiency cells (fraction x method); their runs are added to ``runner``."""
     sizes = sizes or study_sizes(config)
@@ -232,8 +239,8 @@ def plan_label_efficiency(config: Config, runner: PlannedRuns, sizes: dict | Non
             runs = []
             for seeded, pre in zip(seeded_configs, pretrained):
                 cell = seeded.override(downstream={"label_fraction": fraction})
-                name = cell_name(mode, f"labels-{fraction:.2f}", cell, seeded)
-                runs.append(runner.downstream(cell, mode, name, pre if mode in ("pf", "url") else None))
+                name = cell_name(mode, label_prefix(fraction), cell, seeded)
+                runs.append(runner.downstream(cell, mode, name, pre if needs_pretraining(mode) else None))
             cells.append(Cell({"fraction": fraction, "mode": mode}, tuple(runs)))
     return cells
 

@@ -34,7 +34,7 @@ from sglib.core.config import Config, for_profile
 from sglib.core.errors import InputError
 from sglib.learn.metrics import f1_scores
 from sglib.runs.store.results import PREDICTIONS, ResultsStore
-from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, seed_configs
+from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, label_prefix, seed_configs
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
@@ -59,8 +59,8 @@ def level_config(config: Config, level: int) -> Config:
 def _prefix(level: int, fraction: float, sampling: str) -> str:
     """Run name prefix of one cell (:func:`cell_name`): the label-efficiency study's at level 0 where it applies."""
     if level == 0 and sampling == "weighted":
-        return f"labels-{fraction:.2f}"
-    return f"sslmap-level{level}-{'plain' if sampling == 'plain' else f'labels-{fraction:.2f}'}"
+        return label_prefix(fraction)
+    return f"sslmap-level{level}-{'plain' if sampling == 'plain' else label_prefix(fraction)}"
 
 
 def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[Cell]:
