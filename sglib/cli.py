@@ -95,11 +95,8 @@ def _cmd_data_summary(args: argparse.Namespace) -> int:
     ann = road.load_annotations(args.road_root, skip_bad_boxes=args.skip_bad_boxes)
     windows = make_windows(ann, downsample=args.downsample, seq_len=args.seq_len, stride=args.stride)
     summary = summarize(ann, windows)
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        for key, value in summary.items():
-            print(f"{key}: {json.dumps(value)}")
+    lines = (f"{key}: {json.dumps(value)}" for key, value in summary.items())
+    print(json.dumps(summary, indent=2) if args.json else "\n".join(lines))
     return 0
 
 
@@ -113,8 +110,7 @@ def _add_data_commands(commands) -> None:
     summary.add_argument("--seq-len", type=int, default=5, metavar="N", help="frames per sample window (default 5)")
     summary.add_argument("--stride", type=int, default=None, metavar="S",
                          help="kept frames between window starts (default: seq-len, no overlap)")
-    summary.add_argument("--skip-bad-boxes", action="store_true",
-                         help="skip and count malformed boxes instead of failing")
+    summary.add_argument("--skip-bad-boxes", action="store_true", help="skip and count bad boxes instead of failing")
     summary.add_argument("--json", action="store_true", help="print one JSON object")
     summary.set_defaults(func=_cmd_data_summary)
     build = data_commands.add_parser(
@@ -126,12 +122,14 @@ def _add_data_commands(commands) -> None:
 def _cmd_data_build(args: argparse.Namespace) -> int:
     """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills; else mini-ROAD."""
     from sglib.data.dataset import load_sequences
+    from sglib.learn.depth_engine import require_rids
     from sglib.synth import ensure_dataset
 
     if not args.road_root:
         print(ensure_dataset(args.profile, args.seed))
         return 0
     config = _config_from_args(args, seed=0)
+    require_rids(config)  # frames only as videos/: `sglib depth` first
     _store(config)  # announces a flat-ground depth
     dataset = load_sequences(config)
     print(f"{dataset.ann.root}: {len(dataset)} windows of {dataset.store.num_frames} frame graphs (dataset {dataset.key})")
@@ -146,9 +144,8 @@ def _cmd_depth(args: argparse.Namespace) -> int:
 
     config = _config_from_args(args)
     _store(config)  # announces a flat-ground depth
-    rank_zero_only(print)(fill_cache(config, device=args.device, devices=args.devices, strategy=args.strategy,
-                                     num_nodes=args.num_nodes, batch_size=args.batch_size, precision=args.precision,
-                                     workers=args.workers, progress_every=args.progress_every))
+    options = ("device", "devices", "strategy", "num_nodes", "batch_size", "precision", "workers", "progress_every")
+    rank_zero_only(print)(fill_cache(config, **{name: getattr(args, name) for name in options}))
     return 0
 
 

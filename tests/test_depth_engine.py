@@ -1,7 +1,7 @@
 """``sglib depth`` (sglib.learn.depth_engine): a tiny random DPT through Lightning's predict loop
 on road_mini with generated frames; the RIDs of DptDepth.frame_rids, resumable shards, content
-provenance, and ``sglib data build`` reading what it wrote (two processes equal to one:
-tests/test_ddp.py, in its launch of two ranks)."""
+provenance, frames from ROAD's videos, one-line errors for missing or broken frames, and ``sglib data
+build`` reading what it wrote (two processes equal to one: tests/test_ddp.py, in its launch of two ranks)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,12 @@ import pytest
 
 from sglib import cli
 from sglib.core.config import profile_config
-from sglib.data import depth, rids
+from sglib.core.errors import InputError
+from sglib.data import depth, rids, video
 from sglib.data.dataset import load_annotations
 from sglib.data.depth import DptDepth
 from sglib.data.windows import make_windows
+from sglib.learn import depth_engine
 from test_depth import offline, save_tiny_dpt, tiny_dpt, write_jpg  # noqa: F401 (fixtures)
 
 HEIGHT, WIDTH = 24, 32  # small frames: the pipeline does not depend on the size
@@ -144,3 +146,109 @@ def test_depth_cuda_without_a_gpu_is_one_line(road, tiny_dpt, offline, capsys):
     assert cli.main(depth_args(root, tiny_dpt, device="cuda")) == 2
     err = capsys.readouterr().err
     assert "no CUDA GPU" in err and len(err.strip().splitlines()) == 1
+
+
+def write_videos(root, ann, frames: int | None = None) -> dict[str, list[np.ndarray]]:
+    """``videos/<video>.mp4`` (mp4v) of random frames, ``numf`` (or ``frames``) each; returns each
+    video's frames as OpenCV decodes them back, in RGB (the codec is lossy)."""
+    import cv2
+
+    decoded = {}
+    for v, name in enumerate(ann.videos):
+        path = video.video_path(root, name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 12.0, (WIDTH, HEIGHT))
+        rng = np.random.default_rng(v)
+        for _ in range(frames or ann.numf[name]):
+            writer.write(rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8))
+        writer.release()
+        capture, decoded[name] = cv2.VideoCapture(str(path)), []
+        while (frame := capture.read())[0]:
+            decoded[name].append(cv2.cvtColor(frame[1], cv2.COLOR_BGR2RGB))
+        capture.release()
+    return decoded
+
+
+@pytest.fixture
+def road_videos(road_copy, tmp_path, monkeypatch):
+    """road_mini as ROAD ships it: videos/<video>.mp4 and no rgb-images/."""
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("SGLIB_DPT_WEIGHTS", raising=False)
+    ann, _ = load_annotations(profile_config("smoke", data={"road_root": str(road_copy)}).data)
+    return road_copy, ann, np.unique(make_windows(ann).rows), write_videos(road_copy, ann)
+
+
+def test_depth_from_videos_gives_the_rids_of_the_decoded_frames(road_videos, tiny_dpt, offline, capsys, monkeypatch):
+    root, ann, rows, decoded = road_videos
+    build = ["data", "build", "--profile", "smoke", "--road-root", str(root), "--dpt-weights", str(tiny_dpt)]
+    assert cli.main(build) == 2  # the build reads rgb-images/ only: `sglib depth` first
+    err = capsys.readouterr().err.strip()
+    assert f"sglib depth --road-root {root} --profile smoke --dpt-weights {tiny_dpt}" in err and "\n" not in err
+
+    assert cli.main(depth_args(root, tiny_dpt, "--workers", "2")) == 0
+    rid, done = cached(ann, tiny_dpt)
+    frames = with_boxes(ann, rows)
+    assert done[frames].all()
+    ptr, reference = ann.frames.box_ptr, DptDepth(tiny_dpt, batch_size=2)
+    for shard in rids.plan_shards(ann, frames):  # the engine's batches, from the same decoded frames passed in
+        for batch in (shard[i : i + 2] for i in range(0, len(shard), 2)):
+            images = [decoded[ann.videos[ann.frames.video[r]]][ann.frames.frame[r] - 1] for r in batch]
+            for r, rid_map in zip(batch, reference.rid_maps(images)):
+                boxes = ann.boxes.box[ptr[r] : ptr[r + 1]]
+                np.testing.assert_array_equal(rid[ptr[r] : ptr[r + 1]], rids.median_in_boxes(rid_map, boxes))
+
+    capsys.readouterr()
+    assert cli.main(depth_args(root, tiny_dpt)) == 0  # nothing to do: says what it reused, in seconds
+    shards = len(rids.plan_shards(ann, frames))
+    assert f"nothing to compute (dpt), {len(frames)} frame(s) in {shards} shard(s) reused, " in capsys.readouterr().out
+    monkeypatch.setattr(DptDepth, "shard_rids", lambda self, ann, shards: pytest.fail("DPT ran again"))
+    assert cli.main(build) == 0
+
+
+def test_read_frames_numbers_them_from_one_and_names_a_short_video(road_videos):
+    root, ann, _, decoded = road_videos
+    name = ann.videos[0]
+    got = list(video.read_frames(video.video_path(root, name), [1, 2, 7]))
+    assert [f for f, _ in got] == [1, 2, 7]
+    for (f, image) in got:
+        np.testing.assert_array_equal(image, decoded[name][f - 1])
+    with pytest.raises(InputError, match=f"{name}.mp4: the video ends after frame {ann.numf[name]}, before frame 99"):
+        list(video.read_frames(video.video_path(root, name), [3, 99]))
+
+
+def test_no_frames_at_all_is_one_line_naming_the_folder(road_copy, tmp_path, tiny_dpt, offline, capsys, monkeypatch):
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    build = ["data", "build", "--profile", "smoke", "--road-root", str(road_copy)]
+    for args in (depth_args(road_copy, tiny_dpt), build):
+        assert cli.main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"{road_copy}: no frames here" in err and "videos/" in err and "\n" not in err
+
+
+def test_a_truncated_jpeg_is_an_error_naming_it_and_nothing_is_cached(road, tiny_dpt, offline, capsys, monkeypatch):
+    root, ann, rows = road
+    monkeypatch.setattr(rids, "SHARD_FRAMES", 1)  # the other frames' shards are written
+    bad = with_boxes(ann, rows)[1]
+    path = ann.image_path(bad)
+    path.write_bytes(path.read_bytes()[:-200])
+    assert cli.main(depth_args(root, tiny_dpt)) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{path}: truncated JPEG" in err and "\n" not in err
+    _, done = cached(ann, tiny_dpt)
+    assert done[with_boxes(ann, rows)[0]] and not done[bad]
+
+
+def test_an_error_in_a_loader_worker_is_one_short_line_naming_the_frame(road, tiny_dpt, offline, capsys, monkeypatch):
+    root, ann, rows = road
+    bad = str(ann.image_path(with_boxes(ann, rows)[2]))
+    read = depth_engine.read_jpeg
+
+    def breaks_on_one(path):
+        if str(path) == bad:
+            raise RuntimeError("bad pixels\nmore detail")
+        return read(path)
+
+    monkeypatch.setattr(depth_engine, "read_jpeg", breaks_on_one)  # forked workers see it
+    assert cli.main(depth_args(root, tiny_dpt, "--workers", "2")) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"sglib: error: {bad}: RuntimeError: bad pixels"

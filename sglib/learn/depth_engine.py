@@ -8,7 +8,9 @@ Data Preprocessing), on one device or several with Lightning's ``Trainer.predict
   interruption computes only the missing shards.
 - **Loaders.** One item of :class:`ShardBatches` is one batch of one shard: its JPEGs decoded
   and DPT's preprocessing done in a DataLoader worker (``workers``), the batches exactly those
-  of :meth:`sglib.data.depth.DptDepth.frame_rids`, so the RIDs are the same.
+  of :meth:`sglib.data.depth.DptDepth.frame_rids`, so the RIDs are the same. Without
+  ``rgb-images/``, :class:`VideoBatches` gives the same batches from ``videos/``, each video
+  decoded once, in order, by one worker. A frame that fails is one error line naming it.
 - **Devices.** Under DDP every process takes whole shards, round-robin (:func:`shards_of`);
   :class:`DepthModule` runs the model on its device, :class:`ShardWriter` (a
   ``BasePredictionWriter``) writes each shard atomically once its last batch is in, and
@@ -17,24 +19,47 @@ Data Preprocessing), on one device or several with Lightning's ``Trainer.predict
 
 from __future__ import annotations
 
+import logging
 import sys
 import time
 import warnings
+from contextlib import contextmanager
+from itertools import islice
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import pytorch_lightning as pl
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, IterableDataset, get_worker_info
 
 from sglib.core.config import Config, TrainerConfig
-from sglib.data import depth, rids
-from sglib.data.depth import load_rgb
+from sglib.core.errors import InputError
+from sglib.data import depth, rids, video
+from sglib.learn.cuda import no_cuda_hint
 from sglib.learn.modules import device_options
 
 
-class ShardBatches(Dataset):
-    """Batches of ``batch_size`` frames of the given shards; item ``i`` is the ``i``-th batch,
-    decoded and preprocessed (``pixel_values``) with its rows, image sizes and boxes."""
+def read_jpeg(path: Path) -> np.ndarray:
+    """The RGB image of the JPEG ``path``, checked before decoding: a missing or truncated
+    file (no end-of-image marker) or one OpenCV cannot decode is an InputError naming it."""
+    import cv2
+
+    try:
+        data = Path(path).read_bytes()
+    except OSError as error:
+        raise InputError(f"{path}: cannot read this frame ({error.strerror})") from None
+    if not data.rstrip(b"\0").endswith(b"\xff\xd9"):
+        raise InputError(f"{path}: truncated JPEG (no end-of-image marker): extract this frame again")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise InputError(f"{path}: not a JPEG OpenCV can decode")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+class _Batches:
+    """Batches of ``batch_size`` frames of the given shards: ``items[i]`` is (shard, rows,
+    last); :meth:`batch` decodes and preprocesses one (``pixel_values``) with its rows, image
+    sizes and boxes."""
 
     def __init__(self, ann, shards: list[tuple[int, np.ndarray]], processor, batch_size: int):
         self.ann = ann
@@ -42,30 +67,72 @@ class ShardBatches(Dataset):
         self.items = [(index, rows[start : start + batch_size], start + batch_size >= len(rows))
                       for index, rows in shards for start in range(0, len(rows), batch_size)]
 
+    def batch(self, i: int, names: list[str], frames: Iterator[np.ndarray]) -> dict:
+        """Item ``i`` from the RGB images ``frames`` of its frames ``names``; a failure is
+        ``{"error": line}`` naming the frame, for :class:`DepthModule` to raise in the main
+        process (a worker's exception would come back as its whole traceback on one line)."""
+        shard, rows, last = self.items[i]
+        ptr = self.ann.frames.box_ptr
+        images = []
+        try:
+            images.extend(frames)
+            pixel_values = self.processor(images=images, return_tensors="pt")["pixel_values"]
+        except InputError as error:
+            return {"error": str(error)}
+        except Exception as error:  # noqa: BLE001 (any failure of a frame, named)
+            name = names[len(images)] if len(images) < len(names) else f"{names[0]} to {names[-1]}"
+            return {"error": f"{name}: {type(error).__name__}: {(str(error).splitlines() or [''])[0]}"}
+        return {"pixel_values": pixel_values, "shard": shard, "last": last, "rows": rows,
+                "shapes": [image.shape[:2] for image in images],
+                "boxes": [self.ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows]}
+
+
+class ShardBatches(_Batches, Dataset):
+    """The batches of frames under ``rgb-images/``, in any order (:func:`read_jpeg`)."""
+
     def __len__(self) -> int:
         return len(self.items)
 
     def __getitem__(self, i: int) -> dict:
-        shard, rows, last = self.items[i]
-        ptr = self.ann.frames.box_ptr
-        images = [load_rgb(self.ann, int(r)) for r in rows]
-        return {"pixel_values": self.processor(images=images, return_tensors="pt")["pixel_values"],
-                "shard": shard, "last": last, "rows": rows, "shapes": [image.shape[:2] for image in images],
-                "boxes": [self.ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows]}
+        paths = [self.ann.image_path(int(r)) for r in self.items[i][1]]
+        return self.batch(i, [str(path) for path in paths], (read_jpeg(path) for path in paths))
+
+
+class VideoBatches(_Batches, IterableDataset):
+    """The batches of frames of ``videos/<video>.mp4``, each video decoded once in order
+    (:func:`sglib.data.video.read_frames`) by one loader worker (videos dealt round-robin)."""
+
+    def __iter__(self) -> Iterator[dict]:
+        worker = get_worker_info()
+        frames = self.ann.frames
+        videos = sorted({int(frames.video[rows[0]]) for _, rows, _ in self.items})
+        for v in videos[worker.id :: worker.num_workers] if worker else videos:
+            mine = [i for i, (_, rows, _) in enumerate(self.items) if frames.video[rows[0]] == v]
+            path = video.video_path(self.ann.root, self.ann.videos[v])
+            decoded = video.read_frames(path, (int(frames.frame[r]) for i in mine for r in self.items[i][1]))
+            for i in mine:
+                rows = self.items[i][1]
+                names = [f"{path} frame {int(frames.frame[r])}" for r in rows]
+                batch = self.batch(i, names, (image for _, image in islice(decoded, len(rows))))
+                yield batch
+                if "error" in batch:
+                    return
 
 
 class ShardData(pl.LightningDataModule):
-    """The predict loader of one process: the shards it was dealt (:func:`shards_of`)."""
+    """The predict loader of one process: the shards it was dealt (:func:`shards_of`), from
+    ``rgb-images/`` or, without it, ``videos/`` (:func:`sglib.data.video.frame_source`)."""
 
     def __init__(self, ann, shards: list[tuple[int, np.ndarray]], processor, batch_size: int, workers: int):
         super().__init__()
         self.ann, self.shards, self.processor, self.batch_size, self.workers = ann, shards, processor, batch_size, workers
+        self.batches = VideoBatches if video.frame_source(ann.root) == video.VIDEOS else ShardBatches
 
     def predict_dataloader(self) -> DataLoader:
         """Workers forked on Linux (they decode on the CPU only; a process started by spawn, as
         ``ddp_spawn`` ranks are, would otherwise spawn its workers, seconds of imports each)."""
         fork = "fork" if self.workers and sys.platform.startswith("linux") else None
-        return DataLoader(ShardBatches(self.ann, self.shards, self.processor, self.batch_size), batch_size=None,
+        return DataLoader(self.batches(self.ann, self.shards, self.processor, self.batch_size), batch_size=None,
                           num_workers=self.workers, prefetch_factor=4 if self.workers else None, multiprocessing_context=fork)
 
 
@@ -82,6 +149,8 @@ class DepthModule(pl.LightningModule):
         self.backend.device = str(self.device)
 
     def predict_step(self, batch: dict, batch_idx: int) -> list[np.ndarray]:
+        if "error" in batch:
+            raise InputError(batch["error"])
         predicted = self.backend.predict(batch["pixel_values"])
         return [rids.median_in_boxes(self.backend.postprocess(p, shape), boxes)
                 for p, shape, boxes in zip(predicted, batch["shapes"], batch["boxes"])]
@@ -128,14 +197,20 @@ class Progress(pl.Callback):
                   file=self.stream, flush=True)
 
 
-def shards_of(ann, rows: np.ndarray, folder: Path, tag: str, rank: int, world: int) -> list[tuple[int, np.ndarray]]:
-    """The shards (index, rows) of the frame ``rows`` with boxes that process ``rank`` of
-    ``world`` computes: those of index ``rank mod world`` that ``folder`` does not hold in full."""
+def plan(ann, rows: np.ndarray, folder: Path, tag: str) -> tuple[list[np.ndarray], list[bool]]:
+    """The shards of the frame ``rows`` with boxes, and whether ``folder`` holds each in full."""
     rows = np.unique(np.asarray(rows, dtype=np.int64))
     ptr = ann.frames.box_ptr
     shards = rids.plan_shards(ann, rows[ptr[rows + 1] > ptr[rows]])
     _, done = rids.read_shards(folder, ann, tag)
-    return [(i, shards[i]) for i in range(rank, len(shards), world) if not done[shards[i]].all()]
+    return shards, [bool(done[shard].all()) for shard in shards]
+
+
+def shards_of(ann, rows: np.ndarray, folder: Path, tag: str, rank: int, world: int) -> list[tuple[int, np.ndarray]]:
+    """The shards (index, rows) of the frame ``rows`` with boxes that process ``rank`` of
+    ``world`` computes: those of index ``rank mod world`` that ``folder`` does not hold in full."""
+    shards, full = plan(ann, rows, folder, tag)
+    return [(i, shards[i]) for i in range(rank, len(shards), world) if not full[i]]
 
 
 class _Plan(pl.Callback):
@@ -158,14 +233,73 @@ def predict_rids(ann, rows: np.ndarray, backend, folder: Path, trainer: TrainerC
     tag = rids.backend_tag(backend)
     data = ShardData(ann, [], backend.processor, backend.batch_size, workers)
     writer = ShardWriter(folder, ann, {}, tag)
-    runner = pl.Trainer(**{**device_options(trainer), "precision": "32-true"}, logger=False, enable_progress_bar=False,
-                        enable_model_summary=False, enable_checkpointing=False, use_distributed_sampler=False,
-                        callbacks=[_Plan(data, writer, rows, folder, tag), writer, Progress(progress_every)])
-    with warnings.catch_warnings():  # batches carry their rows: the writer needs no sampler indices
-        warnings.filterwarnings("ignore", message=".*Couldn't infer the batch indices.*")
+    with warnings.catch_warnings(), _quiet("pytorch_lightning"):  # its device lines and tip
+        warnings.filterwarnings("ignore", message=".*Couldn't infer the batch indices.*")  # batches carry their rows
         warnings.filterwarnings("ignore", message=".*Total length of `DataLoader` across ranks is zero.*")
+        warnings.filterwarnings("ignore", message=".*LeafSpec.*")  # Lightning's own use of torch's pytree
+        runner = pl.Trainer(**{**device_options(trainer), "precision": "32-true"}, logger=False,
+                            enable_progress_bar=False, enable_model_summary=False, enable_checkpointing=False,
+                            use_distributed_sampler=False,
+                            callbacks=[_Plan(data, writer, rows, folder, tag), writer, Progress(progress_every)])
         runner.predict(DepthModule(backend), datamodule=data, return_predictions=False)
-    return {"frames": int(sum(len(s) for _, s in data.shards)), "shards": len(writer.written), "seconds": time.perf_counter() - started}
+    frames = int(sum(len(shard) for _, shard in data.shards))
+    return {"frames": frames, "shards": len(writer.written), "seconds": time.perf_counter() - started}
+
+
+@contextmanager
+def _quiet(name: str, level: int = logging.WARNING):
+    """The logger ``name`` at ``level`` or above only, for the block."""
+    logger = logging.getLogger(name)
+    before = logger.level
+    logger.setLevel(max(level, before))
+    try:
+        yield
+    finally:
+        logger.setLevel(before)
+
+
+def window_frames(config: Config, **options) -> tuple:
+    """The annotations of ``config``'s dataset, its window frame rows, its depth backend (built
+    with ``options``) and that backend's RID cache folder. A real ROAD folder (not mini-ROAD)
+    without frames is an InputError naming it (:func:`sglib.data.video.frame_source`)."""
+    from sglib.data.dataset import load_annotations
+    from sglib.data.windows import make_windows
+
+    d = config.data
+    ann, _ = load_annotations(d)
+    if not depth.is_mini_road(ann.root):
+        video.frame_source(ann.root)
+    rows = np.unique(make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride).rows)
+    with _quiet("transformers", logging.ERROR):  # its note that DPT's processor is the PIL one
+        from transformers.utils import logging as transformers_logging
+
+        bar = transformers_logging.is_progress_bar_enabled()
+        transformers_logging.disable_progress_bar()  # "Loading weights"
+        try:
+            backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, **options)
+        finally:
+            if bar:
+                transformers_logging.enable_progress_bar()
+    return ann, rows, backend, rids.rid_cache_dir(ann, backend)
+
+
+def require_rids(config: Config) -> None:
+    """Before ``sglib data build`` on a real ROAD folder: one without frames, or with frames
+    only as ``videos/`` (which the build cannot read) and box RIDs the cache lacks, is an
+    InputError naming the folder, and for videos the ``sglib depth`` command to run first."""
+    from sglib.data.dataset import dataset_root
+
+    root = dataset_root(config.data)
+    if depth.is_mini_road(root) or video.frame_source(root) == video.IMAGES:
+        return
+    ann, rows, backend, folder = window_frames(config, device="cpu")
+    if not all(plan(ann, rows, folder, rids.backend_tag(backend))[1]):
+        d = config.data
+        options = "".join(f" {flag} {value}" for flag, value, default in (
+            ("--profile", config.profile, "paper"), ("--depth-backend", d.depth_backend, "auto"),
+            ("--dpt-weights", d.dpt_weights, None)) if value != default)
+        raise InputError(f"{root}: frames only as {video.VIDEOS}/ (data build reads {video.IMAGES}/) and box RIDs not "
+                         f"cached for all of them: run `sglib depth --road-root {root}{options}` first")
 
 
 def fill_cache(config: Config, *, device: str = "auto", devices: int = 1, strategy: str = "auto", num_nodes: int = 1,
@@ -173,21 +307,25 @@ def fill_cache(config: Config, *, device: str = "auto", devices: int = 1, strate
     """``sglib depth``: the box RIDs of every window frame of ``config``'s dataset into its depth
     cache (the one :func:`sglib.data.dataset.load_sequences` reads); DPT through
     :func:`predict_rids` on ``devices`` x ``num_nodes`` processes of ``device``, any other
-    backend in this process (:func:`sglib.data.rids.box_rids`). Returns one line to print."""
-    from sglib.data.dataset import load_annotations
-    from sglib.data.windows import make_windows
+    backend in this process (:func:`sglib.data.rids.box_rids`). Returns one line to print:
+    what was computed and reused, and the seconds."""
+    import torch
 
-    d = config.data
+    started = time.perf_counter()
+    if device == "cuda" and not torch.cuda.is_available():
+        raise InputError(f"device cuda asked for, but torch finds no CUDA GPU on this machine: {no_cuda_hint()}")
     accelerator = "gpu" if depth.torch_device(device) == "cuda" else "cpu"
-    ann, _ = load_annotations(d)
-    rows = np.unique(make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride).rows)
-    backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, precision=precision, device="cpu",
-                                 batch_size=batch_size)  # Lightning moves DPT to each process's device
-    folder = rids.rid_cache_dir(ann, backend)
+    options = {"precision": precision, "device": "cpu", "batch_size": batch_size}  # Lightning moves DPT to each device
+    ann, rows, backend, folder = window_frames(config, **options)
+    shards, full = plan(ann, rows, folder, rids.backend_tag(backend))
+    reused = f"{sum(len(s) for s, f in zip(shards, full) if f)} frame(s) in {sum(full)} shard(s) reused"
+    if all(full):
+        return f"{folder}: nothing to compute ({backend.name}), {reused}, {time.perf_counter() - started:.1f} s"
     if backend.name != "dpt":
         rids.box_rids(ann, rows, backend, folder)
-        return f"{folder}: box RIDs of {len(rows)} window frames ({backend.name})"
-    trainer = TrainerConfig(accelerator=accelerator, devices=devices, strategy=strategy, num_nodes=num_nodes)
-    done = predict_rids(ann, rows, backend, folder, trainer, workers=workers, progress_every=progress_every)
-    return (f"{folder}: {done['frames']} frame(s) in {done['shards']} shard(s) computed by this process "
-            f"in {done['seconds']:.1f} s")
+        computed = f"{sum(len(s) for s, f in zip(shards, full) if not f)} frame(s) computed ({backend.name})"
+    else:
+        trainer = TrainerConfig(accelerator=accelerator, devices=devices, strategy=strategy, num_nodes=num_nodes)
+        done = predict_rids(ann, rows, backend, folder, trainer, workers=workers, progress_every=progress_every)
+        computed = f"{done['frames']} frame(s) in {done['shards']} shard(s) computed by this process"
+    return f"{folder}: {computed}, {reused}, {time.perf_counter() - started:.1f} s"
