@@ -39,7 +39,7 @@ from sglib.data.dataset import load_sequences
 from sglib.data import rids as rid_cache
 from sglib.data.depth import DptDepth
 from sglib.learn.depth_engine import predict_rids
-from sglib.learn.distributed import pretrain_config
+from sglib.learn.distributed import check_rank_batches, pretrain_config
 from sglib.core.errors import InputError
 from sglib.learn.losses import info_nce
 from sglib.data.road import load_annotations
@@ -149,13 +149,33 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
                               "--strategy", "ddp", "--accelerator", "cpu", "--batch-size", "8", "--force"])
     seen = {}
     monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")
+    monkeypatch.setattr("sglib.learn.distributed.check_rank_batches", lambda config, data: seen.update(checked=data))
     monkeypatch.setattr(experiments, "pretrain", lambda store, config, dataset, force: seen.update(store=store, config=config, force=force) or "pretrain")
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     assert args.func(args) == 0
     config = seen["config"]
+    assert seen["checked"] == "dataset"
     assert seen["force"] and config.data.road_root == str(tmp_path) and config.pretrain.batch_size == 4
     assert (config.trainer.accelerator, config.trainer.devices, config.trainer.strategy) == ("cpu", 2, "ddp")
     assert capsys.readouterr().out.strip() == str(tmp_path / "results" / "pretrain")
+
+
+def test_fewer_sequences_per_process_than_a_batch_stop_before_training(workspace):
+    """drop_last with more than a batch in the split: a share under the per-process batch would give 0 batches."""
+    from sglib.data.dataset import split_indices
+
+    config, dataset = workspace
+    train = len(split_indices(config, dataset)[0])
+    share = -(-train // 2)
+    on_two = {"accelerator": "cpu", "devices": 2, "strategy": "ddp"}
+    for batch, fits in ((share, True), (share + 1, False), (train, True)):  # a batch of the whole split is not dropped
+        check = config.override(trainer=on_two, pretrain={"batch_size": batch})
+        if fits:
+            check_rank_batches(check, dataset)
+        else:
+            with pytest.raises(InputError, match=f"{train} training sequences give each of 2 processes {share}, fewer"):
+                check_rank_batches(check, dataset)
+    check_rank_batches(config.override(pretrain={"batch_size": share + 1}), dataset)  # one process draws them all
 
 
 def _reference_step(module, dataset, seed: int, step: int, rank_indices: list[list[int]]):

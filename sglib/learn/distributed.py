@@ -10,6 +10,8 @@ DDP's averaged gradient is the one-device gradient of that batch.
 
 - :func:`pretrain_config`: a profile's config with trainer options and the per-process batch
   (:func:`per_process_batch`).
+- :func:`check_rank_batches`: a training split too small for every process to draw a batch
+  is an error before training starts.
 - :func:`record_steps`: a few pretraining steps under any strategy, recording each rank's
   initial and final parameters, its batches, losses and synchronised gradients.
 """
@@ -59,6 +61,22 @@ def per_process_batch(config: Config, batch_size: int | None = None) -> Config:
     if total % processes:
         raise InputError(f"global batch {total} does not split evenly over {processes} processes; pass a batch size divisible by {processes}")
     return config.override(pretrain={"batch_size": total // processes})
+
+
+def check_rank_batches(config: Config, dataset) -> None:
+    """Before a pretraining under ``config.trainer``: each of its processes draws an equal share
+    of the training split (Lightning's DistributedSampler) and drops its last incomplete batch
+    where the split holds more than one batch (:func:`sglib.data.datamodule.train_loader`), so
+    a share smaller than the per-process batch would train on nothing: an InputError."""
+    from sglib.data.dataset import split_indices
+
+    processes, batch = world_size(config.trainer), config.pretrain.batch_size
+    train = len(split_indices(config, dataset)[0])
+    share = -(-train // processes)
+    if train > batch and share < batch:
+        raise InputError(f"{train} training sequences give each of {processes} processes {share}, fewer than its "
+                         f"batch of {batch}: every process would train on nothing; pass a global batch of at most "
+                         f"{share * processes} (--batch-size) or use fewer processes")
 
 
 class StepRecorder(pl.Callback):
