@@ -171,3 +171,29 @@ def test_class_counts_with_the_rid_table_is_readable():
     assert all(cell in texts for row in RID_TABLE for cell in row)
     _assert_readable(fig)
     plt.close(fig)
+
+
+@pytest.mark.parametrize("layout", ["tight", "constrained"])
+@pytest.mark.parametrize("title", [None, "Spatial fidelity"])
+def test_the_depth_note_overlaps_no_subplot_title(tmp_path, layout, title):
+    """The note comes after the figure's layout; the title it is added to keeps clear of every subplot and its title."""
+    note = "depth: flat-ground estimate, not DPT"
+    constrained = layout if layout == "constrained" else None
+    fig, axes = plt.subplots(1, 2, figsize=(figures.SINGLE_COLUMN, 2.0), layout=constrained)
+    try:
+        for ax in axes:
+            ax.set_title("AV-Mov recall\nby proximity class")
+        if title:
+            fig.suptitle(title)
+        if layout == "tight":
+            fig.tight_layout()
+        figures.save_as(fig, tmp_path / "f.png", note)
+        assert fig._suptitle.get_text() == (f"{title}\n{note}" if title else note)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        box = fig._suptitle.get_window_extent(renderer)
+        for ax in axes:
+            assert not box.overlaps(ax.title.get_window_extent(renderer))
+            assert not box.overlaps(ax.get_window_extent(renderer))
+    finally:
+        plt.close(fig)

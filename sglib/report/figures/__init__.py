@@ -43,10 +43,16 @@ FORMATS = ("png", "pdf", "svg")
 
 def note_in_title(fig, note: str | None) -> None:
     """Add ``note`` (a run's :attr:`~sglib.runs.store.results.ResultsStore.depth_note`) to the
-    figure's title, once; None changes nothing."""
+    figure's title, once, the title moved above everything else the figure draws (its layout
+    was done without the note); None changes nothing."""
     title = fig._suptitle.get_text() if fig._suptitle is not None else ""
     if note and note not in title:
-        fig.suptitle(f"{title}\n{note}" if title else note, color="#b00000")
+        if fig._suptitle is not None:
+            fig._suptitle.set_in_layout(False)  # replaced below
+        fig.draw_without_rendering()
+        top = (fig.get_tightbbox().y1 + 2 / 72) / fig.get_figheight()  # 2 pt above the rest, in figure fraction
+        fig.suptitle(f"{title}\n{note}" if title else note, y=top, verticalalignment="bottom", color="#b00000")
+        fig._suptitle.set_in_layout(True)
 
 
 def save_as(fig, path: str | Path, note: str | None = None) -> Path:
