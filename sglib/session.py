@@ -15,6 +15,7 @@ from pathlib import Path
 
 from sglib.core.config import Config, profile_config
 from sglib.core.errors import InputError
+from sglib.learn.cuda import no_cuda_hint
 from sglib.runs.store.results import FLAT_GROUND_NOTE, ResultsStore
 
 ACCELERATORS = ("cpu", "gpu", "auto")
@@ -47,8 +48,9 @@ def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str 
 
         found = torch.cuda.device_count() if torch.cuda.is_available() else 0
         if found < devices:
-            raise InputError(f"accelerator gpu with {devices} device(s) asked for, but torch {torch.__version__} finds "
-                             f"{found} CUDA GPU(s) on this machine; use accelerator cpu")
+            advice = no_cuda_hint() if not found else "use fewer devices or accelerator cpu"
+            raise InputError(f"accelerator gpu with {devices} device(s) asked for, but torch finds {found} CUDA GPU(s) "
+                             f"on this machine: {advice}")
     if accelerator == "cpu" and precision == "16-mixed":
         raise InputError("precision 16-mixed needs a GPU; on the CPU use 32 or bf16-mixed")
     return {"accelerator": accelerator, "devices": devices, "precision": str(precision)}

@@ -146,6 +146,7 @@ def test_depth_cuda_without_a_gpu_is_one_line(road, tiny_dpt, offline, capsys):
     assert cli.main(depth_args(root, tiny_dpt, device="cuda")) == 2
     err = capsys.readouterr().err
     assert "no CUDA GPU" in err and len(err.strip().splitlines()) == 1
+    assert "torch.version.cuda" in err and "CUDA wheel of torch 2.13.0 from the PyTorch index" in err  # what to do
 
 
 def write_videos(root, ann, frames: int | None = None) -> dict[str, list[np.ndarray]]:

@@ -68,6 +68,7 @@ def test_a_gpu_where_none_exists_is_one_line(monkeypatch):
     with pytest.raises(InputError, match="finds 0 CUDA GPU") as error:
         session.trainer_settings("gpu", 1)
     assert "\n" not in str(error.value)
+    assert "torch.version.cuda" in str(error.value) and "CUDA wheel of torch 2.13.0" in str(error.value)  # what to do
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
     assert session.trainer_settings("gpu", 2, "16-mixed") == {"accelerator": "gpu", "devices": 2, "precision": "16-mixed"}
