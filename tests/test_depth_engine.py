@@ -253,3 +253,12 @@ def test_an_error_in_a_loader_worker_is_one_short_line_naming_the_frame(road, ti
     assert cli.main(depth_args(root, tiny_dpt, "--workers", "2")) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"sglib: error: {bad}: RuntimeError: bad pixels"
+
+
+def test_a_successful_depth_run_prints_only_its_progress_and_summary(road, tiny_dpt, offline, capfd):
+    root, _, _ = road
+    capfd.readouterr()
+    assert cli.main(depth_args(root, tiny_dpt)) == 0
+    out, err = capfd.readouterr()
+    assert [line.split(":")[0] for line in err.strip().splitlines()] == ["sglib depth"]  # no tips, bars or warnings
+    assert len(out.strip().splitlines()) == 1 and "computed by this process" in out
