@@ -341,7 +341,7 @@ def _print_costs(store, config, as_json: bool, studies: list[str] | None, worker
 
 def _add_status_command(commands) -> None:
     parser = commands.add_parser("status", help="list run folders as fresh, stale or missing, without training",
-                                 parents=[_shared_options("profile")])
+                                 parents=[_shared_options("profile", "road-root", "depth")])
     parser.add_argument("--results", metavar="DIR", help="results folder (default: the profile's)")
     parser.add_argument("--costs", action="store_true",
                         help="instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)")

@@ -22,7 +22,7 @@ SHARED = {
     ("train", "pretrain"): ({"--profile", "--road-root", *DEPTH, *TRAINER, *DDP}, []),
     ("sweep",): ({"--profile", "--road-root", "--seed", *DEPTH, *TRAINER}, []),
     ("retrieve",): ({"--profile", "--road-root"}, ["--query", "0"]),
-    ("status",): ({"--profile"}, []),
+    ("status",): ({"--profile", "--road-root", *DEPTH}, []),
     ("verify",): ({"--profile", "--road-root", *DEPTH, *TRAINER}, []),
 }
 GIVEN = {"--profile": ("profile", "smoke"), "--road-root": ("road_root", "/data/road"), "--seed": ("seed", "3"),
@@ -114,3 +114,12 @@ def test_save_to_a_path_checks_the_format(tmp_path, monkeypatch):
         assert not (tmp_path / "a.gif").exists()
     finally:
         plt.close(fig)
+
+
+def test_status_of_a_road_root_reads_its_own_results(road_copy, tmp_path, monkeypatch, capsys):
+    import json
+
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("SGLIB_RESULTS", raising=False)
+    assert cli.main(["status", "--profile", "smoke", "--road-root", str(road_copy), "--depth-backend", "ground", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"].endswith("build/road-smoke/results")
