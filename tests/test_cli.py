@@ -121,5 +121,6 @@ def test_status_of_a_road_root_reads_its_own_results(road_copy, tmp_path, monkey
 
     monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
     monkeypatch.delenv("SGLIB_RESULTS", raising=False)
-    assert cli.main(["status", "--profile", "smoke", "--road-root", str(road_copy), "--depth-backend", "ground", "--json"]) == 0
+    args = ["status", "--profile", "smoke", "--road-root", str(road_copy), "--depth-backend", "ground", "--json"]
+    assert cli.main(args) == 0
     assert json.loads(capsys.readouterr().out)["results"].endswith("build/road-smoke/results")
