@@ -20,6 +20,7 @@ from pathlib import Path
 from sglib import __version__
 from sglib.core.config import PROFILE_NAMES
 from sglib.core.errors import InputError
+from sglib.options import count, index
 
 
 def _shared_options(*names: str, profile_default: str | None = "paper", road_root_required: bool = False,
@@ -38,7 +39,7 @@ def _shared_options(*names: str, profile_default: str | None = "paper", road_roo
             "ROAD root folder (holding road_trainval_v1.0.json) or the JSON file itself" if road_root_required
             else "the real ROAD dataset in DIR (its root folder) instead of mini-ROAD"))
     if "seed" in names:
-        parser.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default 0)")
+        parser.add_argument("--seed", type=index, default=0, help=f"{seed_help} (default 0)")
     if "depth" in names:
         parser.add_argument("--depth-backend", choices=DEPTH_BACKENDS, default="auto", help=(
             "depth source: auto (mini-ROAD: estimated; else files where <root>/depth holds maps, dpt with weights, "
@@ -47,11 +48,11 @@ def _shared_options(*names: str, profile_default: str | None = "paper", road_roo
     if "trainer" in names:
         parser.add_argument("--accelerator", choices=ACCELERATORS, default="cpu", help="training device kind (default cpu)")
     if "trainer" in names or "devices" in names:
-        parser.add_argument("--devices", type=int, default=1, metavar="N", help="devices (processes) per node (default 1)")
+        parser.add_argument("--devices", type=count, default=1, metavar="N", help="devices (processes) per node (default 1)")
         parser.add_argument("--precision", choices=PRECISIONS, default="32", help="Lightning's precision names (default 32)")
     if "ddp" in names:
         parser.add_argument("--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto", help="Lightning strategy (default auto)")
-        parser.add_argument("--num-nodes", type=int, default=1, metavar="N", help="nodes (default 1)")
+        parser.add_argument("--num-nodes", type=count, default=1, metavar="N", help="nodes (default 1)")
     return parser
 
 
@@ -106,9 +107,9 @@ def _add_data_commands(commands) -> None:
     summary = data_commands.add_parser(
         "summary", help="frames, boxes, samples and label counts of a ROAD annotation file",
         parents=[_shared_options("road-root", road_root_required=True)])
-    summary.add_argument("--downsample", type=int, default=5, metavar="D", help="keep every d-th frame (default 5)")
-    summary.add_argument("--seq-len", type=int, default=5, metavar="N", help="frames per sample window (default 5)")
-    summary.add_argument("--stride", type=int, default=None, metavar="S",
+    summary.add_argument("--downsample", type=count, default=5, metavar="D", help="keep every d-th frame (default 5)")
+    summary.add_argument("--seq-len", type=count, default=5, metavar="N", help="frames per sample window (default 5)")
+    summary.add_argument("--stride", type=count, default=None, metavar="S",
                          help="kept frames between window starts (default: seq-len, no overlap)")
     summary.add_argument("--skip-bad-boxes", action="store_true", help="skip and count bad boxes instead of failing")
     summary.add_argument("--json", action="store_true", help="print one JSON object")
@@ -154,8 +155,8 @@ def _add_depth_command(commands) -> None:
         "depth", help="box RIDs of every window frame (DPT on one or several devices) into the depth cache, resumable",
         parents=[_shared_options("profile", "road-root", "depth", "devices", "ddp")])
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where DPT runs (auto: CUDA where present)")
-    parser.add_argument("--batch-size", type=int, default=8, metavar="B", help="frames per DPT forward (default 8)")
-    parser.add_argument("--workers", type=int, default=2, metavar="N", help="DataLoader workers decoding and preprocessing frames (default 2)")
+    parser.add_argument("--batch-size", type=count, default=8, metavar="B", help="frames per DPT forward (default 8)")
+    parser.add_argument("--workers", type=count, default=2, metavar="N", help="DataLoader workers decoding and preprocessing frames (default 2)")
     parser.add_argument("--progress-every", type=float, default=10.0, metavar="S", help="seconds between progress lines (default 10)")
     parser.set_defaults(func=_cmd_depth)
 
@@ -195,7 +196,7 @@ def _add_reproduce_command(commands) -> None:
     parser.add_argument("--force", action="store_true", help="retrain even when cached results exist")
     parser.add_argument("-p", "--parameter", action="append", default=[], metavar="NAME=VALUE",
                         help="extra notebook parameter (JSON value); unknown names are rejected")
-    parser.add_argument("--cell-timeout", type=int, default=3600, metavar="SECONDS", help="per-cell execution timeout")
+    parser.add_argument("--cell-timeout", type=count, default=3600, metavar="SECONDS", help="per-cell execution timeout")
     parser.set_defaults(func=_cmd_reproduce)
 
 
@@ -223,7 +224,7 @@ def _add_train_command(commands) -> None:
     pretrain = train_commands.add_parser(
         "pretrain", help="contrastive pretraining; several devices / nodes with DDP (docs/distributed.md)",
         parents=[_shared_options("profile", "road-root", "depth", "trainer", "ddp")])
-    pretrain.add_argument("--batch-size", type=int, metavar="B",
+    pretrain.add_argument("--batch-size", type=count, metavar="B",
                           help="global batch, split evenly over devices x nodes (default: the profile's, 256 in paper)")
     pretrain.add_argument("--force", action="store_true", help="retrain even when a cached run exists")
     pretrain.set_defaults(func=_cmd_train_pretrain)
@@ -255,12 +256,12 @@ def _add_sweep_command(commands) -> None:
     parser = commands.add_parser("sweep", help="Optuna sweep of the pretraining hyperparameters (paper, Hyperparameter Tuning)",
                                  parents=[_shared_options("profile", "road-root", "seed", "depth", "trainer",
                                                           seed_help="training seed of every trial")])
-    parser.add_argument("--trials", type=int, default=trials, metavar="N", help=f"trials to add to the study (default {trials}, as the paper)")
+    parser.add_argument("--trials", type=count, default=trials, metavar="N", help=f"trials to add to the study (default {trials}, as the paper)")
     parser.add_argument("--storage", metavar="URL",
                         help="Optuna database URL shared by workers (default: sqlite under <results>/sweeps/)")
     parser.add_argument("--study-name", metavar="NAME", help="study name (default pretrain-<profile>)")
     parser.add_argument("--timeout", type=float, metavar="S", help="stop starting trials after S seconds")
-    parser.add_argument("--sampler-seed", type=int, default=0, metavar="S",
+    parser.add_argument("--sampler-seed", type=index, default=0, metavar="S",
                         help="TPE sampler seed; give each concurrent worker its own (default 0)")
     parser.set_defaults(func=_cmd_sweep)
 
@@ -297,8 +298,8 @@ def _add_retrieve_command(commands) -> None:
                                  parents=[_shared_options("profile", "road-root", profile_default=None)])
     parser.add_argument("--run", default="pf", metavar="RUN",
                         help="pf, url, baseline_aug, baseline_no_aug, pretrain, or a run folder name (default pf)")
-    parser.add_argument("--query", type=int, required=True, metavar="N", help="position in the run's validation split")
-    parser.add_argument("--k", type=int, default=5, metavar="K", help="neighbours to list (default 5)")
+    parser.add_argument("--query", type=index, required=True, metavar="N", help="position in the run's validation split")
+    parser.add_argument("--k", type=count, default=5, metavar="K", help="neighbours to list (default 5)")
     parser.add_argument("--figure", metavar="PATH", help="also draw the query's and the neighbours' last frames to PATH")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_cmd_retrieve)
@@ -313,8 +314,6 @@ def _cmd_status(args: argparse.Namespace) -> int:
     store = _store(config, args.results)
     if not args.costs and (args.only or args.workers is not None):
         raise InputError("sglib status: --only and --workers go with --costs")
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"sglib status: --workers must be at least 1, got {args.workers}")
     if args.costs:
         from sglib import reproduce
 
@@ -346,7 +345,7 @@ def _add_status_command(commands) -> None:
     parser.add_argument("--costs", action="store_true",
                         help="instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)")
     parser.add_argument("--only", nargs="+", metavar="NN", help="with --costs: the runs of these notebooks only (name or number, e.g. 05_pf_url_baselines or 05)")
-    parser.add_argument("--workers", type=int, metavar="N", help="with --costs: workers of the pool (default: SGLIB_WORKERS, else the cores)")
+    parser.add_argument("--workers", type=count, metavar="N", help="with --costs: workers of the pool (default: SGLIB_WORKERS, else the cores)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=_cmd_status)
 

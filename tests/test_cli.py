@@ -124,3 +124,15 @@ def test_status_of_a_road_root_reads_its_own_results(road_copy, tmp_path, monkey
     args = ["status", "--profile", "smoke", "--road-root", str(road_copy), "--depth-backend", "ground", "--json"]
     assert cli.main(args) == 0
     assert json.loads(capsys.readouterr().out)["results"].endswith("build/road-smoke/results")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "pretrain", "--profile", "smoke", "--batch-size", "-5"], "argument --batch-size: must be a positive integer, got -5"),
+    (["train", "pretrain", "--profile", "smoke", "--batch-size", "0"], "argument --batch-size: must be a positive integer, got 0"),
+    (["depth", "--workers", "two"], "argument --workers: must be a positive integer, got 'two'"),
+    (["retrieve", "--query", "-1"], "argument --query: must be a non-negative integer, got -1"),
+])
+def test_a_bad_count_is_one_usage_line_naming_the_option(argv, message, capsys):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

@@ -68,4 +68,4 @@ def test_least_training_time_is_the_larger_of_the_shared_out_work_and_the_longes
     assert cli.main(["status", "--results", str(results), "--only", "05"]) == 2
     assert "--only and --workers go with --costs" in capsys.readouterr().err
     assert cli.main(["status", "--costs", "--results", str(results), "--workers", "0"]) == 2
-    assert "--workers must be at least 1, got 0" in capsys.readouterr().err
+    assert "argument --workers: must be a positive integer, got 0" in capsys.readouterr().err
