@@ -58,14 +58,19 @@ def bench_pretraining(profile: str, rounds: int, threads: int, batch_size: int =
     config, ds = _dataset(profile)
     torch.manual_seed(0)
     torch.set_num_threads(threads)
-    module = ContrastivePretraining(ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain))
+    module = ContrastivePretraining(
+        ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain)
+    )
     optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)
     batch = ds.collate(list(range(min(batch_size, len(ds)))))
     generator = torch.Generator().manual_seed(0)
     p = config.pretrain
 
     def views():
-        return [augment(batch, node_drop=p.node_drop, proximity_shift=p.proximity_shift, generator=generator) for _ in range(2)]
+        return [
+            augment(batch, node_drop=p.node_drop, proximity_shift=p.proximity_shift, generator=generator)
+            for _ in range(2)
+        ]
 
     def batched_step():
         optimiser.zero_grad()
@@ -75,7 +80,9 @@ def bench_pretraining(profile: str, rounds: int, threads: int, batch_size: int =
 
     def sequential_step():
         optimiser.zero_grad()
-        z1, z2 = (module.projection(torch.cat([module.encoder(s).context for s in split_sequences(v)])) for v in views())
+        z1, z2 = (
+            module.projection(torch.cat([module.encoder(s).context for s in split_sequences(v)])) for v in views()
+        )
         info_nce(z1, z2, p.tau).backward()
         optimiser.step()
 
@@ -156,7 +163,9 @@ def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200)
 
     config, ds = _dataset(profile)
     torch.set_num_threads(threads)
-    module = ActionPrediction(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), "pf", 0.02, 1e-5).eval()
+    module = ActionPrediction(
+        ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), "pf", 0.02, 1e-5
+    ).eval()
     latencies = []
     with torch.inference_mode():
         for _ in range(rounds):
@@ -167,7 +176,11 @@ def bench_explain(profile: str, rounds: int, threads: int, sequences: int = 200)
                 explanation = (out.node_scores.numpy(), out.temporal_weights.numpy(), logits.softmax(1).numpy())
                 latencies.append(time.perf_counter() - started)
     assert explanation[1].shape == (1, ds.windows.rows.shape[1])
-    return {"median_ms": 1e3 * statistics.median(latencies), "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))], "torch_threads": threads}
+    return {
+        "median_ms": 1e3 * statistics.median(latencies),
+        "p95_ms": 1e3 * sorted(latencies)[int(0.95 * len(latencies))],
+        "torch_threads": threads,
+    }
 
 
 def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, epochs: int = 20) -> dict:
@@ -187,14 +200,26 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, 
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as folder:
             started = time.perf_counter()
-            run_jobs(ResultsStore.for_config(config, Path(folder) / "results", Path(folder) / "figures"), jobs, workers=workers)
+            run_jobs(
+                ResultsStore.for_config(config, Path(folder) / "results", Path(folder) / "figures"),
+                jobs,
+                workers=workers,
+            )
             seconds[workers] = time.perf_counter() - started
     get_reusable_executor().shutdown(wait=True)  # idle workers would keep this process alive
-    return {"runs": runs, "epochs": epochs, "serial_s": seconds[1], "two_workers_s": seconds[2],
-            "speedup": seconds[1] / seconds[2], "torch_threads": threads}
+    return {
+        "runs": runs,
+        "epochs": epochs,
+        "serial_s": seconds[1],
+        "two_workers_s": seconds[2],
+        "speedup": seconds[1] / seconds[2],
+        "torch_threads": threads,
+    }
 
 
-def bench_depth(profile: str, rounds: int, threads: int, frames: int = 32, batch_size: int = 8, workers: int = 2) -> dict:
+def bench_depth(
+    profile: str, rounds: int, threads: int, frames: int = 32, batch_size: int = 8, workers: int = 2
+) -> dict:
     """``sglib depth``'s engine (:func:`sglib.learn.depth_engine.predict_rids`, one CPU process,
     ``workers`` loader workers) on ``frames`` window frames with boxes of the profile's
     annotations, written as random 1280x960 JPEGs (ROAD's size), through a small randomly
@@ -228,14 +253,27 @@ def bench_depth(profile: str, rounds: int, threads: int, frames: int = 32, batch
         for r in rows:
             ann.image_path(r).parent.mkdir(parents=True, exist_ok=True)
             cv2.imwrite(str(ann.image_path(r)), rng.integers(0, 256, (960, 1280, 3), dtype=np.uint8))
-        config = DPTConfig(hidden_size=256, num_hidden_layers=4, num_attention_heads=4, intermediate_size=1024, image_size=384,
-                           patch_size=16, backbone_out_indices=[0, 1, 2, 3], neck_hidden_sizes=[32, 64, 128, 256], fusion_hidden_size=64)
+        config = DPTConfig(
+            hidden_size=256,
+            num_hidden_layers=4,
+            num_attention_heads=4,
+            intermediate_size=1024,
+            image_size=384,
+            patch_size=16,
+            backbone_out_indices=[0, 1, 2, 3],
+            neck_hidden_sizes=[32, 64, 128, 256],
+            fusion_hidden_size=64,
+        )
         torch.manual_seed(0)
         DPTForDepthEstimation(config).save_pretrained(tmp / "dpt")
         DPTImageProcessor(size={"height": 384, "width": 384}).save_pretrained(tmp / "dpt")
         backend = DptDepth(tmp / "dpt", batch_size=batch_size)
-        batches = [backend.preprocess([cv2.cvtColor(cv2.imread(str(ann.image_path(r))), cv2.COLOR_BGR2RGB) for r in rows[i : i + batch_size]])
-                   for i in range(0, len(rows), batch_size)]
+        batches = [
+            backend.preprocess(
+                [cv2.cvtColor(cv2.imread(str(ann.image_path(r))), cv2.COLOR_BGR2RGB) for r in rows[i : i + batch_size]]
+            )
+            for i in range(0, len(rows), batch_size)
+        ]
         backend.predict(batches[0])  # warm-up
         started = time.perf_counter()
         done = predict_rids(ann, rows, backend, tmp / "rids", TrainerConfig(), workers=workers, progress_every=1e9)
@@ -245,15 +283,29 @@ def bench_depth(profile: str, rounds: int, threads: int, frames: int = 32, batch
             backend.predict(pixel_values)
         forward_s = time.perf_counter() - started
     assert done["frames"] == len(rows)
-    return {"profile": profile, "frames": int(len(rows)), "frame_size": "1280x960", "batch_size": batch_size, "loader_workers": workers,
-            "dpt_parameters_m": sum(p.numel() for p in backend.model.parameters()) / 1e6, "engine_s": engine_s,
-            "forward_only_s": forward_s, "engine_frames_per_s": len(rows) / engine_s,
-            "forward_only_frames_per_s": len(rows) / forward_s, "engine_over_forward": forward_s / engine_s,
-            "torch_threads": threads}
+    return {
+        "profile": profile,
+        "frames": int(len(rows)),
+        "frame_size": "1280x960",
+        "batch_size": batch_size,
+        "loader_workers": workers,
+        "dpt_parameters_m": sum(p.numel() for p in backend.model.parameters()) / 1e6,
+        "engine_s": engine_s,
+        "forward_only_s": forward_s,
+        "engine_frames_per_s": len(rows) / engine_s,
+        "forward_only_frames_per_s": len(rows) / forward_s,
+        "engine_over_forward": forward_s / engine_s,
+        "torch_threads": threads,
+    }
 
 
-BENCHMARKS = {"pretraining": bench_pretraining, "graph_building": bench_graph_building, "explain": bench_explain,
-              "study_runner": bench_study_runner, "depth": bench_depth}
+BENCHMARKS = {
+    "pretraining": bench_pretraining,
+    "graph_building": bench_graph_building,
+    "explain": bench_explain,
+    "study_runner": bench_study_runner,
+    "depth": bench_depth,
+}
 
 
 def _child(name: str, profile: str, rounds: int, threads: int, queue) -> None:
@@ -268,7 +320,9 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--only", nargs="+", choices=tuple(BENCHMARKS))
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1, sglib's training default)")
-    parser.add_argument("--output", metavar="PATH", help="also write the JSON object to PATH (make bench: benchmarks/results.json)")
+    parser.add_argument(
+        "--output", metavar="PATH", help="also write the JSON object to PATH (make bench: benchmarks/results.json)"
+    )
     args = parser.parse_args(argv)
     context = multiprocessing.get_context("spawn")
     from importlib import metadata
@@ -276,8 +330,15 @@ def main(argv=None) -> int:
     from sglib.runs.store.provenance import cpu_kind
 
     out = {
-        "machine": {"platform": platform.platform(), "cpu": cpu_kind(), "cpus": os.cpu_count(), "python": sys.version.split()[0]},
-        "versions": {p: metadata.version(p) for p in ("torch", "torch-geometric", "pytorch-lightning", "numpy", "joblib")},
+        "machine": {
+            "platform": platform.platform(),
+            "cpu": cpu_kind(),
+            "cpus": os.cpu_count(),
+            "python": sys.version.split()[0],
+        },
+        "versions": {
+            p: metadata.version(p) for p in ("torch", "torch-geometric", "pytorch-lightning", "numpy", "joblib")
+        },
         "profile": args.profile,
         "rounds": args.rounds,
         "threads": args.threads,

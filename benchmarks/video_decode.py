@@ -60,10 +60,21 @@ def main() -> None:
         every = timed(path, list(range(1, args.frames + 1)))
         kept = list(range(1, args.frames + 1, args.every))
         sparse = timed(path, kept)
-    print(json.dumps({"size": "1280x960", "frames": args.frames, "opencv": cv2.__version__,
-                      "all_frames_per_s": round(args.frames / every, 1),
-                      f"every_{args.every}th": {"kept_per_s": round(len(kept) / sparse, 1),
-                                                "decoded_per_s": round(kept[-1] / sparse, 1)}}, indent=2))
+    print(
+        json.dumps(
+            {
+                "size": "1280x960",
+                "frames": args.frames,
+                "opencv": cv2.__version__,
+                "all_frames_per_s": round(args.frames / every, 1),
+                f"every_{args.every}th": {
+                    "kept_per_s": round(len(kept) / sparse, 1),
+                    "decoded_per_s": round(kept[-1] / sparse, 1),
+                },
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -68,7 +68,9 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
     declared = set(papermill.inspect_notebook(str(notebook)))
     unknown = set(parameters) - declared
     if unknown:
-        raise InputError(f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} (declared: {', '.join(sorted(declared))})")
+        raise InputError(
+            f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} (declared: {', '.join(sorted(declared))})"
+        )
 
 
 def studies_of(numbers: list[str]) -> list[str]:
@@ -94,6 +96,7 @@ def execution_order(chosen: list[Path]) -> list[Path]:
     only (they run beside it: its pools leave a core idle between phases), then those whose
     report loads models (the longest when it is not cached), then the rest, each group in
     notebook order (all from the declared graph, :mod:`sglib.runs.store.graph`)."""
+
     def rank(notebook: Path) -> tuple[bool, bool, bool]:
         number = notebook_number(notebook)
         return not builds_dataset(number), graph.reads_dataset(number), not graph.loads_models(number)
@@ -167,8 +170,14 @@ def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) ->
             stderr_file=sys.stderr,  # live training progress (sglib.runs.execution.experiments) as the notebook runs
         )
     except PapermillExecutionError as error:
-        return {"failed": {"cell_index": error.cell_index, "source": error.source or "", "ename": error.ename,
-                           "evalue": error.evalue}}
+        return {
+            "failed": {
+                "cell_index": error.cell_index,
+                "source": error.source or "",
+                "ename": error.ename,
+                "evalue": error.evalue,
+            }
+        }
     return {"seconds": time.perf_counter() - started}
 
 
@@ -178,8 +187,10 @@ def _failure(notebook: Path, output: Path, failed: dict) -> NotebookFailed:
     cell = index if index <= _parameters_cell(notebook) else index - 1
     source = failed["source"].strip()
     first_line = source.splitlines()[0] if source else ""
-    return NotebookFailed(f"{notebook.name} failed in cell {cell + 1} `{first_line}` ({failed['ename']}: {failed['evalue']}); "
-                          f"executed copy: {output}")
+    return NotebookFailed(
+        f"{notebook.name} failed in cell {cell + 1} `{first_line}` ({failed['ename']}: {failed['evalue']}); "
+        f"executed copy: {output}"
+    )
 
 
 def run(
@@ -210,10 +221,19 @@ def run(
     from sglib.runs.execution.runner import default_workers
 
     chosen = select(only, start_from)
-    defaults = {k: p.default for k, p in inspect.signature(session.setup).parameters.items() if p.kind is p.KEYWORD_ONLY}
-    settings = {k: v for k, v in (settings or {}).items() if v != defaults[k]}  # the notebooks declare the same defaults
-    parameters = {"PROFILE": profile, "ROAD_ROOT": road_root, "FORCE": False, **{k.upper(): v for k, v in settings.items()},
-                  **(extra or {})}
+    defaults = {
+        k: p.default for k, p in inspect.signature(session.setup).parameters.items() if p.kind is p.KEYWORD_ONLY
+    }
+    settings = {
+        k: v for k, v in (settings or {}).items() if v != defaults[k]
+    }  # the notebooks declare the same defaults
+    parameters = {
+        "PROFILE": profile,
+        "ROAD_ROOT": road_root,
+        "FORCE": False,
+        **{k.upper(): v for k, v in settings.items()},
+        **(extra or {}),
+    }
     for notebook in chosen:
         check_parameters(notebook, parameters)
     label = f"road-{profile}" if road_root else profile
@@ -243,7 +263,11 @@ def run(
     building = [p for p in chosen if builds_dataset(notebook_number(p))]
 
     def ready(notebook: Path) -> bool:  # the dataset is built, or the notebook does not read it
-        return notebook in building or not graph.reads_dataset(notebook_number(notebook)) or all(p in seconds for p in building)
+        return (
+            notebook in building
+            or not graph.reads_dataset(notebook_number(notebook))
+            or all(p in seconds for p in building)
+        )
 
     lanes = min(lanes or default_workers(), len(chosen))
     if lanes <= 1:

@@ -61,8 +61,10 @@ def cpu_hint(committed_environment: Path) -> str | None:
     if there == here:
         return None
     made = f"{there['model']} (torch {there['torch_capability']})" if there else "a CPU it does not record"
-    return (f"verify: the committed runs were made on {made}, this machine is {here['model']} "
-            f"(torch {here['torch_capability']}); runs are byte-identical only on one kind of CPU")
+    return (
+        f"verify: the committed runs were made on {made}, this machine is {here['model']} "
+        f"(torch {here['torch_capability']}); runs are byte-identical only on one kind of CPU"
+    )
 
 
 def tolerance(committed: ResultsStore, config: Config, mode: str) -> float:
@@ -77,8 +79,10 @@ def tolerance(committed: ResultsStore, config: Config, mode: str) -> float:
 def require_committed(committed: Path, runs: dict[str, str]) -> None:
     missing = [runs[m] for m in MODES if not all((committed / runs[m] / f).is_file() for f in (MARKER, PREDICTIONS))]
     if missing:
-        raise InputError(f"{committed}: no complete committed run(s) {', '.join(missing)} to compare with; "
-                         "pass the folder that holds them (--committed DIR)")
+        raise InputError(
+            f"{committed}: no complete committed run(s) {', '.join(missing)} to compare with; "
+            "pass the folder that holds them (--committed DIR)"
+        )
 
 
 def compare_runs(fresh: ResultsStore, committed: ResultsStore, config: Config, runs: dict[str, str]) -> list[dict]:
@@ -88,28 +92,53 @@ def compare_runs(fresh: ResultsStore, committed: ResultsStore, config: Config, r
         name = runs[mode]
         ours, theirs = fresh.load_arrays(name, PREDICTIONS), committed.load_arrays(name, PREDICTIONS)
         if not np.array_equal(ours["index"], theirs["index"]):
-            raise InputError(f"{committed.run_dir(name) / PREDICTIONS}: other validation windows than the retrained run's; "
-                             "compare runs of the same data and split")
+            raise InputError(
+                f"{committed.run_dir(name) / PREDICTIONS}: other validation windows than the retrained run's; "
+                "compare runs of the same data and split"
+            )
         f1_new, f1_old = (float(s.load_metrics(name)["weighted_f1"]) for s in (fresh, committed))
         diff, tol = f1_new - f1_old, tolerance(committed, config, mode)
-        same_bytes = (fresh.run_dir(name) / PREDICTIONS).read_bytes() == (committed.run_dir(name) / PREDICTIONS).read_bytes()
+        same_bytes = (fresh.run_dir(name) / PREDICTIONS).read_bytes() == (
+            committed.run_dir(name) / PREDICTIONS
+        ).read_bytes()
         verdict = "different" if not abs(diff) <= tol else "identical" if same_bytes else "equivalent"
-        rows.append({"run": name, "committed_f1": f1_old, "retrained_f1": f1_new, "difference": diff,
-                     "same_predictions": float(np.mean(ours["y_pred"] == theirs["y_pred"])) if len(ours["y_pred"]) else 1.0,
-                     "tolerance": tol, "verdict": verdict})
+        rows.append(
+            {
+                "run": name,
+                "committed_f1": f1_old,
+                "retrained_f1": f1_new,
+                "difference": diff,
+                "same_predictions": float(np.mean(ours["y_pred"] == theirs["y_pred"])) if len(ours["y_pred"]) else 1.0,
+                "tolerance": tol,
+                "verdict": verdict,
+            }
+        )
     return rows
 
 
 def format_rows(rows: list[dict]) -> list[str]:
     width = max(len("run"), *(len(r["run"]) for r in rows))
-    lines = [f"{'run':<{width}}  {'committed':>9}  {'retrained':>9}  {'difference':>10}  {'same pred.':>10}  {'tolerance':>9}  verdict"]
-    lines += [f"{r['run']:<{width}}  {r['committed_f1']:>9.4f}  {r['retrained_f1']:>9.4f}  {r['difference']:>+10.4f}  "
-              f"{r['same_predictions']:>10.1%}  {r['tolerance']:>9.4f}  {r['verdict']}" for r in rows]
+    lines = [
+        f"{'run':<{width}}  {'committed':>9}  {'retrained':>9}  {'difference':>10}  {'same pred.':>10}  {'tolerance':>9}  verdict"
+    ]
+    lines += [
+        f"{r['run']:<{width}}  {r['committed_f1']:>9.4f}  {r['retrained_f1']:>9.4f}  {r['difference']:>+10.4f}  "
+        f"{r['same_predictions']:>10.1%}  {r['tolerance']:>9.4f}  {r['verdict']}"
+        for r in rows
+    ]
     return lines
 
 
-def report(fresh: ResultsStore, committed: Path, config: Config, runs: dict[str, str], *, exact: bool = False,
-           json_path: Path | None = None, log=print) -> int:
+def report(
+    fresh: ResultsStore,
+    committed: Path,
+    config: Config,
+    runs: dict[str, str],
+    *,
+    exact: bool = False,
+    json_path: Path | None = None,
+    log=print,
+) -> int:
     """Compare a retrained store with the committed folder; log the rows, return the exit status."""
     from sglib.runs.store.provenance import cpu_kind
 
@@ -118,25 +147,51 @@ def report(fresh: ResultsStore, committed: Path, config: Config, runs: dict[str,
     for line in format_rows(rows):
         log(line)
     a, b = fresh.root / TABLE, committed / TABLE
-    table = "missing" if not (a.is_file() and b.is_file()) else "identical" if a.read_bytes() == b.read_bytes() else "different"
+    table = (
+        "missing"
+        if not (a.is_file() and b.is_file())
+        else "identical"
+        if a.read_bytes() == b.read_bytes()
+        else "different"
+    )
     if exact:
         failed = not compare(fresh.root, committed, compared_files(runs), log)
         log("verify --exact: " + (f"byte differences against {committed}" if failed else "all files identical"))
     else:
         failed = any(r["verdict"] == "different" for r in rows)
         log(f"{TABLE}: {table} (informational; bytes decide only with --exact)")
-        log("verify: " + (f"F1 outside the tolerance against {committed}" if failed else "every run identical or equivalent"))
+        log(
+            "verify: "
+            + (f"F1 outside the tolerance against {committed}" if failed else "every run identical or equivalent")
+        )
     environment = committed / runs[MODES[0]] / ENVIRONMENT
     if any(r["verdict"] != "identical" for r in rows) and (hint := cpu_hint(environment)):
         log(hint)
     if json_path:
-        write_json(json_path, {"runs": rows, "table": table, "exact": exact, "exit_status": int(failed),
-                               "cpu_kind": cpu_kind(), "committed_cpu_kind": committed_cpu(environment)})
+        write_json(
+            json_path,
+            {
+                "runs": rows,
+                "table": table,
+                "exact": exact,
+                "exit_status": int(failed),
+                "cpu_kind": cpu_kind(),
+                "committed_cpu_kind": committed_cpu(environment),
+            },
+        )
     return int(failed)
 
 
-def verify(profile: str = "paper", *, committed: Path | None = None, road_root: str | None = None,
-           config: Config | None = None, exact: bool = False, json_path: Path | None = None, log=print) -> int:
+def verify(
+    profile: str = "paper",
+    *,
+    committed: Path | None = None,
+    road_root: str | None = None,
+    config: Config | None = None,
+    exact: bool = False,
+    json_path: Path | None = None,
+    log=print,
+) -> int:
     """Retrain into a temporary folder and :func:`report`; returns the exit status."""
     from sglib.data.dataset import load_sequences
     from sglib.report import tables

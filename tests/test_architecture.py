@@ -14,8 +14,19 @@ import pytest
 SGLIB = Path(__file__).resolve().parent.parent / "sglib"
 #: The stages in order; runs/ is itself a row of four (the store below execution below studies
 #: below reports, docs/architecture.md).
-STAGES = ("core", "synth", "data", "models", "learn", "analysis", "runs.store", "runs.execution", "runs.studies",
-          "runs.reports", "report")
+STAGES = (
+    "core",
+    "synth",
+    "data",
+    "models",
+    "learn",
+    "analysis",
+    "runs.store",
+    "runs.execution",
+    "runs.studies",
+    "runs.reports",
+    "report",
+)
 TOP = len(STAGES)  # cli, reproduce, session, __main__: on top of every stage
 MAX_LINES = 400
 
@@ -60,9 +71,12 @@ def import_graph() -> dict[str, set[str]]:
 
 
 def stage_violations(graph: dict[str, set[str]]) -> list[str]:
-    return [f"{m} (stage {STAGES[stage_of(m)] if stage_of(m) < TOP else 'top'}) imports {d}"
-            for m, deps in graph.items() for d in sorted(deps)
-            if d != "sglib" and stage_of(d) > stage_of(m)]
+    return [
+        f"{m} (stage {STAGES[stage_of(m)] if stage_of(m) < TOP else 'top'}) imports {d}"
+        for m, deps in graph.items()
+        for d in sorted(deps)
+        if d != "sglib" and stage_of(d) > stage_of(m)
+    ]
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -75,7 +89,7 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
         state[node] = "open"
         for nxt in sorted(edges[node]):
             if state.get(nxt) == "open":
-                found.append(trail[trail.index(nxt):] + [nxt] if nxt in trail else [node, nxt])
+                found.append(trail[trail.index(nxt) :] + [nxt] if nxt in trail else [node, nxt])
             elif nxt not in state:
                 visit(nxt, trail + [nxt])
         state[node] = "done"
@@ -102,16 +116,21 @@ def test_docs_architecture_names_every_module():
 
 
 def test_no_file_longer_than_400_lines():
-    long = {str(p.relative_to(SGLIB)): n for p in SGLIB.rglob("*.py") if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    long = {
+        str(p.relative_to(SGLIB)): n for p in SGLIB.rglob("*.py") if (n := len(p.read_text().splitlines())) > MAX_LINES
+    }
     assert long == {}
 
 
-@pytest.mark.parametrize("source, expected", [
-    ("from sglib.runs import results\n", ["sglib.data.x (stage data) imports sglib.runs"]),
-    ("from ..report.tables import COLUMNS\n", ["sglib.data.x (stage data) imports sglib.report.tables"]),
-    ("def f():\n    from sglib.cli import main\n", ["sglib.data.x (stage data) imports sglib.cli"]),
-    ("from sglib.core import paths\n", []),
-])
+@pytest.mark.parametrize(
+    "source, expected",
+    [
+        ("from sglib.runs import results\n", ["sglib.data.x (stage data) imports sglib.runs"]),
+        ("from ..report.tables import COLUMNS\n", ["sglib.data.x (stage data) imports sglib.report.tables"]),
+        ("def f():\n    from sglib.cli import main\n", ["sglib.data.x (stage data) imports sglib.cli"]),
+        ("from sglib.core import paths\n", []),
+    ],
+)
 def test_the_check_catches_a_later_stage_import(tmp_path, monkeypatch, source, expected):
     fake = tmp_path / "sglib"
     (fake / "data").mkdir(parents=True)
@@ -128,7 +147,9 @@ def test_the_check_orders_the_four_stages_of_runs(tmp_path, monkeypatch):
     (fake / "runs" / "store" / "results.py").write_text("from sglib.runs.execution import fit\n")
     (fake / "runs" / "studies" / "plan.py").write_text("from sglib.runs.execution.fit import x\n")
     monkeypatch.setattr(__import__(__name__), "SGLIB", fake)
-    assert stage_violations(import_graph()) == ["sglib.runs.store.results (stage runs.store) imports sglib.runs.execution.fit"]
+    assert stage_violations(import_graph()) == [
+        "sglib.runs.store.results (stage runs.store) imports sglib.runs.execution.fit"
+    ]
 
 
 def test_the_check_catches_a_cycle(tmp_path, monkeypatch):

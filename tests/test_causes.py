@@ -49,13 +49,17 @@ def caused_tracks(causes: dict) -> set[int]:
 
 # --- hand-built episodes ---------------------------------------------------------------------
 
+
 def test_stop_at_a_light_is_caused_by_its_lights_and_the_lead():
     world, visible, causes = one_episode({"kind": "junction", "stop": 120, "cause": "light"}, seed=0)
     t_s, t_go = span(world, [STOP])
     s_ego = world.s[t_s]
     lights = {i for i, tr in enumerate(world.tracks) if tr.agent == "TL" and s_ego <= tr.s0 <= s_ego + 3.0}
-    leads = {i for i, tr in enumerate(world.tracks) if tr.agent in LEAD_AGENTS and np.isnan(tr.s0)
-             and np.all(tr.d == 0.0) and tr.t0 <= t_s < tr.t1}
+    leads = {
+        i
+        for i, tr in enumerate(world.tracks)
+        if tr.agent in LEAD_AGENTS and np.isnan(tr.s0) and np.all(tr.d == 0.0) and tr.t0 <= t_s < tr.t1
+    }
     assert lights and len(leads) == 1  # seed 0 queues a lead at the light
     for t in range(t_s - 2 * FPS, t_go):  # the approach and the stop: exactly what is visible of them
         assert causes[t] == visible[t] & (lights | leads), t
@@ -66,19 +70,35 @@ def test_stop_at_a_light_is_caused_by_its_lights_and_the_lead():
     assert not any(causes[t] for t in range(first))
 
 
-@pytest.mark.parametrize("episode, labels, check", [
-    ({"kind": "lead", "stop": 150}, [STOP], lambda tr: tr.agent in LEAD_AGENTS and np.all(tr.d == 0.0)),
-    ({"kind": "ped", "stop": 100}, [STOP], lambda tr: tr.agent == "Ped" and tr.cross == "XingFm"),
-    ({"kind": "bypass", "first": "R", "len1": 30, "len2": 30}, [MOVRHT, MOVLFT],
-     lambda tr: tr.agent in VEHICLES and tr.d[0] < 0),
-    ({"kind": "bypass", "first": "L", "len1": 30, "len2": 30}, [MOVRHT, MOVLFT],
-     lambda tr: tr.agent in VEHICLES and tr.d[0] > 0),
-    ({"kind": "overtake", "len": 80}, [OVTAK], lambda tr: tr.agent in VEHICLES and np.all(np.abs(tr.d) < 1.0)),
-    ({"kind": "junction", "turn": "L", "turn_len": 80, "stop": 0, "cause": None}, [TURLFT],
-     lambda tr: not np.isnan(tr.s0) or np.all(tr.d == 0.0)),  # junction agents, an indicating lead
-    ({"kind": "junction", "turn": "R", "turn_len": 80, "stop": 60, "cause": "yield"}, [STOP, TURRHT],
-     lambda tr: True),
-], ids=["lead", "ped", "bypass-R", "bypass-L", "overtake", "turn", "yield-turn"])
+@pytest.mark.parametrize(
+    "episode, labels, check",
+    [
+        ({"kind": "lead", "stop": 150}, [STOP], lambda tr: tr.agent in LEAD_AGENTS and np.all(tr.d == 0.0)),
+        ({"kind": "ped", "stop": 100}, [STOP], lambda tr: tr.agent == "Ped" and tr.cross == "XingFm"),
+        (
+            {"kind": "bypass", "first": "R", "len1": 30, "len2": 30},
+            [MOVRHT, MOVLFT],
+            lambda tr: tr.agent in VEHICLES and tr.d[0] < 0,
+        ),
+        (
+            {"kind": "bypass", "first": "L", "len1": 30, "len2": 30},
+            [MOVRHT, MOVLFT],
+            lambda tr: tr.agent in VEHICLES and tr.d[0] > 0,
+        ),
+        ({"kind": "overtake", "len": 80}, [OVTAK], lambda tr: tr.agent in VEHICLES and np.all(np.abs(tr.d) < 1.0)),
+        (
+            {"kind": "junction", "turn": "L", "turn_len": 80, "stop": 0, "cause": None},
+            [TURLFT],
+            lambda tr: not np.isnan(tr.s0) or np.all(tr.d == 0.0),
+        ),  # junction agents, an indicating lead
+        (
+            {"kind": "junction", "turn": "R", "turn_len": 80, "stop": 60, "cause": "yield"},
+            [STOP, TURRHT],
+            lambda tr: True,
+        ),
+    ],
+    ids=["lead", "ped", "bypass-R", "bypass-L", "overtake", "turn", "yield-turn"],
+)
 def test_each_episode_has_its_causes_before_and_during_the_action(episode, labels, check):
     world, visible, causes = one_episode(episode, seed=1)
     t0, t1 = span(world, labels)
@@ -91,17 +111,21 @@ def test_each_episode_has_its_causes_before_and_during_the_action(episode, label
     assert not any(causes[t] for t in range(t1, world.n))
 
 
-@pytest.mark.parametrize("episode, action", [
-    ({"kind": "lead", "stop": 150}, "AV-Stop"),
-    ({"kind": "overtake", "len": 80}, "AV-Ovtak"),
-    ({"kind": "junction", "turn": "L", "turn_len": 80, "stop": 0, "cause": None}, "AV-TurLft"),
-], ids=["lead", "overtake", "turn"])
+@pytest.mark.parametrize(
+    "episode, action",
+    [
+        ({"kind": "lead", "stop": 150}, "AV-Stop"),
+        ({"kind": "overtake", "len": 80}, "AV-Ovtak"),
+        ({"kind": "junction", "turn": "L", "turn_len": 80, "stop": 0, "cause": None}, "AV-TurLft"),
+    ],
+    ids=["lead", "overtake", "turn"],
+)
 def test_each_cue_frame_names_the_action_it_ends_with(episode, action):
     world = World(np.random.default_rng(1), 60 * FPS, [episode], 9.0).simulate()
     entries = frame_causes(world, observe(world), np.ones(world.n, bool))
     owned = np.zeros(world.n, bool)
     for start, end, _ in world.cues:
-        owned[max(start, 0):max(end, 0)] = True
+        owned[max(start, 0) : max(end, 0)] = True
     assert [ACTION in entries[str(t + 1)] for t in range(world.n)] == owned.tolist()
     named = {e[ACTION] for e in entries.values() if e["causes"]}
     assert action in named, named
@@ -122,6 +146,7 @@ def test_recording_off_records_nothing():
 
 
 # --- the smoke sidecar -------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="session")
 def smoke(tmp_path_factory) -> Path:
@@ -171,15 +196,21 @@ def test_sidecar_changes_no_other_file(smoke, smoke_off):
     assert (smoke / synth.ANNOTATION_FILE).read_bytes() == (smoke_off / synth.ANNOTATION_FILE).read_bytes()
     assert not (smoke_off / CAUSES_FILE).exists() and load_causes(smoke_off) is None
     files = sorted(p.relative_to(smoke) for p in smoke.rglob("*") if p.is_file())
-    assert files == sorted([p.relative_to(smoke_off) for p in smoke_off.rglob("*") if p.is_file()]
-                           + [Path(CAUSES_FILE)])
+    assert files == sorted(
+        [p.relative_to(smoke_off) for p in smoke_off.rglob("*") if p.is_file()] + [Path(CAUSES_FILE)]
+    )
     for rel in files[::40]:
         if rel.name not in (CAUSES_FILE, synth.META_FILE):
             assert (smoke / rel).read_bytes() == (smoke_off / rel).read_bytes(), rel
     meta_on, meta_off = (json.loads((r / synth.META_FILE).read_text()) for r in (smoke, smoke_off))
-    assert meta_on.pop("causes") == CAUSES_FILE and meta_on.pop("causes_version") == CAUSES_VERSION and "causes" not in meta_off
-    assert {k: v for k, v in meta_on.items() if k != "build_seconds"} == \
-        {k: v for k, v in meta_off.items() if k != "build_seconds"}
+    assert (
+        meta_on.pop("causes") == CAUSES_FILE
+        and meta_on.pop("causes_version") == CAUSES_VERSION
+        and "causes" not in meta_off
+    )
+    assert {k: v for k, v in meta_on.items() if k != "build_seconds"} == {
+        k: v for k, v in meta_off.items() if k != "build_seconds"
+    }
 
 
 def test_ensure_dataset_adds_the_sidecar_to_an_older_build(smoke, smoke_off, tmp_path, monkeypatch):
@@ -205,7 +236,10 @@ def test_ensure_dataset_rewrites_a_sidecar_of_another_version(smoke, tmp_path, m
     meta = json.loads((smoke / synth.META_FILE).read_text())
     meta["causes_version"] = CAUSES_VERSION - 1
     (old / synth.META_FILE).write_text(json.dumps(meta))
-    stale = {v: {k: {"causes": e["causes"], "decoys": e["decoys"]} for k, e in f.items()} for v, f in load_causes(smoke).items()}
+    stale = {
+        v: {k: {"causes": e["causes"], "decoys": e["decoys"]} for k, e in f.items()}
+        for v, f in load_causes(smoke).items()
+    }
     (old / CAUSES_FILE).write_text(json.dumps(stale))  # a version-1 sidecar: no actions
     synth.ensure_dataset("smoke", 0)
     assert (old / CAUSES_FILE).read_bytes() == (smoke / CAUSES_FILE).read_bytes()
@@ -226,37 +260,42 @@ def test_adding_the_sidecar_refuses_a_build_of_another_generator(smoke_off, tmp_
 
 # --- the reader ----------------------------------------------------------------------------------
 
+
 def test_window_causes_is_the_union_over_its_frames(smoke):
     causes = load_causes(smoke)
     video = next(iter(causes))
     frames = [k for k, e in causes[video].items() if e["causes"]][:1]
     frames += [str(int(frames[0]) + 5 * k) for k in range(1, 5)]
-    union = window_causes(causes, video, frames + [10 ** 6])  # an absent frame adds nothing
+    union = window_causes(causes, video, frames + [10**6])  # an absent frame adds nothing
     want = {kind: {b for f in frames for b in causes[video].get(f, {kind: []})[kind]} for kind in ("causes", "decoys")}
     assert {kind: set(ids) for kind, ids in union.items()} == want
     assert union["causes"] and len(union["causes"]) == len(set(union["causes"]))
     assert window_causes(causes, video, []) == {"causes": [], "decoys": []}
     action = causes[video][frames[0]][ACTION]
     only = window_causes(causes, video, frames, action=action)
-    assert set(only["causes"]) == {b for f in frames if causes[video].get(f, {}).get(ACTION) == action
-                                   for b in causes[video][f]["causes"]}
+    assert set(only["causes"]) == {
+        b for f in frames if causes[video].get(f, {}).get(ACTION) == action for b in causes[video][f]["causes"]
+    }
     assert set(only["decoys"]) == want["decoys"]
     assert window_causes(causes, video, frames, action="no such action")["causes"] == []
     with pytest.raises(InputError, match="no video"):
         window_causes(causes, "nope", frames)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("{not json", "not a readable JSON"),
-    ("[]", "expected an object"),
-    ('{"v": []}', "expected an object of frames"),
-    ('{"v": {"x": {"causes": [], "decoys": []}}}', "frame keys"),
-    ('{"v": {"1": {"causes": []}}}', "the keys .causes. and .decoys."),
-    ('{"v": {"1": {"causes": [3], "decoys": []}}}', "lists of box ids"),
-    ('{"v": {"1": {"causes": ["b1"], "decoys": ["b1"]}}}', "both a cause and a decoy"),
-    ('{"v": {"1": {"causes": [], "decoys": [], "action": 3}}}', "an action name"),
-    ('{"v": {"1": {"causes": [], "decoys": [], "why": "x"}}}', "optionally 'action'"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("{not json", "not a readable JSON"),
+        ("[]", "expected an object"),
+        ('{"v": []}', "expected an object of frames"),
+        ('{"v": {"x": {"causes": [], "decoys": []}}}', "frame keys"),
+        ('{"v": {"1": {"causes": []}}}', "the keys .causes. and .decoys."),
+        ('{"v": {"1": {"causes": [3], "decoys": []}}}', "lists of box ids"),
+        ('{"v": {"1": {"causes": ["b1"], "decoys": ["b1"]}}}', "both a cause and a decoy"),
+        ('{"v": {"1": {"causes": [], "decoys": [], "action": 3}}}', "an action name"),
+        ('{"v": {"1": {"causes": [], "decoys": [], "why": "x"}}}', "optionally 'action'"),
+    ],
+)
 def test_load_causes_rejects_malformed_files(tmp_path, text, message):
     (tmp_path / CAUSES_FILE).write_text(text)
     with pytest.raises(InputError, match=message) as info:

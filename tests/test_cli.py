@@ -13,7 +13,11 @@ from sglib.core.errors import InputError
 from sglib.report import figures
 
 #: The shared options each subcommand takes, and the least argv it needs besides them.
-DEPTH, TRAINER, DDP = {"--depth-backend", "--dpt-weights"}, {"--accelerator", "--devices", "--precision"}, {"--strategy", "--num-nodes"}
+DEPTH, TRAINER, DDP = (
+    {"--depth-backend", "--dpt-weights"},
+    {"--accelerator", "--devices", "--precision"},
+    {"--strategy", "--num-nodes"},
+)
 SHARED = {
     ("data", "summary"): ({"--road-root"}, ["--road-root", "/data/road"]),
     ("data", "build"): ({"--profile", "--road-root", "--seed", *DEPTH}, []),
@@ -25,10 +29,18 @@ SHARED = {
     ("status",): ({"--profile", "--road-root", *DEPTH}, []),
     ("verify",): ({"--profile", "--road-root", *DEPTH, *TRAINER}, []),
 }
-GIVEN = {"--profile": ("profile", "smoke"), "--road-root": ("road_root", "/data/road"), "--seed": ("seed", "3"),
-         "--depth-backend": ("depth_backend", "ground"), "--dpt-weights": ("dpt_weights", "/weights"),
-         "--accelerator": ("accelerator", "auto"), "--devices": ("devices", "2"), "--precision": ("precision", "bf16-mixed"),
-         "--strategy": ("strategy", "ddp"), "--num-nodes": ("num_nodes", "2")}
+GIVEN = {
+    "--profile": ("profile", "smoke"),
+    "--road-root": ("road_root", "/data/road"),
+    "--seed": ("seed", "3"),
+    "--depth-backend": ("depth_backend", "ground"),
+    "--dpt-weights": ("dpt_weights", "/weights"),
+    "--accelerator": ("accelerator", "auto"),
+    "--devices": ("devices", "2"),
+    "--precision": ("precision", "bf16-mixed"),
+    "--strategy": ("strategy", "ddp"),
+    "--num-nodes": ("num_nodes", "2"),
+}
 
 
 def _leaves(parser, prefix=()):
@@ -55,7 +67,9 @@ def test_every_subcommand_takes_the_shared_options_from_the_parent():
     parser = cli.build_parser()
     for words, (flags, argv) in SHARED.items():
         defaults = vars(parser.parse_args([*words, *argv]))
-        assert defaults.get("profile", "none") == ("none" if "--profile" not in flags else None if words == ("retrieve",) else "paper")
+        assert defaults.get("profile", "none") == (
+            "none" if "--profile" not in flags else None if words == ("retrieve",) else "paper"
+        )
         assert defaults.get("seed", 0) == 0
         given = vars(parser.parse_args([*words, *argv, *(x for f in sorted(flags) for x in (f, GIVEN[f][1]))]))
         assert {GIVEN[f][0]: str(given[GIVEN[f][0]]) for f in flags} == {GIVEN[f][0]: GIVEN[f][1] for f in flags}
@@ -63,13 +77,17 @@ def test_every_subcommand_takes_the_shared_options_from_the_parent():
 
 def test_one_config_builder(monkeypatch):
     parser = cli.build_parser()
-    config = cli._config_from_args(parser.parse_args(["sweep", "--profile", "smoke", "--road-root", "/r", "--seed", "3"]))
+    config = cli._config_from_args(
+        parser.parse_args(["sweep", "--profile", "smoke", "--road-root", "/r", "--seed", "3"])
+    )
     assert (config.profile, config.data.road_root, config.seed) == ("smoke", "/r", 3)
     monkeypatch.setenv("SGLIB_PROFILE", "smoke")
     assert cli._config_from_args(parser.parse_args(["retrieve", "--query", "0"])).profile == "smoke"  # as before
     assert cli._config_from_args(parser.parse_args(["status"])).profile == "paper"  # --profile defaults to paper here
     seen = {}
-    monkeypatch.setattr("sglib.verify.verify", lambda committed, config, **options: seen.update(config=config, **options) or 0)
+    monkeypatch.setattr(
+        "sglib.verify.verify", lambda committed, config, **options: seen.update(config=config, **options) or 0
+    )
     assert cli.main(["verify", "--profile", "smoke", "--road-root", "/r"]) == 0
     assert (seen["config"].profile, seen["config"].data.road_root) == ("smoke", "/r")
     assert seen["exact"] is False and seen["json_path"] is None  # --exact and --json reach verify
@@ -85,7 +103,11 @@ def test_depth_and_trainer_options_reach_the_config(monkeypatch, capsys):
     assert cli._config_from_args(parser.parse_args(["sweep", "--profile", "smoke"])) == profile_config("smoke")
     monkeypatch.setenv("SGLIB_DPT_WEIGHTS", "/env/weights")
     config = cli._config_from_args(parser.parse_args(["verify", "--depth-backend", "dpt", "--precision", "bf16-mixed"]))
-    assert (config.data.depth_backend, config.data.dpt_weights, config.trainer.precision) == ("dpt", "/env/weights", "bf16-mixed")
+    assert (config.data.depth_backend, config.data.dpt_weights, config.trainer.precision) == (
+        "dpt",
+        "/env/weights",
+        "bf16-mixed",
+    )
     given = cli._config_from_args(parser.parse_args(["verify", "--dpt-weights", "/given"]))
     assert given.data.dpt_weights == "/given"
     import torch
@@ -126,12 +148,21 @@ def test_status_of_a_road_root_reads_its_own_results(road_copy, tmp_path, monkey
     assert json.loads(capsys.readouterr().out)["results"].endswith("build/road-smoke/results")
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["train", "pretrain", "--profile", "smoke", "--batch-size", "-5"], "argument --batch-size: must be a positive integer, got -5"),
-    (["train", "pretrain", "--profile", "smoke", "--batch-size", "0"], "argument --batch-size: must be a positive integer, got 0"),
-    (["depth", "--workers", "two"], "argument --workers: must be a positive integer, got 'two'"),
-    (["retrieve", "--query", "-1"], "argument --query: must be a non-negative integer, got -1"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["train", "pretrain", "--profile", "smoke", "--batch-size", "-5"],
+            "argument --batch-size: must be a positive integer, got -5",
+        ),
+        (
+            ["train", "pretrain", "--profile", "smoke", "--batch-size", "0"],
+            "argument --batch-size: must be a positive integer, got 0",
+        ),
+        (["depth", "--workers", "two"], "argument --workers: must be a positive integer, got 'two'"),
+        (["retrieve", "--query", "-1"], "argument --query: must be a non-negative integer, got -1"),
+    ],
+)
 def test_a_bad_count_is_one_usage_line_naming_the_option(argv, message, capsys):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err

@@ -54,12 +54,33 @@ def test_least_training_time_is_the_larger_of_the_shared_out_work_and_the_longes
     config = profile_config("paper")
     store = ResultsStore(results, tmp_path / "figures")
 
-    assert least_training_seconds(recorded_runs(store, config, ["seeds"]), workers=1) == 150.0  # all of it, one after another
-    assert least_training_seconds(recorded_runs(store, config, ["seeds"]), workers=2) == 90.0  # pretrain then pf, beside the rest
+    assert (
+        least_training_seconds(recorded_runs(store, config, ["seeds"]), workers=1) == 150.0
+    )  # all of it, one after another
+    assert (
+        least_training_seconds(recorded_runs(store, config, ["seeds"]), workers=2) == 90.0
+    )  # pretrain then pf, beside the rest
     assert least_training_seconds(recorded_runs(store, config, ["seeds"]), workers=8) == 90.0
-    assert least_training_seconds(recorded_runs(store, config, ["label_efficiency"]), workers=1) == 100.0  # full labels: the main runs; the rest unsaved
+    assert (
+        least_training_seconds(recorded_runs(store, config, ["label_efficiency"]), workers=1) == 100.0
+    )  # full labels: the main runs; the rest unsaved
 
-    assert cli.main(["status", "--costs", "--json", "--results", str(results), "--only", "05_pf_url_baselines", "--workers", "1"]) == 0
+    assert (
+        cli.main(
+            [
+                "status",
+                "--costs",
+                "--json",
+                "--results",
+                str(results),
+                "--only",
+                "05_pf_url_baselines",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     assert [row["study"] for row in printed["studies"]] == ["seeds"]
     assert printed["seconds"] == 150.0 and printed["workers"] == 1 and printed["least_wall_seconds"] == 150.0

@@ -116,8 +116,13 @@ def two_ranks(tmp_path_factory) -> Path:
         patch.setenv("SGLIB_CACHE", env["SGLIB_CACHE"])
         load_sequences(profile_config("smoke", data={**DATA, "road_root": str(root)}))
     ranks = [
-        subprocess.Popen([sys.executable, "-c", RANK_SCRIPT, str(root), str(out), str(weights)], env={**env, "LOCAL_RANK": str(rank)},
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        subprocess.Popen(
+            [sys.executable, "-c", RANK_SCRIPT, str(root), str(out), str(weights)],
+            env={**env, "LOCAL_RANK": str(rank)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         for rank in range(2)
     ]
     try:
@@ -145,11 +150,32 @@ def test_pretrain_config_keeps_the_global_batch():
 def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
     from sglib import cli
 
-    args = cli.build_parser().parse_args(["train", "pretrain", "--profile", "smoke", "--road-root", str(tmp_path), "--devices", "2",
-                              "--strategy", "ddp", "--accelerator", "cpu", "--batch-size", "8", "--force"])
+    args = cli.build_parser().parse_args(
+        [
+            "train",
+            "pretrain",
+            "--profile",
+            "smoke",
+            "--road-root",
+            str(tmp_path),
+            "--devices",
+            "2",
+            "--strategy",
+            "ddp",
+            "--accelerator",
+            "cpu",
+            "--batch-size",
+            "8",
+            "--force",
+        ]
+    )
     seen = {}
     monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")
-    monkeypatch.setattr(experiments, "pretrain", lambda store, config, dataset, force: seen.update(store=store, config=config, force=force) or "pretrain")
+    monkeypatch.setattr(
+        experiments,
+        "pretrain",
+        lambda store, config, dataset, force: seen.update(store=store, config=config, force=force) or "pretrain",
+    )
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     assert args.func(args) == 0
     config = seen["config"]
@@ -176,13 +202,18 @@ def test_fewer_sequences_per_process_than_a_batch_stop_before_training(workspace
     check_rank_batches(config.override(pretrain={"batch_size": share + 1}), dataset)  # one process draws them all
     from sglib.runs.execution import fit
 
-    with pytest.raises(InputError, match="fewer than its batch"):  # every pretraining entry point, before Lightning starts
+    with pytest.raises(
+        InputError, match="fewer than its batch"
+    ):  # every pretraining entry point, before Lightning starts
         fit.pretraining_setup(config.override(trainer=on_two, pretrain={"batch_size": share + 1}), dataset, "unused")
 
 
 def _reference_step(module, dataset, seed: int, step: int, rank_indices: list[list[int]]):
     """One process's InfoNCE of the global batch, built as the DDP ranks build it."""
-    views = [module.project_views(dataset.collate(idx), _views_generator(seed, step, rank)) for rank, idx in enumerate(rank_indices)]
+    views = [
+        module.project_views(dataset.collate(idx), _views_generator(seed, step, rank))
+        for rank, idx in enumerate(rank_indices)
+    ]
     z1, z2 = (torch.cat([v[i] for v in views]) for i in (0, 1))
     local = [info_nce(a, b, tau=module.hparams.pretrain["tau"]) for a, b in views]
     return info_nce(z1, z2, tau=module.hparams.pretrain["tau"]), local
@@ -194,7 +225,11 @@ def _biases_before_batchnorm(module: torch.nn.Module) -> set[str]:
     for prefix, seq in module.named_modules():
         if isinstance(seq, torch.nn.Sequential):
             for (i, layer), after in zip(enumerate(seq), list(seq)[1:]):
-                if isinstance(layer, torch.nn.Linear) and layer.bias is not None and isinstance(after, torch.nn.BatchNorm1d):
+                if (
+                    isinstance(layer, torch.nn.Linear)
+                    and layer.bias is not None
+                    and isinstance(after, torch.nn.BatchNorm1d)
+                ):
                     names.add(f"{prefix}.{i}.bias")
     return names
 
@@ -227,14 +262,20 @@ def test_ddp_ranks_agree_and_match_one_process(two_ranks, workspace, one_thread)
         a, b = first["indices"][step], second["indices"][step]
         assert len(a) == len(b) == 4 and not set(a) & set(b) and set(a) | set(b) <= set(range(8))
 
-    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(config.pretrain), config.seed)
+    module = ContrastivePretraining(
+        dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(config.pretrain), config.seed
+    )
     module.load_state_dict(first["initial"], strict=False)  # parameters; BatchNorm buffers start equal
     module.train()
     optimizer = module.configure_optimizers()
     for step in range(STEPS):
-        loss, local = _reference_step(module, dataset, config.seed, step, [first["indices"][step], second["indices"][step]])
+        loss, local = _reference_step(
+            module, dataset, config.seed, step, [first["indices"][step], second["indices"][step]]
+        )
         for record in records:
-            torch.testing.assert_close(torch.tensor(record["losses"][step]), loss.detach(), rtol=1e-5, atol=1e-6 if step == 0 else 1e-5)
+            torch.testing.assert_close(
+                torch.tensor(record["losses"][step]), loss.detach(), rtol=1e-5, atol=1e-6 if step == 0 else 1e-5
+            )
         if step == 0:
             # two InfoNCE over 4 are not one over 8: without the gather the loss would differ
             assert abs((sum(local) / 2 - loss).item()) > 1e-3
@@ -261,5 +302,8 @@ def test_depth_on_two_ranks_equals_one_process(two_ranks, workspace):
     ranks = [json.loads((two_ranks / f"depth{r}.json").read_text()) for r in range(2)]
     assert min(r["shards"] for r in ranks) > 0 and sum(r["shards"] for r in ranks) == one["shards"]
     assert sum(r["frames"] for r in ranks) == one["frames"] > 0
-    for a, b in zip(rid_cache.read_shards(two_ranks / "rids", ann, "dpt"), rid_cache.read_shards(two_ranks.parent / "one", ann, "dpt")):
+    for a, b in zip(
+        rid_cache.read_shards(two_ranks / "rids", ann, "dpt"),
+        rid_cache.read_shards(two_ranks.parent / "one", ann, "dpt"),
+    ):
         np.testing.assert_array_equal(a, b)

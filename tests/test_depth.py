@@ -74,10 +74,21 @@ def write_jpg(path, height: int, width: int, seed: int) -> None:
 
 # --- proximity thresholds -------------------------------------------------------------------
 
+
 @pytest.mark.parametrize(
     "rid, expected",
-    [(0.0, VISIBLE), (0.1, VISIBLE), (0.15, VISIBLE), (0.150001, NEAR), (0.2, NEAR), (0.30, NEAR),
-     (0.300001, NEAR_COLLISION), (0.31, NEAR_COLLISION), (0.5, NEAR_COLLISION), (1.0, NEAR_COLLISION)],
+    [
+        (0.0, VISIBLE),
+        (0.1, VISIBLE),
+        (0.15, VISIBLE),
+        (0.150001, NEAR),
+        (0.2, NEAR),
+        (0.30, NEAR),
+        (0.300001, NEAR_COLLISION),
+        (0.31, NEAR_COLLISION),
+        (0.5, NEAR_COLLISION),
+        (1.0, NEAR_COLLISION),
+    ],
 )
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_proximity_at_and_around_the_paper_thresholds(rid, expected, dtype):
@@ -143,6 +154,7 @@ def test_median_of_no_boxes_is_empty():
 
 # --- normalise -----------------------------------------------------------------------------
 
+
 def test_normalise_rid_maps_to_unit_range():
     raw = np.random.default_rng(1).normal(5.0, 3.0, (16, 24))
     out = normalise_rid(raw)
@@ -158,6 +170,7 @@ def test_normalise_constant_map_is_zero():
 
 
 # --- FileDepth -----------------------------------------------------------------------------
+
 
 def depth_png(ann, video: int, frame: int):
     return ann.root / "depth" / ann.videos[video] / f"{frame:05d}.png"
@@ -208,7 +221,9 @@ def test_file_depth_normalises_min_max(road_copy):
     got = FileDepth().rid_map(ann, row)
     assert got.min() == 0.0 and got.max() == 1.0
     np.testing.assert_allclose(got, (stored - stored.min()) / (stored.max() - stored.min()), atol=1e-6)
-    exact = write_png(depth_png(ann, A, 1), np.concatenate([np.zeros((4, 16)), np.linspace(0.1, 1, 8 * 16).reshape(8, 16)]))
+    exact = write_png(
+        depth_png(ann, A, 1), np.concatenate([np.zeros((4, 16)), np.linspace(0.1, 1, 8 * 16).reshape(8, 16)])
+    )
     np.testing.assert_allclose(FileDepth().rid_map(ann, row), exact, atol=1e-7)
 
 
@@ -239,6 +254,7 @@ def test_file_depth_rejects_an_8_bit_png(road_copy):
 
 
 # --- GroundDepth ---------------------------------------------------------------------------
+
 
 def test_ground_depth_from_box_bottom_edges(road_ann):
     rows = box_rows_with_boxes(road_ann)
@@ -281,15 +297,23 @@ def test_ground_rid_map_missing_image_names_the_file(road_copy):
 
 # --- DptDepth with a tiny random model -----------------------------------------------------
 
+
 def save_tiny_dpt(folder, seed: int = 0):
     """A randomly initialised, tiny DPT saved like a downloaded checkpoint (never downloaded)."""
     import torch
     from transformers import DPTConfig, DPTForDepthEstimation, DPTImageProcessor
 
     config = DPTConfig(
-        hidden_size=32, num_hidden_layers=4, num_attention_heads=2, intermediate_size=37,
-        image_size=32, patch_size=8, backbone_out_indices=[0, 1, 2, 3],
-        neck_hidden_sizes=[8, 8, 16, 16], reassemble_factors=[4, 2, 1, 0.5], fusion_hidden_size=16,
+        hidden_size=32,
+        num_hidden_layers=4,
+        num_attention_heads=2,
+        intermediate_size=37,
+        image_size=32,
+        patch_size=8,
+        backbone_out_indices=[0, 1, 2, 3],
+        neck_hidden_sizes=[8, 8, 16, 16],
+        reassemble_factors=[4, 2, 1, 0.5],
+        fusion_hidden_size=16,
     )
     with torch.random.fork_rng():  # seeded, without touching the other tests' RNG state
         torch.manual_seed(seed)
@@ -316,6 +340,7 @@ def offline(monkeypatch):
             if self.family in (socket.AF_INET, socket.AF_INET6):
                 raise AssertionError(f"network access attempted: {args}")
             return local(self, *args, **kwargs)
+
         return guarded
 
     monkeypatch.setattr(socket.socket, "connect", refusing(connect))
@@ -424,6 +449,7 @@ def test_dpt_cache_follows_the_weights_content(road_copy, tmp_path, offline, mon
 
 # --- make_backend --------------------------------------------------------------------------
 
+
 def test_auto_estimates_on_mini_road_only(road_copy):
     """auto simulates DPT's error on mini-ROAD only; a user's own maps are used as they are."""
     ann = load_annotations(road_copy)
@@ -479,6 +505,7 @@ def test_make_backend_errors(road_ann):
 
 
 # --- box_rids: the sharded cache ----------------------------------------------------------
+
 
 class CountingBackend(depth.Backend):
     """A backend that records the rows it is asked for and returns a constant RID."""
@@ -636,8 +663,17 @@ def test_rid_cache_dir_is_keyed_by_content_never_by_path(road_copy, tmp_path, mo
 
 H, W, CY, FOCAL, CAM_H = 240, 320, 0.42 * 240, 200.0, 1.5  # mini-ROAD's camera
 #: (left pixel, depth m, width m, height m): cars 1.8 x 1.5 m, pedestrians 0.6 x 1.7 m, side by side
-FRAME_BOXES = ((0, 3, 1.8, 1.5), (130, 5, 0.6, 1.7), (160, 8, 1.8, 1.5), (210, 12, 0.6, 1.7), (225, 20, 1.8, 1.5),
-               (250, 30, 0.6, 1.7), (260, 45, 1.8, 1.5), (275, 55, 0.6, 1.7), (300, 40, 1.8, 1.5))
+FRAME_BOXES = (
+    (0, 3, 1.8, 1.5),
+    (130, 5, 0.6, 1.7),
+    (160, 8, 1.8, 1.5),
+    (210, 12, 0.6, 1.7),
+    (225, 20, 1.8, 1.5),
+    (250, 30, 0.6, 1.7),
+    (260, 45, 1.8, 1.5),
+    (275, 55, 0.6, 1.7),
+    (300, 40, 1.8, 1.5),
+)
 
 
 def mini_road_frame() -> tuple[np.ndarray, np.ndarray]:
@@ -691,7 +727,9 @@ def test_error_model_matches_dpt_large_kitti_delta():
     rid = median_in_boxes(truth, boxes)
     near, far = box[:, rid > 0.3].mean(), box[:, rid < 0.15].mean()
     assert near < error_model.DPT_KITTI_DELTA < far  # near boxes err less than pixels on average, far more
-    blur_only = np.mean([error_model.alignment_errors(estimate(truth, s, scale=0.0), truth)[0].mean() for s in range(3)])
+    blur_only = np.mean(
+        [error_model.alignment_errors(estimate(truth, s, scale=0.0), truth)[0].mean() for s in range(3)]
+    )
     assert blur_only < 0.02  # the calibrated share comes from the random error, not from the blur
 
 

@@ -39,8 +39,21 @@ def road(road_copy, tmp_path, monkeypatch):
 def depth_args(root, weights, *extra, device: str = "cpu") -> list[str]:
     """``sglib depth`` on ``root`` with DPT ``weights`` (None: from SGLIB_DPT_WEIGHTS)."""
     given = ["--dpt-weights", str(weights)] if weights else []
-    return ["depth", "--profile", "smoke", "--road-root", str(root), *given, "--device", device, "--batch-size", "2",
-            "--workers", "0", *extra]
+    return [
+        "depth",
+        "--profile",
+        "smoke",
+        "--road-root",
+        str(root),
+        *given,
+        "--device",
+        device,
+        "--batch-size",
+        "2",
+        "--workers",
+        "0",
+        *extra,
+    ]
 
 
 def cached(ann, weights) -> tuple[np.ndarray, np.ndarray]:
@@ -68,7 +81,9 @@ def test_sglib_depth_gives_the_rids_of_dpt_frame_rids(road, tiny_dpt, offline, c
 
     # the dataset build reads the shards instead of running DPT
     monkeypatch.setattr(DptDepth, "shard_rids", lambda self, ann, shards: pytest.fail("DPT ran again"))
-    assert cli.main(["data", "build", "--profile", "smoke", "--road-root", str(root), "--dpt-weights", str(tiny_dpt)]) == 0
+    assert (
+        cli.main(["data", "build", "--profile", "smoke", "--road-root", str(root), "--dpt-weights", str(tiny_dpt)]) == 0
+    )
     assert "windows of" in capsys.readouterr().out
 
 
@@ -211,7 +226,7 @@ def test_read_frames_numbers_them_from_one_and_names_a_short_video(road_videos):
     name = ann.videos[0]
     got = list(video.read_frames(video.video_path(root, name), [1, 2, 7]))
     assert [f for f, _ in got] == [1, 2, 7]
-    for (f, image) in got:
+    for f, image in got:
         np.testing.assert_array_equal(image, decoded[name][f - 1])
     with pytest.raises(InputError, match=f"{name}.mp4: the video ends after frame {ann.numf[name]}, before frame 99"):
         list(video.read_frames(video.video_path(root, name), [3, 99]))

@@ -63,8 +63,11 @@ def test_level2_has_more_decoys_fewer_cues_shifted_boundaries_same_schema(builds
     rows = np.flatnonzero(changed)
     assert (np.abs(rows[:, None] - cuts[None, :]).min(axis=1) <= 16).all()
     meta = json.loads((levels[2] / synth.META_FILE).read_text())
-    assert meta["level"] == 2 and meta["counts"]["annotated_frames"] == json.loads(
-        (levels[0] / synth.META_FILE).read_text())["counts"]["annotated_frames"]
+    assert (
+        meta["level"] == 2
+        and meta["counts"]["annotated_frames"]
+        == json.loads((levels[0] / synth.META_FILE).read_text())["counts"]["annotated_frames"]
+    )
 
 
 def test_shift_boundaries_moves_each_boundary_within_its_limits():
@@ -78,7 +81,10 @@ def test_shift_boundaries_moves_each_boundary_within_its_limits():
 def test_cache_folder_names_and_config():
     assert synth.mini_road_folder("smoke", 3).name == f"smoke-seed3-v{GENERATOR_VERSION}"
     assert synth.mini_road_folder("smoke", 3, 2).name == f"smoke-seed3-level2-v{GENERATOR_VERSION}"
-    assert dataset_location(DataConfig(synth_profile="smoke", synth_level=1)).name == f"smoke-seed0-level1-v{GENERATOR_VERSION}"
+    assert (
+        dataset_location(DataConfig(synth_profile="smoke", synth_level=1)).name
+        == f"smoke-seed0-level1-v{GENERATOR_VERSION}"
+    )
     assert DataConfig().synth_level == 0
     for bad in (3, -1, 1.0):
         with pytest.raises(InputError):

@@ -20,9 +20,14 @@ from test_depth import offline, save_tiny_dpt, write_jpg  # noqa: F401 (fixture)
 
 GUIDE = Path(__file__).resolve().parents[1] / "docs" / "distributed.md"
 #: On the CPU: the GPU options' CPU equivalents, one process, the smoke profile's epochs.
-ON_THE_CPU = ((r"--device cuda", "--device cpu"), (r"--accelerator gpu", "--accelerator cpu"),
-              (r"--precision 16-mixed", "--precision bf16-mixed"), (r"--devices \d+", "--devices 1"),
-              (r"--strategy ddp", "--strategy auto"), (r"--workers \d+", "--workers 2"))
+ON_THE_CPU = (
+    (r"--device cuda", "--device cpu"),
+    (r"--accelerator gpu", "--accelerator cpu"),
+    (r"--precision 16-mixed", "--precision bf16-mixed"),
+    (r"--devices \d+", "--devices 1"),
+    (r"--strategy ddp", "--strategy auto"),
+    (r"--workers \d+", "--workers 2"),
+)
 
 
 def blocks(language: str) -> list[str]:

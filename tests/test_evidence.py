@@ -8,9 +8,20 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from sglib.analysis.evidence import (NOISE_FLOOR_MIN, VERDICTS, adjust_family, finding, findings_markdown, holm,
-                                     holm_confidences, noise_floor, probability_of_improvement,
-                                     probability_of_improvement_interval, seed_comparison, verdict)
+from sglib.analysis.evidence import (
+    NOISE_FLOOR_MIN,
+    VERDICTS,
+    adjust_family,
+    finding,
+    findings_markdown,
+    holm,
+    holm_confidences,
+    noise_floor,
+    probability_of_improvement,
+    probability_of_improvement_interval,
+    seed_comparison,
+    verdict,
+)
 from sglib.analysis.families import FAMILIES, METRICS, REFERENCES, decide, declared, describe
 
 
@@ -39,13 +50,16 @@ def test_no_spread_over_seeds_gives_a_point_interval():
     assert seed_comparison([0.5, 0.6], [0.4, 0.5])["ci"] == pytest.approx((0.1, 0.1), abs=1e-12)
 
 
-@pytest.mark.parametrize("a, b, expected", [
-    # (1,2): 0, (1,0): 1, (2,2): 1/2, (2,0): 1 -> 2.5 / 4
-    ([1, 2], [2, 0], 0.625),
-    ([1, 1], [1, 1], 0.5),                # all ties
-    ([3], [1, 2, 3, 4], (1 + 1 + 0.5) / 4),
-    ([0, 0], [1, 1], 0.0),
-])
+@pytest.mark.parametrize(
+    "a, b, expected",
+    [
+        # (1,2): 0, (1,0): 1, (2,2): 1/2, (2,0): 1 -> 2.5 / 4
+        ([1, 2], [2, 0], 0.625),
+        ([1, 1], [1, 1], 0.5),  # all ties
+        ([3], [1, 2, 3, 4], (1 + 1 + 0.5) / 4),
+        ([0, 0], [1, 1], 0.0),
+    ],
+)
 def test_probability_of_improvement_counts_ties_as_half(a, b, expected):
     assert probability_of_improvement(a, b) == expected
     if len(a) == len(b):
@@ -72,10 +86,12 @@ def alone(c: dict) -> dict:
 
 
 def verdict_cases():
-    return {"better": seed_comparison([0.05, 0.06, 0.07], [0, 0, 0]),            # ci ~ [+0.035, +0.085]
-            "worse": seed_comparison([0, 0, 0], [0.05, 0.06, 0.07]),
-            "inconclusive": seed_comparison([0.02, 0.04, 0.06], [0, 0, 0]),     # ci ~ [-0.010, +0.090]
-            "equivalent": seed_comparison([0.001, 0.002, 0.003], [0, 0, 0])}    # ci ~ [-0.0005, +0.0045]
+    return {
+        "better": seed_comparison([0.05, 0.06, 0.07], [0, 0, 0]),  # ci ~ [+0.035, +0.085]
+        "worse": seed_comparison([0, 0, 0], [0.05, 0.06, 0.07]),
+        "inconclusive": seed_comparison([0.02, 0.04, 0.06], [0, 0, 0]),  # ci ~ [-0.010, +0.090]
+        "equivalent": seed_comparison([0.001, 0.002, 0.003], [0, 0, 0]),
+    }  # ci ~ [-0.0005, +0.0045]
 
 
 @pytest.mark.parametrize("case", ["better", "worse", "inconclusive", "equivalent"])
@@ -163,11 +179,14 @@ def test_finding_sentences():
     assert finding("PF", "Baseline (No Aug.)", c, 0.01, 0.01, where="on all windows") == (
         "PF is better than Baseline (No Aug.) in weighted F1 on all windows: +0.060 [+0.035, +0.085] over 3 seeds "
         f"(95.0 % interval, Holm over 1; adjusted p {c['p_adjusted']:.3f}; P(improvement) 1.00 [1.00, 1.00]; "
-        "noise floor 0.010; margin 0.010).")
+        "noise floor 0.010; margin 0.010)."
+    )
     assert finding("PF", "B", alone(verdict_cases()["worse"]), 0.01, 0.01, metric="F1 (Stop)").startswith(
-        "PF is worse than B in F1 (Stop): -0.060 [-0.085, -0.035] over 3 seeds")
+        "PF is worse than B in F1 (Stop): -0.060 [-0.085, -0.035] over 3 seeds"
+    )
     assert finding("PF", "B", alone(verdict_cases()["inconclusive"]), 0.01, 0.01).endswith(
-        "the interval includes 0 and reaches beyond the margin).")
+        "the interval includes 0 and reaches beyond the margin)."
+    )
     equivalent = finding("PF", "B", alone(verdict_cases()["equivalent"]), 0.01, 0.01)
     assert equivalent.startswith("PF and B are equivalent in weighted F1") and "two one-sided tests" in equivalent
 
@@ -179,13 +198,28 @@ def test_nan_seeds_are_named_in_the_finding():
 
 def test_findings_markdown_is_a_bullet_list_of_findings():
     cases = {k: alone(c) for k, c in verdict_cases().items()}
-    rows = [{"name_a": "PF", "name_b": "B", "comparison": cases["better"], "floor": 0.01, "margin": 0.01,
-             "verdict": "better"},  # a key finding does not read
-            {"name_a": "PF", "name_b": "C", "comparison": cases["equivalent"], "floor": 0.01, "margin": 0.02,
-             "where": "here"}]
+    rows = [
+        {
+            "name_a": "PF",
+            "name_b": "B",
+            "comparison": cases["better"],
+            "floor": 0.01,
+            "margin": 0.01,
+            "verdict": "better",
+        },  # a key finding does not read
+        {
+            "name_a": "PF",
+            "name_b": "C",
+            "comparison": cases["equivalent"],
+            "floor": 0.01,
+            "margin": 0.02,
+            "where": "here",
+        },
+    ]
     assert findings_markdown(rows).split("\n") == [
         f"- {finding('PF', 'B', cases['better'], 0.01, 0.01)}",
-        f"- {finding('PF', 'C', cases['equivalent'], 0.01, 0.02, where='here')}"]
+        f"- {finding('PF', 'C', cases['equivalent'], 0.01, 0.02, where='here')}",
+    ]
 
 
 def test_the_word_level_is_gone():
@@ -193,8 +227,9 @@ def test_the_word_level_is_gone():
     assert "level" not in finding("PF", "B", c, 0.01, 0.01) and "level" not in VERDICTS
 
 
-@pytest.mark.parametrize("deltas, expected", [([], NOISE_FLOOR_MIN), ([0.002, -0.004], 0.01),
-                                              ([0.003, -0.027, 0.02], 0.027)])
+@pytest.mark.parametrize(
+    "deltas, expected", [([], NOISE_FLOOR_MIN), ([0.002, -0.004], 0.01), ([0.003, -0.027, 0.02], 0.027)]
+)
 def test_noise_floor(deltas, expected):
     assert NOISE_FLOOR_MIN == 0.01
     assert noise_floor(deltas) == expected

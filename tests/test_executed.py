@@ -20,25 +20,61 @@ def _executed(start="2024-01-01T00:00:00", duration=1.5):
     machine path, a widget, a PNG and a Markdown display."""
     v4 = nbformat.v4
     nb = v4.new_notebook()
-    nb.metadata = {"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-                   "language_info": {"name": "python", "version": "3.11.9"}, "widgets": {"state": {}},
-                   "papermill": {"start_time": start, "end_time": start, "duration": duration, "parameters": {"PROFILE": "paper"},
-                                 "input_path": "/tmp/xyz/in.ipynb", "output_path": "/tmp/xyz/out.ipynb"}}
-    timing = {"papermill": {"start_time": start, "end_time": start, "duration": duration, "status": "completed", "exception": False},
-              "execution": {"iopub.status.busy": start, "shell.execute_reply": start}}
+    nb.metadata = {
+        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
+        "language_info": {"name": "python", "version": "3.11.9"},
+        "widgets": {"state": {}},
+        "papermill": {
+            "start_time": start,
+            "end_time": start,
+            "duration": duration,
+            "parameters": {"PROFILE": "paper"},
+            "input_path": "/tmp/xyz/in.ipynb",
+            "output_path": "/tmp/xyz/out.ipynb",
+        },
+    }
+    timing = {
+        "papermill": {
+            "start_time": start,
+            "end_time": start,
+            "duration": duration,
+            "status": "completed",
+            "exception": False,
+        },
+        "execution": {"iopub.status.busy": start, "shell.execute_reply": start},
+    }
     cells = [
         v4.new_markdown_cell("# Title", id="md"),
         v4.new_code_cell("PROFILE = None", id="params", execution_count=1, metadata={"tags": ["parameters"], **timing}),
-        v4.new_code_cell('PROFILE = "paper"', id="injected", execution_count=2, metadata={"tags": ["injected-parameters"], **timing}),
-        v4.new_code_cell("work()", id="work", execution_count=3, metadata=dict(timing), outputs=[
-            v4.new_output("stream", name="stdout", text="trained 5 runs\n"),
-            v4.new_output("stream", name="stderr", text="progress 100%\n"),
-            v4.new_output("stream", name="stdout", text="wrote /tmp/xyz/file.py\n"),
-            v4.new_output("display_data", data={"image/png": PNG, "text/plain": "<Figure size 640x480 with 1 Axes>"}),
-            v4.new_output("display_data", data={"application/vnd.jupyter.widget-view+json": {"model_id": "abc"}, "text/plain": "HBox()"}),
-            v4.new_output("display_data", data={"text/markdown": "| a |\n|---|\n| 1 |", "text/plain": "<IPython.core.display.Markdown object>"}),
-            v4.new_output("execute_result", execution_count=3, data={"text/plain": "0.75"}),
-        ]),
+        v4.new_code_cell(
+            'PROFILE = "paper"', id="injected", execution_count=2, metadata={"tags": ["injected-parameters"], **timing}
+        ),
+        v4.new_code_cell(
+            "work()",
+            id="work",
+            execution_count=3,
+            metadata=dict(timing),
+            outputs=[
+                v4.new_output("stream", name="stdout", text="trained 5 runs\n"),
+                v4.new_output("stream", name="stderr", text="progress 100%\n"),
+                v4.new_output("stream", name="stdout", text="wrote /tmp/xyz/file.py\n"),
+                v4.new_output(
+                    "display_data", data={"image/png": PNG, "text/plain": "<Figure size 640x480 with 1 Axes>"}
+                ),
+                v4.new_output(
+                    "display_data",
+                    data={"application/vnd.jupyter.widget-view+json": {"model_id": "abc"}, "text/plain": "HBox()"},
+                ),
+                v4.new_output(
+                    "display_data",
+                    data={
+                        "text/markdown": "| a |\n|---|\n| 1 |",
+                        "text/plain": "<IPython.core.display.Markdown object>",
+                    },
+                ),
+                v4.new_output("execute_result", execution_count=3, data={"text/plain": "0.75"}),
+            ],
+        ),
     ]
     nb.cells = cells
     return nb
@@ -47,8 +83,10 @@ def _executed(start="2024-01-01T00:00:00", duration=1.5):
 def test_deterministic_keeps_exactly_the_reproducible_outputs():
     nb = executed.deterministic(_executed())
     assert [c.id for c in nb.cells] == ["md", "params", "work"]
-    assert nb.metadata == {"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-                           "language_info": {"name": "python"}}
+    assert nb.metadata == {
+        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
+        "language_info": {"name": "python"},
+    }
     assert all("papermill" not in c.metadata and "execution" not in c.metadata for c in nb.cells)
     assert nb.cells[1].metadata == {"tags": ["parameters"]} and nb.cells[1].source == "PROFILE = None"
     assert [c.execution_count for c in nb.cells[1:]] == [1, 2]
@@ -91,6 +129,9 @@ def test_only_the_canonical_run_writes_into_notebooks(notebook_dir, tmp_path, mo
     first = (notebook_dir / "01_step.ipynb").read_text()
     cells = nbformat.reads(first, as_version=4).cells
     assert len(cells) == 2 and cells[0].source.startswith("PROFILE = None")
-    assert [(o.output_type, o.get("text") or o.data["text/plain"]) for o in cells[1].outputs] == [("stream", "hello\n"), ("execute_result", "42")]
+    assert [(o.output_type, o.get("text") or o.data["text/plain"]) for o in cells[1].outputs] == [
+        ("stream", "hello\n"),
+        ("execute_result", "42"),
+    ]
     reproduce.run("smoke", log=lambda _: None)
     assert (notebook_dir / "01_step.ipynb").read_text() == first

@@ -85,10 +85,16 @@ def concat(parts: list[SequenceBatch]) -> SequenceBatch:
     offsets = np.cumsum([0] + [p.num_nodes for p in parts])
     t = parts[0].seq_len
     return SequenceBatch(
-        x=torch.cat([p.x for p in parts]), edge_index=torch.cat([p.edge_index + o for p, o in zip(parts, offsets)], 1),
-        edge_type=torch.cat([p.edge_type for p in parts]), batch=torch.cat([p.batch + s * t for s, p in enumerate(parts)]),
-        is_ego=torch.cat([p.is_ego for p in parts]), proximity=torch.cat([p.proximity for p in parts]),
-        num_sequences=len(parts), seq_len=t, y=torch.cat([p.y for p in parts]))
+        x=torch.cat([p.x for p in parts]),
+        edge_index=torch.cat([p.edge_index + o for p, o in zip(parts, offsets)], 1),
+        edge_type=torch.cat([p.edge_type for p in parts]),
+        batch=torch.cat([p.batch + s * t for s, p in enumerate(parts)]),
+        is_ego=torch.cat([p.is_ego for p in parts]),
+        proximity=torch.cat([p.proximity for p in parts]),
+        num_sequences=len(parts),
+        seq_len=t,
+        y=torch.cat([p.y for p in parts]),
+    )
 
 
 def mean_auroc(batch: SequenceBatch, score: torch.Tensor, cause: torch.Tensor) -> float:
@@ -100,8 +106,15 @@ def mean_auroc(batch: SequenceBatch, score: torch.Tensor, cause: torch.Tensor) -
 
 def real_model(in_channels: int, seed: int = 0) -> ActionPrediction:
     torch.manual_seed(seed)
-    return ActionPrediction(in_channels=in_channels, num_relations=3, num_classes=7, model=asdict(ModelConfig()),
-                            mode="baseline_no_aug", lr=1e-3, weight_decay=0.0).eval()
+    return ActionPrediction(
+        in_channels=in_channels,
+        num_relations=3,
+        num_classes=7,
+        model=asdict(ModelConfig()),
+        mode="baseline_no_aug",
+        lr=1e-3,
+        weight_decay=0.0,
+    ).eval()
 
 
 # -- correct explainers find the cause ---------------------------------------------------------
@@ -111,11 +124,18 @@ def real_model(in_channels: int, seed: int = 0) -> ActionPrediction:
 #: (confident windows) no match for them, so with defaults causes lead only on average
 PURE = {"node_feat_size": 0.0, "node_feat_ent": 0.0}
 
-@pytest.mark.parametrize("method, options", [
-    ("sagpool", {}), ("sagpool_frame", {}),
-    ("integrated_gradients", {"n_steps": 8}), ("integrated_gradients", {"n_steps": 8, "absolute": True}),
-    ("gnnexplainer", {"epochs": 30, **PURE}), ("gnnexplainer", {"epochs": 30, "mask_type": "attributes", **PURE}),
-])
+
+@pytest.mark.parametrize(
+    "method, options",
+    [
+        ("sagpool", {}),
+        ("sagpool_frame", {}),
+        ("integrated_gradients", {"n_steps": 8}),
+        ("integrated_gradients", {"n_steps": 8, "absolute": True}),
+        ("gnnexplainer", {"epochs": 30, **PURE}),
+        ("gnnexplainer", {"epochs": 30, "mask_type": "attributes", **PURE}),
+    ],
+)
 def test_a_correct_explainer_ranks_the_causes_first(method, options):
     batch, cause = feature_scenes(0)
     assert bool((FeatureModel()(batch)[0].argmax(1) == 1).all())
@@ -154,7 +174,9 @@ def test_sagpool_weighs_each_frame_by_its_temporal_attention():
         def forward(self, b):
             logits, out = super().forward(b)
             out.node_scores = torch.linspace(-1, 1, b.num_nodes)
-            out.temporal_weights = torch.softmax(torch.arange(b.num_graphs, dtype=torch.float).view(b.num_sequences, -1), 1)
+            out.temporal_weights = torch.softmax(
+                torch.arange(b.num_graphs, dtype=torch.float).view(b.num_sequences, -1), 1
+            )
             return logits, out
 
     _, out = Weighted()(batch)
@@ -168,13 +190,16 @@ def test_sagpool_weighs_each_frame_by_its_temporal_attention():
 
 # -- batching on the real encoder ------------------------------------------------------------
 
+
 def test_sequence_model_reproduces_the_encoder_and_batched_ig_equals_one_window_at_a_time():
     batch, _ = scenes(4, windows=5)
     model = real_model(FEATURES)
     wrapper = explainers.SequenceModel(model, batch)
     assert torch.equal(wrapper(batch.x, batch.edge_index), model(batch)[0])
     batched = explainers.integrated_gradients_scores(model, batch, n_steps=16)
-    alone = torch.cat([explainers.integrated_gradients_scores(model, part, n_steps=16) for part in split_sequences(batch)])
+    alone = torch.cat(
+        [explainers.integrated_gradients_scores(model, part, n_steps=16) for part in split_sequences(batch)]
+    )
     agents = ~batch.is_ego
     assert torch.allclose(batched[agents], alone[agents], rtol=1e-3, atol=1e-6 * float(batched[agents].abs().max()))
     assert all(p.requires_grad for p in model.parameters())  # parameters unfrozen afterwards
@@ -193,6 +218,7 @@ def test_gnnexplainer_is_seeded_and_covers_every_agent():
 
 
 # -- over a dataset ------------------------------------------------------------------------------
+
 
 @pytest.fixture()
 def dataset(fixture_workspace):
@@ -266,4 +292,6 @@ def test_top_agents_per_window_and_subset_predictions():
         for name, value in expected.items():
             np.testing.assert_allclose(out[name], value, rtol=0, atol=1e-6, err_msg=f"{how}: {name}")
         assert np.array_equal(out["size"], torch.bincount(window[agent], minlength=10).clamp(max=2).numpy())
-    assert (expected["complement"][:, 1] < expected["full"][:, 1]).all()  # the top agents are causes: removing them counts
+    assert (
+        expected["complement"][:, 1] < expected["full"][:, 1]
+    ).all()  # the top agents are causes: removing them counts

@@ -19,7 +19,13 @@ from sglib.analysis.groundtruth import COUNTS, node_keys
 from sglib.report import tables
 from sglib.report.summary import results_summary
 from sglib.runs.execution import experiments
-from sglib.runs.reports.explanation_truth import EXAMPLE_CLASSES, choose_examples, explainer_comparisons, explanation_truth, over_seeds
+from sglib.runs.reports.explanation_truth import (
+    EXAMPLE_CLASSES,
+    choose_examples,
+    explainer_comparisons,
+    explanation_truth,
+    over_seeds,
+)
 from sglib.runs.store.results import ResultsStore
 
 VIDEO_A = "2014-06-25-16-45-34_stereo_centre_02"
@@ -73,7 +79,9 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
         (road_copy / "causes.json").write_text(json.dumps(side))
         report = explanation_truth(store, config, ds, {"baseline_no_aug": runs}, explainers=explainers)
         assert report["ground_truth"] and report["key"] != plain["key"]  # the sidecar is part of the key
-        return {r["explainer"]: r for r in report["groundtruth"] if r["class"] == "all" and r["target"] == "true"}, report
+        return {
+            r["explainer"]: r for r in report["groundtruth"] if r["class"] == "all" and r["target"] == "true"
+        }, report
 
     # causes of the true action: nearest ranks by proximity class and scores perfectly, on both seeds alike
     cells, report = report_for(*NEAREST, TRUE_ACTION)
@@ -89,7 +97,11 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
     assert cells["sagpool"]["auroc"] == pytest.approx(np.mean(expected), abs=1e-6)
     assert report["seeds"] == 2 and set(report["runs"]["baseline_no_aug"]) == set(runs)
     per_class = {r["class"]: r["windows_with_cause"] for r in report["groundtruth"] if r["target"] == "true"}
-    assert per_class == {"all": [1, 1], TRUE_ACTION: [1, 1], "AV-Mov": [0, 0]}  # the AV-Mov window has no causes, counted
+    assert per_class == {
+        "all": [1, 1],
+        TRUE_ACTION: [1, 1],
+        "AV-Mov": [0, 0],
+    }  # the AV-Mov window has no causes, counted
     markdown = tables.write_explanation_tables(store, report, floor=0.01)
     assert "over 2 seeds" in markdown and (store.explanations_dir / "groundtruth.csv").is_file()
     page = results_summary(store.root, store.root / "no-benchmarks")  # docs/results.md reads the true action's cells
@@ -117,7 +129,13 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
 
 
 def test_over_seeds_is_the_t_interval_of_the_seeds_values_and_counts_missing_seeds():
-    per_seed = [{"auroc": 0.7, "n": 10}, {"auroc": 0.8, "n": 12}, None, {"auroc": float("nan"), "n": 3}, {"auroc": 0.9, "n": 9}]
+    per_seed = [
+        {"auroc": 0.7, "n": 10},
+        {"auroc": 0.8, "n": 12},
+        None,
+        {"auroc": float("nan"), "n": 3},
+        {"auroc": 0.9, "n": 9},
+    ]
     cell = over_seeds(per_seed, ("auroc",), ("n",))
     values = np.array([0.7, 0.8, 0.9])
     assert cell["seeds"] == 3 and cell["auroc"] == pytest.approx(0.8) and cell["n"] == [10, 12, 0, 3, 9]
@@ -127,22 +145,36 @@ def test_over_seeds_is_the_t_interval_of_the_seeds_values_and_counts_missing_see
 
 
 def _cell(mode: str, explainer: str, values, target: str = "true") -> dict:
-    return {"target": target, "class": "all", "mode": mode, "explainer": explainer, "auroc": float(np.mean(values)),
-            "auroc_per_seed": list(values)}
+    return {
+        "target": target,
+        "class": "all",
+        "mode": mode,
+        "explainer": explainer,
+        "auroc": float(np.mean(values)),
+        "auroc_per_seed": list(values),
+    }
 
 
 def _report(values: dict) -> dict:
     cells = [_cell(mode, explainer, v) for (mode, explainer), v in values.items()]
     other_target = _cell("pf", "gnnexplainer", [0.99] * 5, target="predicted")  # another target: not compared
-    return {"runs": {"baseline_no_aug": [], "pf": []}, "params": {"explainers": list(KNOWN_EXPLAINERS)},
-            "groundtruth": cells + [other_target]}
+    return {
+        "runs": {"baseline_no_aug": [], "pf": []},
+        "params": {"explainers": list(KNOWN_EXPLAINERS)},
+        "groundtruth": cells + [other_target],
+    }
 
 
-KNOWN = {("pf", "sagpool"): [0.90, 0.91, 0.93, 0.92, 0.94], ("pf", "gnnexplainer"): [0.60, 0.62, 0.61, 0.63, 0.60],
-         ("pf", "nearest"): [0.88, 0.95, 0.87, 0.96, 0.90], ("pf", "random"): [0.50, 0.52, 0.49, 0.51, 0.50],
-         ("baseline_no_aug", "sagpool"): [0.80, 0.81, 0.83, 0.82, 0.84],
-         ("baseline_no_aug", "gnnexplainer"): [0.70, 0.52, 0.75, 0.51, 0.72],
-         ("baseline_no_aug", "nearest"): [0.50] * 5, ("baseline_no_aug", "random"): [0.50, 0.51, 0.49, 0.50, 0.50]}
+KNOWN = {
+    ("pf", "sagpool"): [0.90, 0.91, 0.93, 0.92, 0.94],
+    ("pf", "gnnexplainer"): [0.60, 0.62, 0.61, 0.63, 0.60],
+    ("pf", "nearest"): [0.88, 0.95, 0.87, 0.96, 0.90],
+    ("pf", "random"): [0.50, 0.52, 0.49, 0.51, 0.50],
+    ("baseline_no_aug", "sagpool"): [0.80, 0.81, 0.83, 0.82, 0.84],
+    ("baseline_no_aug", "gnnexplainer"): [0.70, 0.52, 0.75, 0.51, 0.72],
+    ("baseline_no_aug", "nearest"): [0.50] * 5,
+    ("baseline_no_aug", "random"): [0.50, 0.51, 0.49, 0.50, 0.50],
+}
 KNOWN_EXPLAINERS = ("sagpool", "gnnexplainer", "nearest", "random")
 
 
@@ -169,8 +201,10 @@ def test_the_rule_words_the_declared_comparisons_adjusted_within_each_family():
     assert by_pair[("pf/sagpool", "pf/gnnexplainer")]["verdict"] == "better"
     assert by_pair[("pf/sagpool", "baseline_no_aug/sagpool")]["verdict"] == "better"  # +0.1 on every seed
     findings = findings_markdown(rows).splitlines()
-    assert findings[0].startswith("- SAGPool x attention is better than random in AUROC against the causes of the true "
-                                  "next action on all windows for Baseline (No Aug.)")
+    assert findings[0].startswith(
+        "- SAGPool x attention is better than random in AUROC against the causes of the true "
+        "next action on all windows for Baseline (No Aug.)"
+    )
     large_floor = tables.explanation_findings(_report(KNOWN), floor=0.5)
     assert all(r["verdict"] != "better" for r in large_floor)
 

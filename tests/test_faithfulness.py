@@ -17,7 +17,9 @@ def test_fidelity_and_characterization_by_hand():
     pred = np.array([1, 1, 0, 2])
     plus, minus = faithfulness.fidelity_plus_minus(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]))
     assert plus.tolist() == [1, 0, 0, 1] and minus.tolist() == [0, 0, 1, 0]
-    plus, minus = faithfulness.fidelity_plus_minus(pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]), y=np.array([1, 0, 0, 0]))
+    plus, minus = faithfulness.fidelity_plus_minus(
+        pred, np.array([0, 1, 0, 1]), np.array([1, 1, 2, 2]), y=np.array([1, 0, 0, 0])
+    )
     # right on G: [1, 0, 1, 0]; right on G minus S: [0, 0, 1, 0]; on G_S: [1, 0, 0, 0]
     assert plus.tolist() == [1, 0, 0, 0] and minus.tolist() == [0, 0, 1, 0]
     assert faithfulness.characterization(0.5, 0.5) == pytest.approx(0.5)
@@ -54,7 +56,10 @@ def test_explaining_with_the_causes_is_faithful_and_with_distractors_not():
     # removing one distractor raises the class-1 logit: no flip
     assert bad_summary["fidelity_plus"] == 0.0 and bad_summary["characterization"] == 0.0
     assert good_summary["windows"] == batch.num_sequences
-    assert faithfulness.faithfulness_values(good["full"][:0], good["complement"][:0], good["explanation"][:0])["windows"] == 0
+    assert (
+        faithfulness.faithfulness_values(good["full"][:0], good["complement"][:0], good["explanation"][:0])["windows"]
+        == 0
+    )
 
 
 def test_array_metrics_equal_pyg_fidelity_and_unfaithfulness_with_hard_masks():
@@ -65,15 +70,24 @@ def test_array_metrics_equal_pyg_fidelity_and_unfaithfulness_with_hard_masks():
     ours = explainers.subset_predictions(model, batch, score, k, how="mask")
     summary = faithfulness.faithfulness_values(ours["full"], ours["complement"], ours["explanation"])
 
-    explainer = Explainer(model=explainers.SequenceModel(model, batch), algorithm=GNNExplainer(epochs=1),
-                          explanation_type="model", node_mask_type="object",
-                          model_config=dict(mode="multiclass_classification", task_level="graph", return_type="raw"))
+    explainer = Explainer(
+        model=explainers.SequenceModel(model, batch),
+        algorithm=GNNExplainer(epochs=1),
+        explanation_type="model",
+        node_mask_type="object",
+        model_config=dict(mode="multiclass_classification", task_level="graph", return_type="raw"),
+    )
     chosen = occlusion.top_agents(batch, score, k, per_window=True)
     logits = explainer.get_prediction(batch.x, batch.edge_index)
 
     def pyg_explanation(mask):
-        out = Explanation(node_mask=mask.float().view(-1, 1), x=batch.x, edge_index=batch.edge_index, prediction=logits,
-                          target=explainer.get_target(logits))
+        out = Explanation(
+            node_mask=mask.float().view(-1, 1),
+            x=batch.x,
+            edge_index=batch.edge_index,
+            prediction=logits,
+            target=explainer.get_target(logits),
+        )
         out._model_args = []
         return out
 

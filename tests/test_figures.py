@@ -32,8 +32,12 @@ def saved(frames: list[list[list[int]]], y_true, y_pred, confidence, weights):
         probs[i] = (1 - c) / (len(CLASSES) - 1)
         probs[i, p] = c
     predictions = {"y_true": np.array(y_true), "y_pred": np.array(y_pred), "probs": probs}
-    attention = {"node_agent": np.concatenate(agents), "node_ptr": ptr, "agent_names": np.array(AGENTS),
-                 "temporal_weights": np.array(weights, dtype=np.float32).reshape(len(frames), seq_len)}
+    attention = {
+        "node_agent": np.concatenate(agents),
+        "node_ptr": ptr,
+        "agent_names": np.array(AGENTS),
+        "temporal_weights": np.array(weights, dtype=np.float32).reshape(len(frames), seq_len),
+    }
     return predictions, attention
 
 
@@ -45,8 +49,13 @@ def test_figure1_picks_a_correct_move_with_four_agents_in_its_most_attended_fram
         [[CAR], [CAR, PED, LARVEH, PED]],  # 2: four agents with a LarVeh at t=1 (most attended)
         [[LARVEH] * 6, [CAR] * 6],  # 3: wrong prediction
     ]
-    predictions, attention = saved(frames, [mov, mov, mov, mov], [mov, mov, mov, stop], [0.99, 0.95, 0.6, 0.99],
-                                   [[0.2, 0.8], [0.7, 0.3], [0.4, 0.6], [0.5, 0.5]])
+    predictions, attention = saved(
+        frames,
+        [mov, mov, mov, mov],
+        [mov, mov, mov, stop],
+        [0.99, 0.95, 0.6, 0.99],
+        [[0.2, 0.8], [0.7, 0.3], [0.4, 0.6], [0.5, 0.5]],
+    )
     assert most_attended_frame(attention, 1) == 0
     assert choose_figure1(predictions, attention, CLASSES) == (2, 1)
     # without the LarVeh preference the most confident of the eligible ones
@@ -64,8 +73,9 @@ def test_wrong_case_is_move_predicted_stop_preferring_a_traffic_light():
     mov, stop, tur = (CLASSES.index(c) for c in ("AV-Mov", "AV-Stop", "AV-TurRht"))
     frames = [[[CAR], [CAR]], [[TL, CAR], [CAR]], [[CAR], [CAR]], [[TL], [TL]]]
     # 0: Mov->Stop confident, no light; 1: Mov->Stop with a light; 2: correct; 3: Mov->TurRht with a light
-    predictions, attention = saved(frames, [mov, mov, mov, mov], [stop, stop, mov, tur], [0.9, 0.7, 0.99, 0.99],
-                                   [[0.5, 0.5]] * 4)
+    predictions, attention = saved(
+        frames, [mov, mov, mov, mov], [stop, stop, mov, tur], [0.9, 0.7, 0.99, 0.99], [[0.5, 0.5]] * 4
+    )
     assert choose_wrong_move(predictions, attention, CLASSES) == 1
     assert choose_wrong_move(predictions, attention, CLASSES, prefer_agent="Bus") == 0
     # no Mov -> Stop left: any wrong Mov
@@ -106,8 +116,12 @@ def test_ablation_differences_are_relative_to_the_default(tmp_path):
 
     store = ResultsStore(tmp_path / "results", tmp_path / "figures")
 
-    cells = [FakeCell("conv", "mrgin", True, [0.8, 0.9]), FakeCell("conv", "rgcn", False, [0.7]),
-             FakeCell("pooling", "sag", True, [0.85]), FakeCell("pooling", "none", False, [0.9])]
+    cells = [
+        FakeCell("conv", "mrgin", True, [0.8, 0.9]),
+        FakeCell("conv", "rgcn", False, [0.7]),
+        FakeCell("pooling", "sag", True, [0.85]),
+        FakeCell("pooling", "none", False, [0.9]),
+    ]
     diffs = ablation_differences(store, cells)
     assert diffs["conv"]["delta"] == pytest.approx([0.0, -0.15])
     assert diffs["conv"]["spread"] == pytest.approx(np.std([0.8, 0.9], ddof=1))
@@ -131,7 +145,16 @@ def test_encoder_architecture_is_traced_from_a_forward_pass():
     encoder.train()
     layers = trace_layers(encoder, batch)
     assert encoder.training  # mode restored
-    assert [l["name"] for l in layers] == ["input", "conv 1", "conv 2", "pooling", "readout", "linear", "temporal", "output"]
+    assert [l["name"] for l in layers] == [
+        "input",
+        "conv 1",
+        "conv 2",
+        "pooling",
+        "readout",
+        "linear",
+        "temporal",
+        "output",
+    ]
     n = batch.num_nodes
     shapes = {l["name"]: l["out_shape"] for l in layers}
     assert shapes["input"] == (n, F_IN) and shapes["conv 1"] == (n, 64)

@@ -15,9 +15,11 @@ PACKAGE = Path(fingerprint.__file__).resolve().parents[1]
 
 
 def test_code_text_ignores_comments_docstrings_and_blank_lines_only():
-    source = b'"""Module docstring."""\nimport os  # why\n\n\ndef f(x):\n    """Doc \xc3\xa9."""\n    return x + 1  # add\n'
+    source = (
+        b'"""Module docstring."""\nimport os  # why\n\n\ndef f(x):\n    """Doc \xc3\xa9."""\n    return x + 1  # add\n'
+    )
     same = b'"""Another text, on\ntwo lines."""\nimport os\n\ndef f(x):\n    return x + 1\n'
-    other = b'import os\n\ndef f(x):\n    return x + 2\n'
+    other = b"import os\n\ndef f(x):\n    return x + 2\n"
     assert code_text(source) == code_text(same) == b"import os\ndef f(x):\n    return x + 1"
     assert code_text(other) != code_text(source)
     assert code_text(b'x = "# not a comment"\n') == b'x = "# not a comment"'
@@ -44,7 +46,11 @@ def test_a_key_follows_the_code_a_run_can_execute(package):
     with open(package / "learn" / "distributed.py", "a") as handle:  # imported by no training module
         handle.write("\nUNUSED_BY_TRAINING = 1\n")
     assert {kind: code_fingerprint(kind, package) for kind in CODE_STAGES} == before
-    _edit(package / "data" / "dataset.py", "\ndef ", "\ndef _engine():\n    from sglib.data import engine\n    return engine\n\n\ndef ")
+    _edit(
+        package / "data" / "dataset.py",
+        "\ndef ",
+        "\ndef _engine():\n    from sglib.data import engine\n    return engine\n\n\ndef ",
+    )
     after = code_fingerprint("pretrain", package)
     assert after != before["pretrain"] and code_fingerprint("mini_road", package) == before["mini_road"]
     _edit(package / "data" / "engine.py", "return 1", "return 2")  # now in the closure

@@ -38,6 +38,7 @@ def some_proximity(ann) -> np.ndarray:
 
 # --- a naive per-frame reference ---------------------------------------------------------
 
+
 def reference_graphs(ann, rows, proximity, relations):
     """One graph per frame, built with plain loops over frames and boxes."""
     n_features = len(ann.labels["agent"]) + len(ann.labels["action"]) + len(ann.labels["loc"]) + 1
@@ -150,6 +151,7 @@ def test_build_matches_reference_on_random_frames(seed):
 
 # --- feature layout ------------------------------------------------------------------------
 
+
 def test_feature_names_order(road_ann):
     names = feature_names(road_ann.labels)
     labels = road_ann.labels
@@ -176,9 +178,19 @@ def test_node_features_are_multi_hot(road_ann):
     assert (ego[:, -1] == 1).all() and not ego[:, :-1].any()
     assert not store.x[~store.is_ego, -1].any()
     assert node_features(store, road_ann, "A06b2") == {
-        "agent:Ped": 1, "action:Wait2X": 1, "action:XingFmLft": 1, "loc:Pav": 1, "loc:Jun": 1}
+        "agent:Ped": 1,
+        "action:Wait2X": 1,
+        "action:XingFmLft": 1,
+        "loc:Pav": 1,
+        "loc:Jun": 1,
+    }
     assert node_features(store, road_ann, "B06b1") == {
-        "agent:LarVeh": 1, "action:MovTow": 1, "action:Brake": 1, "action:IncatLft": 1, "loc:IncomLane": 1}
+        "agent:LarVeh": 1,
+        "action:MovTow": 1,
+        "action:Brake": 1,
+        "action:IncatLft": 1,
+        "loc:IncomLane": 1,
+    }
     assert node_features(store, road_ann, "A11b1") == {"agent:Bus": 1, "action:Stop": 1, "loc:IncomLane": 1}
     assert node_features(store, road_ann, "A21b1") == {}  # every id dropped out: all-zero row
 
@@ -202,6 +214,7 @@ def test_no_rows_gives_an_empty_store(road_ann):
 
 # --- collate -------------------------------------------------------------------------------
 
+
 def windows_and_store(ann, relations=("proximity", "colocated")):
     windows = make_windows(ann, downsample=5, seq_len=5, stride=1)
     rows = np.unique(windows.rows)
@@ -223,8 +236,9 @@ def test_collate_equals_building_the_frames_directly(road_ann):
     assert (batch.num_sequences, batch.seq_len, batch.num_graphs) == (n_seq, seq_len, n_seq * seq_len)
     assert batch.y is y and batch.index is pick
 
-    direct = build_scene_graphs(ann, windows.rows[pick.numpy()].reshape(-1), some_proximity(ann),
-                                ("proximity", "colocated"))
+    direct = build_scene_graphs(
+        ann, windows.rows[pick.numpy()].reshape(-1), some_proximity(ann), ("proximity", "colocated")
+    )
     torch.testing.assert_close(batch.x, direct.x)
     assert torch.equal(batch.is_ego, direct.is_ego) and torch.equal(batch.proximity, direct.proximity)
     sizes = direct.node_ptr[1:] - direct.node_ptr[:-1]
@@ -260,6 +274,7 @@ def test_collate_of_graphs_without_edges(road_ann):
 
 # --- invalid input -------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("relations", [("colocated",), ("proximity", "nearby"), (), ("Proximity",)])
 def test_invalid_relations(road_ann, relations):
     with pytest.raises(InputError, match="relations"):
@@ -278,6 +293,7 @@ def test_proximity_out_of_range_for_a_used_box(road_ann, bad):
 
 
 # --- the sequence dataset ------------------------------------------------------------------
+
 
 @pytest.fixture
 def smoke_config(road_copy, tmp_path, monkeypatch):

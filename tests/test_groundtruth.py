@@ -63,8 +63,10 @@ def test_decoy_first_by_hand():
 
 
 def test_labels_from_a_hand_made_causes_dict_and_from_window_sets():
-    causes = {"vidA": {"6": {"causes": ["b1"], "decoys": ["b2"]}, "11": {"causes": ["b2"], "decoys": []}},
-              "vidB": {"1": {"causes": [], "decoys": ["b1"]}}}
+    causes = {
+        "vidA": {"6": {"causes": ["b1"], "decoys": ["b2"]}, "11": {"causes": ["b2"], "decoys": []}},
+        "vidB": {"1": {"causes": [], "decoys": ["b1"]}},
+    }
     video = np.array(["vidA", "vidA", "vidA", "vidA", "vidB", "vidB", "vidC"], dtype=object)
     frame = np.array(["6", "6", "11", "16", "1", "1", "1"], dtype=object)
     box = np.array(["b1", "b2", "b2", "b1", "b1", "b3", "b1"], dtype=object)
@@ -94,8 +96,12 @@ def test_summary_means_and_counts_with_an_undefined_auroc():
     assert out["precision@3"] == pytest.approx((1 / 3 + 1 / 3 + 2 / 2) / 3)
     assert out["decoy_first"] == pytest.approx(0.5)
     assert out["chance_precision"] == pytest.approx((1 / 3 + 1 / 3 + 1) / 3)
-    assert {k: out[k] for k in gt.COUNTS} == {"windows_with_cause": 3, "windows_scored": 2, "windows_undefined": 1,
-                                               "windows_with_decoy": 2}
+    assert {k: out[k] for k in gt.COUNTS} == {
+        "windows_with_cause": 3,
+        "windows_scored": 2,
+        "windows_undefined": 1,
+        "windows_with_decoy": 2,
+    }
     none = gt.groundtruth_summary(score[6:7], cause[6:7], decoy[6:7], np.array([0]), 1)
     assert np.isnan(none["auroc"]) and np.isnan(none["chance_precision"]) and none["windows_with_cause"] == 0
 
@@ -112,7 +118,9 @@ def test_node_keys_name_the_boxes_of_the_collated_nodes(dataset):
     agents = ~batch.is_ego
     assert len(keys["box_id"]) == int(agents.sum())
     graph = batch.batch[agents].numpy()
-    assert np.array_equal(keys["window"], graph // batch.seq_len) and np.array_equal(keys["frame"], graph % batch.seq_len)
+    assert np.array_equal(keys["window"], graph // batch.seq_len) and np.array_equal(
+        keys["frame"], graph % batch.seq_len
+    )
     ann = dataset.ann
     for i in range(len(keys["box_id"])):
         w, t, row = keys["window"][i], keys["frame"][i], keys["box_row"][i]

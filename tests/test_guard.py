@@ -19,8 +19,11 @@ from sglib.runs.store.status import status
 
 
 def _tree(folder):
-    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture
@@ -40,8 +43,15 @@ def test_labels_and_routes(routed):
     assert paths.results_dir(profile_config("smoke")) == routed / "build" / "smoke" / "results"
     assert paths.figures_dir(profile_config("smoke").to_dict()) == routed / "build" / "smoke" / "figures"
     smoke = ResultsStore.for_config(profile_config("smoke"))
-    assert (smoke.root, smoke.figures) == (routed / "build" / "smoke" / "results", routed / "build" / "smoke" / "figures")
-    assert not smoke.committed and smoke.explanations_dir == smoke.root / "explanations" and smoke.sweeps_dir == smoke.root / "sweeps"
+    assert (smoke.root, smoke.figures) == (
+        routed / "build" / "smoke" / "results",
+        routed / "build" / "smoke" / "figures",
+    )
+    assert (
+        not smoke.committed
+        and smoke.explanations_dir == smoke.root / "explanations"
+        and smoke.sweeps_dir == smoke.root / "sweeps"
+    )
     paper = ResultsStore.for_config(profile_config("paper"))
     assert (paper.root, paper.figures) == (paths.REPO_ROOT / "paper_results", paths.REPO_ROOT / "figures")
     assert paper.committed
@@ -120,7 +130,12 @@ def test_sweep_retrieve_and_a_notebook_on_the_fixture_leave_committed_results_un
     assert cli.main(["sweep", "--profile", "smoke", "--trials", "1"]) == 0  # the fixture is too small to sweep
     assert any((routed / "build" / "smoke" / "results" / "sweeps").iterdir())
     assert cli.main(["reproduce", *root, "--only", "05"]) == 0
-    assert cli.main(["retrieve", "--run", "pf", "--query", "0", "--k", "1", "--road-root", str(road_copy), "--profile", "smoke"]) == 0
+    assert (
+        cli.main(
+            ["retrieve", "--run", "pf", "--query", "0", "--k", "1", "--road-root", str(road_copy), "--profile", "smoke"]
+        )
+        == 0
+    )
     assert {name: _tree(paths.REPO_ROOT / name) for name in committed} == committed
     assert (routed / "build" / "road-smoke" / "results" / "pf" / "metrics.json").is_file()
 

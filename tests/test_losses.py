@@ -27,7 +27,10 @@ def reference_nt_xent(z1, z2, tau):
 @pytest.mark.parametrize("n", [2, 7])
 def test_matches_reference(n, tau):
     gen = torch.Generator().manual_seed(n)
-    z1, z2 = torch.randn(n, 32, generator=gen, dtype=torch.float64), torch.randn(n, 32, generator=gen, dtype=torch.float64)
+    z1, z2 = (
+        torch.randn(n, 32, generator=gen, dtype=torch.float64),
+        torch.randn(n, 32, generator=gen, dtype=torch.float64),
+    )
     assert float(info_nce(z1, z2, tau)) == pytest.approx(reference_nt_xent(z1, z2, tau), rel=1e-10)
 
 

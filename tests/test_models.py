@@ -314,8 +314,16 @@ def test_ego_only_graphs():
 def _without_relation(b, relation):
     keep = b.edge_type != relation
     return SequenceBatch(
-        x=b.x, edge_index=b.edge_index[:, keep], edge_type=b.edge_type[keep], batch=b.batch, is_ego=b.is_ego,
-        proximity=b.proximity, num_sequences=b.num_sequences, seq_len=b.seq_len, y=b.y, index=b.index,
+        x=b.x,
+        edge_index=b.edge_index[:, keep],
+        edge_type=b.edge_type[keep],
+        batch=b.batch,
+        is_ego=b.is_ego,
+        proximity=b.proximity,
+        num_sequences=b.num_sequences,
+        seq_len=b.seq_len,
+        y=b.y,
+        index=b.index,
     )
 
 
@@ -362,8 +370,16 @@ def test_state_dict_round_trip():
 
 
 #: the layer each option of SceneGraphEncoder names
-LAYERS = {"mrgin": MultiRelationalGINConv, "rgcn": RGCN, "rgat": RGAT, "sag": SAGPool, "none": NoPool,
-          "lstm_attn": LSTMAttention, "mean": LSTMMean, "last": LSTMLast}
+LAYERS = {
+    "mrgin": MultiRelationalGINConv,
+    "rgcn": RGCN,
+    "rgat": RGAT,
+    "sag": SAGPool,
+    "none": NoPool,
+    "lstm_attn": LSTMAttention,
+    "mean": LSTMMean,
+    "last": LSTMLast,
+}
 
 
 @pytest.mark.parametrize("temporal", TEMPORALS)

@@ -72,7 +72,9 @@ class CarModel(torch.nn.Module):
         seq = batch.batch // batch.seq_len
         cars = torch.bincount(seq[car], minlength=batch.num_sequences).float()
         logits = torch.stack([torch.zeros_like(cars), 0.3 * cars], 1)
-        per_frame = torch.bincount(batch.batch[marked], minlength=batch.num_graphs).float().view(batch.num_sequences, -1)
+        per_frame = (
+            torch.bincount(batch.batch[marked], minlength=batch.num_graphs).float().view(batch.num_sequences, -1)
+        )
         weights = (per_frame + 1e-3) / (per_frame + 1e-3).sum(1, keepdim=True)
         out = SimpleNamespace(node_scores=marked.float(), kept=marked.nonzero().view(-1), temporal_weights=weights)
         return logits, out
@@ -156,7 +158,9 @@ def test_matched_temporal_gap_is_computed_on_matched_sequences_only():
     valid = outcomes["temporal_matched_valid"]
     assert 0 < valid.sum() < len(valid)
     removed_salient = outcomes["temporal_salient_removed"][0][valid]
-    assert np.array_equal(outcomes["temporal_matched_random_removed"][0][:, valid], np.broadcast_to(removed_salient, (3, valid.sum())))
+    assert np.array_equal(
+        outcomes["temporal_matched_random_removed"][0][:, valid], np.broadcast_to(removed_salient, (3, valid.sum()))
+    )
     rows = {(r["kind"], r["measure"]): r for r in occlusion.fidelity_rows(outcomes, 2, ks=(1,), n_boot=100)}
     matched = rows[("temporal_matched", "prob_drop")]
     assert matched["sequences"] == int(valid.sum())
@@ -199,8 +203,13 @@ def test_contrastivity_against_hand_computed_jaccard_distances():
     assert c["excess_ci"][0] <= c["excess_ci"][1]
     assert occlusion.contrastivity(profiles, y_pred, 3, n_boot=300, seed=1)["excess_ci"] == c["excess_ci"]
     # bootstrap draws of one sequence do not pair with themselves
-    sums, pairs = occlusion._pair_means(np.array([[0, 0, 2]]), np.array([0, 0, 1, 2]),
-                                        occlusion.jaccard_distances(profiles[:4][[0, 2, 3]]), y_pred[:4], 3)
+    sums, pairs = occlusion._pair_means(
+        np.array([[0, 0, 2]]),
+        np.array([0, 0, 1, 2]),
+        occlusion.jaccard_distances(profiles[:4][[0, 2, 3]]),
+        y_pred[:4],
+        3,
+    )
     assert pairs[0, 0, 0] == 0 and pairs[0, 0, 1] == 2
 
 
@@ -211,7 +220,9 @@ def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, monk
     runs = {"baseline_no_aug": run}
     report = explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50)
     assert report["checks"]["baseline_no_aug"]["max_prob_difference_to_saved"] < 1e-5
-    assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {(k, m) for k in ("spatial", "temporal", "temporal_matched") for m in occlusion.MEASURES}
+    assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {
+        (k, m) for k in ("spatial", "temporal", "temporal_matched") for m in occlusion.MEASURES
+    }
     assert [r["profile"] for r in report["contrastivity"]] == ["kept", "present"]
     tables.write_explanation_tables(store, report)
     folder = store.explanations_dir

@@ -38,8 +38,13 @@ def store_of(frames: list[list[tuple[int, int]]]):
             proximity.append(prox)
         ptr.append(len(x))
     proximity = torch.tensor(proximity)
-    return SimpleNamespace(x=torch.tensor(x, dtype=torch.float32), proximity=proximity, is_ego=proximity < 0,
-                           node_ptr=torch.tensor(ptr), feature_names=NAMES)
+    return SimpleNamespace(
+        x=torch.tensor(x, dtype=torch.float32),
+        proximity=proximity,
+        is_ego=proximity < 0,
+        node_ptr=torch.tensor(ptr),
+        feature_names=NAMES,
+    )
 
 
 def test_frame_label_counts_by_hand():
@@ -48,8 +53,15 @@ def test_frame_label_counts_by_hand():
     # columns: Car, Ped, Mov, VehLane, visible, near, near_collision (the ego column is left out)
     np.testing.assert_array_equal(counts, [[0, 0, 0, 0, 0, 0, 0], [2, 1, 1, 2, 1, 1, 1], [0, 1, 1, 0, 0, 1, 0]])
     names = count_feature_names(store, seq_len=2)
-    assert names[:7] == ["t0:agent:Car", "t0:agent:Ped", "t0:action:Mov", "t0:loc:VehLane",
-                         "t0:proximity:visible", "t0:proximity:near", "t0:proximity:near_collision"]
+    assert names[:7] == [
+        "t0:agent:Car",
+        "t0:agent:Ped",
+        "t0:action:Mov",
+        "t0:loc:VehLane",
+        "t0:proximity:visible",
+        "t0:proximity:near",
+        "t0:proximity:near_collision",
+    ]
     assert len(names) == 14 and names[7] == "t1:agent:Car"
 
 
@@ -60,8 +72,10 @@ def toy_dataset(n: int = 600, seq_len: int = 3, seed: int = 0, transitions: floa
     rng = np.random.default_rng(seed)
     frames, labels = [], []
     for _ in range(n):
-        window = [[(int(rng.integers(0, 2)), int(rng.integers(0, 3))) for _ in range(rng.integers(0, 4))]
-                  for _ in range(seq_len)]
+        window = [
+            [(int(rng.integers(0, 2)), int(rng.integers(0, 3))) for _ in range(rng.integers(0, 4))]
+            for _ in range(seq_len)
+        ]
         last = window[-1]
         stop = any(p == NEAR_COLLISION for _, p in last)
         labels.append(1 if stop else (2 if sum(a == CAR for a, _ in last) >= 2 else 0))
@@ -134,7 +148,8 @@ def test_reference_predictions_and_scores_on_the_toy_split():
     assert scores["boosted_tree"]["transition"]["weighted_f1"] > 0.9  # it reads the scene, not the ego
     majority = scores["majority"]["all"]
     assert majority["weighted_f1"] == pytest.approx(
-        majority["f1"][int(preds["majority"][0])] * majority["support"][int(preds["majority"][0])] / len(val))
+        majority["f1"][int(preds["majority"][0])] * majority["support"][int(preds["majority"][0])] / len(val)
+    )
 
 
 def test_counts_of_a_real_store_match_the_annotations(fixture_workspace):

@@ -17,8 +17,13 @@ from sglib.core.errors import InputError
 
 def _notebook(path, *cells, parameters="PROFILE = None\nROAD_ROOT = None\nFORCE = False"):
     nb = nbformat.v4.new_notebook()
-    nb.metadata = {"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}, "language_info": {"name": "python"}}
-    nb.cells = [nbformat.v4.new_code_cell(parameters, metadata={"tags": ["parameters"]})] + [nbformat.v4.new_code_cell(c) for c in cells]
+    nb.metadata = {
+        "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
+        "language_info": {"name": "python"},
+    }
+    nb.cells = [nbformat.v4.new_code_cell(parameters, metadata={"tags": ["parameters"]})] + [
+        nbformat.v4.new_code_cell(c) for c in cells
+    ]
     nbformat.write(nb, path)
 
 
@@ -34,20 +39,31 @@ def notebook_dir(tmp_path, monkeypatch):
 def test_repository_notebooks_are_numbered_and_declare_the_parameters():
     names = [p.stem for p in reproduce.notebooks()]
     assert names[:8] == [
-        "01_data_and_depth", "02_graph_building", "03_encoder", "04_pretraining",
-        "05_pf_url_baselines", "06_confusion_matrices", "07_umap", "08_attention_figures",
+        "01_data_and_depth",
+        "02_graph_building",
+        "03_encoder",
+        "04_pretraining",
+        "05_pf_url_baselines",
+        "06_confusion_matrices",
+        "07_umap",
+        "08_attention_figures",
     ]
     for notebook in reproduce.notebooks():
         reproduce.check_parameters(notebook, {"PROFILE": "smoke", "ROAD_ROOT": None, "FORCE": False})
         nb = json.loads(notebook.read_text())
         assert nb["metadata"]["kernelspec"]["name"] == "python3"
         assert sum("parameters" in c["metadata"].get("tags", []) for c in nb["cells"]) == 1
-        assert not any("injected-parameters" in c["metadata"].get("tags", []) for c in nb["cells"])  # outputs: test_executed
+        assert not any(
+            "injected-parameters" in c["metadata"].get("tags", []) for c in nb["cells"]
+        )  # outputs: test_executed
 
 
 def test_select_by_name_number_and_from():
     assert [p.stem for p in reproduce.select(only=["07"])] == ["07_umap"]
-    assert [p.stem for p in reproduce.select(only=["08_attention_figures", "06"])] == ["06_confusion_matrices", "08_attention_figures"]
+    assert [p.stem for p in reproduce.select(only=["08_attention_figures", "06"])] == [
+        "06_confusion_matrices",
+        "08_attention_figures",
+    ]
     assert reproduce.select(start_from="07_umap")[0].stem == "07_umap"
     with pytest.raises(InputError, match="unknown notebook"):
         reproduce.select(only=["99_nothing"])
@@ -79,7 +95,10 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
     marker = tmp_path / "second-ran"
     _notebook(notebook_dir / "01_fails.ipynb", "x = 1", "raise ValueError('broken on purpose')")
     _notebook(notebook_dir / "02_after.ipynb", f"open({str(marker)!r}, 'w')")
-    with pytest.raises(reproduce.NotebookFailed, match=r"01_fails.ipynb failed in cell 3 `raise ValueError\('broken on purpose'\)` \(ValueError: broken on purpose\)"):
+    with pytest.raises(
+        reproduce.NotebookFailed,
+        match=r"01_fails.ipynb failed in cell 3 `raise ValueError\('broken on purpose'\)` \(ValueError: broken on purpose\)",
+    ):
         reproduce.run("smoke", log=lambda _: None)
     assert not marker.exists()
     assert main(["reproduce", "--profile", "smoke"]) == 1
@@ -89,16 +108,24 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
 def test_notebooks_that_read_runs_only_run_beside_the_dataset_build(notebook_dir, tmp_path, monkeypatch):
     """A notebook the graph declares reading saved runs only starts while notebook 01 still
     runs; the others wait for 01."""
-    declared = {f"notebook:{n}": graph.Result(f"notebook:{n}", "notebook", "-", "-", "committed", reads)
-                for n, reads in (("01", ("dataset",)), ("02", ("dataset",)), ("03", ("study:seeds",)))}
+    declared = {
+        f"notebook:{n}": graph.Result(f"notebook:{n}", "notebook", "-", "-", "committed", reads)
+        for n, reads in (("01", ("dataset",)), ("02", ("dataset",)), ("03", ("study:seeds",)))
+    }
     monkeypatch.setattr(graph, "BY_NAME", {**graph.BY_NAME, **declared})
     beside, built = tmp_path / "03-started", tmp_path / "01-done"
-    _notebook(notebook_dir / "01_build.ipynb",
-              f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(beside)!r}).exists(): break\n    time.sleep(0.1)\n"
-              f"pathlib.Path({str(built)!r}).write_text(str(pathlib.Path({str(beside)!r}).exists()))")
+    _notebook(
+        notebook_dir / "01_build.ipynb",
+        f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(beside)!r}).exists(): break\n    time.sleep(0.1)\n"
+        f"pathlib.Path({str(built)!r}).write_text(str(pathlib.Path({str(beside)!r}).exists()))",
+    )
     _notebook(notebook_dir / "02_reads_data.ipynb", f"assert open({str(built)!r}).read() == 'True'")
     _notebook(notebook_dir / "03_reads_runs.ipynb", f"open({str(beside)!r}, 'w')")
-    assert [p.stem for p in reproduce.execution_order(reproduce.select())] == ["01_build", "03_reads_runs", "02_reads_data"]
+    assert [p.stem for p in reproduce.execution_order(reproduce.select())] == [
+        "01_build",
+        "03_reads_runs",
+        "02_reads_data",
+    ]
     reproduce.run("smoke", lanes=2, log=lambda _: None)
     assert built.read_text() == "True"
 
@@ -107,19 +134,28 @@ def test_every_notebook_is_declared_in_the_graph_and_every_declared_notebook_exi
     numbers = [reproduce.notebook_number(p) for p in reproduce.notebooks()]
     declared = [r.name.split(":")[1] for r in graph.RESULTS if r.kind == "notebook"]
     assert numbers == declared
-    assert all(graph.notebook_result(n).producer == f"notebooks/{p.name}" for n, p in zip(numbers, reproduce.notebooks()))
+    assert all(
+        graph.notebook_result(n).producer == f"notebooks/{p.name}" for n, p in zip(numbers, reproduce.notebooks())
+    )
     assert all(read in graph.BY_NAME for r in graph.RESULTS for read in r.reads)
 
 
 def test_notebooks_the_graph_says_read_runs_only_do_not_load_the_dataset():
     """What the graph declares (no ``dataset`` among a notebook's reads), for the repository's
     notebooks: no call that loads or locates the dataset."""
-    runs_only = [reproduce.notebook_number(p) for p in reproduce.notebooks()
-                 if not graph.reads_dataset(reproduce.notebook_number(p))]
+    runs_only = [
+        reproduce.notebook_number(p)
+        for p in reproduce.notebooks()
+        if not graph.reads_dataset(reproduce.notebook_number(p))
+    ]
     assert runs_only == ["06", "07", "11", "12", "16"]
     for notebook in reproduce.select(only=runs_only):
-        source = "\n".join("".join(c["source"]) for c in json.loads(notebook.read_text())["cells"] if c["cell_type"] == "code")
-        assert not any(call in source for call in ("load_sequences", "load_annotations", "dataset_location", "dataset_root")), notebook.name
+        source = "\n".join(
+            "".join(c["source"]) for c in json.loads(notebook.read_text())["cells"] if c["cell_type"] == "code"
+        )
+        assert not any(
+            call in source for call in ("load_sequences", "load_annotations", "dataset_location", "dataset_root")
+        ), notebook.name
 
 
 def test_a_report_whose_models_are_gone_is_rebuilt_by_reproduce(tmp_path, monkeypatch):
@@ -135,8 +171,11 @@ def test_a_report_whose_models_are_gone_is_rebuilt_by_reproduce(tmp_path, monkey
         monkeypatch.setenv(variable, str(tmp_path / folder))
     config, store = session.setup("smoke")
     plan.train_studies(store, config, ["seeds"], workers=1)
-    gone = {run for run in explanation_truth.models_read(config) | {"pretrain-seed1"}
-            if graph.checkpoint_home(run, None if "pretrain" not in run else "pretrain") == "cache"}
+    gone = {
+        run
+        for run in explanation_truth.models_read(config) | {"pretrain-seed1"}
+        if graph.checkpoint_home(run, None if "pretrain" not in run else "pretrain") == "cache"
+    }
     for run in gone:
         store.checkpoint(run).unlink()
     assert gone and all(store.checkpoint(run) is None for run in gone)

@@ -59,13 +59,17 @@ def test_ties_keep_gallery_order_and_queries_without_relevant_items_are_left_out
 
 def test_leave_one_out_never_retrieves_the_query_itself():
     points, labels = _angles(0, 5, 50, 55), np.array([0, 1, 1, 0])
-    s = retrieval.ranking_scores(retrieval.cosine_distances(points, points), labels, labels, ks=(1, 3), leave_one_out=True)
+    s = retrieval.ranking_scores(
+        retrieval.cosine_distances(points, points), labels, labels, ks=(1, 3), leave_one_out=True
+    )
     # 0 -> 5, 50, 55 (hit at 3); 5 -> 0, 50 (hit), 55; 50 -> 55, 5 (hit), 0; 55 -> 50, 5, 0 (hit)
     np.testing.assert_allclose(s["precision"], [[0, 1 / 3], [0, 1 / 3], [0, 1 / 3], [0, 1 / 3]])
     np.testing.assert_allclose(s["ap"], [1 / 3, 1 / 2, 1 / 2, 1 / 3])
     np.testing.assert_allclose(s["chance"], [1 / 3] * 4)
     with pytest.raises(InputError):
-        retrieval.ranking_scores(retrieval.cosine_distances(points, points), labels, labels, ks=(4,), leave_one_out=True)
+        retrieval.ranking_scores(
+            retrieval.cosine_distances(points, points), labels, labels, ks=(4,), leave_one_out=True
+        )
 
 
 def test_bootstrap_helpers_are_seeded():
@@ -89,9 +93,14 @@ def fake_run(tmp_path, monkeypatch):
     write_json(folder / "config.json", {"key": "k", **config.to_dict(), "mode": "pf"})
     results.save_arrays(
         folder / "embeddings.npz",
-        train_index=np.array([0, 2, 0]), train_embedding=_angles(80, 10, 40), train_label=np.array([2, 0, 2]),
+        train_index=np.array([0, 2, 0]),
+        train_embedding=_angles(80, 10, 40),
+        train_label=np.array([2, 0, 2]),
         train_video=np.array([0, 2, 0]),
-        val_index=np.array([1, 2]), val_embedding=_angles(0, 15), val_label=np.array([1, 0]), val_video=np.array([0, 2]),
+        val_index=np.array([1, 2]),
+        val_embedding=_angles(0, 15),
+        val_label=np.array([1, 0]),
+        val_video=np.array([0, 2]),
     )
     write_json(folder / results.MARKER, {"kind": "downstream"})
     return store, "pf"
@@ -102,9 +111,13 @@ def test_retrieve_returns_the_nearest_training_scenes(fake_run):
     scenes = similar_scenes.retrieve(store, fake_run, 0, k=3)
     assert [s.window for s in scenes] == [2, 0, 0]
     np.testing.assert_allclose([s.distance for s in scenes], 1 - np.cos(np.radians([10, 40, 80])))
-    assert scenes[0] == similar_scenes.Scene(2, scenes[0].distance, "AV-Stop", "2015-02-03-08-45-10_stereo_centre_02", (1, 6, 11, 16, 21))
+    assert scenes[0] == similar_scenes.Scene(
+        2, scenes[0].distance, "AV-Stop", "2015-02-03-08-45-10_stereo_centre_02", (1, 6, 11, 16, 21)
+    )
     assert scenes[1].label == "AV-TurRht" and scenes[1].frames == (1, 6, 11, 16, 21)
-    assert similar_scenes.query_scene(store, fake_run, 0) == similar_scenes.Scene(1, 0.0, "AV-Mov", "2014-06-25-16-45-34_stereo_centre_02", (26, 31, 36, 41, 46))
+    assert similar_scenes.query_scene(store, fake_run, 0) == similar_scenes.Scene(
+        1, 0.0, "AV-Mov", "2014-06-25-16-45-34_stereo_centre_02", (26, 31, 36, 41, 46)
+    )
     with pytest.raises(InputError, match="out of range"):
         similar_scenes.retrieve(store, fake_run, 2, k=1)
     with pytest.raises(InputError, match="k must be in 1..3"):
@@ -133,12 +146,16 @@ def _cli(argv, capsys):
 
 
 def test_cli_retrieve_prints_neighbours_and_rejects_bad_input(fake_run, capsys, tmp_path):
-    status, out, _ = _cli(["retrieve", "--run", "pf", "--query", "0", "--k", "2", "--profile", "smoke", "--json"], capsys)
+    status, out, _ = _cli(
+        ["retrieve", "--run", "pf", "--query", "0", "--k", "2", "--profile", "smoke", "--json"], capsys
+    )
     assert status == 0
     data = json.loads(out)
     assert data["query"]["window"] == 1 and [n["window"] for n in data["neighbours"]] == [2, 0]
     figure = tmp_path / "neighbours.png"
-    status, out, _ = _cli(["retrieve", "--query", "0", "--k", "1", "--profile", "smoke", "--figure", str(figure)], capsys)
+    status, out, _ = _cli(
+        ["retrieve", "--query", "0", "--k", "1", "--profile", "smoke", "--figure", str(figure)], capsys
+    )
     assert status == 0 and figure.stat().st_size > 0 and "window 2" in out
     for argv, message in (
         (["--run", "url", "--query", "0"], "no complete run 'url'"),

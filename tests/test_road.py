@@ -38,7 +38,7 @@ def row_of(ann, video: str, frame: int) -> int:
 
 def boxes_of(ann, video: str, frame: int) -> list[str]:
     row = row_of(ann, video, frame)
-    return ann.boxes.box_id[ann.frames.box_ptr[row]:ann.frames.box_ptr[row + 1]]
+    return ann.boxes.box_id[ann.frames.box_ptr[row] : ann.frames.box_ptr[row + 1]]
 
 
 def box_row(ann, box_id: str) -> int:
@@ -50,6 +50,7 @@ def window_frames(ann, windows) -> list[list[int]]:
 
 
 # --- reading -----------------------------------------------------------------------------
+
 
 def test_accepts_root_folder_or_json_path(ann):
     by_path = load_annotations(FIXTURE)
@@ -69,8 +70,11 @@ def test_label_lists_and_dropped_ids(ann):
 
 def test_videos_sorted_with_split_ids_and_numf(ann):
     assert ann.videos == [A, B, C]  # the file lists them C, A, B
-    assert ann.split_ids == {A: ["train_1", "train_2", "val_3"], B: ["train_1", "val_2", "train_3"],
-                             C: ["val_1", "train_2", "train_3"]}
+    assert ann.split_ids == {
+        A: ["train_1", "train_2", "val_3"],
+        B: ["train_1", "val_2", "train_3"],
+        C: ["val_1", "train_2", "train_3"],
+    }
     assert ann.numf == {A: 60, B: 60, C: 55}
 
 
@@ -107,8 +111,19 @@ def test_annotated_frame_without_av_action_ids_has_no_ego_action(tmp_path):
 
 
 def test_boxes_grouped_by_frame(ann):
-    assert ann.boxes.box_id == ["A01b1", "A06b1", "A06b2", "A11b1", "A21b1", "A21b2",
-                                "B02b1", "B06b1", "B51b1", "C01b1", "C26b1"]
+    assert ann.boxes.box_id == [
+        "A01b1",
+        "A06b1",
+        "A06b2",
+        "A11b1",
+        "A21b1",
+        "A21b2",
+        "B02b1",
+        "B06b1",
+        "B51b1",
+        "C01b1",
+        "C26b1",
+    ]
     assert boxes_of(ann, A, 6) == ["A06b1", "A06b2"]
     assert boxes_of(ann, A, 16) == [] and ann.frames.annotated[row_of(ann, A, 16)]  # no 'annos' key
     assert boxes_of(ann, C, 31) == []  # annotated 0: its 'annos' box is ignored
@@ -125,20 +140,26 @@ def test_box_coordinates_clamped(ann):
     assert box.min() >= 0 and box.max() <= 1
 
 
-@pytest.mark.parametrize("box_id, agent, action, loc", [
-    ("A01b1", [1], [3], [0]),
-    ("A06b2", [0], [14, 15], [5, 8]),  # multi-label action and location
-    ("A11b1", [6], [7], [3]),  # Bus full 7 -> 6; Stop full 8 -> 7, MovRht dropped
-    ("A21b1", [], [], []),  # SmalVeh, Rev, MovLft, TailLocA: all dropped, still a box
-    ("A21b2", [8], [0], []),  # TL full 9 -> 8; empty loc_ids
-    ("B06b1", [5], [4, 6, 8], [3]),  # LarVeh full 6 -> 5; three actions
-    ("C01b1", [7], [10], [1]),  # EmVeh full 8 -> 7; HazLit full 11 -> 10
-    ("C26b1", [9], [2], []),
-])
+@pytest.mark.parametrize(
+    "box_id, agent, action, loc",
+    [
+        ("A01b1", [1], [3], [0]),
+        ("A06b2", [0], [14, 15], [5, 8]),  # multi-label action and location
+        ("A11b1", [6], [7], [3]),  # Bus full 7 -> 6; Stop full 8 -> 7, MovRht dropped
+        ("A21b1", [], [], []),  # SmalVeh, Rev, MovLft, TailLocA: all dropped, still a box
+        ("A21b2", [8], [0], []),  # TL full 9 -> 8; empty loc_ids
+        ("B06b1", [5], [4, 6, 8], [3]),  # LarVeh full 6 -> 5; three actions
+        ("C01b1", [7], [10], [1]),  # EmVeh full 8 -> 7; HazLit full 11 -> 10
+        ("C26b1", [9], [2], []),
+    ],
+)
 def test_label_ids_mapped_by_name(ann, box_id, agent, action, loc):
     row = box_row(ann, box_id)
-    for table, expected, width in ((ann.boxes.agent, agent, 10), (ann.boxes.action, action, 19),
-                                   (ann.boxes.loc, loc, 12)):
+    for table, expected, width in (
+        (ann.boxes.agent, agent, 10),
+        (ann.boxes.action, action, 19),
+        (ann.boxes.loc, loc, 12),
+    ):
         assert table.dtype == np.uint8 and table.shape == (11, width)
         assert np.flatnonzero(table[row]).tolist() == expected
         assert set(table[row].tolist()) <= {0, 1}
@@ -149,6 +170,7 @@ def test_image_path(ann):
 
 
 # --- windows and splits ------------------------------------------------------------------
+
 
 def test_default_windows(ann):
     windows = make_windows(ann)
@@ -233,10 +255,24 @@ EXPECTED_SUMMARY = {
     "seq_len": 5,
     "stride": 5,
     "samples": 3,
-    "label_counts": {"AV-Stop": 1, "AV-Mov": 1, "AV-TurRht": 1, "AV-TurLft": 0, "AV-MovRht": 0, "AV-MovLft": 0,
-                     "AV-Ovtak": 0},
-    "frame_label_counts": {"AV-Stop": 86, "AV-Mov": 40, "AV-TurRht": 20, "AV-TurLft": 0, "AV-MovRht": 0,
-                           "AV-MovLft": 0, "AV-Ovtak": 20},
+    "label_counts": {
+        "AV-Stop": 1,
+        "AV-Mov": 1,
+        "AV-TurRht": 1,
+        "AV-TurLft": 0,
+        "AV-MovRht": 0,
+        "AV-MovLft": 0,
+        "AV-Ovtak": 0,
+    },
+    "frame_label_counts": {
+        "AV-Stop": 86,
+        "AV-Mov": 40,
+        "AV-TurRht": 20,
+        "AV-TurLft": 0,
+        "AV-MovRht": 0,
+        "AV-MovLft": 0,
+        "AV-Ovtak": 20,
+    },
 }
 
 
@@ -247,6 +283,7 @@ def test_summary(ann):
 
 
 # --- bad input ---------------------------------------------------------------------------
+
 
 def fixture_data() -> dict:
     return json.loads(FIXTURE.read_text())
@@ -260,19 +297,23 @@ def write_json(tmp_path: Path, data) -> Path:
 
 def edited(edit):
     """A case writer: the fixture with ``edit(data)`` applied."""
+
     def write(tmp_path: Path) -> Path:
         data = fixture_data()
         edit(data)
         return write_json(tmp_path, data)
+
     return write
 
 
 def text_file(content: bytes):
     """A case writer: a file holding ``content``."""
+
     def write(tmp_path: Path) -> Path:
         path = tmp_path / "road_trainval_v1.0.json"
         path.write_bytes(content)
         return path
+
     return write
 
 
@@ -291,11 +332,13 @@ def directory_as_file(tmp_path: Path) -> Path:
 
 def delete(*keys):
     """A case writer: the fixture without the entry at the key path ``keys``."""
+
     def edit(data):
         target = data
         for key in keys[:-1]:
             target = target[key]
         del target[keys[-1]]
+
     return edited(edit)
 
 
@@ -308,6 +351,7 @@ def assign(*keys_and_value):
         for key in keys[:-1]:
             target = target[key]
         target[keys[-1]] = value
+
     return edited(edit)
 
 
@@ -330,18 +374,23 @@ FILE_CASES = [
     ("frame-key-not-number", assign("db", B, "frames", "x7", {"annotated": 0}), [f"video {B}", "'x7'"]),
     ("annotated-missing", delete("db", A, "frames", "5", "annotated"), [f"video {A}, frame 5", "'annotated'"]),
     ("annos-not-object", assign("db", A, "frames", "5", "annos", []), [f"video {A}, frame 5", "'annos'"]),
-    ("av-action-id-too-large", assign("db", A, "frames", "26", "av_action_ids", [8]),
-     [f"video {A}, frame 26", "av_action id 8", "0..7"]),
-    ("av-action-ids-not-list", assign("db", A, "frames", "26", "av_action_ids", 2),
-     [f"video {A}, frame 26", "'av_action_ids'"]),
+    (
+        "av-action-id-too-large",
+        assign("db", A, "frames", "26", "av_action_ids", [8]),
+        [f"video {A}, frame 26", "av_action id 8", "0..7"],
+    ),
+    (
+        "av-action-ids-not-list",
+        assign("db", A, "frames", "26", "av_action_ids", 2),
+        [f"video {A}, frame 26", "'av_action_ids'"],
+    ),
 ]
 
 # (case id, writer, fragments, skippable under skip_bad_boxes)
 BOX_CASES = [
     ("xmin-ge-xmax", assign(*A06B2, "box", [0.2, 0.3, 0.1, 0.7]), ["xmin >= xmax"], True),
     ("ymin-ge-ymax", assign(*A06B2, "box", [0.1, 0.7, 0.15, 0.7]), ["ymin >= ymax"], True),
-    ("degenerate-after-clamp", assign(*A06B2, "box", [1.005, 0.3, 1.01, 0.7]), ["xmin >= xmax"],
-     True),
+    ("degenerate-after-clamp", assign(*A06B2, "box", [1.005, 0.3, 1.01, 0.7]), ["xmin >= xmax"], True),
     ("value-above-1.01", assign(*A06B2, "box", [0.1, 0.3, 1.02, 0.7]), ["outside [0, 1.01]"], True),
     ("negative-value", assign(*A06B2, "box", [-0.01, 0.3, 0.15, 0.7]), ["outside [0, 1.01]"], True),
     ("three-numbers", assign(*A06B2, "box", [0.1, 0.3, 0.15]), ["not 4 numbers"], True),
@@ -358,7 +407,8 @@ BOX_CASES = [
 ]
 
 ALL_CASES = [(name, write, fragments) for name, write, fragments in FILE_CASES] + [
-    (name, write, [WHERE_A6] + fragments) for name, write, fragments, _ in BOX_CASES]
+    (name, write, [WHERE_A6] + fragments) for name, write, fragments, _ in BOX_CASES
+]
 
 
 def named_file(argument: Path) -> str:
@@ -431,6 +481,7 @@ def test_skip_bad_boxes_still_rejects_malformed_fields(tmp_path, write):
 
 # --- command line ------------------------------------------------------------------------
 
+
 def test_cli_summary_json(capsys):
     assert main(["data", "summary", "--road-root", str(ROOT), "--json"]) == 0
     out, err = capsys.readouterr()
@@ -440,8 +491,20 @@ def test_cli_summary_json(capsys):
 
 def test_cli_summary_options(tmp_path, capsys):
     bad = assign(*A06B2, "box", [0.2, 0.3, 0.1, 0.7])(tmp_path)
-    argv = ["data", "summary", "--road-root", str(bad), "--downsample", "5", "--seq-len", "5", "--stride", "1",
-            "--skip-bad-boxes", "--json"]
+    argv = [
+        "data",
+        "summary",
+        "--road-root",
+        str(bad),
+        "--downsample",
+        "5",
+        "--seq-len",
+        "5",
+        "--stride",
+        "1",
+        "--skip-bad-boxes",
+        "--json",
+    ]
     assert main(argv) == 0
     summary = json.loads(capsys.readouterr().out)
     assert (summary["samples"], summary["stride"], summary["skipped_boxes"], summary["boxes"]) == (10, 1, 1, 10)
@@ -465,7 +528,6 @@ def test_python_dash_m(tmp_path):
     repo = Path(__file__).resolve().parents[1]
     done = subprocess.run(run + [str(ROOT)], capture_output=True, text=True, check=False, cwd=repo)
     assert done.returncode == 0 and json.loads(done.stdout)["samples"] == 3
-    done = subprocess.run(run + [str(tmp_path / "absent.json")], capture_output=True, text=True, check=False,
-                          cwd=repo)
+    done = subprocess.run(run + [str(tmp_path / "absent.json")], capture_output=True, text=True, check=False, cwd=repo)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr == f"sglib: error: {(tmp_path / 'absent.json').resolve()}: no such file\n"

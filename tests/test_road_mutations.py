@@ -22,8 +22,16 @@ from conftest import ROAD_MINI
 
 VALID = json.loads((ROAD_MINI / ANNOTATION_FILE).read_text())
 TEXT = (ROAD_MINI / ANNOTATION_FILE).read_text()
-WRONG_VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
-                         st.text(max_size=5), st.just([]), st.just({}), st.lists(st.integers(-5, 50), max_size=4))
+WRONG_VALUES = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True),
+    st.text(max_size=5),
+    st.just([]),
+    st.just({}),
+    st.lists(st.integers(-5, 50), max_size=4),
+)
 
 
 def _paths(obj, prefix=()):
@@ -82,7 +90,9 @@ def _check(text: str, tmp_path) -> None:
     assert summary["samples"] >= 0 and all(count >= 0 for count in summary["label_counts"].values()), summary
 
 
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow], derandomize=True)
+SETTINGS = dict(
+    deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow], derandomize=True
+)
 
 
 @settings(max_examples=200, **SETTINGS)

@@ -16,9 +16,11 @@ from sglib.runs.store.results import ResultsStore
 
 def _jobs(config):
     seeds = [config.override(seed=s) for s in (0, 1)]
-    return [Job("pretrain", seeds[1], "pretrain-seed1"),
-            Job("baseline_no_aug", seeds[0], "baseline_no_aug"),
-            Job("pf", seeds[1], "pf-seed1", "pretrain-seed1")]
+    return [
+        Job("pretrain", seeds[1], "pretrain-seed1"),
+        Job("baseline_no_aug", seeds[0], "baseline_no_aug"),
+        Job("pf", seeds[1], "pf-seed1", "pretrain-seed1"),
+    ]
 
 
 def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, capsys):
@@ -26,9 +28,13 @@ def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, capsys)
     saved = {}
     for workers in (1, 2):
         folder = tmp_path / f"results-{workers}"
-        store = ResultsStore(folder, tmp_path / f"figures-{workers}")  # not SGLIB_RESULTS: the workers write where the parent decided
+        store = ResultsStore(
+            folder, tmp_path / f"figures-{workers}"
+        )  # not SGLIB_RESULTS: the workers write where the parent decided
         run_jobs(store, _jobs(config), workers=workers)
-        saved[workers] = {run: (folder / run / "predictions.npz").read_bytes() for run in ("baseline_no_aug", "pf-seed1")}
+        saved[workers] = {
+            run: (folder / run / "predictions.npz").read_bytes() for run in ("baseline_no_aug", "pf-seed1")
+        }
         assert store.is_complete("pretrain-seed1", store.load_config("pretrain-seed1")["key"])
     assert saved[1] == saved[2]
     assert not (tmp_path / "results").exists(), "a worker wrote to the environment's folder, not the store it was given"
@@ -51,18 +57,27 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path):
         folder = tmp_path / f"results-{backend}"
         store = ResultsStore(folder, tmp_path / f"figures-{backend}")
         if backend == "dask":
-            with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster):
+            with (
+                LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+                Client(cluster),
+            ):
                 run_jobs(store, jobs, workers=2, backend="dask")
         else:
             run_jobs(store, jobs, workers=1)
         saved[backend] = (folder / "baseline_no_aug" / "predictions.npz").read_bytes()
     assert saved["loky"] == saved["dask"]
-    assert not (tmp_path / "results").exists(), "the dask worker wrote to the environment's folder, not the store it was given"
+    assert not (tmp_path / "results").exists(), (
+        "the dask worker wrote to the environment's folder, not the store it was given"
+    )
 
 
 def test_where_the_declared_graph_keeps_each_runs_checkpoint():
     assert graph.checkpoint_home("sslmap-level1-pretrain-seed2", "pretrain") == "cache"
-    assert graph.checkpoint_home("pf-seed3", "downstream") == graph.checkpoint_home("baseline_aug-seed1", "downstream") == "cache"
+    assert (
+        graph.checkpoint_home("pf-seed3", "downstream")
+        == graph.checkpoint_home("baseline_aug-seed1", "downstream")
+        == "cache"
+    )
     assert graph.checkpoint_home("pf", "downstream") == graph.checkpoint_home("pretrain", "pretrain") == "committed"
     for name in ("labels-0.05-pf-seed1", "sslmap-level1-labels-0.05-pf", "ablation-conv-rgcn-pf"):
         assert graph.checkpoint_home(name, "downstream") == "discarded", name
@@ -110,10 +125,23 @@ def test_reading_cached_runs_does_not_import_lightning():
     """Lightning takes ~5 s to import and only training needs it: the modules that plan, key and
     read runs (what every notebook and ``sglib status`` import) leave it to sglib.runs.execution.fit and
     sglib.runs.execution.sweep_trial, which import it when a run trains."""
-    readers = ("studies.plan", "store.status", "execution.experiments", "execution.runner", "studies.designs",
-               "studies.headline", "studies.ssl_map", "execution.sweep", "store.results", "store.keys", "store.provenance")
-    code = (f"import sys; import {', '.join('sglib.runs.' + m for m in readers)}; "
-            "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.modules') if m in sys.modules])")
+    readers = (
+        "studies.plan",
+        "store.status",
+        "execution.experiments",
+        "execution.runner",
+        "studies.designs",
+        "studies.headline",
+        "studies.ssl_map",
+        "execution.sweep",
+        "store.results",
+        "store.keys",
+        "store.provenance",
+    )
+    code = (
+        f"import sys; import {', '.join('sglib.runs.' + m for m in readers)}; "
+        "print([m for m in ('pytorch_lightning', 'lightning_fabric', 'sglib.learn.modules') if m in sys.modules])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
@@ -141,7 +169,9 @@ def test_each_worker_gets_one_gpu_of_a_faked_two(monkeypatch):
     cpu = profile_config("smoke")
     gpu = cpu.override(trainer={"accelerator": "gpu"})
     assert runner.job_gpus([Job("pretrain", cpu, "p")]) == []
-    assert runner.job_gpus([Job("pretrain", gpu.override(trainer={"devices": 2}), "p")]) == []  # a DDP run takes them all
+    assert (
+        runner.job_gpus([Job("pretrain", gpu.override(trainer={"devices": 2}), "p")]) == []
+    )  # a DDP run takes them all
     assert runner.job_gpus([Job("pretrain", gpu, "p"), Job("pf", gpu, "pf", "p")]) == ["0", "1"]
     monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "3,5")
     assert runner.visible_gpus() == ["3", "5"]
@@ -149,7 +179,10 @@ def test_each_worker_gets_one_gpu_of_a_faked_two(monkeypatch):
     executor, slots = runner._executor("loky", 4, ["3", "5"])
     assert slots == 2
     try:
-        first, second = executor.submit(_visible_device, 0.5), executor.submit(_visible_device, 0.5)  # both busy at once
+        first, second = (
+            executor.submit(_visible_device, 0.5),
+            executor.submit(_visible_device, 0.5),
+        )  # both busy at once
         assert {executor.busy[first], executor.busy[second]} == set(executor.pools)
         assert sorted((first.result(), second.result())) == ["3", "5"]
     finally:

@@ -33,7 +33,10 @@ def test_every_real_road_run_names_its_depth(road_copy, outputs, tmp_path):
     root = str(road_copy)
     assert depth_note(DataConfig(road_root=root)) == FLAT_GROUND_NOTE  # real ROAD, no weights, no maps
     weights = save_tiny_dpt(tmp_path / "weights")
-    assert depth_note(DataConfig(road_root=root, dpt_weights=str(weights))) == f"depth: DPT, weights {weights_digest(weights)[:12]}"
+    assert (
+        depth_note(DataConfig(road_root=root, dpt_weights=str(weights)))
+        == f"depth: DPT, weights {weights_digest(weights)[:12]}"
+    )
     assert depth_note(DataConfig()) is None  # the embedded mini-ROAD: estimated, as the committed results
     assert depth_note(DataConfig(depth_backend="ground")) == FLAT_GROUND_NOTE
     (road_copy / "depth").mkdir()
@@ -71,7 +74,11 @@ def test_a_gpu_where_none_exists_is_one_line(monkeypatch):
     assert "torch.version.cuda" in str(error.value) and "CUDA wheel of torch 2.13.0" in str(error.value)  # what to do
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
-    assert session.trainer_settings("gpu", 2, "16-mixed") == {"accelerator": "gpu", "devices": 2, "precision": "16-mixed"}
+    assert session.trainer_settings("gpu", 2, "16-mixed") == {
+        "accelerator": "gpu",
+        "devices": 2,
+        "precision": "16-mixed",
+    }
     with pytest.raises(InputError, match="3 device"):
         session.trainer_settings("gpu", 3)
     with pytest.raises(InputError, match="16-mixed needs a GPU"):
@@ -85,7 +92,9 @@ def test_every_table_caption_and_figure_title_names_the_fallback(tmp_path):
 
     for note in (FLAT_GROUND_NOTE, None):
         store = ResultsStore(tmp_path / str(note), tmp_path / str(note) / "figures", depth_note=note)
-        markdown = tables.write_seed_table(store, SeedTable("t", "A study", ("method",), ("F1",), [(("PF",), np.ones((2, 1)))], ()))
+        markdown = tables.write_seed_table(
+            store, SeedTable("t", "A study", ("method",), ("F1",), [(("PF",), np.ones((2, 1)))], ())
+        )
         counts = tables.write_proximity_confusion(store, np.eye(3, dtype=int), frames=3)
         texts = [markdown, (store.root / "t.md").read_text(), (store.root / "table_proximity_confusion.md").read_text()]
         assert all((FLAT_GROUND_NOTE in text) == (note is not None) for text in texts)

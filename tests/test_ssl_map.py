@@ -31,7 +31,10 @@ def test_grid_run_names_reuse_main_and_label_runs():
         (0, 0.25, "weighted", "pf"): ("labels-0.25-pf", "labels-0.25-pf-seed1"),
         (0, 1.0, "weighted", "baseline_no_aug"): ("baseline_no_aug", "baseline_no_aug-seed1"),
         (0, 1.0, "weighted", "pf"): ("pf", "pf-seed1"),
-        (0, 1.0, "plain", "baseline_no_aug"): ("sslmap-level0-plain-baseline_no_aug", "sslmap-level0-plain-baseline_no_aug-seed1"),
+        (0, 1.0, "plain", "baseline_no_aug"): (
+            "sslmap-level0-plain-baseline_no_aug",
+            "sslmap-level0-plain-baseline_no_aug-seed1",
+        ),
         (0, 1.0, "plain", "pf"): ("sslmap-level0-plain-pf", "sslmap-level0-plain-pf-seed1"),
         (1, 0.25, "weighted", "baseline_no_aug"): ("sslmap-level1-labels-0.25-baseline_no_aug",),
         (1, 0.25, "weighted", "pf"): ("sslmap-level1-labels-0.25-pf",),
@@ -42,7 +45,10 @@ def test_grid_run_names_reuse_main_and_label_runs():
     }
     jobs0 = jobs1 = runner.jobs  # one pool for every level
     assert set(jobs0) >= {"pretrain", "pretrain-seed1"} and "sslmap-level1-pretrain" in jobs1
-    assert jobs0["pf-seed1"].pretrained == "pretrain-seed1" and jobs1["sslmap-level1-plain-pf"].pretrained == "sslmap-level1-pretrain"
+    assert (
+        jobs0["pf-seed1"].pretrained == "pretrain-seed1"
+        and jobs1["sslmap-level1-plain-pf"].pretrained == "sslmap-level1-pretrain"
+    )
     assert jobs0["pf"].config == config  # the main run's config exactly: it never retrains
     assert jobs1["sslmap-level1-pretrain"].config.data.synth_level == 1
     plain = jobs1["sslmap-level1-plain-baseline_no_aug"].config.downstream
@@ -53,7 +59,11 @@ def test_grid_run_names_reuse_main_and_label_runs():
 def test_levels_need_mini_road():
     config = profile_config("smoke", data={"road_root": "/somewhere"})
     with pytest.raises(InputError):
-        ssl_map.plan(config, PlannedRuns(), sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}, "samplings": ("weighted",)})
+        ssl_map.plan(
+            config,
+            PlannedRuns(),
+            sizes={"levels": (0, 1), "fractions": (1.0,), "seeds": {0: 1, 1: 1}, "samplings": ("weighted",)},
+        )
 
 
 def test_cell_differences_hand_made():
@@ -74,7 +84,9 @@ def test_cell_differences_hand_made():
     assert d2["all"]["difference"] == pytest.approx(expected_all / 2)
     half = expected_all / 2 * 12.706204736174707  # t_{0.975, 1} x the standard error of two values a apart (a / 2)
     assert d2["all"]["ci"] == (pytest.approx(expected_all / 2 - half), pytest.approx(expected_all / 2 + half))
-    assert d2["all"]["probability_of_improvement"] == pytest.approx(0.75)  # PF 1.0 twice against (w < 1, 1.0): wins 2 pairs, ties 2
+    assert d2["all"]["probability_of_improvement"] == pytest.approx(
+        0.75
+    )  # PF 1.0 twice against (w < 1, 1.0): wins 2 pairs, ties 2
     with pytest.raises(ValueError):
         ssl_map.cell_differences([pf], [{**base, "index": np.arange(1, 9)}], last, 2)
 
@@ -87,12 +99,21 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
     pretrained = experiments.pretrain(store, config, ds)
     for mode in ssl_map.SSL_MAP_MODES:
         experiments.downstream(store, config, ds, mode, pretrained=pretrained if mode == "pf" else None)
-    stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "model.ckpt", folder / "baseline_no_aug" / "model.ckpt",
-                                                folder / "pretrain" / "model.ckpt")}
+    stamps = {
+        p: p.stat().st_mtime_ns
+        for p in (
+            folder / "pf" / "model.ckpt",
+            folder / "baseline_no_aug" / "model.ckpt",
+            folder / "pretrain" / "model.ckpt",
+        )
+    }
     study = ssl_map.ssl_map(store, config, sizes=ONE_LEVEL, workers=1)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     assert [(r["level"], r["fraction"], r["sampling"]) for r in study["rows"]] == [
-        (0, 0.25, "weighted"), (0, 1.0, "weighted"), (0, 1.0, "plain")]
+        (0, 0.25, "weighted"),
+        (0, 1.0, "weighted"),
+        (0, 1.0, "plain"),
+    ]
     main = study["rows"][1]
     assert main["pf_runs"] == "pf" and main["baseline_runs"] == "baseline_no_aug"
     assert main["pf_all"] == pytest.approx(store.load_metrics("pf")["weighted_f1"])
@@ -100,8 +121,10 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
     assert not store.load_config("sslmap-level0-plain-pf")["downstream"]["class_weighted_sampling"]
     assert not (folder / "sslmap-level0-plain-pf" / results.CHECKPOINT).exists()  # a study run keeps no checkpoint
     again = ssl_map.differences(store, study["cells"])  # from the saved predictions alone, no training
-    np.testing.assert_equal([(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again],
-                            [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]])  # NaN equals NaN
+    np.testing.assert_equal(
+        [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again],
+        [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]],
+    )  # NaN equals NaN
     markdown = tables.write_ssl_map_table(store, study["rows"])
     assert markdown.count("**inconclusive**") == 6  # each cell on all and on transition windows, one seed: no interval
     assert markdown.count("| ssl_map | PF - Baseline (No Aug.) | on all windows at level 0, ") == 3
@@ -115,5 +138,7 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
 
 
 def test_the_paper_map_has_no_plain_sampling_cells_and_smoke_keeps_them():
-    samplings = {p: {c.labels["sampling"] for c in ssl_map.plan(profile_config(p), PlannedRuns())} for p in ("paper", "smoke")}
+    samplings = {
+        p: {c.labels["sampling"] for c in ssl_map.plan(profile_config(p), PlannedRuns())} for p in ("paper", "smoke")
+    }
     assert samplings == {"paper": {"weighted"}, "smoke": {"weighted", "plain"}}

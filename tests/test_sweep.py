@@ -55,13 +55,17 @@ def test_sweep_trains_trials_and_resumes(workspace, tmp_path):
         run = trial.user_attrs["run"]
         assert run == f"sweeps/t/trial-{trial.number:03d}"
         saved = store.load_config(run)
-        assert saved["model"]["num_layers"] == trial.params["num_layers"] and saved["pretrain"]["lr"] == trial.params["lr"]
+        assert (
+            saved["model"]["num_layers"] == trial.params["num_layers"] and saved["pretrain"]["lr"] == trial.params["lr"]
+        )
         if trial.state == optuna.trial.TrialState.COMPLETE:
             assert store.load_metrics(run)["final_val_loss"] == trial.value
     assert not (tmp_path / "results" / "pretrain").exists(), "trials must not write the main pretraining run"
 
     # a rerun on the same database adds trials, with new settings
-    again = sweep.run_sweep(store, config, dataset, trials=2, storage=f"sqlite:///{db}", study_name="t", on_trial=_write_table(store))
+    again = sweep.run_sweep(
+        store, config, dataset, trials=2, storage=f"sqlite:///{db}", study_name="t", on_trial=_write_table(store)
+    )
     assert [t.number for t in again.trials] == [0, 1, 2, 3] and all(t.state in DONE for t in again.trials)
     assert again.trials[2].params != again.trials[0].params
     assert len(pd.read_csv(tmp_path / "results" / "sweeps" / "t.csv")) == 4
@@ -69,7 +73,10 @@ def test_sweep_trains_trials_and_resumes(workspace, tmp_path):
     assert history["number"].tolist() == [0, 1, 2, 3] and history["state"].isin(["COMPLETE", "PRUNED"]).all()
 
     best = config.override(**sweep.overrides(again.best_params))
-    assert best.model.num_layers == again.best_params["num_layers"] and best.pretrain.weight_decay == again.best_params["weight_decay"]
+    assert (
+        best.model.num_layers == again.best_params["num_layers"]
+        and best.pretrain.weight_decay == again.best_params["weight_decay"]
+    )
 
     with pytest.raises(InputError, match="other data or settings"):
         sweep.open_study(store, config.override(seed=1), dataset, study_name="t")
@@ -89,8 +96,12 @@ def test_pruning_callback_reports_and_stops():
     for prune in (False, True):
         trial = Trial(prune)
         callback = sweep_trial.ValLossPruning(trial)
-        trainer = SimpleNamespace(sanity_checking=False, current_epoch=3, should_stop=False,
-                                  callback_metrics={"val_loss": torch.tensor(1.5), "train_loss": torch.tensor(2.0)})
+        trainer = SimpleNamespace(
+            sanity_checking=False,
+            current_epoch=3,
+            should_stop=False,
+            callback_metrics={"val_loss": torch.tensor(1.5), "train_loss": torch.tensor(2.0)},
+        )
         callback.on_validation_end(trainer, None)
         callback.on_train_epoch_end(trainer, None)
         assert trial.reports == [(1.5, 3)]
@@ -100,9 +111,28 @@ def test_pruning_callback_reports_and_stops():
 
 def test_sweep_command_and_names(monkeypatch, tmp_path):
     parser = cli.build_parser()
-    args = parser.parse_args(["sweep", "--profile", "smoke", "--trials", "3", "--storage", "sqlite:///x.db",
-                              "--study-name", "s1", "--timeout", "60"])
-    assert (args.trials, args.storage, args.study_name, args.timeout, args.func) == (3, "sqlite:///x.db", "s1", 60.0, cli._cmd_sweep)
+    args = parser.parse_args(
+        [
+            "sweep",
+            "--profile",
+            "smoke",
+            "--trials",
+            "3",
+            "--storage",
+            "sqlite:///x.db",
+            "--study-name",
+            "s1",
+            "--timeout",
+            "60",
+        ]
+    )
+    assert (args.trials, args.storage, args.study_name, args.timeout, args.func) == (
+        3,
+        "sqlite:///x.db",
+        "s1",
+        60.0,
+        cli._cmd_sweep,
+    )
     assert parser.parse_args(["sweep"]).trials == 13
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path))
     store = ResultsStore.for_config(profile_config("smoke"))
@@ -136,7 +166,9 @@ def test_a_pruned_trial_stops_early_and_leaves_no_complete_run(workspace, tmp_pa
     assert not (store.run_dir(pruned.user_attrs["run"]) / results.MARKER).exists()
     assert not (store.run_dir(done.user_attrs["run"]) / results.CHECKPOINT).exists(), "a trial keeps no checkpoint"
     sweep_folder = store.run_dir(pruned.user_attrs["run"]).parent
-    assert not [p.name for p in sweep_folder.iterdir() if results.STAGING in p.name], "a pruned trial leaves no staging folder"
+    assert not [p.name for p in sweep_folder.iterdir() if results.STAGING in p.name], (
+        "a pruned trial leaves no staging folder"
+    )
     assert pd.read_csv(tmp_path / "results" / "sweeps" / "p.csv")["state"].tolist() == ["COMPLETE", "PRUNED"]
 
 

@@ -23,16 +23,73 @@ from sglib.data.road import load_annotations
 from sglib.data.windows import make_windows, summarize
 
 AGENTS = ["Ped", "Car", "Cyc", "Mobike", "MedVeh", "LarVeh", "Bus", "EmVeh", "TL", "OthTL"]
-ACTIONS = ["Red", "Amber", "Green", "MovAway", "MovTow", "Mov", "Brake", "Stop", "IncatLft", "IncatRht", "HazLit",
-           "TurLft", "TurRht", "Ovtak", "Wait2X", "XingFmLft", "XingFmRht", "Xing", "PushObj"]
-LOCS = ["VehLane", "OutgoLane", "OutgoCycLane", "IncomLane", "IncomCycLane", "Pav", "LftPav", "RhtPav", "Jun", "xing",
-        "BusStop", "parking"]
+ACTIONS = [
+    "Red",
+    "Amber",
+    "Green",
+    "MovAway",
+    "MovTow",
+    "Mov",
+    "Brake",
+    "Stop",
+    "IncatLft",
+    "IncatRht",
+    "HazLit",
+    "TurLft",
+    "TurRht",
+    "Ovtak",
+    "Wait2X",
+    "XingFmLft",
+    "XingFmRht",
+    "Xing",
+    "PushObj",
+]
+LOCS = [
+    "VehLane",
+    "OutgoLane",
+    "OutgoCycLane",
+    "IncomLane",
+    "IncomCycLane",
+    "Pav",
+    "LftPav",
+    "RhtPav",
+    "Jun",
+    "xing",
+    "BusStop",
+    "parking",
+]
 AV = ["AV-Stop", "AV-Mov", "AV-TurRht", "AV-TurLft", "AV-MovRht", "AV-MovLft", "AV-Ovtak"]
-TOP_KEYS = {"label_types", "agent_labels", "all_agent_labels", "action_labels", "all_action_labels", "loc_labels",
-            "all_loc_labels", "duplex_labels", "all_duplex_labels", "triplet_labels", "all_triplet_labels",
-            "av_action_labels", "all_av_action_labels", "all_input_labels", "duplex_childs", "triplet_childs", "db"}
-VIDEO_KEYS = {"split_ids", "numf", "frames", "frame_labels", "agent_tubes", "action_tubes", "loc_tubes",
-              "duplex_tubes", "triplet_tubes", "av_action_tubes"}
+TOP_KEYS = {
+    "label_types",
+    "agent_labels",
+    "all_agent_labels",
+    "action_labels",
+    "all_action_labels",
+    "loc_labels",
+    "all_loc_labels",
+    "duplex_labels",
+    "all_duplex_labels",
+    "triplet_labels",
+    "all_triplet_labels",
+    "av_action_labels",
+    "all_av_action_labels",
+    "all_input_labels",
+    "duplex_childs",
+    "triplet_childs",
+    "db",
+}
+VIDEO_KEYS = {
+    "split_ids",
+    "numf",
+    "frames",
+    "frame_labels",
+    "agent_tubes",
+    "action_tubes",
+    "loc_tubes",
+    "duplex_tubes",
+    "triplet_tubes",
+    "av_action_tubes",
+}
 BOX_KEYS = {"box", "agent_ids", "action_ids", "loc_ids", "duplex_ids", "triplet_ids", "tube_uid"}
 STOP, MOV = 0, 1
 
@@ -61,6 +118,7 @@ def annotated_frames(data):
 
 # --- schema ------------------------------------------------------------------------------
 
+
 def test_schema_keys(data):
     assert set(data) == TOP_KEYS
     assert data["label_types"] == ["agent", "action", "loc", "duplex", "triplet"]
@@ -78,7 +136,10 @@ def test_schema_keys(data):
 def test_label_lists_follow_road(data):
     assert data["agent_labels"] == AGENTS and data["action_labels"] == ACTIONS
     assert data["loc_labels"] == LOCS and data["av_action_labels"] == AV
-    assert data["all_agent_labels"][4] == "SmalVeh" and data["all_agent_labels"][:4] + data["all_agent_labels"][5:] == AGENTS
+    assert (
+        data["all_agent_labels"][4] == "SmalVeh"
+        and data["all_agent_labels"][:4] + data["all_agent_labels"][5:] == AGENTS
+    )
     full = data["all_action_labels"]
     assert len(full) == 22 and [a for a in full if a not in ACTIONS] == ["Rev", "MovRht", "MovLft"]
     assert data["all_loc_labels"][:12] == LOCS and len(data["all_loc_labels"]) > 12
@@ -104,8 +165,10 @@ def test_ids_boxes_and_tubes_are_consistent(data):
             tube = data["db"][video]["agent_tubes"][box["tube_uid"]]
             assert tube["annos"][key] == box_id and tube["label_id"] == box["agent_ids"][0]
     assert over > 0  # a few boxes reach past the edge, as in ROAD
-    dropped = {t: {i for i, n in enumerate(data[f"all_{t}_labels"]) if n not in data[f"{t}_labels"]}
-               for t in ("agent", "action", "loc")}
+    dropped = {
+        t: {i for i, n in enumerate(data[f"all_{t}_labels"]) if n not in data[f"{t}_labels"]}
+        for t in ("agent", "action", "loc")
+    }
     assert dropped["action"] & used["action"], "ids that drop out of the reduced lists occur"
     assert not dropped["agent"] & used["agent"]  # SmalVeh is never used
 
@@ -127,6 +190,7 @@ def test_splits_are_road_style(data):
 
 
 # --- determinism and the API ----------------------------------------------------------------
+
 
 def test_ensure_dataset_caches_the_same_bytes(root, tmp_path, monkeypatch):
     monkeypatch.setenv("SGLIB_CACHE", str(tmp_path))
@@ -164,6 +228,7 @@ def test_metadata(root):
 
 # --- files ------------------------------------------------------------------------------------
 
+
 def test_images_and_depth_exist_exactly_for_kept_frames(root, data):
     for video, entry in data["db"].items():
         kept = [f"{f:05d}" for f in range(1, entry["numf"] + 1, 5)]
@@ -191,9 +256,13 @@ def test_box_proximity_spreads_over_the_three_classes(ann):
 
 # --- classes -----------------------------------------------------------------------------------
 
+
 def test_every_agent_and_ego_class_appears(data, ann):
-    agents = {data["all_agent_labels"][b["agent_ids"][0]] for _, _, f in annotated_frames(data)
-              for b in f.get("annos", {}).values()}
+    agents = {
+        data["all_agent_labels"][b["agent_ids"][0]]
+        for _, _, f in annotated_frames(data)
+        for b in f.get("annos", {}).values()
+    }
     assert agents == set(AGENTS)
     ego = {data["all_av_action_labels"][f["av_action_ids"][0]] for _, _, f in annotated_frames(data)}
     assert ego == set(AV)
@@ -210,6 +279,7 @@ def test_reads_cleanly_through_road(ann):
 
 
 # --- causality --------------------------------------------------------------------------------
+
 
 def _frames_with(ann, mask: np.ndarray) -> np.ndarray:
     """Per FrameTable row: some box of the frame satisfies ``mask`` (over BoxTable rows)."""
@@ -238,9 +308,11 @@ def test_stops_are_caused_by_the_scene(ann):
     Compared with AV-Mov frames that are not the approach to a stop (no stop in the next 6 s).
     """
     vehicle = _box(ann, "agent", ["Car", "MedVeh", "LarVeh", "Bus", "Mobike", "EmVeh", "Cyc"])
-    cue = ((_box(ann, "agent", ["TL"]) & _box(ann, "action", ["Red", "Amber"]))
-           | (vehicle & _box(ann, "action", ["Brake", "Stop"]) & _box(ann, "loc", ["VehLane"]))
-           | (_box(ann, "action", ["XingFmLft", "XingFmRht"]) & _box(ann, "loc", ["xing"])))
+    cue = (
+        (_box(ann, "agent", ["TL"]) & _box(ann, "action", ["Red", "Amber"]))
+        | (vehicle & _box(ann, "action", ["Brake", "Stop"]) & _box(ann, "loc", ["VehLane"]))
+        | (_box(ann, "action", ["XingFmLft", "XingFmRht"]) & _box(ann, "loc", ["xing"]))
+    )
     before = _seen_before(ann, _frames_with(ann, cue), frames=36)
     ego = ann.frames.ego_action
     stops = np.concatenate([[0], np.cumsum(ego == STOP)])
@@ -256,8 +328,9 @@ def test_stops_are_caused_by_the_scene(ann):
 def test_going_round_is_caused_by_a_stopped_vehicle_ahead(ann):
     """Every AV-MovRht / AV-MovLft manoeuvre follows a hazard-lit or stopped vehicle ahead."""
     vehicle = _box(ann, "agent", ["Car", "MedVeh", "LarVeh", "Bus"])
-    cue = vehicle & (_box(ann, "action", ["HazLit"]) | (_box(ann, "action", ["Stop"])
-                                                        & _box(ann, "loc", ["VehLane", "BusStop"])))
+    cue = vehicle & (
+        _box(ann, "action", ["HazLit"]) | (_box(ann, "action", ["Stop"]) & _box(ann, "loc", ["VehLane", "BusStop"]))
+    )
     before = _seen_before(ann, _frames_with(ann, cue), frames=5 * 12)
     ego = ann.frames.ego_action
     previous = np.concatenate([[-1], ego[:-1]])
@@ -279,13 +352,18 @@ def test_paper_profile_matches_road_class_shares(tmp_path):
     ann = load_annotations(root)
     summary = summarize(ann, make_windows(ann, downsample=5, seq_len=5))
     total = sum(ROAD_TRAINVAL.values())
-    report = {"build_seconds": round(seconds, 1), "annotated_frames": summary["annotated_frames"],
-              "boxes": summary["boxes"], "samples": summary["samples"]}
+    report = {
+        "build_seconds": round(seconds, 1),
+        "annotated_frames": summary["annotated_frames"],
+        "boxes": summary["boxes"],
+        "samples": summary["samples"],
+    }
     for what in ("frame_label_counts", "label_counts"):
         counts = summary[what]
         n = sum(counts.values())
-        report[what] = {name: (counts[name], round(counts[name] / n / (ROAD_TRAINVAL[name] / total) - 1, 3))
-                        for name in AV}
+        report[what] = {
+            name: (counts[name], round(counts[name] / n / (ROAD_TRAINVAL[name] / total) - 1, 3)) for name in AV
+        }
     print(json.dumps(report, indent=1))
     assert seconds < 120
     assert 90_000 < summary["annotated_frames"] < 110_000 and 3_500 < summary["samples"] < 5_000

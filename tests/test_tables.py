@@ -16,10 +16,15 @@ def _fake_runs(tmp_path, monkeypatch):
     runs = {}
     for i, mode in enumerate(MODES):
         f1 = [0.5 + 0.05 * i, 0.6, 0.1, 0.2, 0.3, 0.4, 0.0]
-        write_json(tmp_path / mode / "metrics.json", {
-            "f1": f1, "support": [10, 20, 1, 1, 1, 1, 0], "weighted_f1": 0.55 + 0.01 * i,
-            "majority_baseline_weighted_f1": 0.4,
-        })
+        write_json(
+            tmp_path / mode / "metrics.json",
+            {
+                "f1": f1,
+                "support": [10, 20, 1, 1, 1, 1, 0],
+                "weighted_f1": 0.55 + 0.01 * i,
+                "majority_baseline_weighted_f1": 0.4,
+            },
+        )
         runs[mode] = mode
     return runs
 

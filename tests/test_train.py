@@ -20,14 +20,15 @@ from sglib.data.datamodule import class_weights, eval_loader, train_loader
 from sglib.learn.modules import ActionPrediction, ContrastivePretraining, make_trainer
 
 
-
 @pytest.fixture()
 def workspace(fixture_workspace):
     return fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
 
 
 def _module(config, ds, mode="pf"):
-    return ActionPrediction(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), mode, 0.02, 1e-5)
+    return ActionPrediction(
+        ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), mode, 0.02, 1e-5
+    )
 
 
 def test_class_weights_are_inverse_frequency():
@@ -75,7 +76,9 @@ def test_url_encoder_stays_frozen(workspace, tmp_path):
     trainer = make_trainer(config.override(), tmp_path / "url", max_epochs=3)
     trainer.callbacks.append(EncoderMode())
     trainer.fit(module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=True))
-    assert modes and not any(modes), "URL keeps the frozen encoder in eval mode while training (BN statistics must not drift)"
+    assert modes and not any(modes), (
+        "URL keeps the frozen encoder in eval mode while training (BN statistics must not drift)"
+    )
     module.train()  # also when a caller switches the whole module to training mode
     assert not module.encoder.training and module.decoder.training
     after = module.encoder.state_dict()
@@ -88,7 +91,9 @@ def test_pf_fine_tunes_the_encoder(workspace, tmp_path):
     config, ds = workspace
     module = _module(config, ds, "pf")
     before = {k: v.clone() for k, v in module.encoder.named_parameters()}
-    make_trainer(config, tmp_path / "pf", max_epochs=2).fit(module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=True))
+    make_trainer(config, tmp_path / "pf", max_epochs=2).fit(
+        module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=True)
+    )
     assert any(not torch.equal(before[k], v) for k, v in module.encoder.named_parameters())
 
 
@@ -96,12 +101,16 @@ def test_pf_fine_tunes_the_encoder(workspace, tmp_path):
 def test_checkpoint_round_trip_gives_identical_outputs(workspace, tmp_path, kind):
     config, ds = workspace
     if kind == "pretrain":
-        module = ContrastivePretraining(ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain))
+        module = ContrastivePretraining(
+            ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain)
+        )
         cls = ContrastivePretraining
     else:
         module, cls = _module(config, ds), ActionPrediction
     folder = tmp_path / kind
-    make_trainer(config, folder, max_epochs=1).fit(module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=False))
+    make_trainer(config, folder, max_epochs=1).fit(
+        module, train_loader(ds, np.arange(len(ds)), 2, seed=0, weighted=False)
+    )
     loaded = cls.load_from_checkpoint(folder / "model.ckpt", map_location="cpu")
     batch = ds.collate(list(range(len(ds))))
     module.eval()
@@ -196,9 +205,19 @@ def test_epoch_means_are_lightnings_on_epoch_means(workspace, tmp_path):
     logs = {}
     for cls in (ActionPrediction, _LoggedEveryStep):
         pl.seed_everything(0, verbose=False)
-        module = cls(ds.num_features, ds.store.num_relations, len(ds.class_names), asdict(config.model), "baseline_no_aug", 0.02, 1e-5)
+        module = cls(
+            ds.num_features,
+            ds.store.num_relations,
+            len(ds.class_names),
+            asdict(config.model),
+            "baseline_no_aug",
+            0.02,
+            1e-5,
+        )
         folder = tmp_path / cls.__name__
-        make_trainer(config, folder, max_epochs=3).fit(module, train_loader(ds, indices, 2, seed=0, weighted=True), eval_loader(ds, indices, 2))
+        make_trainer(config, folder, max_epochs=3).fit(
+            module, train_loader(ds, indices, 2, seed=0, weighted=True), eval_loader(ds, indices, 2)
+        )
         logs[cls] = (folder / "logs" / "metrics.csv").read_text()
     assert "val_acc" in logs[ActionPrediction] and logs[ActionPrediction].count("\n") > 3
     assert logs[ActionPrediction] == logs[_LoggedEveryStep]
@@ -207,7 +226,9 @@ def test_epoch_means_are_lightnings_on_epoch_means(workspace, tmp_path):
 def test_foreach_adam_is_the_per_tensor_loop_bit_for_bit(workspace):
     """Both modules' optimizers run Adam's foreach update, which must equal torch's CPU default."""
     config, ds = workspace
-    pretraining = ContrastivePretraining(ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain))
+    pretraining = ContrastivePretraining(
+        ds.num_features, ds.store.num_relations, asdict(config.model), asdict(config.pretrain)
+    )
     assert pretraining.configure_optimizers().defaults["foreach"] is True
     module = _module(config, ds, "pf")
     reference = copy.deepcopy(module)
@@ -215,8 +236,10 @@ def test_foreach_adam_is_the_per_tensor_loop_bit_for_bit(workspace):
     assert fast.defaults["foreach"] is True
     reference_params = dict(reference.named_parameters())
     names = {id(p): n for n, p in module.named_parameters()}
-    slow = torch.optim.Adam([{**g, "params": [reference_params[names[id(p)]] for p in g["params"]]} for g in fast.param_groups],
-                            **{**fast.defaults, "foreach": False})
+    slow = torch.optim.Adam(
+        [{**g, "params": [reference_params[names[id(p)]] for p in g["params"]]} for g in fast.param_groups],
+        **{**fast.defaults, "foreach": False},
+    )
     batch = ds.collate(list(range(len(ds))))
     initial = {n: p.detach().clone() for n, p in module.named_parameters()}
     for _ in range(5):

@@ -20,8 +20,9 @@ LABELS = EGO[ROWS[:, -1] + 1]
 
 def toy_dataset():
     rows, labels = ROWS[LABELS >= 0], LABELS[LABELS >= 0]  # a window needs a labelled next frame
-    return SimpleNamespace(ann=SimpleNamespace(frames=SimpleNamespace(ego_action=EGO)),
-                           windows=SimpleNamespace(rows=rows), labels=labels)
+    return SimpleNamespace(
+        ann=SimpleNamespace(frames=SimpleNamespace(ego_action=EGO)), windows=SimpleNamespace(rows=rows), labels=labels
+    )
 
 
 def test_last_frame_actions_read_the_window_end():

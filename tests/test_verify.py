@@ -49,11 +49,21 @@ def test_verify_identical_and_tampered(committed_runs, tmp_path):
     out = tmp_path / "verify.json"
     assert verify_mod.verify(config=config, committed=committed, json_path=out, log=lines.append) == 0, "\n".join(lines)
     rows = _rows(lines)
-    assert sorted(rows) == sorted(MODES) and all(r[-1] == "identical" and r[4] == "100.0%" for r in rows.values()), lines
+    assert sorted(rows) == sorted(MODES) and all(r[-1] == "identical" and r[4] == "100.0%" for r in rows.values()), (
+        lines
+    )
     assert any(line.startswith(f"{verify_mod.TABLE}: identical") for line in lines), lines
     written = json.loads(out.read_text())
     assert [r["run"] for r in written["runs"]] == list(MODES)
-    assert set(written["runs"][0]) == {"run", "committed_f1", "retrained_f1", "difference", "same_predictions", "tolerance", "verdict"}
+    assert set(written["runs"][0]) == {
+        "run",
+        "committed_f1",
+        "retrained_f1",
+        "difference",
+        "same_predictions",
+        "tolerance",
+        "verdict",
+    }
     assert written["cpu_kind"] == provenance.cpu_kind() == written["committed_cpu_kind"] and written["exit_status"] == 0
     assert all(r["tolerance"] == verify_mod.TOLERANCE_MIN for r in written["runs"])  # one committed seed
     with pytest.raises(InputError, match=str(tmp_path / "empty")):
@@ -85,15 +95,34 @@ def test_verify_on_torch_default_kernels_is_equivalent(committed_runs, tmp_path)
     stays within the tolerance; bytes may or may not change."""
     config, _, _, _, committed = committed_runs
     out = tmp_path / "noise.json"
-    done = subprocess.run([sys.executable, "-m", "sglib", "verify", "--profile", "smoke", "--road-root", config.data.road_root,
-                           "--committed", str(committed), "--json", str(out)],
-                          env={**os.environ, "ATEN_CPU_CAPABILITY": "default"}, capture_output=True, text=True, check=False)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sglib",
+            "verify",
+            "--profile",
+            "smoke",
+            "--road-root",
+            config.data.road_root,
+            "--committed",
+            str(committed),
+            "--json",
+            str(out),
+        ],
+        env={**os.environ, "ATEN_CPU_CAPABILITY": "default"},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     rows = _rows(done.stdout.splitlines())
     assert sorted(rows) == sorted(MODES), done.stdout
     assert all(r[-1] in ("identical", "equivalent") and math.isfinite(float(r[3])) for r in rows.values()), done.stdout
     written = json.loads(out.read_text())
-    assert written["cpu_kind"]["torch_capability"] == "DEFAULT" and written["committed_cpu_kind"] == provenance.cpu_kind()
+    assert (
+        written["cpu_kind"]["torch_capability"] == "DEFAULT" and written["committed_cpu_kind"] == provenance.cpu_kind()
+    )
     assert all(math.isfinite(r["difference"]) for r in written["runs"])
 
 

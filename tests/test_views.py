@@ -35,4 +35,8 @@ def test_augmented_views_without_augmentation_change_nothing():
     batch = make_batch(seed=1)
     views, table = augmented_views(batch, node_drop=0.0, proximity_shift=0.0, seed=0)
     assert all(torch.equal(v.edge_type, batch.edge_type) and v.num_nodes == batch.num_nodes for v in views)
-    assert (table[["visible agents dropped", "proximity moved up", "proximity moved down", "edges retyped"]] == 0).all().all()
+    assert (
+        (table[["visible agents dropped", "proximity moved up", "proximity moved down", "edges retyped"]] == 0)
+        .all()
+        .all()
+    )

@@ -64,6 +64,7 @@ _MULTICLASS = dict(mode="multiclass_classification", task_level="graph", return_
 
 # -- model-free and attention explainers ----------------------------------------------------
 
+
 def _agents_only(batch: SequenceBatch, score: Tensor) -> Tensor:
     return torch.where(batch.is_ego.to(score.device), torch.full_like(score, float("nan")), score.float())
 
@@ -94,6 +95,7 @@ def sagpool_scores(model, batch: SequenceBatch, *, per_frame: bool = False) -> T
 
 
 # -- PyG explainers ---------------------------------------------------------------------------
+
 
 class SequenceModel(nn.Module):
     """``forward(x, edge_index) -> logits (B, C)``: ``model`` on ``template`` with node
@@ -129,8 +131,16 @@ def pred_and_probs(model, batch: SequenceBatch) -> tuple[Tensor, Tensor]:
     return probs.argmax(1), probs
 
 
-def gnnexplainer_scores(model, batch: SequenceBatch, *, epochs: int = GNN_EPOCHS, lr: float = GNN_LR,
-                        mask_type: str = "object", seed: int = 0, **coeffs) -> Tensor:
+def gnnexplainer_scores(
+    model,
+    batch: SequenceBatch,
+    *,
+    epochs: int = GNN_EPOCHS,
+    lr: float = GNN_LR,
+    mask_type: str = "object",
+    seed: int = 0,
+    **coeffs,
+) -> Tensor:
     """PyG's GNNExplainer node mask for the predicted class (``explanation_type='model'``)
     of every window, one mask optimised over the batch (``index=None``), ``epochs`` Adam
     steps of rate ``lr`` from a ``seed``-ed initialisation. An ``attributes`` mask scores
@@ -143,9 +153,14 @@ def gnnexplainer_scores(model, batch: SequenceBatch, *, epochs: int = GNN_EPOCHS
     if mask_type not in ("object", "attributes"):
         raise ValueError(f"mask_type must be 'object' or 'attributes', got {mask_type!r}")
     wrapper = SequenceModel(model, batch)
-    explainer = Explainer(model=wrapper, algorithm=GNNExplainer(epochs=epochs, lr=lr, **coeffs),
-                          explanation_type="model", node_mask_type=mask_type, edge_mask_type=None,
-                          model_config=_MULTICLASS)
+    explainer = Explainer(
+        model=wrapper,
+        algorithm=GNNExplainer(epochs=epochs, lr=lr, **coeffs),
+        explanation_type="model",
+        node_mask_type=mask_type,
+        edge_mask_type=None,
+        model_config=_MULTICLASS,
+    )
     with _frozen(model), torch.random.fork_rng(devices=[]), torch.enable_grad():
         torch.manual_seed(int(seed))
         explanation = explainer(batch.x, batch.edge_index)
@@ -155,25 +170,29 @@ def gnnexplainer_scores(model, batch: SequenceBatch, *, epochs: int = GNN_EPOCHS
     return _agents_only(batch, mask.sum(1).cpu())
 
 
-def integrated_gradients_scores(model, batch: SequenceBatch, *, n_steps: int = IG_STEPS, absolute: bool = False,
-                                target: Tensor | None = None) -> Tensor:
+def integrated_gradients_scores(
+    model, batch: SequenceBatch, *, n_steps: int = IG_STEPS, absolute: bool = False, target: Tensor | None = None
+) -> Tensor:
     """Integrated gradients (zero baseline, ``n_steps`` steps) of each window's logit of its
     predicted class (or of ``target`` (B,)) through PyG's CaptumExplainer, all windows in
     one call (``index=None``), summed over each node's features."""
     from torch_geometric.explain import CaptumExplainer, Explainer
 
-    explainer = Explainer(model=SequenceModel(model, batch),
-                          algorithm=CaptumExplainer("IntegratedGradients", n_steps=n_steps),
-                          explanation_type="model" if target is None else "phenomenon",
-                          node_mask_type="attributes", edge_mask_type=None, model_config=_MULTICLASS)
+    explainer = Explainer(
+        model=SequenceModel(model, batch),
+        algorithm=CaptumExplainer("IntegratedGradients", n_steps=n_steps),
+        explanation_type="model" if target is None else "phenomenon",
+        node_mask_type="attributes",
+        edge_mask_type=None,
+        model_config=_MULTICLASS,
+    )
     with _frozen(model), torch.enable_grad():
         explanation = explainer(batch.x, batch.edge_index, target=None if target is None else target.long())
     mask = explanation.node_mask.detach()
     return _agents_only(batch, (mask.abs() if absolute else mask).sum(1).cpu())
 
 
-def explain(method: str, model, batch: SequenceBatch, *, seed: int = 0, rid: Tensor | None = None,
-            **options) -> Tensor:
+def explain(method: str, model, batch: SequenceBatch, *, seed: int = 0, rid: Tensor | None = None, **options) -> Tensor:
     """The scores (N,) of explainer ``method`` (one of :data:`EXPLAINERS`) on ``batch``;
     ``options`` go to the explainer (``epochs``, ``n_steps``, ``mask_type``, ...)."""
     if method == "sagpool":
@@ -192,6 +211,7 @@ def explain(method: str, model, batch: SequenceBatch, *, seed: int = 0, rid: Ten
 
 
 # -- over a dataset -------------------------------------------------------------------------
+
 
 @dataclass
 class NodeScores:
@@ -229,9 +249,19 @@ def _threads(count: int | None):
         torch.set_num_threads(before)
 
 
-def explain_windows(method: str, model, dataset, indices, *, chunk: int = CHUNK, seed: int = 0,
-                    box_rid: np.ndarray | None = None, device=None, threads: int | None = 1,
-                    **options) -> NodeScores:
+def explain_windows(
+    method: str,
+    model,
+    dataset,
+    indices,
+    *,
+    chunk: int = CHUNK,
+    seed: int = 0,
+    box_rid: np.ndarray | None = None,
+    device=None,
+    threads: int | None = 1,
+    **options,
+) -> NodeScores:
     """Explainer ``method`` on the windows ``indices`` of ``dataset``, ``chunk`` windows per
     call; ``box_rid`` (RID per BoxTable row) turns ``nearest`` from proximity classes to RID.
     Random scores are seeded per chunk (``seed + chunk number``). ``threads`` sets torch's
@@ -277,15 +307,26 @@ def _explain_windows(method, model, dataset, indices, chunk, seed, box_rid, devi
     cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
     if not needs_model:
         cat["pred"], cat["probs"] = np.full(len(indices), -1), np.zeros((len(indices), 0), dtype=np.float32)
-    return NodeScores(method=method, index=indices, pred=cat["pred"].astype(np.int64), probs=cat["probs"],
-                      score=cat["score"].astype(np.float64), window=cat["window"].astype(np.int64),
-                      frame=cat["frame"].astype(np.int64), box_row=cat["box_row"].astype(np.int64), seconds=seconds)
+    return NodeScores(
+        method=method,
+        index=indices,
+        pred=cat["pred"].astype(np.int64),
+        probs=cat["probs"],
+        score=cat["score"].astype(np.float64),
+        window=cat["window"].astype(np.int64),
+        frame=cat["frame"].astype(np.int64),
+        box_row=cat["box_row"].astype(np.int64),
+        seconds=seconds,
+    )
 
 
 # -- predictions on explanation subsets (for fidelity) -----------------------------------------
 
+
 @torch.no_grad()
-def subset_predictions(model, batch: SequenceBatch, score: Tensor, k: int, *, how: str = "remove") -> dict[str, np.ndarray]:
+def subset_predictions(
+    model, batch: SequenceBatch, score: Tensor, k: int, *, how: str = "remove"
+) -> dict[str, np.ndarray]:
     """Class probabilities (B, C) of ``model`` on the full windows (``full``), without the
     explanation S = each window's top-``k`` agents (``complement``, G minus S) and on S alone
     with the egos (``explanation``, G_S).
@@ -304,5 +345,9 @@ def subset_predictions(model, batch: SequenceBatch, score: Tensor, k: int, *, ho
         return pred_and_probs(model, batch.replace(x=batch.x * (~drop).unsqueeze(1).to(batch.x.dtype)))[1].cpu().numpy()
 
     size = torch.bincount((batch.batch // batch.seq_len)[chosen], minlength=batch.num_sequences)
-    return {"full": pred_and_probs(model, batch)[1].cpu().numpy(), "complement": run(chosen),
-            "explanation": run(agents & ~chosen), "size": size.cpu().numpy()}
+    return {
+        "full": pred_and_probs(model, batch)[1].cpu().numpy(),
+        "complement": run(chosen),
+        "explanation": run(agents & ~chosen),
+        "size": size.cpu().numpy(),
+    }

@@ -28,8 +28,9 @@ MEASURES = ("fidelity_plus", "fidelity_minus", "characterization", "unfaithfulne
 _EPS = 1e-12
 
 
-def fidelity_plus_minus(pred: np.ndarray, pred_complement: np.ndarray, pred_explanation: np.ndarray,
-                        y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def fidelity_plus_minus(
+    pred: np.ndarray, pred_complement: np.ndarray, pred_explanation: np.ndarray, y: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-window fidelity+ and fidelity- (B,) as 0/1 floats, from the predicted classes on
     G, G minus S and G_S; with labels ``y`` the phenomenon form."""
     pred, comp, expl = (np.asarray(a) for a in (pred, pred_complement, pred_explanation))
@@ -62,8 +63,9 @@ def unfaithfulness(kl: np.ndarray) -> np.ndarray:
     return 1.0 - np.exp(-np.asarray(kl, dtype=np.float64).mean(-1))
 
 
-def per_window(probs: np.ndarray, probs_complement: np.ndarray, probs_explanation: np.ndarray,
-               y: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def per_window(
+    probs: np.ndarray, probs_complement: np.ndarray, probs_explanation: np.ndarray, y: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """Per-window fidelity+, fidelity- and KL (B,), from the class probabilities (B, C) on G,
     G minus S and G_S."""
     probs, comp, expl = (np.asarray(a, dtype=np.float64) for a in (probs, probs_complement, probs_explanation))
@@ -71,8 +73,9 @@ def per_window(probs: np.ndarray, probs_complement: np.ndarray, probs_explanatio
     return {"fidelity_plus": plus, "fidelity_minus": minus, "kl": kl_divergence(probs, expl)}
 
 
-def faithfulness_values(probs: np.ndarray, probs_complement: np.ndarray, probs_explanation: np.ndarray, *,
-                        y: np.ndarray | None = None) -> dict[str, float]:
+def faithfulness_values(
+    probs: np.ndarray, probs_complement: np.ndarray, probs_explanation: np.ndarray, *, y: np.ndarray | None = None
+) -> dict[str, float]:
     """Each of :data:`MEASURES` of one model over its B windows, from the class probabilities
     (B, C) on G, G minus S and G_S (``full``, ``complement``, ``explanation`` of
     :func:`~sglib.analysis.explainers.subset_predictions`), and ``windows`` (B). NaN without
@@ -81,5 +84,10 @@ def faithfulness_values(probs: np.ndarray, probs_complement: np.ndarray, probs_e
     if not len(w["kl"]):
         return {**dict.fromkeys(MEASURES, float("nan")), "windows": 0}
     plus, minus = float(w["fidelity_plus"].mean()), float(w["fidelity_minus"].mean())
-    return {"fidelity_plus": plus, "fidelity_minus": minus, "characterization": float(characterization(plus, minus)),
-            "unfaithfulness": float(unfaithfulness(w["kl"])), "windows": int(len(w["kl"]))}
+    return {
+        "fidelity_plus": plus,
+        "fidelity_minus": minus,
+        "characterization": float(characterization(plus, minus)),
+        "unfaithfulness": float(unfaithfulness(w["kl"])),
+        "windows": int(len(w["kl"])),
+    }

@@ -44,6 +44,7 @@ METRICS = ("auroc", *(f"precision@{k}" for k in KS), "decoy_first")
 
 # -- node provenance and labels ---------------------------------------------------------------
 
+
 def node_keys(dataset, indices) -> dict[str, np.ndarray]:
     """Every agent node of ``dataset.collate(indices)``, in collation order (the order of
     :class:`~sglib.analysis.explainers.NodeScores`): ``window`` (position in ``indices``),
@@ -72,8 +73,9 @@ def node_keys(dataset, indices) -> dict[str, np.ndarray]:
     }
 
 
-def label_nodes(video: np.ndarray, frame_key: np.ndarray, box_id: np.ndarray,
-                causes: Mapping) -> tuple[np.ndarray, np.ndarray]:
+def label_nodes(
+    video: np.ndarray, frame_key: np.ndarray, box_id: np.ndarray, causes: Mapping
+) -> tuple[np.ndarray, np.ndarray]:
     """``(cause, decoy)`` bool flags of nodes named by ``video``, ``frame_key``, ``box_id``
     (arrays of one length) from a per-frame ``causes`` dict; frames it lacks have neither."""
     cause, decoy = np.zeros(len(box_id), dtype=bool), np.zeros(len(box_id), dtype=bool)
@@ -87,8 +89,9 @@ def label_nodes(video: np.ndarray, frame_key: np.ndarray, box_id: np.ndarray,
     return cause, decoy
 
 
-def label_nodes_by_window(window: np.ndarray, box_id: np.ndarray,
-                          sets: Sequence[Mapping] | Mapping[int, Mapping]) -> tuple[np.ndarray, np.ndarray]:
+def label_nodes_by_window(
+    window: np.ndarray, box_id: np.ndarray, sets: Sequence[Mapping] | Mapping[int, Mapping]
+) -> tuple[np.ndarray, np.ndarray]:
     """``(cause, decoy)`` flags from one ``{"causes": ids, "decoys": ids}`` per window
     (``sets[w]`` for the window at position ``w``): a node is a cause when its box is one of
     its window's causes, in whichever frame."""
@@ -104,6 +107,7 @@ def label_nodes_by_window(window: np.ndarray, box_id: np.ndarray,
 
 
 # -- per-window metrics -----------------------------------------------------------------------
+
 
 def _groups(window: np.ndarray, num_windows: int) -> list[np.ndarray]:
     """Node positions of each window."""
@@ -131,8 +135,9 @@ def window_auroc(score: np.ndarray, cause: np.ndarray, window: np.ndarray, num_w
     for w, nodes in enumerate(_groups(window, num_windows)):
         positives = int(cause[nodes].sum())
         if 0 < positives < len(nodes):
-            out[w] = groundtruth_metrics(torch.from_numpy(_unit_ranks(score[nodes])),
-                                         torch.from_numpy(cause[nodes].astype(np.float64)), "auroc")
+            out[w] = groundtruth_metrics(
+                torch.from_numpy(_unit_ranks(score[nodes])), torch.from_numpy(cause[nodes].astype(np.float64)), "auroc"
+            )
     return out
 
 
@@ -158,8 +163,9 @@ def precision_at_k(score: np.ndarray, cause: np.ndarray, window: np.ndarray, num
     return out
 
 
-def decoy_first(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray,
-                num_windows: int) -> np.ndarray:
+def decoy_first(
+    score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray, num_windows: int
+) -> np.ndarray:
     """(W,) probability that a decoy outranks every cause (random tie-breaking); NaN for
     windows without a cause or without a decoy."""
     score = np.asarray(score, dtype=np.float64)
@@ -181,8 +187,9 @@ def decoy_first(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window:
 COUNTS = ("windows_with_cause", "windows_scored", "windows_undefined", "windows_with_decoy")
 
 
-def groundtruth_scores(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray,
-                       num_windows: int, *, ks=KS) -> dict[str, np.ndarray]:
+def groundtruth_scores(
+    score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray, num_windows: int, *, ks=KS
+) -> dict[str, np.ndarray]:
     """Per-window ``auroc``, ``precision@k`` for each of ``ks`` and ``decoy_first`` (W,)."""
     out = {"auroc": window_auroc(score, cause, window, num_windows)}
     for k in ks:
@@ -191,8 +198,9 @@ def groundtruth_scores(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, 
     return out
 
 
-def groundtruth_summary(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray,
-                        num_windows: int, *, ks=KS) -> dict:
+def groundtruth_summary(
+    score: np.ndarray, cause: np.ndarray, decoy: np.ndarray, window: np.ndarray, num_windows: int, *, ks=KS
+) -> dict:
     """One model's figures: each metric of :func:`groundtruth_scores` as the mean over the
     windows where it is defined (NaN where none is), the :data:`COUNTS`, and
     ``chance_precision``, the expected precision@k of a random ranking (the share of causes
@@ -205,8 +213,11 @@ def groundtruth_summary(score: np.ndarray, cause: np.ndarray, decoy: np.ndarray,
     share = np.array([cause[n].mean() if cause[n].any() else np.nan for n in _groups(window, num_windows)])
     with_cause = ~np.isnan(share)
     scored = ~np.isnan(per_window["auroc"])
-    out.update(windows_with_cause=int(with_cause.sum()), windows_scored=int(scored.sum()),
-               windows_undefined=int((with_cause & ~scored).sum()),
-               windows_with_decoy=int((~np.isnan(per_window["decoy_first"])).sum()),
-               chance_precision=float(np.nanmean(share)) if with_cause.any() else float("nan"))
+    out.update(
+        windows_with_cause=int(with_cause.sum()),
+        windows_scored=int(scored.sum()),
+        windows_undefined=int((with_cause & ~scored).sum()),
+        windows_with_decoy=int((~np.isnan(per_window["decoy_first"])).sum()),
+        chance_precision=float(np.nanmean(share)) if with_cause.any() else float("nan"),
+    )
     return out

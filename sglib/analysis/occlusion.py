@@ -65,6 +65,7 @@ MAX_PROB_DIFFERENCE = 1e-4  # the checkpoint must reproduce the run's saved prob
 
 # -- occlusion -----------------------------------------------------------------------------
 
+
 def occlude(batch: SequenceBatch, drop: Tensor) -> SequenceBatch:
     """``batch`` without the nodes where ``drop`` is True and every edge touching them.
 
@@ -76,8 +77,9 @@ def occlude(batch: SequenceBatch, drop: Tensor) -> SequenceBatch:
     return remove_nodes(batch, drop)
 
 
-def top_agents(batch: SequenceBatch, key: Tensor, k: int | Tensor, among: Tensor | None = None, *,
-               per_window: bool = False) -> Tensor:
+def top_agents(
+    batch: SequenceBatch, key: Tensor, k: int | Tensor, among: Tensor | None = None, *, per_window: bool = False
+) -> Tensor:
     """(N,) bool, on the CPU: in each graph (each window of T graphs with ``per_window``), the
     ``min(k, agents)`` agent nodes with the highest ``key`` (NaN lowest; ties: lower node id
     first); ``k`` is one number or one per graph or window, ``among`` restricts the
@@ -134,8 +136,15 @@ def attention_profiles(batch: SequenceBatch, nodes: Tensor, num_agent_classes: i
 
 
 @torch.no_grad()
-def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: int, *, ks=OCCLUDED_AGENTS,
-                   draws: int = DRAWS, seed: int = 0) -> dict[str, np.ndarray]:
+def run_occlusions(
+    model,
+    batches: Iterable[SequenceBatch],
+    num_agent_classes: int,
+    *,
+    ks=OCCLUDED_AGENTS,
+    draws: int = DRAWS,
+    seed: int = 0,
+) -> dict[str, np.ndarray]:
     """Predictions of ``model`` on each batch before and after every occlusion.
 
     ``model(batch)`` returns ``(logits, out)`` with ``out.node_scores``, ``out.kept`` and
@@ -190,7 +199,14 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
         add("y_true", batch.y)
         add("pred", pred)
         add("probs", probs)
-    sequence_axis = {"y_true": 0, "pred": 0, "probs": 0, "profile_kept": 0, "profile_present": 0, "temporal_matched_valid": 0}
+    sequence_axis = {
+        "y_true": 0,
+        "pred": 0,
+        "probs": 0,
+        "profile_kept": 0,
+        "profile_present": 0,
+        "temporal_matched_valid": 0,
+    }
     result = {name: np.concatenate(v, axis=sequence_axis.get(name, -1)) for name, v in parts.items()}
     for name in ("pred", "prob", "removed"):
         result[f"temporal_matched_salient_{name}"] = result[f"temporal_salient_{name}"]
@@ -198,6 +214,7 @@ def run_occlusions(model, batches: Iterable[SequenceBatch], num_agent_classes: i
 
 
 # -- fidelity ------------------------------------------------------------------------------
+
 
 def _measures(o: dict, kind: str, row: int, idx: np.ndarray, num_classes: int) -> dict[str, dict[str, np.ndarray]]:
     """Each measure for salient and random occlusion, on the sequence resamples ``idx`` (B, S)."""
@@ -216,8 +233,9 @@ def _measures(o: dict, kind: str, row: int, idx: np.ndarray, num_classes: int) -
     return out
 
 
-def fidelity_rows(outcomes: dict[str, np.ndarray], num_classes: int, *, ks=OCCLUDED_AGENTS, n_boot: int = BOOTSTRAP,
-                  seed: int = 0) -> list[dict]:
+def fidelity_rows(
+    outcomes: dict[str, np.ndarray], num_classes: int, *, ks=OCCLUDED_AGENTS, n_boot: int = BOOTSTRAP, seed: int = 0
+) -> list[dict]:
     """One row per (kind, k, measure): salient, random and gap with bootstrap intervals,
     and the mean agents removed per sequence by either occlusion."""
     rows = []
@@ -233,8 +251,14 @@ def fidelity_rows(outcomes: dict[str, np.ndarray], num_classes: int, *, ks=OCCLU
             boot = _measures(o, kind, row, boot_idx, num_classes)
             removed = {w: float(o[f"{kind}_{w}_removed"][row].mean()) for w in ("salient", "random")}
             for m in MEASURES:
-                entry = {"kind": kind, "k": k, "measure": m, "sequences": n,
-                         "removed_salient": removed["salient"], "removed_random": removed["random"]}
+                entry = {
+                    "kind": kind,
+                    "k": k,
+                    "measure": m,
+                    "sequences": n,
+                    "removed_salient": removed["salient"],
+                    "removed_random": removed["random"],
+                }
                 for which in ("salient", "random", "gap"):
                     entry[which] = float(point[m][which][0])
                     entry[f"{which}_ci"] = list(interval(boot[m][which]))
@@ -246,11 +270,15 @@ def _matched_subset(outcomes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The outcomes of the sequences whose most attended frame has a matched random frame
     (Explanations, temporal fidelity with equal numbers of removed agents)."""
     valid = outcomes["temporal_matched_valid"]
-    return {name: (value[valid] if name in ("y_true", "pred", "probs") else value[..., valid])
-            for name, value in outcomes.items() if name in ("y_true", "pred", "probs") or name.startswith("temporal_matched_")}
+    return {
+        name: (value[valid] if name in ("y_true", "pred", "probs") else value[..., valid])
+        for name, value in outcomes.items()
+        if name in ("y_true", "pred", "probs") or name.startswith("temporal_matched_")
+    }
 
 
 # -- contrastivity -------------------------------------------------------------------------
+
 
 def jaccard_distances(profiles: np.ndarray) -> np.ndarray:
     """(U, U) Jaccard distances between non-empty boolean rows."""
@@ -264,11 +292,19 @@ def _pair_means(idx: np.ndarray, inverse: np.ndarray, distance: np.ndarray, y_pr
     """Summed distances and pair counts per class pair on the resamples ``idx`` (B, S):
     ``(B, C, C)`` each, pairs of draws of one sequence left out."""
     b, s, u = idx.shape[0], len(y_pred), distance.shape[0]
-    counts = np.bincount(((np.arange(b)[:, None] * num_classes + y_pred[idx]) * u + inverse[idx]).ravel(),
-                         minlength=b * num_classes * u).reshape(b, num_classes, u).astype(np.float64)
+    counts = (
+        np.bincount(
+            ((np.arange(b)[:, None] * num_classes + y_pred[idx]) * u + inverse[idx]).ravel(),
+            minlength=b * num_classes * u,
+        )
+        .reshape(b, num_classes, u)
+        .astype(np.float64)
+    )
     sums = counts @ distance @ counts.transpose(0, 2, 1)
     per_class = counts.sum(2)
-    multiplicity = np.bincount((np.arange(b)[:, None] * s + idx).ravel(), minlength=b * s).reshape(b, s).astype(np.float64)
+    multiplicity = (
+        np.bincount((np.arange(b)[:, None] * s + idx).ravel(), minlength=b * s).reshape(b, s).astype(np.float64)
+    )
     same = (multiplicity**2) @ np.eye(num_classes)[y_pred]
     pairs = per_class[:, :, None] * per_class[:, None, :] - same[:, :, None] * np.eye(num_classes)
     return sums, pairs
@@ -283,8 +319,9 @@ def _summaries(sums: np.ndarray, pairs: np.ndarray) -> dict[str, np.ndarray]:
     return {"between": between, "within": within, "excess": between - within, "matrix": matrix}
 
 
-def contrastivity(profiles: np.ndarray, y_pred: np.ndarray, num_classes: int, *, n_boot: int = BOOTSTRAP,
-                  seed: int = 0) -> dict:
+def contrastivity(
+    profiles: np.ndarray, y_pred: np.ndarray, num_classes: int, *, n_boot: int = BOOTSTRAP, seed: int = 0
+) -> dict:
     """Between-, within-class and excess Jaccard distance of the binary ``profiles`` (S, M)
     grouped by ``y_pred`` (module docstring), with bootstrap intervals over sequences, and
     the class-pair matrix ``D`` (NaN where a pair has no sequences)."""
@@ -295,9 +332,13 @@ def contrastivity(profiles: np.ndarray, y_pred: np.ndarray, num_classes: int, *,
     out = {"sequences": int(used.sum()), "empty_profiles": int((~used).sum())}
     if not used.any():
         nan = float("nan")
-        return {**out, **{n: nan for n in ("between", "within", "excess")},
-                **{f"{n}_ci": [nan, nan] for n in ("between", "within", "excess")},
-                "matrix": np.full((num_classes, num_classes), nan), "pairs": np.zeros((num_classes, num_classes))}
+        return {
+            **out,
+            **{n: nan for n in ("between", "within", "excess")},
+            **{f"{n}_ci": [nan, nan] for n in ("between", "within", "excess")},
+            "matrix": np.full((num_classes, num_classes), nan),
+            "pairs": np.zeros((num_classes, num_classes)),
+        }
     distance = jaccard_distances(unique)
     inverse = inverse.reshape(-1)
     sums, pairs = _pair_means(np.arange(len(y))[None], inverse, distance, y, num_classes)

@@ -33,12 +33,19 @@ def umap_2d(train: np.ndarray, val: np.ndarray, seed: int, n_neighbors: int = 15
     import umap
 
     cache_umap_compilation()
-    options = dict(n_components=2, n_neighbors=min(n_neighbors, len(train) - 1), random_state=seed, n_jobs=1,
-                   compatibility_layout=True)
+    options = dict(
+        n_components=2,
+        n_neighbors=min(n_neighbors, len(train) - 1),
+        random_state=seed,
+        n_jobs=1,
+        compatibility_layout=True,
+    )
     exact = len(train) < EXACT_NEIGHBOURS_BELOW  # umap-learn's small-data path, on distances computed in one numba call
     reducer = umap.UMAP(metric="precomputed" if exact else "euclidean", **options)
     fit_on, place = euclidean_distances(train, val) if exact else (train, val)
-    with warnings.catch_warnings():  # a precomputed metric has no inverse, and the new points' distances are what it expects
+    with (
+        warnings.catch_warnings()
+    ):  # a precomputed metric has no inverse, and the new points' distances are what it expects
         warnings.filterwarnings("ignore", message="using precomputed metric")
         warnings.filterwarnings("ignore", message="Transforming new data with precomputed metric")
         train_2d = reducer.fit_transform(fit_on)

@@ -76,8 +76,9 @@ def continue_predictions(last_actions: np.ndarray, fallback: int) -> np.ndarray:
     return np.where(last_actions >= 0, last_actions, int(fallback))
 
 
-def boosted_tree_predictions(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray, seed: int = 0, *,
-                             class_weighted: bool = False) -> np.ndarray:
+def boosted_tree_predictions(
+    x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray, seed: int = 0, *, class_weighted: bool = False
+) -> np.ndarray:
     """HistGradientBoostingClassifier (scikit-learn defaults, ``random_state=seed``) fitted on
     the training features, each window weighing 1 / its class's training frequency when
     ``class_weighted``; its predictions for ``x_val``."""
@@ -98,7 +99,9 @@ def reference_predictions(dataset, train_idx, val_idx, seed: int = 0) -> dict[st
     x_train, x_val = window_features(dataset, train_idx), window_features(dataset, val_idx)
     return {
         "majority": majority,
-        "continue": continue_predictions(last_frame_actions(dataset, val_idx), int(majority[0]) if len(majority) else 0),
+        "continue": continue_predictions(
+            last_frame_actions(dataset, val_idx), int(majority[0]) if len(majority) else 0
+        ),
         "boosted_tree": boosted_tree_predictions(x_train, y_train, x_val, seed),
         "boosted_tree_weighted": boosted_tree_predictions(x_train, y_train, x_val, seed, class_weighted=True),
     }

@@ -36,8 +36,10 @@ METRIC = "cosine"
 VARIANTS = ("val->train", "val->val")
 # -- scores ------------------------------------------------------------------------------
 
+
 def cosine_distances(query: np.ndarray, gallery: np.ndarray) -> np.ndarray:
     """(Q, G) cosine distances ``1 - cos`` between the rows of ``query`` and ``gallery``."""
+
     def unit(a):
         a = np.asarray(a, dtype=np.float64)
         return a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
@@ -45,8 +47,14 @@ def cosine_distances(query: np.ndarray, gallery: np.ndarray) -> np.ndarray:
     return 1.0 - unit(query) @ unit(gallery).T
 
 
-def ranking_scores(distance: np.ndarray, query_labels: np.ndarray, gallery_labels: np.ndarray,
-                   ks=CUTOFFS, *, leave_one_out: bool = False) -> dict[str, np.ndarray]:
+def ranking_scores(
+    distance: np.ndarray,
+    query_labels: np.ndarray,
+    gallery_labels: np.ndarray,
+    ks=CUTOFFS,
+    *,
+    leave_one_out: bool = False,
+) -> dict[str, np.ndarray]:
     """Per-query precision@k ``(Q, len(ks))``, average precision ``(Q,)``, relevant count
     ``(Q,)`` and chance ``(Q,)``. With ``leave_one_out`` the gallery is the query set and
     query ``i`` is not its own neighbour (item ``i`` is removed from row ``i``)."""
@@ -72,8 +80,9 @@ def ranking_scores(distance: np.ndarray, query_labels: np.ndarray, gallery_label
     return {"precision": precision, "ap": ap, "relevant": count, "chance": count / size}
 
 
-def summarise(scores: dict[str, np.ndarray], query_labels: np.ndarray, ks=CUTOFFS, *,
-              n_boot: int = BOOTSTRAP, seed: int = 0) -> dict:
+def summarise(
+    scores: dict[str, np.ndarray], query_labels: np.ndarray, ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0
+) -> dict:
     """Means over the queries that have a relevant item, with bootstrap intervals."""
     valid = scores["relevant"] > 0
     labels = np.asarray(query_labels)[valid]

@@ -92,7 +92,7 @@ def tree_digest(folder: str | os.PathLike, pattern: str = "**/*") -> str:
     folder = Path(folder).resolve()
     files = sorted(p for p in folder.glob(pattern) if p.is_file() and "__pycache__" not in p.parts)
     stats = [p.stat() for p in files]
-    stamp = f"{folder}/{pattern}|{len(files)}:{sum(s.st_size for s in stats)}|{max((s.st_mtime_ns for s in stats), default=0)}"
+    stamp = f"{folder}/{pattern}|{len(files)}:{sum(s.st_size for s in stats)}|{max((s.st_mtime_ns for s in stats), default=0)}"  # noqa: E501
     digest = _known().get(stamp)
     if digest is None:
         h = hashlib.sha256()
@@ -163,7 +163,7 @@ def code_text(source: bytes) -> bytes:
         body = getattr(node, "body", None)
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body:
             first = body[0]
-            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):  # noqa: E501
                 start = (first.lineno, len(lines[first.lineno - 1].encode()[: first.col_offset].decode()))
                 end = (first.end_lineno, len(lines[first.end_lineno - 1].encode()[: first.end_col_offset].decode()))
                 spans.append((start, end))

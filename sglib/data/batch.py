@@ -38,7 +38,7 @@ class SequenceBatch:
 
     def to(self, device) -> "SequenceBatch":
         moved = {
-            f.name: getattr(self, f.name).to(device) if isinstance(getattr(self, f.name), Tensor) else getattr(self, f.name)
+            f.name: getattr(self, f.name).to(device) if isinstance(getattr(self, f.name), Tensor) else getattr(self, f.name)  # noqa: E501
             for f in fields(self)
         }
         return SequenceBatch(**moved)

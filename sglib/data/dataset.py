@@ -192,7 +192,7 @@ def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
     source = file_fingerprint(path) if path.is_file() else None
     if source is None:
         return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
-    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 1}), ".pkl")
+    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 1}), ".pkl")  # noqa: E501
     if cache.is_file():
         with open(cache, "rb") as handle:
             return pickle.load(handle), source

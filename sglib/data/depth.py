@@ -176,7 +176,7 @@ def torch_device(device: str) -> str:
     if device == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
     if device == "cuda" and not torch.cuda.is_available():
-        raise InputError("device cuda asked for, but torch finds no CUDA GPU on this machine (use --device cpu or auto)")
+        raise InputError("device cuda asked for, but torch finds no CUDA GPU on this machine (use --device cpu or auto)")  # noqa: E501
     return device
 
 
@@ -305,7 +305,7 @@ def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
             return "estimated"
         return "files" if (root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
     if name == "estimated" and not is_mini_road(root):
-        raise InputError(f"{root}: depth backend 'estimated' simulates DPT's error on mini-ROAD's exact depth and is for "
+        raise InputError(f"{root}: depth backend 'estimated' simulates DPT's error on mini-ROAD's exact depth and is for "  # noqa: E501
                          f"mini-ROAD only (no {MINI_ROAD_META} here); choose files (maps under depth/), dpt or ground")
     if name not in BACKENDS:
         raise InputError(f"unknown depth backend {name!r} (choose from auto, {', '.join(BACKENDS)})")

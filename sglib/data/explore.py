@@ -86,7 +86,9 @@ def parameter_counts(*modules) -> pd.DataFrame:
     rows = []
     for module in modules:
         for name, child in module.named_children():
-            rows.append({"model": type(module).__name__, "part": name, "parameters": sum(p.numel() for p in child.parameters())})
+            rows.append(
+                {"model": type(module).__name__, "part": name, "parameters": sum(p.numel() for p in child.parameters())}
+            )
     return pd.DataFrame(rows)
 
 
@@ -116,10 +118,12 @@ def node_scores_table(ds, batch, out, sequence: int = 0) -> pd.DataFrame:
     names = np.array([n.split(":", 1)[1] for n in np.array(ds.store.feature_names)[agent_cols]])
     x = batch.x[mask].numpy()
     labels = np.where(batch.is_ego[mask].numpy(), "ego", names[x[:, agent_cols].argmax(1)])
-    return pd.DataFrame({
-        "frame": (graph[mask] % batch.seq_len).numpy(),
-        "node": labels,
-        "proximity": [PROXIMITY_CLASSES[p] if p >= 0 else "-" for p in batch.proximity[mask].tolist()],
-        "score": out.node_scores[mask].numpy().round(3),
-        "kept": kept[mask.numpy()],
-    })
+    return pd.DataFrame(
+        {
+            "frame": (graph[mask] % batch.seq_len).numpy(),
+            "node": labels,
+            "proximity": [PROXIMITY_CLASSES[p] if p >= 0 else "-" for p in batch.proximity[mask].tolist()],
+            "score": out.node_scores[mask].numpy().round(3),
+            "kept": kept[mask.numpy()],
+        }
+    )

@@ -88,8 +88,8 @@ def imap_frame_rids(backend, ann, shards: list[np.ndarray]):
         yield from (_serial_rids(backend, ann, rows) for rows in shards)
         return
     size = max(1, -(-total // (workers * _CHUNKS_PER_WORKER)))
-    chunks = [(i, piece) for i, rows in enumerate(shards) for piece in np.array_split(rows, max(1, -(-len(rows) // size)))]
-    slim = SimpleNamespace(root=ann.root, videos=ann.videos, frames=ann.frames, boxes=SimpleNamespace(box=ann.boxes.box))
+    chunks = [(i, piece) for i, rows in enumerate(shards) for piece in np.array_split(rows, max(1, -(-len(rows) // size)))]  # noqa: E501
+    slim = SimpleNamespace(root=ann.root, videos=ann.videos, frames=ann.frames, boxes=SimpleNamespace(box=ann.boxes.box))  # noqa: E501
     with multiprocessing.get_context("spawn").Pool(workers, _worker_init, (backend, slim)) as pool:
         parts, current = [], 0
         for (i, _), values in zip(chunks, pool.imap(_chunk_rids, [piece for _, piece in chunks])):
@@ -162,8 +162,8 @@ def write_shard(folder: Path, ann, rows: np.ndarray, values: list[np.ndarray], t
         with open(tmp, "wb") as handle:
             np.savez(handle, tag=np.array(tag), frame=ann.frames.frame[rows].astype(np.int64),
                      count=np.array([len(v) for v in values], dtype=np.int64),
-                     box=np.concatenate([ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows]).astype(np.float32).reshape(-1, 4),
-                     rid=np.concatenate([np.asarray(v, np.float32) for v in values]) if values else np.empty(0, np.float32))
+                     box=np.concatenate([ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows]).astype(np.float32).reshape(-1, 4),  # noqa: E501
+                     rid=np.concatenate([np.asarray(v, np.float32) for v in values]) if values else np.empty(0, np.float32))  # noqa: E501
     return path
 
 
@@ -177,7 +177,7 @@ def read_shards(folder: Path, ann, tag: str) -> tuple[np.ndarray, np.ndarray]:
     for v, video in enumerate(ann.videos):
         if not (Path(folder) / video).is_dir():
             continue
-        rows_of = dict(zip(ann.frames.frame[ann.frames.video == v].tolist(), np.flatnonzero(ann.frames.video == v).tolist()))
+        rows_of = dict(zip(ann.frames.frame[ann.frames.video == v].tolist(), np.flatnonzero(ann.frames.video == v).tolist()))  # noqa: E501
         for path in sorted((Path(folder) / video).glob("*.npz")):
             try:
                 with np.load(path) as shard:
@@ -241,6 +241,6 @@ def rid_cache_dir(ann, backend) -> Path:
     ``cache_dir()/depth/<key>/``, keyed by the file's content, the backend's tag and the
     content digest of its inputs (``backend.input_digest(ann)``), as
     :func:`sglib.data.dataset.load_sequences` and ``sglib depth`` name it."""
-    key = {"source": {"sha256": file_digest(ann.path)}, "tag": backend_tag(backend), "inputs": backend.input_digest(ann),
+    key = {"source": {"sha256": file_digest(ann.path)}, "tag": backend_tag(backend), "inputs": backend.input_digest(ann),  # noqa: E501
            "format": CACHE_FORMAT}
     return paths.cache_dir() / "depth" / stable_hash(key)

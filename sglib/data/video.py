@@ -25,8 +25,10 @@ def frame_source(root: Path | str) -> str:
     for source in (IMAGES, VIDEOS):
         if (Path(root) / source).is_dir():
             return source
-    raise InputError(f"{root}: no frames here: neither {IMAGES}/<video>/NNNNN.jpg nor {VIDEOS}/<video>.mp4 "
-                     "(ROAD's release ships videos/)")
+    raise InputError(
+        f"{root}: no frames here: neither {IMAGES}/<video>/NNNNN.jpg nor {VIDEOS}/<video>.mp4 "
+        "(ROAD's release ships videos/)"
+    )
 
 
 def read_frames(path: Path, frames: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:

@@ -10,5 +10,7 @@ def no_cuda_hint() -> str:
     import torch
 
     build = f"built for CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only build"
-    return (f"torch {torch.__version__} is {build}; check with {CHECK}, install a CUDA wheel of torch 2.13.0 "
-            "from the PyTorch index matching your driver (docs/distributed.md, Install), or use the CPU")
+    return (
+        f"torch {torch.__version__} is {build}; check with {CHECK}, install a CUDA wheel of torch 2.13.0 "
+        "from the PyTorch index matching your driver (docs/distributed.md, Install), or use the CPU"
+    )

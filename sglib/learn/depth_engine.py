@@ -64,8 +64,11 @@ class _Batches:
     def __init__(self, ann, shards: list[tuple[int, np.ndarray]], processor, batch_size: int):
         self.ann = ann
         self.processor = processor
-        self.items = [(index, rows[start : start + batch_size], start + batch_size >= len(rows))
-                      for index, rows in shards for start in range(0, len(rows), batch_size)]
+        self.items = [
+            (index, rows[start : start + batch_size], start + batch_size >= len(rows))
+            for index, rows in shards
+            for start in range(0, len(rows), batch_size)
+        ]
 
     def batch(self, i: int, names: list[str], frames: Iterator[np.ndarray]) -> dict:
         """Item ``i`` from the RGB images ``frames`` of its frames ``names``; a failure is
@@ -82,9 +85,14 @@ class _Batches:
         except Exception as error:  # noqa: BLE001 (any failure of a frame, named)
             name = names[len(images)] if len(images) < len(names) else f"{names[0]} to {names[-1]}"
             return {"error": f"{name}: {type(error).__name__}: {(str(error).splitlines() or [''])[0]}"}
-        return {"pixel_values": pixel_values, "shard": shard, "last": last, "rows": rows,
-                "shapes": [image.shape[:2] for image in images],
-                "boxes": [self.ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows]}
+        return {
+            "pixel_values": pixel_values,
+            "shard": shard,
+            "last": last,
+            "rows": rows,
+            "shapes": [image.shape[:2] for image in images],
+            "boxes": [self.ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows],
+        }
 
 
 class ShardBatches(_Batches, Dataset):
@@ -125,15 +133,26 @@ class ShardData(pl.LightningDataModule):
 
     def __init__(self, ann, shards: list[tuple[int, np.ndarray]], processor, batch_size: int, workers: int):
         super().__init__()
-        self.ann, self.shards, self.processor, self.batch_size, self.workers = ann, shards, processor, batch_size, workers
+        self.ann, self.shards, self.processor, self.batch_size, self.workers = (
+            ann,
+            shards,
+            processor,
+            batch_size,
+            workers,
+        )
         self.batches = VideoBatches if video.frame_source(ann.root) == video.VIDEOS else ShardBatches
 
     def predict_dataloader(self) -> DataLoader:
         """Workers forked on Linux (they decode on the CPU only; a process started by spawn, as
         ``ddp_spawn`` ranks are, would otherwise spawn its workers, seconds of imports each)."""
         fork = "fork" if self.workers and sys.platform.startswith("linux") else None
-        return DataLoader(self.batches(self.ann, self.shards, self.processor, self.batch_size), batch_size=None,
-                          num_workers=self.workers, prefetch_factor=4 if self.workers else None, multiprocessing_context=fork)
+        return DataLoader(
+            self.batches(self.ann, self.shards, self.processor, self.batch_size),
+            batch_size=None,
+            num_workers=self.workers,
+            prefetch_factor=4 if self.workers else None,
+            multiprocessing_context=fork,
+        )
 
 
 class DepthModule(pl.LightningModule):
@@ -152,8 +171,10 @@ class DepthModule(pl.LightningModule):
         if "error" in batch:
             raise InputError(batch["error"])
         predicted = self.backend.predict(batch["pixel_values"])
-        return [rids.median_in_boxes(self.backend.postprocess(p, shape), boxes)
-                for p, shape, boxes in zip(predicted, batch["shapes"], batch["boxes"])]
+        return [
+            rids.median_in_boxes(self.backend.postprocess(p, shape), boxes)
+            for p, shape, boxes in zip(predicted, batch["shapes"], batch["boxes"])
+        ]
 
 
 class ShardWriter(pl.callbacks.BasePredictionWriter):
@@ -171,7 +192,9 @@ class ShardWriter(pl.callbacks.BasePredictionWriter):
         values.extend(prediction)
         if batch["last"]:
             shard = batch["shard"]
-            self.written.append(rids.write_shard(self.folder, self.ann, self.shards[shard], self.pending.pop(shard), self.tag))
+            self.written.append(
+                rids.write_shard(self.folder, self.ann, self.shards[shard], self.pending.pop(shard), self.tag)
+            )
 
 
 class Progress(pl.Callback):
@@ -193,8 +216,11 @@ class Progress(pl.Callback):
             self.last = now
             rate = self.done / now if now > 0 else 0.0
             left = (self.total - self.done) / rate if rate else 0.0
-            print(f"sglib depth: {self.done}/{self.total} frames of this process, {rate:.1f} frames/s, about {left:.0f} s left",
-                  file=self.stream, flush=True)
+            print(
+                f"sglib depth: {self.done}/{self.total} frames of this process, {rate:.1f} frames/s, about {left:.0f} s left",
+                file=self.stream,
+                flush=True,
+            )
 
 
 def plan(ann, rows: np.ndarray, folder: Path, tag: str) -> tuple[list[np.ndarray], list[bool]]:
@@ -220,12 +246,22 @@ class _Plan(pl.Callback):
         self.data, self.writer, self.rows, self.folder, self.tag = data, writer, rows, folder, tag
 
     def setup(self, trainer, pl_module, stage):
-        self.data.shards = shards_of(self.data.ann, self.rows, self.folder, self.tag, trainer.global_rank, trainer.world_size)
+        self.data.shards = shards_of(
+            self.data.ann, self.rows, self.folder, self.tag, trainer.global_rank, trainer.world_size
+        )
         self.writer.shards = dict(self.data.shards)
 
 
-def predict_rids(ann, rows: np.ndarray, backend, folder: Path, trainer: TrainerConfig, *, workers: int = 2,
-                 progress_every: float = 10.0) -> dict:
+def predict_rids(
+    ann,
+    rows: np.ndarray,
+    backend,
+    folder: Path,
+    trainer: TrainerConfig,
+    *,
+    workers: int = 2,
+    progress_every: float = 10.0,
+) -> dict:
     """Fill the RID cache ``folder`` of a DPT ``backend`` for the frame ``rows``: the missing
     shards through ``Trainer.predict`` on the devices of ``trainer`` (the forward's precision is
     the backend's). Returns the frames and shards this process computed and its seconds."""
@@ -237,10 +273,15 @@ def predict_rids(ann, rows: np.ndarray, backend, folder: Path, trainer: TrainerC
         warnings.filterwarnings("ignore", message=".*Couldn't infer the batch indices.*")  # batches carry their rows
         warnings.filterwarnings("ignore", message=".*Total length of `DataLoader` across ranks is zero.*")
         warnings.filterwarnings("ignore", message=".*LeafSpec.*")  # Lightning's own use of torch's pytree
-        runner = pl.Trainer(**{**device_options(trainer), "precision": "32-true"}, logger=False,
-                            enable_progress_bar=False, enable_model_summary=False, enable_checkpointing=False,
-                            use_distributed_sampler=False,
-                            callbacks=[_Plan(data, writer, rows, folder, tag), writer, Progress(progress_every)])
+        runner = pl.Trainer(
+            **{**device_options(trainer), "precision": "32-true"},
+            logger=False,
+            enable_progress_bar=False,
+            enable_model_summary=False,
+            enable_checkpointing=False,
+            use_distributed_sampler=False,
+            callbacks=[_Plan(data, writer, rows, folder, tag), writer, Progress(progress_every)],
+        )
         runner.predict(DepthModule(backend), datamodule=data, return_predictions=False)
     frames = int(sum(len(shard) for _, shard in data.shards))
     return {"frames": frames, "shards": len(writer.written), "seconds": time.perf_counter() - started}
@@ -295,15 +336,33 @@ def require_rids(config: Config) -> None:
     ann, rows, backend, folder = window_frames(config, device="cpu")
     if not all(plan(ann, rows, folder, rids.backend_tag(backend))[1]):
         d = config.data
-        options = "".join(f" {flag} {value}" for flag, value, default in (
-            ("--profile", config.profile, "paper"), ("--depth-backend", d.depth_backend, "auto"),
-            ("--dpt-weights", d.dpt_weights, None)) if value != default)
-        raise InputError(f"{root}: frames only as {video.VIDEOS}/ (data build reads {video.IMAGES}/) and box RIDs not "
-                         f"cached for all of them: run `sglib depth --road-root {root}{options}` first")
+        options = "".join(
+            f" {flag} {value}"
+            for flag, value, default in (
+                ("--profile", config.profile, "paper"),
+                ("--depth-backend", d.depth_backend, "auto"),
+                ("--dpt-weights", d.dpt_weights, None),
+            )
+            if value != default
+        )
+        raise InputError(
+            f"{root}: frames only as {video.VIDEOS}/ (data build reads {video.IMAGES}/) and box RIDs not "
+            f"cached for all of them: run `sglib depth --road-root {root}{options}` first"
+        )
 
 
-def fill_cache(config: Config, *, device: str = "auto", devices: int = 1, strategy: str = "auto", num_nodes: int = 1,
-               batch_size: int = 8, precision: str = "32", workers: int = 2, progress_every: float = 10.0) -> str:
+def fill_cache(
+    config: Config,
+    *,
+    device: str = "auto",
+    devices: int = 1,
+    strategy: str = "auto",
+    num_nodes: int = 1,
+    batch_size: int = 8,
+    precision: str = "32",
+    workers: int = 2,
+    progress_every: float = 10.0,
+) -> str:
     """``sglib depth``: the box RIDs of every window frame of ``config``'s dataset into its depth
     cache (the one :func:`sglib.data.dataset.load_sequences` reads); DPT through
     :func:`predict_rids` on ``devices`` x ``num_nodes`` processes of ``device``, any other

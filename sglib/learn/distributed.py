@@ -33,7 +33,9 @@ from sglib.learn.modules import device_options
 def world_size(trainer: TrainerConfig) -> int:
     """Processes of a run: devices per node x nodes (``devices`` must be a count)."""
     if not isinstance(trainer.devices, int) or trainer.devices < 1 or trainer.num_nodes < 1:
-        raise InputError(f"devices and num_nodes must be positive counts, got {trainer.devices!r} and {trainer.num_nodes!r}")
+        raise InputError(
+            f"devices and num_nodes must be positive counts, got {trainer.devices!r} and {trainer.num_nodes!r}"
+        )
     return trainer.devices * trainer.num_nodes
 
 
@@ -59,7 +61,9 @@ def per_process_batch(config: Config, batch_size: int | None = None) -> Config:
     total = batch_size or config.pretrain.batch_size
     processes = world_size(config.trainer)
     if total % processes:
-        raise InputError(f"global batch {total} does not split evenly over {processes} processes; pass a batch size divisible by {processes}")
+        raise InputError(
+            f"global batch {total} does not split evenly over {processes} processes; pass a batch size divisible by {processes}"
+        )
     return config.override(pretrain={"batch_size": total // processes})
 
 
@@ -74,9 +78,11 @@ def check_rank_batches(config: Config, dataset) -> None:
     train = len(split_indices(config, dataset)[0])
     share = -(-train // processes)
     if train > batch and share < batch:
-        raise InputError(f"{train} training sequences give each of {processes} processes {share}, fewer than its "
-                         f"batch of {batch}: every process would train on nothing; pass a global batch of at most "
-                         f"{share * processes} (--batch-size) or use fewer processes")
+        raise InputError(
+            f"{train} training sequences give each of {processes} processes {share}, fewer than its "
+            f"batch of {batch}: every process would train on nothing; pass a global batch of at most "
+            f"{share * processes} (--batch-size) or use fewer processes"
+        )
 
 
 class StepRecorder(pl.Callback):
@@ -92,7 +98,13 @@ class StepRecorder(pl.Callback):
         return {k: v.detach().cpu().clone() for k, v in module.named_parameters()}
 
     def on_train_start(self, trainer, pl_module):
-        self.record = {"rank": trainer.global_rank, "initial": self._parameters(pl_module), "indices": [], "losses": [], "grads": []}
+        self.record = {
+            "rank": trainer.global_rank,
+            "initial": self._parameters(pl_module),
+            "indices": [],
+            "losses": [],
+            "grads": [],
+        }
 
     def on_before_optimizer_step(self, trainer, pl_module, optimizer):
         grads = {k: v.grad.detach().cpu().clone() for k, v in pl_module.named_parameters() if v.grad is not None}
@@ -123,7 +135,9 @@ def record_steps(config: Config, dataset, indices: np.ndarray, steps: int, folde
 
     folder = Path(folder)
     pl.seed_everything(config.seed, workers=True, verbose=False)
-    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(config.pretrain), config.seed)
+    module = ContrastivePretraining(
+        dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(config.pretrain), config.seed
+    )
     trainer = pl.Trainer(
         max_steps=steps,
         **device_options(config.trainer),

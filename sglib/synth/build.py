@@ -37,7 +37,7 @@ from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_fro
 from sglib.synth.annotations import annotated_mask, annotator_labels, video_record
 from sglib.synth.camera import HEIGHT, WIDTH, observe
 from sglib.synth.causes import CAUSES_FILE, CAUSES_VERSION, frame_causes, write_causes
-from sglib.synth.difficulty import BOUNDARIES, DECOYS, HIDE, JITTER, check_level, hide_cues, jitter_cues, shift_boundaries, stream
+from sglib.synth.difficulty import BOUNDARIES, DECOYS, HIDE, JITTER, check_level, hide_cues, jitter_cues, shift_boundaries, stream  # noqa: E501
 from sglib.synth.render import KEEP_EVERY, render_video
 from sglib.synth.params import DECOY_RATE, FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
 from sglib.synth.world import World, episode_frames
@@ -291,7 +291,7 @@ def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True
     per_video = {name: _named(c) for name, _, c, _ in results}
     total = _named({key: np.sum([c[key] for _, _, c, _ in results], axis=0).tolist() for key in results[0][2]})
     meta = {"generator": "sglib.synth", "version": GENERATOR_VERSION, "profile": profile, "seed": seed,
-            **({"level": level} if level else {}), "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,
+            **({"level": level} if level else {}), "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,  # noqa: E501
             "counts": total, "per_video": per_video, "build_seconds": round(time.perf_counter() - start, 2)}
     if causes:
         meta.update(causes=CAUSES_FILE, causes_version=CAUSES_VERSION)

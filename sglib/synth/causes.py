@@ -53,7 +53,7 @@ def frame_causes(world: World, obs: Observation, annotated: np.ndarray) -> dict[
     for t in np.flatnonzero(annotated):
         cause = causal[owner[t]] if owner[t] >= 0 else set()
         tracks = obs.track[rows[t]:rows[t + 1]].tolist()
-        entry = {"causes": [box_id(i) for i in tracks if i in cause], "decoys": [box_id(i) for i in tracks if i in decoys]}
+        entry = {"causes": [box_id(i) for i in tracks if i in cause], "decoys": [box_id(i) for i in tracks if i in decoys]}  # noqa: E501
         if owner[t] >= 0:
             entry[ACTION] = actions[owner[t]]
         out[str(t + 1)] = entry
@@ -100,7 +100,7 @@ def _shape_problem(data) -> str | None:
                 return f"{where}: expected the keys 'causes' and 'decoys' (and optionally 'action')"
             if not isinstance(entry.get(ACTION, ""), str):
                 return f"{where}: 'action' must be an action name (a string)"
-            if not all(isinstance(entry[kind], list) and all(isinstance(i, str) for i in entry[kind]) for kind in KINDS):
+            if not all(isinstance(entry[kind], list) and all(isinstance(i, str) for i in entry[kind]) for kind in KINDS):  # noqa: E501
                 return f"{where}: 'causes' and 'decoys' must be lists of box ids (strings)"
             both = set(entry["causes"]) & set(entry["decoys"])
             if both:

@@ -34,7 +34,9 @@ def has_umap_map(mode: str, name: str, config: Config) -> bool:
     return name == run_name(mode, config)
 
 
-def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, *, force: bool = False, name: str | None = None) -> str:
+def pretrain(
+    store: ResultsStore, config: Config, dataset: SequenceDataset, *, force: bool = False, name: str | None = None
+) -> str:
     """Contrastive pretraining on the training split (Eq. 1) into ``store``; returns the run name."""
     name = name or run_name("pretrain", config)
     code = code_fingerprint("pretrain")
@@ -70,8 +72,18 @@ def downstream(
         return name
     from sglib.runs.execution import fit  # Lightning, on the first cache miss (sglib.runs.execution.fit)
 
-    fit.downstream(store, config, dataset, mode, name, key, code, pretrained=pretrained, pretrained_key=pretrained_key,
-                   with_map=has_umap_map(mode, name, config))
+    fit.downstream(
+        store,
+        config,
+        dataset,
+        mode,
+        name,
+        key,
+        code,
+        pretrained=pretrained,
+        pretrained_key=pretrained_key,
+        with_map=has_umap_map(mode, name, config),
+    )
     return name
 
 
@@ -79,5 +91,7 @@ def paper_runs(store: ResultsStore, config: Config, dataset: SequenceDataset, *,
     """Pretraining, then Baseline (No Aug.), Baseline (Aug.), URL and PF; cached."""
     names = {"pretrain": pretrain(store, config, dataset, force=force)}
     for mode in MODES:
-        names[mode] = downstream(store, config, dataset, mode, pretrained=names["pretrain"] if needs_pretraining(mode) else None, force=force)
+        names[mode] = downstream(
+            store, config, dataset, mode, pretrained=names["pretrain"] if needs_pretraining(mode) else None, force=force
+        )
     return names

@@ -55,8 +55,14 @@ def _embeddings(module, dataset, train, val, seed: int, with_map: bool) -> tuple
     train_out, val_out = predict(module, dataset, train), predict(module, dataset, val)
     arrays = {}
     for part, index, out in (("train", train, train_out), ("val", val, val_out)):
-        arrays.update({f"{part}_index": index, f"{part}_embedding": out["context"], f"{part}_label": dataset.labels[index].numpy(),
-                       f"{part}_video": dataset.windows.video[index]})
+        arrays.update(
+            {
+                f"{part}_index": index,
+                f"{part}_embedding": out["context"],
+                f"{part}_label": dataset.labels[index].numpy(),
+                f"{part}_video": dataset.windows.video[index],
+            }
+        )
     if with_map:
         arrays["train_umap"], arrays["val_umap"] = umap_2d(train_out["context"], val_out["context"], seed)
     return arrays, val_out
@@ -70,14 +76,18 @@ def _fit(trainer: pl.Trainer, module, data, message: str) -> float | None:
     return time.perf_counter() - started if trainer.is_global_zero else None
 
 
-def pretraining_setup(config: Config, dataset: SequenceDataset, folder) -> tuple[ContrastivePretraining, pl.Trainer, WindowDataModule]:
+def pretraining_setup(
+    config: Config, dataset: SequenceDataset, folder
+) -> tuple[ContrastivePretraining, pl.Trainer, WindowDataModule]:
     """The module, trainer (writing into ``folder``) and data of a contrastive pretraining
     (Eq. 1; paper, Training and Network Specifications) on the training split, seeded."""
     train, val = split_indices(config, dataset)
     check_rank_batches(config, dataset)  # before Lightning starts other processes: none may train on nothing
     prepare_process(config)
     p = config.pretrain
-    module = ContrastivePretraining(dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed)
+    module = ContrastivePretraining(
+        dataset.num_features, dataset.store.num_relations, asdict(config.model), asdict(p), config.seed
+    )
     data = WindowDataModule(dataset, train, val, p.batch_size, seed=config.seed, weighted=False)
     return module, make_trainer(config, folder, p.epochs), data
 
@@ -85,7 +95,13 @@ def pretraining_setup(config: Config, dataset: SequenceDataset, folder) -> tuple
 def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, name: str, key: str, code: str) -> None:
     """Contrastive pretraining (Eq. 1) on the training split, saved in ``store`` as run ``name`` under ``key``."""
     folder = store.staging_dir(name)
-    inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "pretrain"}
+    inputs = {
+        "dataset": dataset.key,
+        "data": data_inputs(config),
+        "code": code,
+        "seed": config.seed,
+        "kind": "pretrain",
+    }
     module, trainer, data = pretraining_setup(config, dataset, folder)
     train, val = data.train, data.val
     p = config.pretrain
@@ -95,7 +111,9 @@ def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, name
     seconds = _fit(trainer, module, data, f"training {name} (pretrain, {p.epochs} epochs) ...")
     if seconds is None:
         return
-    embeddings, _ = _embeddings(module, dataset, train, val, config.seed, with_map=False)  # no figure maps a pretraining
+    embeddings, _ = _embeddings(
+        module, dataset, train, val, config.seed, with_map=False
+    )  # no figure maps a pretraining
     save_arrays(folder / EMBEDDINGS, **embeddings)
     history = _epoch_history(folder)
     metrics = {
@@ -113,18 +131,37 @@ def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, name
     progress.report(f"finished {name} in {time.perf_counter() - started:.1f} s")
 
 
-def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mode: str, name: str, key: str, code: str, *,
-               pretrained: str | None, pretrained_key: str | None, with_map: bool) -> None:
+def downstream(
+    store: ResultsStore,
+    config: Config,
+    dataset: SequenceDataset,
+    mode: str,
+    name: str,
+    key: str,
+    code: str,
+    *,
+    pretrained: str | None,
+    pretrained_key: str | None,
+    with_map: bool,
+) -> None:
     """The action predictor in ``mode`` (Eq. 2), evaluated on the validation split, saved as run
     ``name`` under ``key``; ``with_map`` adds the 2-d UMAP of its embeddings."""
     d = config.downstream
     baseline = mode.startswith("baseline")
-    epochs, lr, wd = (d.baseline_epochs, d.baseline_lr, d.baseline_weight_decay) if baseline else (d.epochs, d.lr, d.weight_decay)
+    epochs, lr, wd = (
+        (d.baseline_epochs, d.baseline_lr, d.baseline_weight_decay) if baseline else (d.epochs, d.lr, d.weight_decay)
+    )
     train, val = split_indices(config, dataset)
     train = subsample_labels(dataset.labels.numpy(), train, d.label_fraction, config.seed)
     folder = store.staging_dir(name)
-    inputs = {"dataset": dataset.key, "data": data_inputs(config), "code": code, "seed": config.seed, "kind": "downstream",
-              "pretrained_key": pretrained_key}
+    inputs = {
+        "dataset": dataset.key,
+        "data": data_inputs(config),
+        "code": code,
+        "seed": config.seed,
+        "kind": "downstream",
+        "pretrained_key": pretrained_key,
+    }
     prepare_process(config)
     module = ActionPrediction(
         dataset.num_features,
@@ -142,7 +179,9 @@ def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mo
     if pretrained:
         checkpoint = store.checkpoint(pretrained)
         if checkpoint is None:
-            raise InputError(f"{store.run_dir(pretrained)}: no checkpoint to fine-tune from; retrain {pretrained!r} (sglib reproduce --force)")
+            raise InputError(
+                f"{store.run_dir(pretrained)}: no checkpoint to fine-tune from; retrain {pretrained!r} (sglib reproduce --force)"
+            )
         source = ContrastivePretraining.load_from_checkpoint(checkpoint, map_location="cpu")
         module.encoder.load_state_dict(source.encoder.state_dict())
     trainer = make_trainer(config, folder, epochs)
@@ -150,7 +189,9 @@ def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mo
         store.start_run(name, key, {**config.to_dict(), "mode": mode, "pretrained": pretrained}, inputs)
     data = WindowDataModule(dataset, train, val, d.batch_size, seed=config.seed, weighted=d.class_weighted_sampling)
     if d.find_lr:
-        lr = find_lr(make_trainer(config, folder / "lr_find", epochs), module, data.train_dataloader(), data.val_dataloader())
+        lr = find_lr(
+            make_trainer(config, folder / "lr_find", epochs), module, data.train_dataloader(), data.val_dataloader()
+        )
     started = time.perf_counter()
     seconds = _fit(trainer, module, data, f"training {name} ({mode}, {epochs} epochs) ...")
     if seconds is None:
@@ -162,8 +203,14 @@ def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mo
     num_classes = len(dataset.class_names)
     scores = f1_scores(y_true, y_pred, num_classes)
     counts = confusion_matrix(y_true, y_pred, num_classes)
-    save_arrays(folder / PREDICTIONS, index=val, y_true=y_true, y_pred=y_pred, probs=val_out["probs"],
-                        last_action=last_frame_actions(dataset, val))  # what transition scores need, without the dataset
+    save_arrays(
+        folder / PREDICTIONS,
+        index=val,
+        y_true=y_true,
+        y_pred=y_pred,
+        probs=val_out["probs"],
+        last_action=last_frame_actions(dataset, val),
+    )  # what transition scores need, without the dataset
     save_arrays(folder / EMBEDDINGS, **embeddings)
     save_arrays(folder / ATTENTION, **_attention_arrays(dataset, val, val_out))
     metrics = {
@@ -175,7 +222,9 @@ def downstream(store: ResultsStore, config: Config, dataset: SequenceDataset, mo
         "confusion_normalised": normalised_confusion(counts).tolist(),
         "train_sequences": int(len(train)),
         "val_sequences": int(len(val)),
-        "majority_baseline_weighted_f1": majority_baseline(dataset.labels[train].numpy(), y_true, num_classes)["weighted_f1"],
+        "majority_baseline_weighted_f1": majority_baseline(dataset.labels[train].numpy(), y_true, num_classes)[
+            "weighted_f1"
+        ],
         "epochs": epochs,
         "lr": lr,
         "encoder_lr": d.encoder_lr if mode == "pf" else (None if mode == "url" else lr),

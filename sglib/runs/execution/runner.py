@@ -83,7 +83,12 @@ def estimated_seconds(job: Job) -> float:
     c = job.config
     conv = CONV_COST.get(c.model.conv, 1.0)
     if job.mode == "sweep":
-        return for_profile(sweep.PROFILE_TRIALS, c.profile, "sweep trials") * c.pretrain.epochs * EPOCH_SECONDS["pretrain"] * 0.6
+        return (
+            for_profile(sweep.PROFILE_TRIALS, c.profile, "sweep trials")
+            * c.pretrain.epochs
+            * EPOCH_SECONDS["pretrain"]
+            * 0.6
+        )
     if job.mode == "pretrain":
         return c.pretrain.epochs * EPOCH_SECONDS["pretrain"] * conv
     d = c.downstream
@@ -139,7 +144,9 @@ def _train(store: ResultsStore, job: Job, force: bool) -> tuple[str, float]:
     elif job.mode == "pretrain":
         experiments.pretrain(store, job.config, dataset, force=force, name=job.name)
     else:
-        experiments.downstream(store, job.config, dataset, job.mode, pretrained=job.pretrained, force=force, name=job.name)
+        experiments.downstream(
+            store, job.config, dataset, job.mode, pretrained=job.pretrained, force=force, name=job.name
+        )
     return job.name, time.perf_counter() - started
 
 
@@ -168,7 +175,9 @@ def visible_gpus() -> list[str]:
 def job_gpus(jobs: list[Job]) -> list[str]:
     """The GPUs to give one worker each: the visible ones when the jobs train on one GPU each
     (accelerator gpu or auto, devices 1), else none (CPU workers, as always)."""
-    on_gpu = jobs and all(j.config.trainer.accelerator in ("gpu", "auto") and j.config.trainer.devices == 1 for j in jobs)
+    on_gpu = jobs and all(
+        j.config.trainer.accelerator in ("gpu", "auto") and j.config.trainer.devices == 1 for j in jobs
+    )
     return visible_gpus() if on_gpu else []
 
 
@@ -180,8 +189,10 @@ class _OneGpuEach(cf.Executor):
     def __init__(self, gpus: list[str]):
         from joblib.externals.loky.process_executor import ProcessPoolExecutor
 
-        self.pools = [ProcessPoolExecutor(max_workers=1, timeout=60, env={**_environment(), "CUDA_VISIBLE_DEVICES": gpu})
-                      for gpu in gpus]
+        self.pools = [
+            ProcessPoolExecutor(max_workers=1, timeout=60, env={**_environment(), "CUDA_VISIBLE_DEVICES": gpu})
+            for gpu in gpus
+        ]
         self.busy: dict[cf.Future, cf.Executor] = {}
 
     def submit(self, fn, /, *args, **kwargs):
@@ -225,8 +236,9 @@ def models_to_rebuild(store: ResultsStore, jobs: list[Job], models: frozenset[st
     return {name for name in needed & names if store.checkpoint(name) is None}
 
 
-def jobs_to_train(store: ResultsStore, jobs: list[Job], force: bool = False,
-                  models: frozenset[str] = frozenset()) -> list[Job]:
+def jobs_to_train(
+    store: ResultsStore, jobs: list[Job], force: bool = False, models: frozenset[str] = frozenset()
+) -> list[Job]:
     """The jobs to train into ``store``: all with ``force``; else the uncached ones, the PF/URL
     runs of pretrainings that are retrained (or absent), and the cached runs whose checkpoint
     is needed and gone: the pretrainings of PF/URL runs to train, and the runs of ``models``."""
@@ -240,13 +252,23 @@ def jobs_to_train(store: ResultsStore, jobs: list[Job], force: bool = False,
     for job in ordered:
         if job.name in models and job.name not in todo and store.checkpoint(job.name) is None:
             todo[job.name] = job
-    needed = {j.pretrained for j in todo.values() if j.pretrained and j.pretrained not in todo
-              and store.checkpoint(j.pretrained) is None}
+    needed = {
+        j.pretrained
+        for j in todo.values()
+        if j.pretrained and j.pretrained not in todo and store.checkpoint(j.pretrained) is None
+    }
     return [job for job in ordered if job.name in todo or job.name in needed]
 
 
-def run_jobs(store: ResultsStore, jobs: list[Job], *, force: bool = False, workers: int | None = None,
-             backend: str = "loky", models: frozenset[str] = frozenset()) -> None:
+def run_jobs(
+    store: ResultsStore,
+    jobs: list[Job],
+    *,
+    force: bool = False,
+    workers: int | None = None,
+    backend: str = "loky",
+    models: frozenset[str] = frozenset(),
+) -> None:
     """Train every job that is not cached in ``store`` (all of them with ``force``) on ``workers``
     processes of ``backend`` (runs on several devices: one at a time, here): a PF/URL run starts
     when its pretraining is done, the longest chain first; prints each run as it ends, with runs done / total, elapsed time and an
@@ -282,4 +304,6 @@ def run_jobs(store: ResultsStore, jobs: list[Job], *, force: bool = False, worke
             finished_cost += estimated_seconds(job)
             elapsed = time.perf_counter() - started
             left = elapsed * (planned - finished_cost) / finished_cost if finished_cost else 0.0
-            progress.report(f"[{done}/{len(todo)}] {name} done in {seconds:.0f} s; elapsed {elapsed:.0f} s, about {left:.0f} s left")
+            progress.report(
+                f"[{done}/{len(todo)}] {name} done in {seconds:.0f} s; elapsed {elapsed:.0f} s, about {left:.0f} s left"
+            )

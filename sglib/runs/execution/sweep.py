@@ -37,13 +37,15 @@ PRUNE_WARMUP = 5  # ... and epochs every trial runs before it can be pruned
 
 def suggest(trial: optuna.Trial) -> dict:
     """The trial's config overrides: the five hyperparameters the paper tuned."""
-    return overrides({
-        "num_layers": trial.suggest_int("num_layers", 1, 4),
-        "pool_ratio": trial.suggest_float("pool_ratio", 0.3, 0.9),
-        "dropout": trial.suggest_float("dropout", 0.0, 0.5),  # the paper's drop_ratio
-        "lr": trial.suggest_float("lr", 1e-4, 1e-2, log=True),
-        "weight_decay": trial.suggest_float("weight_decay", 1e-6, 1e-3, log=True),
-    })
+    return overrides(
+        {
+            "num_layers": trial.suggest_int("num_layers", 1, 4),
+            "pool_ratio": trial.suggest_float("pool_ratio", 0.3, 0.9),
+            "dropout": trial.suggest_float("dropout", 0.0, 0.5),  # the paper's drop_ratio
+            "lr": trial.suggest_float("lr", 1e-4, 1e-2, log=True),
+            "weight_decay": trial.suggest_float("weight_decay", 1e-6, 1e-3, log=True),
+        }
+    )
 
 
 def overrides(params: dict) -> dict:
@@ -80,11 +82,20 @@ def _existing_trials(storage: str, study_name: str) -> int:
 
 def _base_key(config: Config, dataset_key: str) -> str:
     """What a stored study was made for: the dataset and every config section but the trainer's."""
-    return stable_hash({"dataset": dataset_key, "config": {k: v for k, v in config.to_dict().items() if k != "trainer"}})
+    return stable_hash(
+        {"dataset": dataset_key, "config": {k: v for k, v in config.to_dict().items() if k != "trainer"}}
+    )
 
 
-def open_study(store: ResultsStore, config: Config, dataset, *, storage: str | None = None, study_name: str | None = None,
-               sampler_seed: int = 0) -> optuna.Study:
+def open_study(
+    store: ResultsStore,
+    config: Config,
+    dataset,
+    *,
+    storage: str | None = None,
+    study_name: str | None = None,
+    sampler_seed: int = 0,
+) -> optuna.Study:
     """Create or load (``load_if_exists``) the sweep study of ``config`` on ``dataset`` (SQLite in ``store`` by default).
 
     The sampler's seed is drawn from ``sampler_seed`` and the number of trials already
@@ -113,7 +124,9 @@ def open_study(store: ResultsStore, config: Config, dataset, *, storage: str | N
         study.set_user_attr("base_key", base)
         study.set_user_attr("profile", config.profile)
     elif found != base:
-        raise InputError(f"study {study_name!r} in {storage} was made for other data or settings; choose another --study-name")
+        raise InputError(
+            f"study {study_name!r} in {storage} was made for other data or settings; choose another --study-name"
+        )
     return study
 
 
@@ -124,17 +137,19 @@ def sweep_history(study: optuna.Study) -> pd.DataFrame:
 
     rows = []
     for t in study.get_trials(deepcopy=False):
-        rows.append({
-            "number": t.number,
-            "state": t.state.name,
-            "value": t.value,
-            **t.params,
-            "epochs": len(t.intermediate_values),
-            "run": t.user_attrs.get("run"),
-            "datetime_start": t.datetime_start.isoformat() if t.datetime_start else None,
-            "duration_s": t.duration.total_seconds() if t.duration else None,
-            "val_loss_per_epoch": [t.intermediate_values[e] for e in sorted(t.intermediate_values)],
-        })
+        rows.append(
+            {
+                "number": t.number,
+                "state": t.state.name,
+                "value": t.value,
+                **t.params,
+                "epochs": len(t.intermediate_values),
+                "run": t.user_attrs.get("run"),
+                "datetime_start": t.datetime_start.isoformat() if t.datetime_start else None,
+                "duration_s": t.duration.total_seconds() if t.duration else None,
+                "val_loss_per_epoch": [t.intermediate_values[e] for e in sorted(t.intermediate_values)],
+            }
+        )
     return pd.DataFrame(rows)
 
 

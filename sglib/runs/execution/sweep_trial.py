@@ -42,7 +42,12 @@ class ValLossPruning(pl.Callback):
 
     def on_train_epoch_end(self, trainer, pl_module):
         metrics = trainer.callback_metrics
-        self.history.append({"epoch": trainer.current_epoch, **{k: float(metrics[k]) for k in ("train_loss", "val_loss") if k in metrics}})
+        self.history.append(
+            {
+                "epoch": trainer.current_epoch,
+                **{k: float(metrics[k]) for k in ("train_loss", "val_loss") if k in metrics},
+            }
+        )
 
 
 def train_trial(store: ResultsStore, config: Config, dataset, trial: optuna.Trial) -> float:
@@ -61,7 +66,14 @@ def train_trial(store: ResultsStore, config: Config, dataset, trial: optuna.Tria
         shutil.rmtree(folder, ignore_errors=True)
         raise optuna.TrialPruned(f"val_loss above the median at epoch {pruning.pruned_at}")
     value = pruning.history[-1]["val_loss"]
-    metrics = {"kind": "sweep_trial", "study": trial.study.study_name, "trial": trial.number, "params": trial.params,
-               "final_val_loss": value, "seconds": time.perf_counter() - started, "history": pruning.history}
+    metrics = {
+        "kind": "sweep_trial",
+        "study": trial.study.study_name,
+        "trial": trial.number,
+        "params": trial.params,
+        "final_val_loss": value,
+        "seconds": time.perf_counter() - started,
+        "history": pruning.history,
+    }
     store.finish_run(folder, metrics, config.seed)
     return value

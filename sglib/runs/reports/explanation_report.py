@@ -10,7 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from sglib.analysis.occlusion import CHUNK, DRAWS, OCCLUDED_AGENTS, MAX_PROB_DIFFERENCE, ATTENTION_PROFILES, FORMAT, contrastivity, fidelity_rows, run_occlusions
+from sglib.analysis.occlusion import (
+    CHUNK,
+    DRAWS,
+    OCCLUDED_AGENTS,
+    MAX_PROB_DIFFERENCE,
+    ATTENTION_PROFILES,
+    FORMAT,
+    contrastivity,
+    fidelity_rows,
+    run_occlusions,
+)
 from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.core.proximity import PROXIMITY_CLASSES
@@ -36,11 +46,22 @@ def _params(config: Config, ks, draws: int, n_boot: int) -> dict:
     return {"ks": list(ks), "draws": draws, "bootstrap": n_boot, "confidence": CONFIDENCE, "seed": config.seed}
 
 
-def report_key(store: ResultsStore, config: Config, runs: dict[str, str], ks=OCCLUDED_AGENTS, draws: int = DRAWS,
-               n_boot: int = BOOTSTRAP) -> str:
+def report_key(
+    store: ResultsStore,
+    config: Config,
+    runs: dict[str, str],
+    ks=OCCLUDED_AGENTS,
+    draws: int = DRAWS,
+    n_boot: int = BOOTSTRAP,
+) -> str:
     """The report's cache key: each method's run identity and the parameters (no model is loaded)."""
-    return stable_hash({"runs": {m: store.run_identity(runs[m]) for m in MODES if m in runs},
-                        "params": _params(config, ks, draws, n_boot), "format": FORMAT})
+    return stable_hash(
+        {
+            "runs": {m: store.run_identity(runs[m]) for m in MODES if m in runs},
+            "params": _params(config, ks, draws, n_boot),
+            "format": FORMAT,
+        }
+    )
 
 
 def is_cached(store: ResultsStore, config: Config) -> bool:
@@ -57,8 +78,17 @@ def models_read(config: Config) -> set[str]:
     return {name for mode, name in run_names(config).items() if mode in MODES}
 
 
-def explanation_report(store: ResultsStore, config: Config, dataset, runs: dict[str, str], *, ks=OCCLUDED_AGENTS,
-                       draws: int = DRAWS, n_boot: int = BOOTSTRAP, force: bool = False) -> dict:
+def explanation_report(
+    store: ResultsStore,
+    config: Config,
+    dataset,
+    runs: dict[str, str],
+    *,
+    ks=OCCLUDED_AGENTS,
+    draws: int = DRAWS,
+    n_boot: int = BOOTSTRAP,
+    force: bool = False,
+) -> dict:
     """Fidelity and contrastivity of PF, URL and both baselines (those of :data:`MODES` in
     ``runs``) on their validation sequences; cached in ``store``'s explanations/ (``fidelity.json``
     and ``.npz``; its tables: :func:`sglib.report.tables.write_explanation_tables`)."""
@@ -68,8 +98,16 @@ def explanation_report(store: ResultsStore, config: Config, dataset, runs: dict[
     if not force and (cached := store.cached_report(REPORT, key, f"{REPORT}.npz")):
         return cached
     num_classes, num_agents = len(dataset.class_names), _num_agent_classes(dataset)
-    report = {"key": key, "params": params, "runs": {m: runs[m] for m in modes}, "classes": dataset.class_names,
-              "cells": _cells(dataset), "fidelity": [], "contrastivity": [], "checks": {}}
+    report = {
+        "key": key,
+        "params": params,
+        "runs": {m: runs[m] for m in modes},
+        "classes": dataset.class_names,
+        "cells": _cells(dataset),
+        "fidelity": [],
+        "contrastivity": [],
+        "checks": {},
+    }
     arrays = {}
     for mode in modes:
         run = runs[mode]
@@ -82,12 +120,16 @@ def explanation_report(store: ResultsStore, config: Config, dataset, runs: dict[
         outcomes = run_occlusions(model, batches, num_agents, ks=ks, draws=draws, seed=config.seed)
         difference = float(np.abs(outcomes["probs"] - saved["probs"]).max())
         if difference > MAX_PROB_DIFFERENCE:
-            raise InputError(f"run {run!r}: model.ckpt does not reproduce predictions.npz (probabilities differ by {difference:.2g})")
+            raise InputError(
+                f"run {run!r}: model.ckpt does not reproduce predictions.npz (probabilities differ by {difference:.2g})"
+            )
         report["checks"][mode] = {"max_prob_difference_to_saved": difference}
         for row in fidelity_rows(outcomes, num_classes, ks=ks, n_boot=n_boot, seed=config.seed):
             report["fidelity"].append({"method": MODE_TITLES[mode], "mode": mode, **row})
         for profile in ATTENTION_PROFILES:
-            c = contrastivity(outcomes[f"profile_{profile}"], outcomes["pred"], num_classes, n_boot=n_boot, seed=config.seed)
+            c = contrastivity(
+                outcomes[f"profile_{profile}"], outcomes["pred"], num_classes, n_boot=n_boot, seed=config.seed
+            )
             arrays[f"{mode}_{profile}_matrix"], arrays[f"{mode}_{profile}_pairs"] = c.pop("matrix"), c.pop("pairs")
             report["contrastivity"].append({"method": MODE_TITLES[mode], "mode": mode, "profile": profile, **c})
         arrays.update({f"{mode}_{name}": value for name, value in outcomes.items()})

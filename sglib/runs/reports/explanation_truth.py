@@ -66,8 +66,12 @@ def window_cause_sets(causes: dict, dataset, indices: np.ndarray, actions=None) 
     ``actions`` (one class name per window), only the causes of that action."""
     ann, rows = dataset.ann, dataset.windows.rows[indices]
     actions = [None] * len(rows) if actions is None else actions
-    return [window_causes(causes, ann.videos[int(ann.frames.video[r[0]])], [str(int(f)) for f in ann.frames.frame[r]],
-                          action=action) for r, action in zip(rows, actions)]
+    return [
+        window_causes(
+            causes, ann.videos[int(ann.frames.video[r[0]])], [str(int(f)) for f in ann.frames.frame[r]], action=action
+        )
+        for r, action in zip(rows, actions)
+    ]
 
 
 def _full_scores(batch, agent_scores: np.ndarray) -> torch.Tensor:
@@ -83,15 +87,18 @@ def _faithfulness(model, dataset, indices: np.ndarray, scores) -> dict[str, np.n
     for start in range(0, len(indices), CHUNK):
         batch = dataset.collate(indices[start : start + CHUNK])
         agents = int((~batch.is_ego).sum())
-        out = subset_predictions(model, batch, _full_scores(batch, scores.score[offset : offset + agents]), EXPLANATION_SIZE)
+        out = subset_predictions(
+            model, batch, _full_scores(batch, scores.score[offset : offset + agents]), EXPLANATION_SIZE
+        )
         offset += agents
         for name in parts:
             parts[name].append(out[name])
     return {name: np.concatenate(v) for name, v in parts.items()}
 
 
-def choose_examples(probs: np.ndarray, classes: np.ndarray, names: list[str], cause_windows: np.ndarray,
-                    decoy_windows: np.ndarray) -> list[int]:
+def choose_examples(
+    probs: np.ndarray, classes: np.ndarray, names: list[str], cause_windows: np.ndarray, decoy_windows: np.ndarray
+) -> list[int]:
     """Positions of the example windows: for each of :data:`EXAMPLE_CLASSES`, the correctly
     predicted window of that class with a cause and a decoy (else with a cause only), most
     confident first."""
@@ -116,13 +123,19 @@ def _example(position: int, keys: dict, cause: np.ndarray, decoy: np.ndarray, sc
     window_nodes = slice(ptr[position * t], ptr[position * t + t])  # the window's T graphs are consecutive
     agent = attention["node_agent"][window_nodes]
     boxes, agents = attention["node_box"][window_nodes][agent >= 0], agent[agent >= 0]
-    return {"position": position, "frame": keys["frame"][nodes].tolist(), "box": boxes.tolist(), "agent": agents.tolist(),
-            "cause": cause[nodes].tolist(), "decoy": decoy[nodes].tolist(),
-            "scores": {m: s[nodes].tolist() for m, s in scores.items()},
-            "video": str(attention["video_names"][attention["frame_video"][position][0]]),
-            "frames": attention["frame_number"][position].tolist(),
-            "temporal_weights": attention["temporal_weights"][position].tolist(),
-            "agent_names": [str(a) for a in attention["agent_names"]]}
+    return {
+        "position": position,
+        "frame": keys["frame"][nodes].tolist(),
+        "box": boxes.tolist(),
+        "agent": agents.tolist(),
+        "cause": cause[nodes].tolist(),
+        "decoy": decoy[nodes].tolist(),
+        "scores": {m: s[nodes].tolist() for m, s in scores.items()},
+        "video": str(attention["video_names"][attention["frame_video"][position][0]]),
+        "frames": attention["frame_number"][position].tolist(),
+        "temporal_weights": attention["temporal_weights"][position].tolist(),
+        "agent_names": [str(a) for a in attention["agent_names"]],
+    }
 
 
 def _scopes(classes: np.ndarray, names: list[str]):
@@ -174,9 +187,16 @@ def over_seeds(per_seed: list[dict | None], measures, counts) -> dict:
 def _aggregate(cells: dict, seeds: int, fields: tuple[str, ...], measures, counts) -> list[dict]:
     """Rows of :func:`over_seeds` from {(mode, explainer, scope): {seed position: figures}},
     the scope's parts named by ``fields``."""
-    return [{**dict(zip(fields, scope)), "method": MODE_TITLES[mode], "mode": mode, "explainer": explainer,
-             **over_seeds([by_seed.get(k) for k in range(seeds)], measures, counts)}
-            for (mode, explainer, scope), by_seed in cells.items()]
+    return [
+        {
+            **dict(zip(fields, scope)),
+            "method": MODE_TITLES[mode],
+            "mode": mode,
+            "explainer": explainer,
+            **over_seeds([by_seed.get(k) for k in range(seeds)], measures, counts),
+        }
+        for (mode, explainer, scope), by_seed in cells.items()
+    ]
 
 
 def _params(explainers) -> dict:
@@ -187,9 +207,14 @@ def report_key(store: ResultsStore, config: Config, runs: dict[str, tuple[str, .
     """The report's cache key: every run's identity, the parameters and the causes sidecar's
     digest (no model is loaded; :func:`is_cached` asks it before anything trains)."""
     sidecar = dataset_location(config.data) / CAUSES_FILE
-    return stable_hash({"runs": {m: [store.run_identity(r) for r in runs[m]] for m in MODES if m in runs},
-                        "params": _params(explainers), "format": FORMAT,
-                        "causes": file_digest(sidecar) if sidecar.is_file() else None})
+    return stable_hash(
+        {
+            "runs": {m: [store.run_identity(r) for r in runs[m]] for m in MODES if m in runs},
+            "params": _params(explainers),
+            "format": FORMAT,
+            "causes": file_digest(sidecar) if sidecar.is_file() else None,
+        }
+    )
 
 
 def is_cached(store: ResultsStore, config: Config) -> bool:
@@ -205,15 +230,18 @@ def models_read(config: Config) -> set[str]:
     return {run for runs in seed_runs(config).values() for run in runs}
 
 
-def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, *, explainers=EXPLAINERS,
-                      force: bool = False) -> dict:
+def explanation_truth(
+    store: ResultsStore, config: Config, dataset, runs: dict, *, explainers=EXPLAINERS, force: bool = False
+) -> dict:
     """Scores of every explainer for each method in ``runs`` (mode -> its runs, one per seed,
     paired by position across methods, as :func:`seed_runs`; cached, see the module docstring)."""
     modes = [m for m in MODES if m in runs]
     runs = {m: (runs[m],) if isinstance(runs[m], str) else tuple(runs[m]) for m in modes}
     seeds = {len(r) for r in runs.values()}
     if len(seeds) != 1:
-        raise InputError(f"every method needs the same number of seeds (paired by seed): {', '.join(f'{m} {len(r)}' for m, r in runs.items())}")
+        raise InputError(
+            f"every method needs the same number of seeds (paired by seed): {', '.join(f'{m} {len(r)}' for m, r in runs.items())}"
+        )
     seeds = seeds.pop()
     params = _params(explainers)
     key = report_key(store, config, runs, explainers)
@@ -222,28 +250,44 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
     causes = load_causes(dataset_location(config.data))
     names = dataset.class_names
     truth, faithful = defaultdict(dict), defaultdict(dict)
-    report = {"key": key, "params": params, "runs": {m: list(r) for m, r in runs.items()}, "seeds": seeds,
-              "ground_truth": causes is not None, "examples": [], "seconds": {}}
+    report = {
+        "key": key,
+        "params": params,
+        "runs": {m: list(r) for m, r in runs.items()},
+        "seeds": seeds,
+        "ground_truth": causes is not None,
+        "examples": [],
+        "seconds": {},
+    }
     for mode in modes:
         for position, run in enumerate(runs[mode]):
             saved = store.load_arrays(run, PREDICTIONS)
             index, y_true = saved["index"], saved["y_true"]
             if not np.array_equal(dataset.labels[index].numpy(), y_true):
-                raise InputError(f"run {run!r}: the dataset changed since training (labels differ from predictions.npz)")
+                raise InputError(
+                    f"run {run!r}: the dataset changed since training (labels differ from predictions.npz)"
+                )
             model, seed = store.load_model(run), int(store.load_config(run)["seed"])
             keys = node_keys(dataset, index)
             targets = {"true": y_true, "predicted": saved["y_pred"]}
             labels, any_cause = {}, None
             if causes is not None:
-                labels = {t: label_nodes_by_window(keys["window"], keys["box_id"],
-                                                   window_cause_sets(causes, dataset, index, [names[c] for c in y]))
-                          for t, y in targets.items()}
-                recorded = label_nodes_by_window(keys["window"], keys["box_id"], window_cause_sets(causes, dataset, index))
+                labels = {
+                    t: label_nodes_by_window(
+                        keys["window"], keys["box_id"], window_cause_sets(causes, dataset, index, [names[c] for c in y])
+                    )
+                    for t, y in targets.items()
+                }
+                recorded = label_nodes_by_window(
+                    keys["window"], keys["box_id"], window_cause_sets(causes, dataset, index)
+                )
                 any_cause = _windows_with(recorded[0], keys["window"], len(index))
             example_scores = {}
             for method in explainers:
                 started = time.perf_counter()
-                scores = explain_windows(method, model if method not in MODEL_FREE else None, dataset, index, seed=seed, threads=1)
+                scores = explain_windows(
+                    method, model if method not in MODEL_FREE else None, dataset, index, seed=seed, threads=1
+                )
                 if not np.array_equal(scores.box_row, keys["box_row"]):
                     raise RuntimeError(f"{method}: node order differs from the ground-truth labels")
                 if causes is not None:
@@ -252,19 +296,29 @@ def explanation_truth(store: ResultsStore, config: Config, dataset, runs: dict, 
                 probs = _faithfulness(model, dataset, index, scores)
                 for scope, mask in _scopes(y_true, names):
                     faithful[(mode, method, (scope,))][position] = faithfulness_values(
-                        probs["full"][mask], probs["complement"][mask], probs["explanation"][mask])
+                        probs["full"][mask], probs["complement"][mask], probs["explanation"][mask]
+                    )
                 report["seconds"][f"{run}/{method}"] = time.perf_counter() - started
                 if mode == "pf" and position == 0 and method in EXAMPLE_EXPLAINERS:
                     example_scores[method] = scores.score
             if example_scores and causes is not None:
                 for cause, decoy in (labels["true"], recorded):  # the true action's causes, else every recorded one
-                    chosen = choose_examples(saved["probs"], y_true, names, _windows_with(cause, keys["window"], len(index)),
-                                             _windows_with(decoy, keys["window"], len(index)))
+                    chosen = choose_examples(
+                        saved["probs"],
+                        y_true,
+                        names,
+                        _windows_with(cause, keys["window"], len(index)),
+                        _windows_with(decoy, keys["window"], len(index)),
+                    )
                     if chosen:
                         attention = store.load_arrays(run, ATTENTION)
-                        report["examples"] = [_example(p, keys, cause, decoy, example_scores, attention) for p in chosen]
+                        report["examples"] = [
+                            _example(p, keys, cause, decoy, example_scores, attention) for p in chosen
+                        ]
                         break
-    report["groundtruth"] = _aggregate(truth, seeds, ("target", "class"), (*METRICS, "chance_precision"), (*COUNTS, "windows_other_action"))
+    report["groundtruth"] = _aggregate(
+        truth, seeds, ("target", "class"), (*METRICS, "chance_precision"), (*COUNTS, "windows_other_action")
+    )
     report["faithfulness"] = _aggregate(faithful, seeds, ("class",), MEASURES, ("windows",))
     return store.save_report(REPORT, report)
 
@@ -276,8 +330,17 @@ def explainer_comparisons(report: dict, metric: str = "auroc", target: str = "tr
     methods was trained with the same seed): family -> {(a, b, ""): comparison} for every declared
     comparison whose two sides the report ran (its methods and explainers), whatever their values;
     empty without recorded causes. :func:`sglib.analysis.families.decide` adjusts and words them."""
-    cells = {f"{r['mode']}/{r['explainer']}": r for r in report["groundtruth"]
-             if r["target"] == target and r["class"] == "all"}
-    return {family: {(a, b, cell): seed_comparison(cells[a][f"{metric}_per_seed"], cells[b][f"{metric}_per_seed"])
-                     for a, b, cell in declared(family) if a in cells and b in cells}
-            for family in EXPLAINER_FAMILIES if cells}
+    cells = {
+        f"{r['mode']}/{r['explainer']}": r
+        for r in report["groundtruth"]
+        if r["target"] == target and r["class"] == "all"
+    }
+    return {
+        family: {
+            (a, b, cell): seed_comparison(cells[a][f"{metric}_per_seed"], cells[b][f"{metric}_per_seed"])
+            for a, b, cell in declared(family)
+            if a in cells and b in cells
+        }
+        for family in EXPLAINER_FAMILIES
+        if cells
+    }

@@ -31,14 +31,25 @@ def run_scores(store: ResultsStore, run: str, ks=CUTOFFS, *, n_boot: int = BOOTS
     return out
 
 
-def retrieval_table(store: ResultsStore, runs: dict[str, str], ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0) -> list[dict]:
+def retrieval_table(
+    store: ResultsStore, runs: dict[str, str], ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0
+) -> list[dict]:
     """Scores of PF, URL and both baselines (both variants), one row each (written by
     :func:`sglib.report.tables.write_retrieval_table`). Recomputed on every call: it reads
     embeddings only and takes seconds."""
     rows = []
     for mode in (m for m in MODES if m in runs):
         for variant, scores in run_scores(store, runs[mode], ks, n_boot=n_boot, seed=seed).items():
-            rows.append({"method": MODE_TITLES[mode], "mode": mode, "run": runs[mode], "variant": variant, "metric": METRIC, **scores})
+            rows.append(
+                {
+                    "method": MODE_TITLES[mode],
+                    "mode": mode,
+                    "run": runs[mode],
+                    "variant": variant,
+                    "metric": METRIC,
+                    **scores,
+                }
+            )
     return rows
 
 
@@ -55,7 +66,9 @@ class Scene(NamedTuple):
 
 def _embeddings(store: ResultsStore, run: str) -> dict[str, np.ndarray]:
     if not store.has_run(run) or not (store.run_dir(run) / EMBEDDINGS).is_file():
-        raise InputError(f"{store.run_dir(run)}: no complete run {run!r} with embeddings.npz; train it first (sglib reproduce)")
+        raise InputError(
+            f"{store.run_dir(run)}: no complete run {run!r} with embeddings.npz; train it first (sglib reproduce)"
+        )
     return store.load_arrays(run, EMBEDDINGS)
 
 
@@ -74,14 +87,21 @@ def _windows(store: ResultsStore, run: str):
     for part in ("train", "val"):
         index = e[f"{part}_index"]
         if len(index) and (index.max() >= len(windows) or not np.array_equal(windows.video[index], e[f"{part}_video"])):
-            raise InputError(f"run {run!r}: its dataset changed since training (windows no longer match embeddings.npz)")
+            raise InputError(
+                f"run {run!r}: its dataset changed since training (windows no longer match embeddings.npz)"
+            )
     return ann, windows, e
 
 
 def _scene(ann, windows, window: int, distance: float) -> Scene:
     rows = windows.rows[window]
-    return Scene(int(window), float(distance), str(ann.labels["av_action"][windows.label[window]]),
-                 str(ann.videos[int(windows.video[window])]), tuple(int(f) for f in ann.frames.frame[rows]))
+    return Scene(
+        int(window),
+        float(distance),
+        str(ann.labels["av_action"][windows.label[window]]),
+        str(ann.videos[int(windows.video[window])]),
+        tuple(int(f) for f in ann.frames.frame[rows]),
+    )
 
 
 def _check_query(e: dict, query_index: int) -> None:
@@ -114,7 +134,9 @@ def choose_query(store: ResultsStore, run: str, quantile: float = 0.5) -> int:
     """Validation position whose val->train AP sits at ``quantile`` of all queries' APs
     (0.5: a typical query; 1: the best), so examples are chosen by a criterion, not an id."""
     e = _embeddings(store, run)
-    ap = ranking_scores(cosine_distances(e["val_embedding"], e["train_embedding"]), e["val_label"], e["train_label"], ks=(1,))["ap"]
+    ap = ranking_scores(
+        cosine_distances(e["val_embedding"], e["train_embedding"]), e["val_label"], e["train_label"], ks=(1,)
+    )["ap"]
     valid = np.flatnonzero(~np.isnan(ap))
     if not len(valid):
         raise LookupError(f"run {run!r}: no validation query has a relevant training scene")

@@ -19,8 +19,15 @@ def _split_key(config: Config, dataset_key: str) -> dict:
 def pretrain_key(config: Config, dataset_key: str, code: str) -> str:
     """Cache key of a pretraining run: content digest of the dataset, the config sections
     it depends on, the seed and the fingerprint of its code (all cheap to recompute)."""
-    return stable_hash({**_split_key(config, dataset_key), "model": asdict(config.model), "pretrain": asdict(config.pretrain),
-                        "seed": config.seed, "code": code})
+    return stable_hash(
+        {
+            **_split_key(config, dataset_key),
+            "model": asdict(config.model),
+            "pretrain": asdict(config.pretrain),
+            "seed": config.seed,
+            "code": code,
+        }
+    )
 
 
 def downstream_key(config: Config, dataset_key: str, code: str, mode: str, pretrained_key: str | None) -> str:

@@ -122,8 +122,11 @@ class ResultsStore:
         source (:func:`depth_note`). ``config`` is a :class:`~sglib.core.config.Config` or its
         ``to_dict()``."""
         data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
-        return cls(Path(root) if root else paths.results_dir(config), Path(figures) if figures else paths.figures_dir(config),
-                   depth_note=depth_note(data))
+        return cls(
+            Path(root) if root else paths.results_dir(config),
+            Path(figures) if figures else paths.figures_dir(config),
+            depth_note=depth_note(data),
+        )
 
     @property
     def committed(self) -> bool:
@@ -174,8 +177,12 @@ class ResultsStore:
         if not self.root.is_dir():
             return []
         own = {f"{STAGING}{self.token}", f"{TRASH}{self.token}"}
-        return sorted(old for marker in (STAGING, TRASH) for old in self.root.glob(f"{name}{marker}*")
-                      if not any(old.name.endswith(o) for o in own) and not _pid_alive(old.name.rsplit("-", 1)[-1]))
+        return sorted(
+            old
+            for marker in (STAGING, TRASH)
+            for old in self.root.glob(f"{name}{marker}*")
+            if not any(old.name.endswith(o) for o in own) and not _pid_alive(old.name.rsplit("-", 1)[-1])
+        )
 
     def start_run(self, name: str, key: str, config: dict, inputs: dict | None = None) -> Path:
         """A fresh staging folder for run ``name`` holding its config (with the cache ``key``
@@ -185,9 +192,11 @@ class ResultsStore:
         The committed results come from committed code only: a run into them while the code
         it depends on has uncommitted changes is refused (:func:`uncommitted_code`)."""
         if self.committed and (changed := uncommitted_code()):
-            raise paths.OutputGuardError(f"{self.run_dir(name)}: the committed results are trained from committed code only; "
-                                         f"{', '.join(changed[:3])}{' ...' if len(changed) > 3 else ''} changed: commit first, "
-                                         "or set SGLIB_RESULTS")
+            raise paths.OutputGuardError(
+                f"{self.run_dir(name)}: the committed results are trained from committed code only; "
+                f"{', '.join(changed[:3])}{' ...' if len(changed) > 3 else ''} changed: commit first, "
+                "or set SGLIB_RESULTS"
+            )
         for old in self.leftovers(name):
             shutil.rmtree(old, ignore_errors=True)
         folder = self.staging_dir(name)
@@ -199,7 +208,9 @@ class ResultsStore:
         """Keep what the run's kind keeps (:meth:`keep_checkpoint`), write the environment and
         the marker, then swap the staging folder in by rename (old run -> trash name, staging
         -> final, trash deleted); returns the run folder."""
-        final = folder.with_name(folder.name.split(STAGING)[0])  # beside its staging folder: a name may hold folders (sweeps/<study>/trial-NNN)
+        final = folder.with_name(
+            folder.name.split(STAGING)[0]
+        )  # beside its staging folder: a name may hold folders (sweeps/<study>/trial-NNN)
         self.keep_checkpoint(folder, final.relative_to(self.root).as_posix())
         write_json(folder / ENVIRONMENT, environment(seed))
         write_json(folder / MARKER, metrics)
@@ -257,7 +268,9 @@ class ResultsStore:
         """Write ``explanations/<name>.json`` (numpy scalars as floats, NaN as null) and return
         it as written (keys sorted, as :func:`~sglib.core.atomic.write_json` writes them), so a
         fresh and a cached report are the same object, in the same order."""
-        written = json.loads(json.dumps(report, default=float, sort_keys=True), parse_constant=lambda c: None if c == "NaN" else float(c))
+        written = json.loads(
+            json.dumps(report, default=float, sort_keys=True), parse_constant=lambda c: None if c == "NaN" else float(c)
+        )
         write_json(self.explanations_dir / f"{name}.json", written)
         return written
 
@@ -294,7 +307,9 @@ class ResultsStore:
 
         path = self.checkpoint(name)
         if path is None or not self.has_run(name):
-            raise InputError(f"{self.run_dir(name)}: no complete run {name!r} with {CHECKPOINT}; train it first (sglib reproduce)")
+            raise InputError(
+                f"{self.run_dir(name)}: no complete run {name!r} with {CHECKPOINT}; train it first (sglib reproduce)"
+            )
         return ActionPrediction.load_from_checkpoint(path, map_location="cpu").eval()
 
 
@@ -308,7 +323,9 @@ def drop_callback_states(checkpoint: Path) -> None:
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
     if state.pop("callbacks", None) is not None:
         with atomic_path(checkpoint) as tmp, open(tmp, "wb") as handle:
-            torch.save(state, handle)  # a file object: the archive's records are named "archive/", not after the temporary file
+            torch.save(
+                state, handle
+            )  # a file object: the archive's records are named "archive/", not after the temporary file
 
 
 def cached_checkpoint(key: str) -> Path:

@@ -17,14 +17,26 @@ from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
 from sglib.runs.store import keys, results
 
-SECTIONS = {"data": cfg.DataConfig, "graph": cfg.GraphConfig, "model": cfg.ModelConfig, "pretrain": cfg.PretrainConfig,
-            "downstream": cfg.DownstreamConfig, "trainer": cfg.TrainerConfig}
-KEYED = {"pretrain": ("data", "graph", "model", "pretrain", "seed"), "downstream": ("data", "graph", "model", "downstream", "pretrain", "seed")}
+SECTIONS = {
+    "data": cfg.DataConfig,
+    "graph": cfg.GraphConfig,
+    "model": cfg.ModelConfig,
+    "pretrain": cfg.PretrainConfig,
+    "downstream": cfg.DownstreamConfig,
+    "trainer": cfg.TrainerConfig,
+}
+KEYED = {
+    "pretrain": ("data", "graph", "model", "pretrain", "seed"),
+    "downstream": ("data", "graph", "model", "downstream", "pretrain", "seed"),
+}
 
 
 def config_from_dict(saved: dict) -> cfg.Config:
-    return cfg.Config(profile=saved.get("profile", "paper"), seed=saved.get("seed", 0),
-                      **{k: cfg.section_from_dict(c, saved.get(k, {})) for k, c in SECTIONS.items()})
+    return cfg.Config(
+        profile=saved.get("profile", "paper"),
+        seed=saved.get("seed", 0),
+        **{k: cfg.section_from_dict(c, saved.get(k, {})) for k, c in SECTIONS.items()},
+    )
 
 
 def _key_of(config: cfg.Config, inputs: dict, saved: dict) -> str:
@@ -77,15 +89,36 @@ def status(store: results.ResultsStore, planned: dict[str, cfg.Config], profile:
     ``planned`` runs (name -> config: those the profile's studies plan,
     :func:`sglib.runs.studies.plan.planned_configs`) are also checked against their config."""
     root = store.root
-    folders = sorted((p for p in root.iterdir() if p.is_dir() and (p / results.CONFIG).is_file()
-                      and results.STAGING not in p.name and results.TRASH not in p.name),
-                     key=lambda p: ("pretrain" not in p.name, p.name)) if root.is_dir() else []
+    folders = (
+        sorted(
+            (
+                p
+                for p in root.iterdir()
+                if p.is_dir()
+                and (p / results.CONFIG).is_file()
+                and results.STAGING not in p.name
+                and results.TRASH not in p.name
+            ),
+            key=lambda p: ("pretrain" not in p.name, p.name),
+        )
+        if root.is_dir()
+        else []
+    )
     seen: dict[str, tuple[str, str]] = {}
     for folder in folders:
         seen[folder.name] = run_status(folder, planned.get(folder.name), seen)
     rows = [{"run": n, "state": s, "reason": r} for n, (s, r) in sorted(seen.items())]
-    rows += [{"run": n, "state": "missing", "reason": f"planned by the {profile} profile's notebooks"}
-             for n in planned if n not in seen]
-    rows += [{"run": p.name, "state": "leftover", "reason": "left by a killed training; the next training of the run "
-              "removes it"} for p in store.leftovers()]
+    rows += [
+        {"run": n, "state": "missing", "reason": f"planned by the {profile} profile's notebooks"}
+        for n in planned
+        if n not in seen
+    ]
+    rows += [
+        {
+            "run": p.name,
+            "state": "leftover",
+            "reason": "left by a killed training; the next training of the run removes it",
+        }
+        for p in store.leftovers()
+    ]
     return rows

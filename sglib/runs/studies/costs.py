@@ -72,21 +72,33 @@ def least_training_seconds(runs: RecordedRuns, workers: int) -> float:
     return round(max(sum(seconds.values()) / workers, chain), 1)
 
 
-def costs_report(store: ResultsStore, config: Config, studies: list[str] | None = None, workers: int | None = None) -> dict:
+def costs_report(
+    store: ResultsStore, config: Config, studies: list[str] | None = None, workers: int | None = None
+) -> dict:
     """``sglib status --costs``: the recorded seconds of each study's runs in ``store``, their
     total, and the least wall time their training takes on ``workers`` (default: the pool's)."""
     workers = workers or default_workers()
     runs = recorded_runs(store, config, studies)
     rows = study_costs(runs)
-    return {"studies": rows, "seconds": round(sum(r["seconds"] for r in rows), 1), "workers": workers,
-            "least_wall_seconds": least_training_seconds(runs, workers)}
+    return {
+        "studies": rows,
+        "seconds": round(sum(r["seconds"] for r in rows), 1),
+        "workers": workers,
+        "least_wall_seconds": least_training_seconds(runs, workers),
+    }
 
 
 def costs_lines(report: dict) -> list[str]:
     """:func:`costs_report` as the lines ``sglib status --costs`` prints."""
     rows, total, workers, least = report["studies"], report["seconds"], report["workers"], report["least_wall_seconds"]
-    lines = [f"{row['study']:<17} {row['runs']:>3} run(s), {row['saved']:>3} saved, {row['seconds']:>8.1f} s" for row in rows]
-    lines.append(f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), {sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
-                 "of training on one worker")
-    lines.append(f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), before data and notebooks")
+    lines = [
+        f"{row['study']:<17} {row['runs']:>3} run(s), {row['saved']:>3} saved, {row['seconds']:>8.1f} s" for row in rows
+    ]
+    lines.append(
+        f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), {sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
+        "of training on one worker"
+    )
+    lines.append(
+        f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), before data and notebooks"
+    )
     return lines

@@ -65,7 +65,12 @@ STUDY_SIZES = {
 LABEL_MODES = ("baseline_no_aug", "url", "pf")
 
 #: Augmentation settings of the ablation: which of the two pretraining augmentations stay on.
-AUGMENTATIONS = {"both": (True, True), "node_drop": (True, False), "proximity_shift": (False, True), "none": (False, False)}
+AUGMENTATIONS = {
+    "both": (True, True),
+    "node_drop": (True, False),
+    "proximity_shift": (False, True),
+    "none": (False, False),
+}
 
 
 def study_sizes(config: Config) -> dict:
@@ -164,9 +169,16 @@ def _ablation_override(config: Config, factor: str, setting: str) -> dict:
         if setting not in AUGMENTATIONS:
             raise InputError(f"unknown augmentation setting {setting!r} (choose from {', '.join(AUGMENTATIONS)})")
         drop, shift = AUGMENTATIONS[setting]
-        own, paper = config.pretrain, PretrainConfig()  # an augmentation the config has off comes back at the paper's rate
-        return {"pretrain": {"node_drop": (own.node_drop or paper.node_drop) if drop else 0.0,
-                             "proximity_shift": (own.proximity_shift or paper.proximity_shift) if shift else 0.0}}
+        own, paper = (
+            config.pretrain,
+            PretrainConfig(),
+        )  # an augmentation the config has off comes back at the paper's rate
+        return {
+            "pretrain": {
+                "node_drop": (own.node_drop or paper.node_drop) if drop else 0.0,
+                "proximity_shift": (own.proximity_shift or paper.proximity_shift) if shift else 0.0,
+            }
+        }
     if factor not in ("conv", "pooling", "temporal"):
         raise InputError(f"unknown ablation factor {factor!r} (choose from conv, pooling, temporal, augment)")
     return {"model": {factor: setting}}
@@ -187,12 +199,24 @@ def plan_ablations(config: Config, runner: PlannedRuns, sizes: dict | None = Non
                 prefix = f"ablation-{factor}-{setting}"
                 pretrain_runs.append(runner.pretrain(cell, cell_name("pretrain", prefix, cell, seeded)))
                 pf_runs.append(runner.downstream(cell, "pf", cell_name("pf", prefix, cell, seeded), pretrain_runs[-1]))
-            block.append(Cell({"factor": factor, "setting": setting, "default": setting == default, "pretrain": tuple(pretrain_runs)}, tuple(pf_runs)))
+            block.append(
+                Cell(
+                    {
+                        "factor": factor,
+                        "setting": setting,
+                        "default": setting == default,
+                        "pretrain": tuple(pretrain_runs),
+                    },
+                    tuple(pf_runs),
+                )
+            )
         blocks.append(block)
     return blocks
 
 
-def ablations(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def ablations(
+    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
+) -> dict:
     """PF with one encoder factor changed at a time (paper, Conclusion, Encoder Design):
     convolution (mrgin | rgcn | rgat), pooling (sag | none), temporal module
     (lstm_attn | mean | last) and the pretraining augmentations (both | node_drop |
@@ -212,12 +236,26 @@ def ablations(store: ResultsStore, config: Config, *, force: bool = False, sizes
         reference = block[0].values(store).mean()
         for cell in block:
             f1 = cell.values(store)
-            rows.append(((cell.labels["factor"], cell.labels["setting"] + (" (default)" if cell.labels["default"] else ""),
-                          " ".join(cell.runs)), np.stack([f1, f1 - reference], axis=1)))
+            rows.append(
+                (
+                    (
+                        cell.labels["factor"],
+                        cell.labels["setting"] + (" (default)" if cell.labels["default"] else ""),
+                        " ".join(cell.runs),
+                    ),
+                    np.stack([f1, f1 - reference], axis=1),
+                )
+            )
         cells += block
     notes = ("Δ: weighted F1 minus the default setting's (mean over seeds). augment none: identical InfoNCE views.",)
-    table = SeedTable("table_ablations", "PF ablations: one factor at a time from the default",
-                           ("factor", "setting", "PF run"), ("weighted F1", "Δ vs default"), rows, notes)
+    table = SeedTable(
+        "table_ablations",
+        "PF ablations: one factor at a time from the default",
+        ("factor", "setting", "PF run"),
+        ("weighted F1", "Δ vs default"),
+        rows,
+        notes,
+    )
     return {"cells": cells, "table": table}
 
 
@@ -245,7 +283,9 @@ def plan_label_efficiency(config: Config, runner: PlannedRuns, sizes: dict | Non
     return cells
 
 
-def label_efficiency(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def label_efficiency(
+    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
+) -> dict:
     """Weighted F1 of PF, URL and Baseline (No Aug.) trained on a class-stratified share of
     the training labels (DownstreamConfig.label_fraction; :func:`dataset.subsample_labels`).
     The encoder of PF and URL is pretrained once, without labels, on all training graphs
@@ -263,8 +303,13 @@ def label_efficiency(store: ResultsStore, config: Config, *, force: bool = False
         row = [c for c in cells if c.labels["fraction"] == fraction]
         train = int(store.load_metrics(row[0].runs[0])["train_sequences"])
         rows.append(((f"{fraction:g}", train), np.stack([c.values(store) for c in row], axis=1)))
-    table = SeedTable("table_label_efficiency", "Weighted F1 against the share of training labels",
-                           ("label fraction", "labelled sequences"), tuple(MODE_TITLES[m] for m in LABEL_MODES), rows)
+    table = SeedTable(
+        "table_label_efficiency",
+        "Weighted F1 against the share of training labels",
+        ("label fraction", "labelled sequences"),
+        tuple(MODE_TITLES[m] for m in LABEL_MODES),
+        rows,
+    )
     return {"cells": cells, "table": table}
 
 
@@ -276,7 +321,9 @@ def plan_seeds(config: Config, runner: PlannedRuns, sizes: dict | None = None) -
     return [Cell({"mode": m, "split": config.data.split}, tuple(names[m] for names in per_seed)) for m in MODES]
 
 
-def seeds_table(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def seeds_table(
+    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
+) -> dict:
     """The paper's F1 table (Results, Downstream Task) over several training seeds: each seed
     pretrains and trains all four methods again on the same split (DataConfig.split_seed is
     fixed), so the spread is that of the training, not of the split. Seed ``config.seed`` is
@@ -322,8 +369,15 @@ def plan_video_split(config: Config, runner: PlannedRuns, sizes: dict | None = N
     return cells
 
 
-def video_split(store: ResultsStore, config: Config, dataset: SequenceDataset, *, force: bool = False, sizes: dict | None = None,
-                workers: int | None = None) -> dict:
+def video_split(
+    store: ResultsStore,
+    config: Config,
+    dataset: SequenceDataset,
+    *,
+    force: bool = False,
+    sizes: dict | None = None,
+    workers: int | None = None,
+) -> dict:
     """The F1 table on a split by video (ROAD split_ids train_1 / val_1) beside the paper's
     random 80/20 split of windows, over the same seeds.
 
@@ -342,12 +396,22 @@ def video_split(store: ResultsStore, config: Config, dataset: SequenceDataset, *
     runner = PlannedRuns(force, workers)
     cells = plan_video_split(config, runner, sizes)
     runner.train(store)
-    titles = {"random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
-              "video": f"video {report['train_split']}/{report['val_split']}"}
+    titles = {
+        "random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
+        "video": f"video {report['train_split']}/{report['val_split']}",
+    }
     rows = [((titles[c.labels["split"]], MODE_TITLES[c.labels["mode"]]), c.f1_rows(store)) for c in cells]
     absent = ", ".join(report["absent_from_val"]) or "none"
-    notes = (f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",
-             f"Validation windows per class on the split by video: {report['val_support']}.")
-    table = SeedTable("table_f1_video_split", "Per-class and weighted F1: random split of windows vs split by video",
-                           ("split", "method"), COLUMNS, rows, notes)
+    notes = (
+        f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",
+        f"Validation windows per class on the split by video: {report['val_support']}.",
+    )
+    table = SeedTable(
+        "table_f1_video_split",
+        "Per-class and weighted F1: random split of windows vs split by video",
+        ("split", "method"),
+        COLUMNS,
+        rows,
+        notes,
+    )
     return {"cells": cells, "table": table, "split": report}

@@ -53,12 +53,25 @@ def planned_studies(config: Config, studies: list[str] | None = None) -> list[st
     mini-ROAD only (difficulty levels) are left out on real ROAD."""
     known = graph.studies()
     if unknown := sorted(set(studies or ()) - set(known)):
-        raise InputError(f"unknown stud{'ies' if len(unknown) > 1 else 'y'} {', '.join(unknown)} (known: {', '.join(known)})")
-    return [name for name in known if (studies is None or name in studies) and not (name == "ssl_map" and config.data.road_root)]
+        raise InputError(
+            f"unknown stud{'ies' if len(unknown) > 1 else 'y'} {', '.join(unknown)} (known: {', '.join(known)})"
+        )
+    return [
+        name
+        for name in known
+        if (studies is None or name in studies) and not (name == "ssl_map" and config.data.road_root)
+    ]
 
 
-def train_studies(store: ResultsStore, config: Config, studies: list[str] | None = None, *, force: bool = False,
-                  workers: int | None = None, models: frozenset[str] = frozenset()) -> list[Job]:
+def train_studies(
+    store: ResultsStore,
+    config: Config,
+    studies: list[str] | None = None,
+    *,
+    force: bool = False,
+    workers: int | None = None,
+    models: frozenset[str] = frozenset(),
+) -> list[Job]:
     """Train every run of ``studies`` (None: all) that is missing or stale in ``store`` (all of
     them with ``force``) on one pool, and those of ``models`` (runs whose model a stale report
     will load) that have no checkpoint; returns the jobs it trained."""

@@ -38,7 +38,12 @@ from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, label_prefi
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
 STUDY_SIZES = {
-    "paper": {"levels": (0, 1, 2), "fractions": (0.05, 0.25, 1.0), "seeds": {0: 5, 1: 5, 2: 5}, "samplings": ("weighted",)},
+    "paper": {
+        "levels": (0, 1, 2),
+        "fractions": (0.05, 0.25, 1.0),
+        "seeds": {0: 5, 1: 5, 2: 5},
+        "samplings": ("weighted",),
+    },
     "smoke": {"levels": (0, 1), "fractions": (0.25, 1.0), "seeds": {0: 1, 1: 1}, "samplings": ("weighted", "plain")},
 }
 #: The compared methods: the supervised baseline, then PF.
@@ -75,7 +80,11 @@ def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list
         seeded_configs = seed_configs(base_config, sizes["seeds"][level])
         pre = []
         for seeded in seeded_configs:
-            pre.append(runner.pretrain(seeded, cell_name("pretrain", f"sslmap-level{level}", seeded, config.override(seed=seeded.seed))))
+            pre.append(
+                runner.pretrain(
+                    seeded, cell_name("pretrain", f"sslmap-level{level}", seeded, config.override(seed=seeded.seed))
+                )
+            )
         for fraction in sizes["fractions"]:
             for sampling in sizes["samplings"] if fraction == 1.0 else ("weighted",):
                 for mode in SSL_MAP_MODES:
@@ -85,15 +94,28 @@ def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list
                         if sampling == "plain":
                             downstream["class_weighted_sampling"] = False
                         cell = seeded.override(downstream=downstream)
-                        name = cell_name(mode, _prefix(level, fraction, sampling), cell, config.override(seed=seeded.seed))
+                        name = cell_name(
+                            mode, _prefix(level, fraction, sampling), cell, config.override(seed=seeded.seed)
+                        )
                         runs.append(runner.downstream(cell, mode, name, pretrained if mode == "pf" else None))
-                    cells.append(Cell({"level": level, "fraction": fraction, "sampling": sampling, "mode": mode,
-                                       "pretrain": tuple(pre)}, tuple(runs)))
+                    cells.append(
+                        Cell(
+                            {
+                                "level": level,
+                                "fraction": fraction,
+                                "sampling": sampling,
+                                "mode": mode,
+                                "pretrain": tuple(pre),
+                            },
+                            tuple(runs),
+                        )
+                    )
     return cells
 
 
-def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], last_actions: np.ndarray,
-                     num_classes: int) -> dict:
+def cell_differences(
+    pf_predictions: list[dict], base_predictions: list[dict], last_actions: np.ndarray, num_classes: int
+) -> dict:
     """PF minus baseline weighted F1 on all and on transition windows, seed by seed.
 
     ``*_predictions``: per seed (paired by position), the arrays of predictions.npz
@@ -105,16 +127,28 @@ def cell_differences(pf_predictions: list[dict], base_predictions: list[dict], l
     y_true = np.asarray(pf_predictions[0]["y_true"])
     masks = {"all": np.ones(len(y_true), bool), "transition": transition_masks(y_true, last_actions)[0]}
     for a, b in zip(pf_predictions, base_predictions):
-        if not (np.array_equal(a["index"], b["index"]) and np.array_equal(a["y_true"], y_true)
-                and np.array_equal(b["y_true"], y_true)):
+        if not (
+            np.array_equal(a["index"], b["index"])
+            and np.array_equal(a["y_true"], y_true)
+            and np.array_equal(b["y_true"], y_true)
+        ):
             raise ValueError("PF and baseline runs were validated on different windows")
 
     def per_seed(saved: list[dict], mask: np.ndarray) -> list[float]:
-        return [f1_scores(y_true[mask], np.asarray(p["y_pred"])[mask], num_classes)["weighted_f1"] if mask.any() else float("nan")
-                for p in saved]
+        return [
+            f1_scores(y_true[mask], np.asarray(p["y_pred"])[mask], num_classes)["weighted_f1"]
+            if mask.any()
+            else float("nan")
+            for p in saved
+        ]
 
-    return {subset: {**seed_comparison(per_seed(pf_predictions, mask), per_seed(base_predictions, mask)), "windows": int(mask.sum())}
-            for subset, mask in masks.items()}
+    return {
+        subset: {
+            **seed_comparison(per_seed(pf_predictions, mask), per_seed(base_predictions, mask)),
+            "windows": int(mask.sum()),
+        }
+        for subset, mask in masks.items()
+    }
 
 
 def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
@@ -124,14 +158,23 @@ def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
     rows = []
     keys = list(dict.fromkeys((c.labels["level"], c.labels["fraction"], c.labels["sampling"]) for c in cells))
     for level, fraction, sampling in keys:
-        pair = {c.labels["mode"]: c for c in cells
-                if (c.labels["level"], c.labels["fraction"], c.labels["sampling"]) == (level, fraction, sampling)}
+        pair = {
+            c.labels["mode"]: c
+            for c in cells
+            if (c.labels["level"], c.labels["fraction"], c.labels["sampling"]) == (level, fraction, sampling)
+        }
         saved = {m: [store.load_arrays(run, PREDICTIONS) for run in pair[m].runs] for m in SSL_MAP_MODES}
         first = saved["pf"][0]
         num_classes = len(store.load_metrics(pair["pf"].runs[0])["classes"])
         d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes)
-        row = {"level": level, "fraction": fraction, "sampling": sampling, "seeds": len(pair["pf"].runs),
-               "pf_runs": " ".join(pair["pf"].runs), "baseline_runs": " ".join(pair["baseline_no_aug"].runs)}
+        row = {
+            "level": level,
+            "fraction": fraction,
+            "sampling": sampling,
+            "seeds": len(pair["pf"].runs),
+            "pf_runs": " ".join(pair["pf"].runs),
+            "baseline_runs": " ".join(pair["baseline_no_aug"].runs),
+        }
         for subset in SUBSETS:
             row[f"n_{subset}"] = d[subset]["windows"]
             row[f"pf_{subset}"] = d[subset]["mean_a"]
@@ -145,7 +188,9 @@ def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
     return rows
 
 
-def ssl_map(store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None) -> dict:
+def ssl_map(
+    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
+) -> dict:
     """Plan, train the missing runs (all levels on one pool) and compute the map; returns
     ``cells``, ``rows`` (:func:`differences`) and ``sizes``."""
     sizes = sizes or ssl_map_sizes(config)
