@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test unit nbval reproduce verify noise-floor status bench docs clean site site-check site-smoke
+.PHONY: venv lint test unit nbval reproduce verify noise-floor status bench docs clean site site-check site-smoke
 
 venv: $(STAMP)
 
@@ -15,6 +15,12 @@ $(STAMP): environment.lock pyproject.toml
 	$(PY) -m pip install -q --disable-pip-version-check -r environment.lock
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
+
+# ruff (pyproject.toml, [tool.ruff]): lint everything; check the formatting of everything but the
+# code whose text is in the run keys (formatted with the next canonical retrain).
+lint: venv
+	$(VENV)/bin/ruff check sglib tests benchmarks
+	$(VENV)/bin/ruff format --check sglib tests benchmarks
 
 unit: venv
 	$(PY) -m pytest -q tests
@@ -31,7 +37,7 @@ nbval: venv
 	$(PY) -m sglib.site check $$tmp/site; \
 	status=$$?; rm -rf $$tmp; exit $$status
 
-test: unit nbval
+test: lint unit nbval
 
 # `make reproduce FORCE=1` retrains even where cached runs exist. Writes each executed notebook
 # back into notebooks/ with its outputs (sglib.executed), deterministically: a rerun changes no file.

@@ -159,3 +159,16 @@ def test_the_check_catches_a_cycle(tmp_path, monkeypatch):
     (fake / "runs" / "b.py").write_text("from sglib.runs.a import thing\n")
     monkeypatch.setattr(__import__(__name__), "SGLIB", fake)
     assert cycles(import_graph()) == [["sglib.runs.a", "sglib.runs.b", "sglib.runs.a"]]
+
+
+def test_the_code_left_unformatted_is_exactly_the_code_in_the_run_keys():
+    """pyproject.toml's [tool.ruff.format] exclude lists the files whose text enters a run key
+    (sglib.core.fingerprint.import_closure of every kind of run), no more and no fewer: any
+    other file is formatted, and these wait for the next canonical retrain."""
+    import tomllib
+
+    from sglib.core.fingerprint import CODE_ROOTS, import_closure
+
+    excluded = tomllib.loads((SGLIB.parent / "pyproject.toml").read_text())["tool"]["ruff"]["format"]["exclude"]
+    keyed = sorted({p.relative_to(SGLIB.parent).as_posix() for kind in CODE_ROOTS for p in import_closure(kind)})
+    assert excluded == keyed
