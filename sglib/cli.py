@@ -28,7 +28,8 @@ def _shared_options(
 ) -> argparse.ArgumentParser:
     """A parent parser (``parents=[...]``) with the shared options among ``names`` ("profile",
     "road-root", "seed", "depth": --depth-backend and --dpt-weights, "devices": --devices and
-    --precision, "trainer": --accelerator and those, "ddp": --strategy and --num-nodes); ``profile_default`` None means SGLIB_PROFILE, else paper."""
+    --precision, "trainer": --accelerator and those, "ddp": --strategy and --num-nodes); ``profile_default`` None
+    means SGLIB_PROFILE, else paper."""
     from sglib.session import ACCELERATORS, DEPTH_BACKENDS, PRECISIONS, WEIGHTS_VARIABLE
 
     parser = argparse.ArgumentParser(add_help=False)
@@ -161,7 +162,8 @@ def _add_data_commands(commands) -> None:
 
 
 def _cmd_data_build(args: argparse.Namespace) -> int:
-    """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills; else mini-ROAD."""
+    """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills; else
+    mini-ROAD."""
     from sglib.data.dataset import load_sequences
     from sglib.learn.depth_engine import require_rids
     from sglib.synth import ensure_dataset
@@ -482,7 +484,9 @@ def _add_status_command(commands) -> None:
     parser.add_argument(
         "--costs",
         action="store_true",
-        help="instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)",
+        help=(
+            "instead: the training seconds the saved runs of each study recorded (what a --force retrain spends where)"
+        ),
     )
     parser.add_argument(
         "--only",

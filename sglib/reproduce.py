@@ -69,7 +69,8 @@ def check_parameters(notebook: Path, parameters: dict) -> None:
     unknown = set(parameters) - declared
     if unknown:
         raise InputError(
-            f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} (declared: {', '.join(sorted(declared))})"
+            f"{notebook.name}: unknown parameter(s) {', '.join(sorted(unknown))} "
+            f"(declared: {', '.join(sorted(declared))})"
         )
 
 

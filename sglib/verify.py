@@ -119,7 +119,8 @@ def compare_runs(fresh: ResultsStore, committed: ResultsStore, config: Config, r
 def format_rows(rows: list[dict]) -> list[str]:
     width = max(len("run"), *(len(r["run"]) for r in rows))
     lines = [
-        f"{'run':<{width}}  {'committed':>9}  {'retrained':>9}  {'difference':>10}  {'same pred.':>10}  {'tolerance':>9}  verdict"
+        f"{'run':<{width}}  {'committed':>9}  {'retrained':>9}  {'difference':>10}  "
+        f"{'same pred.':>10}  {'tolerance':>9}  verdict"
     ]
     lines += [
         f"{r['run']:<{width}}  {r['committed_f1']:>9.4f}  {r['retrained_f1']:>9.4f}  {r['difference']:>+10.4f}  "

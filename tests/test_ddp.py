@@ -65,8 +65,8 @@ config = profile_config("smoke", data={**DATA, "road_root": root}, pretrain={"ba
                         trainer={"accelerator": "cpu", "devices": 2, "strategy": "ddp"})
 dataset = load_sequences(config)
 record_steps(config, dataset, np.arange(8), STEPS, out)
-done = predict_rids(dataset.ann, np.unique(dataset.windows.rows), DptDepth(weights, batch_size=2), out / "rids", config.trainer,
-                    workers=0)
+done = predict_rids(dataset.ann, np.unique(dataset.windows.rows), DptDepth(weights, batch_size=2), out / "rids",
+                    config.trainer, workers=0)
 (out / f"depth{os.environ['LOCAL_RANK']}.json").write_text(json.dumps(done))
 """
 

@@ -780,7 +780,10 @@ def test_estimated_depth_is_deterministic_per_frame(road_copy):
     assert not np.array_equal(backend.rid_map(ann, rows[0]), EstimatedDepth(seed=4).rid_map(ann, rows[0]))
     exact = FileDepth().rid_map(ann, rows[0])
     assert not np.allclose(backend.rid_map(ann, rows[0]), exact, atol=1e-3)
-    draw = lambda: error_model.frame_rng(3, ann.videos[A], 6).standard_normal(4)
+
+    def draw():
+        return error_model.frame_rng(3, ann.videos[A], 6).standard_normal(4)
+
     np.testing.assert_array_equal(draw(), draw())
     assert not np.array_equal(draw(), error_model.frame_rng(3, ann.videos[A], 11).standard_normal(4))
     assert not np.array_equal(draw(), error_model.frame_rng(3, ann.videos[B], 6).standard_normal(4))

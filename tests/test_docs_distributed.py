@@ -10,7 +10,6 @@ import shlex
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from sglib import cli
 from sglib.core.config import profile_config

@@ -145,7 +145,7 @@ def test_encoder_architecture_is_traced_from_a_forward_pass():
     encoder.train()
     layers = trace_layers(encoder, batch)
     assert encoder.training  # mode restored
-    assert [l["name"] for l in layers] == [
+    assert [layer["name"] for layer in layers] == [
         "input",
         "conv 1",
         "conv 2",
@@ -156,7 +156,7 @@ def test_encoder_architecture_is_traced_from_a_forward_pass():
         "output",
     ]
     n = batch.num_nodes
-    shapes = {l["name"]: l["out_shape"] for l in layers}
+    shapes = {layer["name"]: layer["out_shape"] for layer in layers}
     assert shapes["input"] == (n, F_IN) and shapes["conv 1"] == (n, 64)
     assert shapes["pooling"][1] == 64 and shapes["pooling"][0] < n  # SAGPool keeps a share of the nodes
     assert shapes["readout"] == (6, 64) and shapes["linear"] == (6, 64)

@@ -97,7 +97,10 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
     _notebook(notebook_dir / "02_after.ipynb", f"open({str(marker)!r}, 'w')")
     with pytest.raises(
         reproduce.NotebookFailed,
-        match=r"01_fails.ipynb failed in cell 3 `raise ValueError\('broken on purpose'\)` \(ValueError: broken on purpose\)",
+        match=(
+            r"01_fails.ipynb failed in cell 3 `raise ValueError\('broken on purpose'\)` "
+            r"\(ValueError: broken on purpose\)"
+        ),
     ):
         reproduce.run("smoke", log=lambda _: None)
     assert not marker.exists()
@@ -116,7 +119,8 @@ def test_notebooks_that_read_runs_only_run_beside_the_dataset_build(notebook_dir
     beside, built = tmp_path / "03-started", tmp_path / "01-done"
     _notebook(
         notebook_dir / "01_build.ipynb",
-        f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(beside)!r}).exists(): break\n    time.sleep(0.1)\n"
+        f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(beside)!r}).exists(): break\n"
+        "    time.sleep(0.1)\n"
         f"pathlib.Path({str(built)!r}).write_text(str(pathlib.Path({str(beside)!r}).exists()))",
     )
     _notebook(notebook_dir / "02_reads_data.ipynb", f"assert open({str(built)!r}).read() == 'True'")

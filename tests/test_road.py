@@ -1,4 +1,5 @@
-"""sglib.data.road, sglib.data.windows and ``sglib data summary`` on the hand-made fixture (fixtures/road_mini/README.md)."""
+"""sglib.data.road, sglib.data.windows and ``sglib data summary`` on the hand-made fixture
+(fixtures/road_mini/README.md)."""
 
 from __future__ import annotations
 

@@ -217,7 +217,8 @@ class Progress(pl.Callback):
             rate = self.done / now if now > 0 else 0.0
             left = (self.total - self.done) / rate if rate else 0.0
             print(
-                f"sglib depth: {self.done}/{self.total} frames of this process, {rate:.1f} frames/s, about {left:.0f} s left",
+                f"sglib depth: {self.done}/{self.total} frames of this process, "
+                f"{rate:.1f} frames/s, about {left:.0f} s left",
                 file=self.stream,
                 flush=True,
             )

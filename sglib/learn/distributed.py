@@ -62,7 +62,8 @@ def per_process_batch(config: Config, batch_size: int | None = None) -> Config:
     processes = world_size(config.trainer)
     if total % processes:
         raise InputError(
-            f"global batch {total} does not split evenly over {processes} processes; pass a batch size divisible by {processes}"
+            f"global batch {total} does not split evenly over {processes} processes; "
+            f"pass a batch size divisible by {processes}"
         )
     return config.override(pretrain={"batch_size": total // processes})
 

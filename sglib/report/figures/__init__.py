@@ -26,10 +26,19 @@ SINGLE_COLUMN, DOUBLE_COLUMN = 3.5, 7.16
 MIN_FONT = 7
 
 # every figure is drawn at print size: text is never scaled down when placed in the paper
-mpl.rcParams.update({
-    "font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,
-    "legend.fontsize": 7, "figure.titlesize": 9, "legend.title_fontsize": 7, "axes.linewidth": 0.6,
-})
+mpl.rcParams.update(
+    {
+        "font.size": 8,
+        "axes.titlesize": 8,
+        "axes.labelsize": 8,
+        "xtick.labelsize": 7,
+        "ytick.labelsize": 7,
+        "legend.fontsize": 7,
+        "figure.titlesize": 9,
+        "legend.title_fontsize": 7,
+        "axes.linewidth": 0.6,
+    }
+)
 
 
 def short_name(av_label: str) -> str:
@@ -67,7 +76,9 @@ def save_as(fig, path: str | Path, note: str | None = None) -> Path:
         raise InputError(f"{path}: unsupported figure format {ext!r} (use .png, .pdf or .svg)")
     note_in_title(fig, note)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if ext == "pdf" else None)
+        fig.savefig(
+            tmp, format=ext, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if ext == "pdf" else None
+        )
     return path
 
 

@@ -33,9 +33,18 @@ def trace_layers(encoder, batch) -> list[dict]:
     named += [("pooling", encoder.pool), ("linear", encoder.readout), ("temporal", encoder.temporal)]
     handles = []
     for name, module in named:
+
         def hook(mod, args, output, name=name):
-            records.append({"name": name, "module": type(mod).__name__, "detail": repr(mod).splitlines()[0],
-                            "in_shape": _shape(args[0]) if args else (), "out_shape": _shape(output)})
+            records.append(
+                {
+                    "name": name,
+                    "module": type(mod).__name__,
+                    "detail": repr(mod).splitlines()[0],
+                    "in_shape": _shape(args[0]) if args else (),
+                    "out_shape": _shape(output),
+                }
+            )
+
         handles.append(module.register_forward_hook(hook))
     was_training = encoder.training
     encoder.eval()
@@ -47,17 +56,47 @@ def trace_layers(encoder, batch) -> list[dict]:
             handle.remove()
         encoder.train(was_training)
     at = next(i for i, r in enumerate(records) if r["name"] == "linear")
-    records.insert(at, {"name": "readout", "module": "add", "detail": "sum over each graph's kept nodes",
-                        "in_shape": records[at - 1]["out_shape"], "out_shape": records[at]["in_shape"]})
-    records.insert(0, {"name": "input", "module": "SequenceBatch", "detail": f"{batch.num_sequences} x {batch.seq_len} scene graphs",
-                       "in_shape": (), "out_shape": tuple(batch.x.shape)})
-    records.append({"name": "output", "module": "context g", "detail": "spatio-temporal embedding",
-                    "in_shape": records[-1]["out_shape"], "out_shape": tuple(out.context.shape)})
+    records.insert(
+        at,
+        {
+            "name": "readout",
+            "module": "add",
+            "detail": "sum over each graph's kept nodes",
+            "in_shape": records[at - 1]["out_shape"],
+            "out_shape": records[at]["in_shape"],
+        },
+    )
+    records.insert(
+        0,
+        {
+            "name": "input",
+            "module": "SequenceBatch",
+            "detail": f"{batch.num_sequences} x {batch.seq_len} scene graphs",
+            "in_shape": (),
+            "out_shape": tuple(batch.x.shape),
+        },
+    )
+    records.append(
+        {
+            "name": "output",
+            "module": "context g",
+            "detail": "spatio-temporal embedding",
+            "in_shape": records[-1]["out_shape"],
+            "out_shape": tuple(out.context.shape),
+        }
+    )
     return records
 
 
-_COLOURS = {"input": "#deebf7", "conv": "#c6dbef", "pooling": "#fdd0a2", "readout": "#e5f5e0", "linear": "#c7e9c0",
-            "temporal": "#dadaeb", "output": "#f0f0f0"}
+_COLOURS = {
+    "input": "#deebf7",
+    "conv": "#c6dbef",
+    "pooling": "#fdd0a2",
+    "readout": "#e5f5e0",
+    "linear": "#c7e9c0",
+    "temporal": "#dadaeb",
+    "output": "#f0f0f0",
+}
 
 
 def _fmt(shape: tuple[int, ...]) -> str:
@@ -76,11 +115,24 @@ def encoder_architecture(layers: list[dict], title: str = "Graph encoder $f_\\th
     for k, layer in enumerate(layers):
         y = -k * step
         kind = layer["name"].split()[0]
-        ax.text(0.5, y, f"{layer['name']}: {layer['module']}", ha="center", va="center", fontsize=MIN_FONT + 0.5,
-                bbox={"boxstyle": "round,pad=0.35", "facecolor": _COLOURS.get(kind, "white"), "ec": "0.3", "lw": 0.6})
+        ax.text(
+            0.5,
+            y,
+            f"{layer['name']}: {layer['module']}",
+            ha="center",
+            va="center",
+            fontsize=MIN_FONT + 0.5,
+            bbox={"boxstyle": "round,pad=0.35", "facecolor": _COLOURS.get(kind, "white"), "ec": "0.3", "lw": 0.6},
+        )
         if k < n - 1:
-            ax.annotate("", xy=(0.5, y - step + 0.17), xytext=(0.5, y - 0.17),
-                        arrowprops={"arrowstyle": "-|>", "lw": 0.7, "color": "0.25"})
-            ax.text(0.54, y - step / 2, _fmt(layer["out_shape"]), ha="left", va="center", fontsize=MIN_FONT, color="0.2")
+            ax.annotate(
+                "",
+                xy=(0.5, y - step + 0.17),
+                xytext=(0.5, y - 0.17),
+                arrowprops={"arrowstyle": "-|>", "lw": 0.7, "color": "0.25"},
+            )
+            ax.text(
+                0.54, y - step / 2, _fmt(layer["out_shape"]), ha="left", va="center", fontsize=MIN_FONT, color="0.2"
+            )
     ax.set_title(title, fontsize=MIN_FONT + 1)
     return fig

@@ -41,8 +41,15 @@ def _ranked(predictions: dict, candidates: np.ndarray, preferred: np.ndarray) ->
     return int(candidates[order[0]])
 
 
-def choose_figure1(predictions: dict, attention: dict, class_names: list[str], *, true_class: str = "AV-Mov",
-                   min_agents: int = 4, prefer_agent: str = "LarVeh") -> tuple[int, int]:
+def choose_figure1(
+    predictions: dict,
+    attention: dict,
+    class_names: list[str],
+    *,
+    true_class: str = "AV-Mov",
+    min_agents: int = 4,
+    prefer_agent: str = "LarVeh",
+) -> tuple[int, int]:
     """The paper's Fig. 1: a correctly predicted ``true_class`` sequence whose most attended
     frame shows at least ``min_agents`` agents; sequences with a hazard-lit agent in that frame
     first (the paper's parked hazard-lit LarVeh; runs saved before ``node_hazard`` existed:
@@ -59,15 +66,25 @@ def choose_figure1(predictions: dict, attention: dict, class_names: list[str], *
         raise LookupError(f"no correct {true_class} sequence with {min_agents} agents in its most attended frame")
     if "node_hazard" in attention:
         ptr, hazard = attention["node_ptr"], attention["node_hazard"]
-        preferred = np.array([hazard[ptr[i * seq_len + frames[i]]:ptr[i * seq_len + frames[i] + 1]].any() for i in candidates], dtype=bool)
+        preferred = np.array(
+            [hazard[ptr[i * seq_len + frames[i]] : ptr[i * seq_len + frames[i] + 1]].any() for i in candidates],
+            dtype=bool,
+        )
     else:
         preferred = np.array([(shown[i] == preferred_id).any() for i in candidates], dtype=bool)
     position = _ranked(predictions, candidates, preferred)
     return position, frames[position]
 
 
-def choose_wrong_move(predictions: dict, attention: dict, class_names: list[str], *, true_class: str = "AV-Mov",
-                      predicted: str = "AV-Stop", prefer_agent: str = "TL") -> int:
+def choose_wrong_move(
+    predictions: dict,
+    attention: dict,
+    class_names: list[str],
+    *,
+    true_class: str = "AV-Mov",
+    predicted: str = "AV-Stop",
+    prefer_agent: str = "TL",
+) -> int:
     """The paper's wrong case: true ``true_class`` predicted ``predicted``, sequences with a
     ``prefer_agent`` (a traffic light) in any frame first, then the most confident. Falls back
     to any wrong ``true_class`` prediction, then to any wrong one."""
@@ -76,12 +93,23 @@ def choose_wrong_move(predictions: dict, attention: dict, class_names: list[str]
     preferred_id = agent_names.index(prefer_agent) if prefer_agent in agent_names else -2
     y_true, y_pred = predictions["y_true"], predictions["y_pred"]
     wrong = y_true != y_pred
-    for mask in (wrong & (y_true == class_names.index(true_class)) & (y_pred == class_names.index(predicted)),
-                 wrong & (y_true == class_names.index(true_class)), wrong):
+    for mask in (
+        wrong & (y_true == class_names.index(true_class)) & (y_pred == class_names.index(predicted)),
+        wrong & (y_true == class_names.index(true_class)),
+        wrong,
+    ):
         candidates = np.flatnonzero(mask)
         if len(candidates):
-            preferred = np.array([any((frame_agent_classes(attention, seq_len, int(i), t) == preferred_id).any()
-                                      for t in range(seq_len)) for i in candidates], dtype=bool)
+            preferred = np.array(
+                [
+                    any(
+                        (frame_agent_classes(attention, seq_len, int(i), t) == preferred_id).any()
+                        for t in range(seq_len)
+                    )
+                    for i in candidates
+                ],
+                dtype=bool,
+            )
             return _ranked(predictions, candidates, preferred)
     raise LookupError("no wrong prediction in the validation split")
 
@@ -118,7 +146,9 @@ class SavedAttention:
             mask &= p["y_true"] == self.class_names.index(true_class)
         candidates = np.flatnonzero(mask)
         if not len(candidates):
-            raise LookupError(f"no validation sequence is {'correct' if correct else 'wrong'} with true class {true_class}")
+            raise LookupError(
+                f"no validation sequence is {'correct' if correct else 'wrong'} with true class {true_class}"
+            )
         confidence = p["probs"][candidates, p["y_pred"][candidates]]
         order = np.argsort(-confidence if most_confident else confidence, kind="stable")
         return int(candidates[order[0]])
@@ -162,7 +192,7 @@ def _draw_frame(ax, frame: dict, norm, cmap, numbers: bool = False, lw: float = 
     """Boxes coloured by node score (dashed: dropped by SAGPool); with ``numbers``, each agent
     gets a number (its row in the legend table). Returns the drawn node indices."""
     image = frame["image"]
-    height, width = (image.shape[:2] if image is not None else (240, 320))
+    height, width = image.shape[:2] if image is not None else (240, 320)
     if image is not None:
         ax.imshow(image)
     else:
@@ -173,14 +203,26 @@ def _draw_frame(ax, frame: dict, norm, cmap, numbers: bool = False, lw: float = 
     boxes = [frame["boxes"][i] * np.array([width, height, width, height]) for i in drawn]
     for i, (x0, y0, x1, y1) in zip(drawn, boxes):
         colour = cmap(norm(frame["scores"][i]))
-        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=lw, ec=colour, ls="-" if frame["kept"][i] else "--"))
+        ax.add_patch(
+            plt.Rectangle(
+                (x0, y0), x1 - x0, y1 - y0, fill=False, lw=lw, ec=colour, ls="-" if frame["kept"][i] else "--"
+            )
+        )
     if numbers:
         spots = label_positions([(b[0], b[1]) for b in boxes], (0.045 * width, 0.075 * height))
         for number, (i, box, (lx, ly)) in enumerate(zip(drawn, boxes, spots), 1):
             if abs(ly - box[1]) > 1e-6 or abs(lx - box[0]) > 1e-6:
                 ax.plot([box[0], lx], [box[1], ly], color="white", lw=0.6)
-            ax.text(lx, ly, str(number), color="black", fontsize=MIN_FONT, va="bottom", ha="left",
-                    bbox={"facecolor": cmap(norm(frame["scores"][i])), "alpha": 0.9, "pad": 0.6, "lw": 0})
+            ax.text(
+                lx,
+                ly,
+                str(number),
+                color="black",
+                fontsize=MIN_FONT,
+                va="bottom",
+                ha="left",
+                bbox={"facecolor": cmap(norm(frame["scores"][i])), "alpha": 0.9, "pad": 0.6, "lw": 0},
+            )
     ax.set_xticks([])
     ax.set_yticks([])
     return drawn
@@ -237,17 +279,30 @@ def spatial_attention(saved: SavedAttention, position: int, t: int | None = None
     grid = fig.add_gridspec(1, 4, width_ratios=(4.1, 0.1, 0.75, 1.9), wspace=0.05)
     ax = fig.add_subplot(grid[0, 0])
     drawn = _draw_frame(ax, frame, norm, cmap, numbers=True)
-    fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), cax=fig.add_subplot(grid[0, 1]), label="node attention (SAGPool score)")
+    fig.colorbar(
+        cm.ScalarMappable(norm=norm, cmap=cmap), cax=fig.add_subplot(grid[0, 1]), label="node attention (SAGPool score)"
+    )
     weight = saved.attention["temporal_weights"][position, t]
     which = "most attended frame" if t == most_attended_frame(saved.attention, position) else "frame"
-    fig.suptitle(f"{_title(saved, position)}\n{frame['video'][:19]}, {which} {frame['frame']} "
-                 f"(temporal weight {weight:.2f}); dashed: dropped by SAGPool", fontsize=MIN_FONT, y=1.0)
+    fig.suptitle(
+        f"{_title(saved, position)}\n{frame['video'][:19]}, {which} {frame['frame']} "
+        f"(temporal weight {weight:.2f}); dashed: dropped by SAGPool",
+        fontsize=MIN_FONT,
+        y=1.0,
+    )
     table = fig.add_subplot(grid[0, 3])
     table.set_axis_off()
-    rows = [[str(k), frame["names"][i], f"{frame['scores'][i]:.2f}", "yes" if frame["kept"][i] else "no"]
-            for k, i in enumerate(drawn, 1)]
-    shown = table.table(cellText=rows[:18] or [["-", "no agents", "", ""]], colLabels=["#", "agent", "score", "kept"],
-                        loc="upper center", cellLoc="center", edges="horizontal")
+    rows = [
+        [str(k), frame["names"][i], f"{frame['scores'][i]:.2f}", "yes" if frame["kept"][i] else "no"]
+        for k, i in enumerate(drawn, 1)
+    ]
+    shown = table.table(
+        cellText=rows[:18] or [["-", "no agents", "", ""]],
+        colLabels=["#", "agent", "score", "kept"],
+        loc="upper center",
+        cellLoc="center",
+        edges="horizontal",
+    )
     shown.auto_set_font_size(False)
     shown.set_fontsize(MIN_FONT)
     shown.scale(1, 1.05)
@@ -280,6 +335,9 @@ def temporal_attention(saved: SavedAttention, position: int, cmap_name: str = "v
     bars.set_ylim(0, 1.15)
     bars.set_yticks([0, 0.5, 1])
     bars.set_ylabel("temporal\nattention")
-    fig.suptitle(f"{_title(saved, position)}; {saved.frame(position, 0)['video'][:19]} (dashed: dropped by SAGPool)",
-                 fontsize=8, y=1.0)
+    fig.suptitle(
+        f"{_title(saved, position)}; {saved.frame(position, 0)['video'][:19]} (dashed: dropped by SAGPool)",
+        fontsize=8,
+        y=1.0,
+    )
     return fig

@@ -26,8 +26,12 @@ def class_counts(frame_counts: dict[str, int], sample_counts: dict[str, int]):
     ax.legend(frameon=False, loc="upper right")
     ax.set_ylim(top=ax.get_ylim()[1] * 8)  # room for the legend above the bars
     ax_table.set_axis_off()
-    table = ax_table.table(cellText=[list(r) for r in RID_TABLE], colLabels=["RID", "depth [m]", "proximity"],
-                           loc="center", cellLoc="center")
+    table = ax_table.table(
+        cellText=[list(r) for r in RID_TABLE],
+        colLabels=["RID", "depth [m]", "proximity"],
+        loc="center",
+        cellLoc="center",
+    )
     table.auto_set_font_size(False)
     table.set_fontsize(MIN_FONT + 1)
     table.scale(1, 1.6)
@@ -51,8 +55,15 @@ def _draw_boxes(ax, boxes, proximity, names, width, height, fontsize=MIN_FONT, c
         ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=1.2, ec=colour))
         if ly != y0:
             ax.plot([x0, lx], [y0, ly], color=colour, lw=0.6)
-        ax.text(lx, ly - 1, name, color="white", fontsize=fontsize, va="bottom",
-                bbox={"facecolor": colour, "alpha": 0.85, "pad": 0.8, "lw": 0})
+        ax.text(
+            lx,
+            ly - 1,
+            name,
+            color="white",
+            fontsize=fontsize,
+            va="bottom",
+            bbox={"facecolor": colour, "alpha": 0.85, "pad": 0.8, "lw": 0},
+        )
 
 
 def frame_boxes(ann, row: int, proximity: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -85,7 +96,9 @@ def depth_examples(ann, rows: list[int], images: list[np.ndarray], rid_maps: lis
     return fig
 
 
-def scene_graph(ann, row: int, image: np.ndarray, proximity: np.ndarray, graph_edges: np.ndarray, graph_types: np.ndarray):
+def scene_graph(
+    ann, row: int, image: np.ndarray, proximity: np.ndarray, graph_edges: np.ndarray, graph_types: np.ndarray
+):
     """The frame (boxes coloured by proximity) beside its scene graph, drawn ego-centric:
     each agent sits at the bearing of its box centre, nearer rings for nearer proximity;
     edges are coloured by relation (dotted: agent-agent relations)."""
@@ -104,8 +117,13 @@ def scene_graph(ann, row: int, image: np.ndarray, proximity: np.ndarray, graph_e
     for (src, dst), rel in zip(graph_edges.T, graph_types):
         if src < dst:  # each pair is stored in both directions: draw it once
             proximity_edge = rel < len(PROXIMITY_CLASSES)
-            ax_graph.plot(*centres[[src, dst]].T, color=relation_colours[rel] if proximity_edge else "#7f7f7f",
-                          lw=1.5, zorder=1, ls="-" if proximity_edge else ":")
+            ax_graph.plot(
+                *centres[[src, dst]].T,
+                color=relation_colours[rel] if proximity_edge else "#7f7f7f",
+                lw=1.5,
+                zorder=1,
+                ls="-" if proximity_edge else ":",
+            )
     for radius in (0.32, 0.62, 1.0):
         ax_graph.add_patch(plt.Circle((0, 0), radius, fill=False, color="0.85", lw=0.8, zorder=0))
     ax_graph.scatter(*centres[1:].T, s=260, color="#c6dbef", ec="k", zorder=2)

@@ -14,7 +14,11 @@ from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, MODE_COLOURS, short_na
 from sglib.report.tables import ONE_SEED
 
 SALIENT, RANDOM = "#d62728", "0.45"
-MEASURE_LABELS = {"prob_drop": "drop in p(predicted class)", "f1_drop": "drop in weighted F1", "flip_rate": "prediction flip rate"}
+MEASURE_LABELS = {
+    "prob_drop": "drop in p(predicted class)",
+    "f1_drop": "drop in weighted F1",
+    "flip_rate": "prediction flip rate",
+}
 
 
 def _modes(report: dict) -> list[str]:
@@ -39,7 +43,9 @@ def fidelity_curves(report: dict, measures=("prob_drop", "f1_drop")):
     """Spatial fidelity: drop against k occluded agents per frame, salient (SAGPool top-k)
     against random, with 95% bootstrap bands; one column per method."""
     modes = _modes(report)
-    fig, axes = plt.subplots(len(measures), len(modes), figsize=(DOUBLE_COLUMN, 1.9 * len(measures) + 0.5), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        len(measures), len(modes), figsize=(DOUBLE_COLUMN, 1.9 * len(measures) + 0.5), squeeze=False, sharex=True
+    )
     for i, measure in enumerate(measures):
         for j, mode in enumerate(modes):
             ax, rows = axes[i, j], _rows(report, "spatial", mode, measure)
@@ -69,17 +75,21 @@ def temporal_fidelity(report: dict, measures=("prob_drop", "f1_drop")):
     fig, axes = plt.subplots(1, len(measures), figsize=(DOUBLE_COLUMN, 2.6), squeeze=False)
     x = np.arange(len(modes))
     for ax, measure in zip(axes[0], measures):
-        for offset, which, colour, label in ((-0.18, "salient", SALIENT, "most attended frame"), (0.18, "random", RANDOM, "random frame")):
+        for offset, which, colour, label in (
+            (-0.18, "salient", SALIENT, "most attended frame"),
+            (0.18, "random", RANDOM, "random frame"),
+        ):
             rows = [_rows(report, "temporal", m, measure)[0] for m in modes]
             values = np.array([_value(r[which]) for r in rows])
             ci = np.array([[_value(c) for c in r[f"{which}_ci"]] for r in rows])
-            ax.bar(x + offset, values, 0.36, color=colour, label=label,
-                   yerr=_error_bars(values, ci), capsize=3)
+            ax.bar(x + offset, values, 0.36, color=colour, label=label, yerr=_error_bars(values, ci), capsize=3)
         ax.axhline(0, color="0.6", lw=0.8)
         ax.set_xticks(x, [MODE_TITLES[m].replace(" (", "\n(") for m in modes])
         ax.set_ylabel(MEASURE_LABELS[measure])
     axes[0, 0].legend(frameon=False)
-    fig.suptitle(f"Temporal fidelity: frame replaced by an ego-only graph (95% bootstrap intervals over windows; {ONE_SEED})")
+    fig.suptitle(
+        f"Temporal fidelity: frame replaced by an ego-only graph (95% bootstrap intervals over windows; {ONE_SEED})"
+    )
     fig.tight_layout()
     return fig
 
@@ -93,13 +103,27 @@ def contrastivity_heatmaps(report: dict, matrices: dict[str, np.ndarray], profil
     names = [short_name(c) for c in report["classes"]]
     fig, axes = plt.subplots(2, 2, figsize=(DOUBLE_COLUMN, 7.0), squeeze=False)
     cbar_ax = fig.add_axes((0.92, 0.3, 0.015, 0.4))
-    for ax in axes.flat[len(modes):]:
+    for ax in axes.flat[len(modes) :]:
         ax.set_axis_off()
     for ax, mode in zip(axes.flat, modes):
         matrix = np.asarray(matrices[mode], dtype=float)
-        sns.heatmap(matrix, ax=ax, vmin=0, vmax=1, cmap="magma", mask=np.isnan(matrix), annot=True, fmt=".2f",
-                    square=True, cbar=True, cbar_ax=cbar_ax, cbar_kws={"label": "Jaccard distance"},
-                    xticklabels=names, yticklabels=names, annot_kws={"size": MIN_FONT})
+        sns.heatmap(
+            matrix,
+            ax=ax,
+            vmin=0,
+            vmax=1,
+            cmap="magma",
+            mask=np.isnan(matrix),
+            annot=True,
+            fmt=".2f",
+            square=True,
+            cbar=True,
+            cbar_ax=cbar_ax,
+            cbar_kws={"label": "Jaccard distance"},
+            xticklabels=names,
+            yticklabels=names,
+            annot_kws={"size": MIN_FONT},
+        )
         row = next(r for r in report["contrastivity"] if r["mode"] == mode and r["profile"] == profile)
         if row["excess"] is None:
             summary = "one predicted class: no pairs"
@@ -110,7 +134,9 @@ def contrastivity_heatmaps(report: dict, matrices: dict[str, np.ndarray], profil
         ax.set_ylabel("predicted class")
         ax.tick_params(axis="x", rotation=45)
         ax.tick_params(axis="y", rotation=0)
-    fig.suptitle(f"Contrastivity of spatial attention\n({profile} agents by class x proximity; Jaccard distance; {ONE_SEED})")
+    fig.suptitle(
+        f"Contrastivity of spatial attention\n({profile} agents by class x proximity; Jaccard distance; {ONE_SEED})"
+    )
     fig.subplots_adjust(left=0.1, right=0.89, bottom=0.08, top=0.89, wspace=0.35, hspace=0.45)
     return fig
 
@@ -129,8 +155,15 @@ def retrieval_bars(rows: list[dict], ks=(1, 5, 10)):
             row = next(r for r in rows if r["mode"] == mode and r["variant"] == variant)
             values = np.array([_value(row[m]) for m in metrics])
             ci = np.array([[_value(c) for c in (row.get(f"{m}_ci") or (None, None))] for m in metrics])
-            ax.bar(x + (i - (len(modes) - 1) / 2) * width, values, width, color=MODE_COLOURS[mode], label=MODE_TITLES[mode],
-                   yerr=_error_bars(values, ci), capsize=2)
+            ax.bar(
+                x + (i - (len(modes) - 1) / 2) * width,
+                values,
+                width,
+                color=MODE_COLOURS[mode],
+                label=MODE_TITLES[mode],
+                yerr=_error_bars(values, ci),
+                capsize=2,
+            )
         chance = _value(next(r for r in rows if r["variant"] == variant)["chance"])
         ax.axhline(chance, color="0.3", ls="--", lw=1, label="chance (class prevalence)")
         ax.set_xticks(x, [m.replace("p@", "P@") for m in metrics])
@@ -161,8 +194,11 @@ def retrieval_examples(scenes: list, root: Path, run: str):
         else:
             ax.imshow(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
         head = "query" if i == 0 else f"#{i}  d = {scene.distance:.3f}"
-        ax.set_title(f"{head}\n{short_name(scene.label)} | {scene.video[:10]} f{scene.frames[-1]}", fontsize=MIN_FONT,
-                     color="black" if i == 0 or scene.label == scenes[0].label else SALIENT)
+        ax.set_title(
+            f"{head}\n{short_name(scene.label)} | {scene.video[:10]} f{scene.frames[-1]}",
+            fontsize=MIN_FONT,
+            color="black" if i == 0 or scene.label == scenes[0].label else SALIENT,
+        )
         ax.set_xticks([])
         ax.set_yticks([])
     fig.suptitle(f"{run}: nearest training scenes in the embedding (red: different ego action)")
@@ -182,7 +218,9 @@ def save_retrieval_examples(store, run: str, query: int, k: int, path: Path) -> 
     from sglib.report.figures import save_as
     from sglib.runs.reports.similar_scenes import image_root, query_scene, retrieve
 
-    fig = retrieval_examples([query_scene(store, run, query), *retrieve(store, run, query, k)], image_root(store, run), run)
+    fig = retrieval_examples(
+        [query_scene(store, run, query), *retrieve(store, run, query, k)], image_root(store, run), run
+    )
     try:
         return save_as(fig, path, store.depth_note)
     finally:

@@ -31,14 +31,33 @@ def confusion_matrices(store: ResultsStore, runs: dict[str, str]):
         empty = counts == 0
         shown = np.where(empty[:, None], np.nan, matrix)
         sns.heatmap(
-            shown, ax=ax, vmin=0, vmax=1, cmap="Blues", annot=True, fmt=".2f", cbar=mode == MODES[-1], square=True,
-            mask=np.isnan(shown), xticklabels=SHORT_CLASS_NAMES, yticklabels=row_labels(counts),
-            annot_kws={"size": MIN_FONT}, cbar_ax=fig.add_axes((0.93, 0.3, 0.015, 0.4)) if mode == MODES[-1] else None,
+            shown,
+            ax=ax,
+            vmin=0,
+            vmax=1,
+            cmap="Blues",
+            annot=True,
+            fmt=".2f",
+            cbar=mode == MODES[-1],
+            square=True,
+            mask=np.isnan(shown),
+            xticklabels=SHORT_CLASS_NAMES,
+            yticklabels=row_labels(counts),
+            annot_kws={"size": MIN_FONT},
+            cbar_ax=fig.add_axes((0.93, 0.3, 0.015, 0.4)) if mode == MODES[-1] else None,
         )
         for r in np.flatnonzero(empty):
             ax.add_patch(plt.Rectangle((0, r), matrix.shape[1], 1, fill=False, hatch="////", ec="0.6", lw=0))
-            ax.text(matrix.shape[1] / 2, r + 0.5, "no validation windows", ha="center", va="center", fontsize=MIN_FONT,
-                    color="0.3", bbox={"facecolor": "white", "lw": 0, "pad": 0.5})
+            ax.text(
+                matrix.shape[1] / 2,
+                r + 0.5,
+                "no validation windows",
+                ha="center",
+                va="center",
+                fontsize=MIN_FONT,
+                color="0.3",
+                bbox={"facecolor": "white", "lw": 0, "pad": 0.5},
+            )
         ax.set_title(f"{MODE_TITLES[mode]} (weighted F1 {metrics['weighted_f1']:.3f})")
         ax.set_xlabel("predicted")
         ax.set_ylabel("true")
@@ -66,12 +85,16 @@ def umap_panels(store: ResultsStore, runs: dict[str, str], point_size: float = 1
     for k, (ax, (mode, part, colour_by, title)) in enumerate(zip(axes.flat, UMAP_PANELS)):
         data = store.load_arrays(runs[mode], EMBEDDINGS)
         if f"{part}_umap" not in data:
-            raise InputError(f"{store.run_dir(runs[mode]) / 'embeddings.npz'}: no UMAP map (only the paper's runs carry one)")
+            raise InputError(
+                f"{store.run_dir(runs[mode]) / 'embeddings.npz'}: no UMAP map (only the paper's runs carry one)"
+            )
         xy, key = data[f"{part}_umap"], data[f"{part}_{colour_by}"]
         if colour_by == "label":
             for c, name in enumerate(SHORT_CLASS_NAMES):
                 mask = key == c
-                ax.scatter(xy[mask, 0], xy[mask, 1], s=point_size, color=palette(c), label=name, alpha=0.7, linewidths=0)
+                ax.scatter(
+                    xy[mask, 0], xy[mask, 1], s=point_size, color=palette(c), label=name, alpha=0.7, linewidths=0
+                )
         else:
             videos = np.unique(key)
             video_palette = plt.get_cmap("tab20", max(len(videos), 1))
@@ -80,8 +103,17 @@ def umap_panels(store: ResultsStore, runs: dict[str, str], point_size: float = 1
                 mask = key == v
                 ax.scatter(xy[mask, 0], xy[mask, 1], s=point_size, color=video_palette(i), alpha=0.7, linewidths=0)
                 handles.append(plt.Line2D([], [], marker="o", ls="", ms=3, color=video_palette(i), label=str(v)))
-            ax.legend(handles=handles, title=f"video id\n({len(videos)} videos)", loc="upper left", bbox_to_anchor=(1.0, 1.02),
-                      ncol=1 + len(videos) // 10, frameon=False, handletextpad=0.1, columnspacing=0.4, labelspacing=0.2)
+            ax.legend(
+                handles=handles,
+                title=f"video id\n({len(videos)} videos)",
+                loc="upper left",
+                bbox_to_anchor=(1.0, 1.02),
+                ncol=1 + len(videos) // 10,
+                frameon=False,
+                handletextpad=0.1,
+                columnspacing=0.4,
+                labelspacing=0.2,
+            )
         ax.set_title(f"({'abcdef'[k]}) {title}".replace(", coloured by video", "\ncoloured by video"))
         ax.set_xticks([])
         ax.set_yticks([])

@@ -61,9 +61,18 @@ def lines(rows: list[dict]):
             ax.fill_between(fractions, lo[i], hi[i], color=colour, alpha=0.2, lw=0)
             plain = [r for r in rows if r["sampling"] == "plain" and r["level"] == level]
             for r in plain:
-                l, h = r[f"diff_{subset}_ci"]
-                ax.errorbar([r["fraction"] * 1.08], [r[f"diff_{subset}"]], yerr=[[r[f"diff_{subset}"] - l], [h - r[f"diff_{subset}"]]],
-                            marker="o", ms=4, mfc="white", color=colour, capsize=2, ls="none")
+                low, high = r[f"diff_{subset}_ci"]
+                ax.errorbar(
+                    [r["fraction"] * 1.08],
+                    [r[f"diff_{subset}"]],
+                    yerr=[[r[f"diff_{subset}"] - low], [high - r[f"diff_{subset}"]]],
+                    marker="o",
+                    ms=4,
+                    mfc="white",
+                    color=colour,
+                    capsize=2,
+                    ls="none",
+                )
         ax.axhline(0.0, color="black", lw=0.6, ls=":")
         ax.set_xscale("log")
         ax.set_xticks(fractions, [f"{f:g}" for f in fractions])
@@ -75,4 +84,3 @@ def lines(rows: list[dict]):
     axes[0].legend(frameon=False)
     fig.tight_layout()
     return fig
-

@@ -31,10 +31,24 @@ def label_efficiency(store: ResultsStore, cells):
         by_fraction = {c.labels["fraction"]: _mean_err(c.values(store)) for c in cells if c.labels["mode"] == mode}
         mean, err = np.array([by_fraction[f] for f in fractions]).T
         # error bars only where a point has several seeds (_mean_err gives 0 for one)
-        ax.errorbar(fractions, mean, yerr=err if err.any() else None, marker="o", ms=3, capsize=2,
-                    color=MODE_COLOURS[mode], label=MODE_TITLES[mode])
+        ax.errorbar(
+            fractions,
+            mean,
+            yerr=err if err.any() else None,
+            marker="o",
+            ms=3,
+            capsize=2,
+            color=MODE_COLOURS[mode],
+            label=MODE_TITLES[mode],
+        )
     full = next(c for c in cells if c.labels["fraction"] == max(fractions))
-    ax.axhline(store.load_metrics(full.runs[0])["majority_baseline_weighted_f1"], color="black", ls=":", lw=1, label="majority class")
+    ax.axhline(
+        store.load_metrics(full.runs[0])["majority_baseline_weighted_f1"],
+        color="black",
+        ls=":",
+        lw=1,
+        label="majority class",
+    )
     ax.set_xscale("log")
     ax.set_xticks(fractions, [f"{f:g}" for f in fractions])
     ax.minorticks_off()
@@ -65,9 +79,14 @@ def ablation_differences(store: ResultsStore, cells, spread: float | None = None
         block = [c for c in cells if c.labels["factor"] == factor]
         default = next((c for c in block if c.labels["default"]), block[0])
         base, own = _mean_err(default.values(store))
-        out[factor] = {"settings": [c.labels["setting"] for c in block], "default": [c is default for c in block],
-                       "delta": [_mean_err(c.values(store))[0] - base for c in block],
-                       "err": [_mean_err(c.values(store))[1] for c in block], "base": base, "spread": own if spread is None else spread}
+        out[factor] = {
+            "settings": [c.labels["setting"] for c in block],
+            "default": [c is default for c in block],
+            "delta": [_mean_err(c.values(store))[0] - base for c in block],
+            "err": [_mean_err(c.values(store))[1] for c in block],
+            "base": base,
+            "spread": own if spread is None else spread,
+        }
     return out
 
 
@@ -105,14 +124,24 @@ def seed_spread(store: ResultsStore, cells, title: str = "Weighted F1 over seeds
             cell = next(c for c in cells if c.labels["split"] == split and c.labels["mode"] == mode)
             values = cell.values(store)
             mean, err = _mean_err(values)
-            ax.errorbar(i + offset, mean, yerr=err if len(values) > 1 else None, fmt="s", ms=4, color=MODE_COLOURS[mode], capsize=3,
-                        mfc="white" if k else MODE_COLOURS[mode])
+            ax.errorbar(
+                i + offset,
+                mean,
+                yerr=err if len(values) > 1 else None,
+                fmt="s",
+                ms=4,
+                color=MODE_COLOURS[mode],
+                capsize=3,
+                mfc="white" if k else MODE_COLOURS[mode],
+            )
             ax.scatter(np.full(len(values), i + offset + width / 4), values, s=12, color=MODE_COLOURS[mode], alpha=0.6)
     ax.set_xticks(range(len(MODES)), [MODE_TITLES[m].replace(" (", "\n(") for m in MODES])
     ax.set_ylabel("weighted F1 (validation)")
     if len(splits) > 1:
-        handles = [plt.Line2D([], [], marker="s", ls="", color="black", mfc="white" if k else "black", label=f"split: {s}")
-                   for k, s in enumerate(splits)]
+        handles = [
+            plt.Line2D([], [], marker="s", ls="", color="black", mfc="white" if k else "black", label=f"split: {s}")
+            for k, s in enumerate(splits)
+        ]
         ax.legend(handles=handles, frameon=False)
     ax.set_title(_seeds_note(title, cells))
     fig.tight_layout()

@@ -180,7 +180,8 @@ def downstream(
         checkpoint = store.checkpoint(pretrained)
         if checkpoint is None:
             raise InputError(
-                f"{store.run_dir(pretrained)}: no checkpoint to fine-tune from; retrain {pretrained!r} (sglib reproduce --force)"
+                f"{store.run_dir(pretrained)}: no checkpoint to fine-tune from; "
+                f"retrain {pretrained!r} (sglib reproduce --force)"
             )
         source = ContrastivePretraining.load_from_checkpoint(checkpoint, map_location="cpu")
         module.encoder.load_state_dict(source.encoder.state_dict())

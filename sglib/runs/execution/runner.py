@@ -271,8 +271,8 @@ def run_jobs(
 ) -> None:
     """Train every job that is not cached in ``store`` (all of them with ``force``) on ``workers``
     processes of ``backend`` (runs on several devices: one at a time, here): a PF/URL run starts
-    when its pretraining is done, the longest chain first; prints each run as it ends, with runs done / total, elapsed time and an
-    estimate of the time left (from the planned costs)."""
+    when its pretraining is done, the longest chain first; prints each run as it ends, with runs done / total, elapsed
+    time and an estimate of the time left (from the planned costs)."""
     workers = workers or default_workers()
     todo = jobs_to_train(store, jobs, force, models)
     rebuild = models_to_rebuild(store, todo, models)

@@ -96,7 +96,8 @@ def open_study(
     study_name: str | None = None,
     sampler_seed: int = 0,
 ) -> optuna.Study:
-    """Create or load (``load_if_exists``) the sweep study of ``config`` on ``dataset`` (SQLite in ``store`` by default).
+    """Create or load (``load_if_exists``) the sweep study of ``config`` on ``dataset`` (SQLite in ``store`` by
+    default).
 
     The sampler's seed is drawn from ``sampler_seed`` and the number of trials already
     stored, so a resumed sweep does not repeat its first trials; concurrent workers need

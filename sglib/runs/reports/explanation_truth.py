@@ -240,7 +240,8 @@ def explanation_truth(
     seeds = {len(r) for r in runs.values()}
     if len(seeds) != 1:
         raise InputError(
-            f"every method needs the same number of seeds (paired by seed): {', '.join(f'{m} {len(r)}' for m, r in runs.items())}"
+            "every method needs the same number of seeds (paired by seed): "
+            f"{', '.join(f'{m} {len(r)}' for m, r in runs.items())}"
         )
     seeds = seeds.pop()
     params = _params(explainers)

@@ -95,10 +95,12 @@ def costs_lines(report: dict) -> list[str]:
         f"{row['study']:<17} {row['runs']:>3} run(s), {row['saved']:>3} saved, {row['seconds']:>8.1f} s" for row in rows
     ]
     lines.append(
-        f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), {sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
+        f"{'total':<17} {sum(r['runs'] for r in rows):>3} run(s), "
+        f"{sum(r['saved'] for r in rows):>3} saved, {total:>8.1f} s "
         "of training on one worker"
     )
     lines.append(
-        f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), before data and notebooks"
+        f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), "
+        "before data and notebooks"
     )
     return lines

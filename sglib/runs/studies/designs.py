@@ -403,7 +403,8 @@ def video_split(
     rows = [((titles[c.labels["split"]], MODE_TITLES[c.labels["mode"]]), c.f1_rows(store)) for c in cells]
     absent = ", ".join(report["absent_from_val"]) or "none"
     notes = (
-        f"{report['val_split']} videos: {', '.join(report['val_videos'])}; classes absent from its validation windows: {absent}.",
+        f"{report['val_split']} videos: {', '.join(report['val_videos'])}; "
+        f"classes absent from its validation windows: {absent}.",
         f"Validation windows per class on the split by video: {report['val_support']}.",
     )
     table = SeedTable(

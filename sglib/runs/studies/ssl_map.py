@@ -14,14 +14,13 @@ their t-interval over seeds and the probability of improvement
 (:func:`sglib.analysis.evidence.seed_comparison`; docs/statistics.md), read from each run's
 predictions.npz.
 
-Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0
-on 5 seeds each, with class-weighted sampling only (the plain-sampling cells were cut to fit the hour: docs/statistics.md, "The grid"; the smoke
-profile keeps them); each cell's finding states its seed count. The label subsets of a fraction are nested and, where the levels' labels agree,
-the same windows at every level (:func:`sglib.data.dataset.subsample_labels`). Level-0 cells reuse
-the runs of the other studies where their config is the same: the main runs (fraction 1.0:
-``pf``, ``baseline_no_aug``, ``pretrain``) and the label-efficiency runs (``labels-0.05-pf``,
-...), so they never retrain. Other cells are named ``sslmap-level<L>-...`` (seeds add
-``-seedN``). The table is paper_results/table_ssl_map.{csv,md}.
+Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0 on 5 seeds each, with
+class-weighted sampling only (the plain-sampling cells were cut to fit the hour: docs/statistics.md, "The grid"; the
+smoke profile keeps them); each cell's finding states its seed count. The label subsets of a fraction are nested and,
+where the levels' labels agree, the same windows at every level (:func:`sglib.data.dataset.subsample_labels`). Level-0
+cells reuse the runs of the other studies where their config is the same: the main runs (fraction 1.0: ``pf``,
+``baseline_no_aug``, ``pretrain``) and the label-efficiency runs (``labels-0.05-pf``, ...), so they never retrain. Other
+cells are named ``sslmap-level<L>-...`` (seeds add ``-seedN``). The table is paper_results/table_ssl_map.{csv,md}.
 """
 
 from __future__ import annotations
