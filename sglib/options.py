@@ -1,10 +1,14 @@
-"""Types of the ``sglib`` command-line options: every count is checked where argparse parses
-it, so ``--batch-size -5`` or ``--batch-size 0`` is one usage line naming the option instead
-of a traceback from the DataLoader or a silent fall-back to the profile's default."""
+"""What the ``sglib`` commands share: option types (every count checked where argparse parses
+it, so ``--batch-size -5`` or ``0`` is one usage line naming the option instead of a traceback
+from the DataLoader or a silent fall-back to the profile's default), the options several
+commands take (:func:`shared`), the one config of a command (:func:`config_from_args`) and its
+results store (:func:`store_for`)."""
 
 from __future__ import annotations
 
 import argparse
+
+from sglib.core.config import PROFILE_NAMES
 
 
 def _integer(text: str, least: int, what: str) -> int:
@@ -25,3 +29,100 @@ def count(text: str) -> int:
 def index(text: str) -> int:
     """A non-negative integer (seeds, positions)."""
     return _integer(text, 0, "must be a non-negative integer")
+
+
+def shared(
+    *names: str, profile_default: str | None = "paper", road_root_required: bool = False, seed_help: str = "seed"
+) -> argparse.ArgumentParser:
+    """A parent parser (``parents=[...]``) with the shared options among ``names`` ("profile",
+    "road-root", "seed", "depth": --depth-backend and --dpt-weights, "devices": --devices and
+    --precision, "trainer": --accelerator and those, "ddp": --strategy and --num-nodes); ``profile_default`` None
+    means SGLIB_PROFILE, else paper."""
+    from sglib.session import ACCELERATORS, DEPTH_BACKENDS, PRECISIONS, WEIGHTS_VARIABLE
+
+    parser = argparse.ArgumentParser(add_help=False)
+    if "profile" in names:
+        default = "SGLIB_PROFILE, else paper" if profile_default is None else profile_default
+        parser.add_argument(
+            "--profile", choices=PROFILE_NAMES, default=profile_default, help=f"run profile (default: {default})"
+        )
+    if "road-root" in names:
+        parser.add_argument(
+            "--road-root",
+            metavar="DIR",
+            required=road_root_required,
+            help=(
+                "ROAD root folder (holding road_trainval_v1.0.json) or the JSON file itself"
+                if road_root_required
+                else "the real ROAD dataset in DIR (its root folder) instead of mini-ROAD"
+            ),
+        )
+    if "seed" in names:
+        parser.add_argument("--seed", type=index, default=0, help=f"{seed_help} (default 0)")
+    if "depth" in names:
+        parser.add_argument(
+            "--depth-backend",
+            choices=DEPTH_BACKENDS,
+            default="auto",
+            help=(
+                "depth source: auto (mini-ROAD: estimated; else files where <root>/depth holds maps, dpt with weights, "
+                "else the flat-ground fallback), files, estimated (mini-ROAD only), dpt, ground (default auto)"
+            ),
+        )
+        parser.add_argument(
+            "--dpt-weights",
+            metavar="DIR",
+            help=f"local folder of Intel/dpt-large weights (default: {WEIGHTS_VARIABLE})",
+        )
+    if "trainer" in names:
+        parser.add_argument(
+            "--accelerator", choices=ACCELERATORS, default="cpu", help="training device kind (default cpu)"
+        )
+    if "trainer" in names or "devices" in names:
+        parser.add_argument(
+            "--devices", type=count, default=1, metavar="N", help="devices (processes) per node (default 1)"
+        )
+        parser.add_argument(
+            "--precision", choices=PRECISIONS, default="32", help="Lightning's precision names (default 32)"
+        )
+    if "ddp" in names:
+        parser.add_argument(
+            "--strategy", choices=("auto", "ddp", "ddp_spawn"), default="auto", help="Lightning strategy (default auto)"
+        )
+        parser.add_argument("--num-nodes", type=count, default=1, metavar="N", help="nodes (default 1)")
+    return parser
+
+
+def config_from_args(args: argparse.Namespace, **overrides):
+    """The one config of a command: its --profile, --road-root, --seed, depth and trainer
+    options where it has them (:func:`sglib.session.depth_settings`, :func:`sglib.session.trainer_settings`:
+    SGLIB_DPT_WEIGHTS is read here), then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
+    from sglib.core.config import profile_config
+    from sglib.session import depth_settings, trainer_settings
+
+    if "seed" in args:
+        overrides.setdefault("seed", args.seed)
+    data = dict(overrides.get("data", {}))
+    if getattr(args, "road_root", None):
+        data["road_root"] = args.road_root
+    if "depth_backend" in args:
+        data.update(depth_settings(args.depth_backend, args.dpt_weights))
+    if data:
+        overrides["data"] = data
+    if "precision" in args and "accelerator" in args:
+        overrides["trainer"] = {
+            **trainer_settings(args.accelerator, args.devices, args.precision),
+            **overrides.get("trainer", {}),
+        }
+    return profile_config(getattr(args, "profile", None), **overrides)
+
+
+def store_for(config, results: str | None = None):
+    """The results store of a command, decided once by the guard (``--results DIR``: that folder);
+    a flat-ground depth is announced here, once (:func:`sglib.session.announce_depth`)."""
+    from sglib.runs.store.results import ResultsStore
+    from sglib.session import announce_depth
+
+    store = ResultsStore.for_config(config, results)
+    announce_depth(store.depth_note)
+    return store

@@ -8,7 +8,7 @@ matplotlib.use("agg")
 import matplotlib.pyplot as plt
 import pytest
 
-from sglib import cli
+from sglib import cli, options
 from sglib.core.errors import InputError
 from sglib.report import figures
 
@@ -77,13 +77,15 @@ def test_every_subcommand_takes_the_shared_options_from_the_parent():
 
 def test_one_config_builder(monkeypatch):
     parser = cli.build_parser()
-    config = cli._config_from_args(
+    config = options.config_from_args(
         parser.parse_args(["sweep", "--profile", "smoke", "--road-root", "/r", "--seed", "3"])
     )
     assert (config.profile, config.data.road_root, config.seed) == ("smoke", "/r", 3)
     monkeypatch.setenv("SGLIB_PROFILE", "smoke")
-    assert cli._config_from_args(parser.parse_args(["retrieve", "--query", "0"])).profile == "smoke"  # as before
-    assert cli._config_from_args(parser.parse_args(["status"])).profile == "paper"  # --profile defaults to paper here
+    assert options.config_from_args(parser.parse_args(["retrieve", "--query", "0"])).profile == "smoke"  # as before
+    assert (
+        options.config_from_args(parser.parse_args(["status"])).profile == "paper"
+    )  # --profile defaults to paper here
     seen = {}
     monkeypatch.setattr(
         "sglib.verify.verify", lambda committed, config, **options: seen.update(config=config, **options) or 0
@@ -100,15 +102,17 @@ def test_depth_and_trainer_options_reach_the_config(monkeypatch, capsys):
 
     parser = cli.build_parser()
     monkeypatch.delenv("SGLIB_DPT_WEIGHTS", raising=False)
-    assert cli._config_from_args(parser.parse_args(["sweep", "--profile", "smoke"])) == profile_config("smoke")
+    assert options.config_from_args(parser.parse_args(["sweep", "--profile", "smoke"])) == profile_config("smoke")
     monkeypatch.setenv("SGLIB_DPT_WEIGHTS", "/env/weights")
-    config = cli._config_from_args(parser.parse_args(["verify", "--depth-backend", "dpt", "--precision", "bf16-mixed"]))
+    config = options.config_from_args(
+        parser.parse_args(["verify", "--depth-backend", "dpt", "--precision", "bf16-mixed"])
+    )
     assert (config.data.depth_backend, config.data.dpt_weights, config.trainer.precision) == (
         "dpt",
         "/env/weights",
         "bf16-mixed",
     )
-    given = cli._config_from_args(parser.parse_args(["verify", "--dpt-weights", "/given"]))
+    given = options.config_from_args(parser.parse_args(["verify", "--dpt-weights", "/given"]))
     assert given.data.dpt_weights == "/given"
     import torch
 

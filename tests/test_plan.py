@@ -9,7 +9,7 @@ from sglib import reproduce
 from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.data import dataset
-from sglib.runs.studies import plan, designs
+from sglib.runs.studies import ablations, designs, plan
 from sglib.runs.execution import runner
 from sglib.runs.execution.runner import Job, jobs_to_train, priorities
 from sglib.runs.store.results import ResultsStore
@@ -28,7 +28,7 @@ def test_planned_jobs_name_each_run_once():
     assert by_name["sslmap-level2-pretrain"].config.data.synth_level == 2
     # the union of the studies: every run a study plans is in the plan
     for planner in (
-        designs.plan_ablations,
+        ablations.plan,
         designs.plan_label_efficiency,
         designs.plan_seeds,
         designs.plan_video_split,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sglib.runs.execution import experiments
-from sglib.runs.studies import headline, designs
+from sglib.runs.studies import ablations, designs, headline, plan
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
 from sglib.core.config import profile_config
@@ -56,7 +56,8 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     pretrained = experiments.pretrain(store, config, ds)
     experiments.downstream(store, config, ds, "pf", pretrained=pretrained)
     stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")}
-    study = designs.ablations(store, config)
+    plan.train_studies(store, config, ["ablations"])
+    study = ablations.ablation_table(store, config)
     tables.write_seed_table(store, study['table'])
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     defaults = [c for c in study["cells"] if c.labels["default"]]

@@ -16,6 +16,7 @@ from sglib.report import tables
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
 from sglib import cli
+from sglib.commands import train as train_commands
 from sglib.runs.execution import sweep, sweep_trial
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
@@ -131,7 +132,7 @@ def test_sweep_command_and_names(monkeypatch, tmp_path):
         "sqlite:///x.db",
         "s1",
         60.0,
-        cli._cmd_sweep,
+        train_commands._cmd_sweep,
     )
     assert parser.parse_args(["sweep"]).trials == 13
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path))

@@ -79,7 +79,7 @@ RESULTS: tuple[Result, ...] = (
     ),
     Result("study:pretrain", "runs", "sglib.runs.studies.plan.plan_pretraining", _RUN_KEY, "committed", ("dataset",)),
     Result("study:seeds", "runs", "sglib.runs.studies.designs.plan_seeds", _RUN_KEY, "committed", ("dataset",)),
-    Result("study:ablations", "runs", "sglib.runs.studies.designs.plan_ablations", _RUN_KEY, "committed", ("dataset",)),
+    Result("study:ablations", "runs", "sglib.runs.studies.ablations.plan", _RUN_KEY, "committed", ("dataset",)),
     Result(
         "study:label_efficiency",
         "runs",

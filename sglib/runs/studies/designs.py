@@ -1,7 +1,7 @@
-"""Studies beyond the paper: ablations of PF, label efficiency, several seeds, a split by video.
+"""Studies beyond the paper: label efficiency, several seeds, a split by video, and the cells,
+names and planner every study builds on (the ablations: :mod:`sglib.runs.studies.ablations`).
 
-The paper's Conclusion (Encoder Design) asks for "an extensive ablation study on different
-layer types"; its Results report one seed on one random 80/20 split (Experimental Setup,
+The paper's Results report one seed on one random 80/20 split (Experimental Setup,
 Training and Network Specifications). Each study here is a grid of cached runs trained
 through :func:`experiments.pretrain` / :func:`experiments.downstream` under names of its
 own (``ablation-conv-rgcn-pf``, ``labels-0.05-pf``, ``split-video-pf``; seeds add
@@ -25,9 +25,8 @@ from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
 from sglib.runs.execution.experiments import needs_pretraining
 from sglib.runs.execution.runner import Job, run_jobs
-from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, PretrainConfig, for_profile
+from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, for_profile
 from sglib.data.dataset import SequenceDataset, split_indices
-from sglib.core.errors import InputError
 
 #: Study sizes per profile (the grid of docs/statistics.md, "The grid"). ``ablations``: the
 #: alternatives tried per factor, one factor at a time from the config's own setting;
@@ -63,14 +62,6 @@ STUDY_SIZES = {
 #: The methods of the label-efficiency study: SSL (encoder pretrained on all training
 #: graphs) against the supervised baseline trained from scratch on the same labels.
 LABEL_MODES = ("baseline_no_aug", "url", "pf")
-
-#: Augmentation settings of the ablation: which of the two pretraining augmentations stay on.
-AUGMENTATIONS = {
-    "both": (True, True),
-    "node_drop": (True, False),
-    "proximity_shift": (False, True),
-    "none": (False, False),
-}
 
 
 def study_sizes(config: Config) -> dict:
@@ -153,110 +144,6 @@ def cell_name(base: str, prefix: str, cell: Config, main: Config) -> str:
 def seed_configs(config: Config, seeds: int) -> list[Config]:
     """``config`` on seeds ``config.seed``, ``config.seed + 1``, ... (the split stays fixed)."""
     return [config.override(seed=config.seed + k) for k in range(seeds)]
-
-
-# ------------------------------------------------------------------------------ ablations
-def _default_setting(config: Config, factor: str) -> str:
-    if factor == "augment":
-        on = (config.pretrain.node_drop > 0, config.pretrain.proximity_shift > 0)
-        return next(name for name, flags in AUGMENTATIONS.items() if flags == on)
-    return getattr(config.model, factor)
-
-
-def _ablation_override(config: Config, factor: str, setting: str) -> dict:
-    """Config sections that set one factor; augmentations keep the config's probabilities."""
-    if factor == "augment":
-        if setting not in AUGMENTATIONS:
-            raise InputError(f"unknown augmentation setting {setting!r} (choose from {', '.join(AUGMENTATIONS)})")
-        drop, shift = AUGMENTATIONS[setting]
-        own, paper = (
-            config.pretrain,
-            PretrainConfig(),
-        )  # an augmentation the config has off comes back at the paper's rate
-        return {
-            "pretrain": {
-                "node_drop": (own.node_drop or paper.node_drop) if drop else 0.0,
-                "proximity_shift": (own.proximity_shift or paper.proximity_shift) if shift else 0.0,
-            }
-        }
-    if factor not in ("conv", "pooling", "temporal"):
-        raise InputError(f"unknown ablation factor {factor!r} (choose from conv, pooling, temporal, augment)")
-    return {"model": {factor: setting}}
-
-
-def plan_ablations(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list[list[Cell]]:
-    """The ablation cells, one block per factor (the default setting first); their runs
-    are added to ``runner``, nothing is trained."""
-    sizes = sizes or study_sizes(config)
-    blocks = []
-    for factor, alternatives in sizes["ablations"].items():
-        default = _default_setting(config, factor)
-        block = []
-        for setting in (default, *(a for a in alternatives if a != default)):
-            pf_runs, pretrain_runs = [], []
-            for seeded in seed_configs(config, sizes["ablation_seeds"]):
-                cell = seeded.override(**_ablation_override(seeded, factor, setting))
-                prefix = f"ablation-{factor}-{setting}"
-                pretrain_runs.append(runner.pretrain(cell, cell_name("pretrain", prefix, cell, seeded)))
-                pf_runs.append(runner.downstream(cell, "pf", cell_name("pf", prefix, cell, seeded), pretrain_runs[-1]))
-            block.append(
-                Cell(
-                    {
-                        "factor": factor,
-                        "setting": setting,
-                        "default": setting == default,
-                        "pretrain": tuple(pretrain_runs),
-                    },
-                    tuple(pf_runs),
-                )
-            )
-        blocks.append(block)
-    return blocks
-
-
-def ablations(
-    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
-) -> dict:
-    """PF with one encoder factor changed at a time (paper, Conclusion, Encoder Design):
-    convolution (mrgin | rgcn | rgat), pooling (sag | none), temporal module
-    (lstm_attn | mean | last) and the pretraining augmentations (both | node_drop |
-    proximity_shift | none). Each cell pretrains its own encoder and fine-tunes it; the
-    default cell is the main pretraining and PF run. With no augmentation the two InfoNCE
-    views are identical: the positive pair is trivially aligned and the loss only pushes
-    different sequences apart, so contrastive pretraining degenerates to instance
-    discrimination without invariance. The cell is still reported.
-
-    Its table (:class:`SeedTable`) is paper_results/table_ablations.{csv,md}; returns ``cells`` and ``table``.
-    """
-    runner = PlannedRuns(force, workers)
-    blocks = plan_ablations(config, runner, sizes)
-    runner.train(store)
-    cells, rows = [], []
-    for block in blocks:
-        reference = block[0].values(store).mean()
-        for cell in block:
-            f1 = cell.values(store)
-            rows.append(
-                (
-                    (
-                        cell.labels["factor"],
-                        cell.labels["setting"] + (" (default)" if cell.labels["default"] else ""),
-                        " ".join(cell.runs),
-                    ),
-                    np.stack([f1, f1 - reference], axis=1),
-                )
-            )
-        cells += block
-    notes = ("Δ: weighted F1 minus the default setting's (mean over seeds). augment none: identical InfoNCE views.",)
-    table = SeedTable(
-        "table_ablations",
-        "PF ablations: one factor at a time from the default",
-        ("factor", "setting", "PF run"),
-        ("weighted F1", "Δ vs default"),
-        rows,
-        notes,
-    )
-    return {"cells": cells, "table": table}
 
 
 # ------------------------------------------------------------------------ label efficiency

@@ -1,0 +1,1 @@
+"""The ``sglib`` subcommands, one module per group; :mod:`sglib.cli` assembles them."""
