@@ -1,0 +1,40 @@
+"""How a number is written for a reader, once: the site's tables (sglib.site) and docs/results.md
+(sglib.report.summary) both call :func:`number` on the full-precision value.
+
+Floats get three decimals, integers stay integers, a missing value (None, NaN) reads ``n/a``;
+a nonzero float that three decimals would show as zero gets three significant digits instead
+(a cosine distance of 0.000254 is not ``0.000``).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+DIGITS = 3
+
+
+def number(value, digits: int = DIGITS) -> str:
+    """``value`` as a reader sees it: ``0.921``, ``4031``, ``n/a``; ``digits`` decimals for a float.
+    What is not a number (a name, a flag) is returned as text."""
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return str(value)
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    value = float(value)
+    if math.isnan(value):
+        return "n/a"
+    if value != 0 and abs(value) < 0.5 * 10 ** -digits:
+        return f"{value:.{digits}g}"
+    return f"{value:.{digits}f}"
+
+
+def interval(value, ci, digits: int = DIGITS) -> str:
+    """``0.921 [0.908, 0.932]``: a value and its interval, each by :func:`number`; no interval
+    (None, or a bound that is None or NaN) shows the value alone."""
+    shown = number(value, digits)
+    if shown == "n/a" or ci is None or any(number(b) == "n/a" for b in ci):
+        return shown
+    return f"{shown} [{number(ci[0], digits)}, {number(ci[1], digits)}]"
