@@ -26,6 +26,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+from sglib import pages
 from sglib.core import paths
 from sglib.core.errors import InputError
 
@@ -33,6 +34,13 @@ CONF_DIR = paths.REPO_ROOT / "docs" / "site"
 FIGURE_MAP = "### Every figure of the paper, and where it is"
 #: The README sections whose tables get their figures and notebook numbers linked.
 LINKED_SECTIONS = (FIGURE_MAP, "### Beyond the paper")
+#: The landing page's figure: the paper's headline comparison (weighted F1 of the four
+#: methods, Table "Per-class and weighted F1 scores") over every seed, drawn by notebook 13.
+HEADLINE = ("13_seed_spread", "13", "The paper's headline comparison on this run's data: weighted F1 on the "
+            "validation windows of Baseline (No Aug.), Baseline (Aug.), URL and PF, one point per seed, with the "
+            "mean and its spread over seeds")
+#: Where the ledger of the paper's claims goes on the landing page (issue 35, item 1).
+LEDGER = "<!-- sglib.site: the claims ledger goes here -->"
 
 
 # --------------------------------------------------------------------------- staging
@@ -83,12 +91,40 @@ def landing_page(readme: str, notebooks: dict[str, str], figures: Path, design_n
             cells[-1] = f" [{number}](notebooks/{number}_missing.ipynb) "
         cells[1] = re.sub(r"`figures/([\w.-]+)`", lambda m: _figure_cell(m.group(1), figures), cells[1])
         lines[i] = "|" + "|".join(cells) + "|"
+    first = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))
+    lines[first:first] = headline(notebooks, figures)
     toc = ["", "```{toctree}", ":maxdepth: 1", ":caption: Notebooks", ""]
     toc += [f"notebooks/{stem}" for stem in notebooks.values()]
     toc += ["```", ""]
     if design_notes:
         toc += ["```{toctree}", ":maxdepth: 1", ":caption: Design notes", ":glob:", "", "docs/*", "```", ""]
     return "\n".join(lines) + "\n" + "\n".join(toc)
+
+
+def headline(notebooks: dict[str, str], figures: Path) -> list[str]:
+    """The landing page's first section: the headline figure (:data:`HEADLINE`, when the run
+    drew it) and the marked place of the claims ledger (:data:`LEDGER`), which states no result yet."""
+    name, number, caption = HEADLINE
+    out = ["## The headline result", ""]
+    if (figures / f"{name}.png").exists():
+        where = f"[{number}](notebooks/{notebooks[number]}.ipynb)" if number in notebooks else number
+        out += [f"```{{figure}} figures/{name}.png", f":alt: {caption}.", ":name: headline-figure", "",
+                f"**Figure 0.1.** {caption} (notebook {where}, file `figures/{name}`).", "```", ""]
+    out += [LEDGER, "", "```{note}", "The ledger of the paper's claims, each with sglib's verdict and its evidence, "
+            "will be placed here.", "```", ""]
+    return out
+
+
+def paper_figures(readme: str) -> dict[str, str]:
+    """File stem -> the paper's figure it reproduces, from the README's figure map (rows ``Fig. ...``)."""
+    found, inside = {}, False
+    for line in readme.splitlines():
+        if line.startswith("#"):
+            inside = line.strip().startswith(FIGURE_MAP)
+        cells = line.strip().strip("|").split("|")
+        if inside and line.startswith("|") and len(cells) > 1 and cells[0].strip().startswith("Fig."):
+            found |= {stem: cells[0].strip() for stem in re.findall(r"`figures/([\w.-]+)`", cells[1])}
+    return found
 
 
 def _tagged(cell, tag: str) -> bool:
@@ -142,8 +178,9 @@ def fold_parameters(notebook: dict) -> dict:
 
 def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None, docs: Path | None = None) -> Path:
     """Write the Sphinx source folder ``src`` (emptied first) from executed notebooks (their
-    parameters folded: :func:`fold_parameters`), a figures folder, README.md and docs/*.md
-    (``readme`` and ``docs``: the checkout's unless given; ``docs`` may not exist)."""
+    parameters folded: :func:`fold_parameters`; their tables formatted and figures captioned:
+    :mod:`sglib.pages`), a figures folder, README.md and docs/*.md (``readme`` and ``docs``:
+    the checkout's unless given; ``docs`` may not exist)."""
     import nbformat
 
     executed = sorted(notebooks.glob("[0-9][0-9]_*.ipynb"))
@@ -152,8 +189,11 @@ def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None,
     if src.exists():
         shutil.rmtree(src)
     (src / "notebooks").mkdir(parents=True)
+    text = (readme or paths.REPO_ROOT / "README.md").read_text()
+    paper = paper_figures(text)
     for notebook in executed:
         page = fold_parameters(nbformat.read(str(notebook), as_version=4))
+        page = pages.caption_figures(pages.format_outputs(page), notebook.name[:2], paper)
         nbformat.write(page, str(src / "notebooks" / notebook.name))
     docs = paths.REPO_ROOT / "docs" if docs is None else docs
     design_notes = docs.is_dir() and any(docs.glob("*.md"))
@@ -163,7 +203,6 @@ def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None,
     for figure in sorted(figures.glob("*.png")) + sorted(figures.glob("*.pdf")) if figures.is_dir() else []:
         shutil.copy2(figure, src / "figures" / figure.name)
     by_number = {p.stem.split("_", 1)[0]: p.stem for p in executed}
-    text = (readme or paths.REPO_ROOT / "README.md").read_text()
     (src / "index.md").write_text(landing_page(text, by_number, figures, design_notes))
     return src
 
@@ -215,16 +254,22 @@ def _external(value: str) -> bool:
     return bool(parts.scheme or parts.netloc) or value.startswith(("//", "javascript:", "data:"))
 
 
+def site_pages(site: Path) -> list[Path]:
+    """The built pages of ``site``: its HTML files outside ``_static/``, where a theme keeps
+    the templates it copies (sphinx-book-theme's ``webpack-macros.html``)."""
+    return sorted(p for p in Path(site).rglob("*.html") if "_static" not in p.relative_to(site).parts)
+
+
 def broken_links(site: Path) -> list[str]:
     """Every reference of the built HTML under ``site`` that points inside the site and
     does not resolve: a missing file, a path outside the site, or a missing ``#anchor`` in
     a page. External links (a scheme or a host) are not followed. Empty list: all good."""
     site = Path(site).resolve()
-    pages = sorted(site.rglob("*.html"))
-    if not pages:
+    found = site_pages(site)
+    if not found:
         return [f"{site}: no HTML pages"]
     parsed = {}
-    for page in pages:
+    for page in found:
         parser = _Refs()
         parser.feed(page.read_text(errors="replace"))
         parsed[page] = parser
@@ -265,7 +310,7 @@ def leaked_paths(site: Path, prefixes: list[str] | None = None) -> list[str]:
     (default: :func:`machine_paths`): a warning's file name, a printed path. Empty: none."""
     prefixes = machine_paths() if prefixes is None else prefixes
     leaks = []
-    for page in sorted(Path(site).rglob("*.html")):
+    for page in site_pages(site):
         text = page.read_text(errors="replace")
         for prefix in prefixes:
             at = text.find(prefix + "/")
@@ -285,8 +330,7 @@ def check(site: Path, log=print) -> int:
     leaks = leaked_paths(site)
     for line in leaks:
         log(f"machine path: {line}")
-    pages = len(list(Path(site).rglob("*.html")))
-    log(f"{site}: {pages} page(s), {len(broken)} broken internal reference(s), {len(leaks)} page(s) showing a machine path")
+    log(f"{site}: {len(site_pages(site))} page(s), {len(broken)} broken internal reference(s), {len(leaks)} page(s) showing a machine path")
     return 1 if broken or leaks else 0
 
 

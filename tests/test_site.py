@@ -220,17 +220,33 @@ def test_leaked_paths_are_found(tmp_path):
 # --------------------------------------------------------------------------- in a browser
 
 #: Injected at the end of a copy of a page: once it loaded, writes what the browser shows
-#: (each table's size and rows, each image's natural size) into the DOM for --dump-dom.
+#: into the DOM for --dump-dom: each table's size, rows and whether its last column is in view
+#: without scrolling (neither the table nor a box around it scrolls sideways, nor the page),
+#: each image's natural size, alt text and caption, and the prose (the text outside code and
+#: MathML, where raw TeX would show).
 PROBE = """<script>
 window.addEventListener('load', function () {
-  var out = {tables: [], images: [], text: document.body.innerText};
+  var prose = document.body.cloneNode(true);
+  prose.querySelectorAll('pre, code, script, style, math, #sglib-probe').forEach(function (e) { e.remove(); });
+  var out = {tables: [], images: [], text: document.body.innerText, prose: prose.textContent,
+             maths: document.querySelectorAll('math').length,
+             page_scrolls: document.documentElement.scrollWidth > window.innerWidth + 1};
   document.querySelectorAll('table').forEach(function (t) {
-    var box = t.getBoundingClientRect(), style = getComputedStyle(t);
+    var box = t.getBoundingClientRect(), style = getComputedStyle(t), scrolls = false;
+    for (var e = t; e && e !== document.body; e = e.parentElement) {
+      if (e.scrollWidth > e.clientWidth + 1 && getComputedStyle(e).overflowX !== 'visible') { scrolls = true; }
+    }
+    var head = t.rows.length ? t.rows[0].cells : [], last = head.length ? head[head.length - 1] : null;
+    var right = last ? last.getBoundingClientRect().right : box.right;
     out.tables.push({rows: t.rows.length, width: box.width, height: box.height, text: t.innerText,
+                     last_column: last ? last.innerText : '', scrolls: scrolls,
+                     last_in_view: !scrolls && right <= Math.min(box.right, window.innerWidth) + 1,
                      visible: box.width > 0 && box.height > 0 && style.display !== 'none' && style.visibility !== 'hidden'});
   });
   document.querySelectorAll('img').forEach(function (i) {
-    out.images.push({src: i.getAttribute('src'), loaded: i.complete && i.naturalWidth > 0, width: i.naturalWidth});
+    var figure = i.closest('figure'), caption = figure && figure.querySelector('figcaption');
+    out.images.push({src: i.getAttribute('src'), loaded: i.complete && i.naturalWidth > 0, width: i.naturalWidth,
+                     alt: i.getAttribute('alt') || '', caption: caption ? caption.innerText.trim() : ''});
   });
   var pre = document.createElement('pre');
   pre.id = 'sglib-probe';
@@ -238,6 +254,10 @@ window.addEventListener('load', function () {
   document.body.appendChild(pre);
 });
 </script>"""
+#: Raw TeX a reader would see: ``$...$`` or a TeX command outside code and MathML.
+RAW_TEX = re.compile(r"\$[^$\s][^$]*\$|\\[a-zA-Z]{2,}")
+#: Alt text that names a file or a hash, not the figure.
+HASH_ALT = re.compile(r"[0-9a-f]{16,}|\.(png|svg|jpe?g)$")
 
 
 def chromium() -> str:
@@ -249,17 +269,18 @@ def chromium() -> str:
 
 
 def in_browser(page: Path, profile: Path) -> dict:
-    """What headless Chromium shows of ``page``: its tables and images (:data:`PROBE`)."""
+    """What headless Chromium shows of ``page`` 1280 px wide: its tables, images and prose (:data:`PROBE`)."""
     probe = page.with_name(f"_probe_{page.name}")
     probe.write_text(page.read_text().replace("</body>", PROBE + "</body>"))
     try:
         done = subprocess.run(
             [chromium(), "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage",
-             "--no-first-run", f"--user-data-dir={profile}", "--virtual-time-budget=10000", "--dump-dom",
+             "--no-first-run", f"--user-data-dir={profile}", "--window-size=1280,900",
+             "--virtual-time-budget=10000", "--dump-dom",
              probe.as_uri()], capture_output=True, text=True, timeout=120)
     finally:
         probe.unlink()
-    found = re.search(r'<pre id="sglib-probe">(.*?)</pre>', done.stdout, flags=re.S)
+    found = re.search(r'<pre id="sglib-probe"[^>]*>(.*?)</pre>', done.stdout, flags=re.S)  # the theme adds tabindex
     assert found, f"chromium showed no probe (rc {done.returncode}): {done.stderr[-2000:]}"
     return json.loads(html.unescape(found.group(1)))
 
@@ -294,3 +315,23 @@ def test_browser_shows_the_headline_table_of_notebook_05(real_site, tmp_path):
     index = in_browser(real_site / "index.html", tmp_path / "profile")
     assert any(t["visible"] and "Per-class and weighted F1 scores" in t["text"] for t in index["tables"]), index["tables"]  # the figure map
     assert all(i["loaded"] for i in index["images"]), index["images"]
+
+
+def reading_problems(site_root: Path, page: Path, profile: Path) -> list[str]:
+    """What a reader of ``page`` at 1280 px would trip over: raw TeX, a table whose last column
+    needs a sideways scroll, a page that scrolls sideways, a figure without caption or with hash alt text."""
+    shown, name = in_browser(page, profile), page.relative_to(site_root)
+    problems = [f"{name}: raw TeX {m.group()!r}" for m in RAW_TEX.finditer(shown["prose"])]
+    problems += [f"{name}: the table ending in {t['last_column']!r} scrolls sideways ({t['width']:.0f} px)"
+                 for t in shown["tables"] if t["visible"] and not t["last_in_view"]]
+    problems += [f"{name}: the page scrolls sideways"] if shown["page_scrolls"] else []
+    problems += [f"{name}: figure {i['src']}: caption {i['caption'][:60]!r}, alt {i['alt'][:60]!r}"
+                 for i in shown["images"] if not i["caption"] or not i["alt"] or HASH_ALT.search(i["alt"])]
+    return problems
+
+
+def test_browser_reads_every_page_of_the_real_site(real_site, tmp_path):
+    """Issue 35: math rendered, the last column of every table in view at 1280 px, every figure captioned."""
+    pages = [real_site / "index.html", *sorted((real_site / "notebooks").glob("*.html"))]
+    problems = [p for page in pages for p in reading_problems(real_site, page, tmp_path / "profile")]
+    assert problems == [], "\n".join(problems)
