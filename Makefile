@@ -60,8 +60,10 @@ docs: venv
 	$(PY) -m sglib.report.summary --out docs/results.md
 
 # The companion as a static site (sglib/site.py, docs/site/conf.py): the executed notebooks
-# of the last `sglib reproduce` run (newest build/notebooks/<label>/, or NOTEBOOKS=DIR),
-# README as landing page, rendered into $(SITE); Sphinx -W -n, then the link check.
+# of the last `sglib reproduce` run (the newest build/notebooks/<label>/ when it holds every
+# notebook; a partial run, such as `--only 07_umap`, is named and the committed notebooks/ are
+# used instead; NOTEBOOKS=DIR must hold every one), README as landing page, rendered into
+# $(SITE); Sphinx -W -n, then the link check.
 SITE ?= build/site
 site: venv
 	$(PY) -m sglib.site build --out $(SITE) $(if $(NOTEBOOKS),--notebooks $(NOTEBOOKS))

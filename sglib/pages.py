@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import html
 import re
+from pathlib import Path
 
 from sglib.report.numbers import number
 
@@ -23,6 +24,13 @@ NUMERIC = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|NaN|nan")
 #: A cell of numbers in brackets or parentheses: ``[0.883912, 0.909631]``.
 SEQUENCE = re.compile(r"[\[(]\s*[^\[\]()]+[\])]")
 SAVED = re.compile(r"""figures\.(?:save|show)\([^)]*?['"]([\w.-]+)['"]""")
+#: The landing page's figure: the paper's headline comparison (weighted F1 of the four
+#: methods, Table "Per-class and weighted F1 scores") over every seed, drawn by notebook 13.
+HEADLINE = ("13_seed_spread", "13", "The paper's headline comparison on this run's data: weighted F1 on the "
+            "validation windows of Baseline (No Aug.), Baseline (Aug.), URL and PF, one point per seed, with the "
+            "mean and its spread over seeds")
+#: Where the ledger of the paper's claims goes on the landing page (issue 35, item 1).
+LEDGER = "<!-- sglib.site: the claims ledger goes here -->"
 
 
 # --------------------------------------------------------------------------- math
@@ -101,7 +109,7 @@ def _format_table(body: str) -> str:
     values = [[_value(c) for c in r] for r in rows]
     columns = max((len(r) for r in rows), default=0)
     by_column = [_integral([r[j] for r in values if j < len(r)]) for j in range(columns)]
-    by_row = [_integral(r) for r in values]
+    by_row = [columns == 1 and _integral(r) for r in values]  # a one-column table lists one quantity a row
     at = iter(range(len(rows)))
 
     def row(match: re.Match) -> str:
@@ -120,9 +128,10 @@ def _format_table(body: str) -> str:
 
 def format_tables(page: str) -> str:
     """Every pandas table of an HTML output with its numbers through :func:`number`: a column
-    (or row) of whole numbers as integers (a count saved as 4031.0 reads 4031), other numbers with
-    three decimals, NaN as n/a (pandas printed six decimals, from which three are taken); a
-    header or name may break after an underscore (``fidelity_plus_ci``), so that wide tables fit the page."""
+    of whole numbers (a row, in a one-column table) as integers (a count saved as 4031.0 reads
+    4031), other numbers with three decimals, NaN as n/a (pandas printed six decimals, from
+    which three are taken); a header or name may break after an underscore
+    (``fidelity_plus_ci``) and a long header word in its middle, so that wide tables fit the page."""
     return DATAFRAME.sub(lambda m: m.group(1) + _format_table(m.group(2)) + m.group(3), page)
 
 
@@ -136,10 +145,11 @@ def _plain(markdown: str) -> str:
 
 def _title(markdown: str) -> str:
     """A figure's title from the Markdown cell before it: its heading, then the first sentence
-    of its text (``heading: sentence``)."""
+    of its text without display math (``heading: sentence``)."""
     lines = [line.strip() for line in markdown.strip().splitlines()]
     heading = lines[0].lstrip("#").strip() if lines and lines[0].startswith("#") else ""
     text = " ".join(line for line in lines[1 if heading else 0:] if line and not line.startswith("#"))
+    text = re.sub(r"\$\$.*?\$\$", "", text).strip()  # display math is no title
     sentence = re.split(r"(?<=[.:;])\s", text, maxsplit=1)[0].rstrip(".:;") if text else ""
     return ": ".join(part for part in (heading, sentence) if part)
 
@@ -167,6 +177,20 @@ def caption_figures(notebook: dict, chapter: str, paper: dict[str, str] | None =
                        "name": f"figure-{chapter}-{shown}"},
             "image": {"alt": _plain(f"Figure {chapter}.{shown}: " + " ".join(words))}}
     return notebook
+
+
+def headline(notebooks: dict[str, str], figures: Path) -> list[str]:
+    """The landing page's first section: the headline figure (:data:`HEADLINE`, when the run
+    drew it) and the marked place of the claims ledger (:data:`LEDGER`), which states no result yet."""
+    name, chapter, caption = HEADLINE
+    out = ["## The headline result", ""]
+    if (figures / f"{name}.png").exists():
+        where = f"[{chapter}](notebooks/{notebooks[chapter]}.ipynb)" if chapter in notebooks else chapter
+        out += [f"```{{figure}} figures/{name}.png", f":alt: {caption}.", ":name: headline-figure", "",
+                f"**Figure 0.1.** {caption} (notebook {where}, file `figures/{name}`).", "```", ""]
+    out += [LEDGER, "", "```{note}", "The ledger of the paper's claims, each with sglib's verdict and its evidence, "
+            "will be placed here.", "```", ""]
+    return out
 
 
 def format_outputs(notebook: dict) -> dict:

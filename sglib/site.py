@@ -1,17 +1,19 @@
 """The companion as a static site: the executed notebooks of a ``sglib reproduce`` run.
 
-``python -m sglib.site build`` stages a Sphinx source folder from the last reproduce run
-(``build/notebooks/<label>/``, the newest one unless ``--notebooks`` names it) and renders
-it with myst-nb into ``build/site/``: README.md as the landing page, whose figure map
-("Every figure of the paper, and where it is") links each paper figure to its file and to
-its notebook's page, one page per notebook (its saved outputs: figures and tables; nothing
-is executed; papermill's injected-parameters cell folded into the parameters cell, so that
-the parameters show once, with the run's values), and docs/*.md. Sphinx runs with ``-W --keep-going -n``: a reference that
-does not resolve or an image that is missing fails the build. ``python -m sglib.site check
-DIR`` then reads every built page and fails on an ``src``/``href`` that points inside the
-site at a file (or anchor) that does not exist (:func:`broken_links`), and on an absolute
-path of the machine that built it (the checkout, the Python installation, the home folder:
-:func:`leaked_paths`) in any page.
+``python -m sglib.site build`` stages a Sphinx source folder from a complete set of executed
+notebooks (:func:`sources`: the newest ``build/notebooks/<label>/`` that holds every notebook,
+else the committed notebooks/, unless ``--notebooks`` names a folder) and renders it with
+myst-nb and sphinx-book-theme into ``build/site/``: README.md as the landing page (the headline
+figure first; its figure map, "Every figure of the paper, and where it is", links each paper
+figure to its file and to its notebook's page), one page per notebook (its saved outputs,
+nothing executed; papermill's injected-parameters cell folded into the parameters cell, so
+that the parameters show once, with the run's values; tables, math and figure captions as
+:mod:`sglib.pages` writes them), and docs/*.md. Sphinx runs with ``-W --keep-going -n``: a
+reference that does not resolve or an image that is missing fails the build. ``python -m
+sglib.site check DIR`` then reads every built page and fails on an ``src``/``href`` that points
+inside the site at a file (or anchor) that does not exist (:func:`broken_links`), and on an
+absolute path of the machine that built it (the checkout, the Python installation, the home
+folder: :func:`leaked_paths`) in any page.
 """
 
 from __future__ import annotations
@@ -34,13 +36,6 @@ CONF_DIR = paths.REPO_ROOT / "docs" / "site"
 FIGURE_MAP = "### Every figure of the paper, and where it is"
 #: The README sections whose tables get their figures and notebook numbers linked.
 LINKED_SECTIONS = (FIGURE_MAP, "### Beyond the paper")
-#: The landing page's figure: the paper's headline comparison (weighted F1 of the four
-#: methods, Table "Per-class and weighted F1 scores") over every seed, drawn by notebook 13.
-HEADLINE = ("13_seed_spread", "13", "The paper's headline comparison on this run's data: weighted F1 on the "
-            "validation windows of Baseline (No Aug.), Baseline (Aug.), URL and PF, one point per seed, with the "
-            "mean and its spread over seeds")
-#: Where the ledger of the paper's claims goes on the landing page (issue 35, item 1).
-LEDGER = "<!-- sglib.site: the claims ledger goes here -->"
 
 
 # --------------------------------------------------------------------------- staging
@@ -92,27 +87,13 @@ def landing_page(readme: str, notebooks: dict[str, str], figures: Path, design_n
         cells[1] = re.sub(r"`figures/([\w.-]+)`", lambda m: _figure_cell(m.group(1), figures), cells[1])
         lines[i] = "|" + "|".join(cells) + "|"
     first = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))
-    lines[first:first] = headline(notebooks, figures)
+    lines[first:first] = pages.headline(notebooks, figures)
     toc = ["", "```{toctree}", ":maxdepth: 1", ":caption: Notebooks", ""]
     toc += [f"notebooks/{stem}" for stem in notebooks.values()]
     toc += ["```", ""]
     if design_notes:
         toc += ["```{toctree}", ":maxdepth: 1", ":caption: Design notes", ":glob:", "", "docs/*", "```", ""]
     return "\n".join(lines) + "\n" + "\n".join(toc)
-
-
-def headline(notebooks: dict[str, str], figures: Path) -> list[str]:
-    """The landing page's first section: the headline figure (:data:`HEADLINE`, when the run
-    drew it) and the marked place of the claims ledger (:data:`LEDGER`), which states no result yet."""
-    name, number, caption = HEADLINE
-    out = ["## The headline result", ""]
-    if (figures / f"{name}.png").exists():
-        where = f"[{number}](notebooks/{notebooks[number]}.ipynb)" if number in notebooks else number
-        out += [f"```{{figure}} figures/{name}.png", f":alt: {caption}.", ":name: headline-figure", "",
-                f"**Figure 0.1.** {caption} (notebook {where}, file `figures/{name}`).", "```", ""]
-    out += [LEDGER, "", "```{note}", "The ledger of the paper's claims, each with sglib's verdict and its evidence, "
-            "will be placed here.", "```", ""]
-    return out
 
 
 def paper_figures(readme: str) -> dict[str, str]:
@@ -215,10 +196,42 @@ def sphinx(src: Path, out: Path, doctrees: Path) -> int:
                        "-d", str(doctrees), str(src), str(out)])
 
 
+def missing_notebooks(folder: Path) -> list[str]:
+    """The numbered notebooks of the checkout (notebooks/) that ``folder`` lacks, by stem."""
+    have = {p.name for p in Path(folder).glob("[0-9][0-9]_*.ipynb")}
+    return [p.stem for p in sorted(paths.notebooks_dir().glob("[0-9][0-9]_*.ipynb")) if p.name not in have]
+
+
+def sources(notebooks: Path | None = None, figures: Path | None = None, log=print) -> tuple[Path, Path]:
+    """The executed notebooks and figures a site is built from, never a partial run: by default
+    the newest reproduce run (:func:`latest_run`) when it holds every notebook, else (saying which
+    it lacks) the committed notebooks/, which carry the paper run's outputs, with figures/. A
+    ``notebooks`` folder that is named and lacks some is an error that names them. The figures
+    default to those of the notebooks' run: figures/ for notebooks/."""
+    committed = paths.notebooks_dir()
+    if notebooks is None:
+        try:
+            notebooks = latest_run()
+            missing = missing_notebooks(notebooks)
+        except InputError as error:
+            notebooks, missing = None, [str(error)]
+        if missing:
+            if notebooks is not None:
+                log(f"sglib.site: {notebooks} lacks {', '.join(missing)}: the site is built from the committed "
+                    f"notebooks/ (the paper run) instead")
+            notebooks = committed
+    elif missing := missing_notebooks(notebooks):
+        raise InputError(f"{notebooks} lacks {', '.join(missing)}: a site is built from every notebook "
+                         "(run them all with `sglib reproduce`, or leave out --notebooks)")
+    if figures is None:
+        same = Path(notebooks).resolve() == committed.resolve()
+        figures = paths.REPO_ROOT / "figures" if same else figures_of(Path(notebooks).name)
+    return Path(notebooks), figures
+
+
 def build(notebooks: Path | None = None, figures: Path | None = None, out: Path | None = None) -> Path:
-    """Stage and render the site of a reproduce run; returns the HTML folder."""
-    notebooks = notebooks or latest_run()
-    figures = figures or figures_of(notebooks.name)
+    """Stage and render the site of a reproduce run (:func:`sources`); returns the HTML folder."""
+    notebooks, figures = sources(notebooks, figures, log=lambda line: print(line, file=sys.stderr))
     out = out or paths.build_dir() / "site"
     work = out.parent / f".{out.name}-src"
     stage(notebooks, figures, work / "src")
@@ -330,7 +343,8 @@ def check(site: Path, log=print) -> int:
     leaks = leaked_paths(site)
     for line in leaks:
         log(f"machine path: {line}")
-    log(f"{site}: {len(site_pages(site))} page(s), {len(broken)} broken internal reference(s), {len(leaks)} page(s) showing a machine path")
+    log(f"{site}: {len(site_pages(site))} page(s), {len(broken)} broken internal reference(s), "
+        f"{len(leaks)} page(s) showing a machine path")
     return 1 if broken or leaks else 0
 
 
@@ -338,8 +352,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sglib.site", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     b = commands.add_parser("build", help="render the site of the last reproduce run, then check it")
-    b.add_argument("--notebooks", type=Path, help="executed notebooks (default: newest build/notebooks/<label>/)")
-    b.add_argument("--figures", type=Path, help="the run's figures (default: that of the run's label)")
+    b.add_argument("--notebooks", type=Path, help="executed notebooks, every one (default: the newest "
+                   "build/notebooks/<label>/ when complete, else the committed notebooks/)")
+    b.add_argument("--figures", type=Path, help="the run's figures (default: that of the run's label; "
+                   "figures/ for notebooks/)")
     b.add_argument("--out", type=Path, help="HTML folder (default: build/site)")
     c = commands.add_parser("check", help="fail on a broken internal link or missing figure in a built site")
     c.add_argument("site", type=Path, nargs="?", help="HTML folder (default: build/site)")

@@ -50,7 +50,8 @@ def test_figure_map_links_figures_and_notebook_pages(tmp_path):
     (tmp_path / "07_umap.pdf").write_bytes(b"%PDF")
     readme = "\n".join([
         "# sglib", "", site.FIGURE_MAP, "", "| paper | file (PNG and PDF) | notebook |", "|---|---|---|",
-        "| Fig. UMAP | `figures/07_umap` | 07 |", "| Fig. gone | `figures/99_gone` | 99 |", "", "## Next", "| a | `figures/x` | 07 |",
+        "| Fig. UMAP | `figures/07_umap` | 07 |", "| Fig. gone | `figures/99_gone` | 99 |", "", "## Next",
+        "| a | `figures/x` | 07 |",
     ])
     page = site.landing_page(readme, {"07": "07_umap"}, tmp_path)
     assert "| [07_umap](figures/07_umap.png) [PDF](figures/07_umap.pdf) | [07](notebooks/07_umap.ipynb) |" in page
@@ -90,17 +91,19 @@ def tiny_png(width: int = 8, height: int = 6) -> bytes:
 
 def executed_notebook() -> nbformat.NotebookNode:
     """What papermill leaves of a notebook: its parameters cell, the injected one after it,
-    a Markdown table output, a figure and a stream."""
+    a Markdown table output, math in Markdown, a figure and a stream."""
     v4 = nbformat.v4
     cells = [
         v4.new_markdown_cell("# 05 A synthetic notebook\nIts outputs as a reproduce run saves them."),
         v4.new_code_cell("# profile: paper or smoke (None: the SGLIB_PROFILE variable, else paper)\nPROFILE = None\n"
                          "# retrain even when cached results exist\nFORCE = False", metadata={"tags": ["parameters"]}),
-        v4.new_code_cell('# Parameters\nPROFILE = "smoke"\nFORCE = False\n', metadata={"tags": ["injected-parameters"]}),
+        v4.new_code_cell('# Parameters\nPROFILE = "smoke"\nFORCE = False\n',
+                         metadata={"tags": ["injected-parameters"]}),
         v4.new_code_cell("Markdown(tables.write_headline_tables(store, summary, label))", execution_count=3, outputs=[
             v4.new_output("execute_result", execution_count=3,
                           data={"text/markdown": TABLE, "text/plain": "<IPython.core.display.Markdown object>"})]),
-        v4.new_code_cell("figures.show(fig)", execution_count=4, outputs=[
+        v4.new_markdown_cell("## A red rectangle\nIts width $w_\\theta$ is\n$$w_\\theta = \\frac{8}{6} h$$"),
+        v4.new_code_cell("figures.save(store, fig, '05_fig')", execution_count=4, outputs=[
             v4.new_output("stream", name="stdout", text="saved figures/05_fig.png\n"),
             v4.new_output("display_data", data={"image/png": base64.b64encode(tiny_png()).decode(),
                                                 "text/plain": "<Figure size 800x600 with 1 Axes>"})]),
@@ -110,7 +113,8 @@ def executed_notebook() -> nbformat.NotebookNode:
     return notebook
 
 
-README = "\n".join(["# sglib", "", "The companion.", "", "## The paper", "", site.FIGURE_MAP, "", "| paper | file | notebook |", "|---|---|---|",
+README = "\n".join(["# sglib", "", "The companion.", "", "## The paper", "", site.FIGURE_MAP, "",
+                    "| paper | file | notebook |", "|---|---|---|",
                     "| Fig. synthetic | `figures/05_fig` | 05 |", "", "## Install", "", "`make test`", ""])
 
 
@@ -241,7 +245,8 @@ window.addEventListener('load', function () {
     out.tables.push({rows: t.rows.length, width: box.width, height: box.height, text: t.innerText,
                      last_column: last ? last.innerText : '', scrolls: scrolls,
                      last_in_view: !scrolls && right <= Math.min(box.right, window.innerWidth) + 1,
-                     visible: box.width > 0 && box.height > 0 && style.display !== 'none' && style.visibility !== 'hidden'});
+                     visible: box.width > 0 && box.height > 0 && style.display !== 'none'
+                              && style.visibility !== 'hidden'});
   });
   document.querySelectorAll('img').forEach(function (i) {
     var figure = i.closest('figure'), caption = figure && figure.querySelector('figcaption');
@@ -292,7 +297,14 @@ def test_browser_shows_the_table_and_the_images(built, tmp_path):
     assert table["visible"] and table["rows"] == 3, table
     assert shown["images"] and all(i["loaded"] and i["width"] == 8 for i in shown["images"]), shown["images"]
     assert len(re.findall(r"PROFILE\s*=", shown["text"])) == 1
+    # math twice in the text and once in the figure's caption, and no raw TeX
+    assert shown["maths"] == 3 and not RAW_TEX.search(shown["prose"]), shown["prose"]
+    (image,) = shown["images"]
+    assert image["caption"].startswith("Figure 05.1. A red rectangle: Its width"), image
+    assert image["alt"] == ("Figure 05.1: A red rectangle: Its width w_theta is. File figures/05_fig. "
+                            "The paper's Fig. synthetic."), image
 
+    assert reading_problems(built, built / "notebooks" / "05_synthetic.html", tmp_path / "profile") == []
     index = in_browser(built / "index.html", tmp_path / "profile")
     (figure_map,) = [t for t in index["tables"] if "Fig. synthetic" in t["text"]]
     assert figure_map["visible"] and figure_map["rows"] == 2, figure_map
@@ -313,7 +325,8 @@ def test_browser_shows_the_headline_table_of_notebook_05(real_site, tmp_path):
     assert "|---" not in page["text"]
     assert page["images"] and all(i["loaded"] for i in page["images"]), page["images"]
     index = in_browser(real_site / "index.html", tmp_path / "profile")
-    assert any(t["visible"] and "Per-class and weighted F1 scores" in t["text"] for t in index["tables"]), index["tables"]  # the figure map
+    figure_map = [t for t in index["tables"] if t["visible"] and "Per-class and weighted F1 scores" in t["text"]]
+    assert figure_map, index["tables"]
     assert all(i["loaded"] for i in index["images"]), index["images"]
 
 
@@ -335,3 +348,70 @@ def test_browser_reads_every_page_of_the_real_site(real_site, tmp_path):
     pages = [real_site / "index.html", *sorted((real_site / "notebooks").glob("*.html"))]
     problems = [p for page in pages for p in reading_problems(real_site, page, tmp_path / "profile")]
     assert problems == [], "\n".join(problems)
+
+
+# --------------------------------------------------------------------------- what a page shows
+
+def test_pandas_tables_show_numbers_formatted_once():
+    from sglib import pages
+
+    def dataframe(head, *rows):
+        cells = "".join(f"<th>{h}</th>" for h in head)
+        body = "".join("<tr><th>0</th>" + "".join(f"<td>{v}</td>" for v in row) + "</tr>" for row in rows)
+        return (f'<table border="1" class="dataframe"><thead><tr><th></th>{cells}</tr></thead>'
+                f'<tbody>{body}</tbody></table>')
+
+    def shown(table):
+        return re.findall(r"<td>(.*?)</td>", pages.format_tables(f"<div>{table}</div>"))
+
+    # a row of counts saved as floats (notebook 02's one-column table), with a mean below
+    assert shown(dataframe(["value"], ["4031.00"], ["5.55"], ["806.00"])) == ["4031", "5.550", "806"]
+    wide = dataframe(["gap_ci", "k", "characterization"], ["[0.082672, 0.117647]", "1.0", "0.920543"],
+                     ["(3001, 3006)", "2.0", "NaN"], ["integrated_gradients", "3.0", "1.000000"],
+                     ["-", "4.0", "0.000254"])
+    assert shown(wide) == ["[0.083, 0.118]", "1", "0.921", "(3001, 3006)", "2", "n/a",
+                           "integrated_<wbr>gradients", "3", "1.000", "-", "4", "0.000254"]
+    headers = pages.format_tables(wide)
+    assert "<th>gap_<wbr>ci</th>" in headers and "<th>characte<wbr>rization</th>" in headers
+    assert pages.format_tables("<table><tr><td>0.123456</td></tr></table>").count("0.123456") == 1  # not pandas
+
+
+def test_every_figure_gets_a_numbered_caption_and_alt_text():
+    from sglib import pages
+
+    notebook = site.fold_parameters(executed_notebook())
+    pages.caption_figures(notebook, "05", {"05_fig": 'Fig. "Synthetic"'})
+    (cell,) = [c for c in notebook.cells if "mystnb" in c.metadata]
+    figure, image = cell.metadata["mystnb"]["figure"], cell.metadata["mystnb"]["image"]
+    assert figure["caption"] == ("**Figure 05.1.** A red rectangle: Its width $w_\\theta$ is. File `figures/05_fig`. "
+                                 "The paper's Fig. \"Synthetic\".")
+    assert figure["name"] == "figure-05-1"
+    assert image["alt"] == ("Figure 05.1: A red rectangle: Its width w_theta is. File figures/05_fig. "
+                            'The paper\'s Fig. "Synthetic".')
+
+
+@pytest.fixture
+def runs(tmp_path, monkeypatch):
+    """A build folder whose only reproduce run (``paper``) holds notebook 07 alone."""
+    monkeypatch.setenv("SGLIB_BUILD", str(tmp_path / "build"))
+    partial = tmp_path / "build" / "notebooks" / "paper"
+    partial.mkdir(parents=True)
+    shutil.copy(paths.notebooks_dir() / "07_umap.ipynb", partial)
+    return partial
+
+
+def test_a_partial_run_falls_back_to_the_committed_notebooks(runs):
+    said = []
+    notebooks, figures = site.sources(log=said.append)
+    assert notebooks == paths.notebooks_dir() and figures == paths.REPO_ROOT / "figures"
+    (line,) = said
+    assert "lacks 01_data_and_depth" in line and "07_umap," not in line and "committed notebooks/" in line
+    for notebook in paths.notebooks_dir().glob("[0-9][0-9]_*.ipynb"):
+        shutil.copy(notebook, runs)
+    assert site.sources(log=said.append) == (runs, site.figures_of("paper")) and len(said) == 1
+
+
+def test_a_named_partial_folder_is_refused_and_notebooks_finds_its_figures(runs):
+    with pytest.raises(site.InputError, match=r"lacks 01_data_and_depth, .*16_where_ssl_helps"):
+        site.sources(runs)
+    assert site.sources(Path("notebooks").resolve()) == (paths.notebooks_dir(), paths.REPO_ROOT / "figures")
