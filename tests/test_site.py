@@ -344,8 +344,10 @@ def reading_problems(site_root: Path, page: Path, profile: Path) -> list[str]:
 
 
 def test_browser_reads_every_page_of_the_real_site(real_site, tmp_path):
-    """Issue 35: math rendered, the last column of every table in view at 1280 px, every figure captioned."""
-    pages = [real_site / "index.html", *sorted((real_site / "notebooks").glob("*.html"))]
+    """Issue 35: on every page (landing page, notebooks, design notes), math rendered, the last
+    column of every table in view at 1280 px, every figure captioned."""
+    pages = [real_site / "index.html", *sorted((real_site / "notebooks").glob("*.html")),
+             *sorted((real_site / "docs").glob("*.html"))]
     problems = [p for page in pages for p in reading_problems(real_site, page, tmp_path / "profile")]
     assert problems == [], "\n".join(problems)
 
@@ -415,3 +417,15 @@ def test_a_named_partial_folder_is_refused_and_notebooks_finds_its_figures(runs)
     with pytest.raises(site.InputError, match=r"lacks 01_data_and_depth, .*16_where_ssl_helps"):
         site.sources(runs)
     assert site.sources(Path("notebooks").resolve()) == (paths.notebooks_dir(), paths.REPO_ROOT / "figures")
+
+
+def test_reading_problems_are_found(tmp_path):
+    """The browser check can fail: raw TeX, a table wider than the window, a figure without caption."""
+    (tmp_path / "fig.png").write_bytes(tiny_png())
+    cells = "".join(f"<td>column {i} of a table far too wide</td>" for i in range(40))
+    (tmp_path / "page.html").write_text(
+        f"<html><body><p>The loss $\\mathcal{{L}}$ here.</p><div style='overflow-x: auto'><table><tr>{cells}"
+        "<td>Weighted Avg.</td></tr></table></div><img src='fig.png' alt='3f2a9c1d0e4b5a6978877665'></body></html>")
+    problems = reading_problems(tmp_path, tmp_path / "page.html", tmp_path / "profile")
+    assert len(problems) == 3, problems
+    assert "raw TeX" in problems[0] and "'Weighted Avg.' scrolls sideways" in problems[1] and "fig.png" in problems[2]
