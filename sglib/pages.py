@@ -9,6 +9,7 @@ natively; a bundled MathJax would add megabytes of JavaScript to every copy of t
 from __future__ import annotations
 
 import html
+import math
 import re
 from pathlib import Path
 
@@ -77,8 +78,17 @@ def _integral(values: list[float | None]) -> bool:
     return bool(known) and all(v.is_integer() for v in known)
 
 
-def _shown(value: float, integral: bool) -> str:
-    return number(int(value) if integral and value == value else value)
+def _digits(values: list[float | None]) -> int:
+    """Decimals for a column: three, or as many as give its smallest value three significant
+    digits when every value is below 0.01 (cosine distances of 0.000254 and 0.000516)."""
+    known = [abs(v) for v in values if v is not None and v == v and v != 0]
+    if not known or max(known) >= 0.01:
+        return 3
+    return 2 - math.floor(math.log10(min(known)))
+
+
+def _shown(value: float, integral: bool, digits: int = 3) -> str:
+    return number(int(value) if integral and value == value else value, digits)
 
 
 def _sequence(text: str) -> str:
@@ -109,6 +119,7 @@ def _format_table(body: str) -> str:
     values = [[_value(c) for c in r] for r in rows]
     columns = max((len(r) for r in rows), default=0)
     by_column = [_integral([r[j] for r in values if j < len(r)]) for j in range(columns)]
+    decimals = [_digits([r[j] for r in values if j < len(r)]) for j in range(columns)]
     by_row = [columns == 1 and _integral(r) for r in values]  # a one-column table lists one quantity a row
     at = iter(range(len(rows)))
 
@@ -118,8 +129,9 @@ def _format_table(body: str) -> str:
         def cell(found: re.Match) -> str:
             k, text = next(j), found.group(1)
             value = values[i][k]
-            shown = _breakable(_sequence(text)) if value is None else _shown(value, by_column[k] or by_row[i])
-            return f"<td>{shown}</td>"
+            if value is None:
+                return f"<td>{_breakable(_sequence(text))}</td>"
+            return f"<td>{_shown(value, by_column[k] or by_row[i], decimals[k])}</td>"
         return CELL.sub(cell, match.group(0))
     body = HEADER.sub(lambda m: "<th>" + _breakable(m.group(1)) + "</th>", body)
     body = LONG_HEADER.sub(lambda m: m.group(1) + re.sub(r"[A-Za-z]{13,}", _halve, m.group(2)) + "</th>", body)
@@ -129,9 +141,10 @@ def _format_table(body: str) -> str:
 def format_tables(page: str) -> str:
     """Every pandas table of an HTML output with its numbers through :func:`number`: a column
     of whole numbers (a row, in a one-column table) as integers (a count saved as 4031.0 reads
-    4031), other numbers with three decimals, NaN as n/a (pandas printed six decimals, from
-    which three are taken); a header or name may break after an underscore
-    (``fidelity_plus_ci``) and a long header word in its middle, so that wide tables fit the page."""
+    4031), other numbers with three decimals (a column of small ones: :func:`_digits`), NaN as
+    n/a; pandas printed six decimals, from which these are taken. A header or name may break
+    after an underscore (``fidelity_plus_ci``), a long header word in its middle, so that wide
+    tables fit the page."""
     return DATAFRAME.sub(lambda m: m.group(1) + _format_table(m.group(2)) + m.group(3), page)
 
 

@@ -368,6 +368,8 @@ def test_pandas_tables_show_numbers_formatted_once():
 
     # a row of counts saved as floats (notebook 02's one-column table), with a mean below
     assert shown(dataframe(["value"], ["4031.00"], ["5.55"], ["806.00"])) == ["4031", "5.550", "806"]
+    distances = dataframe(["distance"], ["0.000254"], ["0.000516"], ["0.001200"])
+    assert shown(distances) == ["0.000254", "0.000516", "0.001200"]  # a column of small values: 3 significant digits
     wide = dataframe(["gap_ci", "k", "characterization"], ["[0.082672, 0.117647]", "1.0", "0.920543"],
                      ["(3001, 3006)", "2.0", "NaN"], ["integrated_gradients", "3.0", "1.000000"],
                      ["-", "4.0", "0.000254"])
