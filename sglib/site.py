@@ -11,8 +11,8 @@ that the parameters show once, with the run's values; tables, math and figure ca
 :mod:`sglib.pages` writes them), and docs/*.md. Sphinx runs with ``-W --keep-going -n``: a
 reference that does not resolve or an image that is missing fails the build. ``python -m
 sglib.site check DIR`` then reads every built page and fails on an ``src``/``href`` that points
-inside the site at a file (or anchor) that does not exist (:func:`broken_links`), and on an
-absolute path of the machine that built it (the checkout, the Python installation, the home
+inside the site at a file (or anchor) that does not exist or at a script, style sheet or image
+outside the site (:func:`broken_links`), and on an absolute path of the machine that built it (the checkout, the Python installation, the home
 folder: :func:`leaked_paths`) in any page.
 """
 
@@ -276,7 +276,8 @@ def site_pages(site: Path) -> list[Path]:
 def broken_links(site: Path) -> list[str]:
     """Every reference of the built HTML under ``site`` that points inside the site and
     does not resolve: a missing file, a path outside the site, or a missing ``#anchor`` in
-    a page. External links (a scheme or a host) are not followed. Empty list: all good."""
+    a page; and every script, style sheet or image a page would fetch from outside the site
+    (the site works offline). External links (``<a href>``) are not followed. Empty: all good."""
     site = Path(site).resolve()
     found = site_pages(site)
     if not found:
@@ -289,13 +290,17 @@ def broken_links(site: Path) -> list[str]:
     broken = []
     for page, parser in parsed.items():
         for what, value in parser.refs:
-            if not value.strip() or _external(value.strip()):
+            where = f"{page.relative_to(site)}: {what}={value!r}"
+            if value.strip() and _external(value.strip()):
+                if what != "<a href>" and not value.strip().startswith(("data:", "javascript:")):
+                    broken.append(f"{where} is fetched from outside the site")
+                continue
+            if not value.strip():
                 continue
             parts = urlsplit(value.strip())
             target = (page.parent / unquote(parts.path)).resolve() if parts.path else page
             if target.is_dir():
                 target = target / "index.html"
-            where = f"{page.relative_to(site)}: {what}={value!r}"
             if target != site and site not in target.parents:
                 broken.append(f"{where} points outside the site")
             elif not target.is_file():

@@ -36,9 +36,11 @@ def test_good_site_has_no_broken_links(tmp_path):
 
 def test_broken_link_missing_figure_and_anchor_are_found(tmp_path):
     extra = ('<a href="notebooks/02_missing.html">broken</a> <img src="_images/gone.png">'
-             ' <a href="notebooks/01_data.html#nowhere">bad anchor</a> <a href="../../etc/passwd">out</a>')
+             ' <a href="notebooks/01_data.html#nowhere">bad anchor</a> <a href="../../etc/passwd">out</a>'
+             ' <script src="https://cdn.example.org/mathjax.js"></script>')
     broken = site.broken_links(fake_site(tmp_path, extra))
-    assert len(broken) == 4
+    assert len(broken) == 5
+    assert any("mathjax.js" in b and "fetched from outside" in b for b in broken)
     assert any("02_missing.html" in b for b in broken)
     assert any("gone.png" in b for b in broken)
     assert any("#nowhere" in b for b in broken)
