@@ -12,8 +12,8 @@ that the parameters show once, with the run's values; tables, math and figure ca
 reference that does not resolve or an image that is missing fails the build. ``python -m
 sglib.site check DIR`` then reads every built page and fails on an ``src``/``href`` that points
 inside the site at a file (or anchor) that does not exist or at a script, style sheet or image
-outside the site (:func:`broken_links`), and on an absolute path of the machine that built it (the checkout, the Python installation, the home
-folder: :func:`leaked_paths`) in any page.
+outside the site (:func:`broken_links`), and on an absolute path of the machine that built
+it (the checkout, the Python installation, the home folder: :func:`leaked_paths`) in any page.
 """
 
 from __future__ import annotations
