@@ -213,12 +213,11 @@ def sources(notebooks: Path | None = None, figures: Path | None = None, log=prin
         try:
             notebooks = latest_run()
             missing = missing_notebooks(notebooks)
-        except InputError as error:
-            notebooks, missing = None, [str(error)]
+            why = f"{notebooks} lacks {', '.join(missing)}"
+        except InputError:
+            missing, why = True, "no reproduce run under build/notebooks/"
         if missing:
-            if notebooks is not None:
-                log(f"sglib.site: {notebooks} lacks {', '.join(missing)}: the site is built from the committed "
-                    f"notebooks/ (the paper run) instead")
+            log(f"sglib.site: {why}: the site is built from the committed notebooks/ (the paper run) instead")
             notebooks = committed
     elif missing := missing_notebooks(notebooks):
         raise InputError(f"{notebooks} lacks {', '.join(missing)}: a site is built from every notebook "

@@ -415,6 +415,8 @@ def test_a_partial_run_falls_back_to_the_committed_notebooks(runs):
     for notebook in paths.notebooks_dir().glob("[0-9][0-9]_*.ipynb"):
         shutil.copy(notebook, runs)
     assert site.sources(log=said.append) == (runs, site.figures_of("paper")) and len(said) == 1
+    shutil.rmtree(runs.parent)
+    assert site.sources(log=said.append)[0] == paths.notebooks_dir() and "no reproduce run" in said[-1]
 
 
 def test_a_named_partial_folder_is_refused_and_notebooks_finds_its_figures(runs):
