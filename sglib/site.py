@@ -1,17 +1,19 @@
 """The companion as a static site: the executed notebooks of a ``sglib reproduce`` run.
 
-``python -m sglib.site build`` stages a Sphinx source folder from the last reproduce run
-(``build/notebooks/<label>/``, the newest one unless ``--notebooks`` names it) and renders
-it with myst-nb into ``build/site/``: README.md as the landing page, whose figure map
-("Every figure of the paper, and where it is") links each paper figure to its file and to
-its notebook's page, one page per notebook (its saved outputs: figures and tables; nothing
-is executed; papermill's injected-parameters cell folded into the parameters cell, so that
-the parameters show once, with the run's values), and docs/*.md. Sphinx runs with ``-W --keep-going -n``: a reference that
-does not resolve or an image that is missing fails the build. ``python -m sglib.site check
-DIR`` then reads every built page and fails on an ``src``/``href`` that points inside the
-site at a file (or anchor) that does not exist (:func:`broken_links`), and on an absolute
-path of the machine that built it (the checkout, the Python installation, the home folder:
-:func:`leaked_paths`) in any page.
+``python -m sglib.site build`` stages a Sphinx source folder from a complete set of executed
+notebooks (:func:`sources`: the newest ``build/notebooks/<label>/`` that holds every notebook,
+else the committed notebooks/, unless ``--notebooks`` names a folder) and renders it with
+myst-nb and sphinx-book-theme into ``build/site/``: README.md as the landing page (the headline
+figure first; its figure map, "Every figure of the paper, and where it is", links each paper
+figure to its file and to its notebook's page), one page per notebook (its saved outputs,
+nothing executed; papermill's injected-parameters cell folded into the parameters cell, so
+that the parameters show once, with the run's values; tables, math and figure captions as
+:mod:`sglib.pages` writes them), and docs/*.md. Sphinx runs with ``-W --keep-going -n``: a
+reference that does not resolve or an image that is missing fails the build. ``python -m
+sglib.site check DIR`` then reads every built page and fails on an ``src``/``href`` that points
+inside the site at a file (or anchor) that does not exist or at a script, style sheet or image
+outside the site (:func:`broken_links`), and on an absolute path of the machine that built
+it (the checkout, the Python installation, the home folder: :func:`leaked_paths`) in any page.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+from sglib import pages
 from sglib.core import paths
 from sglib.core.errors import InputError
 
@@ -83,12 +86,26 @@ def landing_page(readme: str, notebooks: dict[str, str], figures: Path, design_n
             cells[-1] = f" [{number}](notebooks/{number}_missing.ipynb) "
         cells[1] = re.sub(r"`figures/([\w.-]+)`", lambda m: _figure_cell(m.group(1), figures), cells[1])
         lines[i] = "|" + "|".join(cells) + "|"
+    first = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))
+    lines[first:first] = pages.headline(notebooks, figures)
     toc = ["", "```{toctree}", ":maxdepth: 1", ":caption: Notebooks", ""]
     toc += [f"notebooks/{stem}" for stem in notebooks.values()]
     toc += ["```", ""]
     if design_notes:
         toc += ["```{toctree}", ":maxdepth: 1", ":caption: Design notes", ":glob:", "", "docs/*", "```", ""]
     return "\n".join(lines) + "\n" + "\n".join(toc)
+
+
+def paper_figures(readme: str) -> dict[str, str]:
+    """File stem -> the paper's figure it reproduces, from the README's figure map (rows ``Fig. ...``)."""
+    found, inside = {}, False
+    for line in readme.splitlines():
+        if line.startswith("#"):
+            inside = line.strip().startswith(FIGURE_MAP)
+        cells = line.strip().strip("|").split("|")
+        if inside and line.startswith("|") and len(cells) > 1 and cells[0].strip().startswith("Fig."):
+            found |= {stem: cells[0].strip() for stem in re.findall(r"`figures/([\w.-]+)`", cells[1])}
+    return found
 
 
 def _tagged(cell, tag: str) -> bool:
@@ -142,8 +159,9 @@ def fold_parameters(notebook: dict) -> dict:
 
 def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None, docs: Path | None = None) -> Path:
     """Write the Sphinx source folder ``src`` (emptied first) from executed notebooks (their
-    parameters folded: :func:`fold_parameters`), a figures folder, README.md and docs/*.md
-    (``readme`` and ``docs``: the checkout's unless given; ``docs`` may not exist)."""
+    parameters folded: :func:`fold_parameters`; their tables formatted and figures captioned:
+    :mod:`sglib.pages`), a figures folder, README.md and docs/*.md (``readme`` and ``docs``:
+    the checkout's unless given; ``docs`` may not exist)."""
     import nbformat
 
     executed = sorted(notebooks.glob("[0-9][0-9]_*.ipynb"))
@@ -152,8 +170,11 @@ def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None,
     if src.exists():
         shutil.rmtree(src)
     (src / "notebooks").mkdir(parents=True)
+    text = (readme or paths.REPO_ROOT / "README.md").read_text()
+    paper = paper_figures(text)
     for notebook in executed:
         page = fold_parameters(nbformat.read(str(notebook), as_version=4))
+        page = pages.caption_figures(pages.format_outputs(page), notebook.name[:2], paper)
         nbformat.write(page, str(src / "notebooks" / notebook.name))
     docs = paths.REPO_ROOT / "docs" if docs is None else docs
     design_notes = docs.is_dir() and any(docs.glob("*.md"))
@@ -163,7 +184,6 @@ def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None,
     for figure in sorted(figures.glob("*.png")) + sorted(figures.glob("*.pdf")) if figures.is_dir() else []:
         shutil.copy2(figure, src / "figures" / figure.name)
     by_number = {p.stem.split("_", 1)[0]: p.stem for p in executed}
-    text = (readme or paths.REPO_ROOT / "README.md").read_text()
     (src / "index.md").write_text(landing_page(text, by_number, figures, design_notes))
     return src
 
@@ -176,10 +196,41 @@ def sphinx(src: Path, out: Path, doctrees: Path) -> int:
                        "-d", str(doctrees), str(src), str(out)])
 
 
+def missing_notebooks(folder: Path) -> list[str]:
+    """The numbered notebooks of the checkout (notebooks/) that ``folder`` lacks, by stem."""
+    have = {p.name for p in Path(folder).glob("[0-9][0-9]_*.ipynb")}
+    return [p.stem for p in sorted(paths.notebooks_dir().glob("[0-9][0-9]_*.ipynb")) if p.name not in have]
+
+
+def sources(notebooks: Path | None = None, figures: Path | None = None, log=print) -> tuple[Path, Path]:
+    """The executed notebooks and figures a site is built from, never a partial run: by default
+    the newest reproduce run (:func:`latest_run`) when it holds every notebook, else (saying which
+    it lacks) the committed notebooks/, which carry the paper run's outputs, with figures/. A
+    ``notebooks`` folder that is named and lacks some is an error that names them. The figures
+    default to those of the notebooks' run: figures/ for notebooks/."""
+    committed = paths.notebooks_dir()
+    if notebooks is None:
+        try:
+            notebooks = latest_run()
+            missing = missing_notebooks(notebooks)
+            why = f"{notebooks} lacks {', '.join(missing)}"
+        except InputError:
+            missing, why = True, "no reproduce run under build/notebooks/"
+        if missing:
+            log(f"sglib.site: {why}: the site is built from the committed notebooks/ (the paper run) instead")
+            notebooks = committed
+    elif missing := missing_notebooks(notebooks):
+        raise InputError(f"{notebooks} lacks {', '.join(missing)}: a site is built from every notebook "
+                         "(run them all with `sglib reproduce`, or leave out --notebooks)")
+    if figures is None:
+        same = Path(notebooks).resolve() == committed.resolve()
+        figures = paths.REPO_ROOT / "figures" if same else figures_of(Path(notebooks).name)
+    return Path(notebooks), figures
+
+
 def build(notebooks: Path | None = None, figures: Path | None = None, out: Path | None = None) -> Path:
-    """Stage and render the site of a reproduce run; returns the HTML folder."""
-    notebooks = notebooks or latest_run()
-    figures = figures or figures_of(notebooks.name)
+    """Stage and render the site of a reproduce run (:func:`sources`); returns the HTML folder."""
+    notebooks, figures = sources(notebooks, figures, log=lambda line: print(line, file=sys.stderr))
     out = out or paths.build_dir() / "site"
     work = out.parent / f".{out.name}-src"
     stage(notebooks, figures, work / "src")
@@ -215,29 +266,40 @@ def _external(value: str) -> bool:
     return bool(parts.scheme or parts.netloc) or value.startswith(("//", "javascript:", "data:"))
 
 
+def site_pages(site: Path) -> list[Path]:
+    """The built pages of ``site``: its HTML files outside ``_static/``, where a theme keeps
+    the templates it copies (sphinx-book-theme's ``webpack-macros.html``)."""
+    return sorted(p for p in Path(site).rglob("*.html") if "_static" not in p.relative_to(site).parts)
+
+
 def broken_links(site: Path) -> list[str]:
     """Every reference of the built HTML under ``site`` that points inside the site and
     does not resolve: a missing file, a path outside the site, or a missing ``#anchor`` in
-    a page. External links (a scheme or a host) are not followed. Empty list: all good."""
+    a page; and every script, style sheet or image a page would fetch from outside the site
+    (the site works offline). External links (``<a href>``) are not followed. Empty: all good."""
     site = Path(site).resolve()
-    pages = sorted(site.rglob("*.html"))
-    if not pages:
+    found = site_pages(site)
+    if not found:
         return [f"{site}: no HTML pages"]
     parsed = {}
-    for page in pages:
+    for page in found:
         parser = _Refs()
         parser.feed(page.read_text(errors="replace"))
         parsed[page] = parser
     broken = []
     for page, parser in parsed.items():
         for what, value in parser.refs:
-            if not value.strip() or _external(value.strip()):
+            where = f"{page.relative_to(site)}: {what}={value!r}"
+            if value.strip() and _external(value.strip()):
+                if what != "<a href>" and not value.strip().startswith(("data:", "javascript:")):
+                    broken.append(f"{where} is fetched from outside the site")
+                continue
+            if not value.strip():
                 continue
             parts = urlsplit(value.strip())
             target = (page.parent / unquote(parts.path)).resolve() if parts.path else page
             if target.is_dir():
                 target = target / "index.html"
-            where = f"{page.relative_to(site)}: {what}={value!r}"
             if target != site and site not in target.parents:
                 broken.append(f"{where} points outside the site")
             elif not target.is_file():
@@ -265,7 +327,7 @@ def leaked_paths(site: Path, prefixes: list[str] | None = None) -> list[str]:
     (default: :func:`machine_paths`): a warning's file name, a printed path. Empty: none."""
     prefixes = machine_paths() if prefixes is None else prefixes
     leaks = []
-    for page in sorted(Path(site).rglob("*.html")):
+    for page in site_pages(site):
         text = page.read_text(errors="replace")
         for prefix in prefixes:
             at = text.find(prefix + "/")
@@ -285,8 +347,8 @@ def check(site: Path, log=print) -> int:
     leaks = leaked_paths(site)
     for line in leaks:
         log(f"machine path: {line}")
-    pages = len(list(Path(site).rglob("*.html")))
-    log(f"{site}: {pages} page(s), {len(broken)} broken internal reference(s), {len(leaks)} page(s) showing a machine path")
+    log(f"{site}: {len(site_pages(site))} page(s), {len(broken)} broken internal reference(s), "
+        f"{len(leaks)} page(s) showing a machine path")
     return 1 if broken or leaks else 0
 
 
@@ -294,8 +356,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sglib.site", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     b = commands.add_parser("build", help="render the site of the last reproduce run, then check it")
-    b.add_argument("--notebooks", type=Path, help="executed notebooks (default: newest build/notebooks/<label>/)")
-    b.add_argument("--figures", type=Path, help="the run's figures (default: that of the run's label)")
+    b.add_argument("--notebooks", type=Path, help="executed notebooks, every one (default: the newest "
+                   "build/notebooks/<label>/ when complete, else the committed notebooks/)")
+    b.add_argument("--figures", type=Path, help="the run's figures (default: that of the run's label; "
+                   "figures/ for notebooks/)")
     b.add_argument("--out", type=Path, help="HTML folder (default: build/site)")
     c = commands.add_parser("check", help="fail on a broken internal link or missing figure in a built site")
     c.add_argument("site", type=Path, nargs="?", help="HTML folder (default: build/site)")
