@@ -27,14 +27,19 @@ SEQUENCE = re.compile(r"[\[(]\s*[^\[\]()]+[\])]")
 SAVED = re.compile(r"""figures\.(?:save|show)\([^)]*?['"]([\w.-]+)['"]""")
 #: The landing page's figure: the paper's headline comparison (weighted F1 of the four
 #: methods, Table "Per-class and weighted F1 scores") over every seed, drawn by notebook 13.
-HEADLINE = ("13_seed_spread", "13", "The paper's headline comparison on this run's data: weighted F1 on the "
-            "validation windows of Baseline (No Aug.), Baseline (Aug.), URL and PF, one point per seed, with the "
-            "mean and its spread over seeds")
+HEADLINE = (
+    "13_seed_spread",
+    "13",
+    "The paper's headline comparison on this run's data: weighted F1 on the "
+    "validation windows of Baseline (No Aug.), Baseline (Aug.), URL and PF, one point per seed, with the "
+    "mean and its spread over seeds",
+)
 #: Where the ledger of the paper's claims goes on the landing page (issue 35, item 1).
 LEDGER = "<!-- sglib.site: the claims ledger goes here -->"
 
 
 # --------------------------------------------------------------------------- math
+
 
 def mathml(latex: str, display: str = "inline") -> str:
     """``latex`` as a MathML ``<math>`` element."""
@@ -67,6 +72,7 @@ def setup_math(app) -> None:
 
 
 # --------------------------------------------------------------------------- tables
+
 
 def _value(text: str) -> float | None:
     text = html.unescape(text).strip()
@@ -132,7 +138,9 @@ def _format_table(body: str) -> str:
             if value is None:
                 return f"<td>{_breakable(_sequence(text))}</td>"
             return f"<td>{_shown(value, by_column[k] or by_row[i], decimals[k])}</td>"
+
         return CELL.sub(cell, match.group(0))
+
     body = HEADER.sub(lambda m: "<th>" + _breakable(m.group(1)) + "</th>", body)
     body = LONG_HEADER.sub(lambda m: m.group(1) + re.sub(r"[A-Za-z]{13,}", _halve, m.group(2)) + "</th>", body)
     return ROW.sub(row, body)
@@ -150,6 +158,7 @@ def format_tables(page: str) -> str:
 
 # --------------------------------------------------------------------------- figures
 
+
 def _plain(markdown: str) -> str:
     """Markdown as plain text (for alt text): no emphasis, code marks, math dollars or links."""
     text = re.sub(r"\[([^\]]*)\]\([^)]*\)", r"\1", markdown)
@@ -161,7 +170,7 @@ def _title(markdown: str) -> str:
     of its text without display math (``heading: sentence``)."""
     lines = [line.strip() for line in markdown.strip().splitlines()]
     heading = lines[0].lstrip("#").strip() if lines and lines[0].startswith("#") else ""
-    text = " ".join(line for line in lines[1 if heading else 0:] if line and not line.startswith("#"))
+    text = " ".join(line for line in lines[1 if heading else 0 :] if line and not line.startswith("#"))
     text = re.sub(r"\$\$.*?\$\$", "", text).strip()  # display math is no title
     sentence = re.split(r"(?<=[.:;])\s", text, maxsplit=1)[0].rstrip(".:;") if text else ""
     return ": ".join(part for part in (heading, sentence) if part)
@@ -186,9 +195,12 @@ def caption_figures(notebook: dict, chapter: str, paper: dict[str, str] | None =
         words += [f"File `figures/{name}`."] if name else []
         words += [f"The paper's {paper[name]}."] if name in paper else []
         cell["metadata"]["mystnb"] = {
-            "figure": {"caption": f"**Figure {chapter}.{shown}.** " + " ".join(words),
-                       "name": f"figure-{chapter}-{shown}"},
-            "image": {"alt": _plain(f"Figure {chapter}.{shown}: " + " ".join(words))}}
+            "figure": {
+                "caption": f"**Figure {chapter}.{shown}.** " + " ".join(words),
+                "name": f"figure-{chapter}-{shown}",
+            },
+            "image": {"alt": _plain(f"Figure {chapter}.{shown}: " + " ".join(words))},
+        }
     return notebook
 
 
@@ -199,10 +211,23 @@ def headline(notebooks: dict[str, str], figures: Path) -> list[str]:
     out = ["## The headline result", ""]
     if (figures / f"{name}.png").exists():
         where = f"[{chapter}](notebooks/{notebooks[chapter]}.ipynb)" if chapter in notebooks else chapter
-        out += [f"```{{figure}} figures/{name}.png", f":alt: {caption}.", ":name: headline-figure", "",
-                f"**Figure 0.1.** {caption} (notebook {where}, file `figures/{name}`).", "```", ""]
-    out += [LEDGER, "", "```{note}", "The ledger of the paper's claims, each with sglib's verdict and its evidence, "
-            "will be placed here.", "```", ""]
+        out += [
+            f"```{{figure}} figures/{name}.png",
+            f":alt: {caption}.",
+            ":name: headline-figure",
+            "",
+            f"**Figure 0.1.** {caption} (notebook {where}, file `figures/{name}`).",
+            "```",
+            "",
+        ]
+    out += [
+        LEDGER,
+        "",
+        "```{note}",
+        "The ledger of the paper's claims, each with sglib's verdict and its evidence, will be placed here.",
+        "```",
+        "",
+    ]
     return out
 
 

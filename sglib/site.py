@@ -40,6 +40,7 @@ LINKED_SECTIONS = (FIGURE_MAP, "### Beyond the paper")
 
 # --------------------------------------------------------------------------- staging
 
+
 def latest_run(build: Path | None = None) -> Path:
     """The notebooks folder of the last reproduce run: the ``build/notebooks/<label>/``
     whose newest executed notebook is the newest."""
@@ -118,8 +119,11 @@ def _assignments(source: str) -> dict[str, ast.Assign] | None:
         tree = ast.parse(source)
     except SyntaxError:
         return None
-    return {node.targets[0].id: node for node in tree.body
-            if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)}
+    return {
+        node.targets[0].id: node
+        for node in tree.body
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)
+    }
 
 
 def fold_parameters(notebook: dict) -> dict:
@@ -151,7 +155,7 @@ def fold_parameters(notebook: dict) -> dict:
         if ast.dump(values[name].value) == ast.dump(node.value):
             continue
         default = default if "\n" not in default else "see the notebook"
-        lines[node.lineno - 1:node.end_lineno] = [f"{name} = {value}  # this run (default: {default})"]
+        lines[node.lineno - 1 : node.end_lineno] = [f"{name} = {value}  # this run (default: {default})"]
     declared["source"] = "\n".join(lines)
     cells.remove(injected)
     return notebook
@@ -192,8 +196,9 @@ def sphinx(src: Path, out: Path, doctrees: Path) -> int:
     """sphinx-build -W --keep-going -n (html) with docs/site/conf.py; 0 when it is clean."""
     from sphinx.cmd.build import build_main
 
-    return build_main(["-b", "html", "-W", "--keep-going", "-n", "-q", "-c", str(CONF_DIR),
-                       "-d", str(doctrees), str(src), str(out)])
+    return build_main(
+        ["-b", "html", "-W", "--keep-going", "-n", "-q", "-c", str(CONF_DIR), "-d", str(doctrees), str(src), str(out)]
+    )
 
 
 def missing_notebooks(folder: Path) -> list[str]:
@@ -220,8 +225,10 @@ def sources(notebooks: Path | None = None, figures: Path | None = None, log=prin
             log(f"sglib.site: {why}: the site is built from the committed notebooks/ (the paper run) instead")
             notebooks = committed
     elif missing := missing_notebooks(notebooks):
-        raise InputError(f"{notebooks} lacks {', '.join(missing)}: a site is built from every notebook "
-                         "(run them all with `sglib reproduce`, or leave out --notebooks)")
+        raise InputError(
+            f"{notebooks} lacks {', '.join(missing)}: a site is built from every notebook "
+            "(run them all with `sglib reproduce`, or leave out --notebooks)"
+        )
     if figures is None:
         same = Path(notebooks).resolve() == committed.resolve()
         figures = paths.REPO_ROOT / "figures" if same else figures_of(Path(notebooks).name)
@@ -242,6 +249,7 @@ def build(notebooks: Path | None = None, figures: Path | None = None, out: Path 
 
 
 # --------------------------------------------------------------------------- the check
+
 
 class _Refs(HTMLParser):
     """Collects (attribute, value) of every src/href and every id/name of one page."""
@@ -316,8 +324,11 @@ def machine_paths() -> list[str]:
     installation (the virtual environment and its base), the home folder, and the output
     folders the environment names (``SGLIB_RESULTS``, ``SGLIB_FIGURES``, ``SGLIB_BUILD``)."""
     found = [paths.REPO_ROOT, Path(sys.prefix), Path(sys.base_prefix), Path.home()]
-    found += [Path(os.environ[name]) for name in ("SGLIB_RESULTS", "SGLIB_FIGURES", "SGLIB_BUILD", "SGLIB_CACHE")
-              if os.environ.get(name)]
+    found += [
+        Path(os.environ[name])
+        for name in ("SGLIB_RESULTS", "SGLIB_FIGURES", "SGLIB_BUILD", "SGLIB_CACHE")
+        if os.environ.get(name)
+    ]
     # longest first, so that a page names the most specific prefix it leaks
     return sorted({str(p.resolve()) for p in found if str(p.resolve()) != "/"}, key=len, reverse=True)
 
@@ -332,7 +343,7 @@ def leaked_paths(site: Path, prefixes: list[str] | None = None) -> list[str]:
         for prefix in prefixes:
             at = text.find(prefix + "/")
             if at >= 0:
-                shown = text[at:at + 80].split("<")[0].split()[0] if text[at:at + 80].split() else prefix
+                shown = text[at : at + 80].split("<")[0].split()[0] if text[at : at + 80].split() else prefix
                 leaks.append(f"{page.relative_to(site)}: shows {shown!r} (under {prefix})")
                 break
     return leaks
@@ -347,8 +358,10 @@ def check(site: Path, log=print) -> int:
     leaks = leaked_paths(site)
     for line in leaks:
         log(f"machine path: {line}")
-    log(f"{site}: {len(site_pages(site))} page(s), {len(broken)} broken internal reference(s), "
-        f"{len(leaks)} page(s) showing a machine path")
+    log(
+        f"{site}: {len(site_pages(site))} page(s), {len(broken)} broken internal reference(s), "
+        f"{len(leaks)} page(s) showing a machine path"
+    )
     return 1 if broken or leaks else 0
 
 
@@ -356,10 +369,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sglib.site", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     b = commands.add_parser("build", help="render the site of the last reproduce run, then check it")
-    b.add_argument("--notebooks", type=Path, help="executed notebooks, every one (default: the newest "
-                   "build/notebooks/<label>/ when complete, else the committed notebooks/)")
-    b.add_argument("--figures", type=Path, help="the run's figures (default: that of the run's label; "
-                   "figures/ for notebooks/)")
+    b.add_argument(
+        "--notebooks",
+        type=Path,
+        help="executed notebooks, every one (default: the newest "
+        "build/notebooks/<label>/ when complete, else the committed notebooks/)",
+    )
+    b.add_argument(
+        "--figures", type=Path, help="the run's figures (default: that of the run's label; figures/ for notebooks/)"
+    )
     b.add_argument("--out", type=Path, help="HTML folder (default: build/site)")
     c = commands.add_parser("check", help="fail on a broken internal link or missing figure in a built site")
     c.add_argument("site", type=Path, nargs="?", help="HTML folder (default: build/site)")

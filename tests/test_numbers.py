@@ -16,11 +16,24 @@ REPO = Path(__file__).resolve().parent.parent
 EXPLANATIONS = REPO / "paper_results" / "explanations"
 
 
-@pytest.mark.parametrize("value, shown", [
-    (0.92053, "0.921"), (0.9205, "0.920"), (4031, "4031"), (np.int64(806), "806"), (-0.0123, "-0.012"),
-    (float("nan"), "n/a"), (None, "n/a"), (0.000254, "0.000254"), (0.0, "0.000"), (1.0, "1.000"),
-    (np.float32(0.5), "0.500"), (True, "True"), ("equivalent", "equivalent"),
-])
+@pytest.mark.parametrize(
+    "value, shown",
+    [
+        (0.92053, "0.921"),
+        (0.9205, "0.920"),
+        (4031, "4031"),
+        (np.int64(806), "806"),
+        (-0.0123, "-0.012"),
+        (float("nan"), "n/a"),
+        (None, "n/a"),
+        (0.000254, "0.000254"),
+        (0.0, "0.000"),
+        (1.0, "1.000"),
+        (np.float32(0.5), "0.500"),
+        (True, "True"),
+        ("equivalent", "equivalent"),
+    ],
+)
 def test_number(value, shown):
     assert number(value) == shown
 
@@ -45,8 +58,11 @@ def report(name: str, key: str) -> list[dict]:
 
 def test_results_page_shows_the_full_precision_retrieval_scores():
     rows = [r for r in report("retrieval", "rows") if r["variant"] == "val->train" and r["metric"] == "cosine"]
-    expected = {f"| {r['method']} | {number(r['queries'])} | {interval(r['mAP'], r['mAP_ci'])} | "
-                f"{interval(r['p@1'], r['p@1_ci'])} | {number(r['chance'])} |" for r in rows}
+    expected = {
+        f"| {r['method']} | {number(r['queries'])} | {interval(r['mAP'], r['mAP_ci'])} | "
+        f"{interval(r['p@1'], r['p@1_ci'])} | {number(r['chance'])} |"
+        for r in rows
+    }
     assert rows and expected <= results_rows(), expected - results_rows()
 
 

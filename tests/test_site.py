@@ -4,7 +4,19 @@ paper figure to its file and its notebook page. No Sphinx run here (make site-sm
 
 from __future__ import annotations
 
+import base64
+import html
+import json
+import re
+import shutil
+import struct
+import subprocess
+import zlib
+from html.parser import HTMLParser
 from pathlib import Path
+
+import nbformat
+import pytest
 
 from sglib import site
 from sglib.core import paths
@@ -35,9 +47,11 @@ def test_good_site_has_no_broken_links(tmp_path):
 
 
 def test_broken_link_missing_figure_and_anchor_are_found(tmp_path):
-    extra = ('<a href="notebooks/02_missing.html">broken</a> <img src="_images/gone.png">'
-             ' <a href="notebooks/01_data.html#nowhere">bad anchor</a> <a href="../../etc/passwd">out</a>'
-             ' <script src="https://cdn.example.org/mathjax.js"></script>')
+    extra = (
+        '<a href="notebooks/02_missing.html">broken</a> <img src="_images/gone.png">'
+        ' <a href="notebooks/01_data.html#nowhere">bad anchor</a> <a href="../../etc/passwd">out</a>'
+        ' <script src="https://cdn.example.org/mathjax.js"></script>'
+    )
     broken = site.broken_links(fake_site(tmp_path, extra))
     assert len(broken) == 5
     assert any("mathjax.js" in b and "fetched from outside" in b for b in broken)
@@ -50,11 +64,21 @@ def test_broken_link_missing_figure_and_anchor_are_found(tmp_path):
 
 def test_figure_map_links_figures_and_notebook_pages(tmp_path):
     (tmp_path / "07_umap.pdf").write_bytes(b"%PDF")
-    readme = "\n".join([
-        "# sglib", "", site.FIGURE_MAP, "", "| paper | file (PNG and PDF) | notebook |", "|---|---|---|",
-        "| Fig. UMAP | `figures/07_umap` | 07 |", "| Fig. gone | `figures/99_gone` | 99 |", "", "## Next",
-        "| a | `figures/x` | 07 |",
-    ])
+    readme = "\n".join(
+        [
+            "# sglib",
+            "",
+            site.FIGURE_MAP,
+            "",
+            "| paper | file (PNG and PDF) | notebook |",
+            "|---|---|---|",
+            "| Fig. UMAP | `figures/07_umap` | 07 |",
+            "| Fig. gone | `figures/99_gone` | 99 |",
+            "",
+            "## Next",
+            "| a | `figures/x` | 07 |",
+        ]
+    )
     page = site.landing_page(readme, {"07": "07_umap"}, tmp_path)
     assert "| [07_umap](figures/07_umap.png) [PDF](figures/07_umap.pdf) | [07](notebooks/07_umap.ipynb) |" in page
     assert "[99](notebooks/99_missing.ipynb)" in page  # a notebook the run lacks fails the Sphinx build
@@ -64,18 +88,6 @@ def test_figure_map_links_figures_and_notebook_pages(tmp_path):
 
 # --------------------------------------------------------------------------- a real build
 
-import base64
-import html
-import json
-import re
-import shutil
-import struct
-import subprocess
-import zlib
-from html.parser import HTMLParser
-
-import nbformat
-import pytest
 
 TABLE = "| method | weighted F1 |\n|---|---|\n| PF | 0.71 ± 0.02 |\n| URL | 0.65 ± 0.03 |\n"
 #: what a page must never show: a machine's absolute paths
@@ -84,11 +96,17 @@ ABSOLUTE = re.compile(r"(?<![\w.:/])/(tmp|root|home|work|usr|opt|var)/")
 
 def tiny_png(width: int = 8, height: int = 6) -> bytes:
     """A valid RGB PNG (a red rectangle), without an image library."""
+
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
     rows = b"".join(b"\x00" + b"\xcc\x22\x22" * width for _ in range(height))
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(rows))
+        + chunk(b"IEND", b"")
+    )
 
 
 def executed_notebook() -> nbformat.NotebookNode:
@@ -97,27 +115,66 @@ def executed_notebook() -> nbformat.NotebookNode:
     v4 = nbformat.v4
     cells = [
         v4.new_markdown_cell("# 05 A synthetic notebook\nIts outputs as a reproduce run saves them."),
-        v4.new_code_cell("# profile: paper or smoke (None: the SGLIB_PROFILE variable, else paper)\nPROFILE = None\n"
-                         "# retrain even when cached results exist\nFORCE = False", metadata={"tags": ["parameters"]}),
-        v4.new_code_cell('# Parameters\nPROFILE = "smoke"\nFORCE = False\n',
-                         metadata={"tags": ["injected-parameters"]}),
-        v4.new_code_cell("Markdown(tables.write_headline_tables(store, summary, label))", execution_count=3, outputs=[
-            v4.new_output("execute_result", execution_count=3,
-                          data={"text/markdown": TABLE, "text/plain": "<IPython.core.display.Markdown object>"})]),
+        v4.new_code_cell(
+            "# profile: paper or smoke (None: the SGLIB_PROFILE variable, else paper)\nPROFILE = None\n"
+            "# retrain even when cached results exist\nFORCE = False",
+            metadata={"tags": ["parameters"]},
+        ),
+        v4.new_code_cell(
+            '# Parameters\nPROFILE = "smoke"\nFORCE = False\n', metadata={"tags": ["injected-parameters"]}
+        ),
+        v4.new_code_cell(
+            "Markdown(tables.write_headline_tables(store, summary, label))",
+            execution_count=3,
+            outputs=[
+                v4.new_output(
+                    "execute_result",
+                    execution_count=3,
+                    data={"text/markdown": TABLE, "text/plain": "<IPython.core.display.Markdown object>"},
+                )
+            ],
+        ),
         v4.new_markdown_cell("## A red rectangle\nIts width $w_\\theta$ is\n$$w_\\theta = \\frac{8}{6} h$$"),
-        v4.new_code_cell("figures.save(store, fig, '05_fig')", execution_count=4, outputs=[
-            v4.new_output("stream", name="stdout", text="saved figures/05_fig.png\n"),
-            v4.new_output("display_data", data={"image/png": base64.b64encode(tiny_png()).decode(),
-                                                "text/plain": "<Figure size 800x600 with 1 Axes>"})]),
+        v4.new_code_cell(
+            "figures.save(store, fig, '05_fig')",
+            execution_count=4,
+            outputs=[
+                v4.new_output("stream", name="stdout", text="saved figures/05_fig.png\n"),
+                v4.new_output(
+                    "display_data",
+                    data={
+                        "image/png": base64.b64encode(tiny_png()).decode(),
+                        "text/plain": "<Figure size 800x600 with 1 Axes>",
+                    },
+                ),
+            ],
+        ),
     ]
     notebook = v4.new_notebook(cells=cells)
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     return notebook
 
 
-README = "\n".join(["# sglib", "", "The companion.", "", "## The paper", "", site.FIGURE_MAP, "",
-                    "| paper | file | notebook |", "|---|---|---|",
-                    "| Fig. synthetic | `figures/05_fig` | 05 |", "", "## Install", "", "`make test`", ""])
+README = "\n".join(
+    [
+        "# sglib",
+        "",
+        "The companion.",
+        "",
+        "## The paper",
+        "",
+        site.FIGURE_MAP,
+        "",
+        "| paper | file | notebook |",
+        "|---|---|---|",
+        "| Fig. synthetic | `figures/05_fig` | 05 |",
+        "",
+        "## Install",
+        "",
+        "`make test`",
+        "",
+    ]
+)
 
 
 class _Text(HTMLParser):
@@ -270,8 +327,10 @@ HASH_ALT = re.compile(r"[0-9a-f]{16,}|\.(png|svg|jpe?g)$")
 def chromium() -> str:
     found = shutil.which("chromium") or shutil.which("chromium-browser")
     if not found:
-        pytest.skip("chromium not installed: the browser check needs Debian's `chromium` "
-                    "(apt-get install --no-install-recommends chromium; .ci/run tries it)")
+        pytest.skip(
+            "chromium not installed: the browser check needs Debian's `chromium` "
+            "(apt-get install --no-install-recommends chromium; .ci/run tries it)"
+        )
     return found
 
 
@@ -281,10 +340,23 @@ def in_browser(page: Path, profile: Path) -> dict:
     probe.write_text(page.read_text().replace("</body>", PROBE + "</body>"))
     try:
         done = subprocess.run(
-            [chromium(), "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage",
-             "--no-first-run", f"--user-data-dir={profile}", "--window-size=1280,900",
-             "--virtual-time-budget=10000", "--dump-dom",
-             probe.as_uri()], capture_output=True, text=True, timeout=120)
+            [
+                chromium(),
+                "--headless",
+                "--disable-gpu",
+                "--no-sandbox",
+                "--disable-dev-shm-usage",
+                "--no-first-run",
+                f"--user-data-dir={profile}",
+                "--window-size=1280,900",
+                "--virtual-time-budget=10000",
+                "--dump-dom",
+                probe.as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     finally:
         probe.unlink()
     found = re.search(r'<pre id="sglib-probe"[^>]*>(.*?)</pre>', done.stdout, flags=re.S)  # the theme adds tabindex
@@ -303,8 +375,9 @@ def test_browser_shows_the_table_and_the_images(built, tmp_path):
     assert shown["maths"] == 3 and not RAW_TEX.search(shown["prose"]), shown["prose"]
     (image,) = shown["images"]
     assert image["caption"].startswith("Figure 05.1. A red rectangle: Its width"), image
-    assert image["alt"] == ("Figure 05.1: A red rectangle: Its width w_theta is. File figures/05_fig. "
-                            "The paper's Fig. synthetic."), image
+    assert image["alt"] == (
+        "Figure 05.1: A red rectangle: Its width w_theta is. File figures/05_fig. The paper's Fig. synthetic."
+    ), image
 
     assert reading_problems(built, built / "notebooks" / "05_synthetic.html", tmp_path / "profile") == []
     index = in_browser(built / "index.html", tmp_path / "profile")
@@ -337,24 +410,34 @@ def reading_problems(site_root: Path, page: Path, profile: Path) -> list[str]:
     needs a sideways scroll, a page that scrolls sideways, a figure without caption or with hash alt text."""
     shown, name = in_browser(page, profile), page.relative_to(site_root)
     problems = [f"{name}: raw TeX {m.group()!r}" for m in RAW_TEX.finditer(shown["prose"])]
-    problems += [f"{name}: the table ending in {t['last_column']!r} scrolls sideways ({t['width']:.0f} px)"
-                 for t in shown["tables"] if t["visible"] and not t["last_in_view"]]
+    problems += [
+        f"{name}: the table ending in {t['last_column']!r} scrolls sideways ({t['width']:.0f} px)"
+        for t in shown["tables"]
+        if t["visible"] and not t["last_in_view"]
+    ]
     problems += [f"{name}: the page scrolls sideways"] if shown["page_scrolls"] else []
-    problems += [f"{name}: figure {i['src']}: caption {i['caption'][:60]!r}, alt {i['alt'][:60]!r}"
-                 for i in shown["images"] if not i["caption"] or not i["alt"] or HASH_ALT.search(i["alt"])]
+    problems += [
+        f"{name}: figure {i['src']}: caption {i['caption'][:60]!r}, alt {i['alt'][:60]!r}"
+        for i in shown["images"]
+        if not i["caption"] or not i["alt"] or HASH_ALT.search(i["alt"])
+    ]
     return problems
 
 
 def test_browser_reads_every_page_of_the_real_site(real_site, tmp_path):
     """Issue 35: on every page (landing page, notebooks, design notes), math rendered, the last
     column of every table in view at 1280 px, every figure captioned."""
-    pages = [real_site / "index.html", *sorted((real_site / "notebooks").glob("*.html")),
-             *sorted((real_site / "docs").glob("*.html"))]
+    pages = [
+        real_site / "index.html",
+        *sorted((real_site / "notebooks").glob("*.html")),
+        *sorted((real_site / "docs").glob("*.html")),
+    ]
     problems = [p for page in pages for p in reading_problems(real_site, page, tmp_path / "profile")]
     assert problems == [], "\n".join(problems)
 
 
 # --------------------------------------------------------------------------- what a page shows
+
 
 def test_pandas_tables_show_numbers_formatted_once():
     from sglib import pages
@@ -362,8 +445,9 @@ def test_pandas_tables_show_numbers_formatted_once():
     def dataframe(head, *rows):
         cells = "".join(f"<th>{h}</th>" for h in head)
         body = "".join("<tr><th>0</th>" + "".join(f"<td>{v}</td>" for v in row) + "</tr>" for row in rows)
-        return (f'<table border="1" class="dataframe"><thead><tr><th></th>{cells}</tr></thead>'
-                f'<tbody>{body}</tbody></table>')
+        return (
+            f'<table border="1" class="dataframe"><thead><tr><th></th>{cells}</tr></thead><tbody>{body}</tbody></table>'
+        )
 
     def shown(table):
         return re.findall(r"<td>(.*?)</td>", pages.format_tables(f"<div>{table}</div>"))
@@ -372,11 +456,27 @@ def test_pandas_tables_show_numbers_formatted_once():
     assert shown(dataframe(["value"], ["4031.00"], ["5.55"], ["806.00"])) == ["4031", "5.550", "806"]
     distances = dataframe(["distance"], ["0.000254"], ["0.000516"], ["0.001200"])
     assert shown(distances) == ["0.000254", "0.000516", "0.001200"]  # a column of small values: 3 significant digits
-    wide = dataframe(["gap_ci", "k", "characterization"], ["[0.082672, 0.117647]", "1.0", "0.920543"],
-                     ["(3001, 3006)", "2.0", "NaN"], ["integrated_gradients", "3.0", "1.000000"],
-                     ["-", "4.0", "0.000254"])
-    assert shown(wide) == ["[0.083, 0.118]", "1", "0.921", "(3001, 3006)", "2", "n/a",
-                           "integrated_<wbr>gradients", "3", "1.000", "-", "4", "0.000254"]
+    wide = dataframe(
+        ["gap_ci", "k", "characterization"],
+        ["[0.082672, 0.117647]", "1.0", "0.920543"],
+        ["(3001, 3006)", "2.0", "NaN"],
+        ["integrated_gradients", "3.0", "1.000000"],
+        ["-", "4.0", "0.000254"],
+    )
+    assert shown(wide) == [
+        "[0.083, 0.118]",
+        "1",
+        "0.921",
+        "(3001, 3006)",
+        "2",
+        "n/a",
+        "integrated_<wbr>gradients",
+        "3",
+        "1.000",
+        "-",
+        "4",
+        "0.000254",
+    ]
     headers = pages.format_tables(wide)
     assert "<th>gap_<wbr>ci</th>" in headers and "<th>characte<wbr>rization</th>" in headers
     assert pages.format_tables("<table><tr><td>0.123456</td></tr></table>").count("0.123456") == 1  # not pandas
@@ -389,11 +489,14 @@ def test_every_figure_gets_a_numbered_caption_and_alt_text():
     pages.caption_figures(notebook, "05", {"05_fig": 'Fig. "Synthetic"'})
     (cell,) = [c for c in notebook.cells if "mystnb" in c.metadata]
     figure, image = cell.metadata["mystnb"]["figure"], cell.metadata["mystnb"]["image"]
-    assert figure["caption"] == ("**Figure 05.1.** A red rectangle: Its width $w_\\theta$ is. File `figures/05_fig`. "
-                                 "The paper's Fig. \"Synthetic\".")
+    assert figure["caption"] == (
+        "**Figure 05.1.** A red rectangle: Its width $w_\\theta$ is. File `figures/05_fig`. "
+        'The paper\'s Fig. "Synthetic".'
+    )
     assert figure["name"] == "figure-05-1"
-    assert image["alt"] == ("Figure 05.1: A red rectangle: Its width w_theta is. File figures/05_fig. "
-                            'The paper\'s Fig. "Synthetic".')
+    assert image["alt"] == (
+        'Figure 05.1: A red rectangle: Its width w_theta is. File figures/05_fig. The paper\'s Fig. "Synthetic".'
+    )
 
 
 @pytest.fixture
@@ -431,7 +534,8 @@ def test_reading_problems_are_found(tmp_path):
     cells = "".join(f"<td>column {i} of a table far too wide</td>" for i in range(40))
     (tmp_path / "page.html").write_text(
         f"<html><body><p>The loss $\\mathcal{{L}}$ here.</p><div style='overflow-x: auto'><table><tr>{cells}"
-        "<td>Weighted Avg.</td></tr></table></div><img src='fig.png' alt='3f2a9c1d0e4b5a6978877665'></body></html>")
+        "<td>Weighted Avg.</td></tr></table></div><img src='fig.png' alt='3f2a9c1d0e4b5a6978877665'></body></html>"
+    )
     problems = reading_problems(tmp_path, tmp_path / "page.html", tmp_path / "profile")
     assert len(problems) == 3, problems
     assert "raw TeX" in problems[0] and "'Weighted Avg.' scrolls sideways" in problems[1] and "fig.png" in problems[2]

@@ -40,8 +40,9 @@ def probability_of_improvement(a, b) -> float:
     return float(wins.mean())
 
 
-def probability_of_improvement_interval(a, b, *, confidence: float = CONFIDENCE, reps: int = BOOTSTRAP_REPS,
-                                        seed: int = 0) -> tuple[float, float]:
+def probability_of_improvement_interval(
+    a, b, *, confidence: float = CONFIDENCE, reps: int = BOOTSTRAP_REPS, seed: int = 0
+) -> tuple[float, float]:
     """Percentile interval of :func:`probability_of_improvement` under rliable's stratified
     bootstrap (Agarwal et al. 2021): the runs of each side are resampled with replacement,
     independently, ``reps`` times from a generator seeded with ``seed``; NaN with fewer than 2
@@ -104,13 +105,21 @@ def seed_comparison(a, b, *, confidence: float = CONFIDENCE) -> dict:
     a, b = a[keep], b[keep]
     differences = a - b
     n = int(differences.size)
-    return {"a": a.tolist(), "b": b.tolist(), "differences": differences.tolist(), "n": n,
-            "mean_a": float(a.mean()) if n else float("nan"), "mean_b": float(b.mean()) if n else float("nan"),
-            "difference": float(differences.mean()) if n else float("nan"),
-            "ci": t_interval(differences, confidence), "confidence": confidence, "p": t_p_value(differences),
-            "probability_of_improvement": probability_of_improvement(a, b),
-            "probability_of_improvement_ci": probability_of_improvement_interval(a, b, confidence=confidence),
-            "dropped": np.flatnonzero(~keep).tolist()}
+    return {
+        "a": a.tolist(),
+        "b": b.tolist(),
+        "differences": differences.tolist(),
+        "n": n,
+        "mean_a": float(a.mean()) if n else float("nan"),
+        "mean_b": float(b.mean()) if n else float("nan"),
+        "difference": float(differences.mean()) if n else float("nan"),
+        "ci": t_interval(differences, confidence),
+        "confidence": confidence,
+        "p": t_p_value(differences),
+        "probability_of_improvement": probability_of_improvement(a, b),
+        "probability_of_improvement_ci": probability_of_improvement_interval(a, b, confidence=confidence),
+        "dropped": np.flatnonzero(~keep).tolist(),
+    }
 
 
 def holm(p_values) -> np.ndarray:
@@ -135,7 +144,7 @@ def holm_confidences(p_values, confidence: float = CONFIDENCE) -> np.ndarray:
     levels = (1 - confidence) / (p.size - np.arange(p.size))
     failed = np.flatnonzero(p[order] >= levels)
     if failed.size:
-        levels[failed[0]:] = levels[failed[0]]
+        levels[failed[0] :] = levels[failed[0]]
     out = np.empty(p.size)
     out[order] = 1 - levels
     return out
@@ -146,9 +155,16 @@ def adjust_family(comparisons: list[dict], confidence: float = CONFIDENCE) -> li
     ``adjusted_confidence`` (:func:`holm_confidences`), ``adjusted_ci`` (the t-interval at that
     confidence) and ``family_size`` (m)."""
     p = [c["p"] for c in comparisons]
-    return [{**c, "p_adjusted": float(q), "adjusted_confidence": float(level),
-             "adjusted_ci": t_interval(c["differences"], float(level)), "family_size": len(comparisons)}
-            for c, q, level in zip(comparisons, holm(p), holm_confidences(p, confidence))]
+    return [
+        {
+            **c,
+            "p_adjusted": float(q),
+            "adjusted_confidence": float(level),
+            "adjusted_ci": t_interval(c["differences"], float(level)),
+            "family_size": len(comparisons),
+        }
+        for c, q, level in zip(comparisons, holm(p), holm_confidences(p, confidence))
+    ]
 
 
 def noise_floor(deltas: list[float]) -> float:
@@ -185,8 +201,16 @@ def _why_inconclusive(lo: float, hi: float, floor: float) -> str:
     return "the interval excludes 0 but reaches inside the noise floor"
 
 
-def finding(name_a: str, name_b: str, comparison: dict, floor: float, margin: float, *, metric: str = "weighted F1",
-            where: str = "") -> str:
+def finding(
+    name_a: str,
+    name_b: str,
+    comparison: dict,
+    floor: float,
+    margin: float,
+    *,
+    metric: str = "weighted F1",
+    where: str = "",
+) -> str:
     """One Markdown sentence from an adjusted comparison's numbers and its :func:`verdict`; the
     only place where a comparison is put into words."""
     word = verdict(comparison, floor, margin)
@@ -196,11 +220,16 @@ def finding(name_a: str, name_b: str, comparison: dict, floor: float, margin: fl
     interval = f"[{lo:+.3f}, {hi:+.3f}]" if defined else "[no interval]"
     p_lo, p_hi = comparison["probability_of_improvement_ci"]
     improvement = f"P(improvement) {comparison['probability_of_improvement']:.2f}" + (
-        f" [{p_lo:.2f}, {p_hi:.2f}]" if math.isfinite(p_lo) else "")
+        f" [{p_lo:.2f}, {p_hi:.2f}]" if math.isfinite(p_lo) else ""
+    )
     p_adjusted = comparison["p_adjusted"]
-    details = [f"{100 * comparison['adjusted_confidence']:.1f} % interval, Holm over {comparison['family_size']}",
-               f"adjusted p {p_adjusted:.3f}" if math.isfinite(p_adjusted) else "no p", improvement,
-               f"noise floor {floor:.3f}", f"margin {margin:.3f}"]
+    details = [
+        f"{100 * comparison['adjusted_confidence']:.1f} % interval, Holm over {comparison['family_size']}",
+        f"adjusted p {p_adjusted:.3f}" if math.isfinite(p_adjusted) else "no p",
+        improvement,
+        f"noise floor {floor:.3f}",
+        f"margin {margin:.3f}",
+    ]
     if comparison.get("dropped"):
         details.append(f"{len(comparison['dropped'])} seed(s) dropped for NaN")
     if word == "equivalent":
@@ -208,11 +237,16 @@ def finding(name_a: str, name_b: str, comparison: dict, floor: float, margin: fl
     if word == "inconclusive":
         details.append(_why_inconclusive(lo, hi, floor))
     scope = f" in {metric}" + (f" {where}" if where else "")
-    head = {"better": f"{name_a} is better than {name_b}", "worse": f"{name_a} is worse than {name_b}",
-            "equivalent": f"{name_a} and {name_b} are equivalent",
-            "inconclusive": f"{name_a} against {name_b} is inconclusive"}[word]
-    return (f"{head}{scope}: {comparison['difference']:+.3f} {interval} over {n} seed{'' if n == 1 else 's'}"
-            f" ({'; '.join(details)}).")
+    head = {
+        "better": f"{name_a} is better than {name_b}",
+        "worse": f"{name_a} is worse than {name_b}",
+        "equivalent": f"{name_a} and {name_b} are equivalent",
+        "inconclusive": f"{name_a} against {name_b} is inconclusive",
+    }[word]
+    return (
+        f"{head}{scope}: {comparison['difference']:+.3f} {interval} over {n} seed{'' if n == 1 else 's'}"
+        f" ({'; '.join(details)})."
+    )
 
 
 #: The keys of a decided row (:func:`sglib.analysis.families.decide`) that :func:`finding` reads.

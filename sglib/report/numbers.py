@@ -26,7 +26,7 @@ def number(value, digits: int = DIGITS) -> str:
     value = float(value)
     if math.isnan(value):
         return "n/a"
-    if value != 0 and abs(value) < 0.5 * 10 ** -digits:
+    if value != 0 and abs(value) < 0.5 * 10**-digits:
         return f"{value:.{digits}g}"
     return f"{value:.{digits}f}"
 
