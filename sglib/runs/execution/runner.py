@@ -48,7 +48,7 @@ def default_workers() -> int:
     return int(os.environ.get("SGLIB_WORKERS") or os.cpu_count() or 1)
 
 
-def dataset_key(config: Config, memo: dict | None = None) -> str:
+def job_dataset_key(config: Config, memo: dict | None = None) -> str:
     """The dataset part of a run key for ``config`` (cached file digests; no dataset is
     built or loaded), remembered in ``memo`` per data/graph config."""
     memo = {} if memo is None else memo
@@ -60,7 +60,7 @@ def dataset_key(config: Config, memo: dict | None = None) -> str:
 
 def is_cached(store: ResultsStore, job: Job, memo: dict | None = None) -> bool:
     """Whether a complete run with the job's current cache key exists in ``store`` (no training)."""
-    key_of_data = dataset_key(job.config, memo)
+    key_of_data = job_dataset_key(job.config, memo)
     if job.mode == "sweep":
         return sweep.pending_trials(store, job.config, key_of_data) == 0
     if job.mode == "pretrain":

@@ -14,7 +14,7 @@ their t-interval over seeds and the probability of improvement
 (:func:`sglib.analysis.evidence.seed_comparison`; docs/statistics.md), read from each run's
 predictions.npz.
 
-Sizes (:data:`STUDY_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0 on 5 seeds each, with
+Sizes (:data:`MAP_SIZES`): the paper profile runs levels 0-2 x fractions 0.05, 0.25, 1.0 on 5 seeds each, with
 class-weighted sampling only (the plain-sampling cells were cut to fit the hour: docs/statistics.md, "The grid"; the
 smoke profile keeps them); each cell's finding states its seed count. The label subsets of a fraction are nested and,
 where the levels' labels agree, the same windows at every level (:func:`sglib.data.dataset.subsample_labels`). Level-0
@@ -36,7 +36,7 @@ from sglib.runs.store.results import PREDICTIONS, ResultsStore
 from sglib.runs.studies.designs import Cell, PlannedRuns, cell_name, label_prefix, seed_configs
 
 #: Levels, label fractions and seeds per level for each profile (see the module docstring).
-STUDY_SIZES = {
+MAP_SIZES = {
     "paper": {
         "levels": (0, 1, 2),
         "fractions": (0.05, 0.25, 1.0),
@@ -47,12 +47,12 @@ STUDY_SIZES = {
 }
 #: The compared methods: the supervised baseline, then PF.
 SSL_MAP_MODES = ("baseline_no_aug", "pf")
-SUBSETS = ("all", "transition")
+MAP_WINDOWS = ("all", "transition")
 
 
 def ssl_map_sizes(config: Config) -> dict:
-    """The :data:`STUDY_SIZES` entry of the config's profile."""
-    return for_profile(STUDY_SIZES, config.profile, "ssl-map sizes")
+    """The :data:`MAP_SIZES` entry of the config's profile."""
+    return for_profile(MAP_SIZES, config.profile, "ssl-map sizes")
 
 
 def level_config(config: Config, level: int) -> Config:
@@ -174,7 +174,7 @@ def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
             "pf_runs": " ".join(pair["pf"].runs),
             "baseline_runs": " ".join(pair["baseline_no_aug"].runs),
         }
-        for subset in SUBSETS:
+        for subset in MAP_WINDOWS:
             row[f"n_{subset}"] = d[subset]["windows"]
             row[f"pf_{subset}"] = d[subset]["mean_a"]
             row[f"baseline_{subset}"] = d[subset]["mean_b"]
