@@ -69,7 +69,9 @@ def test_each_episode_type_has_its_rule(episode, kind, action, counterfactual):
     for t in range(start, end):
         want = MOV if world.label[t] == MOV else counterfactual
         assert counterfactual_action(world, owner, t, causes) == want
-        assert counterfactual_action(world, owner, t, causes[:-1] if len(causes) > 1 else []) in (None, world.label[t])
+        some = causes[:-1] if len(causes) > 1 else []
+        partial = world.label[t] if not some or want == world.label[t] else None
+        assert counterfactual_action(world, owner, t, some) == partial
         assert counterfactual_action(world, owner, t, world.decoy_tracks) == world.label[t]
     assert RULES[kind] == (SAME if counterfactual == action else counterfactual)
 

@@ -101,21 +101,20 @@ def cue_owner(world: World) -> np.ndarray:
 def counterfactual_action(world: World, owner: np.ndarray, t: int, removed) -> int | None:
     """The world's ego action at frame ``t`` without the tracks ``removed`` (None: undefined).
 
-    Removing none of the causes of the episode that owns ``t`` changes nothing; removing only
-    some of them is undefined; removing all of them applies the episode's :data:`RULES`.
+    Removing none of the causes of the episode that owns ``t`` changes nothing, nor does any
+    removal on an ``AV-Mov`` frame or from a turn; otherwise removing all of them applies the
+    episode's :data:`RULES` and removing only some is undefined.
     """
     factual = int(world.label[t])
     k = int(owner[t])
     causes = set(world.cues[k][2]) if k >= 0 else set()
     hit = causes & set(removed)
-    if not hit:
+    if not hit or factual == MOV:
         return factual
-    if hit != causes:
-        return None
-    if factual == MOV:
-        return MOV
     rule = RULES[episode_type(world, world.cues[k])]
-    return factual if rule == SAME else rule
+    if rule == SAME:
+        return factual
+    return rule if hit == causes else None
 
 
 def plan_interventions(
@@ -153,7 +152,7 @@ def plan_interventions(
             boxes = sum(seen[i] for i in tracks)
             if boxes:
                 removed = tuple(sorted(i for i in tracks if _present(world.tracks[i], frames[0], label)))
-                action = counterfactual_action(world, owner, label, removed if kind != "causes" else tracks)
+                action = counterfactual_action(world, owner, label, tracks)
                 out.append(
                     Intervention(
                         kind,
