@@ -176,7 +176,7 @@ def test_headline_tables_over_seeds(workspace):
     markdown = tables.write_headline_tables(store, summary, "test data", floor=0.01)
     assert "PF - Baseline (No Aug.), all windows" in markdown and "oracle reference" in markdown
     decided = {(r["family"], r["a"], r["b"]): r for r in tables.headline_findings(summary, 0.01)}
-    assert len(decided) == 2 * 3 + 2 * 16  # the headline and reference families, on all and on transition windows
+    assert len(decided) == 2 * 3 + 3 + 2 * 16  # headline and references on all and transition windows; paper_pairs
     row = decided[("headline", "pf", "url")]
     assert row["comparison"]["differences"] == pytest.approx(pf_url["differences"])
     assert row["comparison"]["family_size"] == 3

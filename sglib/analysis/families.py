@@ -58,6 +58,9 @@ FAMILIES = {
                        _versus(("pf",), OTHER_METHODS)),
     "headline_transitions": Family("PF against each other method on transitions", "weighted_f1", "transition",
                                    _versus(("pf",), OTHER_METHODS)),
+    "paper_pairs": Family("URL against each supervised baseline; Baseline (Aug.) against Baseline (No Aug.) "
+                          "(paper, Table I)", "weighted_f1", "all",
+                          (("url", "baseline_no_aug"), ("url", "baseline_aug"), ("baseline_aug", "baseline_no_aug"))),
     "references": Family("every method against every reference predictor", "weighted_f1", "all",
                          _versus(MODES, REFERENCES)),
     "references_transitions": Family("every method against every reference predictor on transitions", "weighted_f1",

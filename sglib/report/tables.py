@@ -169,13 +169,13 @@ def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
 
 def headline_findings(h: dict, floor: float | None = None) -> list[dict]:
     """The headline's declared families (:data:`sglib.analysis.families.FAMILIES`: ``headline``,
-    ``headline_transitions``, ``references``, ``references_transitions``), each adjusted and
-    decided by :func:`sglib.analysis.families.decide` (``floor``: :func:`measured_noise_floor`);
-    rows of :func:`sglib.analysis.evidence.findings_markdown`."""
+    ``headline_transitions``, ``paper_pairs``, ``references``, ``references_transitions``), each
+    adjusted and decided by :func:`sglib.analysis.families.decide` (``floor``:
+    :func:`measured_noise_floor`); rows of :func:`sglib.analysis.evidence.findings_markdown`."""
     from sglib.analysis.families import decide
 
     floor = measured_noise_floor() if floor is None else floor
-    rows = []
+    rows = decide("paper_pairs", h["pairs"], floor)
     for suffix, subset in (("", "all"), ("_transitions", "transition")):
         rows += decide(f"headline{suffix}", {("pf", m, ""): d[subset] for m, d in h["paired"].items()}, floor)
         rows += decide(f"references{suffix}", {(m, r, ""): d[subset] for m, refs in h["against_references"].items()

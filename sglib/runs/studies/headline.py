@@ -17,8 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from sglib.analysis.evidence import seed_comparison
+from sglib.analysis.families import FAMILIES
 from sglib.analysis.reference import reference_scores
-from sglib.analysis.transitions import last_frame_actions, transition_scores
+from sglib.analysis.transitions import transition_scores
 from sglib.core.config import MODES, Config
 from sglib.data.dataset import SequenceDataset, split_indices
 from sglib.runs.store.results import PREDICTIONS, ResultsStore
@@ -41,35 +42,51 @@ def _scores_row(scores: dict) -> list[float]:
     return [*f1, scores["weighted_f1"]]
 
 
-def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cells: list) -> dict:
-    """Everything the headline tables show; ``cells`` are the seeds table's cells (one per
-    mode, its runs one per seed)."""
-    runs = {c.labels["mode"]: c.runs for c in cells}
-    num_classes = len(dataset.class_names)
-    train, val = split_indices(config, dataset)
-    last = last_frame_actions(dataset, val)
-    predictions = {m: [store.load_arrays(run, PREDICTIONS) for run in runs[m]] for m in MODES if m in runs}
-    for mode, saved in predictions.items():
-        for run, p in zip(runs[mode], saved):
-            if not np.array_equal(p["index"], val):
-                raise ValueError(f"run {run!r} was validated on other windows than the split of {config.profile!r}")
+def method_scores(store: ResultsStore, runs: dict, num_classes: int, val=None) -> dict:
+    """Per method (``runs``: mode -> its runs, one per seed) the per-seed F1 rows on every subset
+    of :data:`SUBSETS`, the window counts and each run's stability, from the runs' predictions.npz
+    alone (labels, predictions and the ego action of each window's last frame): no dataset is
+    loaded. ``val``: the validation windows every run must have been validated on."""
     methods = {}
-    for mode, saved in predictions.items():
-        per_seed = [transition_scores(p["y_true"], p["y_pred"], last, num_classes) for p in saved]
+    for mode in (m for m in MODES if m in runs):
+        saved = [store.load_arrays(run, PREDICTIONS) for run in runs[mode]]
+        for run, p in zip(runs[mode], saved):
+            if val is not None and not np.array_equal(p["index"], val):
+                raise ValueError(f"run {run!r} was validated on other windows than the split of its config")
+        per_seed = [transition_scores(p["y_true"], p["y_pred"], p["last_action"], num_classes) for p in saved]
         methods[mode] = {
             "runs": list(runs[mode]),
             "rows": {s: np.array([_scores_row(scores[s]) for scores in per_seed]) for s in SUBSETS},
             "n": {s: per_seed[0][s]["n"] for s in SUBSETS},
             "stability": np.array([stability(store, run) for run in runs[mode]]),
         }
+    return methods
 
-    paired = {mode: {s: seed_comparison(methods["pf"]["rows"][s][:, -1], methods[mode]["rows"][s][:, -1]) for s in COMPARED}
+
+def _weighted(methods: dict, mode: str, subset: str) -> np.ndarray:
+    return methods[mode]["rows"][subset][:, -1]
+
+
+def comparisons(methods: dict, references: dict) -> dict:
+    """The seed-by-seed comparisons of the declared headline families: ``paired`` (PF against each
+    other method on :data:`COMPARED`), ``pairs`` (the ``paper_pairs`` family: (a, b, "") ->
+    comparison on all windows) and ``against_references`` (:func:`against_references`)."""
+    paired = {mode: {s: seed_comparison(_weighted(methods, "pf", s), _weighted(methods, mode, s)) for s in COMPARED}
               for mode in MODES if mode != "pf" and mode in methods and "pf" in methods}
+    pairs = {(a, b, ""): seed_comparison(_weighted(methods, a, "all"), _weighted(methods, b, "all"))
+             for a, b in FAMILIES["paper_pairs"].pairs if a in methods and b in methods}
+    return {"paired": paired, "pairs": pairs, "against_references": against_references(methods, references)}
+
+
+def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cells: list) -> dict:
+    """Everything the headline tables show; ``cells`` are the seeds table's cells (one per
+    mode, its runs one per seed)."""
+    train, val = split_indices(config, dataset)
+    methods = method_scores(store, {c.labels["mode"]: c.runs for c in cells}, len(dataset.class_names), val)
     references = {name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
                   for name, scores in reference_scores(dataset, train, val, config.seed).items()}
-    return {"methods": methods, "paired": paired, "references": references,
-            "against_references": against_references(methods, references), "seeds": len(cells[0].runs),
-            "validation_windows": int(len(val)), "classes": dataset.class_names}
+    return {"methods": methods, "references": references, **comparisons(methods, references),
+            "seeds": len(cells[0].runs), "validation_windows": int(len(val)), "classes": dataset.class_names}
 
 
 def against_references(methods: dict, references: dict) -> dict:
