@@ -15,6 +15,8 @@ from sglib.report.tables import PAPER_F1
 REPO = Path(__file__).resolve().parent.parent
 README_MAX_LINES = 200
 GENERATED = REPO / "docs" / "results.md"
+#: Every page a generator writes (docs/claims.md: tests/test_ledger.py).
+GENERATED_PAGES = {GENERATED, REPO / "docs" / "claims.md"}
 #: A decimal with three or more decimals: how a measured F1, AUROC or interval is written.
 RESULT_NUMBER = re.compile(r"(?<![\w.])[+-]?\d+\.\d{3,}\b")
 #: The paper's published F1 values (sglib.report.tables.PAPER_F1) may be quoted.
@@ -43,7 +45,7 @@ def typed_numbers(text: str) -> list[tuple[int, str]]:
 
 
 def hand_written_docs() -> list[Path]:
-    return [REPO / "README.md"] + sorted(p for p in (REPO / "docs").glob("*.md") if p != GENERATED)
+    return [REPO / "README.md"] + sorted(p for p in (REPO / "docs").glob("*.md") if p not in GENERATED_PAGES)
 
 
 def test_readme_is_at_most_200_lines():

@@ -1,0 +1,81 @@
+"""The ledger of the paper's claims (sglib.report.ledger; issue 35): docs/claims.md is what the
+generator makes from the committed store alone, the verdicts read as the claims expect, and the
+chapters' interpretive sentences differ from one another."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sglib.core.config import profile_config
+from sglib.report import ledger
+from sglib.runs.store.results import ResultsStore
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def committed():
+    """The paper profile's committed store and its ledger rows, with no dataset loaded."""
+    import sglib.data.dataset as dataset
+
+    original = dataset.load_sequences
+    dataset.load_sequences = lambda *a, **k: pytest.fail("the ledger loaded the dataset")
+    try:
+        config = profile_config("paper")
+        store = ResultsStore.for_config(config)
+        yield config, store, ledger.ledger(store, config)
+    finally:
+        dataset.load_sequences = original
+
+
+def test_claims_page_is_what_the_ledger_makes(committed):
+    config, _, rows = committed
+    expected = ledger.claims_page(rows, ledger.data_name(config.data))
+    assert expected.startswith(ledger.HEADER + "\n")
+    assert (REPO / "docs" / "claims.md").read_text() == expected, (
+        "docs/claims.md is stale: run `python -m sglib.report.ledger --out docs/claims.md` and commit it")
+
+
+def test_every_claim_is_decided_from_the_committed_store(committed):
+    _, _, rows = committed
+    assert {r["claim"] for r in rows} == {c.key for c in ledger.CLAIMS}
+    assert all(r["status"] in ledger.STATUSES and r["n"] >= 2 for r in rows)
+    assert len(rows) == sum(len(c.comparisons) for c in ledger.CLAIMS)
+
+
+@pytest.mark.parametrize("verdict, expected, word", [
+    ("better", ("better",), "reproduced"), ("worse", ("better",), "not reproduced"),
+    ("equivalent", ("better",), "equivalent"), ("inconclusive", ("better",), "inconclusive"),
+    ("equivalent", ("worse", "equivalent"), "reproduced"), ("better", ("worse", "equivalent"), "not reproduced")])
+def test_a_verdict_reads_against_what_the_claim_expects(verdict, expected, word):
+    assert ledger.status(verdict, expected) == word
+
+
+def test_the_paper_number_is_the_published_weighted_f1():
+    assert ledger.paper_number("headline", "pf", "baseline_no_aug") == "0.874 vs 0.524 (+0.350)"
+    assert ledger.paper_number("references", "pf", "continue") == "not measured"
+
+
+def _decided(family: str, verdicts: list[str]) -> list[dict]:
+    return [{"family": family, "cell": f"cell {i}", "verdict": v, "comparison": {"n": 5}} for i, v in enumerate(verdicts)]
+
+
+def test_no_sentence_is_repeated_across_chapters(committed):
+    config, store, rows = committed
+    data = ledger.data_name(config.data)
+    by_chapter = {chapter: ledger.chapter_sentences(chapter, rows, data)
+                  for chapter in dict.fromkeys(c.chapter for c in ledger.CLAIMS)}
+    by_chapter["16"] = ledger.ssl_map_sentences(_decided("ssl_map", ["inconclusive"] * 3)
+                                                + _decided("ssl_map_transitions", ["better", "worse"]), data)
+    by_chapter["13"] = ledger.seed_sentences({"PF": [0.9, 0.8, 0.85], "Baseline (No Aug.)": [0.86, 0.87, 0.84]}, 0.01, data)
+    sentences = [s for found in by_chapter.values() for s in found]
+    assert all(by_chapter.values()) and len(sentences) == len(set(sentences))
+
+
+def test_the_ssl_map_sentence_says_where_the_rule_decides():
+    undecided, = ledger.ssl_map_sentences(_decided("ssl_map", ["inconclusive"] * 2), "data")
+    assert "0 of 2 cells" in undecided and "too few" in undecided
+    helped, = ledger.ssl_map_sentences(_decided("ssl_map", ["better", "inconclusive"]), "data")
+    assert "appears only cell 0" in helped
