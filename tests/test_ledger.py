@@ -59,7 +59,8 @@ def test_the_paper_number_is_the_published_weighted_f1():
 
 
 def _decided(family: str, verdicts: list[str]) -> list[dict]:
-    return [{"family": family, "cell": f"cell {i}", "verdict": v, "comparison": {"n": 5}} for i, v in enumerate(verdicts)]
+    return [{"family": family, "cell": f"cell {i}", "verdict": v, "comparison": {"n": 5}}
+            for i, v in enumerate(verdicts)]
 
 
 def test_no_sentence_is_repeated_across_chapters(committed):
@@ -69,7 +70,8 @@ def test_no_sentence_is_repeated_across_chapters(committed):
                   for chapter in dict.fromkeys(c.chapter for c in ledger.CLAIMS)}
     by_chapter["16"] = ledger.ssl_map_sentences(_decided("ssl_map", ["inconclusive"] * 3)
                                                 + _decided("ssl_map_transitions", ["better", "worse"]), data)
-    by_chapter["13"] = ledger.seed_sentences({"PF": [0.9, 0.8, 0.85], "Baseline (No Aug.)": [0.86, 0.87, 0.84]}, 0.01, data)
+    weighted = {"PF": [0.9, 0.8, 0.85], "Baseline (No Aug.)": [0.86, 0.87, 0.84]}
+    by_chapter["13"] = ledger.seed_sentences(weighted, 0.01, data)
     sentences = [s for found in by_chapter.values() for s in found]
     assert all(by_chapter.values()) and len(sentences) == len(set(sentences))
 

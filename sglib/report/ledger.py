@@ -49,13 +49,15 @@ class Claim:
 
 CLAIMS = (
     Claim("ssl_beats_supervised", "PF and URL are vastly superior to both supervised baselines in weighted F1",
-          "Results: Downstream Task", "self-supervised pretraining adds to what the labels teach", "05_pf_url_baselines",
+          "Results: Downstream Task", "self-supervised pretraining adds to what the labels teach",
+          "05_pf_url_baselines",
           (("headline", "pf", "baseline_no_aug"), ("headline", "pf", "baseline_aug"),
            ("paper_pairs", "url", "baseline_no_aug"), ("paper_pairs", "url", "baseline_aug"))),
     Claim("pf_beats_url", "PF outperforms URL", "Results: Downstream Task",
           "fine-tuning the pretrained encoder beats freezing it", "05_pf_url_baselines", (("headline", "pf", "url"),)),
     Claim("augmentation_alone", "augmentation alone does not help the supervised baseline",
-          "Table \"Per-class and weighted F1 scores\"", "the gain of PF comes from pretraining, not from the augmentations",
+          "Table \"Per-class and weighted F1 scores\"",
+          "the gain of PF comes from pretraining, not from the augmentations",
           "05_pf_url_baselines", (("paper_pairs", "baseline_aug", "baseline_no_aug"),), ("worse", "equivalent")),
     Claim("predicts_next_action", "the learned methods predict the next action, not only recognise the current one",
           "Introduction; Downstream Learning Task", "the scene graphs carry what foresees a change of the ego action",
@@ -211,34 +213,40 @@ def seed_sentences(weighted: dict[str, list[float]], floor: float, data: str) ->
     widest = max(spreads, key=spreads.get)
     out = [f"On {data}, retraining {widest} with another seed moves its weighted F1 by up to "
            f"{spreads[widest]:.3f}, {spreads[widest] / floor:.1f} times the noise floor: a table of one run per "
-           "method, as the paper's, carries that much chance in every cell."]
+           "method, as the paper's, can move that much in a cell from the seed alone."]
     pf, base = (np.asarray(weighted.get(MODE_TITLES[m], [])) for m in ("pf", "baseline_no_aug"))
     if pf.size == base.size > 1:
         sign = np.sign(pf.mean() - base.mean())
         agree = int((np.sign(pf - base) == sign).sum())
+        reading = "ranks them as the seeds do" if agree == pf.size else "can rank them either way"
         out.append(f"One seed alone orders PF and Baseline (No Aug.) as their mean over seeds does in {agree} of "
-                   f"{pf.size} seeds, so a single run {'ranks them as the seeds do' if agree == pf.size else 'can rank them either way'}.")
+                   f"{pf.size} seeds, so a single run {reading}.")
     return out
 
 
+def ledger_table(rows: list[dict], link: str = "../notebooks") -> str:
+    """The ledger's rows as a Markdown table (docs/claims.md, the site, a notebook), each chapter
+    linked under ``link``."""
+    text = {c.key: c.text for c in CLAIMS}
+    lines = ["| claim | comparison | windows | paper | verdict | claim reads | effect [adjusted interval] | n "
+             "| chapter |", "|---" * 9 + "|"]
+    lines += [f"| {text[r['claim']]} | {r['comparison']} | {r['where']} | {r['paper']} | {r['verdict']} | "
+              f"**{r['status']}** | {_evidence(r)} | {r['n']} | [{r['chapter']}]({link}/{r['chapter']}.ipynb) |"
+              for r in rows]
+    return "\n".join(lines)
+
+
 def claims_page(rows: list[dict], data: str) -> str:
-    """docs/claims.md: the ledger table and one :func:`claim_sentence` per claim."""
+    """docs/claims.md: the :func:`ledger_table` and one :func:`claim_sentence` per claim."""
     lines = [HEADER, "", "# The paper's claims, checked", "",
              f"Each claim of the paper, on {data}: the paper's number where it has one (its Table \"Per-class and "
              "weighted F1 scores\", on real ROAD), sglib's verdict from the declared families and how it reads for the "
-             "claim (docs/statistics.md, \"From a verdict to a claim\"), the effect with its family-adjusted interval, "
-             "the seeds (n) and the chapter that shows it. Generated from the committed results by "
-             "`python -m sglib.report.ledger`.", "",
-             "| claim | comparison | windows | paper | verdict | claim reads | effect [adjusted interval] | n | chapter |",
-             "|---" * 9 + "|"]
-    text = {c.key: c.text for c in CLAIMS}
-    lines += [f"| {text[r['claim']]} | {r['comparison']} | {r['where']} | {r['paper']} | {r['verdict']} | "
-              f"**{r['status']}** | {_evidence(r)} | {r['n']} | [{r['chapter']}](../notebooks/{r['chapter']}.ipynb) |"
-              for r in rows]
-    lines += ["", "## What the ledger says", ""]
-    lines += [f"- {s}" for chapter in dict.fromkeys(c.chapter for c in CLAIMS) for s in chapter_sentences(chapter, rows, data)]
-    untested = [c.text for c in CLAIMS if not any(r["claim"] == c.key for r in rows)]
-    lines += [f"- Not tested on this store: {t}." for t in untested]
+             "claim ([statistics.md](statistics.md#from-a-verdict-to-a-claim)), the effect with its family-adjusted "
+             "interval and confidence, the seeds (n) and the chapter that shows it. Generated from the committed "
+             "results by `python -m sglib.report.ledger`.", "", ledger_table(rows), "", "## What the ledger says", ""]
+    chapters = dict.fromkeys(c.chapter for c in CLAIMS)
+    lines += [f"- {s}" for chapter in chapters for s in chapter_sentences(chapter, rows, data)]
+    lines += [f"- Not tested on this store: {c.text}." for c in CLAIMS if not any(r["claim"] == c.key for r in rows)]
     return "\n".join(lines) + "\n"
 
 
