@@ -54,10 +54,12 @@ status: venv
 bench: venv
 	$(PY) benchmarks/run.py --profile paper --output benchmarks/results.json
 
-# docs/results.md from the committed tables and benchmarks (sglib.report.summary); run it after
-# `make reproduce` or `make bench`. tests/test_docs.py fails while the page is stale.
+# docs/results.md from the committed tables and benchmarks (sglib.report.summary) and docs/claims.md, the ledger of
+# the paper's claims (sglib.report.ledger); run it after `make reproduce` or `make bench`. tests/test_docs.py and
+# tests/test_ledger.py fail while a page is stale.
 docs: venv
 	$(PY) -m sglib.report.summary --out docs/results.md
+	$(PY) -m sglib.report.ledger --out docs/claims.md
 
 # The companion as a static site (sglib/site.py, docs/site/conf.py): the executed notebooks
 # of the last `sglib reproduce` run (newest build/notebooks/<label>/, or NOTEBOOKS=DIR),
