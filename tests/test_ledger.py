@@ -81,3 +81,22 @@ def test_the_ssl_map_sentence_says_where_the_rule_decides():
     assert "0 of 2 cells" in undecided and "too few" in undecided
     helped, = ledger.ssl_map_sentences(_decided("ssl_map", ["better", "inconclusive"]), "data")
     assert "appears only cell 0" in helped
+
+
+def test_a_store_without_tables_or_causes_decides_what_its_runs_hold(committed, tmp_path):
+    """As on real ROAD: the runs alone (no table_f1.csv, no recorded causes) decide the claims between
+    methods; the reference and explainer claims are listed as not tested."""
+    import shutil
+
+    from sglib.runs.reports.explanation_truth import seed_runs
+
+    config, store, _ = committed
+    for runs in seed_runs(config).values():
+        for run in runs:
+            (tmp_path / run).mkdir()
+            for name in ("metrics.json", "predictions.npz", "config.json"):
+                shutil.copy(store.run_dir(run) / name, tmp_path / run / name)
+    rows = ledger.ledger(ResultsStore.for_config(config, root=tmp_path, figures=tmp_path), config)
+    assert {r["claim"] for r in rows} == {"ssl_beats_supervised", "pf_beats_url", "augmentation_alone"}
+    page = ledger.claims_page(rows, "runs only")
+    assert "Not tested on this store: the SAGPool and LSTM attention scores explain the predictions." in page
