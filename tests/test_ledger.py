@@ -72,6 +72,8 @@ def test_no_sentence_is_repeated_across_chapters(committed):
                                                 + _decided("ssl_map_transitions", ["better", "worse"]), data)
     weighted = {"PF": [0.9, 0.8, 0.85], "Baseline (No Aug.)": [0.86, 0.87, 0.84]}
     by_chapter["13"] = ledger.seed_sentences(weighted, 0.01, data)
+    by_chapter["14"] = ledger.sweep_sentences({"num_layers": 1, "pool_ratio": 0.5, "dropout": 0.0, "lr": 1e-3,
+                                               "weight_decay": 1e-5}, config, data)
     sentences = [s for found in by_chapter.values() for s in found]
     assert all(by_chapter.values()) and len(sentences) == len(set(sentences))
 

@@ -224,6 +224,24 @@ def seed_sentences(weighted: dict[str, list[float]], floor: float, data: str) ->
     return out
 
 
+def sweep_sentences(best: dict, config: Config, data: str) -> list[str]:
+    """What the sweep's best trial (``best``: ``study.best_params``) means for the runs of
+    ``config`` (paper, Hyperparameter Tuning): the settings where the two differ, or that they agree."""
+    from sglib.runs.execution.sweep import overrides
+
+    def shown(v) -> str:
+        return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+    differ = [f"{k} {shown(v)} against {shown(getattr(getattr(config, section), k))}"
+              for section, values in overrides(best).items() for k, v in values.items()
+              if shown(v) != shown(getattr(getattr(config, section), k))]
+    if not differ:
+        return [f"On {data}, the sweep's best trial is the setting the {config.profile} profile trains with."]
+    return [f"On {data}, the sweep's best trial by validation InfoNCE is not the setting the {config.profile} profile "
+            f"trains with ({'; '.join(differ)}): the committed runs were not tuned by this sweep, and a lower "
+            "pretraining loss is no evidence of a better downstream F1."]
+
+
 def ledger_table(rows: list[dict], link: str = "../notebooks") -> str:
     """The ledger's rows as a Markdown table (docs/claims.md, the site, a notebook), each chapter
     linked under ``link``."""
