@@ -74,6 +74,7 @@ def test_no_sentence_is_repeated_across_chapters(committed):
     by_chapter["13"] = ledger.seed_sentences(weighted, 0.01, data)
     by_chapter["14"] = ledger.sweep_sentences({"num_layers": 1, "pool_ratio": 0.5, "dropout": 0.0, "lr": 1e-3,
                                                "weight_decay": 1e-5}, config, data)
+    by_chapter["12"] = ledger.label_sentences({(0.05, "pf"): [0.8], (0.05, "baseline_no_aug"): [0.7]}, data)
     sentences = [s for found in by_chapter.values() for s in found]
     assert all(by_chapter.values()) and len(sentences) == len(set(sentences))
 

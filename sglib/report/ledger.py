@@ -224,6 +224,23 @@ def seed_sentences(weighted: dict[str, list[float]], floor: float, data: str) ->
     return out
 
 
+def label_sentences(weighted: dict[tuple[float, str], list[float]], data: str) -> list[str]:
+    """What the label-efficiency study (``weighted``: (label fraction, mode) -> per-seed weighted F1)
+    means for the paper's suggestion that self-supervision helps where labels are scarce
+    (Conclusion): at how many fractions PF's mean is above Baseline (No Aug.)'s, and what its seeds allow."""
+    fractions = sorted({f for f, m in weighted if (f, "pf") in weighted and (f, "baseline_no_aug") in weighted})
+    if not fractions:
+        return []
+    above = [f for f in fractions if np.mean(weighted[f, "pf"]) > np.mean(weighted[f, "baseline_no_aug"])]
+    seeds = min(len(v) for v in weighted.values())
+    where = f"at {', '.join(f'{f:g}' for f in above)}" if above else "at none"
+    caution = ("one seed per cell is no evidence either way; notebook 16 asks the same question over seeds" if seeds < 2
+               else "the SSL map of notebook 16 decides it through the rule")
+    return [f"For the paper's suggestion that self-supervision helps where labels are scarce, PF's weighted F1 on "
+            f"{data} is above Baseline (No Aug.)'s at {len(above)} of {len(fractions)} label fractions ({where}): "
+            f"{caution}."]
+
+
 def sweep_sentences(best: dict, config: Config, data: str) -> list[str]:
     """What the sweep's best trial (``best``: ``study.best_params``) means for the runs of
     ``config`` (paper, Hyperparameter Tuning): the settings where the two differ, or that they agree."""
