@@ -90,7 +90,7 @@ def saved_references(results: Path) -> dict:
     decimals; empty where the headline table was not written."""
     def weighted(name: str, keep) -> dict:
         path = results / name
-        rows = list(csv.DictReader(path.open(newline=""))) if path.is_file() else []
+        rows = list(csv.DictReader(path.read_text().splitlines())) if path.is_file() else []
         return {r["method"]: float(r["Weighted Avg."]) for r in rows if keep(r) and r["Weighted Avg."]}
 
     subsets = {"all": weighted("table_f1.csv", lambda r: True),
