@@ -103,3 +103,13 @@ def test_a_store_without_tables_or_causes_decides_what_its_runs_hold(committed, 
     assert {r["claim"] for r in rows} == {"ssl_beats_supervised", "pf_beats_url", "augmentation_alone"}
     page = ledger.claims_page(rows, "runs only")
     assert "Not tested on this store: the SAGPool and LSTM attention scores explain the predictions." in page
+
+
+@pytest.mark.parametrize("number", ["05", "12", "13", "14", "15", "16"])
+def test_what_this_shows_prints_the_sentences_checked_here(number):
+    """The closing cell of these chapters prints the ledger's sentences, the ones whose distinctness is tested above."""
+    import nbformat
+
+    notebook, = (REPO / "notebooks").glob(f"{number}_*.ipynb")
+    cells = nbformat.read(str(notebook), as_version=4).cells
+    assert cells[-2].source.startswith("## What this shows") and "ledger." in cells[-1].source
