@@ -67,7 +67,9 @@ def _figure_cell(name: str, figures: Path) -> str:
     return " ".join(links)
 
 
-def landing_page(readme: str, notebooks: dict[str, str], figures: Path, design_notes: bool = True) -> str:
+def landing_page(
+    readme: str, notebooks: dict[str, str], figures: Path, design_notes: bool = True, claims: Path | None = None
+) -> str:
     """README.md with its figure map (and the "Beyond the paper" table,
     :data:`LINKED_SECTIONS`) linked: ``figures/NAME`` -> the figure, the notebook number ->
     its page; then the table of contents (the design notes docs/*.md when ``design_notes``)."""
@@ -88,7 +90,7 @@ def landing_page(readme: str, notebooks: dict[str, str], figures: Path, design_n
         cells[1] = re.sub(r"`figures/([\w.-]+)`", lambda m: _figure_cell(m.group(1), figures), cells[1])
         lines[i] = "|" + "|".join(cells) + "|"
     first = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))
-    lines[first:first] = pages.headline(notebooks, figures)
+    lines[first:first] = pages.headline(notebooks, figures, claims)
     toc = ["", "```{toctree}", ":maxdepth: 1", ":caption: Notebooks", ""]
     toc += [f"notebooks/{stem}" for stem in notebooks.values()]
     toc += ["```", ""]
@@ -188,7 +190,8 @@ def stage(notebooks: Path, figures: Path, src: Path, readme: Path | None = None,
     for figure in sorted(figures.glob("*.png")) + sorted(figures.glob("*.pdf")) if figures.is_dir() else []:
         shutil.copy2(figure, src / "figures" / figure.name)
     by_number = {p.stem.split("_", 1)[0]: p.stem for p in executed}
-    (src / "index.md").write_text(landing_page(text, by_number, figures, design_notes))
+    claims = docs / "claims.md" if design_notes else None
+    (src / "index.md").write_text(landing_page(text, by_number, figures, design_notes, claims))
     return src
 
 

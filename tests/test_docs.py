@@ -60,28 +60,37 @@ def test_results_page_is_what_make_docs_makes():
 
 
 def test_no_result_number_is_typed_into_readme_or_docs():
-    offending = [f"{p.relative_to(REPO)}:{n}: {line.strip()}" for p in hand_written_docs()
-                 for n, line in typed_numbers(p.read_text())]
-    assert not offending, ("result numbers typed by hand (put them in a generated table and point to it):\n"
-                           + "\n".join(offending))
+    offending = [
+        f"{p.relative_to(REPO)}:{n}: {line.strip()}"
+        for p in hand_written_docs()
+        for n, line in typed_numbers(p.read_text())
+    ]
+    assert not offending, "result numbers typed by hand (put them in a generated table and point to it):\n" + "\n".join(
+        offending
+    )
 
 
 # --- the checks can fail -------------------------------------------------------------------------
+
 
 def test_the_line_limit_catches_a_long_readme():
     assert readme_line_count("x\n" * (README_MAX_LINES + 1)) > README_MAX_LINES
 
 
 def test_the_scan_finds_typed_numbers_and_spares_code_and_paper_values():
-    text = "\n".join([
-        "PF reaches weighted F1 0.881 on mini-ROAD.",         # 1: a typed result
-        "the gap is +0.050 [+0.036, +0.064]",                 # 2: a typed interval
-        "the paper's PF reaches 0.874 on ROAD",               # 3: published value: allowed
-        "RID <= 0.15 visible, version 2.13.0, lr 1e-3",       # 4: not result-like
-        "```", "tolerance 0.0123", "```",                     # 5-7: code block: skipped
-        "file table_f1.md, x1.234",                           # 8: inside a word: skipped
-        "Singh et al. 2021, arXiv 2102.11585",                # 9: an arXiv id: skipped
-    ])
+    text = "\n".join(
+        [
+            "PF reaches weighted F1 0.881 on mini-ROAD.",  # 1: a typed result
+            "the gap is +0.050 [+0.036, +0.064]",  # 2: a typed interval
+            "the paper's PF reaches 0.874 on ROAD",  # 3: published value: allowed
+            "RID <= 0.15 visible, version 2.13.0, lr 1e-3",  # 4: not result-like
+            "```",
+            "tolerance 0.0123",
+            "```",  # 5-7: code block: skipped
+            "file table_f1.md, x1.234",  # 8: inside a word: skipped
+            "Singh et al. 2021, arXiv 2102.11585",  # 9: an arXiv id: skipped
+        ]
+    )
     assert [n for n, _ in typed_numbers(text)] == [1, 2]
 
 
@@ -109,7 +118,8 @@ def test_noise_floor_is_included_when_present(tmp_path):
     assert "Noise floor" not in results_summary(tmp_path / "none", tmp_path)
     (tmp_path / "noise_floor.json").write_text(
         '{"runs": [{"run": "pf", "difference": -0.01234, "verdict": "equivalent"}], "table": "different", '
-        '"exit_status": 0}')
+        '"exit_status": 0}'
+    )
     page = results_summary(tmp_path / "none", tmp_path)
     assert "Noise floor" in page and "| pf | -0.0123 | equivalent |" in page and "exit status 0" in page
 

@@ -16,7 +16,7 @@ from sglib.analysis.evidence import findings_markdown
 from sglib.analysis.explainers import explain_windows
 from sglib.analysis.families import declared
 from sglib.analysis.groundtruth import COUNTS, node_keys
-from sglib.report import tables
+from sglib.report import explanation_tables, findings
 from sglib.report.summary import results_summary
 from sglib.runs.execution import experiments
 from sglib.runs.reports.explanation_truth import (
@@ -67,7 +67,7 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
     assert not plain["ground_truth"] and plain["groundtruth"] == [] and plain["seeds"] == 2
     overall = [r for r in plain["faithfulness"] if r["class"] == "all"]
     assert {r["explainer"] for r in overall} == set(explainers) and all(r["windows"] == [2, 2] for r in overall)
-    assert tables.explanation_findings(plain, 0.01) == []  # no recorded causes: nothing compared
+    assert findings.explanation_findings(plain, 0.01) == []  # no recorded causes: nothing compared
     index = store.load_arrays(runs[0], "predictions.npz")["index"]
     keys = node_keys(ds, index)
     assert list(keys["box_id"]) == ["A01b1", "A06b1", "A06b2", "A11b1", "A21b1", "A21b2"]
@@ -102,7 +102,7 @@ def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspac
         TRUE_ACTION: [1, 1],
         "AV-Mov": [0, 0],
     }  # the AV-Mov window has no causes, counted
-    markdown = tables.write_explanation_tables(store, report, floor=0.01)
+    markdown = explanation_tables.write_explanation_tables(store, report, floor=0.01)
     assert "over 2 seeds" in markdown and (store.explanations_dir / "groundtruth.csv").is_file()
     page = results_summary(store.root, store.root / "no-benchmarks")  # docs/results.md reads the true action's cells
     assert "| Baseline (No Aug.) | nearest | 2 | 1 | 1.000 [1.000, 1.000] |" in page
@@ -193,19 +193,19 @@ def test_the_explainer_comparisons_are_the_declared_ones_whatever_their_values()
 
 
 def test_the_rule_words_the_declared_comparisons_adjusted_within_each_family():
-    rows = tables.explanation_findings(_report(KNOWN), floor=0.01)
+    rows = findings.explanation_findings(_report(KNOWN), floor=0.01)
     assert len(rows) == 14 and all(r["metric"] == "AUROC against the causes of the true next action" for r in rows)
     assert {r["comparison"]["family_size"] for r in rows if r["family"] == "explainers_chance"} == {10}
     by_pair = {(r["a"], r["b"]): r for r in rows}
     assert by_pair[("pf/sagpool", "pf/nearest")]["verdict"] == "inconclusive"  # its interval includes 0
     assert by_pair[("pf/sagpool", "pf/gnnexplainer")]["verdict"] == "better"
     assert by_pair[("pf/sagpool", "baseline_no_aug/sagpool")]["verdict"] == "better"  # +0.1 on every seed
-    findings = findings_markdown(rows).splitlines()
-    assert findings[0].startswith(
+    stated = findings_markdown(rows).splitlines()
+    assert stated[0].startswith(
         "- SAGPool x attention is better than random in AUROC against the causes of the true "
         "next action on all windows for Baseline (No Aug.)"
     )
-    large_floor = tables.explanation_findings(_report(KNOWN), floor=0.5)
+    large_floor = findings.explanation_findings(_report(KNOWN), floor=0.5)
     assert all(r["verdict"] != "better" for r in large_floor)
 
 

@@ -35,7 +35,8 @@ def test_claims_page_is_what_the_ledger_makes(committed):
     expected = ledger.claims_page(rows, ledger.data_name(config.data))
     assert expected.startswith(ledger.HEADER + "\n")
     assert (REPO / "docs" / "claims.md").read_text() == expected, (
-        "docs/claims.md is stale: run `python -m sglib.report.ledger --out docs/claims.md` and commit it")
+        "docs/claims.md is stale: run `python -m sglib.report.ledger --out docs/claims.md` and commit it"
+    )
 
 
 def test_every_claim_is_decided_from_the_committed_store(committed):
@@ -45,10 +46,17 @@ def test_every_claim_is_decided_from_the_committed_store(committed):
     assert len(rows) == sum(len(c.comparisons) for c in ledger.CLAIMS)
 
 
-@pytest.mark.parametrize("verdict, expected, word", [
-    ("better", ("better",), "reproduced"), ("worse", ("better",), "not reproduced"),
-    ("equivalent", ("better",), "equivalent"), ("inconclusive", ("better",), "inconclusive"),
-    ("equivalent", ("worse", "equivalent"), "reproduced"), ("better", ("worse", "equivalent"), "not reproduced")])
+@pytest.mark.parametrize(
+    "verdict, expected, word",
+    [
+        ("better", ("better",), "reproduced"),
+        ("worse", ("better",), "not reproduced"),
+        ("equivalent", ("better",), "equivalent"),
+        ("inconclusive", ("better",), "inconclusive"),
+        ("equivalent", ("worse", "equivalent"), "reproduced"),
+        ("better", ("worse", "equivalent"), "not reproduced"),
+    ],
+)
 def test_a_verdict_reads_against_what_the_claim_expects(verdict, expected, word):
     assert ledger.status(verdict, expected) == word
 
@@ -59,30 +67,35 @@ def test_the_paper_number_is_the_published_weighted_f1():
 
 
 def _decided(family: str, verdicts: list[str]) -> list[dict]:
-    return [{"family": family, "cell": f"cell {i}", "verdict": v, "comparison": {"n": 5}}
-            for i, v in enumerate(verdicts)]
+    return [
+        {"family": family, "cell": f"cell {i}", "verdict": v, "comparison": {"n": 5}} for i, v in enumerate(verdicts)
+    ]
 
 
 def test_no_sentence_is_repeated_across_chapters(committed):
     config, store, rows = committed
     data = ledger.data_name(config.data)
-    by_chapter = {chapter: ledger.chapter_sentences(chapter, rows, data)
-                  for chapter in dict.fromkeys(c.chapter for c in ledger.CLAIMS)}
-    by_chapter["16"] = ledger.ssl_map_sentences(_decided("ssl_map", ["inconclusive"] * 3)
-                                                + _decided("ssl_map_transitions", ["better", "worse"]), data)
+    by_chapter = {
+        chapter: ledger.chapter_sentences(chapter, rows, data)
+        for chapter in dict.fromkeys(c.chapter for c in ledger.CLAIMS)
+    }
+    by_chapter["16"] = ledger.ssl_map_sentences(
+        _decided("ssl_map", ["inconclusive"] * 3) + _decided("ssl_map_transitions", ["better", "worse"]), data
+    )
     weighted = {"PF": [0.9, 0.8, 0.85], "Baseline (No Aug.)": [0.86, 0.87, 0.84]}
     by_chapter["13"] = ledger.seed_sentences(weighted, 0.01, data)
-    by_chapter["14"] = ledger.sweep_sentences({"num_layers": 1, "pool_ratio": 0.5, "dropout": 0.0, "lr": 1e-3,
-                                               "weight_decay": 1e-5}, config, data)
+    by_chapter["14"] = ledger.sweep_sentences(
+        {"num_layers": 1, "pool_ratio": 0.5, "dropout": 0.0, "lr": 1e-3, "weight_decay": 1e-5}, config, data
+    )
     by_chapter["12"] = ledger.label_sentences({(0.05, "pf"): [0.8], (0.05, "baseline_no_aug"): [0.7]}, data)
     sentences = [s for found in by_chapter.values() for s in found]
     assert all(by_chapter.values()) and len(sentences) == len(set(sentences))
 
 
 def test_the_ssl_map_sentence_says_where_the_rule_decides():
-    undecided, = ledger.ssl_map_sentences(_decided("ssl_map", ["inconclusive"] * 2), "data")
+    (undecided,) = ledger.ssl_map_sentences(_decided("ssl_map", ["inconclusive"] * 2), "data")
     assert "0 of 2 cells" in undecided and "too few" in undecided
-    helped, = ledger.ssl_map_sentences(_decided("ssl_map", ["better", "inconclusive"]), "data")
+    (helped,) = ledger.ssl_map_sentences(_decided("ssl_map", ["better", "inconclusive"]), "data")
     assert "appears only cell 0" in helped
 
 
@@ -110,6 +123,6 @@ def test_what_this_shows_prints_the_sentences_checked_here(number):
     """The closing cell of these chapters prints the ledger's sentences, the ones whose distinctness is tested above."""
     import nbformat
 
-    notebook, = (REPO / "notebooks").glob(f"{number}_*.ipynb")
+    (notebook,) = (REPO / "notebooks").glob(f"{number}_*.ipynb")
     cells = nbformat.read(str(notebook), as_version=4).cells
     assert cells[-2].source.startswith("## What this shows") and "ledger." in cells[-1].source

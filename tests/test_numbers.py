@@ -40,7 +40,7 @@ def test_number(value, shown):
 
 def test_interval():
     assert interval(0.92053, [0.9077, 0.93239]) == "0.921 [0.908, 0.932]"
-    assert interval(0.5, None) == interval(0.5, [math.nan, 0.6]) == "0.500"
+    assert interval(0.5, None) == interval(0.5, [math.nan, 0.6]) == "0.500 [no interval]"
     assert interval(None, [0.1, 0.2]) == "n/a"
     assert number(-0.01234, 4) == "-0.0123"
 

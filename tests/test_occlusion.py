@@ -13,7 +13,7 @@ import torch
 
 from sglib.runs.execution import experiments
 from sglib.runs.reports import explanation_report
-from sglib.report import tables
+from sglib.report import explanation_tables
 from sglib.runs.store.results import ResultsStore
 from sglib.analysis import occlusion
 from sglib.data.batch import SequenceBatch
@@ -224,7 +224,7 @@ def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, monk
         (k, m) for k in ("spatial", "temporal", "temporal_matched") for m in occlusion.MEASURES
     }
     assert [r["profile"] for r in report["contrastivity"]] == ["kept", "present"]
-    tables.write_explanation_tables(store, report)
+    explanation_tables.write_explanation_tables(store, report)
     folder = store.explanations_dir
     assert json.loads((folder / "fidelity.json").read_text())["key"] == report["key"]
     assert "gap_lo" in (folder / "fidelity.csv").read_text().splitlines()[0]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sglib import cli
-from sglib.report import tables
+from sglib.report import explanation_tables
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
 from sglib.runs.reports import similar_scenes
@@ -129,7 +129,7 @@ def test_retrieve_returns_the_nearest_training_scenes(fake_run):
 def test_retrieval_table_is_written_from_embeddings(fake_run):
     store, fake_run = fake_run
     rows = similar_scenes.retrieval_table(store, {"pf": fake_run}, ks=(1,), n_boot=20)
-    tables.write_retrieval_table(store, rows, (1,), n_boot=20, seed=0)
+    explanation_tables.write_retrieval_table(store, rows, (1,), n_boot=20, seed=0)
     assert [r["variant"] for r in rows] == list(retrieval.VARIANTS)
     # query 0 (Mov) has no relevant scene anywhere; query 1 (Stop) finds the Stop training scene first
     assert rows[0]["queries"] == 1 and rows[0]["mAP"] == 1.0 and rows[0]["p@1"] == 1.0

@@ -84,6 +84,17 @@ def test_figure_map_links_figures_and_notebook_pages(tmp_path):
     assert "[99](notebooks/99_missing.ipynb)" in page  # a notebook the run lacks fails the Sphinx build
     assert "| a | `figures/x` | 07 |" in page  # only the figure map is rewritten
     assert "notebooks/07_umap\n" in page  # the table of contents
+    assert "What sglib finds" not in page  # no ledger page: no ledger section
+
+
+def test_landing_page_says_what_the_ledger_of_claims_finds(tmp_path):
+    claims = tmp_path / "claims.md"
+    claims.write_text(
+        "# The paper's claims\n\n| claim |\n|---|\n\n## What the ledger says\n\n- A sentence.\n- Another.\n"
+    )
+    page = site.landing_page("# sglib\n\n## Commands\n", {}, tmp_path, claims=claims)
+    assert "## What sglib finds\n\n- A sentence.\n- Another.\n" in page
+    assert "[the ledger of the paper's claims](docs/claims.md)" in page
 
 
 # --------------------------------------------------------------------------- a real build

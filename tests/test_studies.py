@@ -17,7 +17,7 @@ from sglib.runs.store.results import ResultsStore
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
 from sglib.core.config import F1_COLUMNS as COLUMNS
-from sglib.report import tables
+from sglib.report import findings, tables
 
 FIXTURE = Path(__file__).parent / "fixtures" / "road_mini"
 # smoke sizes; one seed where the test is not about seeds, to stay fast
@@ -33,8 +33,12 @@ def workspace(tmp_path_factory):
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("SGLIB_CACHE", str(tmp / "cache"))
         patch.setenv("SGLIB_RESULTS", str(tmp / "results"))
-        config = profile_config("smoke", data={"road_root": str(tmp / "road")}, pretrain={"epochs": 1},
-                                downstream={"epochs": 1, "baseline_epochs": 1})
+        config = profile_config(
+            "smoke",
+            data={"road_root": str(tmp / "road")},
+            pretrain={"epochs": 1},
+            downstream={"epochs": 1, "baseline_epochs": 1},
+        )
         store = ResultsStore.for_config(config)
         assert store.root == tmp / "results"
         yield config, load_sequences(config), store
@@ -55,10 +59,13 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     folder = store.root
     pretrained = experiments.pretrain(store, config, ds)
     experiments.downstream(store, config, ds, "pf", pretrained=pretrained)
-    stamps = {p: p.stat().st_mtime_ns for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")}
+    stamps = {
+        p: p.stat().st_mtime_ns
+        for p in (folder / "pf" / "metrics.json", folder / "pf" / "model.ckpt", folder / "pretrain" / "model.ckpt")
+    }
     plan.train_studies(store, config, ["ablations"])
     study = ablations.ablation_table(store, config)
-    tables.write_seed_table(store, study['table'])
+    tables.write_seed_table(store, study["table"])
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     defaults = [c for c in study["cells"] if c.labels["default"]]
     assert [c.labels["factor"] for c in defaults] == ["conv", "pooling", "temporal", "augment"]
@@ -67,7 +74,8 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     sizes = designs.STUDY_SIZES["smoke"]["ablations"]
     assert list(rows[0]) == ["factor", "setting", "PF run", *_value_columns(("weighted F1", "Δ vs default"))]
     assert [(r["factor"], r["setting"].split()[0]) for r in rows] == [
-        (f, s) for f, alternatives in sizes.items() for s in (DEFAULTS[f], *alternatives)]
+        (f, s) for f, alternatives in sizes.items() for s in (DEFAULTS[f], *alternatives)
+    ]
     assert rows[0]["PF run"] == "pf" and float(rows[0]["Δ vs default"]) == 0.0
     # each alternative trained its own encoder with the factor changed, under its own name
     augment = store.load_config("ablation-augment-none-pretrain")
@@ -76,7 +84,9 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     assert store.load_config("ablation-conv-rgcn-pf")["pretrained"] == "ablation-conv-rgcn-pretrain"
     # study runs keep no checkpoint in their folder: the pretraining's lives in the cache, by key
     assert not (folder / "ablation-conv-rgcn-pretrain" / results.CHECKPOINT).exists()
-    assert store.checkpoint("ablation-conv-rgcn-pretrain") == results.cached_checkpoint(store.run_key("ablation-conv-rgcn-pretrain"))
+    assert store.checkpoint("ablation-conv-rgcn-pretrain") == results.cached_checkpoint(
+        store.run_key("ablation-conv-rgcn-pretrain")
+    )
     assert not (folder / "ablation-conv-rgcn-pf" / results.CHECKPOINT).exists()
 
 
@@ -84,17 +94,23 @@ def test_label_efficiency_table_and_subsets(workspace):
     config, ds, store = workspace
     folder = store.root
     study = designs.label_efficiency(store, config, sizes=ONE_SEED)
-    tables.write_seed_table(store, study['table'])
+    tables.write_seed_table(store, study["table"])
     fractions = designs.STUDY_SIZES["smoke"]["label_fractions"]
     rows = _csv(folder, "table_label_efficiency")
-    assert list(rows[0]) == ["label fraction", "labelled sequences", *_value_columns(("Baseline (No Aug.)", "URL", "PF"))]
+    assert list(rows[0]) == [
+        "label fraction",
+        "labelled sequences",
+        *_value_columns(("Baseline (No Aug.)", "URL", "PF")),
+    ]
     assert [float(r["label fraction"]) for r in rows] == list(fractions)
     train, _ = split_indices(config, ds)
     labels = ds.labels.numpy()
     for cell in study["cells"]:
         seed0 = cell.runs[0]
         assert cell.labels["fraction"] < 1 or seed0 == cell.labels["mode"]  # fraction 1: the main runs
-        assert store.load_metrics(seed0)["train_sequences"] == len(subsample_labels(labels, train, cell.labels["fraction"], 0))
+        assert store.load_metrics(seed0)["train_sequences"] == len(
+            subsample_labels(labels, train, cell.labels["fraction"], 0)
+        )
         if cell.labels["mode"] != "baseline_no_aug":
             assert store.load_config(seed0)["pretrained"] == "pretrain"  # pretrained once, on all training graphs
 
@@ -133,7 +149,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
     config, ds, store = workspace
     folder = store.root
     study = designs.seeds_table(store, config)
-    tables.write_seed_table(store, study['table'])
+    tables.write_seed_table(store, study["table"])
     rows = _csv(folder, "table_f1_seeds")
     assert list(rows[0]) == ["method", *_value_columns(COLUMNS, seeds=2)]
     assert [r["method"] for r in rows] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"]
@@ -146,7 +162,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
             metrics = json.loads(originals[run])
             metrics["f1"][0], metrics["weighted_f1"] = stop, weighted
             (folder / run / "metrics.json").write_text(json.dumps(metrics))
-        tables.write_seed_table(store, designs.seeds_table(store, config)['table'])
+        tables.write_seed_table(store, designs.seeds_table(store, config)["table"])
         row = next(r for r in _csv(folder, "table_f1_seeds") if r["method"] == "PF")
         assert row["seeds"] == "2"
         assert float(row["Weighted Avg."]) == pytest.approx(0.65, abs=1e-4)
@@ -176,7 +192,7 @@ def test_headline_tables_over_seeds(workspace):
     assert pf_url["differences"] == pytest.approx((weighted["pf"] - weighted["url"]).tolist()) and pf_url["n"] == 2
     markdown = tables.write_headline_tables(store, summary, "test data", floor=0.01)
     assert "PF - Baseline (No Aug.), all windows" in markdown and "oracle reference" in markdown
-    decided = {(r["family"], r["a"], r["b"]): r for r in tables.headline_findings(summary, 0.01)}
+    decided = {(r["family"], r["a"], r["b"]): r for r in findings.headline_findings(summary, 0.01)}
     assert len(decided) == 2 * 3 + 3 + 2 * 16  # headline and references on all and transition windows; paper_pairs
     row = decided[("headline", "pf", "url")]
     assert row["comparison"]["differences"] == pytest.approx(pf_url["differences"])
@@ -190,7 +206,9 @@ def test_headline_tables_over_seeds(workspace):
 
 
 def test_every_method_is_held_against_each_reference_whose_value_is_that_of_every_seed():
-    methods = {"pf": {"rows": {"all": np.array([[0.1, 0.80], [0.2, 0.90]]), "transition": np.array([[0.0, 0.5], [0.0, 0.7]])}}}
+    methods = {
+        "pf": {"rows": {"all": np.array([[0.1, 0.80], [0.2, 0.90]]), "transition": np.array([[0.0, 0.5], [0.0, 0.7]])}}
+    }
     references = {"continue": {"all": np.array([[0.3, 0.95]]), "transition": np.array([[0.0, 0.0]])}}
     d = headline.against_references(methods, references)["pf"]["continue"]
     assert set(d) == set(headline.COMPARED)
@@ -202,7 +220,7 @@ def test_video_split_keeps_each_video_on_one_side(workspace):
     config, ds, store = workspace
     folder = store.root
     study = designs.video_split(store, config, ds, sizes=ONE_SEED)
-    tables.write_seed_table(store, study['table'])
+    tables.write_seed_table(store, study["table"])
     rows = _csv(folder, "table_f1_video_split")
     assert list(rows[0]) == ["split", "method", *_value_columns(COLUMNS)]
     assert len(rows) == 8 and {r["split"] for r in rows} == {"random 80%/20%", "video train_1/val_1"}

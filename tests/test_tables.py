@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 
 from sglib.report import tables
+from sglib.report.numbers import interval
 from sglib.core.atomic import write_json
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.runs.store.results import ResultsStore
@@ -45,10 +46,10 @@ def test_f1_table_layout_and_reference_values(tmp_path, monkeypatch):
     assert "sglib on test data" in (tmp_path / "table_f1_seed0.md").read_text()
 
 
-def test_interval_text_formats_values_and_missing_intervals():
-    assert tables.interval_text(0.1234, [0.1, 0.15]) == "0.123 [0.100, 0.150]"
-    assert tables.interval_text(0.05, (-0.01, 0.1), signed=True) == "+0.050 [-0.010, +0.100]"
-    assert tables.interval_text(0.05, [None, None]) == "0.050 [no interval]"
-    assert tables.interval_text(0.05, [float("nan"), 0.1]) == "0.050 [no interval]"
-    assert tables.interval_text(None, [0.0, 1.0]) == "n/a"
-    assert tables.interval_text(float("nan"), None) == "n/a"
+def test_interval_formats_values_and_missing_intervals():
+    assert interval(0.1234, [0.1, 0.15]) == "0.123 [0.100, 0.150]"
+    assert interval(0.05, (-0.01, 0.1), signed=True) == "+0.050 [-0.010, +0.100]"
+    assert interval(0.05, [None, None]) == "0.050 [no interval]"
+    assert interval(0.05, [float("nan"), 0.1]) == "0.050 [no interval]"
+    assert interval(None, [0.0, 1.0]) == "n/a"
+    assert interval(float("nan"), None) == "n/a"

@@ -22,12 +22,20 @@ from sglib.core.config import MODE_TITLES, MODES
 #: The reference predictors the methods are held against (the label-count tree with and
 #: without the methods' class weighting).
 REFERENCES = ("majority", "continue", "boosted_tree", "boosted_tree_weighted")
-REFERENCE_NAMES = {"majority": "the majority class", "continue": "copying the current action",
-                   "boosted_tree": "the label-count tree",
-                   "boosted_tree_weighted": "the class-weighted label-count tree"}
-EXPLAINER_TITLES = {"sagpool": "SAGPool x attention", "sagpool_frame": "SAGPool (per frame)",
-                    "gnnexplainer": "GNNExplainer", "integrated_gradients": "Integrated Gradients",
-                    "nearest": "nearest first", "random": "random"}
+REFERENCE_NAMES = {
+    "majority": "the majority class",
+    "continue": "copying the current action",
+    "boosted_tree": "the label-count tree",
+    "boosted_tree_weighted": "the class-weighted label-count tree",
+}
+EXPLAINER_TITLES = {
+    "sagpool": "SAGPool x attention",
+    "sagpool_frame": "SAGPool (per frame)",
+    "gnnexplainer": "GNNExplainer",
+    "integrated_gradients": "Integrated Gradients",
+    "nearest": "nearest first",
+    "random": "random",
+}
 #: The explainers that read the model, and the two that do not (chance and a distance heuristic).
 MODEL_EXPLAINERS = ("sagpool", "sagpool_frame", "gnnexplainer", "integrated_gradients")
 CHANCE = ("random", "nearest")
@@ -54,28 +62,56 @@ def _versus(sides, others) -> tuple[tuple[str, str], ...]:
 
 
 FAMILIES = {
-    "headline": Family("PF against each other method (paper, Table I)", "weighted_f1", "all",
-                       _versus(("pf",), OTHER_METHODS)),
-    "headline_transitions": Family("PF against each other method on transitions", "weighted_f1", "transition",
-                                   _versus(("pf",), OTHER_METHODS)),
-    "paper_pairs": Family("URL against each supervised baseline; Baseline (Aug.) against Baseline (No Aug.) "
-                          "(paper, Table I)", "weighted_f1", "all",
-                          (("url", "baseline_no_aug"), ("url", "baseline_aug"), ("baseline_aug", "baseline_no_aug"))),
-    "references": Family("every method against every reference predictor", "weighted_f1", "all",
-                         _versus(MODES, REFERENCES)),
-    "references_transitions": Family("every method against every reference predictor on transitions", "weighted_f1",
-                                     "transition", _versus(MODES, REFERENCES)),
-    "ssl_map": Family("PF against Baseline (No Aug.) in every cell of the SSL map", "weighted_f1", "all",
-                      (("pf", "baseline_no_aug"),), per_cell=True),
-    "ssl_map_transitions": Family("PF against Baseline (No Aug.) in every cell of the SSL map, on transitions",
-                                  "weighted_f1", "transition", (("pf", "baseline_no_aug"),), per_cell=True),
-    "explainers_chance": Family("every explainer of every method against random and nearest first", "auroc", "all",
-                                tuple((f"{m}/{e}", f"{m}/{c}") for m in MODES for e in (*MODEL_EXPLAINERS, "nearest")
-                                      for c in CHANCE if e != c)),
-    "explainers_paper": Family("SAGPool x attention against GNNExplainer per method; PF against Baseline (No Aug.) "
-                               "per model explainer", "auroc", "all",
-                               tuple((f"{m}/sagpool", f"{m}/gnnexplainer") for m in MODES)
-                               + tuple((f"pf/{e}", f"baseline_no_aug/{e}") for e in MODEL_EXPLAINERS)),
+    "headline": Family(
+        "PF against each other method (paper, Table I)", "weighted_f1", "all", _versus(("pf",), OTHER_METHODS)
+    ),
+    "headline_transitions": Family(
+        "PF against each other method on transitions", "weighted_f1", "transition", _versus(("pf",), OTHER_METHODS)
+    ),
+    "paper_pairs": Family(
+        "URL against each supervised baseline; Baseline (Aug.) against Baseline (No Aug.) (paper, Table I)",
+        "weighted_f1",
+        "all",
+        (("url", "baseline_no_aug"), ("url", "baseline_aug"), ("baseline_aug", "baseline_no_aug")),
+    ),
+    "references": Family(
+        "every method against every reference predictor", "weighted_f1", "all", _versus(MODES, REFERENCES)
+    ),
+    "references_transitions": Family(
+        "every method against every reference predictor on transitions",
+        "weighted_f1",
+        "transition",
+        _versus(MODES, REFERENCES),
+    ),
+    "ssl_map": Family(
+        "PF against Baseline (No Aug.) in every cell of the SSL map",
+        "weighted_f1",
+        "all",
+        (("pf", "baseline_no_aug"),),
+        per_cell=True,
+    ),
+    "ssl_map_transitions": Family(
+        "PF against Baseline (No Aug.) in every cell of the SSL map, on transitions",
+        "weighted_f1",
+        "transition",
+        (("pf", "baseline_no_aug"),),
+        per_cell=True,
+    ),
+    "explainers_chance": Family(
+        "every explainer of every method against random and nearest first",
+        "auroc",
+        "all",
+        tuple(
+            (f"{m}/{e}", f"{m}/{c}") for m in MODES for e in (*MODEL_EXPLAINERS, "nearest") for c in CHANCE if e != c
+        ),
+    ),
+    "explainers_paper": Family(
+        "SAGPool x attention against GNNExplainer per method; PF against Baseline (No Aug.) per model explainer",
+        "auroc",
+        "all",
+        tuple((f"{m}/sagpool", f"{m}/gnnexplainer") for m in MODES)
+        + tuple((f"pf/{e}", f"baseline_no_aug/{e}") for e in MODEL_EXPLAINERS),
+    ),
 }
 
 
@@ -102,8 +138,9 @@ def describe(a: str, b: str) -> tuple[str, str, str]:
     return _title(mode_a), _title(mode_b), f"with {_title(explainer_a)} explanations"
 
 
-def decide(family: str, compared: Mapping[tuple[str, str, str], dict], floor: float, margin: float | None = None,
-           cells=()) -> list[dict]:
+def decide(
+    family: str, compared: Mapping[tuple[str, str, str], dict], floor: float, margin: float | None = None, cells=()
+) -> list[dict]:
     """Adjust the comparisons of ``family`` (``compared``: (a, b, cell) -> its
     :func:`~sglib.analysis.evidence.seed_comparison`, for the declared comparisons the design
     ran) within the family and give each its verdict under ``floor`` and ``margin`` (default: the
@@ -119,7 +156,20 @@ def decide(family: str, compared: Mapping[tuple[str, str, str], dict], floor: fl
     for (a, b, cell), c in zip(keys, adjust_family([compared[k] for k in keys])):
         name_a, name_b, context = describe(a, b)
         where = " ".join(w for w in (WINDOWS[spec.subset], context, cell) if w)
-        rows.append({"family": family, "a": a, "b": b, "cell": cell, "name_a": name_a, "name_b": name_b,
-                     "metric": METRICS[spec.metric], "where": where, "comparison": c, "floor": floor, "margin": margin,
-                     "verdict": verdict(c, floor, margin)})
+        rows.append(
+            {
+                "family": family,
+                "a": a,
+                "b": b,
+                "cell": cell,
+                "name_a": name_a,
+                "name_b": name_b,
+                "metric": METRICS[spec.metric],
+                "where": where,
+                "comparison": c,
+                "floor": floor,
+                "margin": margin,
+                "verdict": verdict(c, floor, margin),
+            }
+        )
     return rows

@@ -31,10 +31,14 @@ def number(value, digits: int = DIGITS) -> str:
     return f"{value:.{digits}f}"
 
 
-def interval(value, ci, digits: int = DIGITS) -> str:
-    """``0.921 [0.908, 0.932]``: a value and its interval, each by :func:`number`; no interval
-    (None, or a bound that is None or NaN) shows the value alone."""
+def interval(value, ci, digits: int = DIGITS, signed: bool = False) -> str:
+    """``0.921 [0.908, 0.932]``: a value and its interval, each by :func:`number` (``signed``:
+    with a sign, ``+0.050 [-0.010, +0.100]``); a missing value reads ``n/a``, a missing bound
+    (an interval that could not be computed, saved as None or NaN) ``[no interval]``."""
     shown = number(value, digits)
-    if shown == "n/a" or ci is None or any(number(b) == "n/a" for b in ci):
+    if shown == "n/a":
         return shown
-    return f"{shown} [{number(ci[0], digits)}, {number(ci[1], digits)}]"
+    sign = (lambda text: text if text.startswith("-") else f"+{text}") if signed else str
+    if ci is None or any(number(b) == "n/a" for b in ci):
+        return f"{sign(shown)} [no interval]"
+    return f"{sign(shown)} [{sign(number(ci[0], digits))}, {sign(number(ci[1], digits))}]"

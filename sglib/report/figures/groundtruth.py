@@ -12,7 +12,8 @@ from sglib.analysis.families import EXPLAINER_TITLES
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
-from sglib.report.tables import count_text, interval_text
+from sglib.report.numbers import interval
+from sglib.report.explanation_tables import count_text
 from sglib.runs.reports.explanation_truth import TARGETS
 
 
@@ -148,7 +149,7 @@ def per_class_table(report: dict, metric: str = "auroc", target: str = "true"):
                 "method": r["method"],
                 "explainer": EXPLAINER_TITLES.get(r["explainer"], r["explainer"]),
                 "class": short_name(r["class"]) if r["class"] != "all" else "all",
-                metric: f"{interval_text(r[metric], r[f'{metric}_ci'])} n = {count_text(r['windows_scored'])}",
+                metric: f"{interval(r[metric], r[f'{metric}_ci'])} n = {count_text(r['windows_scored'])}",
             }
             for r in rows
         ]

@@ -91,7 +91,7 @@ def explanation_report(
 ) -> dict:
     """Fidelity and contrastivity of PF, URL and both baselines (those of :data:`MODES` in
     ``runs``) on their validation sequences; cached in ``store``'s explanations/ (``fidelity.json``
-    and ``.npz``; its tables: :func:`sglib.report.tables.write_explanation_tables`)."""
+    and ``.npz``; its tables: :func:`sglib.report.explanation_tables.write_explanation_tables`)."""
     modes = [m for m in MODES if m in runs]
     params = _params(config, ks, draws, n_boot)
     key = report_key(store, config, runs, ks, draws, n_boot)

@@ -14,13 +14,13 @@ with the t-interval over seeds (:func:`sglib.analysis.evidence.seed_comparison`)
 seed's value, and per seed the window counts of :data:`sglib.analysis.groundtruth.COUNTS`
 and ``windows_other_action`` (windows whose recorded causes all drive another action).
 :func:`explainer_comparisons` gives the declared comparisons (:mod:`sglib.analysis.families`);
-the decision rule adjusts and words them (:func:`sglib.report.tables.explanation_findings`).
+the decision rule adjusts and words them (:func:`sglib.report.findings.explanation_findings`).
 
 On real ROAD there is no ``causes.json``: only the ground-truth-free measures are computed.
 The report is cached in the store as ``explanations/groundtruth.json``, keyed by every run's
 identity (name, cache key, predictions' digest: :meth:`ResultsStore.run_identity`), the
 parameters and the sidecar; its tables are
-:func:`sglib.report.tables.write_explanation_tables`.
+:func:`sglib.report.explanation_tables.write_explanation_tables`.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ def retrieval_table(
     store: ResultsStore, runs: dict[str, str], ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0
 ) -> list[dict]:
     """Scores of PF, URL and both baselines (both variants), one row each (written by
-    :func:`sglib.report.tables.write_retrieval_table`). Recomputed on every call: it reads
+    :func:`sglib.report.explanation_tables.write_retrieval_table`). Recomputed on every call: it reads
     embeddings only and takes seconds."""
     rows = []
     for mode in (m for m in MODES if m in runs):

@@ -8,7 +8,7 @@ over its last :data:`STABILITY_EPOCHS` epochs), F1 on *transition* and *steady* 
 (:mod:`sglib.analysis.reference`), PF against each other method and every method against
 every reference, seed by seed: the per-seed weighted F1 differences, their t-interval and the
 probability of improvement (:func:`sglib.analysis.evidence.seed_comparison`), which
-:func:`sglib.report.tables.headline_findings` adjusts within the declared families
+:func:`sglib.report.findings.headline_findings` adjusts within the declared families
 (:mod:`sglib.analysis.families`; docs/statistics.md).
 """
 
@@ -71,10 +71,16 @@ def comparisons(methods: dict, references: dict) -> dict:
     """The seed-by-seed comparisons of the declared headline families: ``paired`` (PF against each
     other method on :data:`COMPARED`), ``pairs`` (the ``paper_pairs`` family: (a, b, "") ->
     comparison on all windows) and ``against_references`` (:func:`against_references`)."""
-    paired = {mode: {s: seed_comparison(_weighted(methods, "pf", s), _weighted(methods, mode, s)) for s in COMPARED}
-              for mode in MODES if mode != "pf" and mode in methods and "pf" in methods}
-    pairs = {(a, b, ""): seed_comparison(_weighted(methods, a, "all"), _weighted(methods, b, "all"))
-             for a, b in FAMILIES["paper_pairs"].pairs if a in methods and b in methods}
+    paired = {
+        mode: {s: seed_comparison(_weighted(methods, "pf", s), _weighted(methods, mode, s)) for s in COMPARED}
+        for mode in MODES
+        if mode != "pf" and mode in methods and "pf" in methods
+    }
+    pairs = {
+        (a, b, ""): seed_comparison(_weighted(methods, a, "all"), _weighted(methods, b, "all"))
+        for a, b in FAMILIES["paper_pairs"].pairs
+        if a in methods and b in methods
+    }
     return {"paired": paired, "pairs": pairs, "against_references": against_references(methods, references)}
 
 
@@ -83,16 +89,30 @@ def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cell
     mode, its runs one per seed)."""
     train, val = split_indices(config, dataset)
     methods = method_scores(store, {c.labels["mode"]: c.runs for c in cells}, len(dataset.class_names), val)
-    references = {name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
-                  for name, scores in reference_scores(dataset, train, val, config.seed).items()}
-    return {"methods": methods, "references": references, **comparisons(methods, references),
-            "seeds": len(cells[0].runs), "validation_windows": int(len(val)), "classes": dataset.class_names}
+    references = {
+        name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
+        for name, scores in reference_scores(dataset, train, val, config.seed).items()
+    }
+    return {
+        "methods": methods,
+        "references": references,
+        **comparisons(methods, references),
+        "seeds": len(cells[0].runs),
+        "validation_windows": int(len(val)),
+        "classes": dataset.class_names,
+    }
 
 
 def against_references(methods: dict, references: dict) -> dict:
     """{mode: {reference: {subset: seed_comparison}}}: each method's per-seed weighted F1 against
     the reference's, which is the same for every seed (a deterministic fit: docs/statistics.md,
     "References and chance"), on each of :data:`COMPARED`."""
-    return {mode: {name: {s: seed_comparison(m["rows"][s][:, -1], np.repeat(ref[s][0, -1], len(m["rows"][s])))
-                          for s in COMPARED} for name, ref in references.items()}
-            for mode, m in methods.items()}
+    return {
+        mode: {
+            name: {
+                s: seed_comparison(m["rows"][s][:, -1], np.repeat(ref[s][0, -1], len(m["rows"][s]))) for s in COMPARED
+            }
+            for name, ref in references.items()
+        }
+        for mode, m in methods.items()
+    }

@@ -1,0 +1,135 @@
+"""The declared comparisons as a reader sees them (docs/statistics.md): each study's families
+decided by :func:`sglib.analysis.families.decide` (the headline, the SSL map, the explainers),
+the table of verdicts under a study's table and the findings the decision rule states. The
+tables themselves are :mod:`sglib.report.tables`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from sglib.core import paths
+from sglib.report.numbers import interval
+
+
+#: What ``make noise-floor`` records: the paper's runs retrained on another kernel dispatch
+#: against the committed ones (``sglib verify --json``), the noise floor of the decision rule.
+NOISE_FLOOR_FILE = paths.REPO_ROOT / "benchmarks" / "noise_floor.json"
+
+
+def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
+    """The decision rule's noise floor (:func:`sglib.analysis.evidence.noise_floor`) from the
+    weighted-F1 deltas in ``path``; its minimum while none is recorded."""
+    from sglib.analysis.evidence import noise_floor
+
+    try:
+        runs = json.loads(path.read_text())["runs"]
+    except (OSError, ValueError, KeyError):
+        return noise_floor([])
+    return noise_floor([r["difference"] for r in runs])
+
+
+def headline_findings(h: dict, floor: float | None = None) -> list[dict]:
+    """The headline's declared families (:data:`sglib.analysis.families.FAMILIES`: ``headline``,
+    ``headline_transitions``, ``paper_pairs``, ``references``, ``references_transitions``), each
+    adjusted and decided by :func:`sglib.analysis.families.decide` (``floor``:
+    :func:`measured_noise_floor`); rows of :func:`sglib.analysis.evidence.findings_markdown`."""
+    from sglib.analysis.families import decide
+
+    floor = measured_noise_floor() if floor is None else floor
+    rows = decide("paper_pairs", h["pairs"], floor)
+    for suffix, subset in (("", "all"), ("_transitions", "transition")):
+        rows += decide(f"headline{suffix}", {("pf", m, ""): d[subset] for m, d in h["paired"].items()}, floor)
+        rows += decide(
+            f"references{suffix}",
+            {(m, r, ""): d[subset] for m, refs in h["against_references"].items() for r, d in refs.items()},
+            floor,
+        )
+    return rows
+
+
+def _number(p: float, spec: str = ".3f") -> str:
+    """A number of the comparison table (``n/a`` for NaN)."""
+    return "n/a" if p != p else f"{p:{spec}}"
+
+
+def comparisons_markdown(rows: list[dict]) -> str:
+    """The comparison table of decided rows (:func:`sglib.analysis.families.decide`): per
+    comparison its family, n (seeds), mean difference, family-adjusted interval at its Holm
+    confidence, adjusted p, P(improvement) with its bootstrap interval, floor, margin and verdict
+    (docs/statistics.md, "The decision rule")."""
+    lines = [
+        "| family | comparison | windows | n | difference | adjusted interval (confidence) | adjusted p | "
+        "P(improvement) | floor | margin | verdict |",
+        "|---" * 11 + "|",
+    ]
+    for r in rows:
+        c = r["comparison"]
+        improvement = interval(c["probability_of_improvement"], c["probability_of_improvement_ci"])
+        lo, hi = c["adjusted_ci"]
+        adjusted = "[no interval]" if lo != lo or hi != hi else f"[{lo:+.3f}, {hi:+.3f}]"
+        lines.append(
+            f"| {r['family']} | {r['name_a']} - {r['name_b']} | {r['where']} | {c['n']} | "
+            f"{_number(c['difference'], '+.3f')} | "
+            f"{adjusted} ({100 * c['adjusted_confidence']:.1f} %, m = {c['family_size']}) | "
+            f"{_number(c['p_adjusted'])} | {improvement} | {r['floor']:.3f} | {r['margin']:.3f} | "
+            f"**{r['verdict']}** |"
+        )
+    return "\n".join(lines)
+
+
+def decision_notes(rows: list[dict]) -> list[str]:
+    """What a table says under it about its comparisons: the comparison table and the findings
+    (every comparison whose verdict is not inconclusive), both from the same decided rows."""
+    from sglib.analysis.evidence import findings_markdown
+
+    stated = [r for r in rows if r["verdict"] != "inconclusive"]
+    return [
+        "",
+        "The declared comparisons, adjusted by Holm within each family (docs/statistics.md):",
+        "",
+        comparisons_markdown(rows),
+        "",
+        "What the decision rule finds:",
+        "",
+        findings_markdown(stated) if stated else "- nothing: every comparison is inconclusive.",
+    ]
+
+
+def ssl_map_cell(row: dict) -> str:
+    """The cell of an SSL-map row as its comparisons name it (the declared grid's cell)."""
+    return f"at level {row['level']}, label fraction {row['fraction']:g}, {row['sampling']} sampling"
+
+
+def ssl_map_findings(rows: list[dict], floor: float | None = None) -> list[dict]:
+    """The SSL map's declared families (``ssl_map``, ``ssl_map_transitions``) over the cells of
+    the study's grid, decided as :func:`headline_findings`."""
+    from sglib.analysis.families import decide
+
+    floor = measured_noise_floor() if floor is None else floor
+    cells = [ssl_map_cell(r) for r in rows]
+    families = (("ssl_map", "all"), ("ssl_map_transitions", "transition"))
+    return [
+        row
+        for family, subset in families
+        for row in decide(
+            family,
+            {("pf", "baseline_no_aug", c): r[f"comparison_{subset}"] for c, r in zip(cells, rows)},
+            floor,
+            cells=cells,
+        )
+    ]
+
+
+def explanation_findings(report: dict, floor: float | None = None) -> list[dict]:
+    """The declared explainer families (``explainers_chance``, ``explainers_paper``) of an
+    explanation report (:func:`sglib.runs.reports.explanation_truth.explainer_comparisons`),
+    decided as :func:`headline_findings`; none without recorded causes."""
+    from sglib.analysis.families import decide
+    from sglib.runs.reports.explanation_truth import explainer_comparisons
+
+    floor = measured_noise_floor() if floor is None else floor
+    return [
+        row for family, compared in explainer_comparisons(report).items() for row in decide(family, compared, floor)
+    ]
