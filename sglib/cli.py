@@ -18,10 +18,11 @@ import sys
 from sglib import __version__
 from sglib.commands import data, results, train
 from sglib.core.errors import InputError
+from sglib.options import OneLineParser
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="sglib", description="Explainable action prediction through self-supervision on scene graphs."
     )
     parser.add_argument("--version", action="version", version=f"sglib {__version__}")

@@ -11,6 +11,14 @@ import argparse
 from sglib.core.config import PROFILE_NAMES
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line, ``sglib <command>: error: <what>``
+    (as every other bad input of sglib, :func:`sglib.cli.main`); ``--help`` shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def _integer(text: str, least: int, what: str) -> int:
     try:
         value = int(text)

@@ -163,7 +163,7 @@ def test_status_of_a_road_root_reads_its_own_results(road_copy, tmp_path, monkey
             ["train", "pretrain", "--profile", "smoke", "--batch-size", "0"],
             "argument --batch-size: must be a positive integer, got 0",
         ),
-        (["depth", "--workers", "two"], "argument --workers: must be a positive integer, got 'two'"),
+        (["depth", "--workers", "two"], "argument --workers: must be a non-negative integer, got 'two'"),
         (["retrieve", "--query", "-1"], "argument --query: must be a non-negative integer, got -1"),
     ],
 )

@@ -171,6 +171,7 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
     )
     seen = {}
     monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")
+    monkeypatch.setattr("sglib.learn.distributed.check_rank_batches", lambda config, data: seen.update(checked=data))
     monkeypatch.setattr(
         experiments,
         "pretrain",
@@ -179,6 +180,7 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     assert args.func(args) == 0
     config = seen["config"]
+    assert seen["checked"] == "dataset"
     assert seen["force"] and config.data.road_root == str(tmp_path) and config.pretrain.batch_size == 4
     assert (config.trainer.accelerator, config.trainer.devices, config.trainer.strategy) == ("cpu", 2, "ddp")
     assert capsys.readouterr().out.strip() == str(tmp_path / "results" / "pretrain")
@@ -200,12 +202,6 @@ def test_fewer_sequences_per_process_than_a_batch_stop_before_training(workspace
             with pytest.raises(InputError, match=f"{train} training sequences give each of 2 processes {share}, fewer"):
                 check_rank_batches(check, dataset)
     check_rank_batches(config.override(pretrain={"batch_size": share + 1}), dataset)  # one process draws them all
-    from sglib.runs.execution import fit
-
-    with pytest.raises(
-        InputError, match="fewer than its batch"
-    ):  # every pretraining entry point, before Lightning starts
-        fit.pretraining_setup(config.override(trainer=on_two, pretrain={"batch_size": share + 1}), dataset, "unused")
 
 
 def _reference_step(module, dataset, seed: int, step: int, rank_indices: list[list[int]]):

@@ -160,8 +160,8 @@ def test_cli_retrieve_prints_neighbours_and_rejects_bad_input(fake_run, capsys, 
     for argv, message in (
         (["--run", "url", "--query", "0"], "no complete run 'url'"),
         (["--query", "5"], "query 5 out of range"),
-        (["--query", "-1"], "out of range"),
-        (["--query", "0", "--k", "0"], "k must be"),
+        (["--query", "-1"], "argument --query: must be a non-negative integer, got -1"),
+        (["--query", "0", "--k", "0"], "argument --k: must be a positive integer, got 0"),
         (["--query", "0", "--k", "1", "--figure", str(tmp_path / "x.gif")], "unsupported figure format"),
     ):
         status, _, err = _cli(["retrieve", "--profile", "smoke", *argv], capsys)

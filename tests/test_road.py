@@ -519,7 +519,8 @@ def test_cli_summary_text(capsys):
 
 def test_cli_bad_parameter_and_usage(capsys):
     assert main(["data", "summary", "--road-root", str(ROOT), "--downsample", "0"]) == 2
-    assert capsys.readouterr().err == "sglib: error: downsample must be a positive integer, got 0\n"
+    err = capsys.readouterr().err
+    assert err == "sglib data summary: error: argument --downsample: must be a positive integer, got 0\n"
     assert main(["data", "summary"]) == 2  # argparse usage error: --road-root is required
     assert "--road-root" in capsys.readouterr().err
 

@@ -6,7 +6,7 @@ import argparse
 import json
 
 from sglib import options
-from sglib.options import count
+from sglib.options import count, index
 
 
 def _cmd_data_summary(args: argparse.Namespace) -> int:
@@ -95,10 +95,10 @@ def _add_depth_command(commands) -> None:
     parser.add_argument("--batch-size", type=count, default=8, metavar="B", help="frames per DPT forward (default 8)")
     parser.add_argument(
         "--workers",
-        type=count,
+        type=index,
         default=2,
         metavar="N",
-        help="DataLoader workers decoding and preprocessing frames (default 2)",
+        help="DataLoader workers decoding and preprocessing frames (0: in this process; default 2)",
     )
     parser.add_argument(
         "--progress-every", type=float, default=10.0, metavar="S", help="seconds between progress lines (default 10)"

@@ -255,13 +255,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--benchmarks", type=Path, default=REPO_ROOT / "benchmarks", help="benchmark folder")
     parser.add_argument("--check", action="store_true", help="write nothing; exit 1 if the page is stale")
     args = parser.parse_args(argv)
-    text = results_summary(args.results, args.benchmarks)
-    if args.check:
-        if not args.out.exists() or args.out.read_text() != text:
-            print(f"{args.out}: stale; regenerate it with `make docs`", file=sys.stderr)
+    return write_generated(args.out, results_summary(args.results, args.benchmarks), args.check)
+
+
+def write_generated(out: Path, text: str, check: bool) -> int:
+    """Write a generated page (docs/results.md, docs/claims.md), or with ``check`` write nothing
+    and return 1 (naming ``make docs``) when the committed page differs from ``text``."""
+    if check:
+        if not out.exists() or out.read_text() != text:
+            print(f"{out}: stale; regenerate it with `make docs`", file=sys.stderr)
             return 1
         return 0
-    write_text(args.out, text)
+    write_text(out, text)
     return 0
 
 

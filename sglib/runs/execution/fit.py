@@ -24,7 +24,6 @@ from sglib.core.errors import InputError
 from sglib.data.datamodule import WindowDataModule
 from sglib.data.dataset import SequenceDataset, data_inputs, split_indices, subsample_labels
 from sglib.data.graphs import gather_ranges
-from sglib.learn.distributed import check_rank_batches
 from sglib.learn.metrics import confusion_matrix, f1_scores, majority_baseline, normalised_confusion
 from sglib.learn.modules import ActionPrediction, ContrastivePretraining, find_lr, make_trainer, predict
 from sglib.runs.execution import progress
@@ -82,7 +81,6 @@ def pretraining_setup(
     """The module, trainer (writing into ``folder``) and data of a contrastive pretraining
     (Eq. 1; paper, Training and Network Specifications) on the training split, seeded."""
     train, val = split_indices(config, dataset)
-    check_rank_batches(config, dataset)  # before Lightning starts other processes: none may train on nothing
     prepare_process(config)
     p = config.pretrain
     module = ContrastivePretraining(

@@ -324,6 +324,14 @@ def explanation_truth(
     return store.save_report(REPORT, report)
 
 
+def example_classes(store: ResultsStore, report: dict, class_names: list[str]) -> list[str]:
+    """The true next action of each example window the report drew (PF's first seed), in order."""
+    if not report["examples"]:
+        return []
+    y_true = store.load_arrays(report["runs"]["pf"][0], PREDICTIONS)["y_true"]
+    return [class_names[int(y_true[example["position"]])] for example in report["examples"]]
+
+
 def explainer_comparisons(report: dict, metric: str = "auroc", target: str = "true") -> dict[str, dict]:
     """The declared explainer families (:data:`sglib.analysis.families.FAMILIES`:
     ``explainers_chance``, ``explainers_paper``) on ``metric`` over all windows (causes of
