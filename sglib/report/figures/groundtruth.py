@@ -101,29 +101,13 @@ def example_windows(examples: list[dict], root: Path):
                 np.asarray(example["agent"])[frame],
             ):
                 colour = plt.cm.viridis(value)
+                box = ((x0 * width, y0 * height), (x1 - x0) * width, (y1 - y0) * height)
                 ax.add_patch(
-                    plt.Rectangle(
-                        (x0 * width, y0 * height),
-                        (x1 - x0) * width,
-                        (y1 - y0) * height,
-                        fill=True,
-                        facecolor=(*colour[:3], 0.35),
-                        edgecolor=colour,
-                        linewidth=1.0,
-                    )
+                    plt.Rectangle(*box, fill=True, facecolor=(*colour[:3], 0.35), edgecolor=colour, linewidth=1.0)
                 )
                 if cause or decoy:
-                    ax.add_patch(
-                        plt.Rectangle(
-                            (x0 * width, y0 * height),
-                            (x1 - x0) * width,
-                            (y1 - y0) * height,
-                            fill=False,
-                            edgecolor="black",
-                            linewidth=1.8,
-                            linestyle="-" if cause else "--",
-                        )
-                    )
+                    style = "-" if cause else "--"
+                    ax.add_patch(plt.Rectangle(*box, fill=False, edgecolor="black", linewidth=1.8, linestyle=style))
             ax.set_xlim(0, width)
             ax.set_ylim(height, 0)
             ax.set_xticks([])
