@@ -11,6 +11,7 @@ from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.learn.metrics import f1_scores
 from sglib.runs.execution import experiments
+from sglib.runs.execution.runner import run_jobs
 from sglib.report import tables
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
@@ -107,7 +108,10 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
             folder / "pretrain" / "model.ckpt",
         )
     }
-    study = ssl_map.ssl_map(store, config, sizes=ONE_LEVEL, workers=1)
+    runner = PlannedRuns()
+    ssl_map.plan(config, runner, ONE_LEVEL)
+    run_jobs(store, list(runner.jobs.values()), workers=1)
+    study = ssl_map.ssl_map(store, config, sizes=ONE_LEVEL)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     assert [(r["level"], r["fraction"], r["sampling"]) for r in study["rows"]] == [
         (0, 0.25, "weighted"),

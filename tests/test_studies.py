@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from sglib.runs.execution import experiments
+from sglib.runs.execution.runner import run_jobs
 from sglib.runs.studies import ablations, designs, headline, plan
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
@@ -48,6 +49,13 @@ def _csv(folder: Path, stem: str) -> list[dict]:
     assert (folder / f"{stem}.md").is_file()
     with open(folder / f"{stem}.csv") as handle:
         return list(csv.DictReader(handle))
+
+
+def _trained(store, config, planner, sizes=None) -> None:
+    """Train the runs ``planner`` plans for ``config`` (the studies' tables read them, train nothing)."""
+    runner = designs.PlannedRuns()
+    planner(config, runner, sizes)
+    run_jobs(store, list(runner.jobs.values()), workers=1)
 
 
 def _value_columns(names, seeds: int = 1) -> list[str]:
@@ -93,6 +101,7 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
 def test_label_efficiency_table_and_subsets(workspace):
     config, ds, store = workspace
     folder = store.root
+    _trained(store, config, designs.plan_label_efficiency, ONE_SEED)
     study = designs.label_efficiency(store, config, sizes=ONE_SEED)
     tables.write_seed_table(store, study["table"])
     fractions = designs.STUDY_SIZES["smoke"]["label_fractions"]
@@ -148,6 +157,7 @@ def test_subsample_labels_of_relabelled_windows_differ_only_where_labels_do():
 def test_seed_table_mean_std_from_per_seed_metrics(workspace):
     config, ds, store = workspace
     folder = store.root
+    _trained(store, config, designs.plan_seeds)
     study = designs.seeds_table(store, config)
     tables.write_seed_table(store, study["table"])
     rows = _csv(folder, "table_f1_seeds")
@@ -178,6 +188,7 @@ def test_seed_table_mean_std_from_per_seed_metrics(workspace):
 def test_headline_tables_over_seeds(workspace):
     config, ds, store = workspace
     folder = store.root
+    _trained(store, config, designs.plan_seeds)
     study = designs.seeds_table(store, config)
     summary = headline.headline(store, config, ds, study["cells"])
     pf = summary["methods"]["pf"]
@@ -219,6 +230,7 @@ def test_every_method_is_held_against_each_reference_whose_value_is_that_of_ever
 def test_video_split_keeps_each_video_on_one_side(workspace):
     config, ds, store = workspace
     folder = store.root
+    _trained(store, config, designs.plan_video_split, ONE_SEED)
     study = designs.video_split(store, config, ds, sizes=ONE_SEED)
     tables.write_seed_table(store, study["table"])
     rows = _csv(folder, "table_f1_video_split")

@@ -24,7 +24,7 @@ import numpy as np
 from sglib.runs.store import results
 from sglib.runs.store.results import ResultsStore
 from sglib.runs.execution.experiments import needs_pretraining
-from sglib.runs.execution.runner import Job, run_jobs
+from sglib.runs.execution.runner import Job
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES, Config, for_profile
 from sglib.data.dataset import SequenceDataset, split_indices
 
@@ -103,12 +103,11 @@ class SeedTable(NamedTuple):
 
 
 class PlannedRuns:
-    """A study's runs: names are known when a cell is planned; :meth:`train` then trains the
-    missing ones on the parallel runner (with ``force``: each name once, however many cells
-    share it)."""
+    """A study's runs, each name once however many cells share it: what the planners fill and
+    :func:`sglib.runs.studies.plan.train_studies` trains (:func:`sglib.runs.execution.runner.run_jobs`)."""
 
-    def __init__(self, force: bool = False, workers: int | None = None):
-        self.force, self.workers, self.jobs = force, workers, {}
+    def __init__(self):
+        self.jobs: dict[str, Job] = {}
 
     def add(self, job: Job) -> str:
         """Plan ``job`` unless a job of its name is planned already; returns its name."""
@@ -129,9 +128,6 @@ class PlannedRuns:
         for mode in MODES:
             self.downstream(cell, mode, names[mode], names["pretrain"] if needs_pretraining(mode) else None)
         return names
-
-    def train(self, store: ResultsStore) -> None:
-        run_jobs(store, list(self.jobs.values()), force=self.force, workers=self.workers)
 
 
 def cell_name(base: str, prefix: str, cell: Config, main: Config) -> str:
@@ -170,21 +166,18 @@ def plan_label_efficiency(config: Config, runner: PlannedRuns, sizes: dict | Non
     return cells
 
 
-def label_efficiency(
-    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
-) -> dict:
+def label_efficiency(store: ResultsStore, config: Config, sizes: dict | None = None) -> dict:
     """Weighted F1 of PF, URL and Baseline (No Aug.) trained on a class-stratified share of
     the training labels (DownstreamConfig.label_fraction; :func:`dataset.subsample_labels`).
     The encoder of PF and URL is pretrained once, without labels, on all training graphs
     (the main pretraining run: Experimental Setup), so the study asks how far SSL carries
-    when labels are scarce. Fraction 1.0 is the main runs.
+    when labels are scarce. Fraction 1.0 is the main runs. Read from the trained runs
+    (:func:`sglib.runs.studies.plan.train_studies` trains them; this trains nothing).
 
     Its table (:class:`SeedTable`) is paper_results/table_label_efficiency.{csv,md}; returns ``cells`` and ``table``.
     """
     sizes = sizes or study_sizes(config)
-    runner = PlannedRuns(force, workers)
-    cells = plan_label_efficiency(config, runner, sizes)
-    runner.train(store)
+    cells = plan_label_efficiency(config, PlannedRuns(), sizes)
     rows = []
     for fraction in sizes["label_fractions"]:
         row = [c for c in cells if c.labels["fraction"] == fraction]
@@ -208,19 +201,15 @@ def plan_seeds(config: Config, runner: PlannedRuns, sizes: dict | None = None) -
     return [Cell({"mode": m, "split": config.data.split}, tuple(names[m] for names in per_seed)) for m in MODES]
 
 
-def seeds_table(
-    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
-) -> dict:
+def seeds_table(store: ResultsStore, config: Config, sizes: dict | None = None) -> dict:
     """The paper's F1 table (Results, Downstream Task) over several training seeds: each seed
     pretrains and trains all four methods again on the same split (DataConfig.split_seed is
     fixed), so the spread is that of the training, not of the split. Seed ``config.seed`` is
-    the main runs.
+    the main runs. Read from the trained runs (this trains nothing).
 
     Its table (:class:`SeedTable`) is paper_results/table_f1_seeds.{csv,md}; returns ``cells`` and ``table``.
     """
-    runner = PlannedRuns(force, workers)
-    cells = plan_seeds(config, runner, sizes)
-    runner.train(store)
+    cells = plan_seeds(config, PlannedRuns(), sizes)
     rows = [((MODE_TITLES[c.labels["mode"]],), c.f1_rows(store)) for c in cells]
     table = SeedTable("table_f1_seeds", "Per-class and weighted F1 over seeds", ("method",), COLUMNS, rows)
     return {"cells": cells, "table": table}
@@ -256,15 +245,7 @@ def plan_video_split(config: Config, runner: PlannedRuns, sizes: dict | None = N
     return cells
 
 
-def video_split(
-    store: ResultsStore,
-    config: Config,
-    dataset: SequenceDataset,
-    *,
-    force: bool = False,
-    sizes: dict | None = None,
-    workers: int | None = None,
-) -> dict:
+def video_split(store: ResultsStore, config: Config, dataset: SequenceDataset, sizes: dict | None = None) -> dict:
     """The F1 table on a split by video (ROAD split_ids train_1 / val_1) beside the paper's
     random 80/20 split of windows, over the same seeds.
 
@@ -274,15 +255,14 @@ def video_split(
     actions come in few, long runs: docs/road_format.md), so most validation windows have a
     near-copy in training and the score rewards recognising a drive already seen rather
     than predicting the action in a new one. A split by video keeps each drive on one side;
-    it can also leave a rare class out of validation, whose F1 is then reported ``n/a``.
+    it can also leave a rare class out of validation, whose F1 is then reported ``n/a``. Read
+    from the trained runs (this trains nothing).
 
     Its table (:class:`SeedTable`) is paper_results/table_f1_video_split.{csv,md}; returns ``cells``, ``table`` and
     the video split's :func:`split_report`.
     """
     report = split_report(config, dataset)
-    runner = PlannedRuns(force, workers)
-    cells = plan_video_split(config, runner, sizes)
-    runner.train(store)
+    cells = plan_video_split(config, PlannedRuns(), sizes)
     titles = {
         "random": f"random {1 - config.data.val_fraction:.0%}/{config.data.val_fraction:.0%}",
         "video": f"video {report['train_split']}/{report['val_split']}",

@@ -187,13 +187,10 @@ def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
     return rows
 
 
-def ssl_map(
-    store: ResultsStore, config: Config, *, force: bool = False, sizes: dict | None = None, workers: int | None = None
-) -> dict:
-    """Plan, train the missing runs (all levels on one pool) and compute the map; returns
-    ``cells``, ``rows`` (:func:`differences`) and ``sizes``."""
+def ssl_map(store: ResultsStore, config: Config, sizes: dict | None = None) -> dict:
+    """The map from the trained runs (:func:`sglib.runs.studies.plan.train_studies` trains all
+    levels on one pool; this trains nothing); returns ``cells``, ``rows`` (:func:`differences`)
+    and ``sizes``."""
     sizes = sizes or ssl_map_sizes(config)
-    runner = PlannedRuns(force, workers)
-    cells = plan(config, runner, sizes)
-    runner.train(store)
+    cells = plan(config, PlannedRuns(), sizes)
     return {"cells": cells, "rows": differences(store, cells), "sizes": sizes}
