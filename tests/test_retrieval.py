@@ -166,3 +166,30 @@ def test_cli_retrieve_prints_neighbours_and_rejects_bad_input(fake_run, capsys, 
     ):
         status, _, err = _cli(["retrieve", "--profile", "smoke", *argv], capsys)
         assert status == 2 and message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_embedding_family_compares_each_methods_neighbour_share_with_chance_seed_by_seed(tmp_path):
+    """Two seeds whose validation windows sit exactly on training windows of their own action:
+    every nearest neighbour shares it (share 1), against chance = the share of training windows
+    with that action; the family decides it, method by method."""
+    from sglib.report import findings
+
+    store = ResultsStore.for_config(profile_config("smoke"), tmp_path / "results", tmp_path / "figures")
+    train_label = np.array([0] * 15 + [1] * 5)
+    train = np.stack([np.eye(20)[label] + 0.01 * np.arange(20)[i % 20] for i, label in enumerate(train_label)])
+    for name in ("pf", "pf-seed1"):
+        folder = store.run_dir(name)
+        folder.mkdir(parents=True)
+        results.save_arrays(
+            folder / results.EMBEDDINGS,
+            train_embedding=train,
+            train_label=train_label,
+            val_embedding=train[[0, 16]],
+            val_label=np.array([0, 1]),
+        )
+        write_json(folder / results.MARKER, {})
+    compared = similar_scenes.neighbour_comparisons(store, {"pf": ("pf", "pf-seed1")}, k=5)
+    c = compared[("pf", "chance", "")]
+    assert c["a"] == pytest.approx([1.0, 1.0]) and c["b"] == pytest.approx([(0.75 + 0.25) / 2] * 2)
+    rows = findings.embedding_findings(store, {"pf": ("pf", "pf-seed1")}, floor=0.025)
+    assert [(r["a"], r["b"], r["comparison"]["family_size"]) for r in rows] == [("pf", "chance", 1)]

@@ -27,6 +27,7 @@ REFERENCE_NAMES = {
     "continue": "copying the current action",
     "boosted_tree": "the label-count tree",
     "boosted_tree_weighted": "the class-weighted label-count tree",
+    "chance": "chance (the share of training windows with that action)",
 }
 EXPLAINER_TITLES = {
     "sagpool": "SAGPool x attention",
@@ -40,7 +41,13 @@ EXPLAINER_TITLES = {
 MODEL_EXPLAINERS = ("sagpool", "sagpool_frame", "gnnexplainer", "integrated_gradients")
 CHANCE = ("random", "nearest")
 OTHER_METHODS = tuple(m for m in MODES if m != "pf")
-METRICS = {"weighted_f1": "weighted F1", "auroc": "AUROC against the causes of the true next action"}
+#: How many nearest training windows the embedding family scores (:data:`FAMILIES` ``embedding_neighbours``).
+NEIGHBOURS = 10
+METRICS = {
+    "weighted_f1": "weighted F1",
+    "auroc": "AUROC against the causes of the true next action",
+    "neighbours": f"the share of a validation window's {NEIGHBOURS} nearest training windows with its next action",
+}
 WINDOWS = {"all": "on all windows", "transition": "on transition windows"}
 
 
@@ -111,6 +118,13 @@ FAMILIES = {
         "all",
         tuple((f"{m}/sagpool", f"{m}/gnnexplainer") for m in MODES)
         + tuple((f"pf/{e}", f"baseline_no_aug/{e}") for e in MODEL_EXPLAINERS),
+    ),
+    "embedding_neighbours": Family(
+        "every method's embedding: the next action of a window's nearest training windows against chance "
+        "(paper, Results: Similar Scene Retrieval)",
+        "neighbours",
+        "all",
+        _versus(MODES, ("chance",)),
     ),
 }
 

@@ -1,16 +1,30 @@
 """The declared comparisons as a reader sees them (docs/statistics.md): each study's families
-decided by :func:`sglib.analysis.families.decide` (the headline, the SSL map, the explainers),
+decided by :func:`sglib.analysis.families.decide` (the headline, the SSL map, the explainers, the
+embeddings), those a results store alone decides (:func:`decided_rows`, the ledger's),
 the table of verdicts under a study's table and the findings the decision rule states. The
 tables themselves are :mod:`sglib.report.tables`.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
+import numpy as np
+
 from sglib.core import paths
+from sglib.core.config import Config
 from sglib.report.numbers import interval
+from sglib.runs.store.results import EMBEDDINGS, ResultsStore
+
+#: Titles of the reference predictors (sglib.analysis.reference) in the headline tables.
+REFERENCE_TITLES = {
+    "majority": "majority class (reference)",
+    "continue": "continue the current action (oracle reference: reads the ego's current label)",
+    "boosted_tree": "gradient-boosted trees on per-frame label counts (reference)",
+    "boosted_tree_weighted": "the same trees, class-weighted as the methods' sampling (reference)",
+}
 
 
 #: What ``make noise-floor`` records: the paper's runs retrained on another kernel dispatch
@@ -133,3 +147,61 @@ def explanation_findings(report: dict, floor: float | None = None) -> list[dict]
     return [
         row for family, compared in explainer_comparisons(report).items() for row in decide(family, compared, floor)
     ]
+
+
+def embedding_findings(store, runs: dict[str, tuple[str, ...]], floor: float | None = None) -> list[dict]:
+    """The declared family ``embedding_neighbours`` over the methods' seed runs in ``runs``
+    (:func:`sglib.runs.reports.similar_scenes.neighbour_comparisons`), decided as
+    :func:`headline_findings`."""
+    from sglib.analysis.families import decide
+    from sglib.runs.reports.similar_scenes import neighbour_comparisons
+
+    floor = measured_noise_floor() if floor is None else floor
+    return decide("embedding_neighbours", neighbour_comparisons(store, runs), floor)
+
+
+def saved_references(results: Path) -> dict:
+    """{reference: {subset: (1, 1) weighted F1}} of the reference predictors as table_f1.csv
+    (all windows) and table_f1_transitions.csv (transition windows) hold them, at their four
+    decimals; empty where the headline table was not written."""
+
+    def weighted(name: str, keep) -> dict:
+        path = results / name
+        rows = list(csv.DictReader(path.read_text().splitlines())) if path.is_file() else []
+        return {r["method"]: float(r["Weighted Avg."]) for r in rows if keep(r) and r["Weighted Avg."]}
+
+    subsets = {
+        "all": weighted("table_f1.csv", lambda r: True),
+        "transition": weighted("table_f1_transitions.csv", lambda r: r["windows"] == "transition windows"),
+    }
+    return {
+        name: {s: np.array([[v[title]]]) for s, v in subsets.items()}
+        for name, title in REFERENCE_TITLES.items()
+        if all(title in v for v in subsets.values())
+    }
+
+
+def saved_explanations(store: ResultsStore) -> dict | None:
+    """The store's explanation report (explanations/groundtruth.json) where it has recorded causes."""
+    path = store.explanations_dir / "groundtruth.json"
+    report = json.loads(path.read_text()) if path.is_file() else None
+    return report if report and report.get("ground_truth") else None
+
+
+def decided_rows(store: ResultsStore, config: Config, floor: float | None = None) -> list[dict]:
+    """The decided rows of the headline, paper-pair, reference and explainer families, from the
+    store alone (the module docstring); the methods are the seeds study's runs the store holds."""
+    from sglib.runs.reports.explanation_truth import seed_runs
+    from sglib.runs.studies.headline import comparisons, method_scores
+
+    runs = {m: r for m, r in seed_runs(config).items() if all(store.has_run(x) for x in r)}
+    rows = []
+    if runs:
+        classes = store.load_metrics(next(iter(runs.values()))[0])["classes"]
+        rows += headline_findings(
+            comparisons(method_scores(store, runs, len(classes)), saved_references(store.root)), floor
+        )
+        embedded = {m: r for m, r in runs.items() if all((store.run_dir(x) / EMBEDDINGS).is_file() for x in r)}
+        rows += embedding_findings(store, embedded, floor)
+    report = saved_explanations(store)
+    return rows + (explanation_findings(report, floor) if report else [])

@@ -14,6 +14,7 @@ from sglib.core.atomic import write_text
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
 from sglib.core.stats import ci_table
 from sglib.report import findings
+from sglib.report.findings import REFERENCE_TITLES
 from sglib.report.numbers import interval
 from sglib.runs.store.results import ResultsStore
 
@@ -155,13 +156,6 @@ def write_seed_table(store: ResultsStore, table) -> str:
     return markdown
 
 
-#: Titles of the reference predictors (sglib.analysis.reference) in the headline tables.
-REFERENCE_TITLES = {
-    "majority": "majority class (reference)",
-    "continue": "continue the current action (oracle reference: reads the ego's current label)",
-    "boosted_tree": "gradient-boosted trees on per-frame label counts (reference)",
-    "boosted_tree_weighted": "the same trees, class-weighted as the methods' sampling (reference)",
-}
 SUBSET_TITLES = {"all": "all windows", "transition": "transition windows", "steady": "steady windows"}
 
 

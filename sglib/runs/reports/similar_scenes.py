@@ -10,6 +10,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sglib.analysis.evidence import seed_comparison
+from sglib.analysis.families import NEIGHBOURS
 from sglib.analysis.retrieval import CUTOFFS, METRIC, VARIANTS, cosine_distances, ranking_scores, summarise
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.core.errors import InputError
@@ -51,6 +53,26 @@ def retrieval_table(
                 }
             )
     return rows
+
+
+def neighbour_comparisons(store: ResultsStore, runs: dict[str, tuple[str, ...]], k: int = NEIGHBOURS) -> dict:
+    """Per method, seed by seed: the share of a validation window's ``k`` nearest training
+    windows (cosine, in the 20-d embedding) that share its next action, against chance (the
+    share of training windows with that action); (mode, "chance", "") -> the seed comparison
+    the family ``embedding_neighbours`` decides (:mod:`sglib.analysis.families`)."""
+    out = {}
+    for mode, names in runs.items():
+        shares, chance = [], []
+        for name in names:
+            e = _embeddings(store, name)
+            scores = ranking_scores(
+                cosine_distances(e["val_embedding"], e["train_embedding"]), e["val_label"], e["train_label"], (k,)
+            )
+            valid = scores["relevant"] > 0
+            shares.append(float(scores["precision"][valid, 0].mean()))
+            chance.append(float(scores["chance"][valid].mean()))
+        out[(mode, "chance", "")] = seed_comparison(shares, chance)
+    return out
 
 
 class Scene(NamedTuple):
