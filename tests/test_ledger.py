@@ -88,6 +88,13 @@ def test_no_sentence_is_repeated_across_chapters(committed):
         {"num_layers": 1, "pool_ratio": 0.5, "dropout": 0.0, "lr": 1e-3, "weight_decay": 1e-5}, config, data
     )
     by_chapter["12"] = ledger.label_sentences({(0.05, "pf"): [0.8], (0.05, "baseline_no_aug"): [0.7]}, data)
+    by_chapter["08"] = [ledger.illustration_sentence("attention_explains")]
+    for chapter, claim in (
+        ("06", "ssl_beats_supervised"),
+        ("09", "attention_explains"),
+        ("10", "scenes_cluster_by_action"),
+    ):
+        by_chapter[chapter] = [ledger.one_seed_sentence(claim)]
     sentences = [s for found in by_chapter.values() for s in found]
     assert all(by_chapter.values()) and len(sentences) == len(set(sentences))
 
@@ -113,12 +120,12 @@ def test_a_store_without_tables_or_causes_decides_what_its_runs_hold(committed, 
             for name in ("metrics.json", "predictions.npz", "config.json"):
                 shutil.copy(store.run_dir(run) / name, tmp_path / run / name)
     rows = ledger.ledger(ResultsStore.for_config(config, root=tmp_path, figures=tmp_path), config)
-    assert {r["claim"] for r in rows} == {"ssl_beats_supervised", "pf_beats_url", "augmentation_alone"}
+    assert {r["claim"] for r in rows} == {"ssl_beats_supervised", "pf_beats_url", "augmentation_alone"}  # no embeddings
     page = ledger.claims_page(rows, "runs only")
     assert "Not tested on this store: the SAGPool and LSTM attention scores explain the predictions." in page
 
 
-@pytest.mark.parametrize("number", ["05", "12", "13", "14", "15", "16"])
+@pytest.mark.parametrize("number", ["05", "06", "07", "08", "09", "10", "12", "13", "14", "15", "16"])
 def test_what_this_shows_prints_the_sentences_checked_here(number):
     """The closing cell of these chapters prints the ledger's sentences, the ones whose distinctness is tested above."""
     import nbformat

@@ -207,6 +207,17 @@ def illustration_sentence(claim_key: str) -> str:
     )
 
 
+def one_seed_sentence(claim_key: str) -> str:
+    """For a chapter of one seed per method (06, 09, 10): what its seed-0 runs can and cannot
+    show of a claim, and where the claim is decided over seeds."""
+    claim = next(c for c in CLAIMS if c.key == claim_key)
+    return (
+        f"One seed per method shows the paper's reading of its claim that {claim.text} but cannot decide it "
+        f"(seeds are the unit of evidence, docs/statistics.md); it is decided over seeds in chapter "
+        f"{claim.chapter[:2]} and stated in the ledger (docs/claims.md)."
+    )
+
+
 def ssl_map_sentences(decided: list[dict], data: str) -> list[str]:
     """What the SSL map's decided rows (:func:`sglib.report.findings.ssl_map_findings`) mean for the
     paper's claim that PF beats Baseline (No Aug.): the cells where the rule decides, and how."""
