@@ -133,3 +133,25 @@ def test_what_this_shows_prints_the_sentences_checked_here(number):
     (notebook,) = (REPO / "notebooks").glob(f"{number}_*.ipynb")
     cells = nbformat.read(str(notebook), as_version=4).cells
     assert cells[-2].source.startswith("## What this shows") and "ledger." in cells[-1].source
+
+
+def test_no_sentence_of_the_committed_chapters_is_repeated_in_another():
+    """Across the committed executed notebooks, no sentence of an output (tables, the lines that
+    introduce them, and the data line every chapter opens with, :func:`sglib.session.describe`,
+    aside) appears in two chapters."""
+    import re
+    from collections import defaultdict
+
+    import nbformat
+
+    chapters = defaultdict(set)
+    for notebook in sorted((REPO / "notebooks").glob("[0-9][0-9]_*.ipynb")):
+        for cell in nbformat.read(str(notebook), as_version=4).cells:
+            for output in cell.get("outputs", []) if cell.cell_type == "code" else []:
+                for line in str(output.get("data", {}).get("text/markdown", "")).splitlines():
+                    if line.startswith(("|", "Data:", "**")) or line.endswith(":"):
+                        continue
+                    for sentence in re.split(r"(?<=[.;])\s+", line.strip("- ")):
+                        if len(sentence) > 40:
+                            chapters[sentence].add(notebook.name[:2])
+    assert {s: sorted(c) for s, c in chapters.items() if len(c) > 1} == {}
