@@ -157,7 +157,8 @@ def embedding_findings(store, runs: dict[str, tuple[str, ...]], floor: float | N
     from sglib.runs.reports.similar_scenes import neighbour_comparisons
 
     floor = measured_noise_floor() if floor is None else floor
-    return decide("embedding_neighbours", neighbour_comparisons(store, runs), floor)
+    compared = neighbour_comparisons(store, runs)
+    return decide("embedding_neighbours", compared, floor) if compared else []
 
 
 def saved_references(results: Path) -> dict:

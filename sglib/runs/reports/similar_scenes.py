@@ -59,12 +59,15 @@ def neighbour_comparisons(store: ResultsStore, runs: dict[str, tuple[str, ...]],
     """Per method, seed by seed: the share of a validation window's ``k`` nearest training
     windows (cosine, in the 20-d embedding) that share its next action, against chance (the
     share of training windows with that action); (mode, "chance", "") -> the seed comparison
-    the family ``embedding_neighbours`` decides (:mod:`sglib.analysis.families`)."""
+    the family ``embedding_neighbours`` decides (:mod:`sglib.analysis.families`). A method with a
+    run of fewer than ``k`` training windows (a small test fixture) is not compared."""
     out = {}
     for mode, names in runs.items():
         shares, chance = [], []
-        for name in names:
-            e = _embeddings(store, name)
+        embeddings = [_embeddings(store, name) for name in names]
+        if any(len(e["train_label"]) < k for e in embeddings):
+            continue
+        for e in embeddings:
             scores = ranking_scores(
                 cosine_distances(e["val_embedding"], e["train_embedding"]), e["val_label"], e["train_label"], (k,)
             )
