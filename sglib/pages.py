@@ -13,6 +13,7 @@ import math
 import re
 from pathlib import Path
 
+from sglib.report.ledger import LEDGER_SECTION
 from sglib.report.numbers import number
 
 #: A table pandas rendered (``DataFrame._repr_html_``).
@@ -34,8 +35,6 @@ HEADLINE = (
     "validation windows of Baseline (No Aug.), Baseline (Aug.), URL and PF, one point per seed, with the "
     "mean and its spread over seeds",
 )
-#: The section of docs/claims.md (sglib.report.ledger) whose sentences the landing page shows.
-LEDGER_SECTION = "## What the ledger says"
 
 
 # --------------------------------------------------------------------------- math

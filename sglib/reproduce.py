@@ -84,14 +84,6 @@ def notebook_number(notebook: Path) -> str:
     return notebook.stem.split("_", 1)[0]
 
 
-def builds_dataset(number: str) -> bool:
-    """Whether notebook ``number`` is the first to read the dataset: it builds it, and the
-    others that read it wait (concurrent builds are safe, only wasteful:
-    :func:`sglib.synth.build.ensure_dataset` writes atomic cache files)."""
-    readers = [notebook_number(p) for p in notebooks() if graph.reads_dataset(notebook_number(p))]
-    return bool(readers) and number == readers[0]
-
-
 def execution_order(chosen: list[Path]) -> list[Path]:
     """The order notebooks start in: the dataset's builder, then those that read saved runs
     only (they run beside it: its pools leave a core idle between phases), then those whose
@@ -100,7 +92,7 @@ def execution_order(chosen: list[Path]) -> list[Path]:
 
     def rank(notebook: Path) -> tuple[bool, bool, bool]:
         number = notebook_number(notebook)
-        return not builds_dataset(number), graph.reads_dataset(number), not graph.loads_models(number)
+        return number != graph.dataset_builder(), graph.reads_dataset(number), not graph.loads_models(number)
 
     return sorted(chosen, key=rank)
 
@@ -209,10 +201,11 @@ def run(
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks ``lanes`` at a
     time (default: the runner's workers) in :func:`execution_order`; one that reads the dataset
-    starts once the dataset's builder (:func:`builds_dataset`) finished (they only read cached runs, so their order
-    does not matter otherwise). ``settings`` are :func:`sglib.session.setup`'s depth and trainer
-    keywords (depth_backend, dpt_weights, accelerator, devices, precision), passed to every
-    notebook as its upper-case parameter where not the default. Returns (name, seconds) per
+    starts once the dataset's builder (:func:`sglib.runs.store.graph.dataset_builder`) finished
+    (they only read cached runs, so their order does not matter otherwise). ``settings`` are
+    :func:`sglib.session.setup`'s depth and trainer keywords (depth_backend, dpt_weights,
+    accelerator, devices, precision), passed to every notebook as its upper-case parameter where
+    not the default. Returns (name, seconds) per
     notebook in notebook order; the first failure stops the run (no new notebook starts)."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -261,7 +254,7 @@ def run(
         return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
 
     waiting = execution_order(chosen)
-    building = [p for p in chosen if builds_dataset(notebook_number(p))]
+    building = [p for p in chosen if notebook_number(p) == graph.dataset_builder()]
 
     def ready(notebook: Path) -> bool:  # the dataset is built, or the notebook does not read it
         return (
