@@ -107,7 +107,7 @@ def stale_report_models(store, config, numbers: list[str]) -> frozenset[str]:
     for report in graph.reports_of(numbers):
         module = importlib.import_module(report.producer.rpartition(".")[0])
         if not module.is_cached(store, config):
-            models |= module.models_read(config)
+            models |= module.models_read(store, config)
     return frozenset(models)
 
 
@@ -240,6 +240,9 @@ def run(
     trained = plan.train_studies(store, config, studies_of(numbers), force=force, models=models)
     if trained:
         log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
+    for report in graph.reports_of(numbers):
+        if report.before_notebooks:  # several notebooks read it: computed once, not by each of them
+            report.resolve()(store, config)
     seconds: dict[Path, float] = {}
 
     def finished(notebook: Path, result: dict) -> None:

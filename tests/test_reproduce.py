@@ -177,7 +177,7 @@ def test_a_report_whose_models_are_gone_is_rebuilt_by_reproduce(tmp_path, monkey
     plan.train_studies(store, config, ["seeds"], workers=1)
     gone = {
         run
-        for run in explanation_truth.models_read(config) | {"pretrain-seed1"}
+        for run in explanation_truth.models_read(store, config) | {"pretrain-seed1"}
         if graph.checkpoint_home(run, None if "pretrain" not in run else "pretrain") == "cache"
     }
     for run in gone:
@@ -186,7 +186,7 @@ def test_a_report_whose_models_are_gone_is_rebuilt_by_reproduce(tmp_path, monkey
     jobs = plan.planned_jobs(config, ["seeds"])
     assert jobs_to_train(store, jobs) == [], "every run is cached: without a stale report nothing is retrained"
     models = reproduce.stale_report_models(store, config, ["15"])
-    assert models == explanation_truth.models_read(config)
+    assert models == explanation_truth.models_read(store, config)
     assert {job.name for job in jobs_to_train(store, jobs, models=models)} == gone
     reproduce.run("smoke", only=["15"], lanes=1, log=lambda _: None)
     assert all(store.checkpoint(run) is not None for run in gone)

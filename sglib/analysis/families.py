@@ -47,8 +47,20 @@ METRICS = {
     "weighted_f1": "weighted F1",
     "auroc": "AUROC against the causes of the true next action",
     "neighbours": f"the share of a validation window's {NEIGHBOURS} nearest training windows with its next action",
+    "sensitivity": "the share of removals where the prediction changes",
+    "specificity": "the share of removals where the prediction stays",
+    "world_auroc": "AUROC of the removed agents whose removal changes the world's action",
+    "effect_rank": "Spearman correlation of the removed agents' rank with the model's change",
 }
-WINDOWS = {"all": "on all windows", "transition": "on transition windows"}
+WINDOWS = {
+    "all": "on all windows",
+    "transition": "on transition windows",
+    "cause_removals": "on cause removals that change the world's action",
+    "neutral_removals": "on removals that change nothing in the world",
+    "interventions": "on the drawn interventions",
+}
+#: The kinds of intervention (sglib.synth.interventions.KINDS) and the cells of the counterfactual families.
+INTERVENTION_KINDS = ("causes", "decoys", "background")
 
 
 @dataclass(frozen=True)
@@ -67,6 +79,11 @@ class Family:
 def _versus(sides, others) -> tuple[tuple[str, str], ...]:
     return tuple((a, b) for a in sides for b in others if a != b)
 
+
+#: Every explainer of every method (and nearest first) against random and nearest first.
+_EXPLAINER_CHANCE = tuple(
+    (f"{m}/{e}", f"{m}/{c}") for m in MODES for e in (*MODEL_EXPLAINERS, "nearest") for c in CHANCE if e != c
+)
 
 FAMILIES = {
     "headline": Family(
@@ -108,9 +125,7 @@ FAMILIES = {
         "every explainer of every method against random and nearest first",
         "auroc",
         "all",
-        tuple(
-            (f"{m}/{e}", f"{m}/{c}") for m in MODES for e in (*MODEL_EXPLAINERS, "nearest") for c in CHANCE if e != c
-        ),
+        _EXPLAINER_CHANCE,
     ),
     "explainers_paper": Family(
         "SAGPool x attention against GNNExplainer per method; PF against Baseline (No Aug.) per model explainer",
@@ -118,6 +133,32 @@ FAMILIES = {
         "all",
         tuple((f"{m}/sagpool", f"{m}/gnnexplainer") for m in MODES)
         + tuple((f"pf/{e}", f"baseline_no_aug/{e}") for e in MODEL_EXPLAINERS),
+    ),
+    "counterfactual_sensitivity": Family(
+        "PF against each other method: does the prediction change where the world's action does?",
+        "sensitivity",
+        "cause_removals",
+        _versus(("pf",), OTHER_METHODS),
+    ),
+    "counterfactual_specificity": Family(
+        "PF against each other method: does the prediction stay where the world's action does, per kind of removal?",
+        "specificity",
+        "neutral_removals",
+        _versus(("pf",), OTHER_METHODS),
+        per_cell=True,
+    ),
+    "counterfactual_explainers_world": Family(
+        "every explainer of every method against random and nearest first, held to the world's causes",
+        "world_auroc",
+        "cause_removals",
+        _EXPLAINER_CHANCE,
+    ),
+    "counterfactual_explainers_model": Family(
+        "every explainer of every method against random and nearest first, held to the model's change, per kind",
+        "effect_rank",
+        "interventions",
+        _EXPLAINER_CHANCE,
+        per_cell=True,
     ),
     "embedding_neighbours": Family(
         "every method's embedding: the next action of a window's nearest training windows against chance "
@@ -152,8 +193,22 @@ def describe(a: str, b: str) -> tuple[str, str, str]:
     return _title(mode_a), _title(mode_b), f"with {_title(explainer_a)} explanations"
 
 
+#: The splits a family is decided on, and how a comparison's place and family name say it.
+SPLITS = {"validation": "", "test": "of the test split"}
+
+
+def split_family(family: str, split: str) -> str:
+    """The name a family's rows carry on ``split``: the family itself on validation, else ``<family> (test split)``."""
+    return family if split == "validation" else f"{family} ({split} split)"
+
+
 def decide(
-    family: str, compared: Mapping[tuple[str, str, str], dict], floor: float, margin: float | None = None, cells=()
+    family: str,
+    compared: Mapping[tuple[str, str, str], dict],
+    floor: float,
+    margin: float | None = None,
+    cells=(),
+    split: str = "validation",
 ) -> list[dict]:
     """Adjust the comparisons of ``family`` (``compared``: (a, b, cell) -> its
     :func:`~sglib.analysis.evidence.seed_comparison`, for the declared comparisons the design
@@ -169,10 +224,11 @@ def decide(
     rows = []
     for (a, b, cell), c in zip(keys, adjust_family([compared[k] for k in keys])):
         name_a, name_b, context = describe(a, b)
-        where = " ".join(w for w in (WINDOWS[spec.subset], context, cell) if w)
+        where = " ".join(w for w in (WINDOWS[spec.subset], SPLITS[split], context, cell) if w)
         rows.append(
             {
-                "family": family,
+                "family": split_family(family, split),
+                "split": split,
                 "a": a,
                 "b": b,
                 "cell": cell,

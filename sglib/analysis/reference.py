@@ -91,16 +91,18 @@ def boosted_tree_predictions(
     return model.predict(np.asarray(x_val)).astype(np.int64)
 
 
-def reference_predictions(dataset, train_idx, val_idx, seed: int = 0) -> dict[str, np.ndarray]:
-    """Predictions of each of :data:`PREDICTORS` for the validation windows ``val_idx``."""
+def reference_predictions(dataset, train_idx, val_idx, seed: int = 0, evaluated=None) -> dict[str, np.ndarray]:
+    """Predictions of each of :data:`PREDICTORS`, fitted on the windows ``train_idx`` of ``dataset``,
+    for the windows ``val_idx`` of ``evaluated`` (default: ``dataset``; another build, e.g. the test split)."""
+    evaluated = dataset if evaluated is None else evaluated
     labels = dataset.labels.numpy()
     y_train = labels[np.asarray(train_idx, dtype=np.int64)]
     majority = majority_predictions(y_train, len(val_idx), len(dataset.class_names))
-    x_train, x_val = window_features(dataset, train_idx), window_features(dataset, val_idx)
+    x_train, x_val = window_features(dataset, train_idx), window_features(evaluated, val_idx)
     return {
         "majority": majority,
         "continue": continue_predictions(
-            last_frame_actions(dataset, val_idx), int(majority[0]) if len(majority) else 0
+            last_frame_actions(evaluated, val_idx), int(majority[0]) if len(majority) else 0
         ),
         "boosted_tree": boosted_tree_predictions(x_train, y_train, x_val, seed),
         "boosted_tree_weighted": boosted_tree_predictions(x_train, y_train, x_val, seed, class_weighted=True),

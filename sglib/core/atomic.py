@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
+
+from sglib.core.errors import InputError
 
 
 def _umask() -> int:
@@ -40,3 +43,27 @@ def write_text(path: str | os.PathLike, text: str) -> None:
 
 def write_json(path: str | os.PathLike, obj) -> None:
     write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def atomic_folder(final: str | os.PathLike, build: Callable[[Path], object], marker: str) -> Path:
+    """The folder ``final``, complete once its file ``marker`` exists: built by ``build(tmp)`` in a
+    temporary sibling renamed into place when complete, so an interrupted build is never found and a
+    concurrent one that finishes first wins. A folder without its marker is an error (delete it)."""
+    final = Path(final)
+    if (final / marker).is_file():
+        return final
+    if final.exists():
+        raise InputError(f"{final}: not complete (no {marker}); delete it to rebuild")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+    try:
+        build(tmp)
+        try:
+            os.rename(tmp, final)
+        except OSError:
+            if not (final / marker).is_file():
+                raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return final

@@ -44,21 +44,23 @@ def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
     return noise_floor([r["difference"] for r in runs])
 
 
-def headline_findings(h: dict, floor: float | None = None) -> list[dict]:
+def headline_findings(h: dict, floor: float | None = None, split: str = "validation") -> list[dict]:
     """The headline's declared families (:data:`sglib.analysis.families.FAMILIES`: ``headline``,
-    ``headline_transitions``, ``paper_pairs``, ``references``, ``references_transitions``), each
-    adjusted and decided by :func:`sglib.analysis.families.decide` (``floor``:
+    ``headline_transitions``, ``paper_pairs``, ``references``, ``references_transitions``) on
+    ``split``, each adjusted and decided by :func:`sglib.analysis.families.decide` (``floor``:
     :func:`measured_noise_floor`); rows of :func:`sglib.analysis.evidence.findings_markdown`."""
     from sglib.analysis.families import decide
 
     floor = measured_noise_floor() if floor is None else floor
-    rows = decide("paper_pairs", h["pairs"], floor)
+    rows = decide("paper_pairs", h["pairs"], floor, split=split)
     for suffix, subset in (("", "all"), ("_transitions", "transition")):
-        rows += decide(f"headline{suffix}", {("pf", m, ""): d[subset] for m, d in h["paired"].items()}, floor)
+        paired = {("pf", m, ""): d[subset] for m, d in h["paired"].items()}
+        rows += decide(f"headline{suffix}", paired, floor, split=split)
         rows += decide(
             f"references{suffix}",
             {(m, r, ""): d[subset] for m, refs in h["against_references"].items() for r, d in refs.items()},
             floor,
+            split=split,
         )
     return rows
 
@@ -116,9 +118,9 @@ def ssl_map_cell(row: dict) -> str:
     return f"at level {row['level']}, label fraction {row['fraction']:g}, {row['sampling']} sampling"
 
 
-def ssl_map_findings(rows: list[dict], floor: float | None = None) -> list[dict]:
+def ssl_map_findings(rows: list[dict], floor: float | None = None, split: str = "validation") -> list[dict]:
     """The SSL map's declared families (``ssl_map``, ``ssl_map_transitions``) over the cells of
-    the study's grid, decided as :func:`headline_findings`."""
+    the study's grid on ``split``, decided as :func:`headline_findings`."""
     from sglib.analysis.families import decide
 
     floor = measured_noise_floor() if floor is None else floor
@@ -132,6 +134,7 @@ def ssl_map_findings(rows: list[dict], floor: float | None = None) -> list[dict]
             {("pf", "baseline_no_aug", c): r[f"comparison_{subset}"] for c, r in zip(cells, rows)},
             floor,
             cells=cells,
+            split=split,
         )
     ]
 
@@ -146,6 +149,21 @@ def explanation_findings(report: dict, floor: float | None = None) -> list[dict]
     floor = measured_noise_floor() if floor is None else floor
     return [
         row for family, compared in explainer_comparisons(report).items() for row in decide(family, compared, floor)
+    ]
+
+
+def counterfactual_findings(report: dict, floor: float | None = None) -> list[dict]:
+    """The declared counterfactual families of a counterfactual report
+    (:func:`sglib.runs.reports.counterfactual_scenes.counterfactual_comparisons`), decided as
+    :func:`headline_findings` on the test split they are drawn from."""
+    from sglib.analysis.families import decide
+    from sglib.runs.reports.counterfactual_scenes import counterfactual_comparisons
+
+    floor = measured_noise_floor() if floor is None else floor
+    return [
+        row
+        for family, (compared, cells) in counterfactual_comparisons(report).items()
+        for row in decide(family, compared, floor, cells=cells, split="test")
     ]
 
 

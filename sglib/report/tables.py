@@ -123,7 +123,7 @@ def write_seed_table(store: ResultsStore, table) -> str:
     ``<column> seed<k>`` (each seed's value, for up to the table's most seeds); the markdown
     shows ``mean ± std``. Returns the markdown.
     """
-    stem, title, keys, columns, rows, notes = table
+    stem, title, keys, columns, rows, notes, split = table
     title = caption(store, title)
     seeds = max(len(per_seed) for _, per_seed in rows)
     out = io.StringIO()
@@ -146,7 +146,7 @@ def write_seed_table(store: ResultsStore, table) -> str:
         lines.append("| " + " | ".join((*map(str, key_values), *(_fmt(m, s) for m, s in zip(mean, std)))) + " |")
     lines += [
         "",
-        f"Validation split; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else f'{ONE_SEED}'}.",
+        f"{split}; {f'mean ± sample std over {seeds} seeds' if seeds > 1 else f'{ONE_SEED}'}.",
         *notes,
     ]
     markdown = "\n".join(lines) + "\n"
@@ -282,7 +282,11 @@ SSL_MAP_TITLE = "Where SSL helps: PF minus Baseline (No Aug.) weighted F1, seed 
 
 
 def write_ssl_map_table(
-    store: ResultsStore, rows: list[dict], floor: float | None = None, stem: str = "table_ssl_map"
+    store: ResultsStore,
+    rows: list[dict],
+    floor: float | None = None,
+    stem: str = "table_ssl_map",
+    split: str = "validation",
 ) -> str:
     """Where SSL helps (:func:`sglib.runs.studies.ssl_map.differences`) as <stem>.csv (values
     with interval bounds and each seed's difference) and .md, with the decision rule's
@@ -323,9 +327,9 @@ def write_ssl_map_table(
         )
     lines += [
         "",
-        "Validation split; each seed trains both methods on the same split, the interval is over the per-seed "
-        "differences (unadjusted here; adjusted below, docs/statistics.md).",
-        *findings.decision_notes(findings.ssl_map_findings(rows, floor)),
+        f"{split.capitalize()} split; each seed trains both methods on the same split, the interval is over the "
+        "per-seed differences (unadjusted here; adjusted below, docs/statistics.md).",
+        *findings.decision_notes(findings.ssl_map_findings(rows, floor, split)),
     ]
     markdown = "\n".join(lines) + "\n"
     folder = store.root

@@ -21,8 +21,6 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +29,7 @@ import numpy as np
 
 from sglib.core import paths
 from sglib.synth import vocab as V
-from sglib.core.atomic import atomic_path, write_json
+from sglib.core.atomic import atomic_folder, atomic_path, write_json
 from sglib.core.errors import InputError
 from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_from_rid
 from sglib.synth.annotations import annotated_mask, annotator_labels, video_record
@@ -328,21 +326,7 @@ def ensure_dataset(profile: str = "paper", seed: int = 0, level: int = 0) -> Pat
         if not (final / CAUSES_FILE).is_file() or _causes_version(final) != CAUSES_VERSION:
             add_causes(final, profile, seed, level)
         return final
-    if final.exists():
-        raise InputError(f"{final}: not a complete mini-ROAD build (no {META_FILE}); delete it to rebuild")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
-    try:
-        generate(tmp, profile=profile, seed=seed, level=level)
-        try:
-            os.rename(tmp, final)
-        except OSError:
-            if not (final / META_FILE).is_file():
-                raise
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-    return final
+    return atomic_folder(final, lambda tmp: generate(tmp, profile=profile, seed=seed, level=level), META_FILE)
 
 
 def _causes_version(root: Path) -> int | None:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sglib.core.atomic import atomic_path, write_json
+from sglib.core.atomic import atomic_folder, atomic_path, write_json
 from sglib.core.errors import InputError
 from sglib.synth import vocab as V
 from sglib.synth.annotations import box_id, video_record
@@ -29,10 +29,12 @@ from sglib.synth.difficulty import HIDE, hide_cues, stream
 from sglib.synth.interventions import KINDS, Intervention, observe_clip, plan_interventions
 from sglib.synth.params import FPS
 from sglib.synth.render import KEEP_EVERY, render_video
+from sglib.synth.test_split import LIKE, plan_test, split_folder
 
 COUNTERFACTUAL_FILE = "counterfactual.json"
 COUNTERFACTUAL_VERSION = 1
 UNDEFINED = "undefined"
+SPLITS = ("train", "test")
 
 
 def _name(action: int | None) -> str:
@@ -111,18 +113,37 @@ def _build_kind(jobs: list[dict], root: Path, kind: str, seq_len: int, stride: i
     return _counts(entries)
 
 
-def build_counterfactuals(
-    profile: str, seed: int, level: int, out, *, kinds=KINDS, videos=None, seq_len: int = 5, stride: int | None = None
-) -> dict[str, Path]:
-    """Write ``out/<kind>/`` for each intervention kind of the (profile, seed, level) build; returns the folders.
+def _jobs(profile: str, seed: int, level: int, split: str) -> list[dict]:
+    """The videos intervened on: the build's (``train``) or the test split's part drawn like training (``test``)."""
+    if split == "train":
+        return plan(profile, seed, level)
+    if split == "test":
+        return [job for job in plan_test(profile, seed, level) if LIKE in job["split_ids"]]
+    raise InputError(f"unknown split {split!r} for counterfactual scenes (choose from {', '.join(SPLITS)})")
 
-    ``videos``: indices of the plan's videos to keep (None: all). ``out`` must be new or empty.
+
+def build_counterfactuals(
+    profile: str,
+    seed: int,
+    level: int,
+    out,
+    *,
+    kinds=KINDS,
+    videos=None,
+    seq_len: int = 5,
+    stride: int | None = None,
+    split: str = "train",
+) -> dict[str, Path]:
+    """Write ``out/<kind>/`` for each intervention kind of the (profile, seed, level) build (``split``: see
+    :func:`_jobs`); returns the folders.
+
+    ``videos``: indices of the videos to keep (None: all). ``out`` must be new or empty.
     Windows as the data config's (5x downsampling, ``seq_len``, ``stride`` >= ``seq_len``).
     """
     unknown = set(kinds) - set(KINDS)
     if unknown:
         raise InputError(f"unknown intervention kinds {sorted(unknown)} (choose from {', '.join(KINDS)})")
-    jobs = [job for job in plan(profile, seed, level) if videos is None or job["index"] in videos]
+    jobs = [job for job in _jobs(profile, seed, level, split) if videos is None or job["index"] in videos]
     out = Path(out).expanduser().resolve()
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise InputError(f"{out}: counterfactual folders are written into a new or empty folder; this one is not empty")
@@ -137,6 +158,7 @@ def build_counterfactuals(
             "profile": profile,
             "seed": seed,
             "level": level,
+            "split": split,
             "kind": kind,
             "videos": len(jobs),
             "width": WIDTH,
@@ -154,10 +176,12 @@ def build_counterfactuals(
     return folders
 
 
-def count_interventions(profile: str, seed: int, level: int, seq_len: int = 5, stride: int | None = None) -> dict:
+def count_interventions(
+    profile: str, seed: int, level: int, seq_len: int = 5, stride: int | None = None, split: str = "train"
+) -> dict:
     """Interventions of each kind of a build (counts as in ``MINI_ROAD.json``), simulated without rendering."""
     entries = {kind: [] for kind in KINDS}
-    for job in plan(profile, seed, level):
+    for job in _jobs(profile, seed, level, split):
         (_, _, ego, _, _), ivs = video_interventions(job, seq_len, stride)
         for iv in ivs:
             entries[iv.kind].append(_entry(job, iv, ego))
@@ -171,3 +195,22 @@ def load_counterfactuals(root) -> dict:
         return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise InputError(f"{path}: not a readable counterfactual sidecar ({exc})") from None
+
+
+def counterfactual_folder(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
+    """The cache folder of the test split's counterfactual scenes: the test split's name plus ``-counterfactual<v>``."""
+    test = split_folder(profile, seed, level)
+    return test.with_name(f"{test.name}-counterfactual{COUNTERFACTUAL_VERSION}")
+
+
+def ensure_counterfactuals(profile: str = "paper", seed: int = 0, level: int = 0) -> dict[str, Path]:
+    """The cached counterfactual folders (one per kind) of the (profile, seed, level) test split's part drawn like
+    training, built on first use into a temporary sibling renamed into place when complete."""
+    done = "kinds.json"  # written last: every kind's folder is complete
+
+    def build(tmp: Path) -> None:
+        build_counterfactuals(profile, seed, level, tmp, split="test")
+        write_json(tmp / done, {"kinds": list(KINDS), "version": COUNTERFACTUAL_VERSION})
+
+    final = atomic_folder(counterfactual_folder(profile, seed, level), build, done)
+    return {kind: final / kind for kind in KINDS}

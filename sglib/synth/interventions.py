@@ -200,11 +200,14 @@ def observe_clip(world: World, lo: int, hi: int, removed=()) -> Observation:
     keep = [i for i, t in enumerate(world.tracks) if i not in gone and min(b, t.t1) - max(a, t.t0) >= 2]
     clip = copy.copy(world)
     clip.tracks = [_cut(world.tracks[i], a, b) for i in keep]
+    ints = np.zeros(0, np.int64)
+    nothing = Observation(ints, ints, np.zeros((0, 4)), np.zeros(0), ints, ints, np.zeros(0))
+    if not keep:  # every track of the clip removed: the camera sees an empty road
+        return nothing
     try:
         obs = observe(clip)
-    except (ValueError, IndexError):  # observe() needs a track and a box in view (camera._covered)
-        ints = np.zeros(0, np.int64)
-        return Observation(ints, ints, np.zeros((0, 4)), np.zeros(0), ints, ints, np.zeros(0))
+    except (ValueError, IndexError):  # observe() needs a box in view (camera._covered)
+        return nothing
     inside = (obs.frame >= lo) & (obs.frame < hi)
     fields = {name: getattr(obs, name)[inside] for name in Observation.__dataclass_fields__}
     return Observation(**{**fields, "track": np.asarray(keep, np.int64)[fields["track"]]})

@@ -18,16 +18,13 @@ videos from ``[seed, 1, k]``; a test batch plans from ``[seed, 2, part, batch]``
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from sglib.core.atomic import atomic_path, write_json
+from sglib.core.atomic import atomic_folder, atomic_path, write_json
 from sglib.core.errors import InputError
 from sglib.synth import vocab as V
 from sglib.synth.annotations import video_record
@@ -192,22 +189,7 @@ def split_folder(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
 
 def ensure_test_split(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
     """The cached test split of (profile, seed, level), generated on first use (in a temporary sibling renamed into
-    place when complete, as :func:`sglib.synth.build.ensure_dataset` does)."""
-    final = split_folder(profile, seed, level)
-    if (final / META_FILE).is_file():
-        return final
-    if final.exists():
-        raise InputError(f"{final}: not a complete mini-ROAD test split (no {META_FILE}); delete it to rebuild")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
-    try:
-        generate_test_split(tmp, profile, seed, level)
-        try:
-            os.rename(tmp, final)
-        except OSError:
-            if not (final / META_FILE).is_file():
-                raise
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-    return final
+    place when complete: :func:`sglib.core.atomic.atomic_folder`)."""
+    return atomic_folder(
+        split_folder(profile, seed, level), lambda tmp: generate_test_split(tmp, profile, seed, level), META_FILE
+    )

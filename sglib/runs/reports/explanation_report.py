@@ -73,8 +73,8 @@ def is_cached(store: ResultsStore, config: Config) -> bool:
     return store.cached_report(REPORT, key, f"{REPORT}.npz") is not None
 
 
-def models_read(config: Config) -> set[str]:
-    """The runs whose models the report loads when it is computed again."""
+def models_read(store: ResultsStore, config: Config) -> set[str]:
+    """The runs whose models the report loads when it is computed again (all of them: ``store`` is not read)."""
     return {name for mode, name in run_names(config).items() if mode in MODES}
 
 

@@ -225,8 +225,8 @@ def is_cached(store: ResultsStore, config: Config) -> bool:
         return False
 
 
-def models_read(config: Config) -> set[str]:
-    """The runs whose models the report loads when it is computed again."""
+def models_read(store: ResultsStore, config: Config) -> set[str]:
+    """The runs whose models the report loads when it is computed again (all of them: ``store`` is not read)."""
     return {run for runs in seed_runs(config).values() for run in runs}
 
 

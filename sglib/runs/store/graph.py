@@ -33,7 +33,9 @@ class Result:
     its ``kind`` (:data:`KINDS`), its producer, what its key covers, where it is ``kept``
     (:data:`PLACES`) and the results it ``reads``. A checkpoint result also says which runs'
     models it holds (``holds(run_name, run_kind)``); a report, the models it loads when it is
-    computed again (``models``: ``"paper"`` for the seed-0 runs, ``"seeds"`` for every seed)."""
+    computed again (``models``: ``"paper"`` for the seed-0 runs, ``"seeds"`` for every seed,
+    ``"stale"`` for the runs whose part of it is stale) and whether ``sglib reproduce`` computes it
+    once before the notebooks that read it start (``before_notebooks``: several read it)."""
 
     name: str
     kind: str
@@ -43,6 +45,7 @@ class Result:
     reads: tuple[str, ...] = ()
     holds: Callable[[str, str | None], bool] | None = None
     models: str | None = None
+    before_notebooks: bool = False
 
     def resolve(self):
         """The producing function (imported now)."""
@@ -63,6 +66,11 @@ def _seed_model(name: str, kind: str | None) -> bool:
 
 def _pretraining(name: str, kind: str | None) -> bool:
     return kind == "pretrain"
+
+
+def _study_model(name: str, kind: str | None) -> bool:
+    """A downstream run of the SSL map or the label-efficiency study (their test predictions read it)."""
+    return kind == "downstream" and name.startswith(("sslmap-", "labels-"))
 
 
 _RUN_KEY = "its data, the config sections it uses, its seed, its code and (PF, URL) its pretraining's key"
@@ -126,6 +134,34 @@ RESULTS: tuple[Result, ...] = (
         "cache",
         ("dataset",),
         holds=_pretraining,
+    ),
+    Result(
+        "checkpoint:studies",
+        "checkpoints",
+        "sglib.runs.studies.ssl_map.plan",
+        "its run's key",
+        "cache",
+        ("study:ssl_map", "study:label_efficiency"),
+        holds=_study_model,
+    ),
+    Result(
+        "report:test_split",
+        "report",
+        "sglib.runs.reports.held_out.test_predictions",
+        "per run: its identity and the test split's recipe; per level: the training data's key and the recipe",
+        "committed",
+        ("study:seeds", "study:ssl_map", "checkpoint:paper", "checkpoint:seeds", "checkpoint:studies", "dataset"),
+        models="stale",
+        before_notebooks=True,
+    ),
+    Result(
+        "report:counterfactual",
+        "report",
+        "sglib.runs.reports.counterfactual_scenes.counterfactual_scenes",
+        f"{_REPORT_KEY}, and the recipe of the test split and of its counterfactual scenes",
+        "committed",
+        ("study:seeds", "checkpoint:paper", "checkpoint:seeds", "dataset"),
+        models="seeds",
     ),
     Result(
         "report:fidelity",
@@ -192,7 +228,7 @@ RESULTS: tuple[Result, ...] = (
         "notebooks/05_pf_url_baselines.ipynb",
         "none: executed again",
         "committed",
-        ("study:seeds", "dataset"),
+        ("study:seeds", "report:test_split", "dataset"),
     ),
     Result(
         "notebook:06",
@@ -273,7 +309,15 @@ RESULTS: tuple[Result, ...] = (
         "notebooks/16_where_ssl_helps.ipynb",
         "none: executed again",
         "committed",
-        ("study:ssl_map",),
+        ("study:ssl_map", "report:test_split"),
+    ),
+    Result(
+        "notebook:17",
+        "notebook",
+        "notebooks/17_counterfactual_scenes.ipynb",
+        "none: executed again",
+        "committed",
+        ("report:counterfactual", "report:test_split", "dataset"),
     ),
 )
 

@@ -100,6 +100,7 @@ class SeedTable(NamedTuple):
     columns: tuple[str, ...]
     rows: list
     notes: tuple[str, ...] = ()
+    split: str = "Validation split"
 
 
 class PlannedRuns:

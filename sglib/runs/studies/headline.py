@@ -36,27 +36,28 @@ def stability(store: ResultsStore, run: str, epochs: int = STABILITY_EPOCHS) -> 
     return float(np.ptp(values)) if values else float("nan")
 
 
-def _scores_row(scores: dict) -> list[float]:
+def scores_row(scores: dict) -> list[float]:
     """Per-class F1 (NaN without validation windows) and weighted F1."""
     f1 = np.where(np.asarray(scores["support"]) > 0, scores["f1"], np.nan)
     return [*f1, scores["weighted_f1"]]
 
 
-def method_scores(store: ResultsStore, runs: dict, num_classes: int, val=None) -> dict:
+def method_scores(store: ResultsStore, runs: dict, num_classes: int, val=None, file: str = PREDICTIONS) -> dict:
     """Per method (``runs``: mode -> its runs, one per seed) the per-seed F1 rows on every subset
-    of :data:`SUBSETS`, the window counts and each run's stability, from the runs' predictions.npz
-    alone (labels, predictions and the ego action of each window's last frame): no dataset is
-    loaded. ``val``: the validation windows every run must have been validated on."""
+    of :data:`SUBSETS`, the window counts and each run's stability, from the runs' predictions
+    ``file`` alone (labels, predictions and the ego action of each window's last frame; the
+    validation split's, or ``test_predictions.npz``): no dataset is loaded. ``val``: the
+    validation windows every run must have been validated on."""
     methods = {}
     for mode in (m for m in MODES if m in runs):
-        saved = [store.load_arrays(run, PREDICTIONS) for run in runs[mode]]
+        saved = [store.load_arrays(run, file) for run in runs[mode]]
         for run, p in zip(runs[mode], saved):
             if val is not None and not np.array_equal(p["index"], val):
                 raise ValueError(f"run {run!r} was validated on other windows than the split of its config")
         per_seed = [transition_scores(p["y_true"], p["y_pred"], p["last_action"], num_classes) for p in saved]
         methods[mode] = {
             "runs": list(runs[mode]),
-            "rows": {s: np.array([_scores_row(scores[s]) for scores in per_seed]) for s in SUBSETS},
+            "rows": {s: np.array([scores_row(scores[s]) for scores in per_seed]) for s in SUBSETS},
             "n": {s: per_seed[0][s]["n"] for s in SUBSETS},
             "stability": np.array([stability(store, run) for run in runs[mode]]),
         }
@@ -90,7 +91,7 @@ def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cell
     train, val = split_indices(config, dataset)
     methods = method_scores(store, {c.labels["mode"]: c.runs for c in cells}, len(dataset.class_names), val)
     references = {
-        name: {s: np.array([_scores_row(scores[s])]) for s in SUBSETS}
+        name: {s: np.array([scores_row(scores[s])]) for s in SUBSETS}
         for name, scores in reference_scores(dataset, train, val, config.seed).items()
     }
     return {

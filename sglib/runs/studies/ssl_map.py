@@ -150,10 +150,10 @@ def cell_differences(
     }
 
 
-def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
+def differences(store: ResultsStore, cells: list[Cell], file: str = PREDICTIONS) -> list[dict]:
     """One row per (level, fraction, sampling): the differences of :func:`cell_differences`,
-    from the runs' predictions.npz alone (validation windows, labels and the ego action of
-    each window's last frame), so no dataset is loaded."""
+    from the runs' predictions ``file`` alone (the validation windows' or ``test_predictions.npz``:
+    labels and the ego action of each window's last frame), so no dataset is loaded."""
     rows = []
     keys = list(dict.fromkeys((c.labels["level"], c.labels["fraction"], c.labels["sampling"]) for c in cells))
     for level, fraction, sampling in keys:
@@ -162,7 +162,7 @@ def differences(store: ResultsStore, cells: list[Cell]) -> list[dict]:
             for c in cells
             if (c.labels["level"], c.labels["fraction"], c.labels["sampling"]) == (level, fraction, sampling)
         }
-        saved = {m: [store.load_arrays(run, PREDICTIONS) for run in pair[m].runs] for m in SSL_MAP_MODES}
+        saved = {m: [store.load_arrays(run, file) for run in pair[m].runs] for m in SSL_MAP_MODES}
         first = saved["pf"][0]
         num_classes = len(store.load_metrics(pair["pf"].runs[0])["classes"])
         d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes)

@@ -1,0 +1,213 @@
+"""Held-out predictions: every model of the headline and SSL-map studies on mini-ROAD's test split.
+
+The test split (:mod:`sglib.synth.test_split`, docs/mini_road.md "The test split") is videos no
+training or validation window comes from, at the difficulty level of the run. Each run's model
+predicts every window of it once; ``test_predictions.npz`` in the run folder (beside its
+``predictions.npz``) holds what the tables need without the dataset: window ``index``, ``y_true``,
+``y_pred``, ``probs``, ``last_action`` (the ego action of the window's last frame: transition
+windows), ``part`` (position in ``parts``: ``test_like_training`` or ``test_dense``) and ``key``.
+
+The key is the run's identity (:meth:`ResultsStore.run_identity`) and the test split's recipe
+(its version and parts, the generator's code through the run's dataset key), so checking it builds
+nothing; only a stale file loads the model (:func:`models_read`). On real ROAD there is no test
+split: ROAD's own test annotations are withheld, and nothing here runs.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sglib.analysis.transitions import last_frame_actions, transition_scores
+from sglib.core.config import Config, stable_hash
+from sglib.analysis.reference import reference_predictions
+from sglib.data.dataset import data_inputs, load_sequences, split_indices
+from sglib.runs.execution import progress
+from sglib.runs.store.results import TEST_PREDICTIONS, TEST_SPLIT_DIR, ResultsStore, save_arrays
+from sglib.runs.studies import ssl_map
+from sglib.runs.studies.ssl_map import level_config
+from sglib.runs.studies.designs import PlannedRuns, plan_seeds
+from sglib.synth.test_split import PARTS, TEST_VERSION, ensure_test_split
+
+FORMAT = 1
+
+
+def runs_by_level(config: Config) -> dict[int, list[str]]:
+    """The downstream runs of the headline (seeds study) and of the SSL map, by difficulty level
+    (nothing on real ROAD); nothing is trained here."""
+    if config.data.road_root:
+        return {}
+    by_level: dict[int, dict[str, None]] = {}
+    for cell in plan_seeds(config, PlannedRuns()):
+        by_level.setdefault(config.data.synth_level, {}).update(dict.fromkeys(cell.runs))
+    for cell in ssl_map.plan(config, PlannedRuns()):
+        by_level.setdefault(cell.labels["level"], {}).update(dict.fromkeys(cell.runs))
+    return {level: list(runs) for level, runs in sorted(by_level.items())}
+
+
+def test_config(config: Config, level: int) -> Config:
+    """``config`` reading the (profile, seed, ``level``) test split (built on first use)."""
+    d = config.data
+    return config.override(
+        data={"road_root": str(ensure_test_split(d.synth_profile, d.synth_seed, level)), "synth_level": level}
+    )
+
+
+def prediction_key(store: ResultsStore, config: Config, run: str) -> str:
+    """What a run's test predictions depend on (see the module docstring)."""
+    recipe = [TEST_VERSION, [repr(part) for part in PARTS[config.data.synth_profile]]]
+    return stable_hash({"run": store.run_identity(run), "test": recipe, "format": FORMAT})
+
+
+def is_current(store: ResultsStore, config: Config, run: str) -> bool:
+    """Whether run ``run`` has test predictions under its current key."""
+    path = store.run_dir(run) / TEST_PREDICTIONS
+    if not (store.has_run(run) and path.is_file()):
+        return False
+    return str(store.load_arrays(run, TEST_PREDICTIONS)["key"]) == prediction_key(store, config, run)
+
+
+def models_read(store: ResultsStore, config: Config) -> set[str]:
+    """The runs whose models the report loads: those without current test predictions."""
+    runs = {run for level_runs in runs_by_level(config).values() for run in level_runs}
+    return {run for run in runs if not is_current(store, config, run)}
+
+
+def is_cached(store: ResultsStore, config: Config) -> bool:
+    """Whether every run of :func:`runs_by_level` and every level's references have current test predictions."""
+    levels = runs_by_level(config)
+    fitted = all(_saved_key(references_path(store, level)) == _references_key(config, level) for level in levels)
+    return fitted and not models_read(store, config)
+
+
+def references_path(store: ResultsStore, level: int) -> Path:
+    """Where the reference predictors' test predictions of ``level`` are kept (one file per level)."""
+    return store.root / TEST_SPLIT_DIR / f"references-level{level}.npz"
+
+
+def _references_key(config: Config, level: int) -> str:
+    recipe = [TEST_VERSION, [repr(part) for part in PARTS[config.data.synth_profile]]]
+    training = data_inputs(level_config(config, level))["dataset"]
+    return stable_hash({"training": training, "test": recipe, "seed": config.seed, "format": FORMAT})
+
+
+def _saved_key(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as saved:
+        return str(saved["key"])
+
+
+def save_references(store: ResultsStore, config: Config, level: int, test) -> None:
+    """The reference predictors (:mod:`sglib.analysis.reference`) fitted on the training windows of
+    ``level``'s split and predicting every window of its test split ``test``."""
+    training_config = level_config(config, level)
+    training = load_sequences(training_config)
+    train, _ = split_indices(training_config, training)
+    predictions = reference_predictions(training, train, np.arange(len(test.labels)), config.seed, evaluated=test)
+    save_arrays(references_path(store, level), **predictions, key=np.array(_references_key(config, level)))
+
+
+def saved_references(store: ResultsStore, level: int) -> dict[str, np.ndarray]:
+    """The reference predictors' test predictions of ``level`` (empty when not computed)."""
+    path = references_path(store, level)
+    if not path.is_file():
+        return {}
+    with np.load(path, allow_pickle=False) as saved:
+        return {name: saved[name] for name in saved.files if name != "key"}
+
+
+def window_parts(dataset) -> tuple[np.ndarray, list[str]]:
+    """Each window's test part (its position in the returned part names), from its video's split ids."""
+    ann = dataset.ann
+    parts = sorted({s for v in ann.videos for s in ann.split_ids[v]} - {"test"})
+    of_video = np.array([parts.index(next(s for s in ann.split_ids[v] if s != "test")) for v in ann.videos])
+    return of_video[dataset.windows.video], parts
+
+
+def test_predictions(store: ResultsStore, config: Config, *, force: bool = False) -> dict[int, list[str]]:
+    """Write the test predictions of every run of :func:`runs_by_level` that lacks current ones
+    (all with ``force``); returns the runs by level. Each level's test split is loaded only when
+    one of its runs needs it."""
+    from sglib.learn.modules import predict
+
+    by_level = runs_by_level(config)
+    for level, runs in by_level.items():
+        stale = [run for run in runs if force or not is_current(store, config, run)]
+        refit = force or _saved_key(references_path(store, level)) != _references_key(config, level)
+        if not (stale or refit):
+            continue
+        started = time.perf_counter()
+        dataset = load_sequences(test_config(config, level))
+        index = np.arange(len(dataset.labels))
+        part, parts = window_parts(dataset)
+        shared = {
+            "index": index,
+            "y_true": dataset.labels.numpy(),
+            "last_action": last_frame_actions(dataset, index),
+            "part": part,
+            "parts": np.array(parts),
+        }
+        if refit:
+            save_references(store, config, level, dataset)
+        for run in stale:
+            probs = predict(store.load_model(run), dataset, index)["probs"]
+            save_arrays(
+                store.run_dir(run) / TEST_PREDICTIONS,
+                **shared,
+                y_pred=probs.argmax(1),
+                probs=probs,
+                key=np.array(prediction_key(store, config, run)),
+            )
+        progress.report(
+            f"test predictions of {len(stale)} run(s) at level {level} "
+            f"({len(index)} windows) in {time.perf_counter() - started:.1f} s"
+        )
+    return by_level
+
+
+def test_headline(store: ResultsStore, config: Config) -> dict:
+    """The headline (:func:`sglib.runs.studies.headline.headline`'s keys) on the test split: every
+    method's seeds and the reference predictors on its windows, from the saved test predictions alone,
+    plus ``parts``: per part, each method's and reference's per-seed weighted F1 and the part's windows."""
+    from sglib.learn.metrics import f1_scores
+    from sglib.runs.studies.headline import SUBSETS, comparisons, method_scores, scores_row
+
+    runs = {c.labels["mode"]: c.runs for c in plan_seeds(config, PlannedRuns())}
+    first = store.load_arrays(next(iter(runs.values()))[0], TEST_PREDICTIONS)
+    classes = store.load_metrics(next(iter(runs.values()))[0])["classes"]
+    methods = method_scores(store, runs, len(classes), file=TEST_PREDICTIONS)
+    predicted = saved_references(store, config.data.synth_level)
+    scored = {
+        name: transition_scores(first["y_true"], pred, first["last_action"], len(classes))
+        for name, pred in predicted.items()
+    }
+    references = {name: {s: np.array([scores_row(sc[s])]) for s in SUBSETS} for name, sc in scored.items()}
+    parts = {}
+    for i, part in enumerate(first["parts"].tolist()):
+        mask = first["part"] == i
+
+        def weighted(y_pred, mask=mask) -> float:
+            return f1_scores(first["y_true"][mask], np.asarray(y_pred)[mask], len(classes))["weighted_f1"]
+
+        parts[part] = {
+            "windows": int(mask.sum()),
+            **{m: [weighted(store.load_arrays(r, TEST_PREDICTIONS)["y_pred"]) for r in runs[m]] for m in methods},
+            **{name: [weighted(pred)] for name, pred in predicted.items()},
+        }
+    return {
+        "methods": methods,
+        "references": references,
+        **comparisons(methods, references),
+        "seeds": len(next(iter(runs.values()))),
+        "validation_windows": int(len(first["y_true"])),
+        "classes": classes,
+        "parts": parts,
+    }
+
+
+def test_ssl_map(store: ResultsStore, config: Config) -> list[dict]:
+    """The SSL map's rows (:func:`sglib.runs.studies.ssl_map.differences`) on each level's test split."""
+    return ssl_map.differences(store, ssl_map.plan(config, PlannedRuns()), file=TEST_PREDICTIONS)
