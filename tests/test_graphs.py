@@ -358,3 +358,20 @@ def test_box_proximity_covers_exactly_the_window_boxes(smoke_config):
     # the ground backend (no depth/ folder): RID of each box's bottom edge, horizon 0.5
     got = {ann.boxes.box_id[b]: int(proximity[b]) for b in np.flatnonzero(in_windows)}
     assert got == {"A01b1": 1, "A06b1": 1, "A06b2": 2, "A11b1": 2, "A21b1": 1, "A21b2": 0, "C01b1": 1}
+
+
+def test_annotation_cache_holds_no_path_and_follows_a_moved_folder(road_copy, tmp_path, monkeypatch):
+    """``mv road road_moved``: the parsed tables are reused, and point at the new folder."""
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    first, source = dataset_module.load_annotations(profile_config("smoke", data={"road_root": str(road_copy)}).data)
+    assert first.root == road_copy.resolve()
+    cached = list((tmp_path / "cache" / "annotations").glob("*.pkl"))
+    assert len(cached) == 1 and str(road_copy).encode() not in cached[0].read_bytes()
+    moved = road_copy.rename(tmp_path / "road_moved")
+    monkeypatch.setattr(dataset_module.road, "load_annotations", lambda *a, **k: pytest.fail("parsed again"))
+    data = profile_config("smoke", data={"road_root": str(moved)}).data
+    ann, again = dataset_module.load_annotations(data)
+    assert again == source and ann.path == moved.resolve() / "road_trainval_v1.0.json"
+    assert ann.root == moved.resolve() and ann.image_path(0).is_relative_to(moved.resolve())
+    np.testing.assert_array_equal(ann.boxes.box, first.boxes.box)
+    assert list((tmp_path / "cache" / "annotations").glob("*.pkl")) == cached

@@ -185,21 +185,24 @@ def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
     """The parsed annotations of a data config and the fingerprint of their file.
 
     Parsing ROAD-sized JSON takes seconds; the parsed tables are cached (pickle of our
-    own arrays) under a key of the file's content (sha256).
+    own arrays) under a key of the file's content (sha256). The cache holds no path: the
+    file's current place is attached on loading, so a moved ROAD folder reads its own frames.
     """
     root = dataset_root(data)
     path = annotation_file(data)
     source = file_fingerprint(path) if path.is_file() else None
     if source is None:
         return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
-    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 1}), ".pkl")  # noqa: E501
+    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 2}), ".pkl")  # noqa: E501
+    path = path.resolve()
     if cache.is_file():
         with open(cache, "rb") as handle:
-            return pickle.load(handle), source
+            return road.RoadAnnotations(path=path, root=path.parent, **pickle.load(handle)), source
     ann = road.load_annotations(path, skip_bad_boxes=data.skip_bad_boxes)
+    tables = {f.name: getattr(ann, f.name) for f in fields(ann) if f.name not in ("path", "root")}
     with atomic_path(cache) as tmp:
         with open(tmp, "wb") as handle:
-            pickle.dump(ann, handle, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump(tables, handle, protocol=pickle.HIGHEST_PROTOCOL)
     return ann, source
 
 
