@@ -164,6 +164,43 @@ def test_depth_cuda_without_a_gpu_is_one_line(road, tiny_dpt, offline, capsys):
     assert "torch.version.cuda" in err and "CUDA wheel of torch 2.13.0 from the PyTorch index" in err  # what to do
 
 
+def test_precision_is_keyed_and_a_default_build_never_takes_bf16_rids(road, tiny_dpt, offline, capsys, monkeypatch):
+    """``--precision bf16-mixed`` over an fp32 cache computes every frame into its own cache;
+    the same precision again reuses it; the fp32 cache and its RIDs stay as they were."""
+    root, ann, rows = road
+    frames = len(with_boxes(ann, rows))
+    assert cli.main(depth_args(root, tiny_dpt)) == 0
+    fp32 = cached(ann, tiny_dpt)[0]
+    capsys.readouterr()
+    assert cli.main(depth_args(root, tiny_dpt, "--precision", "bf16-mixed")) == 0
+    assert f"{frames} frame(s) in" in capsys.readouterr().out
+    mixed = DptDepth(tiny_dpt, precision="bf16-mixed")
+    assert rids.backend_tag(mixed) == "dpt/bf16-mixed"
+    assert rids.rid_cache_dir(ann, mixed) != rids.rid_cache_dir(ann, DptDepth(tiny_dpt))
+    rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed), ann, "dpt/bf16-mixed")
+    assert done[with_boxes(ann, rows)].all() and not np.array_equal(np.nan_to_num(rid), np.nan_to_num(fp32))
+    np.testing.assert_array_equal(cached(ann, tiny_dpt)[0], fp32)
+    assert cli.main(depth_args(root, tiny_dpt, "--precision", "bf16-mixed")) == 0
+    assert "nothing to compute" in capsys.readouterr().out
+
+
+def test_a_changed_frame_is_keyed_and_recomputed(road, tiny_dpt, offline, capsys, monkeypatch):
+    """A re-extracted JPEG gives another cache key (its frames computed again); the same frames the same key."""
+    from sglib.core.config import DataConfig
+    from sglib.data.dataset import depth_fingerprint
+
+    root, ann, rows = road
+    data = DataConfig(road_root=str(root), depth_backend="dpt", dpt_weights=str(tiny_dpt))
+    assert cli.main(depth_args(root, tiny_dpt)) == 0
+    first, key = rids.rid_cache_dir(ann, DptDepth(tiny_dpt)), depth_fingerprint(data, root)
+    assert rids.rid_cache_dir(ann, DptDepth(tiny_dpt)) == first and depth_fingerprint(data, root) == key
+    write_jpg(ann.image_path(with_boxes(ann, rows)[0]), HEIGHT, WIDTH, seed=99)  # the frame repaired
+    assert rids.rid_cache_dir(ann, DptDepth(tiny_dpt)) != first and depth_fingerprint(data, root) != key
+    capsys.readouterr()
+    assert cli.main(depth_args(root, tiny_dpt)) == 0
+    assert f"{len(with_boxes(ann, rows))} frame(s) in" in capsys.readouterr().out
+
+
 def write_videos(root, ann, frames: int | None = None) -> dict[str, list[np.ndarray]]:
     """``videos/<video>.mp4`` (mp4v) of random frames, ``numf`` (or ``frames``) each; returns each
     video's frames as OpenCV decodes them back, in RGB (the codec is lossy)."""

@@ -18,7 +18,7 @@ import torch
 from torch import Tensor
 
 from sglib.synth import GENERATOR_VERSION, ensure_dataset, mini_road_folder
-from sglib.data import depth, rids, road
+from sglib.data import depth, rids, road, video
 from sglib.core import paths
 from sglib.core.atomic import atomic_path
 from sglib.core.fingerprint import code_fingerprint, file_digest
@@ -59,7 +59,8 @@ def annotation_file(data: DataConfig, build: bool = True) -> Path:
 
 def depth_fingerprint(data: DataConfig, root: Path) -> dict:
     """What the depth of a data config depends on: the backend it resolves to, its tag and the
-    content digest of its inputs (the depth maps, or the DPT weights; never their path)."""
+    content digest of its inputs (the depth maps, or the DPT weights and the frames; never
+    their path)."""
     where = SimpleNamespace(root=root)
     name = depth.resolve_backend(data.depth_backend, where, data.dpt_weights)
     out: dict = {"backend": name, "tag": depth.backend_tag(data.depth_backend, where, data.dpt_weights)}
@@ -67,6 +68,8 @@ def depth_fingerprint(data: DataConfig, root: Path) -> dict:
         out["files"] = depth.maps_digest(root)
     if name == "dpt" and data.dpt_weights:
         out["weights"] = depth.weights_digest(data.dpt_weights)
+    if name == "dpt" and (frames := video.frames_digest(root)) is not None:
+        out["frames"] = frames  # DPT's RIDs are a function of the frames' bytes
     return out
 
 

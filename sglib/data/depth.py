@@ -34,6 +34,7 @@ from sglib.core.errors import InputError
 from sglib.core.fingerprint import tree_digest
 from sglib.data.estimate import ERROR_SCALE, frame_rng, simulate_estimate
 from sglib.data.rids import imap_frame_rids, map_frame_rids, median_in_boxes
+from sglib.data.video import frames_digest
 
 BACKENDS = ("files", "estimated", "ground", "dpt")
 DEFAULT_HORIZON = 0.5  # image row of the horizon, as a fraction of the height
@@ -60,7 +61,12 @@ def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: flo
 class Backend:
     """What :func:`sglib.data.rids.box_rids` asks of a backend: ``name`` (and ``cache_tag``
     where its RIDs depend on more than its name), ``frame_rids(ann, rows)``, the content
-    digest of what it reads besides the images (``input_digest(ann)``) and ``shard_rids``."""
+    digest of what it reads besides the images (``input_digest(ann)``), that of the images
+    where its RIDs depend on them (``frames_digest(ann)``) and ``shard_rids``."""
+
+    def frames_digest(self, ann) -> str | None:
+        """None: the RIDs depend on no frame's pixels (maps, boxes)."""
+        return None
 
     def shard_rids(self, ann, shards: list[np.ndarray]):
         """The box RIDs of each shard of frame rows in turn, as each is computed."""
@@ -180,6 +186,12 @@ def torch_device(device: str) -> str:
     return device
 
 
+def precision_tag(precision: str = "32") -> str:
+    """The cache tag of DPT at ``precision``: ``dpt`` at fp32 (what a data build computes),
+    ``dpt/<precision>`` under autocast."""
+    return "dpt" if str(precision) == "32" else f"dpt/{precision}"
+
+
 def check_precision(precision: str) -> str:
     if str(precision) not in PRECISIONS:
         raise InputError(f"unknown precision {precision!r} (choose from {', '.join(PRECISIONS)})")
@@ -192,9 +204,9 @@ class DptDepth(Backend):
     Three steps, so that an engine may run them apart (decode and :meth:`preprocess` in
     loader workers, :meth:`predict` on a GPU, :meth:`postprocess` after): :meth:`frame_rids`
     is their composition on batches of ``batch_size`` frames. ``precision`` (``32``,
-    ``16-mixed``, ``bf16-mixed``) runs the forward under ``torch.autocast``; like the device
-    it changes the rounding of the same model's estimate, not what is estimated, and is not
-    part of the cache tag (RIDs computed in 16-mixed on a GPU serve a later CPU build).
+    ``16-mixed``, ``bf16-mixed``) runs the forward under ``torch.autocast``: it changes the
+    rounding of the RIDs, so it is part of the cache tag (``dpt`` at 32, ``dpt/<precision>``
+    else: a default build never takes fp16 RIDs); the frames' content is keyed too.
     """
 
     name = "dpt"
@@ -205,6 +217,7 @@ class DptDepth(Backend):
         folder = Path(weights).expanduser()
         self.weights_digest = weights_digest(folder)
         self.precision = check_precision(precision)
+        self.cache_tag = precision_tag(self.precision)
         self.device = torch_device(device)
         if batch_size < 1:
             raise InputError(f"DPT batch size must be at least 1, got {batch_size}")
@@ -218,6 +231,10 @@ class DptDepth(Backend):
     def input_digest(self, ann) -> str:
         """The weights' content digest."""
         return self.weights_digest
+
+    def frames_digest(self, ann) -> str | None:
+        """The content digest of the frames DPT reads (:func:`sglib.data.video.frames_digest`)."""
+        return frames_digest(ann.root)
 
     def preprocess(self, images: list[np.ndarray]):
         """DPT's input tensor (N, 3, h, w) of RGB images, on the CPU."""

@@ -3,8 +3,9 @@ map in each box, computed on a process pool, cached in shards, and exact-against
 proximity counts.
 
 The cache of one backend on one annotation file is a folder, :func:`rid_cache_dir`, keyed by
-the file's content, the backend's ``cache_tag`` and the content digest of what it reads
-besides the images (``input_digest``: depth maps or weights, never their path). It holds
+the file's content, the backend's ``cache_tag`` (DPT's precision), the content digest of
+what it reads besides the images (``input_digest``: depth maps or weights, never their
+path) and that of the frames where it reads them (``frames_digest``: DPT). It holds
 shards ``<video>/<first frame>-<last frame>.npz`` of at most :data:`SHARD_FRAMES` frames of
 one video, each written atomically by :func:`write_shard` once computed, so an interrupted
 computation keeps its finished shards and a rerun computes only the frames no shard holds.
@@ -238,9 +239,13 @@ def proximity_confusion(ann, rows, exact_backend, estimated_backend, cached: boo
 
 def rid_cache_dir(ann, backend) -> Path:
     """The sharded box-RID cache of ``backend`` on the annotation file ``ann.path``:
-    ``cache_dir()/depth/<key>/``, keyed by the file's content, the backend's tag and the
-    content digest of its inputs (``backend.input_digest(ann)``), as
+    ``cache_dir()/depth/<key>/``, keyed by the file's content, the backend's tag (DPT's
+    precision), the content digest of its inputs (``backend.input_digest(ann)``) and, where
+    its RIDs depend on the frames' pixels, theirs (``backend.frames_digest(ann)``), as
     :func:`sglib.data.dataset.load_sequences` and ``sglib depth`` name it."""
     key = {"source": {"sha256": file_digest(ann.path)}, "tag": backend_tag(backend), "inputs": backend.input_digest(ann),  # noqa: E501
            "format": CACHE_FORMAT}
+    frames = backend.frames_digest(ann) if hasattr(backend, "frames_digest") else None
+    if frames is not None:  # DPT: the content of the JPEGs or videos it reads
+        key["frames"] = frames
     return paths.cache_dir() / "depth" / stable_hash(key)

@@ -4,6 +4,7 @@ frame as ROAD's extraction numbers it (docs/road_format.md, "Frames from videos"
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -54,3 +55,22 @@ def read_frames(path: Path, frames: Iterable[int]) -> Iterator[tuple[int, np.nda
             yield frame, cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
     finally:
         capture.release()
+
+
+def frames_digest(root: Path | str) -> str | None:
+    """Content digest of the frames of the ROAD folder ``root`` where :func:`frame_source`
+    finds them: each ``rgb-images/<video>/`` tree of JPEGs, or each ``videos/<video>.mp4``
+    (each digest computed once per path, size and mtime, :mod:`sglib.core.fingerprint`).
+    None where the folder holds neither: DPT's RIDs are a function of these bytes."""
+    from sglib.core.fingerprint import file_digest, tree_digest
+
+    try:
+        source = frame_source(root)
+    except InputError:
+        return None
+    folder = Path(root) / source
+    if source == IMAGES:
+        parts = [(p.name, tree_digest(p, "*.jpg")) for p in sorted(folder.iterdir()) if p.is_dir()]
+    else:
+        parts = [(p.name, file_digest(p)) for p in sorted(folder.glob("*.mp4")) if p.is_file()]
+    return hashlib.sha256("".join(f"{name}\0{digest}\n" for name, digest in parts).encode()).hexdigest()
