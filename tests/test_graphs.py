@@ -312,14 +312,13 @@ def test_load_sequences_builds_then_hits_the_cache(smoke_config, road_copy, tmp_
     assert torch.equal(ds.labels, torch.from_numpy(windows.label))
     np.testing.assert_array_equal(ds.store.frame_row.numpy()[ds.frames.numpy()], windows.rows)
     assert paths.cache_dir() == (tmp_path / "cache").resolve()
-    cache = tmp_path / "cache" / "graphs" / f"{ds.key}.pt"
-    assert cache.is_file()
+    assert len(list((tmp_path / "cache" / "graphs").glob("*.pt"))) == 1
 
     def never(*args, **kwargs):
         raise AssertionError("the second load must come from the cache")
 
     monkeypatch.setattr(dataset_module, "build_scene_graphs", never)
-    monkeypatch.setattr(dataset_module.rids, "box_rids", never)
+    monkeypatch.setattr(dataset_module.depth.GroundDepth, "shard_rids", never)  # RIDs read from their shards
     again = dataset_module.load_sequences(smoke_config)
     assert again.key == ds.key and len(again) == len(ds)
     for field in dataclasses.fields(ds.store):
@@ -375,3 +374,26 @@ def test_annotation_cache_holds_no_path_and_follows_a_moved_folder(road_copy, tm
     assert ann.root == moved.resolve() and ann.image_path(0).is_relative_to(moved.resolve())
     np.testing.assert_array_equal(ann.boxes.box, first.boxes.box)
     assert list((tmp_path / "cache" / "annotations").glob("*.pkl")) == cached
+
+
+def test_graphs_follow_the_rid_shards_they_are_built_from(smoke_config, tmp_path, monkeypatch):
+    """Other RIDs in the shards (a restored backup, another precision): the graphs are built
+    again from them; the first shards back: the first graphs come back from the cache."""
+    from sglib.data import rids
+
+    ds = dataset_module.load_sequences(smoke_config)
+    ann, rows = ds.ann, np.unique(ds.windows.rows)
+    backend = dataset_module.depth.GroundDepth()
+    folder = rids.rid_cache_dir(ann, backend)
+    shards = rids.plan_shards(ann, rows[ann.frames.box_ptr[rows + 1] > ann.frames.box_ptr[rows]])
+    original = [backend.frame_rids(ann, shard) for shard in shards]
+    for shard, values in zip(shards, original):
+        rids.write_shard(folder, ann, shard, [1.0 - v for v in values], "ground")
+    other = dataset_module.load_sequences(smoke_config)
+    assert other.key == ds.key  # the run key names the inputs; the graph cache, the RIDs too
+    assert not np.array_equal(other.box_proximity(), ds.box_proximity())
+    assert len(list((tmp_path / "cache" / "graphs").glob("*.pt"))) == 2
+    for shard, values in zip(shards, original):
+        rids.write_shard(folder, ann, shard, values, "ground")
+    monkeypatch.setattr(dataset_module, "build_scene_graphs", lambda *a, **k: pytest.fail("graphs built again"))
+    np.testing.assert_array_equal(dataset_module.load_sequences(smoke_config).box_proximity(), ds.box_proximity())

@@ -1,13 +1,15 @@
 """The dataset of scene-graph sequences: ROAD layout -> windows -> depth -> graphs.
 
 Built once and cached under a key of the annotation file's content (sha256) and of
-every config field that changes the graphs; a later load reads the cached tensors. Each
+every config field that changes the graphs, the graphs also under the digest of the box
+RIDs they are built from (:func:`graph_key`); a later load reads the cached tensors. Each
 sample is a window of T frame graphs with its next-frame ego-action label and ids back
 to its video and frames (paper, Data Preprocessing).
 """
 
 from __future__ import annotations
 
+import hashlib
 import pickle
 from types import SimpleNamespace
 from dataclasses import dataclass, fields
@@ -209,19 +211,30 @@ def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
     return ann, source
 
 
+def graph_key(key: str, ann: road.RoadAnnotations, rows: np.ndarray, rid: np.ndarray) -> str:
+    """The graph cache key: the dataset ``key`` and the digest of the box RIDs of the frame
+    ``rows`` the graphs are built from, so graphs never outlive the RID shards they came from."""
+    in_rows = np.zeros(len(ann.frames.frame), dtype=bool)
+    in_rows[np.asarray(rows, dtype=np.int64)] = True
+    used = np.repeat(in_rows, np.diff(ann.frames.box_ptr))
+    digest = hashlib.sha256(np.ascontiguousarray(rid[used], dtype=np.float32).tobytes()).hexdigest()
+    return stable_hash({"dataset": key, "rids": digest})
+
+
 def load_sequences(config: Config) -> SequenceDataset:
-    """Load (or build and cache) the sequence dataset of ``config``."""
+    """Load (or build and cache) the sequence dataset of ``config``: the box RIDs from their
+    cache (:func:`sglib.data.rids.box_rids`), the graphs from theirs (:func:`graph_key`)."""
     ann, source = load_annotations(config.data)
     d = config.data
     windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
     key = data_inputs(config)["dataset"]
-    cache = _cache_file("graphs", key, ".pt")
+    rows = np.unique(windows.rows)
+    backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
+    rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
+    cache = _cache_file("graphs", graph_key(key, ann, rows, rid), ".pt")
     if cache.is_file():
         store = SceneGraphStore(**torch.load(cache, weights_only=True)["store"])
     else:
-        rows = np.unique(windows.rows)
-        backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
-        rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
         proximity = np.where(np.isnan(rid), -1, proximity_from_rid(np.nan_to_num(rid)))
         store = build_scene_graphs(ann, rows, proximity, config.graph.relations)
         with atomic_path(cache) as tmp:
