@@ -164,9 +164,10 @@ def test_normalise_rid_maps_to_unit_range():
     assert out.flat[raw.argmin()] == 0.0 and out.flat[raw.argmax()] == 1.0
 
 
-def test_normalise_constant_map_is_zero():
-    out = normalise_rid(np.full((5, 7), 3.25, dtype=np.float64))
-    assert out.dtype == np.float32 and out.shape == (5, 7) and not out.any()
+@pytest.mark.parametrize("values", [np.full((5, 7), 3.25), np.array([[1e-300, 2e-300]]), np.array([[0.0, np.nan]])])
+def test_a_constant_or_underflowing_map_is_an_error_naming_it(values):
+    with pytest.raises(InputError, match=r"^frame 7 of v: constant or underflowing inverse depth"):
+        normalise_rid(values, where="frame 7 of v")
 
 
 # --- FileDepth -----------------------------------------------------------------------------
@@ -204,12 +205,28 @@ def test_file_depth_box_rids(road_copy):
     np.testing.assert_array_equal(rid, np.concatenate(got))
 
 
-def test_file_depth_box_rids_on_a_constant_map(road_copy):
-    """A constant map has no range: min-max makes it 0, as for DPT."""
+def test_file_depth_on_a_constant_map_is_an_error_naming_the_file_and_frame(road_copy):
+    """A constant map has no range, so no relative depth: one line naming the PNG and its frame."""
     ann = load_annotations(road_copy)
     row = row_of(ann, A, 6)
-    write_png(depth_png(ann, A, 6), np.full((10, 10), 0.25))
-    np.testing.assert_array_equal(FileDepth().frame_rids(ann, [row])[0], [0.0, 0.0])
+    path = depth_png(ann, A, 6)
+    write_png(path, np.full((10, 10), 0.25))
+    with pytest.raises(InputError, match="constant or underflowing") as caught:
+        FileDepth().frame_rids(ann, [row])
+    message = str(caught.value)
+    assert message.startswith(f"{path} (video {ann.videos[A]} frame 6)") and "\n" not in message
+
+
+def test_dpt_constant_output_is_an_error_naming_the_frame(road_copy, tiny_dpt, offline, monkeypatch):
+    import torch
+
+    ann = load_annotations(road_copy)
+    row = row_of(ann, A, 6)
+    write_jpg(ann.image_path(row), 24, 40, seed=0)
+    backend = DptDepth(tiny_dpt)
+    monkeypatch.setattr(backend, "predict", lambda pixel_values: torch.zeros(len(pixel_values), 8, 8))
+    with pytest.raises(InputError, match=f"^{ann.image_path(row)} \\(video {ann.videos[A]} frame 6\\): constant"):
+        backend.frame_rids(ann, np.array([row]))
 
 
 def test_file_depth_normalises_min_max(road_copy):

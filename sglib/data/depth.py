@@ -2,7 +2,8 @@
 
 A box's RID is the median of the frame's RID map inside the box. Every backend normalises
 its frame's inverse depth with ONE rule, :func:`normalise_rid`: per-frame min-max to [0, 1]
-(as DPT's output is normalised in the paper). Four backends give it:
+(as DPT's output is normalised in the paper); a constant map is an error naming its frame.
+Four backends give it:
 
 - ``files``: the exact RID maps on disk, ``<root>/depth/<video>/NNNNN.png`` as uint16 =
   RID * 65535 (mini-ROAD ships the true RID of every frame the pipeline uses);
@@ -44,16 +45,19 @@ MINI_ROAD_META = "MINI_ROAD.json"  # sglib.synth.build.META_FILE
 DEVICES = ("auto", "cpu", "cuda")
 
 
-def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: float | None = None) -> np.ndarray:
+def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: float | None = None,
+                  where: str = "depth map") -> np.ndarray:
     """The normalisation rule of every backend: per-frame min-max of inverse depth to [0, 1].
 
     ``low`` and ``high`` default to the map's minimum and maximum; a backend that knows its
-    frame's extremes without drawing the map (``ground``) passes them. A constant map is 0.
-    """
+    frame's extremes without drawing the map (``ground``) passes them. A constant or
+    underflowing map (range under 1e-12, or not finite) has no relative depth: an InputError
+    naming ``where`` (the frame and its file; paper, Data Preprocessing)."""
     low = float(np.min(inverse_depth)) if low is None else float(low)
     high = float(np.max(inverse_depth)) if high is None else float(high)
-    if high - low < 1e-12:
-        return np.zeros_like(inverse_depth, dtype=np.float32)
+    if not high - low >= 1e-12:
+        raise InputError(f"{where}: constant or underflowing inverse depth (min {low:.6g}, max {high:.6g}): "
+                         "no relative depth to normalise; check or replace this frame")
     shifted = np.subtract(inverse_depth, low, dtype=np.float64)
     return np.divide(shifted, high - low, out=np.empty(shifted.shape, np.float32), casting="unsafe")
 
@@ -129,6 +133,11 @@ def _frame_label(ann, row: int) -> str:
     return f"video {ann.videos[ann.frames.video[row]]} frame {int(ann.frames.frame[row])}"
 
 
+def _frame_name(ann, row: int) -> str:
+    """The image of FrameTable ``row`` and its video and frame, for errors."""
+    return f"{ann.image_path(row)} ({_frame_label(ann, row)})"
+
+
 def load_rgb(ann, row: int) -> np.ndarray:
     """The RGB image of FrameTable ``row``; a missing image is an InputError naming it."""
     import cv2
@@ -161,7 +170,7 @@ class FileDepth(PerFrameBackend):
                 f"{path}: depth map for {_frame_label(ann, row)} is {stored.dtype} with shape {stored.shape},"
                 " not a single-channel uint16 PNG (RID * 65535)"
             )
-        return normalise_rid(stored.astype(np.float32) / 65535.0)
+        return normalise_rid(stored.astype(np.float32) / 65535.0, where=f"{path} ({_frame_label(ann, row)})")
 
 
 def weights_digest(weights: str | Path) -> str:
@@ -249,20 +258,22 @@ class DptDepth(Backend):
         with torch.inference_mode(), torch.autocast(device.type, dtype=dtype, enabled=dtype is not None):
             return self.model(pixel_values=pixel_values.to(device)).predicted_depth.float()
 
-    def postprocess(self, inverse_depth, shape: tuple[int, int]) -> np.ndarray:
-        """One frame's normalised RID map at its image size ``shape`` from its :meth:`predict` output."""
+    def postprocess(self, inverse_depth, shape: tuple[int, int], where: str = "DPT output") -> np.ndarray:
+        """One frame's normalised RID map at its image size ``shape`` from its :meth:`predict`
+        output; a constant one is an InputError naming ``where`` (the frame)."""
         import torch.nn.functional as F
 
         resized = F.interpolate(inverse_depth[None, None], size=tuple(shape), mode="bicubic", align_corners=False)
-        return normalise_rid(resized[0, 0].cpu().numpy())
+        return normalise_rid(resized[0, 0].cpu().numpy(), where=where)
 
-    def rid_maps(self, images: list[np.ndarray]) -> list[np.ndarray]:
-        """Per-frame normalised RID maps, each at its image's resolution."""
+    def rid_maps(self, images: list[np.ndarray], names: list[str] | None = None) -> list[np.ndarray]:
+        """Per-frame normalised RID maps, each at its image's resolution (``names``: the frames, for errors)."""
         predicted = self.predict(self.preprocess(images))
-        return [self.postprocess(inverse_depth, image.shape[:2]) for image, inverse_depth in zip(images, predicted)]
+        names = names or ["DPT output"] * len(images)
+        return [self.postprocess(p, image.shape[:2], name) for image, p, name in zip(images, predicted, names)]
 
     def rid_map(self, ann, row: int) -> np.ndarray:
-        return self.rid_maps([load_rgb(ann, row)])[0]
+        return self.rid_maps([load_rgb(ann, row)], [_frame_name(ann, row)])[0]
 
     def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
         """Box RIDs per row; frames without boxes need neither their image nor the model."""
@@ -273,7 +284,7 @@ class DptDepth(Backend):
         for start in range(0, len(with_boxes), self.batch_size):
             chunk = with_boxes[start : start + self.batch_size]
             images = [load_rgb(ann, rows[i]) for i in chunk]
-            for i, rid_map in zip(chunk, self.rid_maps(images)):
+            for i, rid_map in zip(chunk, self.rid_maps(images, [_frame_name(ann, rows[i]) for i in chunk])):
                 out[i] = median_in_boxes(rid_map, ann.boxes.box[ptr[rows[i]] : ptr[rows[i] + 1]])
         return out
 
@@ -295,7 +306,8 @@ class EstimatedDepth(PerFrameBackend):
 
     def rid_map(self, ann, row: int) -> np.ndarray:
         rng = frame_rng(self.seed, ann.videos[int(ann.frames.video[row])], int(ann.frames.frame[row]))
-        return normalise_rid(simulate_estimate(self.exact.rid_map(ann, row), rng, self.scale))
+        where = f"{self.exact.depth_path(ann, row)} ({_frame_label(ann, row)}, estimated)"
+        return normalise_rid(simulate_estimate(self.exact.rid_map(ann, row), rng, self.scale), where=where)
 
 
 def dataset_seed(ann) -> int:

@@ -90,6 +90,7 @@ class _Batches:
             "shard": shard,
             "last": last,
             "rows": rows,
+            "names": names,
             "shapes": [image.shape[:2] for image in images],
             "boxes": [self.ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows],
         }
@@ -172,8 +173,8 @@ class DepthModule(pl.LightningModule):
             raise InputError(batch["error"])
         predicted = self.backend.predict(batch["pixel_values"])
         return [
-            rids.median_in_boxes(self.backend.postprocess(p, shape), boxes)
-            for p, shape, boxes in zip(predicted, batch["shapes"], batch["boxes"])
+            rids.median_in_boxes(self.backend.postprocess(p, shape, name), boxes)
+            for p, shape, boxes, name in zip(predicted, batch["shapes"], batch["boxes"], batch["names"])
         ]
 
 
