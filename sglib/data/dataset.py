@@ -1,13 +1,15 @@
 """The dataset of scene-graph sequences: ROAD layout -> windows -> depth -> graphs.
 
 Built once and cached under a key of the annotation file's content (sha256) and of
-every config field that changes the graphs; a later load reads the cached tensors. Each
+every config field that changes the graphs, the graphs also under the digest of the box
+RIDs they are built from (:func:`graph_key`); a later load reads the cached tensors. Each
 sample is a window of T frame graphs with its next-frame ego-action label and ids back
 to its video and frames (paper, Data Preprocessing).
 """
 
 from __future__ import annotations
 
+import hashlib
 import pickle
 from types import SimpleNamespace
 from dataclasses import dataclass, fields
@@ -18,7 +20,7 @@ import torch
 from torch import Tensor
 
 from sglib.synth import GENERATOR_VERSION, ensure_dataset, mini_road_folder
-from sglib.data import depth, rids, road
+from sglib.data import depth, rids, road, video
 from sglib.core import paths
 from sglib.core.atomic import atomic_path
 from sglib.core.fingerprint import code_fingerprint, file_digest
@@ -59,7 +61,8 @@ def annotation_file(data: DataConfig, build: bool = True) -> Path:
 
 def depth_fingerprint(data: DataConfig, root: Path) -> dict:
     """What the depth of a data config depends on: the backend it resolves to, its tag and the
-    content digest of its inputs (the depth maps, or the DPT weights; never their path)."""
+    content digest of its inputs (the depth maps, or the DPT weights and the frames; never
+    their path)."""
     where = SimpleNamespace(root=root)
     name = depth.resolve_backend(data.depth_backend, where, data.dpt_weights)
     out: dict = {"backend": name, "tag": depth.backend_tag(data.depth_backend, where, data.dpt_weights)}
@@ -67,6 +70,8 @@ def depth_fingerprint(data: DataConfig, root: Path) -> dict:
         out["files"] = depth.maps_digest(root)
     if name == "dpt" and data.dpt_weights:
         out["weights"] = depth.weights_digest(data.dpt_weights)
+    if name == "dpt" and (frames := video.frames_digest(root)) is not None:
+        out["frames"] = frames  # DPT's RIDs are a function of the frames' bytes
     return out
 
 
@@ -185,37 +190,51 @@ def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
     """The parsed annotations of a data config and the fingerprint of their file.
 
     Parsing ROAD-sized JSON takes seconds; the parsed tables are cached (pickle of our
-    own arrays) under a key of the file's content (sha256).
+    own arrays) under a key of the file's content (sha256). The cache holds no path: the
+    file's current place is attached on loading, so a moved ROAD folder reads its own frames.
     """
     root = dataset_root(data)
     path = annotation_file(data)
     source = file_fingerprint(path) if path.is_file() else None
     if source is None:
         return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
-    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 1}), ".pkl")  # noqa: E501
+    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 2}), ".pkl")  # noqa: E501
+    path = path.resolve()
     if cache.is_file():
         with open(cache, "rb") as handle:
-            return pickle.load(handle), source
+            return road.RoadAnnotations(path=path, root=path.parent, **pickle.load(handle)), source
     ann = road.load_annotations(path, skip_bad_boxes=data.skip_bad_boxes)
+    tables = {f.name: getattr(ann, f.name) for f in fields(ann) if f.name not in ("path", "root")}
     with atomic_path(cache) as tmp:
         with open(tmp, "wb") as handle:
-            pickle.dump(ann, handle, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump(tables, handle, protocol=pickle.HIGHEST_PROTOCOL)
     return ann, source
 
 
+def graph_key(key: str, ann: road.RoadAnnotations, rows: np.ndarray, rid: np.ndarray) -> str:
+    """The graph cache key: the dataset ``key`` and the digest of the box RIDs of the frame
+    ``rows`` the graphs are built from, so graphs never outlive the RID shards they came from."""
+    in_rows = np.zeros(len(ann.frames.frame), dtype=bool)
+    in_rows[np.asarray(rows, dtype=np.int64)] = True
+    used = np.repeat(in_rows, np.diff(ann.frames.box_ptr))
+    digest = hashlib.sha256(np.ascontiguousarray(rid[used], dtype=np.float32).tobytes()).hexdigest()
+    return stable_hash({"dataset": key, "rids": digest})
+
+
 def load_sequences(config: Config) -> SequenceDataset:
-    """Load (or build and cache) the sequence dataset of ``config``."""
+    """Load (or build and cache) the sequence dataset of ``config``: the box RIDs from their
+    cache (:func:`sglib.data.rids.box_rids`), the graphs from theirs (:func:`graph_key`)."""
     ann, source = load_annotations(config.data)
     d = config.data
     windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
     key = data_inputs(config)["dataset"]
-    cache = _cache_file("graphs", key, ".pt")
+    rows = np.unique(windows.rows)
+    backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
+    rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
+    cache = _cache_file("graphs", graph_key(key, ann, rows, rid), ".pt")
     if cache.is_file():
         store = SceneGraphStore(**torch.load(cache, weights_only=True)["store"])
     else:
-        rows = np.unique(windows.rows)
-        backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
-        rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
         proximity = np.where(np.isnan(rid), -1, proximity_from_rid(np.nan_to_num(rid)))
         store = build_scene_graphs(ann, rows, proximity, config.graph.relations)
         with atomic_path(cache) as tmp:
