@@ -16,8 +16,7 @@ $(STAMP): environment.lock pyproject.toml
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-# ruff (pyproject.toml, [tool.ruff]): lint everything; check the formatting of everything but the
-# code whose text is in the run keys (formatted with the next canonical retrain).
+# ruff (pyproject.toml, [tool.ruff]): lint and check the formatting of everything.
 lint: venv
 	$(VENV)/bin/ruff check sglib tests benchmarks
 	$(VENV)/bin/ruff format --check sglib tests benchmarks

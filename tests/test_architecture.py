@@ -161,14 +161,10 @@ def test_the_check_catches_a_cycle(tmp_path, monkeypatch):
     assert cycles(import_graph()) == [["sglib.runs.a", "sglib.runs.b", "sglib.runs.a"]]
 
 
-def test_the_code_left_unformatted_is_exactly_the_code_in_the_run_keys():
-    """pyproject.toml's [tool.ruff.format] exclude lists the files whose text enters a run key
-    (sglib.core.fingerprint.import_closure of every kind of run), no more and no fewer: any
-    other file is formatted, and these wait for the next canonical retrain."""
+def test_no_code_is_left_unformatted():
+    """Every file is formatted: pyproject.toml's [tool.ruff] excludes nothing from ``ruff format``
+    (the closure of the run keys was formatted with a canonical retrain)."""
     import tomllib
 
-    from sglib.core.fingerprint import CODE_ROOTS, import_closure
-
-    excluded = tomllib.loads((SGLIB.parent / "pyproject.toml").read_text())["tool"]["ruff"]["format"]["exclude"]
-    keyed = sorted({p.relative_to(SGLIB.parent).as_posix() for kind in CODE_ROOTS for p in import_closure(kind)})
-    assert excluded == keyed
+    ruff = tomllib.loads((SGLIB.parent / "pyproject.toml").read_text())["tool"]["ruff"]
+    assert "exclude" not in ruff.get("format", {}) and "exclude" not in ruff

@@ -50,7 +50,7 @@ def model_measures(p: np.ndarray, q: np.ndarray, factual: np.ndarray, world: np.
     moved = p.argmax(1) != q.argmax(1)
     flags = {
         "moved": moved,
-        "follows": q.argmax(1) == world,
+        "follows": moved & (q.argmax(1) == world),
         "drops": q[rows, factual] < p[rows, factual],
         "stays": ~moved,
     }
@@ -110,7 +110,7 @@ def explainer_agreement(
     counts = np.bincount(window[removed], minlength=n)
     mean_rank = np.where(
         counts > 0, np.bincount(window[removed], ranks[removed], minlength=n) / np.maximum(counts, 1), np.nan
-    )  # noqa: E501
+    )
     auroc = window_auroc(np.asarray(score), np.asarray(world_cause, bool), window, n)
     return {
         "effect_rank": spearman(mean_rank, model_effect),

@@ -92,7 +92,8 @@ def tree_digest(folder: str | os.PathLike, pattern: str = "**/*") -> str:
     folder = Path(folder).resolve()
     files = sorted(p for p in folder.glob(pattern) if p.is_file() and "__pycache__" not in p.parts)
     stats = [p.stat() for p in files]
-    stamp = f"{folder}/{pattern}|{len(files)}:{sum(s.st_size for s in stats)}|{max((s.st_mtime_ns for s in stats), default=0)}"  # noqa: E501
+    newest = max((s.st_mtime_ns for s in stats), default=0)
+    stamp = f"{folder}/{pattern}|{len(files)}:{sum(s.st_size for s in stats)}|{newest}"
     digest = _known().get(stamp)
     if digest is None:
         h = hashlib.sha256()
@@ -157,13 +158,20 @@ def code_text(source: bytes) -> bytes:
     """A module's source without its comments and docstrings, blank lines and trailing
     spaces: what its code does, so that editing prose leaves a key unchanged."""
     lines = source.decode("utf-8").splitlines()
-    spans = [(tok.start, tok.end) for tok in tokenize.generate_tokens(io.StringIO(source.decode("utf-8")).readline)
-             if tok.type == tokenize.COMMENT]
+    spans = [
+        (tok.start, tok.end)
+        for tok in tokenize.generate_tokens(io.StringIO(source.decode("utf-8")).readline)
+        if tok.type == tokenize.COMMENT
+    ]
     for node in ast.walk(ast.parse(source)):
         body = getattr(node, "body", None)
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body:
             first = body[0]
-            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):  # noqa: E501
+            if (
+                isinstance(first, ast.Expr)
+                and isinstance(first.value, ast.Constant)
+                and isinstance(first.value.value, str)
+            ):
                 start = (first.lineno, len(lines[first.lineno - 1].encode()[: first.col_offset].decode()))
                 end = (first.end_lineno, len(lines[first.end_lineno - 1].encode()[: first.end_col_offset].decode()))
                 spans.append((start, end))

@@ -56,7 +56,9 @@ def _output_dir(env: str, kind: str, config) -> Path:
     else:
         folder = committed if label is None else build_dir() / label / kind
     if label is not None and (folder == committed or committed in folder.parents):
-        raise OutputGuardError(f"{folder}: only the canonical run (profile paper on mini-ROAD) may write here, not {label!r}")  # noqa: E501
+        raise OutputGuardError(
+            f"{folder}: only the canonical run (profile paper on mini-ROAD) may write here, not {label!r}"
+        )
     return folder
 
 

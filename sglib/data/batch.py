@@ -38,7 +38,9 @@ class SequenceBatch:
 
     def to(self, device) -> "SequenceBatch":
         moved = {
-            f.name: getattr(self, f.name).to(device) if isinstance(getattr(self, f.name), Tensor) else getattr(self, f.name)  # noqa: E501
+            f.name: getattr(self, f.name).to(device)
+            if isinstance(getattr(self, f.name), Tensor)
+            else getattr(self, f.name)
             for f in fields(self)
         }
         return SequenceBatch(**moved)

@@ -27,12 +27,16 @@ def train_loader(dataset, indices: np.ndarray, batch_size: int, *, seed: int, we
         sampler = WeightedRandomSampler(weights, num_samples=len(indices), replacement=True, generator=generator)
     else:
         sampler = RandomSampler(subset, generator=generator)
-    return DataLoader(subset, batch_size=batch_size, sampler=sampler, collate_fn=dataset.collate, drop_last=len(indices) > batch_size)  # noqa: E501
+    return DataLoader(
+        subset, batch_size=batch_size, sampler=sampler, collate_fn=dataset.collate, drop_last=len(indices) > batch_size
+    )
 
 
 def eval_loader(dataset, indices: np.ndarray, batch_size: int) -> DataLoader:
     """Batches in index order, for validation and prediction."""
-    return DataLoader(Subset(dataset, np.asarray(indices).tolist()), batch_size=batch_size, shuffle=False, collate_fn=dataset.collate)  # noqa: E501
+    return DataLoader(
+        Subset(dataset, np.asarray(indices).tolist()), batch_size=batch_size, shuffle=False, collate_fn=dataset.collate
+    )
 
 
 class WindowDataModule(pl.LightningDataModule):

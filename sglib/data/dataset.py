@@ -94,8 +94,13 @@ def mini_road_recipe(data: DataConfig) -> dict:
     level, generator version and the digest of the generator's sources. A seed gives a
     byte-identical build on every machine (docs/mini_road.md), so the recipe names the
     build's content without the build: a fresh clone keys its runs without generating."""
-    return {"profile": data.synth_profile, "seed": data.synth_seed, "level": data.synth_level,
-            "version": GENERATOR_VERSION, "code": code_fingerprint("mini_road")}
+    return {
+        "profile": data.synth_profile,
+        "seed": data.synth_seed,
+        "level": data.synth_level,
+        "version": GENERATOR_VERSION,
+        "code": code_fingerprint("mini_road"),
+    }
 
 
 def _mini_road_depth(data: DataConfig) -> dict | None:
@@ -166,7 +171,7 @@ class SequenceDataset(torch.utils.data.Dataset):
         graphs = []
         for t in range(batch.seq_len):
             nodes = (batch.batch == t).nonzero().view(-1)
-            keep = (batch.batch[batch.edge_index[0]] == t)
+            keep = batch.batch[batch.edge_index[0]] == t
             graphs.append(
                 Data(
                     x=batch.x[nodes],
@@ -198,7 +203,9 @@ def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
     source = file_fingerprint(path) if path.is_file() else None
     if source is None:
         return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
-    cache = _cache_file("annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 2}), ".pkl")  # noqa: E501
+    cache = _cache_file(
+        "annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 2}), ".pkl"
+    )
     path = path.resolve()
     if cache.is_file():
         with open(cache, "rb") as handle:

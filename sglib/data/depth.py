@@ -45,8 +45,9 @@ MINI_ROAD_META = "MINI_ROAD.json"  # sglib.synth.build.META_FILE
 DEVICES = ("auto", "cpu", "cuda")
 
 
-def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: float | None = None,
-                  where: str = "depth map") -> np.ndarray:
+def normalise_rid(
+    inverse_depth: np.ndarray, low: float | None = None, high: float | None = None, where: str = "depth map"
+) -> np.ndarray:
     """The normalisation rule of every backend: per-frame min-max of inverse depth to [0, 1].
 
     ``low`` and ``high`` default to the map's minimum and maximum; a backend that knows its
@@ -56,8 +57,10 @@ def normalise_rid(inverse_depth: np.ndarray, low: float | None = None, high: flo
     low = float(np.min(inverse_depth)) if low is None else float(low)
     high = float(np.max(inverse_depth)) if high is None else float(high)
     if not high - low >= 1e-12:
-        raise InputError(f"{where}: constant or underflowing inverse depth (min {low:.6g}, max {high:.6g}): "
-                         "no relative depth to normalise; check or replace this frame")
+        raise InputError(
+            f"{where}: constant or underflowing inverse depth (min {low:.6g}, max {high:.6g}): "
+            "no relative depth to normalise; check or replace this frame"
+        )
     shifted = np.subtract(inverse_depth, low, dtype=np.float64)
     return np.divide(shifted, high - low, out=np.empty(shifted.shape, np.float32), casting="unsafe")
 
@@ -191,7 +194,9 @@ def torch_device(device: str) -> str:
     if device == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
     if device == "cuda" and not torch.cuda.is_available():
-        raise InputError("device cuda asked for, but torch finds no CUDA GPU on this machine (use --device cpu or auto)")  # noqa: E501
+        raise InputError(
+            "device cuda asked for, but torch finds no CUDA GPU on this machine (use --device cpu or auto)"
+        )
     return device
 
 
@@ -334,8 +339,10 @@ def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
             return "estimated"
         return "files" if (root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
     if name == "estimated" and not is_mini_road(root):
-        raise InputError(f"{root}: depth backend 'estimated' simulates DPT's error on mini-ROAD's exact depth and is for "  # noqa: E501
-                         f"mini-ROAD only (no {MINI_ROAD_META} here); choose files (maps under depth/), dpt or ground")
+        raise InputError(
+            f"{root}: depth backend 'estimated' simulates DPT's error on mini-ROAD's exact depth and is for "
+            f"mini-ROAD only (no {MINI_ROAD_META} here); choose files (maps under depth/), dpt or ground"
+        )
     if name not in BACKENDS:
         raise InputError(f"unknown depth backend {name!r} (choose from auto, {', '.join(BACKENDS)})")
     return name
@@ -355,8 +362,9 @@ def backend_tag(name: str, ann, dpt_weights: str | None = None) -> str:
     return resolved_backend_tag(resolve_backend(name, ann, dpt_weights), dataset_seed(ann))
 
 
-def make_backend(name: str, ann, dpt_weights: str | None = None, *, precision: str = "32", device: str = "auto",
-                 batch_size: int = 4):
+def make_backend(
+    name: str, ann, dpt_weights: str | None = None, *, precision: str = "32", device: str = "auto", batch_size: int = 4
+):
     """Build a backend by name (see :func:`resolve_backend` for ``auto``); ``estimated`` is
     seeded with the dataset's seed; ``dpt`` runs at ``precision`` on ``device`` (``auto``:
     CUDA where present) in batches of ``batch_size``."""

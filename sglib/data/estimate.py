@@ -92,8 +92,9 @@ def align_scale_shift(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, f
     return float(s), float(t)
 
 
-def alignment_errors(estimate: np.ndarray, truth: np.ndarray, boxes: np.ndarray | None = None,
-                     floor: float = EVAL_MIN_RID) -> tuple[np.ndarray, np.ndarray]:
+def alignment_errors(
+    estimate: np.ndarray, truth: np.ndarray, boxes: np.ndarray | None = None, floor: float = EVAL_MIN_RID
+) -> tuple[np.ndarray, np.ndarray]:
     """delta > 1.25 flags of the scored pixels (``truth >= floor``) and of each box's median.
 
     ``estimate`` is aligned to ``truth`` by :func:`align_scale_shift` over the scored pixels;

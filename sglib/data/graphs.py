@@ -138,7 +138,9 @@ def _colocated_pairs(loc: np.ndarray, graph_of_box: np.ndarray, n_boxes: np.ndar
     return i[keep], j[keep]
 
 
-def collate(store: SceneGraphStore, frames: Tensor, y: Tensor | None = None, index: Tensor | None = None) -> SequenceBatch:  # noqa: E501
+def collate(
+    store: SceneGraphStore, frames: Tensor, y: Tensor | None = None, index: Tensor | None = None
+) -> SequenceBatch:
     """Gather the graphs ``frames`` (B, T) of ``store`` into one batch; graph ``s*T + t``."""
     num_sequences, seq_len = frames.shape
     flat = frames.reshape(-1)

@@ -89,8 +89,12 @@ def imap_frame_rids(backend, ann, shards: list[np.ndarray]):
         yield from (_serial_rids(backend, ann, rows) for rows in shards)
         return
     size = max(1, -(-total // (workers * _CHUNKS_PER_WORKER)))
-    chunks = [(i, piece) for i, rows in enumerate(shards) for piece in np.array_split(rows, max(1, -(-len(rows) // size)))]  # noqa: E501
-    slim = SimpleNamespace(root=ann.root, videos=ann.videos, frames=ann.frames, boxes=SimpleNamespace(box=ann.boxes.box))  # noqa: E501
+    chunks = [
+        (i, piece) for i, rows in enumerate(shards) for piece in np.array_split(rows, max(1, -(-len(rows) // size)))
+    ]
+    slim = SimpleNamespace(
+        root=ann.root, videos=ann.videos, frames=ann.frames, boxes=SimpleNamespace(box=ann.boxes.box)
+    )
     with multiprocessing.get_context("spawn").Pool(workers, _worker_init, (backend, slim)) as pool:
         parts, current = [], 0
         for (i, _), values in zip(chunks, pool.imap(_chunk_rids, [piece for _, piece in chunks])):
@@ -161,10 +165,16 @@ def write_shard(folder: Path, ann, rows: np.ndarray, values: list[np.ndarray], t
     path = shard_path(folder, ann, rows)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as handle:
-            np.savez(handle, tag=np.array(tag), frame=ann.frames.frame[rows].astype(np.int64),
-                     count=np.array([len(v) for v in values], dtype=np.int64),
-                     box=np.concatenate([ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows]).astype(np.float32).reshape(-1, 4),  # noqa: E501
-                     rid=np.concatenate([np.asarray(v, np.float32) for v in values]) if values else np.empty(0, np.float32))  # noqa: E501
+            np.savez(
+                handle,
+                tag=np.array(tag),
+                frame=ann.frames.frame[rows].astype(np.int64),
+                count=np.array([len(v) for v in values], dtype=np.int64),
+                box=np.concatenate([ann.boxes.box[ptr[r] : ptr[r + 1]] for r in rows])
+                .astype(np.float32)
+                .reshape(-1, 4),
+                rid=np.concatenate([np.asarray(v, np.float32) for v in values]) if values else np.empty(0, np.float32),
+            )
     return path
 
 
@@ -178,7 +188,9 @@ def read_shards(folder: Path, ann, tag: str) -> tuple[np.ndarray, np.ndarray]:
     for v, video in enumerate(ann.videos):
         if not (Path(folder) / video).is_dir():
             continue
-        rows_of = dict(zip(ann.frames.frame[ann.frames.video == v].tolist(), np.flatnonzero(ann.frames.video == v).tolist()))  # noqa: E501
+        rows_of = dict(
+            zip(ann.frames.frame[ann.frames.video == v].tolist(), np.flatnonzero(ann.frames.video == v).tolist())
+        )
         for path in sorted((Path(folder) / video).glob("*.npz")):
             try:
                 with np.load(path) as shard:
@@ -231,8 +243,10 @@ def proximity_confusion(ann, rows, exact_backend, estimated_backend, cached: boo
     in_rows = np.zeros(len(ann.frames.frame), dtype=bool)
     in_rows[rows] = True
     boxes = np.repeat(in_rows, np.diff(ann.frames.box_ptr))
-    exact, estimated = (box_rids(ann, rows, b, rid_cache_dir(ann, b) if cached else None)[boxes]
-                        for b in (exact_backend, estimated_backend))
+    exact, estimated = (
+        box_rids(ann, rows, b, rid_cache_dir(ann, b) if cached else None)[boxes]
+        for b in (exact_backend, estimated_backend)
+    )
     flat = proximity_from_rid(exact) * NUM_PROXIMITY + proximity_from_rid(estimated)
     return np.bincount(flat, minlength=NUM_PROXIMITY**2).reshape(NUM_PROXIMITY, NUM_PROXIMITY)
 
@@ -243,8 +257,12 @@ def rid_cache_dir(ann, backend) -> Path:
     precision), the content digest of its inputs (``backend.input_digest(ann)``) and, where
     its RIDs depend on the frames' pixels, theirs (``backend.frames_digest(ann)``), as
     :func:`sglib.data.dataset.load_sequences` and ``sglib depth`` name it."""
-    key = {"source": {"sha256": file_digest(ann.path)}, "tag": backend_tag(backend), "inputs": backend.input_digest(ann),  # noqa: E501
-           "format": CACHE_FORMAT}
+    key = {
+        "source": {"sha256": file_digest(ann.path)},
+        "tag": backend_tag(backend),
+        "inputs": backend.input_digest(ann),
+        "format": CACHE_FORMAT,
+    }
     frames = backend.frames_digest(ann) if hasattr(backend, "frames_digest") else None
     if frames is not None:  # DPT: the content of the JPEGs or videos it reads
         key["frames"] = frames

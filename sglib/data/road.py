@@ -227,8 +227,9 @@ def _parse_videos(db: dict, lookups: dict[str, list[int]], sizes: dict[str, int]
         box_id=box_ids,
         tube_uid=tube_uids,
     )
-    return dict(videos=videos, split_ids=split_ids, numf=numf, frames=frames_table,
-                boxes=boxes_table, skipped_boxes=skipped)
+    return dict(
+        videos=videos, split_ids=split_ids, numf=numf, frames=frames_table, boxes=boxes_table, skipped_boxes=skipped
+    )
 
 
 def _video_fields(video: str, entry) -> tuple[list[str], int, dict]:
@@ -276,14 +277,26 @@ def _parse_box(anno, box_lookups) -> tuple[list[float], list[list[int]]]:
     if type(values) is not list or len(values) != 4:
         raise _Problem(f"'box' is {reprlib.repr(values)}, not 4 numbers", skippable=True)
     xmin, ymin, xmax, ymax = values
-    if not (type(xmin) in _NUMBER_TYPES and type(ymin) in _NUMBER_TYPES
-            and type(xmax) in _NUMBER_TYPES and type(ymax) in _NUMBER_TYPES):
+    if not (
+        type(xmin) in _NUMBER_TYPES
+        and type(ymin) in _NUMBER_TYPES
+        and type(xmax) in _NUMBER_TYPES
+        and type(ymax) in _NUMBER_TYPES
+    ):
         raise _Problem(f"'box' is {reprlib.repr(values)}, not 4 numbers", skippable=True)
-    if not (0.0 <= xmin <= BOX_VALUE_MAX and 0.0 <= ymin <= BOX_VALUE_MAX
-            and 0.0 <= xmax <= BOX_VALUE_MAX and 0.0 <= ymax <= BOX_VALUE_MAX):
+    if not (
+        0.0 <= xmin <= BOX_VALUE_MAX
+        and 0.0 <= ymin <= BOX_VALUE_MAX
+        and 0.0 <= xmax <= BOX_VALUE_MAX
+        and 0.0 <= ymax <= BOX_VALUE_MAX
+    ):
         raise _Problem(f"box {values} has a value outside [0, {BOX_VALUE_MAX}]", skippable=True)
-    box = [xmin if xmin < 1.0 else 1.0, ymin if ymin < 1.0 else 1.0,
-           xmax if xmax < 1.0 else 1.0, ymax if ymax < 1.0 else 1.0]
+    box = [
+        xmin if xmin < 1.0 else 1.0,
+        ymin if ymin < 1.0 else 1.0,
+        xmax if xmax < 1.0 else 1.0,
+        ymax if ymax < 1.0 else 1.0,
+    ]
     if box[0] >= box[2]:
         raise _Problem(f"box {values} has xmin >= xmax (after clamping to 1)", skippable=True)
     if box[1] >= box[3]:
@@ -298,9 +311,10 @@ def _parse_box(anno, box_lookups) -> tuple[list[float], list[list[int]]]:
             if type(i) is not int:
                 raise _Problem(f"'{key}' holds {reprlib.repr(i)}, not an integer id")
             if not 0 <= i < len(lookup):
-                label_type = key[:-len("_ids")]
-                raise _Problem(f"{label_type} id {i} is outside all_{label_type}_labels (0..{len(lookup) - 1})",
-                               skippable=True)
+                label_type = key[: -len("_ids")]
+                raise _Problem(
+                    f"{label_type} id {i} is outside all_{label_type}_labels (0..{len(lookup) - 1})", skippable=True
+                )
             if lookup[i] >= 0:
                 classes.append(lookup[i])
         mapped.append(classes)

@@ -36,8 +36,7 @@ class Windows:
         return self.rows.shape[1]
 
 
-def make_windows(ann: RoadAnnotations, *, downsample: int = 5, seq_len: int = 5,
-                 stride: int | None = None) -> Windows:
+def make_windows(ann: RoadAnnotations, *, downsample: int = 5, seq_len: int = 5, stride: int | None = None) -> Windows:
     """Cut every video into windows (Data Preprocessing: 5x downsampling, n = 5, next-frame label).
 
     Per video the kept frames are 1, 1+d, 1+2d, ... up to numf. Window k holds kept
@@ -68,8 +67,14 @@ def make_windows(ann: RoadAnnotations, *, downsample: int = 5, seq_len: int = 5,
         all_label_rows.append(next_row[valid])
         all_videos.append(np.full(int(valid.sum()), video_index, np.int32))
     label_row = np.concatenate(all_label_rows)
-    return Windows(rows=np.concatenate(all_rows), label_row=label_row, label=frames.ego_action[label_row],
-                   video=np.concatenate(all_videos), downsample=downsample, stride=stride)
+    return Windows(
+        rows=np.concatenate(all_rows),
+        label_row=label_row,
+        label=frames.ego_action[label_row],
+        video=np.concatenate(all_videos),
+        downsample=downsample,
+        stride=stride,
+    )
 
 
 def _kept_rows(numbers: np.ndarray, first_row: int, numf: int, downsample: int) -> np.ndarray:
@@ -83,9 +88,16 @@ def _kept_rows(numbers: np.ndarray, first_row: int, numf: int, downsample: int) 
     return np.where(present, first_row + position, -1).astype(np.int64)
 
 
-def split_windows(ann: RoadAnnotations, windows: Windows, *, mode: str = "random", val_fraction: float = 0.2,
-                  seed: int = 0, train_split: str = "train_1",
-                  val_split: str = "val_1") -> tuple[np.ndarray, np.ndarray]:
+def split_windows(
+    ann: RoadAnnotations,
+    windows: Windows,
+    *,
+    mode: str = "random",
+    val_fraction: float = 0.2,
+    seed: int = 0,
+    train_split: str = "train_1",
+    val_split: str = "val_1",
+) -> tuple[np.ndarray, np.ndarray]:
     """Train and validation window indices, each sorted.
 
     ``random``: a seeded permutation over samples, the last ``val_fraction`` to validation

@@ -82,7 +82,7 @@ class _Batches:
             pixel_values = self.processor(images=images, return_tensors="pt")["pixel_values"]
         except InputError as error:
             return {"error": str(error)}
-        except Exception as error:  # noqa: BLE001 (any failure of a frame, named)
+        except Exception as error:
             name = names[len(images)] if len(images) < len(names) else f"{names[0]} to {names[-1]}"
             return {"error": f"{name}: {type(error).__name__}: {(str(error).splitlines() or [''])[0]}"}
         return {

@@ -30,7 +30,12 @@ def f1_scores(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> dict:
     """Per-class F1 (0 where undefined), support, and F1 weighted by class support."""
     f1, support, tp = _class_f1(confusion_matrix(y_true, y_pred, num_classes))
     weighted = float((f1 * support).sum() / support.sum()) if support.sum() else 0.0
-    return {"f1": f1.tolist(), "support": support.tolist(), "weighted_f1": weighted, "accuracy": float(tp.sum() / max(len(y_true), 1))}  # noqa: E501
+    return {
+        "f1": f1.tolist(),
+        "support": support.tolist(),
+        "weighted_f1": weighted,
+        "accuracy": float(tp.sum() / max(len(y_true), 1)),
+    }
 
 
 def weighted_f1_rows(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -> np.ndarray:
@@ -40,7 +45,9 @@ def weighted_f1_rows(y_true: np.ndarray, y_pred: np.ndarray, num_classes: int) -
     y_true, y_pred = np.broadcast_arrays(np.asarray(y_true, dtype=np.int64), np.asarray(y_pred, dtype=np.int64))
     lead, n = y_true.shape[:-1], y_true.shape[-1]
     rows = int(np.prod(lead))
-    flat = (np.arange(rows)[:, None] * num_classes**2 + y_true.reshape(rows, n) * num_classes + y_pred.reshape(rows, n)).ravel()  # noqa: E501
+    flat = (
+        np.arange(rows)[:, None] * num_classes**2 + y_true.reshape(rows, n) * num_classes + y_pred.reshape(rows, n)
+    ).ravel()
     counts = np.bincount(flat, minlength=rows * num_classes**2).reshape(rows, num_classes, num_classes)
     f1, support, _ = _class_f1(counts)
     total = support.sum(axis=-1)

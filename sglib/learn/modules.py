@@ -59,7 +59,10 @@ def gather_rows(z: torch.Tensor) -> torch.Tensor:
     Gradients flow back to each process's own rows (each process computes the same loss,
     so DDP's gradient average equals the one-process gradient of the global batch).
     """
-    if not (torch.distributed.is_available() and torch.distributed.is_initialized()) or torch.distributed.get_world_size() == 1:  # noqa: E501
+    if (
+        not (torch.distributed.is_available() and torch.distributed.is_initialized())
+        or torch.distributed.get_world_size() == 1
+    ):
         return z
     from torch.distributed._functional_collectives import all_gather_single
 
@@ -138,7 +141,10 @@ class ContrastivePretraining(_SequenceBatchTransfer, _EpochMeans, pl.LightningMo
     def project_views(self, batch, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
         """Projections z1, z2 of two augmented views of every sequence in ``batch``."""
         p = self.hparams.pretrain
-        views = [augment(batch, node_drop=p["node_drop"], proximity_shift=p["proximity_shift"], generator=generator) for _ in range(2)]  # noqa: E501
+        views = [
+            augment(batch, node_drop=p["node_drop"], proximity_shift=p["proximity_shift"], generator=generator)
+            for _ in range(2)
+        ]
         z1, z2 = (self.projection(self.encoder(view).context) for view in views)
         return z1, z2
 
@@ -205,7 +211,10 @@ class ActionPrediction(_SequenceBatchTransfer, _EpochMeans, pl.LightningModule):
         if self.hparams.mode == "baseline_aug":
             generator = _views_generator(self.hparams.seed, self.global_step, self.global_rank)
             batch = augment(
-                batch, node_drop=self.hparams.node_drop, proximity_shift=self.hparams.proximity_shift, generator=generator  # noqa: E501
+                batch,
+                node_drop=self.hparams.node_drop,
+                proximity_shift=self.hparams.proximity_shift,
+                generator=generator,
             )
         logits, _ = self(batch)
         loss = F.cross_entropy(logits, batch.y)
@@ -241,8 +250,13 @@ class ActionPrediction(_SequenceBatchTransfer, _EpochMeans, pl.LightningModule):
 
 def device_options(trainer: TrainerConfig) -> dict:
     """The Lightning Trainer arguments that place a run on devices and nodes (DDP and all) at its precision."""
-    return {"accelerator": trainer.accelerator, "devices": trainer.devices, "strategy": trainer.strategy, "num_nodes": trainer.num_nodes,  # noqa: E501
-            "precision": trainer.precision}
+    return {
+        "accelerator": trainer.accelerator,
+        "devices": trainer.devices,
+        "strategy": trainer.strategy,
+        "num_nodes": trainer.num_nodes,
+        "precision": trainer.precision,
+    }
 
 
 def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
@@ -255,7 +269,7 @@ def make_trainer(config: Config, folder: Path, max_epochs: int) -> pl.Trainer:
     warnings.filterwarnings("ignore", message=".*LeafSpec.*")
     warnings.filterwarnings("ignore", message=".*does not have many workers.*")
     warnings.filterwarnings("ignore", message=".*overridden `transfer_batch_to_device`.*")  # ours, for SequenceBatch
-    warnings.filterwarnings("ignore", message=".*module\\(s\\) in eval mode at the start of training.*")  # noqa: E501 - URL's frozen encoder
+    warnings.filterwarnings("ignore", message=".*module\\(s\\) in eval mode at the start of training.*")
     trainer = pl.Trainer(
         max_epochs=max_epochs,
         **device_options(config.trainer),
@@ -289,7 +303,9 @@ def predict(module: pl.LightningModule, dataset, indices: np.ndarray, batch_size
     ``node_ptr`` over the S*T graphs.
     """
     module.eval()
-    parts: dict[str, list] = {k: [] for k in ("context", "temporal_weights", "node_scores", "kept", "graph_sizes", "probs")}  # noqa: E501
+    parts: dict[str, list] = {
+        k: [] for k in ("context", "temporal_weights", "node_scores", "kept", "graph_sizes", "probs")
+    }
     for batch in eval_loader(dataset, indices, batch_size):
         if isinstance(module, ActionPrediction):
             logits, out = module(batch)

@@ -138,7 +138,9 @@ class RGAT(nn.Module):
 
     def forward(self, x: Tensor, edge_index: Tensor, edge_type: Tensor) -> Tensor:
         n, r = x.shape[0], self.num_relations
-        transformed = (x @ self.weight.transpose(0, 1).reshape(self.in_channels, r * self.out_channels)).view(n * r, self.out_channels)  # noqa: E501
+        transformed = (x @ self.weight.transpose(0, 1).reshape(self.in_channels, r * self.out_channels)).view(
+            n * r, self.out_channels
+        )
         query, key = (transformed @ self.q).view(-1), (transformed @ self.k).view(-1)
         src, dst = edge_index
         src_rows, dst_rows = src * r + edge_type, dst * r + edge_type  # row of W_r h_j and W_r h_i

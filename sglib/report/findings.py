@@ -223,4 +223,20 @@ def decided_rows(store: ResultsStore, config: Config, floor: float | None = None
         embedded = {m: r for m, r in runs.items() if all((store.run_dir(x) / EMBEDDINGS).is_file() for x in r)}
         rows += embedding_findings(store, embedded, floor)
     report = saved_explanations(store)
-    return rows + (explanation_findings(report, floor) if report else [])
+    rows += explanation_findings(report, floor) if report else []
+    return rows + held_out_findings(store, config, runs, floor)
+
+
+def held_out_findings(store: ResultsStore, config: Config, runs: dict, floor: float | None = None) -> list[dict]:
+    """The headline families on the test split and the counterfactual families, where the store holds
+    their predictions and report."""
+    from sglib.runs.reports import held_out
+    from sglib.runs.store.results import TEST_PREDICTIONS
+
+    rows = []
+    level = config.data.synth_level
+    tested = runs and all((store.run_dir(x) / TEST_PREDICTIONS).is_file() for r in runs.values() for x in r)
+    if tested and held_out.references_path(store, level).is_file():
+        rows += headline_findings(held_out.test_headline(store, config), floor, split="test")
+    path = store.explanations_dir / "counterfactual.json"
+    return rows + (counterfactual_findings(json.loads(path.read_text()), floor) if path.is_file() else [])

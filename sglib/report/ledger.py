@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sglib.analysis.families import split_family
 from sglib.core.config import MODE_TITLES, MODES, Config, DataConfig, profile_config
 from sglib.core.paths import REPO_ROOT
 from sglib.runs.store.results import ResultsStore
@@ -103,6 +104,18 @@ CLAIMS = (
         "15_explanations_vs_ground_truth",
         tuple(("explainers_chance", f"{m}/sagpool", f"{m}/{c}") for m in MODES for c in ("random", "nearest")),
     ),
+    Claim(
+        "attention_explains_counterfactuals",
+        "the SAGPool and LSTM attention scores show what the prediction rests on",
+        "Explainability Analysis, asked of counterfactual scenes",
+        "the attention ranks first the agents whose absence would change the ego action",
+        "17_counterfactual_scenes",
+        tuple(
+            ("counterfactual_explainers_world", f"{m}/sagpool", f"{m}/{c}")
+            for m in MODES
+            for c in ("random", "nearest")
+        ),
+    ),
 )
 
 
@@ -138,7 +151,8 @@ def ledger(store: ResultsStore, config: Config, floor: float | None = None) -> l
     decided = {(r["family"], r["a"], r["b"]): r for r in decided_rows(store, config, floor)}
     rows = []
     for claim in CLAIMS:
-        for key in claim.comparisons:
+        keys = [(f, a, b) for family, a, b in claim.comparisons for f in (family, split_family(family, "test"))]
+        for key in keys:
             if (r := decided.get(key)) is None:
                 continue
             c = r["comparison"]

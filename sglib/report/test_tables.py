@@ -1,10 +1,10 @@
-"""The headline and the SSL map on mini-ROAD's test split (docs/statistics.md, "The test split").
+"""The headline on mini-ROAD's test split (docs/statistics.md, "The test split").
 
-:func:`write_test_tables` writes paper_results/table_f1_test.{csv,md} (every method over seeds and the
+:func:`write_test_tables` writes paper_results/table_f1_test.{csv,md}: every method over seeds and the
 reference predictors, per class and weighted, on all, transition and steady windows of the test split,
-with each part's weighted F1 and the declared headline families decided on it) and
-table_ssl_map_test.{csv,md} (:func:`sglib.report.tables.write_ssl_map_table` on the test split). The
-numbers come from :func:`sglib.runs.reports.held_out.test_headline` and ``test_ssl_map``.
+with each part's weighted F1 and the declared headline families decided on it, from
+:func:`sglib.runs.reports.held_out.test_headline`. The SSL map on the test split is
+:func:`sglib.report.tables.write_ssl_map_table` of :func:`sglib.runs.reports.held_out.test_ssl_map`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
 from sglib.report import findings
 from sglib.report.findings import REFERENCE_TITLES
-from sglib.report.tables import SUBSET_TITLES, write_seed_table, write_ssl_map_table
+from sglib.report.tables import SUBSET_TITLES, write_seed_table
 from sglib.runs.store.results import ResultsStore
 
 SPLIT = "Test split (videos no training or validation window comes from)"
@@ -28,8 +28,8 @@ def _part_line(part: str, values: dict) -> str:
     return f"- {part} ({values['windows']} windows): {methods}; {references}."
 
 
-def write_test_tables(store: ResultsStore, h: dict, ssl_rows: list[dict], floor: float | None = None) -> str:
-    """Write the test split's tables (module docstring); returns the headline table's markdown."""
+def write_test_tables(store: ResultsStore, h: dict, floor: float | None = None) -> str:
+    """Write the test split's headline table (module docstring); returns its markdown."""
     from sglib.runs.studies.designs import SeedTable
 
     methods, n = h["methods"], next(iter(h["methods"].values()))["n"]
@@ -58,5 +58,4 @@ def write_test_tables(store: ResultsStore, h: dict, ssl_rows: list[dict], floor:
     markdown = write_seed_table(
         store, SeedTable("table_f1_test", title, ("windows", "method"), COLUMNS, rows, notes, SPLIT)
     )
-    write_ssl_map_table(store, ssl_rows, floor, stem="table_ssl_map_test", split="test")
     return markdown

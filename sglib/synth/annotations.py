@@ -35,16 +35,18 @@ def annotator_labels(world: World, rng: np.random.Generator) -> np.ndarray:
         limit = min(BOUNDARY_MAX, (t - edges[i]) // 3, (edges[i + 2] - t) // 3)
         shift = int(np.clip(round(rng.normal(0.0, BOUNDARY_SD)), -limit, limit))
         if shift > 0:
-            seen[t:t + shift] = true[t - 1]
+            seen[t : t + shift] = true[t - 1]
         elif shift < 0:
-            seen[t + shift:t] = true[t]
+            seen[t + shift : t] = true[t]
     stop_edges = cuts[(true[cuts] == STOP) | (true[cuts - 1] == STOP)]
     flicker = stop_edges[rng.random(len(stop_edges)) < FLICKER]  # the ego crawls: Stop or Mov?
     anywhere = rng.choice(len(true), size=rng.poisson(BURSTS_PER_1000 * len(true) / 1000))
     for t in np.concatenate([flicker + rng.integers(-2 * FPS, 2 * FPS, len(flicker)), anywhere]):
         t = int(np.clip(t, 0, len(true) - 1))
         n = int(rng.integers(3, 9))
-        seen[t:t + n] = np.where(true[t:t + n] == STOP, MOV, np.where(true[t:t + n] == MOV, STOP, seen[t:t + n]))
+        seen[t : t + n] = np.where(
+            true[t : t + n] == STOP, MOV, np.where(true[t : t + n] == MOV, STOP, seen[t : t + n])
+        )
     return seen
 
 
@@ -56,7 +58,7 @@ def annotated_mask(world: World, rng: np.random.Generator) -> np.ndarray:
         ok = np.flatnonzero(np.convolve(world.cruise, np.ones(n + 24), "valid") == n + 24)
         if len(ok):
             t = int(rng.choice(ok)) + 12
-            annotated[t:t + n] = False
+            annotated[t : t + n] = False
     return annotated
 
 
@@ -82,8 +84,10 @@ class _Ids:
         if key not in self.pairs:
             act = [V.ALL_ACTION_LABELS[i] for i in self.of(actions)]
             loc = [V.ALL_LOC_LABELS[i] for i in self.of(locs)]
-            self.pairs[key] = ([V.DUPLEX_ID[f"{agent}-{a}"] for a in act],
-                               [V.TRIPLET_ID[f"{agent}-{a}-{lc}"] for a in act for lc in loc])
+            self.pairs[key] = (
+                [V.DUPLEX_ID[f"{agent}-{a}"] for a in act],
+                [V.TRIPLET_ID[f"{agent}-{a}-{lc}"] for a in act for lc in loc],
+            )
         return self.pairs[key]
 
 
@@ -99,16 +103,24 @@ def _tube_add(tubes: dict, open_: dict, kind: str, uid: str, label: int, frame: 
     open_[key] = current
 
 
-def video_record(world: World, obs: Observation, ego: np.ndarray, annotated: np.ndarray, split_ids: list[str],
-                 code: str, rng: np.random.Generator) -> dict:
+def video_record(
+    world: World,
+    obs: Observation,
+    ego: np.ndarray,
+    annotated: np.ndarray,
+    split_ids: list[str],
+    code: str,
+    rng: np.random.Generator,
+) -> dict:
     """db[video] of a ROAD annotation file; ``code`` prefixes the video's tube uids."""
     n = world.n
     ids = _Ids()
     boxes = np.round(obs.box / [WIDTH, HEIGHT, WIDTH, HEIGHT], 4)
     edge = boxes >= 1.0
     edge[:, :2] = False
-    boxes = np.where(edge & (rng.random(boxes.shape) < BOX_OVERSHOOT),
-                     np.round(1.0 + rng.uniform(0.0, 0.01, boxes.shape), 4), boxes)
+    boxes = np.where(
+        edge & (rng.random(boxes.shape) < BOX_OVERSHOOT), np.round(1.0 + rng.uniform(0.0, 0.01, boxes.shape), 4), boxes
+    )
     keep = annotated[obs.frame]
     frame_rows = np.searchsorted(obs.frame, np.arange(n + 1))
     agents = [t.agent for t in world.tracks]
@@ -116,8 +128,13 @@ def video_record(world: World, obs: Observation, ego: np.ndarray, annotated: np.
     frames, per_box = {}, [None] * len(obs.frame)
     for t in range(n):
         key = str(t + 1)
-        entry = {"annotated": int(annotated[t]), "rgb_image_id": t + 1, "input_image_id": t + 1, "width": WIDTH,
-                 "height": HEIGHT}
+        entry = {
+            "annotated": int(annotated[t]),
+            "rgb_image_id": t + 1,
+            "input_image_id": t + 1,
+            "width": WIDTH,
+            "height": HEIGHT,
+        }
         frames[key] = entry
         if not annotated[t]:
             continue
@@ -129,9 +146,15 @@ def video_record(world: World, obs: Observation, ego: np.ndarray, annotated: np.
             actions, locs = int(obs.actions[i]), int(obs.locs[i])
             duplex, triplet = ids.combos(agent, actions, locs)
             bid = box_id(track)
-            annos[bid] = {"box": boxes[i].tolist(), "agent_ids": [V.AGENT_ID[agent]], "action_ids": ids.of(actions),
-                          "loc_ids": ids.of(locs), "duplex_ids": duplex, "triplet_ids": triplet,
-                          "tube_uid": uids[track]}
+            annos[bid] = {
+                "box": boxes[i].tolist(),
+                "agent_ids": [V.AGENT_ID[agent]],
+                "action_ids": ids.of(actions),
+                "loc_ids": ids.of(locs),
+                "duplex_ids": duplex,
+                "triplet_ids": triplet,
+                "tube_uid": uids[track],
+            }
             per_box[i] = (bid, duplex, triplet)
         if annos or rng.random() >= NO_ANNOS_KEY:
             entry["annos"] = annos
@@ -147,8 +170,12 @@ def video_record(world: World, obs: Observation, ego: np.ndarray, annotated: np.
         bid, duplex, triplet = per_box[i]
         frame = str(number)
         tubes["agent"][uids[track]]["annos"][frame] = bid
-        for kind, labels in (("action", ids.of(int(obs.actions[i]))), ("loc", ids.of(int(obs.locs[i]))),
-                             ("duplex", duplex), ("triplet", triplet)):
+        for kind, labels in (
+            ("action", ids.of(int(obs.actions[i]))),
+            ("loc", ids.of(int(obs.locs[i]))),
+            ("duplex", duplex),
+            ("triplet", triplet),
+        ):
             for label in labels:
                 _tube_add(tubes[kind], open_, kind[0], uids[track], label, frame, number, bid)
     return {
@@ -165,5 +192,8 @@ def _ego_tubes(ego: np.ndarray, annotated: np.ndarray, code: str) -> dict:
     """Runs of one ego action over annotated frames, as frame spans (1-based, inclusive)."""
     label = np.where(annotated, ego, -1)
     cuts = np.concatenate([[0], np.flatnonzero(label[1:] != label[:-1]) + 1, [len(label)]])
-    return {f"{code}av{k}": {"label_id": int(label[a]), "start_frame": int(a) + 1, "end_frame": int(b)}
-            for k, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])) if label[a] >= 0}
+    return {
+        f"{code}av{k}": {"label_id": int(label[a]), "start_frame": int(a) + 1, "end_frame": int(b)}
+        for k, (a, b) in enumerate(zip(cuts[:-1], cuts[1:]))
+        if label[a] >= 0
+    }

@@ -7,8 +7,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from sglib.synth.params import (AHEAD_EVERY_S, CYCLIST_EVERY_S, DUAL_P, FPS, LEAD_AGENTS, LEAD_P, ONCOMING_AGENTS,
-                                ONCOMING_EVERY_S, ONCOMING_P, ONCOMING_SPEED, PED_DENSITY)
+from sglib.synth.params import (
+    AHEAD_EVERY_S,
+    CYCLIST_EVERY_S,
+    DUAL_P,
+    FPS,
+    LEAD_AGENTS,
+    LEAD_P,
+    ONCOMING_AGENTS,
+    ONCOMING_EVERY_S,
+    ONCOMING_P,
+    ONCOMING_SPEED,
+    PED_DENSITY,
+)
 from sglib.synth.vocab import ACTION_BIT as A
 from sglib.synth.vocab import LOC_BIT as L
 
@@ -19,8 +30,9 @@ class BackgroundTraffic:
     def _background(self) -> None:
         r = self.rng
         span = np.arange(-30.0, self.s[-1] + 80.0, 1.0)
-        busy = 1 + 0.6 * sum(np.sin(2 * np.pi * span / p + ph) for p, ph in zip(r.uniform(150, 600, 2),
-                                                                              r.uniform(0, 6.3, 2)))
+        busy = 1 + 0.6 * sum(
+            np.sin(2 * np.pi * span / p + ph) for p, ph in zip(r.uniform(150, 600, 2), r.uniform(0, 6.3, 2))
+        )
         for lo, hi in self.junctions:
             busy[(span > lo - 25) & (span < hi + 10)] += 1.0
         busy = np.clip(busy, 0.02, None)  # some stretches are all but empty
@@ -78,10 +90,17 @@ class BackgroundTraffic:
         keep = np.flatnonzero((gap > -12.0) & (gap < 70.0))
         if len(keep) < 2:
             return
-        span, s, gap = span[keep[0]:keep[-1] + 1], s[keep[0]:keep[-1] + 1], gap[keep[0]:keep[-1] + 1]
+        span, s, gap = span[keep[0] : keep[-1] + 1], s[keep[0] : keep[-1] + 1], gap[keep[0] : keep[-1] + 1]
         flags = np.where((gap > -6.0) & (gap < 8.0), A["Ovtak"], 0)
-        self.add(str(r.choice(LEAD_AGENTS, p=LEAD_P)), int(span[0]), int(span[-1]) + 1, s, 3.4, loc=L["OutgoLane"],
-                 flags=flags)
+        self.add(
+            str(r.choice(LEAD_AGENTS, p=LEAD_P)),
+            int(span[0]),
+            int(span[-1]) + 1,
+            s,
+            3.4,
+            loc=L["OutgoLane"],
+            flags=flags,
+        )
 
     def _pavement_ped(self, s_p: float, side: int) -> None:
         r = self.rng
@@ -105,7 +124,7 @@ class BackgroundTraffic:
         keep = np.flatnonzero((gap > -6.0) & (gap < 70.0))
         if len(keep) < 2:
             return
-        t, s = t[keep[0]:keep[-1] + 1], s[keep[0]:keep[-1] + 1]
+        t, s = t[keep[0] : keep[-1] + 1], s[keep[0] : keep[-1] + 1]
         d = np.full(len(t), -2.5)
         flags = np.zeros(len(t), np.int64)
         if r.random() < 0.25:
@@ -119,7 +138,7 @@ class BackgroundTraffic:
     def _vehicle_ahead(self, t: int) -> None:
         """A vehicle in the ego lane ahead, faster than the ego, pulling away."""
         r = self.rng
-        if self.reserved[t:t + 30 * FPS].any() or self.v[t] < 3.0:
+        if self.reserved[t : t + 30 * FPS].any() or self.v[t] < 3.0:
             return
         span = np.arange(t, t + 40 * FPS)
         s = self.s_ego(t) + r.uniform(12.0, 28.0) + r.uniform(1.15, 1.5) * (self.s_ego(span) - self.s_ego(t))

@@ -35,7 +35,17 @@ from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_fro
 from sglib.synth.annotations import annotated_mask, annotator_labels, video_record
 from sglib.synth.camera import HEIGHT, WIDTH, observe
 from sglib.synth.causes import CAUSES_FILE, CAUSES_VERSION, frame_causes, write_causes
-from sglib.synth.difficulty import BOUNDARIES, DECOYS, HIDE, JITTER, check_level, hide_cues, jitter_cues, shift_boundaries, stream  # noqa: E501
+from sglib.synth.difficulty import (
+    BOUNDARIES,
+    DECOYS,
+    HIDE,
+    JITTER,
+    check_level,
+    hide_cues,
+    jitter_cues,
+    shift_boundaries,
+    stream,
+)
 from sglib.synth.render import KEEP_EVERY, render_video
 from sglib.synth.params import DECOY_RATE, FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
 from sglib.synth.world import World, episode_frames
@@ -50,8 +60,14 @@ ROAD_RUNS = (88, 192, 41, 49, 14, 14, 10)
 ROAD_TOTAL = sum(ROAD_FRAMES)
 
 #: Run lengths (frames): lognormal spread and bounds per class, before scaling to the share.
-RUN_SPREAD = {STOP: (0.75, 30, 1200), TURRHT: (0.3, 40, 160), TURLFT: (0.3, 36, 150), MOVRHT: (0.3, 16, 60),
-              MOVLFT: (0.3, 18, 70), OVTAK: (0.3, 30, 100)}
+RUN_SPREAD = {
+    STOP: (0.75, 30, 1200),
+    TURRHT: (0.3, 40, 160),
+    TURLFT: (0.3, 36, 150),
+    MOVRHT: (0.3, 16, 60),
+    MOVLFT: (0.3, 18, 70),
+    OVTAK: (0.3, 30, 100),
+}
 MIN_CRUISE = 0.12  # share of every video kept for cruising
 MAX_STOP_SHARE = 0.4  # longest stop, as a share of the shortest video
 TURN_STOPS = 0.3  # at most this share of the stops comes right before a turn
@@ -123,8 +139,9 @@ def _episodes(rng, profile: Profile, numf: np.ndarray) -> list[dict]:
             u = rng.random()
             cause = "light" if u < p_light else ("yield" if u < p_light + p_yield else None)
             stop = int(stops.pop()) if cause and len(stops) > keep else 0
-            episodes.append({"kind": "junction", "turn": turn, "turn_len": n, "stop": stop,
-                             "cause": cause if stop else None})
+            episodes.append(
+                {"kind": "junction", "turn": turn, "turn_len": n, "stop": stop, "cause": cause if stop else None}
+            )
     for stop in stops:
         p = STOP_CAUSES_SHORT if stop <= SHORT_STOP else STOP_CAUSES_LONG
         kind = str(rng.choice(list(p), p=list(p.values())))
@@ -134,8 +151,14 @@ def _episodes(rng, profile: Profile, numf: np.ndarray) -> list[dict]:
             episodes.append({"kind": kind, "stop": int(stop)})
     for right, left in zip(runs[MOVRHT], runs[MOVLFT]):
         first = "R" if rng.random() < 0.65 else "L"
-        episodes.append({"kind": "bypass", "first": first, "len1": right if first == "R" else left,
-                         "len2": left if first == "R" else right})
+        episodes.append(
+            {
+                "kind": "bypass",
+                "first": first,
+                "len1": right if first == "R" else left,
+                "len2": left if first == "R" else right,
+            }
+        )
     episodes += [{"kind": "overtake", "len": n} for n in runs[OVTAK]]
     return episodes
 
@@ -170,8 +193,10 @@ def _splits(rng, count: int) -> list[list[str]]:
     """ROAD-style: three train/val splits; every video is in train_k or val_k for k = 1, 2, 3."""
     per_val = max(1, round(count / 6))
     ranks = rng.permutation(count)
-    return [[("val" if k * per_val <= rank < (k + 1) * per_val else "train") + f"_{k + 1}" for k in range(3)]
-            for rank in ranks]
+    return [
+        [("val" if k * per_val <= rank < (k + 1) * per_val else "train") + f"_{k + 1}" for k in range(3)]
+        for rank in ranks
+    ]
 
 
 def plan(profile: str = "paper", seed: int = 0, level: int = 0) -> list[dict]:
@@ -184,8 +209,18 @@ def plan(profile: str = "paper", seed: int = 0, level: int = 0) -> list[dict]:
     v0 = rng.uniform(7.5, 10.0, prof.videos)
     dealt = _deal(rng, _episodes(rng, prof, numf), numf, v0)
     names, splits = _video_names(rng, prof.videos), _splits(rng, prof.videos)
-    jobs = [{"video": names[k], "index": k, "seed": [seed, 1, k], "numf": int(numf[k]), "episodes": dealt[k],
-             "v0": float(v0[k]), "split_ids": splits[k]} for k in range(prof.videos)]
+    jobs = [
+        {
+            "video": names[k],
+            "index": k,
+            "seed": [seed, 1, k],
+            "numf": int(numf[k]),
+            "episodes": dealt[k],
+            "v0": float(v0[k]),
+            "split_ids": splits[k],
+        }
+        for k in range(prof.videos)
+    ]
     return [{**job, "level": level} for job in jobs] if level else jobs
 
 
@@ -220,8 +255,12 @@ def _compact(obj) -> str:
 def video_causes(job: dict) -> tuple[str, str, int, int]:
     """One video's causes sidecar entry as JSON text, with its annotated frames and boxes (no rendering)."""
     world, obs, _, annotated, _ = _simulate(job)
-    return job["video"], _compact(frame_causes(world, obs, annotated)), int(annotated.sum()), int(
-        annotated[obs.frame].sum())
+    return (
+        job["video"],
+        _compact(frame_causes(world, obs, annotated)),
+        int(annotated.sum()),
+        int(annotated[obs.frame].sum()),
+    )
 
 
 def build_video(job: dict, root: str, causes: bool = True) -> tuple[str, str, dict, str | None]:
@@ -288,9 +327,21 @@ def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True
         write_causes(root, [(name, sidecar) for name, _, _, sidecar in results])
     per_video = {name: _named(c) for name, _, c, _ in results}
     total = _named({key: np.sum([c[key] for _, _, c, _ in results], axis=0).tolist() for key in results[0][2]})
-    meta = {"generator": "sglib.synth", "version": GENERATOR_VERSION, "profile": profile, "seed": seed,
-            **({"level": level} if level else {}), "videos": len(jobs), "width": WIDTH, "height": HEIGHT, "fps": FPS, "kept_every": KEEP_EVERY,  # noqa: E501
-            "counts": total, "per_video": per_video, "build_seconds": round(time.perf_counter() - start, 2)}
+    meta = {
+        "generator": "sglib.synth",
+        "version": GENERATOR_VERSION,
+        "profile": profile,
+        "seed": seed,
+        **({"level": level} if level else {}),
+        "videos": len(jobs),
+        "width": WIDTH,
+        "height": HEIGHT,
+        "fps": FPS,
+        "kept_every": KEEP_EVERY,
+        "counts": total,
+        "per_video": per_video,
+        "build_seconds": round(time.perf_counter() - start, 2),
+    }
     if causes:
         meta.update(causes=CAUSES_FILE, causes_version=CAUSES_VERSION)
     write_json(root / META_FILE, meta)
@@ -299,8 +350,12 @@ def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True
 
 def _named(counts: dict) -> dict:
     """Counts with per-class lists turned into {class name: count}."""
-    names = {"ego_frames": V.AV_ACTION_LABELS, "true_ego_frames": V.AV_ACTION_LABELS,
-             "agent_boxes": V.AGENT_LABELS, "proximity_boxes": PROXIMITY_CLASSES}
+    names = {
+        "ego_frames": V.AV_ACTION_LABELS,
+        "true_ego_frames": V.AV_ACTION_LABELS,
+        "agent_boxes": V.AGENT_LABELS,
+        "proximity_boxes": PROXIMITY_CLASSES,
+    }
     return {key: dict(zip(names[key], value)) if key in names else value for key, value in counts.items()}
 
 
@@ -352,8 +407,10 @@ def add_causes(root: Path, profile: str, seed: int, level: int = 0) -> Path:
         raise InputError(f"{root / META_FILE}: not mini-ROAD metadata ({exc!r}); delete {root} to rebuild") from None
     for name, _, frames, boxes in results:
         if have.get(name) != (frames, boxes):
-            raise InputError(f"{root}: video {name} is not what this generator builds for {profile!r} seed {seed}; "
-                             f"delete the folder to rebuild")
+            raise InputError(
+                f"{root}: video {name} is not what this generator builds for {profile!r} seed {seed}; "
+                f"delete the folder to rebuild"
+            )
     path = write_causes(root, [(name, text) for name, text, _, _ in results])
     meta.update(causes=CAUSES_FILE, causes_version=CAUSES_VERSION)
     write_json(root / META_FILE, meta)

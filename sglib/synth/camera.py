@@ -40,8 +40,9 @@ RANGE = {"Ped": 45.0, "Cyc": 50.0, "TL": 45.0, "OthTL": 40.0}  # farthest annota
 VEHICLE_RANGE = 60.0
 VEHICLES = ("Car", "Mobike", "MedVeh", "LarVeh", "Bus", "EmVeh", "Cyc")
 LANE_EDGES = np.array([-7.0, -3.25, -1.75, 1.75, 5.25, 6.75, 10.5])
-_BAND_BITS = np.array([L[n] for n in ("LftPav", "OutgoCycLane", "VehLane", "IncomLane", "IncomCycLane", "RhtPav")],
-                      np.int64)
+_BAND_BITS = np.array(
+    [L[n] for n in ("LftPav", "OutgoCycLane", "VehLane", "IncomLane", "IncomCycLane", "RhtPav")], np.int64
+)
 MOVING = 0.35  # m/s
 BRAKING = -1.2  # m/s^2
 TURNING = 0.15  # rad/s
@@ -128,8 +129,15 @@ def observe(world: World) -> Observation:
     invd = 1.0 / zn[order]
     frame_max = np.full(world.n, GROUND_MAX_INVD)
     np.maximum.at(frame_max, frame[order], invd)
-    return Observation(track=tid[order], frame=frame[order], box=box[order], z=zn[order], actions=actions[order],
-                       locs=locs[order], rid=invd / frame_max[frame[order]])
+    return Observation(
+        track=tid[order],
+        frame=frame[order],
+        box=box[order],
+        z=zn[order],
+        actions=actions[order],
+        locs=locs[order],
+        rid=invd / frame_max[frame[order]],
+    )
 
 
 def _covered(frame: np.ndarray, box: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -169,8 +177,15 @@ def _footprint_box(xc, zc, rel, body, elev):
     u = CX + FOCAL * px / np.where(valid, pz, 1.0)
     top = CY + FOCAL * (CAM_H - elev - body[:, 2])[:, None] / np.where(valid, pz, 1.0)
     bottom = CY + FOCAL * (CAM_H - elev)[:, None] / np.where(valid, pz, 1.0)
-    raw = np.stack([np.where(valid, u, np.inf).min(1), np.where(valid, top, np.inf).min(1),
-                    np.where(valid, u, -np.inf).max(1), np.where(valid, bottom, -np.inf).max(1)], axis=1)
+    raw = np.stack(
+        [
+            np.where(valid, u, np.inf).min(1),
+            np.where(valid, top, np.inf).min(1),
+            np.where(valid, u, -np.inf).max(1),
+            np.where(valid, bottom, -np.inf).max(1),
+        ],
+        axis=1,
+    )
     raw = np.where(np.isfinite(raw), raw, 0.0)
     return raw, z.min(1)
 
@@ -189,9 +204,15 @@ def _actions(tracks, lengths, tid, moving, accel, yaw, vx, vz, sin_c, cos_c, spe
     lengthwise = np.abs(ahead) >= 0.5
     xing_fm = np.where(rightward, A["XingFmLft"], A["XingFmRht"])
     sideways = np.where(vehicle | (cross == "XingFm"), xing_fm, np.where(cross == "Xing", A["Xing"], A["Mov"]))
-    go = np.where(turning, np.where(yaw > 0, A["TurRht"], A["TurLft"]),
-                  np.where((cross == "Xing") & ~vehicle, A["Xing"],
-                           np.where(lengthwise, np.where(ahead > 0, A["MovAway"], A["MovTow"]), sideways)))
+    go = np.where(
+        turning,
+        np.where(yaw > 0, A["TurRht"], A["TurLft"]),
+        np.where(
+            (cross == "Xing") & ~vehicle,
+            A["Xing"],
+            np.where(lengthwise, np.where(ahead > 0, A["MovAway"], A["MovTow"]), sideways),
+        ),
+    )
     go = np.where((flags & A["Rev"]) > 0, 0, go)
     derived = np.where(moving, go, np.where(wait, A["Wait2X"], A["Stop"]))
     derived |= np.where(vehicle & moving & (accel < BRAKING), A["Brake"], 0)

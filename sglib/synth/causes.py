@@ -44,7 +44,7 @@ def frame_causes(world: World, obs: Observation, annotated: np.ndarray) -> dict[
     owner = np.full(world.n, -1)
     for k in sorted(range(len(world.cues)), key=lambda k: -world.cues[k][1]):  # the earliest end wins
         start, end, _ = world.cues[k]
-        owner[max(start, 0):max(end, 0)] = k
+        owner[max(start, 0) : max(end, 0)] = k
     causal = [set(tracks) for _, _, tracks in world.cues]
     actions = [V.AV_ACTION_LABELS[int(world.label[min(max(end, 1), world.n) - 1])] for _, end, _ in world.cues]
     decoys = set(world.decoy_tracks)
@@ -52,8 +52,11 @@ def frame_causes(world: World, obs: Observation, annotated: np.ndarray) -> dict[
     out = {}
     for t in np.flatnonzero(annotated):
         cause = causal[owner[t]] if owner[t] >= 0 else set()
-        tracks = obs.track[rows[t]:rows[t + 1]].tolist()
-        entry = {"causes": [box_id(i) for i in tracks if i in cause], "decoys": [box_id(i) for i in tracks if i in decoys]}  # noqa: E501
+        tracks = obs.track[rows[t] : rows[t + 1]].tolist()
+        entry = {
+            "causes": [box_id(i) for i in tracks if i in cause],
+            "decoys": [box_id(i) for i in tracks if i in decoys],
+        }
         if owner[t] >= 0:
             entry[ACTION] = actions[owner[t]]
         out[str(t + 1)] = entry
@@ -100,7 +103,9 @@ def _shape_problem(data) -> str | None:
                 return f"{where}: expected the keys 'causes' and 'decoys' (and optionally 'action')"
             if not isinstance(entry.get(ACTION, ""), str):
                 return f"{where}: 'action' must be an action name (a string)"
-            if not all(isinstance(entry[kind], list) and all(isinstance(i, str) for i in entry[kind]) for kind in KINDS):  # noqa: E501
+            if not all(
+                isinstance(entry[kind], list) and all(isinstance(i, str) for i in entry[kind]) for kind in KINDS
+            ):
                 return f"{where}: 'causes' and 'decoys' must be lists of box ids (strings)"
             both = set(entry["causes"]) & set(entry["decoys"])
             if both:

@@ -48,35 +48,55 @@ class Decoys:
             self.junctions.append((s_at - 3.0, s_at + 14.0))
             t_near = int(np.searchsorted(self.s, s_at - r.uniform(25.0, 45.0)))
             red_first = r.random() < 0.5  # red on the approach, green before the ego must stop
-            phase = self.phases(t - int(r.uniform(4, 15) * FPS), t_near) if red_first else self.phases(self.n,
-                                                                                                      self.n)
+            phase = self.phases(t - int(r.uniform(4, 15) * FPS), t_near) if red_first else self.phases(self.n, self.n)
             self._lights(s_at, phase, other=k == 0 or r.random() < 0.6)
             self._cross_traffic(s_at, t - 6 * FPS, t_near - 2 * FPS, every_s=5.0)
             self._corner_people(s_at, int(np.searchsorted(self.s, s_at)), None)
         elif kind == "waiting":  # pedestrians waiting to cross who let the ego pass
             for _ in range(r.integers(1, 4)):
                 left = r.random() < 0.5
-                self.add("Ped", t0, t1, s_at + r.uniform(-1, 1), -3.6 if left else 7.1, wait=True,
-                         loc=L["xing"] if r.random() < 0.5 else (L["LftPav"] if left else L["RhtPav"]))
+                self.add(
+                    "Ped",
+                    t0,
+                    t1,
+                    s_at + r.uniform(-1, 1),
+                    -3.6 if left else 7.1,
+                    wait=True,
+                    loc=L["xing"] if r.random() < 0.5 else (L["LftPav"] if left else L["RhtPav"]),
+                )
         elif kind == "hazard":  # a hazard-lit vehicle that does not block the ego lane
             agent = str(r.choice(["Car", "MedVeh", "LarVeh"], p=[0.6, 0.3, 0.1]))
-            self.add(agent, t0, t1, s_at, -2.7, flags=A["HazLit"],
-                     loc=L["parking"] if r.random() < 0.4 else L["OutgoCycLane"])
+            self.add(
+                agent,
+                t0,
+                t1,
+                s_at,
+                -2.7,
+                flags=A["HazLit"],
+                loc=L["parking"] if r.random() < 0.4 else L["OutgoCycLane"],
+            )
         elif kind == "busstop":
             self.add("Bus", t0, t1, s_at, -2.6, loc=L["BusStop"], flags=A["IncatRht"] if r.random() < 0.3 else 0)
             for _ in range(r.integers(1, 5)):
                 self.add("Ped", t0, t1, s_at + r.uniform(-6, 6), r.uniform(-5.2, -3.9), loc=L["BusStop"])
-        elif kind == "braking" and not self.reserved[t:t + 14 * FPS].any():  # brakes, then drives on
+        elif kind == "braking" and not self.reserved[t : t + 14 * FPS].any():  # brakes, then drives on
             k = np.arange(14 * FPS)
             slow = np.clip((k - 3 * FPS) / (2 * FPS), 0, 1) * np.clip((9 * FPS - k) / (2 * FPS), 0, 1)
             gap = 22.0 - 10.0 * slow + 0.02 * np.maximum(0, k - 9 * FPS) ** 1.5
             self.add(str(r.choice(LEAD_AGENTS, p=LEAD_P)), t, t + len(k), self.s_ego(t + k) + gap, 0.0)
-            self.reserved[t:t + len(k)] = True
+            self.reserved[t : t + len(k)] = True
         elif kind == "reverse":  # a car reversing into a parking space
             k = np.arange(t1 - t0) / FPS
             back = np.clip(k - 1.0, 0, 4.0) * 0.8
-            self.add("Car", t0, t1, s_at - back, -2.4 - 0.2 * back, loc=L["parking"],
-                     flags=np.where((k > 1.0) & (k < 5.0), A["Rev"], 0))
+            self.add(
+                "Car",
+                t0,
+                t1,
+                s_at - back,
+                -2.4 - 0.2 * back,
+                loc=L["parking"],
+                flags=np.where((k > 1.0) & (k < 5.0), A["Rev"], 0),
+            )
         elif kind == "buslane":
             span = np.arange(t, t + 25 * FPS)
             s = self.s_ego(t) + 30.0 + 1.1 * (self.s_ego(span) - self.s_ego(t))

@@ -78,7 +78,7 @@ def shift_boundaries(labels: np.ndarray, level: int, rng: np.random.Generator) -
         limit = min(most, (t - edges[i]) // 3, (edges[i + 2] - t) // 3)
         shift = int(np.clip(round(z[i] * sd), -limit, limit))
         if shift > 0:
-            out[t:t + shift] = labels[t - 1]
+            out[t : t + shift] = labels[t - 1]
         elif shift < 0:
-            out[t + shift:t] = labels[t]
+            out[t + shift : t] = labels[t]
     return out

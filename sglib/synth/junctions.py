@@ -8,8 +8,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from sglib.synth.params import (A_ACC, A_DEC, CROSS_AGENTS, CROSS_P, FPS, GREEN, LEAD_AGENTS, LEAD_P, PRE, RED,
-                                TURLFT, TURRHT)
+from sglib.synth.params import (
+    A_ACC,
+    A_DEC,
+    CROSS_AGENTS,
+    CROSS_P,
+    FPS,
+    GREEN,
+    LEAD_AGENTS,
+    LEAD_P,
+    PRE,
+    RED,
+    TURLFT,
+    TURRHT,
+)
 from sglib.synth.vocab import ACTION_BIT as A
 from sglib.synth.vocab import LOC_BIT as L
 
@@ -85,8 +97,7 @@ class JunctionEpisodes:
         if turn and r.random() < 0.6:  # a car waiting in the side road the ego turns into, clear of its path
             d, s = (-9.0, s_line + 3.5) if turn == "L" else (11.0, s_line + 2.0)
             t0, t1 = self.frames_near(s, behind=-3.0, ahead=50.0)
-            self.add(str(r.choice(["Car", "Car", "MedVeh"])), t0, t1, s, d, s0=s_line, loc=L["Jun"],
-                     heading=np.pi / 2)
+            self.add(str(r.choice(["Car", "Car", "MedVeh"])), t0, t1, s, d, s0=s_line, loc=L["Jun"], heading=np.pi / 2)
         self._corner_people(s_line, t_arrive, turn)
         if t_s is not None:
             self.cue(t_s, t_go, stop_causes)
@@ -107,8 +118,18 @@ class JunctionEpisodes:
             cross_phase = np.where(phase == RED, GREEN, RED)
             t0, t1 = self.frames_near(s_line + 5.0, behind=-2.0, ahead=45.0)
             d = 8.6 if self.rng.random() < 0.6 else -5.6
-            self.add("OthTL", t0, t1, s_line + 5.0, d, s0=s_line, flags=bits[cross_phase[t0:t1]], motion=False,
-                     elev=2.3, heading=np.pi / 2)
+            self.add(
+                "OthTL",
+                t0,
+                t1,
+                s_line + 5.0,
+                d,
+                s0=s_line,
+                flags=bits[cross_phase[t0:t1]],
+                motion=False,
+                elev=2.3,
+                heading=np.pi / 2,
+            )
 
     def _cross_traffic(self, s_line: float, t_from: int, t_to: int, every_s: float) -> None:
         """Vehicles crossing the junction on the cross road, passing the ego's lane between t_from and t_to."""
@@ -142,12 +163,29 @@ class JunctionEpisodes:
             k = (np.arange(t0, t1) - t_arrive) / FPS
             if side != turn_side and r.random() < 0.3:  # crossing the side road, walking along the main road
                 along = s + r.uniform(1.0, 1.6) * r.choice([-1.0, 1.0]) * k
-                self.add("Ped", t0, t1, along, kerb + side * 1.5, s0=s_line, loc=L["xing"] | L["Jun"], cross="Xing",
-                         heading=np.pi / 2)
+                self.add(
+                    "Ped",
+                    t0,
+                    t1,
+                    along,
+                    kerb + side * 1.5,
+                    s0=s_line,
+                    loc=L["xing"] | L["Jun"],
+                    cross="Xing",
+                    heading=np.pi / 2,
+                )
             else:
                 walk = r.uniform(0.8, 1.5) * r.choice([-1.0, 0.0, 1.0])
-                self.add("Ped", t0, t1, s, kerb + side * (2.5 + np.clip(walk * k, -2.0, 12.0)), s0=s_line,
-                         loc=L["Pav"], heading=np.pi / 2)
+                self.add(
+                    "Ped",
+                    t0,
+                    t1,
+                    s,
+                    kerb + side * (2.5 + np.clip(walk * k, -2.0, 12.0)),
+                    s0=s_line,
+                    loc=L["Pav"],
+                    heading=np.pi / 2,
+                )
 
     def _lead_at(self, t_s, t_go, turn, t_a0: int, t_a1) -> None:
         """A lead vehicle at a junction: queued at the light, or turning the same way with its indicator on."""
@@ -160,7 +198,7 @@ class JunctionEpisodes:
         if turn:
             flags = np.zeros(self.n, np.int64)
             on = max(0, t_a0 - delta - int(r.integers(24, 60)))
-            flags[on:max(on, t_a1 - delta)] = A["IncatLft"] if turn == "L" else A["IncatRht"]
+            flags[on : max(on, t_a1 - delta)] = A["IncatLft"] if turn == "L" else A["IncatRht"]
         self._lead(t_in, t_out, agent, gap, delta, flags)
 
     def _oncoming_stream(self, s_line: float, t_from: int, t_to: int) -> None:

@@ -30,14 +30,14 @@ class Manoeuvres:
         t_m2 = t_m1 + n1 + hold
         end = t_m2 + n2
         self._ramp(t_m1 - 12, v_b, A_DEC[0])
-        self.cap[t_m1 - 12:end] = np.minimum(self.cap[t_m1 - 12:end], v_b)
+        self.cap[t_m1 - 12 : end] = np.minimum(self.cap[t_m1 - 12 : end], v_b)
         self._ramp(end, v_b, A_ACC[0], after=True)
         first = e["first"]
         off = 2.9 if first == "R" else -1.9
-        self.lat[t_m1:t_m1 + n1] = off * smoothstep(n1)
-        self.lat[t_m1 + n1:t_m2] = off
+        self.lat[t_m1 : t_m1 + n1] = off * smoothstep(n1)
+        self.lat[t_m1 + n1 : t_m2] = off
         self.lat[t_m2:end] = off * (1 - smoothstep(n2))
-        self.label[t_m1:t_m1 + n1] = MOVRHT if first == "R" else MOVLFT
+        self.label[t_m1 : t_m1 + n1] = MOVRHT if first == "R" else MOVLFT
         self.label[t_m2:end] = MOVLFT if first == "R" else MOVRHT
         self.placements.append(lambda: self._place_obstacle(first, t_m1 + n1 + hold // 2, t_m1, end))
 
@@ -47,9 +47,9 @@ class Manoeuvres:
         t_o0 = t0 + OVERTAKE_PRE + int(self.rng.integers(0, 48))
         t_o1 = t_o0 + n
         ramp = int(0.35 * n)
-        self.lat[t_o0:t_o0 + ramp] = 3.3 * smoothstep(ramp)
-        self.lat[t_o0 + ramp:t_o1 - ramp] = 3.3
-        self.lat[t_o1 - ramp:t_o1] = 3.3 * (1 - smoothstep(ramp))
+        self.lat[t_o0 : t_o0 + ramp] = 3.3 * smoothstep(ramp)
+        self.lat[t_o0 + ramp : t_o1 - ramp] = 3.3
+        self.lat[t_o1 - ramp : t_o1] = 3.3 * (1 - smoothstep(ramp))
         self.label[t_o0:t_o1] = OVTAK
         self.placements.append(lambda: self._place_slow_vehicle(t_o0, t_o1))
 
@@ -64,8 +64,9 @@ class Manoeuvres:
         t0, t1 = self.frames_near(s_obs, behind=8.0, ahead=70.0)
         self.reserved[t0:t1] = True
         if first == "L":
-            self.add(str(r.choice(["Car", "MedVeh", "Bus"], p=[0.7, 0.2, 0.1])), t0, t1, s_obs, 0.9,
-                     flags=A["IncatRht"])
+            self.add(
+                str(r.choice(["Car", "MedVeh", "Bus"], p=[0.7, 0.2, 0.1])), t0, t1, s_obs, 0.9, flags=A["IncatRht"]
+            )
             self.cue(t_m1, end, self.since(n0))
             return
         agent = str(r.choice(["Car", "MedVeh", "LarVeh", "Bus"], p=[0.5, 0.25, 0.1, 0.15]))
@@ -98,7 +99,7 @@ class Manoeuvres:
         start = ahead[0] if len(ahead) and t[ahead[0]] < t_o0 else start
         keep = np.flatnonzero((gap < 65.0) & (gap > -15.0) & (np.arange(len(t)) >= start))
         if len(keep):
-            t, s = t[keep[0]:keep[-1] + 1], s[keep[0]:keep[-1] + 1]
+            t, s = t[keep[0] : keep[-1] + 1], s[keep[0] : keep[-1] + 1]
             self.add(agent, int(t[0]), int(t[-1]) + 1, s, -0.9 if agent in ("Cyc", "Mobike") else 0.0)
-            self.reserved[max(0, t[0]):t_o1] = True
+            self.reserved[max(0, t[0]) : t_o1] = True
         self.cue(t_o0, t_o1, self.since(n0))

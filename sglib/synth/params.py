@@ -6,9 +6,18 @@ FPS = 12
 STOP, MOV, TURRHT, TURLFT, MOVRHT, MOVLFT, OVTAK = range(7)
 
 #: Body (width, length, height) in metres.
-BODY = {"Ped": (0.6, 0.5, 1.75), "Car": (1.8, 4.4, 1.5), "Cyc": (0.6, 1.8, 1.75), "Mobike": (0.8, 2.1, 1.5),
-        "MedVeh": (2.0, 5.6, 2.5), "LarVeh": (2.5, 10.0, 3.6), "Bus": (2.55, 11.0, 3.2), "EmVeh": (2.0, 5.6, 2.6),
-        "TL": (0.55, 0.3, 1.1), "OthTL": (0.55, 0.3, 1.1)}
+BODY = {
+    "Ped": (0.6, 0.5, 1.75),
+    "Car": (1.8, 4.4, 1.5),
+    "Cyc": (0.6, 1.8, 1.75),
+    "Mobike": (0.8, 2.1, 1.5),
+    "MedVeh": (2.0, 5.6, 2.5),
+    "LarVeh": (2.5, 10.0, 3.6),
+    "Bus": (2.55, 11.0, 3.2),
+    "EmVeh": (2.0, 5.6, 2.6),
+    "TL": (0.55, 0.3, 1.1),
+    "OthTL": (0.55, 0.3, 1.1),
+}
 GREEN, AMBER, RED = 0, 1, 2
 
 GRID_DS = 0.5  # route table step, m

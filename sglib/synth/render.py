@@ -26,13 +26,27 @@ JPEG_QUALITY = 90
 #: are constant, agents are flat boxes) and decode ~1.6x faster.
 PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
 
-COLOURS = {"Ped": (40, 40, 220), "Car": (200, 120, 30), "Cyc": (30, 200, 230), "Mobike": (160, 60, 160),
-           "MedVeh": (60, 160, 60), "LarVeh": (30, 90, 140), "Bus": (20, 140, 240), "EmVeh": (240, 240, 250),
-           "TL": (25, 25, 25), "OthTL": (70, 70, 70)}  # BGR
+COLOURS = {
+    "Ped": (40, 40, 220),
+    "Car": (200, 120, 30),
+    "Cyc": (30, 200, 230),
+    "Mobike": (160, 60, 160),
+    "MedVeh": (60, 160, 60),
+    "LarVeh": (30, 90, 140),
+    "Bus": (20, 140, 240),
+    "EmVeh": (240, 240, 250),
+    "TL": (25, 25, 25),
+    "OthTL": (70, 70, 70),
+}  # BGR
 LIGHT_COLOURS = ((A["Red"], (30, 30, 235)), (A["Amber"], (20, 170, 250)), (A["Green"], (60, 200, 40)))
 #: (d from, d to, BGR) bands drawn along the route, then lane lines at these offsets.
-BANDS = ((-7.0, -3.25, (150, 155, 160)), (-3.25, -1.75, (90, 90, 150)), (-1.75, 5.25, (80, 80, 80)),
-         (5.25, 6.75, (90, 90, 150)), (6.75, 10.5, (150, 155, 160)))
+BANDS = (
+    (-7.0, -3.25, (150, 155, 160)),
+    (-3.25, -1.75, (90, 90, 150)),
+    (-1.75, 5.25, (80, 80, 80)),
+    (5.25, 6.75, (90, 90, 150)),
+    (6.75, 10.5, (150, 155, 160)),
+)
 LINES = (-1.75, 1.75, 5.25)
 _LOOK = 1.5 * 1.08 ** np.arange(52)  # route samples ahead of the camera, m
 

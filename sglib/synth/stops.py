@@ -27,8 +27,8 @@ class StopEpisodes:
         if creep:
             tc = t_s + int(r.integers(3 * FPS, stop - 3 * FPS))
             k = np.arange(creep)
-            self.cap[tc:tc + creep] = np.minimum(np.minimum(k + 1, creep - k) / FPS, 1.8)
-            self.label[tc:tc + creep] = MOV
+            self.cap[tc : tc + creep] = np.minimum(np.minimum(k + 1, creep - k) / FPS, 1.8)
+            self.label[tc : tc + creep] = MOV
         self.placements.append(lambda: self._place_lead_stop(t0, t_go))
 
     def _ep_ped(self, t0: int, e: dict) -> None:
@@ -83,8 +83,17 @@ class StopEpisodes:
         kerb = L["xing"] if r.random() < 0.5 else (L["LftPav"] if from_left else L["RhtPav"])
         loc = np.where(on_road, L["xing"], np.where(tt < 0, kerb, np.where(d < 0, L["LftPav"], L["RhtPav"])))
         t0 = t_step + int(tt[0])
-        self.add("Ped", t0, t0 + len(tt), s_x + r.uniform(-0.6, 0.6) + walk_off, d, loc=loc, wait=tt < 0,
-                 cross="XingFm", flags=A["PushObj"] if r.random() < 0.08 else 0)
+        self.add(
+            "Ped",
+            t0,
+            t0 + len(tt),
+            s_x + r.uniform(-0.6, 0.6) + walk_off,
+            d,
+            loc=loc,
+            wait=tt < 0,
+            cross="XingFm",
+            flags=A["PushObj"] if r.random() < 0.08 else 0,
+        )
 
     def _lead(self, t_in: int, t_out: int, agent: str, gap: float, delta: int, flags=None) -> None:
         """A vehicle ahead in the ego lane repeating the ego's motion ``delta`` frames earlier.
@@ -94,11 +103,15 @@ class StopEpisodes:
         """
         r = self.rng
         t = np.arange(t_in - int(r.uniform(6, 14) * FPS), t_out + int(r.uniform(10, 16) * FPS))
-        s = (self.s_ego(t + delta) + gap + 0.5 * np.maximum(0.0, self.s_ego(t_in) - self.s_ego(t))
-             + 0.6 * np.maximum(0.0, self.s_ego(t) - self.s_ego(t_out)))
+        s = (
+            self.s_ego(t + delta)
+            + gap
+            + 0.5 * np.maximum(0.0, self.s_ego(t_in) - self.s_ego(t))
+            + 0.6 * np.maximum(0.0, self.s_ego(t) - self.s_ego(t_out))
+        )
         bits = 0 if flags is None else flags[np.clip(t, 0, self.n - 1)]
         self.add(agent, int(t[0]), int(t[-1]) + 1, s, 0.0, flags=bits)
-        self.reserved[max(0, t[0]):max(0, t[-1])] = True
+        self.reserved[max(0, t[0]) : max(0, t[-1])] = True
 
     def _lead_gap(self, agent: str) -> tuple[str, float]:
         return agent, BODY[agent][1] / 2 + 2.2 + self.rng.uniform(1.0, 3.0)

@@ -14,30 +14,119 @@ from __future__ import annotations
 
 AGENT_LABELS = ["Ped", "Car", "Cyc", "Mobike", "MedVeh", "LarVeh", "Bus", "EmVeh", "TL", "OthTL"]
 ALL_AGENT_LABELS = ["Ped", "Car", "Cyc", "Mobike", "SmalVeh", "MedVeh", "LarVeh", "Bus", "EmVeh", "TL", "OthTL"]
-ACTION_LABELS = ["Red", "Amber", "Green", "MovAway", "MovTow", "Mov", "Brake", "Stop", "IncatLft", "IncatRht",
-                 "HazLit", "TurLft", "TurRht", "Ovtak", "Wait2X", "XingFmLft", "XingFmRht", "Xing", "PushObj"]
-ALL_ACTION_LABELS = ["Red", "Amber", "Green", "MovAway", "MovTow", "Mov", "Rev", "Brake", "Stop", "IncatLft",
-                     "IncatRht", "HazLit", "TurLft", "TurRht", "MovRht", "MovLft", "Ovtak", "Wait2X", "XingFmLft",
-                     "XingFmRht", "Xing", "PushObj"]
-LOC_LABELS = ["VehLane", "OutgoLane", "OutgoCycLane", "IncomLane", "IncomCycLane", "Pav", "LftPav", "RhtPav", "Jun",
-              "xing", "BusStop", "parking"]
+ACTION_LABELS = [
+    "Red",
+    "Amber",
+    "Green",
+    "MovAway",
+    "MovTow",
+    "Mov",
+    "Brake",
+    "Stop",
+    "IncatLft",
+    "IncatRht",
+    "HazLit",
+    "TurLft",
+    "TurRht",
+    "Ovtak",
+    "Wait2X",
+    "XingFmLft",
+    "XingFmRht",
+    "Xing",
+    "PushObj",
+]
+ALL_ACTION_LABELS = [
+    "Red",
+    "Amber",
+    "Green",
+    "MovAway",
+    "MovTow",
+    "Mov",
+    "Rev",
+    "Brake",
+    "Stop",
+    "IncatLft",
+    "IncatRht",
+    "HazLit",
+    "TurLft",
+    "TurRht",
+    "MovRht",
+    "MovLft",
+    "Ovtak",
+    "Wait2X",
+    "XingFmLft",
+    "XingFmRht",
+    "Xing",
+    "PushObj",
+]
+LOC_LABELS = [
+    "VehLane",
+    "OutgoLane",
+    "OutgoCycLane",
+    "IncomLane",
+    "IncomCycLane",
+    "Pav",
+    "LftPav",
+    "RhtPav",
+    "Jun",
+    "xing",
+    "BusStop",
+    "parking",
+]
 ALL_LOC_LABELS = LOC_LABELS + ["OutgoBusLane", "IncomBusLane", "LftParking", "RhtParking"]
 AV_ACTION_LABELS = ["AV-Stop", "AV-Mov", "AV-TurRht", "AV-TurLft", "AV-MovRht", "AV-MovLft", "AV-Ovtak"]
 ALL_AV_ACTION_LABELS = AV_ACTION_LABELS + ["AV-Rev"]
 LABEL_TYPES = ["agent", "action", "loc", "duplex", "triplet"]
 
-_VEHICLE_ACTIONS = ["MovAway", "MovTow", "Rev", "Brake", "Stop", "IncatLft", "IncatRht", "HazLit", "TurLft", "TurRht",
-                    "MovRht", "MovLft", "Ovtak", "XingFmLft", "XingFmRht"]
-_VEHICLE_LOCS = ["VehLane", "OutgoLane", "OutgoCycLane", "IncomLane", "IncomCycLane", "Jun", "BusStop", "parking",
-                 "OutgoBusLane", "IncomBusLane"]
+_VEHICLE_ACTIONS = [
+    "MovAway",
+    "MovTow",
+    "Rev",
+    "Brake",
+    "Stop",
+    "IncatLft",
+    "IncatRht",
+    "HazLit",
+    "TurLft",
+    "TurRht",
+    "MovRht",
+    "MovLft",
+    "Ovtak",
+    "XingFmLft",
+    "XingFmRht",
+]
+_VEHICLE_LOCS = [
+    "VehLane",
+    "OutgoLane",
+    "OutgoCycLane",
+    "IncomLane",
+    "IncomCycLane",
+    "Jun",
+    "BusStop",
+    "parking",
+    "OutgoBusLane",
+    "IncomBusLane",
+]
 _LIGHT_ACTIONS = ["Red", "Amber", "Green"]
 
 #: What each agent class may do (full action names).
 AGENT_ACTIONS = {
     "Ped": ["MovAway", "MovTow", "Mov", "Stop", "Wait2X", "XingFmLft", "XingFmRht", "Xing", "PushObj"],
     "Car": _VEHICLE_ACTIONS,
-    "Cyc": ["MovAway", "MovTow", "Brake", "Stop", "TurLft", "TurRht", "MovRht", "MovLft", "Ovtak", "XingFmLft",
-            "XingFmRht", "Wait2X"],
+    "Cyc": [
+        "MovAway",
+        "MovTow",
+        "Brake",
+        "Stop",
+        "TurLft",
+        "TurRht",
+        "MovRht",
+        "MovLft",
+        "Ovtak",
+        "XingFmLft",
+        "XingFmRht",
+        "Wait2X",
+    ],
     "Mobike": _VEHICLE_ACTIONS,
     "MedVeh": _VEHICLE_ACTIONS,
     "LarVeh": _VEHICLE_ACTIONS,
@@ -49,8 +138,19 @@ AGENT_ACTIONS = {
 
 #: Where each agent class may be (full location names); lights carry no location, as in ROAD.
 AGENT_LOCS = {
-    "Ped": ["VehLane", "OutgoCycLane", "IncomLane", "IncomCycLane", "Pav", "LftPav", "RhtPav", "Jun", "xing",
-            "BusStop", "parking"],
+    "Ped": [
+        "VehLane",
+        "OutgoCycLane",
+        "IncomLane",
+        "IncomCycLane",
+        "Pav",
+        "LftPav",
+        "RhtPav",
+        "Jun",
+        "xing",
+        "BusStop",
+        "parking",
+    ],
     "Car": _VEHICLE_LOCS,
     "Cyc": ["VehLane", "OutgoLane", "OutgoCycLane", "IncomLane", "IncomCycLane", "LftPav", "RhtPav", "Jun", "xing"],
     "Mobike": _VEHICLE_LOCS,
@@ -91,8 +191,14 @@ def _duplex_names() -> list[str]:
 
 
 def _triplet_names() -> list[str]:
-    return [f"{a}-{c}-{loc}" for a in AGENT_LABELS for c in ALL_ACTION_LABELS if c in AGENT_ACTIONS[a]
-            for loc in ALL_LOC_LABELS if loc in AGENT_LOCS[a]]
+    return [
+        f"{a}-{c}-{loc}"
+        for a in AGENT_LABELS
+        for c in ALL_ACTION_LABELS
+        if c in AGENT_ACTIONS[a]
+        for loc in ALL_LOC_LABELS
+        if loc in AGENT_LOCS[a]
+    ]
 
 
 ALL_DUPLEX_LABELS = _duplex_names()
@@ -114,16 +220,25 @@ TRIPLET_LABELS = _reduced(ALL_TRIPLET_LABELS)
 def header() -> dict:
     """Every top-level key of a ROAD annotation file except ``db``, in ROAD's order."""
     reduced = (AGENT_LABELS, ACTION_LABELS, LOC_LABELS)
-    childs = {kind: [[lst.index(part) for part, lst in zip(n.split("-"), reduced)] for n in names]
-              for kind, names in (("duplex", DUPLEX_LABELS), ("triplet", TRIPLET_LABELS))}
+    childs = {
+        kind: [[lst.index(part) for part, lst in zip(n.split("-"), reduced)] for n in names]
+        for kind, names in (("duplex", DUPLEX_LABELS), ("triplet", TRIPLET_LABELS))
+    }
     return {
         "label_types": LABEL_TYPES,
         "all_input_labels": ALL_AGENT_LABELS + ALL_ACTION_LABELS + ALL_LOC_LABELS + ALL_AV_ACTION_LABELS,
-        "agent_labels": AGENT_LABELS, "all_agent_labels": ALL_AGENT_LABELS,
-        "action_labels": ACTION_LABELS, "all_action_labels": ALL_ACTION_LABELS,
-        "loc_labels": LOC_LABELS, "all_loc_labels": ALL_LOC_LABELS,
-        "duplex_labels": DUPLEX_LABELS, "all_duplex_labels": ALL_DUPLEX_LABELS,
-        "triplet_labels": TRIPLET_LABELS, "all_triplet_labels": ALL_TRIPLET_LABELS,
-        "av_action_labels": AV_ACTION_LABELS, "all_av_action_labels": ALL_AV_ACTION_LABELS,
-        "duplex_childs": childs["duplex"], "triplet_childs": childs["triplet"],
+        "agent_labels": AGENT_LABELS,
+        "all_agent_labels": ALL_AGENT_LABELS,
+        "action_labels": ACTION_LABELS,
+        "all_action_labels": ALL_ACTION_LABELS,
+        "loc_labels": LOC_LABELS,
+        "all_loc_labels": ALL_LOC_LABELS,
+        "duplex_labels": DUPLEX_LABELS,
+        "all_duplex_labels": ALL_DUPLEX_LABELS,
+        "triplet_labels": TRIPLET_LABELS,
+        "all_triplet_labels": ALL_TRIPLET_LABELS,
+        "av_action_labels": AV_ACTION_LABELS,
+        "all_av_action_labels": ALL_AV_ACTION_LABELS,
+        "duplex_childs": childs["duplex"],
+        "triplet_childs": childs["triplet"],
     }

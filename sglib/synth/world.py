@@ -33,8 +33,23 @@ from sglib.synth.background import BackgroundTraffic
 from sglib.synth.decoys import Decoys
 from sglib.synth.junctions import JunctionEpisodes
 from sglib.synth.manoeuvres import Manoeuvres
-from sglib.synth.params import (A_ACC, A_DEC, AMBER, BYPASS_HOLD_M, BYPASS_PRE, CREEP_MAX, EXIT, FPS, GREEN, GRID_DS,
-                                MOV, OVERTAKE_PRE, PRE, RED, STOP)
+from sglib.synth.params import (
+    A_ACC,
+    A_DEC,
+    AMBER,
+    BYPASS_HOLD_M,
+    BYPASS_PRE,
+    CREEP_MAX,
+    EXIT,
+    FPS,
+    GREEN,
+    GRID_DS,
+    MOV,
+    OVERTAKE_PRE,
+    PRE,
+    RED,
+    STOP,
+)
 from sglib.synth.stops import StopEpisodes
 
 
@@ -87,8 +102,15 @@ class World(JunctionEpisodes, StopEpisodes, Manoeuvres, BackgroundTraffic, Decoy
     :mod:`sglib.synth.causes` turns them into per-frame box ids).
     """
 
-    def __init__(self, rng: np.random.Generator, numf: int, episodes: list[dict], v0: float,
-                 force: tuple[str, ...] = (), record: bool = True):
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        numf: int,
+        episodes: list[dict],
+        v0: float,
+        force: tuple[str, ...] = (),
+        record: bool = True,
+    ):
         self.rng, self.n, self.v0, self.record = rng, numf, v0, record
         self.episodes, self.force = episodes, force
         self.label = np.full(numf, MOV, np.int8)  # the true ego action
@@ -110,8 +132,10 @@ class World(JunctionEpisodes, StopEpisodes, Manoeuvres, BackgroundTraffic, Decoy
         self._layout()
         t = np.arange(self.n)
         r = self.rng
-        wave = sum(a * np.sin(2 * np.pi * t / (FPS * p) + ph)
-                   for a, p, ph in zip(r.uniform(0.03, 0.08, 3), r.uniform(20, 120, 3), r.uniform(0, 6.3, 3)))
+        wave = sum(
+            a * np.sin(2 * np.pi * t / (FPS * p) + ph)
+            for a, p, ph in zip(r.uniform(0.03, 0.08, 3), r.uniform(20, 120, 3), r.uniform(0, 6.3, 3))
+        )
         self.v_nom = self.v0 * (1 + wave)
         self.v = np.clip(np.minimum(self.v_nom, self.cap), 0.0, None)
         self._integrate()
@@ -132,8 +156,8 @@ class World(JunctionEpisodes, StopEpisodes, Manoeuvres, BackgroundTraffic, Decoy
         t = int(gaps[0])
         for spec, length, gap in zip(specs, lengths, gaps[1:]):
             getattr(self, "_ep_" + spec["kind"])(t, spec)
-            self.cruise[t:t + length] = False
-            self.reserved[max(0, t - 10 * FPS):t + length] = True
+            self.cruise[t : t + length] = False
+            self.reserved[max(0, t - 10 * FPS) : t + length] = True
             t += length + int(gap)
 
     def _ramp(self, t_at: int, v_at: float, a: float, after: bool = False) -> None:
@@ -189,8 +213,11 @@ class World(JunctionEpisodes, StopEpisodes, Manoeuvres, BackgroundTraffic, Decoy
         """Ego arc length at frames ``t``, extrapolated at constant speed outside the video."""
         t = np.asarray(t)
         inside = self.s[np.clip(t, 0, self.n - 1)]
-        return inside + np.where(t > self.n - 1, (t - self.n + 1) * self.v[-1] / FPS, 0.0) + \
-            np.where(t < 0, t * self.v[0] / FPS, 0.0)
+        return (
+            inside
+            + np.where(t > self.n - 1, (t - self.n + 1) * self.v[-1] / FPS, 0.0)
+            + np.where(t < 0, t * self.v[0] / FPS, 0.0)
+        )
 
     def frames_near(self, s_obj: float, behind: float = 8.0, ahead: float = 70.0) -> tuple[int, int]:
         """Frames while the ego is between ``ahead`` m before and ``behind`` m past ``s_obj``."""
@@ -240,8 +267,10 @@ class World(JunctionEpisodes, StopEpisodes, Manoeuvres, BackgroundTraffic, Decoy
 
     def _folds(self, s: np.ndarray, d: np.ndarray) -> bool:
         """Whether a road-following track passes the inside of a bend closer than its radius allows."""
-        return any(((s > lo) & (s < hi) & (np.sign(d) == side) & (np.abs(d) > 0.8 * radius)).any()
-                   for lo, hi, side, radius in self.inner_arcs)
+        return any(
+            ((s > lo) & (s < hi) & (np.sign(d) == side) & (np.abs(d) > 0.8 * radius)).any()
+            for lo, hi, side, radius in self.inner_arcs
+        )
 
     def phases(self, t_amber: int, t_green: int) -> np.ndarray:
         """Light phase per frame: green, amber for 3 s from ``t_amber``, red until ``t_green``."""
