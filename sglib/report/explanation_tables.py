@@ -43,7 +43,7 @@ def _seed_rows(rows: list[dict], measures, counts) -> list[dict]:
     ]
 
 
-def _truth_markdown(report: dict, floor: float) -> str:
+def _truth_markdown(report: dict, floor: float | None) -> str:
     """groundtruth.md: each target's all-window cells (seed-level intervals, per-seed values,
     window counts) and the decision rule's findings."""
     from sglib.analysis.families import EXPLAINER_TITLES
@@ -118,7 +118,7 @@ def write_explanation_tables(store: ResultsStore, report: dict, floor: float | N
             )
     if not report["groundtruth"]:
         return ""
-    markdown = _truth_markdown(report, findings.measured_noise_floor() if floor is None else floor)
+    markdown = _truth_markdown(report, floor)
     write_text(folder / "groundtruth.md", markdown)
     return markdown
 

@@ -30,18 +30,37 @@ REFERENCE_TITLES = {
 #: What ``make noise-floor`` records: the paper's runs retrained on another kernel dispatch
 #: against the committed ones (``sglib verify --json``), the noise floor of the decision rule.
 NOISE_FLOOR_FILE = paths.REPO_ROOT / "benchmarks" / "noise_floor.json"
+#: The floor per metric (benchmarks/noise_floor_metrics.py): the headline's runs of two CPU kinds.
+NOISE_FLOOR_METRICS_FILE = paths.REPO_ROOT / "benchmarks" / "noise_floor_metrics.json"
+#: The measured floor a declared (metric, windows) uses; any other reuses the weighted-F1 floor.
+FLOOR_OF = {("weighted_f1", "transition"): "transition_f1", ("auroc", "all"): "auroc"}
 
 
-def measured_noise_floor(path: Path = NOISE_FLOOR_FILE) -> float:
-    """The decision rule's noise floor (:func:`sglib.analysis.evidence.noise_floor`) from the
+def measured_noise_floor(
+    metric: str = "weighted_f1", path: Path = NOISE_FLOOR_FILE, metrics_path: Path = NOISE_FLOOR_METRICS_FILE
+) -> float:
+    """The decision rule's noise floor of ``metric`` (``weighted_f1``, ``transition_f1``, ``auroc``): the
+    floor measured for it in ``metrics_path``, else :func:`sglib.analysis.evidence.noise_floor` of the
     weighted-F1 deltas in ``path``; its minimum while none is recorded."""
     from sglib.analysis.evidence import noise_floor
 
+    try:
+        return float(json.loads(metrics_path.read_text())["metrics"][metric]["floor"])
+    except (OSError, ValueError, KeyError):
+        pass
     try:
         runs = json.loads(path.read_text())["runs"]
     except (OSError, ValueError, KeyError):
         return noise_floor([])
     return noise_floor([r["difference"] for r in runs])
+
+
+def family_floor(family: str, floor: float | None) -> float:
+    """``floor`` where given, else the measured floor of the family's metric (:data:`FLOOR_OF`)."""
+    from sglib.analysis.families import FAMILIES
+
+    spec = FAMILIES[family]
+    return measured_noise_floor(FLOOR_OF.get((spec.metric, spec.subset), "weighted_f1")) if floor is None else floor
 
 
 def headline_findings(h: dict, floor: float | None = None, split: str = "validation") -> list[dict]:
@@ -51,15 +70,14 @@ def headline_findings(h: dict, floor: float | None = None, split: str = "validat
     :func:`measured_noise_floor`); rows of :func:`sglib.analysis.evidence.findings_markdown`."""
     from sglib.analysis.families import decide
 
-    floor = measured_noise_floor() if floor is None else floor
-    rows = decide("paper_pairs", h["pairs"], floor, split=split)
+    rows = decide("paper_pairs", h["pairs"], family_floor("paper_pairs", floor), split=split)
     for suffix, subset in (("", "all"), ("_transitions", "transition")):
         paired = {("pf", m, ""): d[subset] for m, d in h["paired"].items()}
-        rows += decide(f"headline{suffix}", paired, floor, split=split)
+        rows += decide(f"headline{suffix}", paired, family_floor(f"headline{suffix}", floor), split=split)
         rows += decide(
             f"references{suffix}",
             {(m, r, ""): d[subset] for m, refs in h["against_references"].items() for r, d in refs.items()},
-            floor,
+            family_floor(f"references{suffix}", floor),
             split=split,
         )
     return rows
@@ -123,7 +141,6 @@ def ssl_map_findings(rows: list[dict], floor: float | None = None, split: str = 
     the study's grid on ``split``, decided as :func:`headline_findings`."""
     from sglib.analysis.families import decide
 
-    floor = measured_noise_floor() if floor is None else floor
     cells = [ssl_map_cell(r) for r in rows]
     families = (("ssl_map", "all"), ("ssl_map_transitions", "transition"))
     return [
@@ -132,7 +149,7 @@ def ssl_map_findings(rows: list[dict], floor: float | None = None, split: str = 
         for row in decide(
             family,
             {("pf", "baseline_no_aug", c): r[f"comparison_{subset}"] for c, r in zip(cells, rows)},
-            floor,
+            family_floor(family, floor),
             cells=cells,
             split=split,
         )
@@ -146,9 +163,10 @@ def explanation_findings(report: dict, floor: float | None = None) -> list[dict]
     from sglib.analysis.families import decide
     from sglib.runs.reports.explanation_truth import explainer_comparisons
 
-    floor = measured_noise_floor() if floor is None else floor
     return [
-        row for family, compared in explainer_comparisons(report).items() for row in decide(family, compared, floor)
+        row
+        for family, compared in explainer_comparisons(report).items()
+        for row in decide(family, compared, family_floor(family, floor))
     ]
 
 
@@ -159,11 +177,10 @@ def counterfactual_findings(report: dict, floor: float | None = None) -> list[di
     from sglib.analysis.families import decide
     from sglib.runs.reports.counterfactual_scenes import counterfactual_comparisons
 
-    floor = measured_noise_floor() if floor is None else floor
     return [
         row
         for family, (compared, cells) in counterfactual_comparisons(report).items()
-        for row in decide(family, compared, floor, cells=cells, split="test")
+        for row in decide(family, compared, family_floor(family, floor), cells=cells, split="test")
     ]
 
 
@@ -174,9 +191,8 @@ def embedding_findings(store, runs: dict[str, tuple[str, ...]], floor: float | N
     from sglib.analysis.families import decide
     from sglib.runs.reports.similar_scenes import neighbour_comparisons
 
-    floor = measured_noise_floor() if floor is None else floor
     compared = neighbour_comparisons(store, runs)
-    return decide("embedding_neighbours", compared, floor) if compared else []
+    return decide("embedding_neighbours", compared, family_floor("embedding_neighbours", floor)) if compared else []
 
 
 def saved_references(results: Path) -> dict:

@@ -19,8 +19,6 @@ of worker processes. docs/mini_road.md explains the world, its causes, ambiguity
 from __future__ import annotations
 
 import json
-import multiprocessing
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +44,7 @@ from sglib.synth.difficulty import (
     shift_boundaries,
     stream,
 )
+from sglib.synth.pool import map_jobs, worker_count
 from sglib.synth.render import KEEP_EVERY, render_video
 from sglib.synth.params import DECOY_RATE, FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
 from sglib.synth.world import World, episode_frames
@@ -288,22 +287,8 @@ def build_video(job: dict, root: str, causes: bool = True) -> tuple[str, str, di
     return job["video"], _compact(record), counts, sidecar
 
 
-def _worker_init() -> None:
-    import cv2
-
-    cv2.setNumThreads(1)  # the worker processes already use every core
-
-
-def _map(func, args: list[tuple], workers: int) -> list:
-    """``func(*a)`` for every ``a``, in order, in ``workers`` processes (here if 1)."""
-    if workers > 1:
-        with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
-            return pool.starmap(func, args, chunksize=1)
-    return [func(*a) for a in args]
-
-
 def _workers(profile: str, jobs: list) -> int:
-    return min(len(jobs), _profile(profile).workers or os.cpu_count() or 1)
+    return worker_count(_profile(profile).workers, len(jobs))
 
 
 def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True, level: int = 0) -> Path:
@@ -318,7 +303,7 @@ def generate(root, *, profile: str = "paper", seed: int = 0, causes: bool = True
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise InputError(f"{root}: mini-ROAD writes into a new or empty folder; this one is not empty")
     root.mkdir(parents=True, exist_ok=True)
-    results = _map(build_video, [(job, str(root), causes) for job in jobs], _workers(profile, jobs))
+    results = map_jobs(build_video, [(job, str(root), causes) for job in jobs], _workers(profile, jobs))
     head = _compact(V.header())
     db = ",".join(f"{json.dumps(name)}:{text}" for name, text, _, _ in results)
     with atomic_path(root / ANNOTATION_FILE) as tmp:
@@ -369,13 +354,9 @@ def mini_road_folder(profile: str = "paper", seed: int = 0, level: int = 0) -> P
 
 
 def ensure_dataset(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
-    """The cached build of (profile, seed) under cache_dir()/mini-road, generated on first use.
-
-    Built in a temporary sibling folder and renamed into place when complete, so an
-    interrupted build is never found; a concurrent build that finishes first wins. A complete
-    build without the causes sidecar, or with one of another
-    :data:`~sglib.synth.causes.CAUSES_VERSION`, gets it (re)written.
-    """
+    """The cached build of (profile, seed) under cache_dir()/mini-road, generated on first use
+    (:func:`sglib.core.atomic.atomic_folder`); a complete build without the causes sidecar, or with
+    one of another :data:`~sglib.synth.causes.CAUSES_VERSION`, gets it (re)written."""
     final = mini_road_folder(profile, seed, level)
     if (final / META_FILE).is_file():
         if not (final / CAUSES_FILE).is_file() or _causes_version(final) != CAUSES_VERSION:
@@ -399,7 +380,7 @@ def add_causes(root: Path, profile: str, seed: int, level: int = 0) -> Path:
     written) and checks its annotated frames and boxes against the build's metadata first.
     """
     jobs = plan(profile, seed, level)
-    results = _map(video_causes, [(job,) for job in jobs], _workers(profile, jobs))
+    results = map_jobs(video_causes, [(job,) for job in jobs], _workers(profile, jobs))
     try:
         meta = json.loads((root / META_FILE).read_text(encoding="utf-8"))
         have = {name: (c["annotated_frames"], c["boxes"]) for name, c in meta["per_video"].items()}

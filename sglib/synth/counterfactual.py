@@ -22,12 +22,13 @@ from sglib.core.atomic import atomic_folder, atomic_path, write_json
 from sglib.core.errors import InputError
 from sglib.synth import vocab as V
 from sglib.synth.annotations import box_id, video_record
-from sglib.synth.build import ANNOTATION_FILE, GENERATOR_VERSION, META_FILE, _compact, _simulate, plan
+from sglib.synth.build import ANNOTATION_FILE, GENERATOR_VERSION, META_FILE, _compact, _simulate, _workers, plan
 from sglib.synth.camera import HEIGHT, WIDTH, Observation
 from sglib.synth.causes import CAUSES_FILE, CAUSES_VERSION, frame_causes, write_causes
 from sglib.synth.difficulty import HIDE, hide_cues, stream
 from sglib.synth.interventions import KINDS, Intervention, observe_clip, plan_interventions
 from sglib.synth.params import FPS
+from sglib.synth.pool import map_jobs
 from sglib.synth.render import KEEP_EVERY, render_video
 from sglib.synth.test_split import LIKE, plan_test, split_folder
 
@@ -92,20 +93,25 @@ def _counts(entries: list[dict]) -> dict:
     }
 
 
-def _build_kind(jobs: list[dict], root: Path, kind: str, seq_len: int, stride: int | None) -> dict:
-    texts, sidecars, entries = [], [], []
-    for job in jobs:
-        (world, obs, ego, annotated, rng), ivs = video_interventions(job, seq_len, stride)
-        ivs = [iv for iv in ivs if iv.kind == kind]
-        cf = splice(world, obs, ivs, job)
-        record = video_record(world, cf, ego, annotated, job["split_ids"], f"v{job['index']:02d}", rng)
-        render_video(root, job["video"], world, cf)
-        texts.append(f"{json.dumps(job['video'])}:{_compact(record)}")
-        sidecars.append((job["video"], _compact(frame_causes(world, cf, annotated))))
-        entries += [_entry(job, iv, ego) for iv in ivs]
+def _intervened_video(job: dict, root: str, kind: str, seq_len: int, stride: int | None) -> tuple[str, str, list]:
+    """One video with the interventions of ``kind`` rendered into ``root``: its db entry text, causes sidecar
+    text and sidecar entries."""
+    (world, obs, ego, annotated, rng), ivs = video_interventions(job, seq_len, stride)
+    ivs = [iv for iv in ivs if iv.kind == kind]
+    cf = splice(world, obs, ivs, job)
+    record = video_record(world, cf, ego, annotated, job["split_ids"], f"v{job['index']:02d}", rng)
+    render_video(Path(root), job["video"], world, cf)
+    sidecar = _compact(frame_causes(world, cf, annotated))
+    return f"{json.dumps(job['video'])}:{_compact(record)}", sidecar, [_entry(job, iv, ego) for iv in ivs]
+
+
+def _build_kind(jobs: list[dict], root: Path, kind: str, seq_len: int, stride: int | None, workers: int) -> dict:
+    videos = map_jobs(_intervened_video, [(job, str(root), kind, seq_len, stride) for job in jobs], workers)
+    texts = [text for text, _, _ in videos]
+    entries = [e for _, _, found in videos for e in found]
     with atomic_path(root / ANNOTATION_FILE) as tmp:
         tmp.write_text(_compact(V.header())[:-1] + ',"db":{' + ",".join(texts) + "}}", encoding="utf-8")
-    write_causes(root, sidecars)
+    write_causes(root, [(job["video"], sidecar) for job, (_, sidecar, _) in zip(jobs, videos)])
     with atomic_path(root / COUNTERFACTUAL_FILE) as tmp:
         tmp.write_text(
             _compact({"version": COUNTERFACTUAL_VERSION, "kind": kind, "windows": entries}), encoding="utf-8"
@@ -151,7 +157,7 @@ def build_counterfactuals(
     for kind in kinds:
         root = out / kind
         root.mkdir(parents=True)
-        counts = _build_kind(jobs, root, kind, seq_len, stride)
+        counts = _build_kind(jobs, root, kind, seq_len, stride, _workers(profile, jobs))
         meta = {
             "generator": "sglib.synth.counterfactual",
             "version": GENERATOR_VERSION,

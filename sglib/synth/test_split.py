@@ -36,7 +36,6 @@ from sglib.synth.build import (
     _compact,
     _deal,
     _episodes,
-    _map,
     _named,
     _profile,
     _simulate,
@@ -50,6 +49,7 @@ from sglib.synth.camera import HEIGHT, WIDTH
 from sglib.synth.causes import CAUSES_FILE, CAUSES_VERSION, write_causes
 from sglib.synth.difficulty import check_level
 from sglib.synth.params import FPS
+from sglib.synth.pool import map_jobs
 from sglib.synth.render import KEEP_EVERY
 
 TEST_VERSION = 1
@@ -128,7 +128,7 @@ def _record(job: dict) -> tuple[str, str]:
 def write_annotations(root, profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
     """Only the annotation file of the test split, into the folder ``root`` (simulated, not rendered: for counts)."""
     jobs = plan_test(profile, seed, level)
-    results = _map(_record, [(job,) for job in jobs], _workers(profile, jobs))
+    results = map_jobs(_record, [(job,) for job in jobs], _workers(profile, jobs))
     path = Path(root) / ANNOTATION_FILE
     with atomic_path(path) as tmp:
         tmp.write_text(_db(results), encoding="utf-8")
@@ -143,7 +143,7 @@ def generate_test_split(root, profile: str = "paper", seed: int = 0, level: int 
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise InputError(f"{root}: the test split is written into a new or empty folder; this one is not empty")
     root.mkdir(parents=True, exist_ok=True)
-    results = _map(build_video, [(job, str(root), True) for job in jobs], _workers(profile, jobs))
+    results = map_jobs(build_video, [(job, str(root), True) for job in jobs], _workers(profile, jobs))
     with atomic_path(root / ANNOTATION_FILE) as tmp:
         tmp.write_text(_db([(name, text) for name, text, _, _ in results]), encoding="utf-8")
     write_causes(root, [(name, sidecar) for name, _, _, sidecar in results])

@@ -15,12 +15,14 @@ split: ROAD's own test annotations are withheld, and nothing here runs.
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
 import numpy as np
 
 from sglib.analysis.transitions import last_frame_actions, transition_scores
+from sglib.core.atomic import write_json
 from sglib.core.config import Config, stable_hash
 from sglib.analysis.reference import reference_predictions
 from sglib.data.dataset import data_inputs, load_sequences, split_indices
@@ -34,16 +36,23 @@ from sglib.synth.test_split import PARTS, TEST_VERSION, ensure_test_split
 FORMAT = 1
 
 
-def runs_by_level(config: Config) -> dict[int, list[str]]:
-    """The downstream runs of the headline (seeds study) and of the SSL map, by difficulty level
-    (nothing on real ROAD); nothing is trained here."""
+#: The studies whose models predict the test split: the headline's (this module's report, read by
+#: notebooks 05 and 16) and the SSL map's (:mod:`sglib.runs.reports.held_out_ssl_map`, notebook 16).
+STUDIES = ("seeds", "ssl_map")
+
+
+def runs_by_level(config: Config, studies=("seeds",)) -> dict[int, list[str]]:
+    """The downstream runs of ``studies`` (of :data:`STUDIES`) by difficulty level (nothing on real
+    ROAD); nothing is trained here."""
     if config.data.road_root:
         return {}
     by_level: dict[int, dict[str, None]] = {}
-    for cell in plan_seeds(config, PlannedRuns()):
-        by_level.setdefault(config.data.synth_level, {}).update(dict.fromkeys(cell.runs))
-    for cell in ssl_map.plan(config, PlannedRuns()):
-        by_level.setdefault(cell.labels["level"], {}).update(dict.fromkeys(cell.runs))
+    if "seeds" in studies:
+        for cell in plan_seeds(config, PlannedRuns()):
+            by_level.setdefault(config.data.synth_level, {}).update(dict.fromkeys(cell.runs))
+    if "ssl_map" in studies:
+        for cell in ssl_map.plan(config, PlannedRuns()):
+            by_level.setdefault(cell.labels["level"], {}).update(dict.fromkeys(cell.runs))
     return {level: list(runs) for level, runs in sorted(by_level.items())}
 
 
@@ -69,17 +78,17 @@ def is_current(store: ResultsStore, config: Config, run: str) -> bool:
     return str(store.load_arrays(run, TEST_PREDICTIONS)["key"]) == prediction_key(store, config, run)
 
 
-def models_read(store: ResultsStore, config: Config) -> set[str]:
-    """The runs whose models the report loads: those without current test predictions."""
-    runs = {run for level_runs in runs_by_level(config).values() for run in level_runs}
+def models_read(store: ResultsStore, config: Config, studies=("seeds",)) -> set[str]:
+    """The runs of ``studies`` whose models the report loads: those without current test predictions."""
+    runs = {run for level_runs in runs_by_level(config, studies).values() for run in level_runs}
     return {run for run in runs if not is_current(store, config, run)}
 
 
-def is_cached(store: ResultsStore, config: Config) -> bool:
+def is_cached(store: ResultsStore, config: Config, studies=("seeds",)) -> bool:
     """Whether every run of :func:`runs_by_level` and every level's references have current test predictions."""
-    levels = runs_by_level(config)
+    levels = runs_by_level(config, studies)
     fitted = all(_saved_key(references_path(store, level)) == _references_key(config, level) for level in levels)
-    return fitted and not models_read(store, config)
+    return fitted and not models_read(store, config, studies)
 
 
 def references_path(store: ResultsStore, level: int) -> Path:
@@ -127,13 +136,16 @@ def window_parts(dataset) -> tuple[np.ndarray, list[str]]:
     return of_video[dataset.windows.video], parts
 
 
-def test_predictions(store: ResultsStore, config: Config, *, force: bool = False) -> dict[int, list[str]]:
+def test_predictions(
+    store: ResultsStore, config: Config, studies=("seeds",), *, force: bool = False
+) -> dict[int, list[str]]:
     """Write the test predictions of every run of :func:`runs_by_level` that lacks current ones
     (all with ``force``); returns the runs by level. Each level's test split is loaded only when
     one of its runs needs it."""
     from sglib.learn.modules import predict
 
-    by_level = runs_by_level(config)
+    by_level = runs_by_level(config, studies)
+    seconds_file = store.root / TEST_SPLIT_DIR / "seconds.json"
     for level, runs in by_level.items():
         stale = [run for run in runs if force or not is_current(store, config, run)]
         refit = force or _saved_key(references_path(store, level)) != _references_key(config, level)
@@ -161,9 +173,11 @@ def test_predictions(store: ResultsStore, config: Config, *, force: bool = False
                 probs=probs,
                 key=np.array(prediction_key(store, config, run)),
             )
+        seconds = time.perf_counter() - started
+        recorded = json.loads(seconds_file.read_text()) if seconds_file.is_file() else {}
+        write_json(seconds_file, {**recorded, str(level): round(seconds, 1)})
         progress.report(
-            f"test predictions of {len(stale)} run(s) at level {level} "
-            f"({len(index)} windows) in {time.perf_counter() - started:.1f} s"
+            f"test predictions of {len(stale)} run(s) at level {level} ({len(index)} windows) in {seconds:.1f} s"
         )
     return by_level
 

@@ -74,6 +74,7 @@ def _study_model(name: str, kind: str | None) -> bool:
 
 
 _RUN_KEY = "its data, the config sections it uses, its seed, its code and (PF, URL) its pretraining's key"
+_TEST_KEY = "per run: its identity and the test split's recipe; per level: the training data's key and the recipe"
 _REPORT_KEY = "the identity of every run it reads (name, key, digest of predictions.npz) and its parameters"
 
 #: Every result, producers before readers. Studies are the groups of runs a notebook needs.
@@ -141,16 +142,26 @@ RESULTS: tuple[Result, ...] = (
         "sglib.runs.studies.ssl_map.plan",
         "its run's key",
         "cache",
-        ("study:ssl_map", "study:label_efficiency"),
+        ("study:ssl_map",),
         holds=_study_model,
     ),
     Result(
         "report:test_split",
         "report",
         "sglib.runs.reports.held_out.test_predictions",
-        "per run: its identity and the test split's recipe; per level: the training data's key and the recipe",
+        _TEST_KEY,
         "committed",
-        ("study:seeds", "study:ssl_map", "checkpoint:paper", "checkpoint:seeds", "checkpoint:studies", "dataset"),
+        ("study:seeds", "checkpoint:paper", "checkpoint:seeds", "dataset"),
+        models="stale",
+        before_notebooks=True,
+    ),
+    Result(
+        "report:test_split_ssl_map",
+        "report",
+        "sglib.runs.reports.held_out_ssl_map.test_predictions",
+        _TEST_KEY,
+        "committed",
+        ("study:ssl_map", "checkpoint:studies", "dataset"),
         models="stale",
         before_notebooks=True,
     ),
@@ -309,7 +320,7 @@ RESULTS: tuple[Result, ...] = (
         "notebooks/16_where_ssl_helps.ipynb",
         "none: executed again",
         "committed",
-        ("study:ssl_map", "report:test_split"),
+        ("study:ssl_map", "report:test_split", "report:test_split_ssl_map"),
     ),
     Result(
         "notebook:17",

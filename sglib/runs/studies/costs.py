@@ -14,7 +14,7 @@ import json
 from sglib.core.config import Config
 from sglib.runs.execution import sweep
 from sglib.runs.execution.runner import Job, default_workers
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import TEST_SPLIT_DIR, ResultsStore
 from sglib.runs.studies import plan
 from sglib.runs.studies.designs import PlannedRuns
 
@@ -72,6 +72,25 @@ def least_training_seconds(runs: RecordedRuns, workers: int) -> float:
     return round(max(sum(seconds.values()) / workers, chain), 1)
 
 
+def report_seconds(store: ResultsStore) -> dict[str, float]:
+    """Inference seconds the store's reports recorded: each explanation report (its ``seconds`` per
+    run and explainer) and the test split's predictions (``test_split/seconds.json``, per level)."""
+    out = {}
+    for path in sorted(store.explanations_dir.glob("*.json")):
+        try:
+            seconds = json.loads(path.read_text()).get("seconds")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(seconds, dict):
+            out[path.stem] = round(sum(seconds.values()), 1)
+    try:
+        levels = json.loads((store.root / TEST_SPLIT_DIR / "seconds.json").read_text())
+        out["test_split"] = round(sum(levels.values()), 1)
+    except (OSError, ValueError, AttributeError):
+        pass
+    return out
+
+
 def costs_report(
     store: ResultsStore, config: Config, studies: list[str] | None = None, workers: int | None = None
 ) -> dict:
@@ -85,6 +104,7 @@ def costs_report(
         "seconds": round(sum(r["seconds"] for r in rows), 1),
         "workers": workers,
         "least_wall_seconds": least_training_seconds(runs, workers),
+        "reports": report_seconds(store),
     }
 
 
@@ -103,4 +123,5 @@ def costs_lines(report: dict) -> list[str]:
         f"on {workers} worker(s) training takes at least {least:.1f} s ({least / 60:.1f} min), "
         "before data and notebooks"
     )
+    lines += [f"report {name:<10} {seconds:>8.1f} s of inference" for name, seconds in report["reports"].items()]
     return lines
