@@ -79,8 +79,9 @@ def test_where_the_declared_graph_keeps_each_runs_checkpoint():
         == "cache"
     )
     assert graph.checkpoint_home("pf", "downstream") == graph.checkpoint_home("pretrain", "pretrain") == "committed"
-    for name in ("labels-0.05-pf-seed1", "sslmap-level1-labels-0.05-pf", "ablation-conv-rgcn-pf"):
-        assert graph.checkpoint_home(name, "downstream") == "discarded", name
+    for name in ("labels-0.05-pf-seed1", "sslmap-level1-labels-0.05-pf"):  # their test predictions read them
+        assert graph.checkpoint_home(name, "downstream") == "cache", name
+    assert graph.checkpoint_home("ablation-conv-rgcn-pf", "downstream") == "discarded"
 
 
 def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, tmp_path):
