@@ -125,7 +125,7 @@ def test_a_store_without_tables_or_causes_decides_what_its_runs_hold(committed, 
     assert "Not tested on this store: the SAGPool and LSTM attention scores explain the predictions." in page
 
 
-@pytest.mark.parametrize("number", ["05", "06", "07", "08", "09", "10", "12", "13", "14", "15", "16"])
+@pytest.mark.parametrize("number", ["05", "06", "07", "08", "09", "10", "12", "13", "14", "15", "16", "17"])
 def test_what_this_shows_prints_the_sentences_checked_here(number):
     """The closing cell of these chapters prints the ledger's sentences, the ones whose distinctness is tested above."""
     import nbformat

@@ -37,6 +37,10 @@ TABLES = (
     ("table_label_efficiency", "12_label_efficiency", "Label efficiency"),
     ("table_f1_video_split", "13_seeds_and_splits", "A split by video"),
     ("table_ssl_map", "16_where_ssl_helps", "Where self-supervision helps"),
+    ("table_f1_test", "05_pf_url_baselines", "The headline on the test split"),
+    ("table_ssl_map_test", "16_where_ssl_helps", "Where self-supervision helps, on the test split"),
+    ("table_counterfactual_models", "17_counterfactual_scenes", "Models held to the world's counterfactuals"),
+    ("table_counterfactual_explainers", "17_counterfactual_scenes", "Explainers held to the model and the world"),
 )
 
 #: Benchmark sections of benchmarks/results.json and the names shown for them.

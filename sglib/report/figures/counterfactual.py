@@ -2,38 +2,28 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import matplotlib.pyplot as plt
 import numpy as np
 
 from sglib.core.config import MODE_TITLES, MODES
-from sglib.data.road import frame_image_path
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS
 
 
-def _frame(ax, root: Path, video: str, frame: str, title: str) -> None:
-    import cv2
-
-    path = frame_image_path(root, video, frame)
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
-    if image is not None:
-        ax.imshow(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
-    else:
-        ax.set_facecolor("0.85")
+def _frame(ax, image: np.ndarray, title: str) -> None:
+    ax.imshow(image)
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(title)
 
 
-def counterfactual_pair(example: dict, factual_root: Path, twin_root: Path):
-    """The example's last input frame as the camera saw it and without the removed agents, and the
-    model's class probabilities on both (PF, first seed)."""
+def counterfactual_pair(example: dict, frames: dict[str, np.ndarray]):
+    """The example's last input frame as the camera saw it and without the removed agents (``frames``:
+    the report's saved ``factual`` and ``counterfactual`` images), and the model's class probabilities on
+    both (PF, first seed)."""
     fig, axes = plt.subplots(1, 3, figsize=(DOUBLE_COLUMN, 2.2), gridspec_kw={"width_ratios": (1, 1, 1.1)})
     last = example["frames"][-1]
-    _frame(axes[0], factual_root, example["video"], last, f"factual, frame {last}")
-    removed = len(example["removed"])
-    _frame(axes[1], twin_root, example["video"], last, f"without the {removed} removed agent(s)")
+    _frame(axes[0], frames["factual"], f"factual, frame {last}")
+    _frame(axes[1], frames["counterfactual"], f"without the {len(example['removed'])} removed agent(s)")
     x = np.arange(len(example["classes"]))
     axes[2].bar(x - 0.2, example["p"], 0.4, label="factual", color="0.4")
     axes[2].bar(x + 0.2, example["q"], 0.4, label="counterfactual", color=MODE_COLOURS["pf"])

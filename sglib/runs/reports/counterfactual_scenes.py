@@ -33,14 +33,16 @@ from sglib.core.errors import InputError
 from sglib.data.dataset import load_sequences
 from sglib.runs.reports.explanation_truth import over_seeds, seed_runs
 from sglib.runs.reports.held_out import test_config
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import ResultsStore, save_arrays
 from sglib.synth import vocab as V
 from sglib.synth.counterfactual import COUNTERFACTUAL_VERSION, UNDEFINED, ensure_counterfactuals, load_counterfactuals
 from sglib.synth.interventions import KINDS
 from sglib.synth.test_split import TEST_VERSION
 
 REPORT = "counterfactual"
+FRAMES = f"{REPORT}_example.npz"  # the example's last input frame, factual and counterfactual
 FORMAT = 1
+SHRINK = 4  # the saved example frames are 1/SHRINK of the camera's width and height
 LEVEL = 0
 EXPLAINED_PER_KIND = 400
 MODEL_MEASURES = ("sensitivity", "follows", "drops", "specificity")
@@ -69,7 +71,7 @@ def is_cached(store: ResultsStore, config: Config) -> bool:
     if config.data.road_root:
         return True
     try:
-        return store.cached_report(REPORT, report_key(store, config, seed_runs(config))) is not None
+        return store.cached_report(REPORT, report_key(store, config, seed_runs(config)), FRAMES) is not None
     except InputError:
         return False
 
@@ -157,7 +159,7 @@ def counterfactual_scenes(store: ResultsStore, config: Config, *, force: bool = 
     runs = seed_runs(config)
     modes = [m for m in MODES if m in runs]
     key = report_key(store, config, runs)
-    if not force and (cached := store.cached_report(REPORT, key)):
+    if not force and (cached := store.cached_report(REPORT, key, FRAMES)):
         return cached
     factual, scenes = _scenes(config)
     seeds = len(runs[modes[0]])
@@ -203,7 +205,34 @@ def counterfactual_scenes(store: ResultsStore, config: Config, *, force: bool = 
         }
         for (mode, method, (kind,)), by_seed in agreement.items()
     ]
+    _save_frames(store, config, report["example"])
     return store.save_report(REPORT, report)
+
+
+def _save_frames(store: ResultsStore, config: Config, example: dict | None) -> None:
+    """The example's last input frame from the test split and from its cause-removal twin, shrunk, as
+    :data:`FRAMES` (RGB uint8; empty without an example), so notebook 17 draws them from results only."""
+    import cv2
+
+    from sglib.data.road import frame_image_path
+    from sglib.synth.counterfactual import counterfactual_folder
+
+    frames = {}
+    if example is not None:
+        roots = {
+            "factual": test_config(config, LEVEL).data.road_root,
+            "counterfactual": counterfactual_folder(config.data.synth_profile, config.data.synth_seed, LEVEL)
+            / "causes",
+        }
+        for name, root in roots.items():
+            image = cv2.imread(str(frame_image_path(root, example["video"], example["frames"][-1])), cv2.IMREAD_COLOR)
+            if image is None:
+                raise InputError(f"{root}: no frame {example['frames'][-1]} of video {example['video']}")
+            small = cv2.resize(
+                image, (image.shape[1] // SHRINK, image.shape[0] // SHRINK), interpolation=cv2.INTER_AREA
+            )
+            frames[name] = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+    save_arrays(store.explanations_dir / FRAMES, **frames)
 
 
 def _example(scene: dict, p: np.ndarray, q: np.ndarray) -> dict | None:
@@ -248,3 +277,9 @@ def counterfactual_comparisons(report: dict) -> dict[str, tuple[dict, tuple[str,
         }
         out[family] = (compared, cells)
     return out
+
+
+def example_frames(store: ResultsStore) -> dict[str, np.ndarray]:
+    """The saved example frames (:data:`FRAMES`): ``factual`` and ``counterfactual``, empty without an example."""
+    with np.load(store.explanations_dir / FRAMES, allow_pickle=False) as saved:
+        return {name: saved[name] for name in saved.files}
