@@ -15,6 +15,7 @@ from sglib.synth.camera import observe
 from sglib.synth.counterfactual import (
     UNDEFINED,
     build_counterfactuals,
+    count_interventions,
     load_counterfactuals,
     splice,
     video_interventions,
@@ -207,3 +208,26 @@ def test_bad_requests_are_input_errors(tmp_path):
     (world, obs, _, annotated, _), _ = video_interventions(plan("smoke", 0, 0)[0])
     with pytest.raises(InputError, match="overlap"):
         plan_interventions(world, obs, annotated, stride=2)
+
+
+def test_the_test_split_holds_its_interventions_on_its_own_videos(tmp_path):
+    """``split="test"`` intervenes on the test split's part drawn like training, never on a training video."""
+    from sglib.synth.test_split import LIKE, plan_test
+
+    folders = build_counterfactuals("smoke", 0, 0, tmp_path / "cf", kinds=("decoys",), split="test")
+    names = {e["video"] for e in load_counterfactuals(folders["decoys"])["windows"]}
+    test_videos = {job["video"] for job in plan_test("smoke", 0, 0) if LIKE in job["split_ids"]}
+    assert names and names <= test_videos and not names & {job["video"] for job in plan("smoke", 0, 0)}
+    with pytest.raises(InputError, match="unknown split"):
+        count_interventions("smoke", 0, 0, split="validation")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("level", [0, 1, 2])
+def test_the_paper_test_split_has_500_interventions_of_each_kind(level):
+    """Issue 33: at least 500 interventions of each kind per level on the paper profile's test split, each
+    with the world's counterfactual action (simulated, not rendered; about a minute per level)."""
+    counts = count_interventions("paper", 0, level, split="test")
+    for kind in ("causes", "decoys", "background"):
+        assert counts[kind]["interventions"] >= 500, (kind, counts[kind])
+    assert counts["causes"]["outcome"].get("changed", 0) > 0

@@ -287,6 +287,7 @@ def write_ssl_map_table(
     floor: float | None = None,
     stem: str = "table_ssl_map",
     split: str = "validation",
+    notes: tuple[str, ...] = (),
 ) -> str:
     """Where SSL helps (:func:`sglib.runs.studies.ssl_map.differences`) as <stem>.csv (values
     with interval bounds and each seed's difference) and .md, with the decision rule's
@@ -329,6 +330,7 @@ def write_ssl_map_table(
         "",
         f"{split.capitalize()} split; each seed trains both methods on the same split, the interval is over the "
         "per-seed differences (unadjusted here; adjusted below, docs/statistics.md).",
+        *notes,
         *findings.decision_notes(findings.ssl_map_findings(rows, floor, split)),
     ]
     markdown = "\n".join(lines) + "\n"

@@ -24,6 +24,7 @@ import numpy as np
 from sglib.analysis.transitions import last_frame_actions, transition_scores
 from sglib.core.atomic import write_json
 from sglib.core.config import Config, stable_hash
+from sglib.core.errors import InputError
 from sglib.analysis.reference import reference_predictions
 from sglib.data.dataset import data_inputs, load_sequences, split_indices
 from sglib.runs.execution import progress
@@ -34,6 +35,7 @@ from sglib.runs.studies.designs import PlannedRuns, plan_seeds
 from sglib.synth.test_split import PARTS, TEST_VERSION, ensure_test_split
 
 FORMAT = 1
+REFUSED = "refused.json"  # in test_split/: the levels whose test split could not be loaded, and why
 
 
 #: The studies whose models predict the test split: the headline's (this module's report, read by
@@ -79,14 +81,17 @@ def is_current(store: ResultsStore, config: Config, run: str) -> bool:
 
 
 def models_read(store: ResultsStore, config: Config, studies=("seeds",)) -> set[str]:
-    """The runs of ``studies`` whose models the report loads: those without current test predictions."""
-    runs = {run for level_runs in runs_by_level(config, studies).values() for run in level_runs}
+    """The runs of ``studies`` whose models the report loads: those without current test predictions
+    (none of a level whose test split was refused, :func:`refused_levels`)."""
+    refused = refused_levels(store, config)
+    runs = {run for level, found in runs_by_level(config, studies).items() if level not in refused for run in found}
     return {run for run in runs if not is_current(store, config, run)}
 
 
 def is_cached(store: ResultsStore, config: Config, studies=("seeds",)) -> bool:
     """Whether every run of :func:`runs_by_level` and every level's references have current test predictions."""
-    levels = runs_by_level(config, studies)
+    refused = refused_levels(store, config)
+    levels = [level for level in runs_by_level(config, studies) if level not in refused]
     fitted = all(_saved_key(references_path(store, level)) == _references_key(config, level) for level in levels)
     return fitted and not models_read(store, config, studies)
 
@@ -128,6 +133,24 @@ def saved_references(store: ResultsStore, level: int) -> dict[str, np.ndarray]:
         return {name: saved[name] for name in saved.files if name != "key"}
 
 
+def refused_levels(store: ResultsStore, config: Config) -> dict[int, str]:
+    """The levels whose test split the pipeline refused to load under their current key, with the
+    one-line error (e.g. a degenerate frame the depth check rejects): recorded, never skipped silently."""
+    path = store.root / TEST_SPLIT_DIR / REFUSED
+    recorded = json.loads(path.read_text()) if path.is_file() else {}
+    return {
+        int(level): entry["error"]
+        for level, entry in recorded.items()
+        if entry["key"] == _references_key(config, int(level))
+    }
+
+
+def _refuse(store: ResultsStore, config: Config, level: int, error: str) -> None:
+    path = store.root / TEST_SPLIT_DIR / REFUSED
+    recorded = json.loads(path.read_text()) if path.is_file() else {}
+    write_json(path, {**recorded, str(level): {"key": _references_key(config, level), "error": error}})
+
+
 def window_parts(dataset) -> tuple[np.ndarray, list[str]]:
     """Each window's test part (its position in the returned part names), from its video's split ids."""
     ann = dataset.ann
@@ -147,12 +170,19 @@ def test_predictions(
     by_level = runs_by_level(config, studies)
     seconds_file = store.root / TEST_SPLIT_DIR / "seconds.json"
     for level, runs in by_level.items():
+        if level in refused_levels(store, config) and not force:
+            continue
         stale = [run for run in runs if force or not is_current(store, config, run)]
         refit = force or _saved_key(references_path(store, level)) != _references_key(config, level)
         if not (stale or refit):
             continue
         started = time.perf_counter()
-        dataset = load_sequences(test_config(config, level))
+        try:
+            dataset = load_sequences(test_config(config, level))
+        except InputError as refused:
+            _refuse(store, config, level, str(refused))
+            progress.report(f"test split of level {level} refused, no test predictions there: {refused}")
+            continue
         index = np.arange(len(dataset.labels))
         part, parts = window_parts(dataset)
         shared = {
@@ -223,5 +253,8 @@ def test_headline(store: ResultsStore, config: Config) -> dict:
 
 
 def test_ssl_map(store: ResultsStore, config: Config) -> list[dict]:
-    """The SSL map's rows (:func:`sglib.runs.studies.ssl_map.differences`) on each level's test split."""
-    return ssl_map.differences(store, ssl_map.plan(config, PlannedRuns()), file=TEST_PREDICTIONS)
+    """The SSL map's rows (:func:`sglib.runs.studies.ssl_map.differences`) on each level's test split
+    (the levels of :func:`refused_levels` have none)."""
+    refused = refused_levels(store, config)
+    cells = [c for c in ssl_map.plan(config, PlannedRuns()) if c.labels["level"] not in refused]
+    return ssl_map.differences(store, cells, file=TEST_PREDICTIONS)
