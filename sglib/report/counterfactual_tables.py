@@ -80,7 +80,7 @@ def write_counterfactual_tables(store: ResultsStore, report: dict, floor: float 
         ),
     )
     interventions = "; ".join(
-        f"{kind}: " + ", ".join(f"{n} {outcome}" for outcome, n in sorted(counts.items()))
+        f"{kind}: " + ", ".join(f"{int(n)} {outcome}" for outcome, n in sorted(counts.items()))
         for kind, counts in report["interventions"].items()
     )
     model_family = [
