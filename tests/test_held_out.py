@@ -77,3 +77,7 @@ def test_counterfactual_scenes_hold_every_seed_and_explainer_to_the_world(traine
     assert set(compared) == {f for f in FAMILIES if f.startswith("counterfactual_")}
     sensitivity, _ = compared["counterfactual_sensitivity"]
     assert {(a, b) for a, b, _ in sensitivity} == set(FAMILIES["counterfactual_sensitivity"].pairs)
+    specificity, cells = compared["counterfactual_specificity"]
+    assert len(specificity) == len(cells) * len(FAMILIES["counterfactual_specificity"].pairs) == 6, "per kind"
+    model, cells = compared["counterfactual_explainers_model"]
+    assert {cell for _, _, cell in model} == set(cells) and len(cells) == 3

@@ -24,7 +24,7 @@ from collections import defaultdict
 import numpy as np
 
 from sglib.analysis.evidence import seed_comparison
-from sglib.analysis.families import FAMILIES, declared
+from sglib.analysis.families import FAMILIES
 from sglib.analysis.counterfactual_effects import effect, explainer_agreement, model_measures, outcome
 from sglib.analysis.explainers import EXPLAINERS, MODEL_FREE, explain_windows
 from sglib.analysis.groundtruth import node_keys
@@ -272,7 +272,7 @@ def counterfactual_comparisons(report: dict) -> dict[str, tuple[dict, tuple[str,
                 rows[(a, kind)][f"{measure}_per_seed"], rows[(b, kind)][f"{measure}_per_seed"]
             )
             for kind in kinds
-            for a, b, _ in declared(family)
+            for a, b in FAMILIES[family].pairs
             if (a, kind) in rows and (b, kind) in rows
         }
         out[family] = (compared, cells)
