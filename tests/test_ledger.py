@@ -43,7 +43,17 @@ def test_every_claim_is_decided_from_the_committed_store(committed):
     _, _, rows = committed
     assert {r["claim"] for r in rows} == {c.key for c in ledger.CLAIMS}
     assert all(r["status"] in ledger.STATUSES and r["n"] >= 2 for r in rows)
-    assert len(rows) == sum(len(c.comparisons) for c in ledger.CLAIMS)
+    decided = {
+        (
+            r["claim"],
+            r["family"].removesuffix(" (test split)"),
+            r["comparison"],
+            r["where"].replace(" of the test split", ""),
+        )
+        for r in rows
+    }
+    assert len(decided) == sum(len(c.comparisons) for c in ledger.CLAIMS), "each comparison on one split or both"
+    assert any("(test split)" in r["family"] for r in rows), "the test split's verdicts are in the ledger"
 
 
 @pytest.mark.parametrize(

@@ -233,7 +233,7 @@ def finding(
     if comparison.get("dropped"):
         details.append(f"{len(comparison['dropped'])} seed(s) dropped for NaN")
     if word == "equivalent":
-        details.append("the interval lies inside the margin: two one-sided tests")
+        details.append(f"{interval} lies inside +-{margin:.3f}: two one-sided tests")
     if word == "inconclusive":
         details.append(_why_inconclusive(lo, hi, floor))
     scope = f" in {metric}" + (f" {where}" if where else "")
