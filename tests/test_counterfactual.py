@@ -222,11 +222,10 @@ def test_the_test_split_holds_its_interventions_on_its_own_videos(tmp_path):
         count_interventions("smoke", 0, 0, split="validation")
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("level", [0, 1, 2])
 def test_the_paper_test_split_has_500_interventions_of_each_kind(level):
     """Issue 33: at least 500 interventions of each kind per level on the paper profile's test split, each
-    with the world's counterfactual action (simulated, not rendered; about a minute per level)."""
+    with the world's counterfactual action (simulated, not rendered: seconds per level)."""
     counts = count_interventions("paper", 0, level, split="test")
     for kind in ("causes", "decoys", "background"):
         assert counts[kind]["interventions"] >= 500, (kind, counts[kind])
