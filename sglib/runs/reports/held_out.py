@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from sglib.analysis.transitions import last_frame_actions, transition_scores
+from sglib.core import paths
 from sglib.core.atomic import write_json
 from sglib.core.config import Config, stable_hash
 from sglib.core.errors import InputError
@@ -146,6 +147,8 @@ def refused_levels(store: ResultsStore, config: Config) -> dict[int, str]:
 
 
 def _refuse(store: ResultsStore, config: Config, level: int, error: str) -> None:
+    """Record ``error`` for ``level``, the machine's cache folder written ``<cache>`` (no machine path is committed)."""
+    error = error.replace(str(paths.cache_dir()), "<cache>")
     path = store.root / TEST_SPLIT_DIR / REFUSED
     recorded = json.loads(path.read_text()) if path.is_file() else {}
     write_json(path, {**recorded, str(level): {"key": _references_key(config, level), "error": error}})
