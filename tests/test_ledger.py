@@ -19,15 +19,17 @@ REPO = Path(__file__).resolve().parent.parent
 def committed():
     """The paper profile's committed store and its ledger rows, with no dataset loaded."""
     import sglib.data.dataset as dataset
+    from sglib.runs.reports import counterfactual_scenes, held_out
 
-    original = dataset.load_sequences
-    dataset.load_sequences = lambda *a, **k: pytest.fail("the ledger loaded the dataset")
-    try:
+    def refuse(*args, **kwargs):
+        pytest.fail("the ledger loaded the dataset")
+
+    with pytest.MonkeyPatch.context() as patch:  # the modules that bound the name on import, restored after
+        for module in (dataset, held_out, counterfactual_scenes):
+            patch.setattr(module, "load_sequences", refuse)
         config = profile_config("paper")
         store = ResultsStore.for_config(config)
         yield config, store, ledger.ledger(store, config)
-    finally:
-        dataset.load_sequences = original
 
 
 def test_claims_page_is_what_the_ledger_makes(committed):
