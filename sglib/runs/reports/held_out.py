@@ -67,10 +67,14 @@ def test_config(config: Config, level: int) -> Config:
     )
 
 
+def _recipe(config: Config) -> list:
+    """The test split's recipe as the keys hold it: its version and the profile's parts."""
+    return [TEST_VERSION, [repr(part) for part in PARTS[config.data.synth_profile]]]
+
+
 def prediction_key(store: ResultsStore, config: Config, run: str) -> str:
     """What a run's test predictions depend on (see the module docstring)."""
-    recipe = [TEST_VERSION, [repr(part) for part in PARTS[config.data.synth_profile]]]
-    return stable_hash({"run": store.run_identity(run), "test": recipe, "format": FORMAT})
+    return stable_hash({"run": store.run_identity(run), "test": _recipe(config), "format": FORMAT})
 
 
 def is_current(store: ResultsStore, config: Config, run: str) -> bool:
@@ -103,9 +107,8 @@ def references_path(store: ResultsStore, level: int) -> Path:
 
 
 def _references_key(config: Config, level: int) -> str:
-    recipe = [TEST_VERSION, [repr(part) for part in PARTS[config.data.synth_profile]]]
     training = data_inputs(level_config(config, level))["dataset"]
-    return stable_hash({"training": training, "test": recipe, "seed": config.seed, "format": FORMAT})
+    return stable_hash({"training": training, "test": _recipe(config), "seed": config.seed, "format": FORMAT})
 
 
 def _saved_key(path: Path) -> str | None:
@@ -172,8 +175,9 @@ def test_predictions(
 
     by_level = runs_by_level(config, studies)
     seconds_file = store.root / TEST_SPLIT_DIR / "seconds.json"
+    refused = {} if force else refused_levels(store, config)
     for level, runs in by_level.items():
-        if level in refused_levels(store, config) and not force:
+        if level in refused:
             continue
         stale = [run for run in runs if force or not is_current(store, config, run)]
         refit = force or _saved_key(references_path(store, level)) != _references_key(config, level)
