@@ -369,3 +369,29 @@ def test_paper_profile_matches_road_class_shares(tmp_path):
     assert 90_000 < summary["annotated_frames"] < 110_000 and 3_500 < summary["samples"] < 5_000
     assert all(abs(rel) <= 0.3 for _, rel in report["frame_label_counts"].values())
     assert all(count > 0 and abs(rel) <= 0.3 for count, rel in report["label_counts"].values())
+
+
+def _bus_ahead(gap: float):
+    """A 60 s world with a bus standing ``gap`` m ahead of the ego over frames 100-104."""
+    from sglib.synth.camera import BODY
+    from sglib.synth.params import FPS
+    from sglib.synth.world import Track, World
+
+    world = World(np.random.default_rng(0), 60 * FPS, [{"kind": "lead", "stop": 150}], 9.0).simulate()
+    ahead = world.s[100:105] + gap + BODY["Bus"][1] / 2
+    world.tracks.append(Track("Bus", 100, ahead, world.lat[100:105].astype(float)))
+    return world
+
+
+def test_an_agent_filling_the_whole_image_is_not_annotated_and_the_depth_map_keeps_the_road():
+    from sglib.synth.camera import observe
+    from sglib.synth.render import render_frame
+
+    near, far = _bus_ahead(1.5), _bus_ahead(2.0)
+    bus = len(near.tracks) - 1
+    seen_far = observe(far)
+    assert (seen_far.track == bus).sum() == 5  # 2 m ahead it is a box inside the image
+    seen = observe(near)
+    assert not (seen.track == bus).any()
+    _, rid = render_frame(near, seen, np.flatnonzero(seen.frame == 102), 102)
+    assert rid.min() < rid.max()

@@ -49,7 +49,7 @@ from sglib.synth.render import KEEP_EVERY, render_video
 from sglib.synth.params import DECOY_RATE, FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
 from sglib.synth.world import World, episode_frames
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2  # 2: no box fills the whole image (synth.camera._fills_view)
 ANNOTATION_FILE = "road_trainval_v1.0.json"
 META_FILE = "MINI_ROAD.json"
 

@@ -7,8 +7,8 @@ edge on the ground. Its depth ``z`` is the nearest point of the footprint, and i
 inverse depth (RID) ``(1 / z) / max inverse depth of the frame``; the frame maximum is the
 ground at the image's bottom row, 2.15 m ahead, unless an agent is closer. So RID = 2.15 m / z:
 the paper's proximity thresholds 0.15 / 0.30 fall at about 14 m and 7 m.
-Agents are annotated within a range per class, when enough of the box is in the image and
-not hidden behind nearer agents.
+Agents are annotated within a range per class, when enough of the box is in the image, not
+hidden behind nearer agents and not filling the whole image.
 
 Labels follow ROAD's vocabulary from the agent's motion relative to the ego's heading
 (MovAway, MovTow, Stop or Wait2X, XingFmLft/XingFmRht/Xing/Mov sideways, TurLft/TurRht,
@@ -121,6 +121,7 @@ def observe(world: World) -> Observation:
     clear = (along > body[:, 1] / 2 + 0.3) | (across > body[:, 0] / 2 + 0.3)  # never inside an agent
     keep = np.isfinite(zn) & (zc < reach) & seen & (bw >= 2.0) & (bh >= 4.0) & clear
     keep[keep] = _covered(frame[keep], box[keep], zn[keep]) <= MAX_COVERED
+    keep &= ~_fills_view(box)
 
     actions = _actions(tracks, lengths, tid, moving, accel, yaw, vx, vz, sin_c, cos_c, speed)
     locs = _locations(world, tracks, lengths, d, s_ref, frame)
@@ -138,6 +139,13 @@ def observe(world: World) -> Observation:
         locs=locs[order],
         rid=invd / frame_max[frame[order]],
     )
+
+
+def _fills_view(box: np.ndarray) -> np.ndarray:
+    """Boxes covering the whole image: a camera that sees one agent's body and nothing else
+    has no scene (its depth map would be one value). They are dropped after they hid the
+    agents behind them, so the frame keeps the ground only."""
+    return (box[:, 0] <= 0) & (box[:, 1] <= 0) & (box[:, 2] >= WIDTH) & (box[:, 3] >= HEIGHT)
 
 
 def _covered(frame: np.ndarray, box: np.ndarray, z: np.ndarray) -> np.ndarray:
