@@ -171,7 +171,6 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
     )
     seen = {}
     monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")
-    monkeypatch.setattr("sglib.learn.distributed.check_rank_batches", lambda config, data: seen.update(checked=data))
     monkeypatch.setattr(
         experiments,
         "pretrain",
@@ -180,7 +179,6 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     assert args.func(args) == 0
     config = seen["config"]
-    assert seen["checked"] == "dataset"
     assert seen["force"] and config.data.road_root == str(tmp_path) and config.pretrain.batch_size == 4
     assert (config.trainer.accelerator, config.trainer.devices, config.trainer.strategy) == ("cpu", 2, "ddp")
     assert capsys.readouterr().out.strip() == str(tmp_path / "results" / "pretrain")
@@ -303,3 +301,18 @@ def test_depth_on_two_ranks_equals_one_process(two_ranks, workspace):
         rid_cache.read_shards(two_ranks.parent / "one", ann, "dpt"),
     ):
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_notebooks_and_the_sweeps_pretraining_checks_the_batches_per_process(workspace, tmp_path):
+    """The check sits in the one pretraining setup every path goes through (``sglib train``, the
+    notebooks' ``experiments.pretrain`` and the sweep's trials), not in one command only."""
+    from sglib.data.dataset import split_indices
+    from sglib.runs.execution.fit import pretraining_setup
+
+    config, dataset = workspace
+    share = -(-len(split_indices(config, dataset)[0]) // 2)
+    on_two = config.override(
+        trainer={"accelerator": "cpu", "devices": 2, "strategy": "ddp"}, pretrain={"batch_size": share + 1}
+    )
+    with pytest.raises(InputError, match="fewer"):
+        pretraining_setup(on_two, dataset, tmp_path)

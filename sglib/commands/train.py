@@ -14,7 +14,7 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
     from pytorch_lightning.utilities import rank_zero_only
 
     from sglib.data.dataset import load_sequences
-    from sglib.learn.distributed import check_rank_batches, per_process_batch
+    from sglib.learn.distributed import per_process_batch
     from sglib.runs.execution import experiments
 
     config = per_process_batch(
@@ -23,7 +23,6 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
     )
     store = options.store_for(config)
     dataset = load_sequences(config)
-    check_rank_batches(config, dataset)  # before Lightning starts the other processes
     name = experiments.pretrain(store, config, dataset, force=args.force)
     rank_zero_only(print)(store.run_dir(name))
     return 0

@@ -24,6 +24,7 @@ from sglib.core.errors import InputError
 from sglib.data.datamodule import WindowDataModule
 from sglib.data.dataset import SequenceDataset, data_inputs, split_indices, subsample_labels
 from sglib.data.graphs import gather_ranges
+from sglib.learn.distributed import check_rank_batches
 from sglib.learn.metrics import confusion_matrix, f1_scores, majority_baseline, normalised_confusion
 from sglib.learn.modules import ActionPrediction, ContrastivePretraining, find_lr, make_trainer, predict
 from sglib.runs.execution import progress
@@ -80,6 +81,7 @@ def pretraining_setup(
 ) -> tuple[ContrastivePretraining, pl.Trainer, WindowDataModule]:
     """The module, trainer (writing into ``folder``) and data of a contrastive pretraining
     (Eq. 1; paper, Training and Network Specifications) on the training split, seeded."""
+    check_rank_batches(config, dataset)  # every pretraining, the notebooks' and the sweep's too
     train, val = split_indices(config, dataset)
     prepare_process(config)
     p = config.pretrain
