@@ -212,7 +212,7 @@ def run(
 
     from sglib import executed, session
     from sglib.runs.studies import plan
-    from sglib.runs.execution.runner import default_workers
+    from sglib.data.rids import pool_workers
 
     chosen = select(only, start_from)
     defaults = {
@@ -266,7 +266,7 @@ def run(
             or all(p in seconds for p in building)
         )
 
-    lanes = min(lanes or default_workers(), len(chosen))
+    lanes = min(lanes or pool_workers(), len(chosen))
     if lanes <= 1:
         for notebook in waiting:
             finished(notebook, _execute(*arguments(notebook)))

@@ -106,7 +106,7 @@ def mini_road_recipe(data: DataConfig) -> dict:
 def _mini_road_depth(data: DataConfig) -> dict | None:
     """The depth part of a mini-ROAD key where the backend needs no file to name it
     (its exact maps come with the recipe): ``auto`` is ``estimated`` there."""
-    name = "estimated" if data.depth_backend == "auto" else data.depth_backend
+    name = depth.mini_road_backend(data.depth_backend)
     if name in ("estimated", "files", "ground"):
         return {"backend": name, "tag": depth.resolved_backend_tag(name, data.synth_seed)}
     return None

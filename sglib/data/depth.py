@@ -328,6 +328,12 @@ def is_mini_road(root: Path) -> bool:
     return (Path(root) / MINI_ROAD_META).is_file()
 
 
+def mini_road_backend(name: str) -> str:
+    """The backend ``name`` stands for on mini-ROAD, without reading the build: ``auto`` is
+    ``estimated`` there (its exact maps with DPT's error simulated); other names as given."""
+    return "estimated" if name == "auto" else name
+
+
 def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
     """The backend ``auto`` stands for on ``ann.root``: ``estimated`` on mini-ROAD, else
     ``files`` where ``<root>/depth`` holds the user's maps, else ``dpt`` with weights, else
@@ -336,7 +342,7 @@ def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
     root = Path(ann.root)
     if name == "auto":
         if is_mini_road(root):
-            return "estimated"
+            return mini_road_backend(name)
         return "files" if (root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
     if name == "estimated" and not is_mini_road(root):
         raise InputError(

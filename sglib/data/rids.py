@@ -108,7 +108,8 @@ def imap_frame_rids(backend, ann, shards: list[np.ndarray]):
 
 
 def pool_workers() -> int:
-    """Processes of the depth pool: SGLIB_WORKERS, else the machine's cores."""
+    """Processes of each of sglib's pools (depth, training runs, reports): SGLIB_WORKERS, else the
+    machine's cores."""
     return int(os.environ.get("SGLIB_WORKERS") or os.cpu_count() or 1)
 
 

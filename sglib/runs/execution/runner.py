@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from sglib.core.config import Config, for_profile
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
+from sglib.data.rids import pool_workers
 from sglib.runs.execution import experiments, progress, sweep
 from sglib.runs.store import keys
 from sglib.runs.store.results import ResultsStore
@@ -41,11 +42,6 @@ class Job:
     config: Config
     name: str
     pretrained: str | None = None
-
-
-def default_workers() -> int:
-    """Workers of the pool: SGLIB_WORKERS, else the machine's cores."""
-    return int(os.environ.get("SGLIB_WORKERS") or os.cpu_count() or 1)
 
 
 def job_dataset_key(config: Config, memo: dict | None = None) -> str:
@@ -273,7 +269,7 @@ def run_jobs(
     processes of ``backend`` (runs on several devices: one at a time, here): a PF/URL run starts
     when its pretraining is done, the longest chain first; prints each run as it ends, with runs done / total, elapsed
     time and an estimate of the time left (from the planned costs)."""
-    workers = workers or default_workers()
+    workers = workers or pool_workers()
     todo = jobs_to_train(store, jobs, force, models)
     rebuild = models_to_rebuild(store, todo, models)
     if any(job.config.trainer.devices != 1 for job in todo):

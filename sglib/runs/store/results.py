@@ -97,7 +97,7 @@ def depth_note(data: DataConfig) -> str | None:
     from sglib.data.dataset import dataset_location
 
     if not data.road_root:
-        name = "estimated" if data.depth_backend == "auto" else data.depth_backend
+        name = depth.mini_road_backend(data.depth_backend)
         return FLAT_GROUND_NOTE if name == "ground" else None
     name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=dataset_location(data)), data.dpt_weights)
     if name == "dpt" and data.dpt_weights:

@@ -13,7 +13,8 @@ import json
 
 from sglib.core.config import Config
 from sglib.runs.execution import sweep
-from sglib.runs.execution.runner import Job, default_workers
+from sglib.data.rids import pool_workers
+from sglib.runs.execution.runner import Job
 from sglib.runs.store.results import TEST_SPLIT_DIR, ResultsStore
 from sglib.runs.studies import plan
 from sglib.runs.studies.designs import PlannedRuns
@@ -96,7 +97,7 @@ def costs_report(
 ) -> dict:
     """``sglib status --costs``: the recorded seconds of each study's runs in ``store``, their
     total, and the least wall time their training takes on ``workers`` (default: the pool's)."""
-    workers = workers or default_workers()
+    workers = workers or pool_workers()
     runs = recorded_runs(store, config, studies)
     rows = study_costs(runs)
     return {
