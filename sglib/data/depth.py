@@ -27,14 +27,16 @@ path. Box RIDs, their pool and their sharded cache are :mod:`sglib.data.rids`.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from sglib.core.errors import InputError
 from sglib.core.fingerprint import tree_digest
+from sglib.data.device_median import medians_in_boxes
 from sglib.data.estimate import ERROR_SCALE, frame_rng, simulate_estimate
-from sglib.data.rids import imap_frame_rids, map_frame_rids, median_in_boxes
+from sglib.data.rids import imap_frame_rids, map_frame_rids
 from sglib.data.video import frames_digest
 
 BACKENDS = ("files", "estimated", "ground", "dpt")
@@ -53,14 +55,17 @@ def normalise_rid(
     ``low`` and ``high`` default to the map's minimum and maximum; a backend that knows its
     frame's extremes without drawing the map (``ground``) passes them. A constant or
     underflowing map (range under 1e-12, or not finite) has no relative depth: an InputError
-    naming ``where`` (the frame and its file; paper, Data Preprocessing)."""
-    low = float(np.min(inverse_depth)) if low is None else float(low)
-    high = float(np.max(inverse_depth)) if high is None else float(high)
+    naming ``where`` (the frame and its file; paper, Data Preprocessing). A torch tensor (DPT's
+    output on its device) is normalised in torch, with the same float64 arithmetic."""
+    low = float(inverse_depth.min()) if low is None else float(low)
+    high = float(inverse_depth.max()) if high is None else float(high)
     if not high - low >= 1e-12:
         raise InputError(
             f"{where}: constant or underflowing inverse depth (min {low:.6g}, max {high:.6g}): "
             "no relative depth to normalise; check or replace this frame"
         )
+    if isinstance(inverse_depth, getattr(sys.modules.get("torch"), "Tensor", ())):  # no tensor without torch
+        return ((inverse_depth.double() - low) / (high - low)).float()
     shifted = np.subtract(inverse_depth, low, dtype=np.float64)
     return np.divide(shifted, high - low, out=np.empty(shifted.shape, np.float32), casting="unsafe")
 
@@ -216,8 +221,8 @@ class DptDepth(Backend):
     """DPT-Large (MiDaS v3) from a local folder: ``predicted_depth`` is relative inverse depth.
 
     Three steps, so that an engine may run them apart (decode and :meth:`preprocess` in
-    loader workers, :meth:`predict` on a GPU, :meth:`postprocess` after): :meth:`frame_rids`
-    is their composition on batches of ``batch_size`` frames. ``precision`` (``32``,
+    loader workers, :meth:`predict` and :meth:`box_rids` on a GPU): :meth:`frame_rids` is
+    their composition on batches of ``batch_size`` frames. ``precision`` (``32``,
     ``16-mixed``, ``bf16-mixed``) runs the forward under ``torch.autocast``: it changes the
     rounding of the RIDs, so it is part of the cache tag (``dpt`` at 32, ``dpt/<precision>``
     else: a default build never takes fp16 RIDs); the frames' content is keyed too.
@@ -263,19 +268,29 @@ class DptDepth(Backend):
         with torch.inference_mode(), torch.autocast(device.type, dtype=dtype, enabled=dtype is not None):
             return self.model(pixel_values=pixel_values.to(device)).predicted_depth.float()
 
-    def postprocess(self, inverse_depth, shape: tuple[int, int], where: str = "DPT output") -> np.ndarray:
-        """One frame's normalised RID map at its image size ``shape`` from its :meth:`predict`
-        output; a constant one is an InputError naming ``where`` (the frame)."""
+    def postprocess(self, predicted, shapes: list[tuple[int, int]], names: list[str] | None = None) -> list:
+        """Each frame's normalised RID map (a float32 tensor on the model's device) at its image
+        size ``shapes[i]`` from a :meth:`predict` batch, upsampled (bicubic); a constant one
+        is an InputError naming its frame (``names``)."""
+        import torch
         import torch.nn.functional as F
 
-        resized = F.interpolate(inverse_depth[None, None], size=tuple(shape), mode="bicubic", align_corners=False)
-        return normalise_rid(resized[0, 0].cpu().numpy(), where=where)
+        resized = [
+            F.interpolate(p[None, None], size=tuple(shape), mode="bicubic", align_corners=False)[0, 0]
+            for p, shape in zip(predicted, shapes)
+        ]
+        extremes = torch.stack([torch.stack(r.aminmax()) for r in resized]).tolist()  # one sync per batch
+        names = names or ["DPT output"] * len(shapes)
+        return [normalise_rid(r, low, high, name) for r, (low, high), name in zip(resized, extremes, names)]
+
+    def box_rids(self, predicted, shapes: list[tuple[int, int]], boxes: list[np.ndarray], names=None) -> list:
+        """Each frame's box RIDs (float32): the medians of its :meth:`postprocess` map on its device."""
+        return medians_in_boxes(self.postprocess(predicted, shapes, names), boxes)
 
     def rid_maps(self, images: list[np.ndarray], names: list[str] | None = None) -> list[np.ndarray]:
         """Per-frame normalised RID maps, each at its image's resolution (``names``: the frames, for errors)."""
-        predicted = self.predict(self.preprocess(images))
-        names = names or ["DPT output"] * len(images)
-        return [self.postprocess(p, image.shape[:2], name) for image, p, name in zip(images, predicted, names)]
+        maps = self.postprocess(self.predict(self.preprocess(images)), [i.shape[:2] for i in images], names)
+        return [rid_map.cpu().numpy() for rid_map in maps]
 
     def rid_map(self, ann, row: int) -> np.ndarray:
         return self.rid_maps([load_rgb(ann, row)], [_frame_name(ann, row)])[0]
@@ -289,8 +304,11 @@ class DptDepth(Backend):
         for start in range(0, len(with_boxes), self.batch_size):
             chunk = with_boxes[start : start + self.batch_size]
             images = [load_rgb(ann, rows[i]) for i in chunk]
-            for i, rid_map in zip(chunk, self.rid_maps(images, [_frame_name(ann, rows[i]) for i in chunk])):
-                out[i] = median_in_boxes(rid_map, ann.boxes.box[ptr[rows[i]] : ptr[rows[i] + 1]])
+            boxes = [ann.boxes.box[ptr[rows[i]] : ptr[rows[i] + 1]] for i in chunk]
+            names = [_frame_name(ann, rows[i]) for i in chunk]
+            values = self.box_rids(self.predict(self.preprocess(images)), [i.shape[:2] for i in images], boxes, names)
+            for i, v in zip(chunk, values):
+                out[i] = v
         return out
 
 

@@ -45,16 +45,23 @@ def median_in_boxes(rid_map: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     on a boundary (float32 0.7 * 100 = 69.9999988) does not take in the row or column
     beside it.
     """
-    height, width = rid_map.shape
+    x0, y0, x1, y1 = box_pixels(boxes, *rid_map.shape)
+    out = np.empty(len(x0), dtype=np.float32)
+    for i in range(len(x0)):
+        out[i] = _median(rid_map[y0[i] : y1[i], x0[i] : x1[i]].ravel())
+    return out
+
+
+def box_pixels(boxes: np.ndarray, height: int, width: int) -> tuple[np.ndarray, ...]:
+    """The pixels of normalised boxes (M, 4) in a (``height``, ``width``) map, as integer
+    bounds ``x0, y0, x1, y1`` (columns ``x0:x1``, rows ``y0:y1``): the rule of
+    :func:`median_in_boxes`."""
     boxes = np.asarray(boxes, dtype=np.float64)
-    out = np.empty(len(boxes), dtype=np.float32)
     x0 = np.minimum(np.floor(boxes[:, 0] * width + _EDGE_TOLERANCE).astype(int), width - 1)
     y0 = np.minimum(np.floor(boxes[:, 1] * height + _EDGE_TOLERANCE).astype(int), height - 1)
     x1 = np.maximum(np.ceil(boxes[:, 2] * width - _EDGE_TOLERANCE).astype(int), x0 + 1)
     y1 = np.maximum(np.ceil(boxes[:, 3] * height - _EDGE_TOLERANCE).astype(int), y0 + 1)
-    for i in range(len(boxes)):
-        out[i] = _median(rid_map[y0[i] : y1[i], x0[i] : x1[i]].ravel())
-    return out
+    return x0, y0, x1, y1
 
 
 def _median(values: np.ndarray):

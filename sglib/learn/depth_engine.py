@@ -172,10 +172,7 @@ class DepthModule(pl.LightningModule):
         if "error" in batch:
             raise InputError(batch["error"])
         predicted = self.backend.predict(batch["pixel_values"])
-        return [
-            rids.median_in_boxes(self.backend.postprocess(p, shape, name), boxes)
-            for p, shape, boxes, name in zip(predicted, batch["shapes"], batch["boxes"], batch["names"])
-        ]
+        return self.backend.box_rids(predicted, batch["shapes"], batch["boxes"], batch["names"])
 
 
 class ShardWriter(pl.callbacks.BasePredictionWriter):
