@@ -10,7 +10,7 @@ import torch
 
 from sglib.core.errors import InputError
 from sglib.data.depth import DptDepth, normalise_rid
-from sglib.data.device_median import medians_in_boxes
+from sglib.data.device_median import medians_in_boxes, sorted_medians
 from sglib.data.rids import median_in_boxes
 from test_depth import offline, tiny_dpt  # noqa: F401 (fixtures)
 
@@ -31,7 +31,7 @@ def test_pixel_counts_odd_and_even_and_edges_match_np_median():
     maps = [rng.random((height, width)).astype(np.float32) for _ in range(3)]
     px = [(4, 3, 5, 4), (4, 3, 6, 4), (4, 3, 7, 4), (4, 3, 8, 5), (0, 0, 20, 12), (6.9, 5.95, 7.1, 6.05)]
     boxes = np.array([[x0 / width, y0 / height, x1 / width, y1 / height] for x0, y0, x1, y1 in px], np.float32)
-    got = medians_in_boxes([torch.from_numpy(m) for m in maps], [boxes, boxes[:2], boxes[3:]])
+    got = sorted_medians([torch.from_numpy(m) for m in maps], [boxes, boxes[:2], boxes[3:]])
     for m, b, values in zip(maps, [boxes, boxes[:2], boxes[3:]], got):
         assert values.dtype == np.float32
         np.testing.assert_array_equal(values, median_in_boxes(m, b))
@@ -46,27 +46,30 @@ def test_random_maps_and_boxes_match_median_in_boxes_bit_for_bit(dtype):
     maps = [rng.random(shape).astype(dtype) for shape in shapes]
     maps[1][10:20, :] = 0.5  # ties
     boxes = [random_boxes(rng, n, *shape) for n, shape in zip((30, 1, 0, 12), shapes)]
-    got = medians_in_boxes([torch.from_numpy(m) for m in maps], boxes)
+    got = sorted_medians([torch.from_numpy(m) for m in maps], boxes)
     assert [len(v) for v in got] == [30, 1, 0, 12]
-    for m, b, values in zip(maps, boxes, got):
+    on_cpu = medians_in_boxes([torch.from_numpy(m) for m in maps], boxes)  # numpy's partition
+    for m, b, values, numpy_values in zip(maps, boxes, got, on_cpu):
         assert values.dtype == np.float32
         np.testing.assert_array_equal(values, median_in_boxes(m, b))
+        np.testing.assert_array_equal(numpy_values, values)
 
 
 def test_a_nan_in_a_box_gives_nan_as_np_median_does():
     rid_map = np.random.default_rng(2).random((8, 8)).astype(np.float32)
     rid_map[2, 3] = np.nan
     boxes = np.array([[0, 0, 0.5, 0.5], [0.5, 0.5, 1, 1]], np.float32)
-    (got,) = medians_in_boxes([torch.from_numpy(rid_map)], [boxes])
+    (got,) = sorted_medians([torch.from_numpy(rid_map)], [boxes])
     assert np.isnan(got[0]) and got[1] == np.median(rid_map[4:, 4:])
     np.testing.assert_array_equal(got, median_in_boxes(rid_map, boxes))
 
 
 def test_no_boxes_at_all_and_maps_that_are_views():
-    assert [v.shape for v in medians_in_boxes([torch.zeros(4, 4)] * 2, [np.zeros((0, 4))] * 2)] == [(0,), (0,)]
+    for medians in (sorted_medians, medians_in_boxes):
+        assert [v.shape for v in medians([torch.zeros(4, 4)] * 2, [np.zeros((0, 4))] * 2)] == [(0,), (0,)]
     rid_map = np.random.default_rng(3).random((40, 30)).astype(np.float32)
     boxes = random_boxes(np.random.default_rng(3), 20, 30, 40)
-    (got,) = medians_in_boxes([torch.from_numpy(rid_map).T], [boxes])  # not contiguous
+    (got,) = sorted_medians([torch.from_numpy(rid_map).T], [boxes])  # not contiguous
     np.testing.assert_array_equal(got, median_in_boxes(rid_map.T, boxes))
 
 

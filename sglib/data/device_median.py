@@ -4,21 +4,30 @@ docs/distributed.md, depth section).
 The same medians as :func:`sglib.data.rids.median_in_boxes`, bit for bit: a box's pixels are
 those of :func:`sglib.data.rids.box_pixels`, and its median np.median's (the middle value
 of an odd count, the mean of the two middle values of an even one, NaN where the box holds
-a NaN); ``torch.median`` takes the lower middle value, so the medians come from one
-segmented sort of every box's pixels instead (paper, Data Preprocessing).
+a NaN). ``torch.median`` takes the lower middle value, so on a GPU the medians of a batch
+come from one segmented sort of every box's pixels (:func:`sorted_medians`); on the CPU,
+numpy's partition (linear time) beats a sort: the maps go to
+:func:`~sglib.data.rids.median_in_boxes` (paper, Data Preprocessing).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sglib.data.rids import box_pixels
+from sglib.data.rids import box_pixels, median_in_boxes
 
 
 def medians_in_boxes(maps: list, boxes: list[np.ndarray]) -> list[np.ndarray]:
     """The median of ``maps[i]`` (a 2-d tensor; all on one device, of one dtype, any sizes) in
     each normalised box of ``boxes[i]`` (M_i, 4), for every frame ``i`` -> float32 arrays
-    (M_i,), on the CPU."""
+    (M_i,), on the CPU: :func:`sorted_medians` on a GPU, numpy's on the CPU."""
+    if not maps or maps[0].device.type == "cpu":
+        return [median_in_boxes(m.numpy(), b) for m, b in zip(maps, boxes)]
+    return sorted_medians(maps, boxes)
+
+
+def sorted_medians(maps: list, boxes: list[np.ndarray]) -> list[np.ndarray]:
+    """:func:`medians_in_boxes` in torch on the maps' device, from one segmented sort."""
     import torch
 
     counts = [len(b) for b in boxes]
