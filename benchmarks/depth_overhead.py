@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import sys
 import tempfile
 import time
@@ -189,6 +191,7 @@ def main() -> None:
                 "boxes": int(len(new)),
                 "batch_size": args.batch_size,
                 "torch_threads": torch.get_num_threads(),
+                "machine": f"{os.cpu_count()} cores, {platform.machine()}, torch {torch.__version__}",
                 "device_postprocess": device,
                 "former_postprocess": former,
                 "box_medians_alone": medians,
