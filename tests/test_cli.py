@@ -149,7 +149,7 @@ def test_status_of_a_road_root_reads_its_own_results(road_copy, tmp_path, monkey
     monkeypatch.delenv("SGLIB_RESULTS", raising=False)
     args = ["status", "--profile", "smoke", "--road-root", str(road_copy), "--depth-backend", "ground", "--json"]
     assert cli.main(args) == 0
-    assert json.loads(capsys.readouterr().out)["results"].endswith("build/road-smoke/results")
+    assert json.loads(capsys.readouterr().out)["results"].endswith("build/road-smoke-ground/results")
 
 
 @pytest.mark.parametrize(

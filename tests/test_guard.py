@@ -5,6 +5,7 @@ it writes; a retraining replaces its run folder only when complete (sglib.runs.s
 from __future__ import annotations
 
 import hashlib
+import re
 import stat
 import subprocess
 import sys
@@ -38,7 +39,7 @@ def routed(monkeypatch, tmp_path):
 def test_labels_and_routes(routed):
     assert paths.output_label(profile_config("paper")) is None
     assert paths.output_label(profile_config("smoke")) == "smoke"
-    assert paths.output_label(profile_config("paper", data={"road_root": "/x"})) == "road-paper"
+    assert paths.output_label(profile_config("paper", data={"road_root": "/x"})) == "road-paper-ground"
     assert paths.results_dir(profile_config("paper")) == paths.REPO_ROOT / "paper_results"
     assert paths.results_dir(profile_config("smoke")) == routed / "build" / "smoke" / "results"
     assert paths.figures_dir(profile_config("smoke").to_dict()) == routed / "build" / "smoke" / "figures"
@@ -77,13 +78,38 @@ def test_non_canonical_run_refused_in_paper_results(routed, monkeypatch):
         ResultsStore.for_config(profile_config("smoke"))  # a folder inside the committed figures/ too
 
 
+def test_each_depth_source_of_a_road_folder_has_its_own_folder(routed, road_copy, tmp_path):
+    """On real ROAD the label names the depth source (backend, and the digest of its inputs):
+    the flat ground, two DPT weights and the user's maps never share a build folder."""
+    weights = []
+    for name in ("a", "b"):
+        folder = tmp_path / f"weights-{name}"
+        folder.mkdir()
+        (folder / "config.json").write_text("{}")
+        (folder / "model.safetensors").write_text(name)
+        weights.append(str(folder))
+
+    def label(**depth):
+        return paths.output_label(profile_config("paper", data={"road_root": str(road_copy), **depth}))
+
+    dpt = [label(depth_backend="dpt", dpt_weights=w) for w in weights]
+    assert label() == label(depth_backend="ground") == "road-paper-ground"
+    assert all(re.fullmatch(r"road-paper-dpt-[0-9a-f]{8}", d) for d in dpt) and dpt[0] != dpt[1]
+    assert dpt[0] == label(depth_backend="auto", dpt_weights=weights[0])  # the source, not how it was named
+    (road_copy / "depth").mkdir()
+    assert re.fullmatch(r"road-paper-files-[0-9a-f]{8}", label())
+    config = profile_config("smoke", data={"road_root": str(road_copy), "depth_backend": "ground"})
+    assert paths.results_dir(config) == routed / "build" / "road-smoke-ground" / "results"
+    assert paths.figures_dir(config.to_dict()) == routed / "build" / "road-smoke-ground" / "figures"
+
+
 def test_cli_train_on_a_road_folder_leaves_paper_results_untouched(routed, road_copy, capsys):
     from sglib import cli
 
     before = _tree(paths.REPO_ROOT / "paper_results")
     assert cli.main(["train", "pretrain", "--profile", "smoke", "--road-root", str(road_copy)]) == 0
     out = capsys.readouterr().out.strip().splitlines()[-1]
-    run = routed / "build" / "road-smoke" / "results" / "pretrain"
+    run = routed / "build" / "road-smoke-ground" / "results" / "pretrain"
     assert out == str(run)
     assert (run / "metrics.json").is_file()
     assert _tree(paths.REPO_ROOT / "paper_results") == before
@@ -137,7 +163,7 @@ def test_sweep_retrieve_and_a_notebook_on_the_fixture_leave_committed_results_un
         == 0
     )
     assert {name: _tree(paths.REPO_ROOT / name) for name in committed} == committed
-    assert (routed / "build" / "road-smoke" / "results" / "pf" / "metrics.json").is_file()
+    assert (routed / "build" / "road-smoke-ground" / "results" / "pf" / "metrics.json").is_file()
 
 
 def test_committed_results_are_trained_from_committed_code_only(routed, monkeypatch):

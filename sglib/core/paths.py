@@ -34,15 +34,30 @@ class OutputGuardError(InputError):
 
 
 def output_label(config) -> str | None:
-    """None for the canonical run, else its build label: the profile, or ``road-<profile>``
-    on real ROAD. ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+    """None for the canonical run, else its build label: the profile on mini-ROAD, or on real
+    ROAD ``road-<profile>-<depth source>`` (:func:`depth_source`), so that two depth sources never
+    share a folder. ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
     if isinstance(config, dict):
-        profile, road_root = config.get("profile", CANONICAL_PROFILE), (config.get("data") or {}).get("road_root")
-    else:
-        profile, road_root = config.profile, config.data.road_root
-    if road_root:
-        return f"road-{profile}"
-    return None if profile == CANONICAL_PROFILE else profile
+        from sglib.core.config import Config, DataConfig, section_from_dict
+
+        config = Config(
+            config.get("profile", CANONICAL_PROFILE), data=section_from_dict(DataConfig, config.get("data") or {})
+        )
+    if config.data.road_root:
+        return f"road-{config.profile}-{depth_source(config)}"
+    return None if config.profile == CANONICAL_PROFILE else config.profile
+
+
+def depth_source(config) -> str:
+    """The depth source of a real ROAD config as a folder name: its backend, and but for the flat
+    ground (``ground``, no inputs) 8 hex of the digest of its depth fingerprint
+    (:func:`sglib.data.dataset.data_inputs`: the maps, or the DPT weights and frames; the file
+    digests are cached in ``<cache>/digests.json``), e.g. ``dpt-1a2b3c4d``."""
+    from sglib.core.config import stable_hash
+    from sglib.data.dataset import data_inputs
+
+    part = data_inputs(config, build=False)["depth"]
+    return part["backend"] if part["backend"] == "ground" else f"{part['backend']}-{stable_hash(part, 8)}"
 
 
 def _output_dir(env: str, kind: str, config) -> Path:
