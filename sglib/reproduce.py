@@ -230,11 +230,10 @@ def run(
     }
     for notebook in chosen:
         check_parameters(notebook, parameters)
-    label = f"road-{profile}" if road_root else profile
-    out_dir = paths.build_dir() / "notebooks" / label
-    out_dir.mkdir(parents=True, exist_ok=True)
     total = time.perf_counter()
     config, store = session.setup(profile, road_root, **settings)
+    out_dir = paths.build_dir() / "notebooks" / (paths.output_label(config) or paths.CANONICAL_PROFILE)
+    out_dir.mkdir(parents=True, exist_ok=True)
     numbers = [notebook_number(p) for p in chosen]
     models = stale_report_models(store, config, numbers)
     trained = plan.train_studies(store, config, studies_of(numbers), force=force, models=models)

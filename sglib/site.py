@@ -52,10 +52,9 @@ def latest_run(build: Path | None = None) -> Path:
 
 
 def figures_of(label: str) -> Path:
-    """The figures folder of the run labelled ``label`` (``paper``, ``smoke``, ``road-<profile>``)."""
-    road = label.startswith("road-")
-    config = {"profile": label.removeprefix("road-"), "data": {"road_root": "ROAD" if road else None}}
-    return paths.figures_dir(config)
+    """The figures folder of the run labelled ``label`` (``paper``, ``smoke``,
+    ``road-<profile>-<depth source>``: :func:`sglib.core.paths.output_label`)."""
+    return paths.labelled_figures_dir(label)
 
 
 def _figure_cell(name: str, figures: Path) -> str:

@@ -164,6 +164,7 @@ def test_sweep_retrieve_and_a_notebook_on_the_fixture_leave_committed_results_un
     )
     assert {name: _tree(paths.REPO_ROOT / name) for name in committed} == committed
     assert (routed / "build" / "road-smoke-ground" / "results" / "pf" / "metrics.json").is_file()
+    assert (routed / "build" / "notebooks" / "road-smoke-ground" / "05_pf_url_baselines.ipynb").is_file()
 
 
 def test_committed_results_are_trained_from_committed_code_only(routed, monkeypatch):

@@ -60,11 +60,10 @@ def depth_source(config) -> str:
     return part["backend"] if part["backend"] == "ground" else f"{part['backend']}-{stable_hash(part, 8)}"
 
 
-def _output_dir(env: str, kind: str, config) -> Path:
-    """The guard: where outputs of ``config`` go. Only the canonical run may resolve to the
-    committed folder; any other goes under build/<label>/<kind> unless the environment names
-    a folder, and a folder inside the committed one is refused."""
-    label = output_label(config)
+def _output_dir(env: str, kind: str, label: str | None) -> Path:
+    """The guard: where outputs of the run labelled ``label`` (:func:`output_label`) go. Only the
+    canonical run may resolve to the committed folder; any other goes under build/<label>/<kind>
+    unless the environment names a folder, and a folder inside the committed one is refused."""
     committed = REPO_ROOT / _CANONICAL[env]
     if os.environ.get(env):
         folder = _env_path(env, committed)
@@ -86,12 +85,18 @@ def results_dir(config) -> Path:
     """Trained runs and tables of ``config``: paper_results/ for the canonical run, else
     build/<label>/results. Env: SGLIB_RESULTS. Entry points hold it as a
     :class:`sglib.runs.store.results.ResultsStore`."""
-    return _output_dir("SGLIB_RESULTS", "results", config)
+    return _output_dir("SGLIB_RESULTS", "results", output_label(config))
 
 
 def figures_dir(config) -> Path:
     """Rendered figures, PNG and PDF: figures/ or build/<label>/figures. Env: SGLIB_FIGURES."""
-    return _output_dir("SGLIB_FIGURES", "figures", config)
+    return labelled_figures_dir(output_label(config))
+
+
+def labelled_figures_dir(label: str | None) -> Path:
+    """:func:`figures_dir` of the run labelled ``label`` (:func:`output_label`, e.g. the name of
+    its ``build/notebooks/<label>`` folder; None or ``paper`` for the canonical run)."""
+    return _output_dir("SGLIB_FIGURES", "figures", None if label == CANONICAL_PROFILE else label)
 
 
 def build_dir() -> Path:
