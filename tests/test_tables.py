@@ -53,3 +53,40 @@ def test_interval_formats_values_and_missing_intervals():
     assert interval(0.05, [float("nan"), 0.1]) == "0.050 [no interval]"
     assert interval(None, [0.0, 1.0]) == "n/a"
     assert interval(float("nan"), None) == "n/a"
+
+
+def test_every_table_of_a_run_with_a_depth_note_carries_it(tmp_path, monkeypatch):
+    """One rule, in the one writer (ResultsStore.write_table): on real ROAD (a depth note) every
+    markdown and LaTeX table opens with the note and every CSV row holds it in a last ``depth``
+    column; on the canonical run (no note) the tables are as before."""
+    import numpy as np
+
+    from sglib.report.explanation_tables import write_retrieval_table
+    from sglib.runs.studies.designs import SeedTable
+
+    runs = _fake_runs(tmp_path, monkeypatch)
+    note = "depth: DPT, weights 0123456789ab"
+    for folder, depth in ((tmp_path / "road", note), (tmp_path / "mini", None)):
+        store = ResultsStore(folder, folder / "figures", depth_note=depth)
+        folder.mkdir()
+        for mode in runs:
+            (folder / mode).symlink_to(tmp_path / mode)
+        shown = tables.write_f1_table(store, runs, dataset_label="ROAD")["markdown"]
+        shown += tables.write_seed_table(
+            store, SeedTable("t", "A study", ("method",), ("F1",), [(("PF",), np.ones((2, 1)))], ())
+        )
+        tables.write_proximity_confusion(store, np.eye(3, dtype=int), frames=3)
+        row = {"method": "PF", "variant": "v", "metric": "cosine", "queries": 1, "p@1": 1.0, "mAP": 1.0}
+        write_retrieval_table(store, [{**row, "macro_mAP": 1.0, "chance": 0.5}], (1,), n_boot=1, seed=0)
+        written = sorted(p for p in folder.rglob("*") if p.suffix in (".md", ".csv", ".tex"))
+        assert {p.name for p in written} >= {"table_f1_seed0.csv", "t.csv", "table_proximity_confusion.csv"}
+        assert {p.name for p in written} >= {"retrieval.csv", "t.md", "table_proximity_confusion.md"}
+        for path in written:
+            text = path.read_text()
+            if path.suffix == ".csv":
+                rows = list(csv.DictReader(text.splitlines()))
+                assert rows and all(r.get("depth") == depth for r in rows), path.name
+            else:
+                opening = {".md": f"*{note}*\n\n", ".tex": f"% {note}\n"}[path.suffix]
+                assert text.startswith(opening) == (depth is not None) and text.count(note) <= 1, path.name
+        assert shown.count(note) == (2 if depth else 0)  # what a notebook shows names it too, once per table

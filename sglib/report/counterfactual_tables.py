@@ -10,7 +10,6 @@ model (``effect_rank``) and with the world (``world_auroc``), with the decided e
 from __future__ import annotations
 
 from sglib.analysis.families import EXPLAINER_TITLES
-from sglib.core.atomic import write_text
 from sglib.core.config import MODE_TITLES
 from sglib.core.stats import ci_table
 from sglib.report import findings
@@ -69,11 +68,11 @@ def write_counterfactual_tables(store: ResultsStore, report: dict, floor: float 
     for rows, counts in ((models, ("n_changed", "n_unchanged")), (explainers, ("n_effect_rank", "n_world_auroc"))):
         for r in rows:
             r.update({n: " ".join(map(str, r[n])) for n in counts})
-    write_text(
+    store.write_table(
         store.root / "table_counterfactual_models.csv",
         ci_table(models, ("kind", "scope_type", "scope", "method", "seeds", "n_changed", "n_unchanged"), MODEL_COLUMNS),
     )
-    write_text(
+    store.write_table(
         store.root / "table_counterfactual_explainers.csv",
         ci_table(
             explainers, ("kind", "method", "explainer", "seeds", "n_effect_rank", "n_world_auroc"), AGREEMENT_COLUMNS
@@ -98,6 +97,5 @@ def write_counterfactual_tables(store: ResultsStore, report: dict, floor: float 
     explainers_md = "\n".join(
         [*_explainers_markdown(report, report["explainers"]), *findings.decision_notes(explainer_family)]
     )
-    write_text(store.root / "table_counterfactual_models.md", models_md + "\n")
-    write_text(store.root / "table_counterfactual_explainers.md", explainers_md + "\n")
-    return models_md + "\n\n" + explainers_md + "\n"
+    models_md = store.write_table(store.root / "table_counterfactual_models.md", models_md + "\n")
+    return models_md + "\n" + store.write_table(store.root / "table_counterfactual_explainers.md", explainers_md + "\n")

@@ -4,7 +4,7 @@ recorded causes with the decided comparisons under them, and the retrieval score
 
 from __future__ import annotations
 
-from sglib.core.atomic import write_json, write_text
+from sglib.core.atomic import write_json
 from sglib.core.stats import CONFIDENCE, ci_table
 from sglib.report import findings
 from sglib.report.numbers import interval
@@ -101,14 +101,14 @@ def write_explanation_tables(store: ResultsStore, report: dict, floor: float | N
             ),
             ("contrastivity", ("method", "profile", "sequences", "empty_profiles"), ("between", "within", "excess")),
         ):
-            write_text(folder / f"{name}.csv", ci_table(report[name], plain, with_ci))
+            store.write_table(folder / f"{name}.csv", ci_table(report[name], plain, with_ci))
         return ""
     for name, keys, measures, counts in (
         ("groundtruth", ("target", "method", "explainer", "class"), (*METRICS, "chance_precision"), TRUTH_COUNTS),
         ("faithfulness", ("method", "explainer", "class"), MEASURES, ("windows",)),
     ):
         if report[name]:
-            write_text(
+            store.write_table(
                 folder / f"{name}.csv",
                 ci_table(
                     _seed_rows(report[name], measures, counts),
@@ -119,8 +119,7 @@ def write_explanation_tables(store: ResultsStore, report: dict, floor: float | N
     if not report["groundtruth"]:
         return ""
     markdown = _truth_markdown(report, floor)
-    write_text(folder / "groundtruth.md", markdown)
-    return markdown
+    return store.write_table(folder / "groundtruth.md", markdown)
 
 
 def write_retrieval_table(store: ResultsStore, rows: list[dict], ks, *, n_boot: int, seed: int) -> None:
@@ -129,7 +128,7 @@ def write_retrieval_table(store: ResultsStore, rows: list[dict], ks, *, n_boot: 
     from sglib.analysis.retrieval import METRIC
 
     folder = store.explanations_dir
-    write_text(
+    store.write_table(
         folder / "retrieval.csv",
         ci_table(
             rows, ("method", "variant", "metric", "queries"), (*(f"p@{k}" for k in ks), "mAP", "macro_mAP", "chance")

@@ -23,12 +23,6 @@ from sglib.runs.store.results import ResultsStore
 ONE_SEED = "one seed per cell: not evidence"
 
 
-def caption(store: ResultsStore, title: str) -> str:
-    """The caption of a table of ``store``'s runs: ``title``, naming the store's depth note
-    (a flat-ground fallback, :func:`sglib.runs.store.results.depth_note`) where it has one."""
-    return f"{title} [{store.depth_note}]" if store.depth_note else title
-
-
 #: Published values of Kochakarn et al. (ICRA 2023), Table "Per-class and weighted F1
 #: scores for the action prediction task", measured on real ROAD. Reference data only.
 PAPER_F1 = {
@@ -88,13 +82,13 @@ def write_f1_table(
     (what ``sglib verify`` retrains and compares); returns the markdown text."""
     ours = table_rows(store, runs)
     paper = list(PAPER_F1.items())
-    ours_title = caption(store, f"sglib on {dataset_label} (validation split)")
+    ours_title = f"sglib on {dataset_label} (validation split)"
     paper_title = "Published in the paper (real ROAD), for reference"
     folder = store.root
     markdown = _markdown(ours_title, ours) + "\n" + _markdown(paper_title, paper)
-    write_text(folder / f"{stem}.csv", _csv([(ours_title, ours), (paper_title, paper)]))
-    write_text(folder / f"{stem}.md", markdown)
-    write_text(folder / f"{stem}.tex", _latex(ours, ours_title) + "\n" + _latex(paper, paper_title))
+    store.write_table(folder / f"{stem}.csv", _csv([(ours_title, ours), (paper_title, paper)]))
+    markdown = store.write_table(folder / f"{stem}.md", markdown)
+    store.write_table(folder / f"{stem}.tex", _latex(ours, ours_title) + "\n" + _latex(paper, paper_title))
     return {"markdown": markdown, "ours": ours, "paper": paper}
 
 
@@ -124,7 +118,6 @@ def write_seed_table(store: ResultsStore, table) -> str:
     shows ``mean ± std``. Returns the markdown.
     """
     stem, title, keys, columns, rows, notes, split = table
-    title = caption(store, title)
     seeds = max(len(per_seed) for _, per_seed in rows)
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
@@ -151,9 +144,8 @@ def write_seed_table(store: ResultsStore, table) -> str:
     ]
     markdown = "\n".join(lines) + "\n"
     folder = store.root
-    write_text(folder / f"{stem}.csv", out.getvalue())
-    write_text(folder / f"{stem}.md", markdown)
-    return markdown
+    store.write_table(folder / f"{stem}.csv", out.getvalue())
+    return store.write_table(folder / f"{stem}.md", markdown)
 
 
 SUBSET_TITLES = {"all": "all windows", "transition": "transition windows", "steady": "steady windows"}
@@ -204,15 +196,15 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     paper = list(PAPER_F1.items())
     paper_markdown = _markdown("Published in the paper (real ROAD), for reference", paper)
     folder = store.root
-    write_text(folder / "table_f1.md", markdown + "\n" + paper_markdown)
+    store.write_table(folder / "table_f1.md", markdown + "\n" + paper_markdown)
     means = [
         (MODE_TITLES[m], tuple(None if np.isnan(v) else float(v) for v in methods[m]["rows"]["all"].mean(0)))
         for m in MODES
         if m in methods
     ]
-    write_text(
+    store.write_table(
         folder / "table_f1.tex",
-        _latex(means, caption(store, title)) + "\n" + _latex(paper, "Published in the paper (real ROAD)"),
+        _latex(means, title) + "\n" + _latex(paper, "Published in the paper (real ROAD)"),
     )
     transitions = [
         ((SUBSET_TITLES[s], MODE_TITLES[m]), methods[m]["rows"][s])
@@ -258,7 +250,7 @@ def write_proximity_confusion(store: ResultsStore, counts, frames: int):
     agreement = np.trace(counts) / max(counts.sum(), 1)
     shares = counts / np.maximum(counts.sum(1, keepdims=True), 1)
     lines = [
-        f"**{caption(store, 'Proximity of every box: exact depth (rows) against the estimated backend (columns)')}**",
+        "**Proximity of every box: exact depth (rows) against the estimated backend (columns)**",
         "",
         "| | " + " | ".join(table.columns) + " | share kept |",
         "|---" * (len(table.columns) + 2) + "|",
@@ -269,8 +261,8 @@ def write_proximity_confusion(store: ResultsStore, counts, frames: int):
     ]
     lines += ["", f"{counts.sum():,} boxes of {frames:,} window frames; agreement {agreement:.3f}."]
     folder = store.root
-    write_text(folder / "table_proximity_confusion.csv", table.to_csv())
-    write_text(folder / "table_proximity_confusion.md", "\n".join(lines) + "\n")
+    store.write_table(folder / "table_proximity_confusion.csv", table.to_csv())
+    store.write_table(folder / "table_proximity_confusion.md", "\n".join(lines) + "\n")
     return table.assign(**{"share kept": np.diag(shares)})
 
 
@@ -310,7 +302,7 @@ def write_ssl_map_table(
     csv_rows = [{**r, "seeds_diff_all": " ".join(f"{x:.4f}" for x in r["diff_all_per_seed"])} for r in rows]
     csv_text = ci_table(csv_rows, (*plain, "seeds_diff_all"), ("diff_all", "diff_transition"))
     lines = [
-        f"**{caption(store, SSL_MAP_TITLE)}**",
+        f"**{SSL_MAP_TITLE}**",
         "",
         "| level | label fraction | sampling | seeds | PF / baseline, all windows | PF - baseline, all windows "
         "| per seed | "
@@ -335,9 +327,8 @@ def write_ssl_map_table(
     ]
     markdown = "\n".join(lines) + "\n"
     folder = store.root
-    write_text(folder / f"{stem}.csv", csv_text)
-    write_text(folder / f"{stem}.md", markdown)
-    return markdown
+    store.write_table(folder / f"{stem}.csv", csv_text)
+    return store.write_table(folder / f"{stem}.md", markdown)
 
 
 def write_sweep_table(store: ResultsStore, study) -> Path:
@@ -348,6 +339,6 @@ def write_sweep_table(store: ResultsStore, study) -> Path:
     table = sweep_history(study)
     base = store.sweeps_dir / study.study_name
     scalars = table.drop(columns=["val_loss_per_epoch"], errors="ignore")
-    write_text(base.with_suffix(".csv"), scalars.to_csv(index=False))
+    store.write_table(base.with_suffix(".csv"), scalars.to_csv(index=False))
     write_text(base.with_suffix(".json"), table.to_json(orient="records", indent=2) + "\n")
     return base.with_suffix(".csv")

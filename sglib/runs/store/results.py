@@ -14,6 +14,8 @@ down; no module reads the destination from a global.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
 import shutil
@@ -24,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from sglib.core import paths
-from sglib.core.atomic import atomic_path, write_json
+from sglib.core.atomic import atomic_path, write_json, write_text
 from sglib.core.config import MODES, Config, DataConfig, section_from_dict
 from sglib.core.errors import InputError
 from sglib.core.fingerprint import file_digest
@@ -105,6 +107,30 @@ def depth_note(data: DataConfig) -> str | None:
     return {"ground": FLAT_GROUND_NOTE, "files": "depth: the dataset's own maps (depth/)"}.get(name, f"depth: {name}")
 
 
+#: The column of a CSV table that names the run's depth source (:func:`with_depth_note`).
+DEPTH_COLUMN = "depth"
+
+
+def with_depth_note(text: str, suffix: str, note: str | None) -> str:
+    """A table's text as :meth:`ResultsStore.write_table` writes it: where the run has a depth
+    ``note`` (:func:`depth_note`), a markdown table opens with it in italics, a LaTeX one with it
+    as a comment and a CSV gets a last column ``depth`` holding it on every row; once, however
+    often a text passes through."""
+    if note is None:
+        return text
+    if suffix in (".md", ".tex"):
+        line = f"*{note}*\n\n" if suffix == ".md" else f"% {note}\n"
+        return text if text.startswith(line) else line + text
+    if suffix != ".csv":
+        raise ValueError(f"no depth note rule for a {suffix} table")
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows or rows[0][-1:] == [DEPTH_COLUMN]:
+        return text
+    out = io.StringIO()
+    csv.writer(out, lineterminator="\n").writerows([[*rows[0], DEPTH_COLUMN], *([*r, note] for r in rows[1:])])
+    return out.getvalue()
+
+
 @dataclass(frozen=True)
 class ResultsStore:
     """One results folder (``root``) and its figures folder: where each run lives, what a run
@@ -129,6 +155,14 @@ class ResultsStore:
             Path(figures) if figures else paths.figures_dir(config),
             depth_note=depth_note(data),
         )
+
+    def write_table(self, path: Path, text: str) -> str:
+        """The one way a table of this store's runs is written (sglib.report: markdown, CSV,
+        LaTeX): atomically, naming the depth source where the store has a depth note
+        (:func:`with_depth_note`: always on real ROAD). Returns the text written."""
+        text = with_depth_note(text, Path(path).suffix, self.depth_note)
+        write_text(path, text)
+        return text
 
     @property
     def committed(self) -> bool:
