@@ -213,6 +213,7 @@ def run(
     from sglib import executed, session
     from sglib.runs.studies import plan
     from sglib.runs.execution.runner import default_workers
+    from sglib.runs.store.results import output_label
 
     chosen = select(only, start_from)
     defaults = {
@@ -232,7 +233,7 @@ def run(
         check_parameters(notebook, parameters)
     total = time.perf_counter()
     config, store = session.setup(profile, road_root, **settings)
-    out_dir = paths.build_dir() / "notebooks" / (paths.output_label(config) or paths.CANONICAL_PROFILE)
+    out_dir = paths.build_dir() / "notebooks" / (output_label(config) or paths.CANONICAL_PROFILE)
     out_dir.mkdir(parents=True, exist_ok=True)
     numbers = [notebook_number(p) for p in chosen]
     models = stale_report_models(store, config, numbers)

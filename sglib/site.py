@@ -53,8 +53,8 @@ def latest_run(build: Path | None = None) -> Path:
 
 def figures_of(label: str) -> Path:
     """The figures folder of the run labelled ``label`` (``paper``, ``smoke``,
-    ``road-<profile>-<depth source>``: :func:`sglib.core.paths.output_label`)."""
-    return paths.labelled_figures_dir(label)
+    ``road-<profile>-<depth source>``: :func:`sglib.runs.store.results.output_label`)."""
+    return paths.figures_dir(label)
 
 
 def _figure_cell(name: str, figures: Path) -> str:

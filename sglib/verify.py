@@ -18,7 +18,7 @@ from sglib.core import paths
 from sglib.core.atomic import write_json
 from sglib.core.config import MODES, Config, profile_config
 from sglib.core.errors import InputError
-from sglib.runs.store.results import ENVIRONMENT, MARKER, PREDICTIONS, ResultsStore, run_name, run_names
+from sglib.runs.store.results import ENVIRONMENT, MARKER, PREDICTIONS, ResultsStore, output_label, run_name, run_names
 from sglib.session import announce_depth
 
 TABLE = "table_f1_seed0.md"
@@ -200,7 +200,7 @@ def verify(
 
     if config is None:
         config = profile_config(profile, **({"data": {"road_root": road_root}} if road_root else {}))
-    committed = Path(committed) if committed else paths.results_dir(config)
+    committed = Path(committed) if committed else paths.results_dir(output_label(config))
     require_committed(committed, run_names(config))
     scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))
     store = ResultsStore.for_config(config, scratch / "results", scratch / "figures")

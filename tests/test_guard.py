@@ -37,12 +37,9 @@ def routed(monkeypatch, tmp_path):
 
 
 def test_labels_and_routes(routed):
-    assert paths.output_label(profile_config("paper")) is None
-    assert paths.output_label(profile_config("smoke")) == "smoke"
-    assert paths.output_label(profile_config("paper", data={"road_root": "/x"})) == "road-paper-ground"
-    assert paths.results_dir(profile_config("paper")) == paths.REPO_ROOT / "paper_results"
-    assert paths.results_dir(profile_config("smoke")) == routed / "build" / "smoke" / "results"
-    assert paths.figures_dir(profile_config("smoke").to_dict()) == routed / "build" / "smoke" / "figures"
+    assert results.output_label(profile_config("paper")) is None
+    assert results.output_label(profile_config("smoke")) == "smoke"
+    assert results.output_label(profile_config("paper", data={"road_root": "/x"})) == "road-paper-ground"
     smoke = ResultsStore.for_config(profile_config("smoke"))
     assert (smoke.root, smoke.figures) == (
         routed / "build" / "smoke" / "results",
@@ -64,9 +61,7 @@ def test_labels_and_routes(routed):
 
 def test_non_canonical_run_refused_in_paper_results(routed, monkeypatch):
     monkeypatch.setenv("SGLIB_RESULTS", str(paths.REPO_ROOT / "paper_results"))
-    with pytest.raises(paths.OutputGuardError):
-        paths.results_dir(profile_config("smoke"))
-    assert paths.results_dir(profile_config("paper")) == paths.REPO_ROOT / "paper_results"
+    assert ResultsStore.for_config(profile_config("paper")).root == paths.REPO_ROOT / "paper_results"
     with pytest.raises(paths.OutputGuardError):
         ResultsStore.for_config(profile_config("smoke"))
     with pytest.raises(paths.OutputGuardError):
@@ -90,7 +85,7 @@ def test_each_depth_source_of_a_road_folder_has_its_own_folder(routed, road_copy
         weights.append(str(folder))
 
     def label(**depth):
-        return paths.output_label(profile_config("paper", data={"road_root": str(road_copy), **depth}))
+        return results.output_label(profile_config("paper", data={"road_root": str(road_copy), **depth}))
 
     dpt = [label(depth_backend="dpt", dpt_weights=w) for w in weights]
     assert label() == label(depth_backend="ground") == "road-paper-ground"
@@ -99,8 +94,8 @@ def test_each_depth_source_of_a_road_folder_has_its_own_folder(routed, road_copy
     (road_copy / "depth").mkdir()
     assert re.fullmatch(r"road-paper-files-[0-9a-f]{8}", label())
     config = profile_config("smoke", data={"road_root": str(road_copy), "depth_backend": "ground"})
-    assert paths.results_dir(config) == routed / "build" / "road-smoke-ground" / "results"
-    assert paths.figures_dir(config.to_dict()) == routed / "build" / "road-smoke-ground" / "figures"
+    assert ResultsStore.for_config(config).root == routed / "build" / "road-smoke-ground" / "results"
+    assert ResultsStore.for_config(config.to_dict()).figures == routed / "build" / "road-smoke-ground" / "figures"
 
 
 def test_cli_train_on_a_road_folder_leaves_paper_results_untouched(routed, road_copy, capsys):

@@ -14,7 +14,7 @@ from sglib.runs.execution import experiments
 from sglib.runs.execution.runner import run_jobs
 from sglib.runs.studies import ablations, designs, headline, plan
 from sglib.runs.store import results
-from sglib.runs.store.results import ResultsStore
+from sglib.runs.store.results import DEPTH_COLUMN, ResultsStore
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
 from sglib.core.config import F1_COLUMNS as COLUMNS
@@ -59,7 +59,9 @@ def _trained(store, config, planner, sizes=None) -> None:
 
 
 def _value_columns(names, seeds: int = 1) -> list[str]:
-    return ["seeds", *(n for c in names for n in (c, f"{c} std", *(f"{c} seed{k}" for k in range(seeds))))]
+    """A seed table's value columns, then the depth source (the fixture is real ROAD: ResultsStore.write_table)."""
+    values = (n for c in names for n in (c, f"{c} std", *(f"{c} seed{k}" for k in range(seeds))))
+    return ["seeds", *values, DEPTH_COLUMN]
 
 
 def test_ablation_default_cell_reuses_main_pf_run(workspace):

@@ -127,6 +127,15 @@ def data_inputs(config: Config, build: bool = True) -> dict:
     return {"annotations": source, "depth": depth_part, "dataset": dataset_key(config, source, depth_part)}
 
 
+def depth_source(config: Config) -> str:
+    """The depth source of a real ROAD config as a folder name: its backend, and but for the flat
+    ground (``ground``, no inputs) 8 hex of the digest of its depth fingerprint (:func:`data_inputs`:
+    the maps, or the DPT weights and frames; file digests cached in ``<cache>/digests.json``),
+    e.g. ``dpt-1a2b3c4d``: what keeps two depth sources' outputs apart (docs/distributed.md)."""
+    part = data_inputs(config, build=False)["depth"]
+    return part["backend"] if part["backend"] == "ground" else f"{part['backend']}-{stable_hash(part, 8)}"
+
+
 @dataclass
 class SequenceDataset(torch.utils.data.Dataset):
     """Windows of T scene graphs; ``dataset[i]`` is ``i``, ``collate`` builds the batch."""

@@ -107,6 +107,21 @@ def depth_note(data: DataConfig) -> str | None:
     return {"ground": FLAT_GROUND_NOTE, "files": "depth: the dataset's own maps (depth/)"}.get(name, f"depth: {name}")
 
 
+def output_label(config) -> str | None:
+    """None for the canonical run, else its build label (:mod:`sglib.core.paths`, the guard): the
+    profile on mini-ROAD, or on real ROAD ``road-<profile>-<depth source>``
+    (:func:`sglib.data.dataset.depth_source`), so two depth sources never share a folder.
+    ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+    from sglib.data.dataset import depth_source
+
+    if isinstance(config, dict):
+        data = section_from_dict(DataConfig, config.get("data") or {})
+        config = Config(profile=config.get("profile", paths.CANONICAL_PROFILE), data=data)
+    if config.data.road_root:
+        return f"road-{config.profile}-{depth_source(config)}"
+    return None if config.profile == paths.CANONICAL_PROFILE else config.profile
+
+
 #: The column of a CSV table that names the run's depth source (:func:`with_depth_note`).
 DEPTH_COLUMN = "depth"
 
@@ -143,16 +158,17 @@ class ResultsStore:
 
     @classmethod
     def for_config(cls, config, root: Path | None = None, figures: Path | None = None) -> "ResultsStore":
-        """The store of ``config``'s outputs, the one way a store is made: as the guard decides
-        (:func:`sglib.core.paths.results_dir`: paper_results/ for the canonical run only), or
-        in the folders an entry point chose (``root``: ``--results DIR``, the scratch store of
+        """The store of ``config``'s outputs, the one way a store is made: as the guard decides for
+        its :func:`output_label` (:func:`sglib.core.paths.results_dir`: paper_results/ for the
+        canonical run only), or in the folders an entry point chose (``root``: ``--results DIR``, the scratch store of
         ``sglib verify``; ``figures``, else the guard's); its tables and figures name the depth
         source (:func:`depth_note`). ``config`` is a :class:`~sglib.core.config.Config` or its
         ``to_dict()``."""
         data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
+        label = output_label(config)
         return cls(
-            Path(root) if root else paths.results_dir(config),
-            Path(figures) if figures else paths.figures_dir(config),
+            Path(root) if root else paths.results_dir(label),
+            Path(figures) if figures else paths.figures_dir(label),
             depth_note=depth_note(data),
         )
 
