@@ -61,7 +61,7 @@ def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str 
 
 def announce_depth(note: str | None, stream=None) -> None:
     """Say loudly (on ``stream``, default stderr) that a run's depth is the flat-ground
-    fallback, where its store's depth ``note`` says so (every table caption and figure title
+    fallback, where its store's depth ``note`` says so (every table and figure title
     of the run repeats the note); any other note says nothing here."""
     if note == FLAT_GROUND_NOTE:
         rule = "!" * 78

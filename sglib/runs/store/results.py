@@ -89,7 +89,7 @@ FLAT_GROUND_NOTE = "depth: flat-ground estimate, not DPT"
 
 
 def depth_note(data: DataConfig) -> str | None:
-    """The depth source every table caption and figure title of a run names: on real ROAD
+    """The depth source every table (:meth:`ResultsStore.write_table`) and figure title of a run names: on real ROAD
     always (:data:`FLAT_GROUND_NOTE`, DPT with its weights' digest, or the folder's own maps),
     on the embedded mini-ROAD only a flat ground asked for (its ``auto`` is ``estimated``, the
     committed results' depth). Reads the ROAD folder's listing and the weights' cached digest."""
@@ -154,7 +154,7 @@ class ResultsStore:
     root: Path
     figures: Path
     token: str = field(default_factory=default_token)
-    depth_note: str | None = None  # named in every table caption and figure title (:func:`depth_note`)
+    depth_note: str | None = None  # named in every table and figure title (:func:`depth_note`)
 
     @classmethod
     def for_config(cls, config, root: Path | None = None, figures: Path | None = None) -> "ResultsStore":
