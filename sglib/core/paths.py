@@ -33,23 +33,11 @@ class OutputGuardError(InputError):
     """A non-canonical run tried to write into the committed paper_results/ or figures/."""
 
 
-def output_label(config) -> str | None:
-    """None for the canonical run, else its build label: the profile, or ``road-<profile>``
-    on real ROAD. ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
-    if isinstance(config, dict):
-        profile, road_root = config.get("profile", CANONICAL_PROFILE), (config.get("data") or {}).get("road_root")
-    else:
-        profile, road_root = config.profile, config.data.road_root
-    if road_root:
-        return f"road-{profile}"
-    return None if profile == CANONICAL_PROFILE else profile
-
-
-def _output_dir(env: str, kind: str, config) -> Path:
-    """The guard: where outputs of ``config`` go. Only the canonical run may resolve to the
-    committed folder; any other goes under build/<label>/<kind> unless the environment names
-    a folder, and a folder inside the committed one is refused."""
-    label = output_label(config)
+def _output_dir(env: str, kind: str, label: str | None) -> Path:
+    """The guard: where outputs of the run labelled ``label`` go (None for the canonical run, else
+    its build label: :func:`sglib.runs.store.results.output_label`). Only the
+    canonical run may resolve to the committed folder; any other goes under build/<label>/<kind>
+    unless the environment names a folder, and a folder inside the committed one is refused."""
     committed = REPO_ROOT / _CANONICAL[env]
     if os.environ.get(env):
         folder = _env_path(env, committed)
@@ -67,16 +55,17 @@ def committed_results_dir() -> Path:
     return REPO_ROOT / _CANONICAL["SGLIB_RESULTS"]
 
 
-def results_dir(config) -> Path:
-    """Trained runs and tables of ``config``: paper_results/ for the canonical run, else
-    build/<label>/results. Env: SGLIB_RESULTS. Entry points hold it as a
+def results_dir(label: str | None) -> Path:
+    """Trained runs and tables of the run labelled ``label``: paper_results/ for the canonical run
+    (None), else build/<label>/results. Env: SGLIB_RESULTS. Entry points hold it as a
     :class:`sglib.runs.store.results.ResultsStore`."""
-    return _output_dir("SGLIB_RESULTS", "results", config)
+    return _output_dir("SGLIB_RESULTS", "results", label)
 
 
-def figures_dir(config) -> Path:
-    """Rendered figures, PNG and PDF: figures/ or build/<label>/figures. Env: SGLIB_FIGURES."""
-    return _output_dir("SGLIB_FIGURES", "figures", config)
+def figures_dir(label: str | None) -> Path:
+    """Rendered figures, PNG and PDF: figures/ (None or ``paper``: the canonical run) or
+    build/<label>/figures. Env: SGLIB_FIGURES."""
+    return _output_dir("SGLIB_FIGURES", "figures", None if label == CANONICAL_PROFILE else label)
 
 
 def build_dir() -> Path:

@@ -14,6 +14,8 @@ down; no module reads the destination from a global.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
 import shutil
@@ -24,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from sglib.core import paths
-from sglib.core.atomic import atomic_path, write_json
+from sglib.core.atomic import atomic_path, write_json, write_text
 from sglib.core.config import MODES, Config, DataConfig, section_from_dict
 from sglib.core.errors import InputError
 from sglib.core.fingerprint import file_digest
@@ -87,7 +89,7 @@ FLAT_GROUND_NOTE = "depth: flat-ground estimate, not DPT"
 
 
 def depth_note(data: DataConfig) -> str | None:
-    """The depth source every table caption and figure title of a run names: on real ROAD
+    """The depth source every table (:meth:`ResultsStore.write_table`) and figure title of a run names: on real ROAD
     always (:data:`FLAT_GROUND_NOTE`, DPT with its weights' digest, or the folder's own maps),
     on the embedded mini-ROAD only a flat ground asked for (its ``auto`` is ``estimated``, the
     committed results' depth). Reads the ROAD folder's listing and the weights' cached digest."""
@@ -105,6 +107,45 @@ def depth_note(data: DataConfig) -> str | None:
     return {"ground": FLAT_GROUND_NOTE, "files": "depth: the dataset's own maps (depth/)"}.get(name, f"depth: {name}")
 
 
+def output_label(config) -> str | None:
+    """None for the canonical run, else its build label (:mod:`sglib.core.paths`, the guard): the
+    profile on mini-ROAD, or on real ROAD ``road-<profile>-<depth source>``
+    (:func:`sglib.data.dataset.depth_source`), so two depth sources never share a folder.
+    ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+    from sglib.data.dataset import depth_source
+
+    if isinstance(config, dict):
+        data = section_from_dict(DataConfig, config.get("data") or {})
+        config = Config(profile=config.get("profile", paths.CANONICAL_PROFILE), data=data)
+    if config.data.road_root:
+        return f"road-{config.profile}-{depth_source(config)}"
+    return None if config.profile == paths.CANONICAL_PROFILE else config.profile
+
+
+#: The column of a CSV table that names the run's depth source (:func:`with_depth_note`).
+DEPTH_COLUMN = "depth"
+
+
+def with_depth_note(text: str, suffix: str, note: str | None) -> str:
+    """A table's text as :meth:`ResultsStore.write_table` writes it: where the run has a depth
+    ``note`` (:func:`depth_note`), a markdown table opens with it in italics, a LaTeX one with it
+    as a comment and a CSV gets a last column ``depth`` holding it on every row; once, however
+    often a text passes through."""
+    if note is None:
+        return text
+    if suffix in (".md", ".tex"):
+        line = f"*{note}*\n\n" if suffix == ".md" else f"% {note}\n"
+        return text if text.startswith(line) else line + text
+    if suffix != ".csv":
+        raise ValueError(f"no depth note rule for a {suffix} table")
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows or rows[0][-1:] == [DEPTH_COLUMN]:
+        return text
+    out = io.StringIO()
+    csv.writer(out, lineterminator="\n").writerows([[*rows[0], DEPTH_COLUMN], *([*r, note] for r in rows[1:])])
+    return out.getvalue()
+
+
 @dataclass(frozen=True)
 class ResultsStore:
     """One results folder (``root``) and its figures folder: where each run lives, what a run
@@ -113,22 +154,31 @@ class ResultsStore:
     root: Path
     figures: Path
     token: str = field(default_factory=default_token)
-    depth_note: str | None = None  # named in every table caption and figure title (:func:`depth_note`)
+    depth_note: str | None = None  # named in every table and figure title (:func:`depth_note`)
 
     @classmethod
     def for_config(cls, config, root: Path | None = None, figures: Path | None = None) -> "ResultsStore":
-        """The store of ``config``'s outputs, the one way a store is made: as the guard decides
-        (:func:`sglib.core.paths.results_dir`: paper_results/ for the canonical run only), or
-        in the folders an entry point chose (``root``: ``--results DIR``, the scratch store of
+        """The store of ``config``'s outputs, the one way a store is made: as the guard decides for
+        its :func:`output_label` (:func:`sglib.core.paths.results_dir`: paper_results/ for the
+        canonical run only), or in the folders an entry point chose (``root``: ``--results DIR``, the scratch store of
         ``sglib verify``; ``figures``, else the guard's); its tables and figures name the depth
         source (:func:`depth_note`). ``config`` is a :class:`~sglib.core.config.Config` or its
         ``to_dict()``."""
         data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
+        label = output_label(config)
         return cls(
-            Path(root) if root else paths.results_dir(config),
-            Path(figures) if figures else paths.figures_dir(config),
+            Path(root) if root else paths.results_dir(label),
+            Path(figures) if figures else paths.figures_dir(label),
             depth_note=depth_note(data),
         )
+
+    def write_table(self, path: Path, text: str) -> str:
+        """The one way a table of this store's runs is written (sglib.report: markdown, CSV,
+        LaTeX): atomically, naming the depth source where the store has a depth note
+        (:func:`with_depth_note`: always on real ROAD). Returns the text written."""
+        text = with_depth_note(text, Path(path).suffix, self.depth_note)
+        write_text(path, text)
+        return text
 
     @property
     def committed(self) -> bool:
