@@ -314,3 +314,26 @@ def test_a_successful_depth_run_prints_only_its_progress_and_summary(road, tiny_
     out, err = capfd.readouterr()
     assert [line.split(":")[0] for line in err.strip().splitlines()] == ["sglib depth"]  # no tips, bars or warnings
     assert len(out.strip().splitlines()) == 1 and "computed by this process" in out
+
+
+def test_serial_dpt_and_load_rgb_read_the_frames_from_videos(road_videos, tiny_dpt, offline):
+    """Without rgb-images/, DptDepth.frame_rids (a dataset load's serial path) and load_rgb decode the
+    frames from videos/: the RIDs of the decoded frames passed in directly, the images themselves."""
+    root, ann, rows, decoded = road_videos
+    frames = with_boxes(ann, rows)[:5]
+    ptr, backend = ann.frames.box_ptr, DptDepth(tiny_dpt, batch_size=2)
+    images = [decoded[ann.videos[ann.frames.video[r]]][ann.frames.frame[r] - 1] for r in frames]
+    expected = [
+        rids.median_in_boxes(rid_map, ann.boxes.box[ptr[r] : ptr[r + 1]])
+        for batch in range(0, len(frames), 2)
+        for r, rid_map in zip(frames[batch : batch + 2], backend.rid_maps(images[batch : batch + 2]))
+    ]
+    for got, want in zip(backend.frame_rids(ann, frames), expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(depth.load_rgb(ann, frames[-1]), images[-1])
+    name, numf = ann.videos[0], ann.numf[ann.videos[0]]
+    again = list(video.frame_images(root, [(name, 3), (name, 1), (ann.videos[1], 2)]))  # a new pass where it goes back
+    for image, want in zip(again, [decoded[name][2], decoded[name][0], decoded[ann.videos[1]][1]], strict=True):
+        np.testing.assert_array_equal(image, want)
+    with pytest.raises(InputError, match=f"{name}.mp4: the video ends after frame {numf}, before frame {numf + 1}"):
+        list(video.frame_images(root, [(name, numf + 1)]))

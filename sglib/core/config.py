@@ -33,6 +33,7 @@ class DataConfig:
     val_split: str = "val_1"
     depth_backend: str = "auto"  # auto (mini-ROAD: estimated) | estimated | files (exact) | ground | dpt
     dpt_weights: str | None = None  # local folder with Intel/dpt-large weights
+    dpt_precision: str = "32"  # DPT's forward: 32 | 16-mixed | bf16-mixed (the RID shards `sglib depth` wrote)
     skip_bad_boxes: bool = False
 
 
@@ -102,7 +103,12 @@ class Config:
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The config as a dict; ``data.dpt_precision`` only where it is not fp32 (the RIDs of
+        every run before that option existed: their saved configs and keys stay as they were)."""
+        out = asdict(self)
+        if out["data"]["dpt_precision"] == "32":
+            del out["data"]["dpt_precision"]
+        return out
 
     def override(self, **sections) -> "Config":
         """Return a copy with fields replaced, e.g. ``override(model={"conv": "rgcn"}, seed=1)``."""

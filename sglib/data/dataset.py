@@ -65,7 +65,8 @@ def depth_fingerprint(data: DataConfig, root: Path) -> dict:
     their path)."""
     where = SimpleNamespace(root=root)
     name = depth.resolve_backend(data.depth_backend, where, data.dpt_weights)
-    out: dict = {"backend": name, "tag": depth.backend_tag(data.depth_backend, where, data.dpt_weights)}
+    tag = depth.backend_tag(data.depth_backend, where, data.dpt_weights, data.dpt_precision)
+    out: dict = {"backend": name, "tag": tag}
     if name in ("files", "estimated") and (root / "depth").is_dir():
         out["files"] = depth.maps_digest(root)
     if name == "dpt" and data.dpt_weights:
@@ -236,7 +237,7 @@ def load_sequences(config: Config) -> SequenceDataset:
     windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
     key = data_inputs(config)["dataset"]
     rows = np.unique(windows.rows)
-    backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights)
+    backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, precision=d.dpt_precision)
     rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
     cache = _cache_file("graphs", graph_key(key, ann, rows, rid), ".pt")
     if cache.is_file():

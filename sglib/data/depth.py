@@ -27,6 +27,7 @@ path. Box RIDs, their pool and their sharded cache are :mod:`sglib.data.rids`.
 from __future__ import annotations
 
 import json
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +36,7 @@ from sglib.core.errors import InputError
 from sglib.core.fingerprint import tree_digest
 from sglib.data.estimate import ERROR_SCALE, frame_rng, simulate_estimate
 from sglib.data.rids import imap_frame_rids, map_frame_rids, median_in_boxes
-from sglib.data.video import frames_digest
+from sglib.data.video import frame_images, frame_name, frames_digest
 
 BACKENDS = ("files", "estimated", "ground", "dpt")
 DEFAULT_HORIZON = 0.5  # image row of the horizon, as a fraction of the height
@@ -136,20 +137,22 @@ def _frame_label(ann, row: int) -> str:
     return f"video {ann.videos[ann.frames.video[row]]} frame {int(ann.frames.frame[row])}"
 
 
+def _frame_key(ann, row: int) -> tuple[str, int]:
+    return ann.videos[int(ann.frames.video[row])], int(ann.frames.frame[row])
+
+
 def _frame_name(ann, row: int) -> str:
-    """The image of FrameTable ``row`` and its video and frame, for errors."""
-    return f"{ann.image_path(row)} ({_frame_label(ann, row)})"
+    """Where FrameTable ``row`` is read from (its JPEG, or its video) and its video and frame, for errors."""
+    return f"{frame_name(ann.root, *_frame_key(ann, row))} ({_frame_label(ann, row)})"
 
 
 def load_rgb(ann, row: int) -> np.ndarray:
-    """The RGB image of FrameTable ``row``; a missing image is an InputError naming it."""
-    import cv2
-
-    path = ann.image_path(row)
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise InputError(f"{path}: missing or unreadable image for {_frame_label(ann, row)}")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    """The RGB image of FrameTable ``row``, wherever it is (:func:`sglib.data.video.frame_images`);
+    a missing image is an InputError naming it."""
+    try:
+        return next(frame_images(ann.root, [_frame_key(ann, row)]))
+    except InputError as error:
+        raise InputError(f"{error} ({_frame_label(ann, row)})") from None
 
 
 class FileDepth(PerFrameBackend):
@@ -286,9 +289,10 @@ class DptDepth(Backend):
         rows = np.asarray(rows)
         out = [np.empty(0, dtype=np.float32) for _ in rows]
         with_boxes = np.flatnonzero(ptr[rows + 1] > ptr[rows])
+        frames = frame_images(ann.root, [_frame_key(ann, rows[i]) for i in with_boxes])  # one pass per video
         for start in range(0, len(with_boxes), self.batch_size):
             chunk = with_boxes[start : start + self.batch_size]
-            images = [load_rgb(ann, rows[i]) for i in chunk]
+            images = list(islice(frames, len(chunk)))
             for i, rid_map in zip(chunk, self.rid_maps(images, [_frame_name(ann, rows[i]) for i in chunk])):
                 out[i] = median_in_boxes(rid_map, ann.boxes.box[ptr[rows[i]] : ptr[rows[i] + 1]])
         return out
@@ -348,18 +352,21 @@ def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
     return name
 
 
-def resolved_backend_tag(name: str, seed: int) -> str:
-    """The cache tag of backend ``name`` (not ``auto``) on the dataset of ``seed``: what a
-    dataset cache key should hold besides the inputs' digests."""
+def resolved_backend_tag(name: str, seed: int, precision: str = "32") -> str:
+    """The cache tag of backend ``name`` (not ``auto``) on the dataset of ``seed`` (DPT's at
+    ``precision``, :func:`precision_tag`): what a dataset cache key should hold besides the
+    inputs' digests."""
     if name == "estimated":
         return EstimatedDepth.tag(seed)
+    if name == "dpt":
+        return precision_tag(check_precision(precision))
     return FileDepth.cache_tag if name == "files" else name
 
 
-def backend_tag(name: str, ann, dpt_weights: str | None = None) -> str:
+def backend_tag(name: str, ann, dpt_weights: str | None = None, precision: str = "32") -> str:
     """:func:`resolved_backend_tag` of the backend ``name`` resolves to, without building it
     (only ``ann.root`` is read)."""
-    return resolved_backend_tag(resolve_backend(name, ann, dpt_weights), dataset_seed(ann))
+    return resolved_backend_tag(resolve_backend(name, ann, dpt_weights), dataset_seed(ann), precision)
 
 
 def make_backend(

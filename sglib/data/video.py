@@ -11,6 +11,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from sglib.core.errors import InputError
+from sglib.data.road import frame_image_path
 
 IMAGES, VIDEOS = "rgb-images", "videos"
 
@@ -30,6 +31,23 @@ def frame_source(root: Path | str) -> str:
         f"{root}: no frames here: neither {IMAGES}/<video>/NNNNN.jpg nor {VIDEOS}/<video>.mp4 "
         "(ROAD's release ships videos/)"
     )
+
+
+def read_jpeg(path: Path) -> np.ndarray:
+    """The RGB image of the JPEG ``path``, checked before decoding: a missing or truncated
+    file (no end-of-image marker) or one OpenCV cannot decode is an InputError naming it."""
+    import cv2
+
+    try:
+        data = Path(path).read_bytes()
+    except OSError as error:
+        raise InputError(f"{path}: cannot read this frame ({error.strerror})") from None
+    if not data.rstrip(b"\0").endswith(b"\xff\xd9"):
+        raise InputError(f"{path}: truncated JPEG (no end-of-image marker): extract this frame again")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise InputError(f"{path}: not a JPEG OpenCV can decode")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 def read_frames(path: Path, frames: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:
@@ -55,6 +73,39 @@ def read_frames(path: Path, frames: Iterable[int]) -> Iterator[tuple[int, np.nda
             yield frame, cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
     finally:
         capture.release()
+
+
+def _read_from(root: Path | str) -> str:
+    """:func:`frame_source`, or :data:`IMAGES` where the folder holds neither (each missing JPEG named)."""
+    return VIDEOS if not (Path(root) / IMAGES).is_dir() and (Path(root) / VIDEOS).is_dir() else IMAGES
+
+
+def frame_name(root: Path | str, video: str, frame: int) -> str:
+    """Where frame ``frame`` of ``video`` is read from, for errors: its JPEG, or its video and number."""
+    if _read_from(root) == IMAGES:
+        return str(frame_image_path(root, video, frame))
+    return f"{video_path(root, video)} frame {int(frame)}"
+
+
+def frame_images(root: Path | str, frames: Iterable[tuple[str, int]]) -> Iterator[np.ndarray]:
+    """The RGB image of each ``(video, 1-based frame)`` of the ROAD folder ``root`` in turn,
+    wherever :func:`frame_source` finds the frames: ``rgb-images/`` JPEGs (:func:`read_jpeg`; also
+    where neither folder is), else ``videos/<video>.mp4`` decoded in one pass per run of
+    increasing frames of one video (:func:`read_frames`). Lazy (nothing read before the first
+    image), nothing cached on disk: a figure's handful of frames or a whole serial DPT pass."""
+    wanted = list(frames)
+    if not wanted:
+        return
+    if _read_from(root) == IMAGES:
+        for name, frame in wanted:
+            yield read_jpeg(frame_image_path(root, name, frame))
+        return
+    start = 0
+    for end in range(1, len(wanted) + 1):
+        if end == len(wanted) or wanted[end][0] != wanted[start][0] or wanted[end][1] <= wanted[end - 1][1]:
+            run = [int(frame) for _, frame in wanted[start:end]]
+            yield from (image for _, image in read_frames(video_path(root, wanted[start][0]), run))
+            start = end
 
 
 def frames_digest(root: Path | str) -> str | None:

@@ -35,25 +35,9 @@ from torch.utils.data import DataLoader, Dataset, IterableDataset, get_worker_in
 from sglib.core.config import Config, TrainerConfig
 from sglib.core.errors import InputError
 from sglib.data import depth, rids, video
+from sglib.data.video import read_jpeg
 from sglib.learn.cuda import no_cuda_hint
 from sglib.learn.modules import device_options
-
-
-def read_jpeg(path: Path) -> np.ndarray:
-    """The RGB image of the JPEG ``path``, checked before decoding: a missing or truncated
-    file (no end-of-image marker) or one OpenCV cannot decode is an InputError naming it."""
-    import cv2
-
-    try:
-        data = Path(path).read_bytes()
-    except OSError as error:
-        raise InputError(f"{path}: cannot read this frame ({error.strerror})") from None
-    if not data.rstrip(b"\0").endswith(b"\xff\xd9"):
-        raise InputError(f"{path}: truncated JPEG (no end-of-image marker): extract this frame again")
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise InputError(f"{path}: not a JPEG OpenCV can decode")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 class _Batches:
@@ -319,6 +303,7 @@ def window_frames(config: Config, **options) -> tuple:
         bar = transformers_logging.is_progress_bar_enabled()
         transformers_logging.disable_progress_bar()  # "Loading weights"
         try:
+            options = {"precision": d.dpt_precision, **options}
             backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, **options)
         finally:
             if bar:
