@@ -44,7 +44,8 @@ def shared(
 ) -> argparse.ArgumentParser:
     """A parent parser (``parents=[...]``) with the shared options among ``names`` ("profile",
     "road-root", "seed", "depth": --depth-backend and --dpt-weights, "devices": --devices and
-    --precision, "trainer": --accelerator and those, "ddp": --strategy and --num-nodes); ``profile_default`` None
+    --precision, "precision": --precision only (DPT's, data build), "trainer": --accelerator, --devices and
+    --precision, "ddp": --strategy and --num-nodes); ``profile_default`` None
     means SGLIB_PROFILE, else paper."""
     from sglib.session import ACCELERATORS, DEPTH_BACKENDS, PRECISIONS, WEIGHTS_VARIABLE
 
@@ -90,8 +91,12 @@ def shared(
         parser.add_argument(
             "--devices", type=count, default=1, metavar="N", help="devices (processes) per node (default 1)"
         )
+    if "trainer" in names or "devices" in names or "precision" in names:
         parser.add_argument(
-            "--precision", choices=PRECISIONS, default="32", help="Lightning's precision names (default 32)"
+            "--precision",
+            choices=PRECISIONS,
+            default="32",
+            help="Lightning's precision names: training's, or DPT's in sglib depth and data build (default 32)",
         )
     if "ddp" in names:
         parser.add_argument(
@@ -104,7 +109,8 @@ def shared(
 def config_from_args(args: argparse.Namespace, **overrides):
     """The one config of a command: its --profile, --road-root, --seed, depth and trainer
     options where it has them (:func:`sglib.session.depth_settings`, :func:`sglib.session.trainer_settings`:
-    SGLIB_DPT_WEIGHTS is read here), then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
+    SGLIB_DPT_WEIGHTS is read here; --precision without --accelerator is DPT's, ``data.dpt_precision``),
+    then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
     from sglib.core.config import profile_config
     from sglib.session import depth_settings, trainer_settings
 
@@ -115,6 +121,8 @@ def config_from_args(args: argparse.Namespace, **overrides):
         data["road_root"] = args.road_root
     if "depth_backend" in args:
         data.update(depth_settings(args.depth_backend, args.dpt_weights))
+    if "precision" in args and "accelerator" not in args:  # sglib depth, data build: DPT's forward
+        data["dpt_precision"] = args.precision
     if data:
         overrides["data"] = data
     if "precision" in args and "accelerator" in args:

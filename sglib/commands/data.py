@@ -45,7 +45,9 @@ def _add_data_commands(commands) -> None:
     build = data_commands.add_parser(
         "build",
         help="build the scene graphs of a ROAD folder into the cache (after sglib depth), or generate mini-ROAD",
-        parents=[options.shared("profile", "road-root", "seed", "depth", seed_help="mini-ROAD generator seed")],
+        parents=[
+            options.shared("profile", "road-root", "seed", "depth", "precision", seed_help="mini-ROAD generator seed")
+        ],
     )
     build.set_defaults(func=_cmd_data_build)
 

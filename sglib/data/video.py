@@ -108,6 +108,15 @@ def frame_images(root: Path | str, frames: Iterable[tuple[str, int]]) -> Iterato
             start = end
 
 
+def frame_image(root: Path | str, video: str, frame: int) -> np.ndarray | None:
+    """The RGB image of one frame (:func:`frame_images`), None where it cannot be read: what a
+    figure draws (grey where the frame is absent)."""
+    try:
+        return next(frame_images(root, [(video, int(frame))]))
+    except InputError:
+        return None
+
+
 def frames_digest(root: Path | str) -> str | None:
     """Content digest of the frames of the ROAD folder ``root`` where :func:`frame_source`
     finds them: each ``rgb-images/<video>/`` tree of JPEGs, or each ``videos/<video>.mp4``

@@ -26,6 +26,7 @@ import warnings
 from contextlib import contextmanager
 from itertools import islice
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Iterator
 
 import numpy as np
@@ -312,29 +313,34 @@ def window_frames(config: Config, **options) -> tuple:
 
 
 def require_rids(config: Config) -> None:
-    """Before ``sglib data build`` on a real ROAD folder: one without frames, or with frames
-    only as ``videos/`` (which the build cannot read) and box RIDs the cache lacks, is an
-    InputError naming the folder, and for videos the ``sglib depth`` command to run first."""
+    """Before ``sglib data build`` on a real ROAD folder, no silent DPT pass: one without frames
+    is an InputError naming it, and one whose DPT box RIDs (at ``data.dpt_precision``) the cache
+    lacks for some window frame is an InputError naming the ``sglib depth`` command that computes
+    them (on its devices, with progress, resumably); other backends need no model and go on."""
     from sglib.data.dataset import dataset_root
 
     root = dataset_root(config.data)
-    if depth.is_mini_road(root) or video.frame_source(root) == video.IMAGES:
+    if depth.is_mini_road(root):
+        return
+    video.frame_source(root)
+    d = config.data
+    if depth.resolve_backend(d.depth_backend, SimpleNamespace(root=root), d.dpt_weights) != "dpt":
         return
     ann, rows, backend, folder = window_frames(config, device="cpu")
     if not all(plan(ann, rows, folder, rids.backend_tag(backend))[1]):
-        d = config.data
         options = "".join(
             f" {flag} {value}"
             for flag, value, default in (
                 ("--profile", config.profile, "paper"),
                 ("--depth-backend", d.depth_backend, "auto"),
                 ("--dpt-weights", d.dpt_weights, None),
+                ("--precision", d.dpt_precision, "32"),
             )
             if value != default
         )
         raise InputError(
-            f"{root}: frames only as {video.VIDEOS}/ (data build reads {video.IMAGES}/) and box RIDs not "
-            f"cached for all of them: run `sglib depth --road-root {root}{options}` first"
+            f"{root}: DPT box RIDs ({rids.backend_tag(backend)}) not cached for every window frame: "
+            f"run `sglib depth --road-root {root}{options}` first"
         )
 
 
