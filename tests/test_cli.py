@@ -20,7 +20,7 @@ DEPTH, TRAINER, DDP = (
 )
 SHARED = {
     ("data", "summary"): ({"--road-root"}, ["--road-root", "/data/road"]),
-    ("data", "build"): ({"--profile", "--road-root", "--seed", *DEPTH}, []),
+    ("data", "build"): ({"--profile", "--road-root", "--seed", *DEPTH, "--precision"}, []),
     ("depth",): ({"--profile", "--road-root", *DEPTH, "--devices", "--precision", *DDP}, []),
     ("reproduce",): ({"--profile", "--road-root", *DEPTH, *TRAINER}, []),
     ("train", "pretrain"): ({"--profile", "--road-root", *DEPTH, *TRAINER, *DDP}, []),

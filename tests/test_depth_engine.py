@@ -234,7 +234,7 @@ def road_videos(road_copy, tmp_path, monkeypatch):
 def test_depth_from_videos_gives_the_rids_of_the_decoded_frames(road_videos, tiny_dpt, offline, capsys, monkeypatch):
     root, ann, rows, decoded = road_videos
     build = ["data", "build", "--profile", "smoke", "--road-root", str(root), "--dpt-weights", str(tiny_dpt)]
-    assert cli.main(build) == 2  # the build reads rgb-images/ only: `sglib depth` first
+    assert cli.main(build) == 2  # no silent DPT pass in the build: `sglib depth` first
     err = capsys.readouterr().err.strip()
     assert f"sglib depth --road-root {root} --profile smoke --dpt-weights {tiny_dpt}" in err and "\n" not in err
 
@@ -337,3 +337,5 @@ def test_serial_dpt_and_load_rgb_read_the_frames_from_videos(road_videos, tiny_d
         np.testing.assert_array_equal(image, want)
     with pytest.raises(InputError, match=f"{name}.mp4: the video ends after frame {numf}, before frame {numf + 1}"):
         list(video.frame_images(root, [(name, numf + 1)]))
+    np.testing.assert_array_equal(video.frame_image(root, name, 2), decoded[name][1])  # what a figure draws
+    assert video.frame_image(root, name, numf + 1) is None and video.frame_image(root, "no-such-video", 1) is None

@@ -17,7 +17,7 @@ from matplotlib import cm, colors
 
 from sglib.runs.store.results import ATTENTION, PREDICTIONS, ResultsStore
 from sglib.data.dataset import dataset_location
-from sglib.data.road import frame_image_path
+from sglib.data.video import frame_image
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, short_name
 
 
@@ -170,12 +170,7 @@ class SavedAttention:
         agent = a["node_agent"][nodes]
         video = str(a["video_names"][a["frame_video"][position, t]])
         number = int(a["frame_number"][position, t])
-        image = None
-        if self.image_root is not None:
-            import cv2
-
-            loaded = cv2.imread(str(frame_image_path(self.image_root, video, number)), cv2.IMREAD_COLOR)
-            image = None if loaded is None else cv2.cvtColor(loaded, cv2.COLOR_BGR2RGB)
+        image = None if self.image_root is None else frame_image(self.image_root, video, number)
         return {
             "boxes": a["node_box"][nodes],
             "names": [str(a["agent_names"][k]) if k >= 0 else "ego" for k in agent],

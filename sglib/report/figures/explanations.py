@@ -9,7 +9,7 @@ import numpy as np
 from pathlib import Path
 
 from sglib.core.config import MODE_TITLES, MODES
-from sglib.data.road import frame_image_path
+from sglib.data.video import frame_image
 from sglib.report.figures import DOUBLE_COLUMN, MIN_FONT, MODE_COLOURS, short_name
 from sglib.report.tables import ONE_SEED
 
@@ -182,17 +182,15 @@ def retrieval_examples(scenes: list, root: Path, run: str):
     """The last frame of a validation query (``scenes[0]``) and of its nearest training
     scenes (:func:`sglib.runs.reports.similar_scenes.retrieve`), with label, video, frame and cosine
     distance; frames are read from ``root`` (the run's ROAD folder), grey where absent."""
-    import cv2
 
     fig, axes = plt.subplots(1, len(scenes), figsize=(DOUBLE_COLUMN, 1.9), squeeze=False)
     for i, (ax, scene) in enumerate(zip(axes[0], scenes)):
-        path = frame_image_path(root, scene.video, scene.frames[-1])
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
+        image = frame_image(root, scene.video, scene.frames[-1])
         if image is None:
             ax.set_facecolor("0.85")
             ax.text(0.5, 0.5, "no image", ha="center", va="center", transform=ax.transAxes, color="0.4")
         else:
-            ax.imshow(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
+            ax.imshow(image)
         head = "query" if i == 0 else f"#{i}  d = {scene.distance:.3f}"
         ax.set_title(
             f"{head}\n{short_name(scene.label)} | {scene.video[:10]} f{scene.frames[-1]}",

@@ -10,7 +10,7 @@ import numpy as np
 
 from sglib.analysis.families import EXPLAINER_TITLES
 from sglib.core.config import MODE_TITLES, MODES
-from sglib.data.road import frame_image_path
+from sglib.data.video import frame_image
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
 from sglib.report.numbers import interval
 from sglib.report.explanation_tables import count_text
@@ -68,7 +68,6 @@ def explainer_bars(report: dict, metrics=("auroc", "precision@1"), target: str =
 def example_windows(examples: list[dict], root: Path):
     """Each example window's most attended frame (rows), with the causes outlined in black
     and decoys dashed, agents coloured by each explainer's score (columns)."""
-    import cv2
 
     explainers = [
         e for e in EXPLAINER_TITLES if examples and e in examples[0]["scores"]
@@ -82,11 +81,10 @@ def example_windows(examples: list[dict], root: Path):
     for row, example in zip(axes, examples):
         t = int(np.argmax(example["temporal_weights"]))
         frame = np.asarray(example["frame"]) == t
-        path = frame_image_path(root, example["video"], example["frames"][t])
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
+        image = frame_image(root, example["video"], example["frames"][t])
         for ax, explainer in zip(row, explainers):
             if image is not None:
-                ax.imshow(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
+                ax.imshow(image)
                 height, width = image.shape[:2]
             else:
                 height, width = 240, 320

@@ -214,7 +214,7 @@ def _save_frames(store: ResultsStore, config: Config, example: dict | None) -> N
     :data:`FRAMES` (RGB uint8; empty without an example), so notebook 17 draws them from results only."""
     import cv2
 
-    from sglib.data.road import frame_image_path
+    from sglib.data.video import frame_images
     from sglib.synth.counterfactual import counterfactual_folder
 
     frames = {}
@@ -225,13 +225,10 @@ def _save_frames(store: ResultsStore, config: Config, example: dict | None) -> N
             / "causes",
         }
         for name, root in roots.items():
-            image = cv2.imread(str(frame_image_path(root, example["video"], example["frames"][-1])), cv2.IMREAD_COLOR)
-            if image is None:
-                raise InputError(f"{root}: no frame {example['frames'][-1]} of video {example['video']}")
-            small = cv2.resize(
+            (image,) = frame_images(root, [(example["video"], example["frames"][-1])])  # missing: names the file
+            frames[name] = cv2.resize(
                 image, (image.shape[1] // SHRINK, image.shape[0] // SHRINK), interpolation=cv2.INTER_AREA
             )
-            frames[name] = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
     save_arrays(store.explanations_dir / FRAMES, **frames)
 
 
