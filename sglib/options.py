@@ -47,7 +47,7 @@ def shared(
     --precision, "precision": --precision only (DPT's, data build), "trainer": --accelerator, --devices and
     --precision, "ddp": --strategy and --num-nodes); ``profile_default`` None
     means SGLIB_PROFILE, else paper."""
-    from sglib.session import ACCELERATORS, DEPTH_BACKENDS, PRECISIONS, WEIGHTS_VARIABLE
+    from sglib.session import ACCELERATORS, DEPTH_BACKENDS, DPT_PRECISION_VARIABLE, PRECISIONS, WEIGHTS_VARIABLE
 
     parser = argparse.ArgumentParser(add_help=False)
     if "profile" in names:
@@ -91,12 +91,15 @@ def shared(
         parser.add_argument(
             "--devices", type=count, default=1, metavar="N", help="devices (processes) per node (default 1)"
         )
-    if "trainer" in names or "devices" in names or "precision" in names:
+    if "trainer" in names:
+        parser.add_argument(
+            "--precision", choices=PRECISIONS, default="32", help="Lightning's precision names (default 32)"
+        )
+    elif "devices" in names or "precision" in names:
         parser.add_argument(
             "--precision",
             choices=PRECISIONS,
-            default="32",
-            help="Lightning's precision names: training's, or DPT's in sglib depth and data build (default 32)",
+            help=f"DPT's forward, Lightning's precision names (default: {DPT_PRECISION_VARIABLE}, else 32)",
         )
     if "ddp" in names:
         parser.add_argument(
@@ -109,7 +112,7 @@ def shared(
 def config_from_args(args: argparse.Namespace, **overrides):
     """The one config of a command: its --profile, --road-root, --seed, depth and trainer
     options where it has them (:func:`sglib.session.depth_settings`, :func:`sglib.session.trainer_settings`:
-    SGLIB_DPT_WEIGHTS is read here; --precision without --accelerator is DPT's, ``data.dpt_precision``),
+    SGLIB_DPT_WEIGHTS and SGLIB_DPT_PRECISION are read here; --precision without --accelerator is DPT's),
     then ``overrides`` (sections of :meth:`sglib.core.config.Config.override`)."""
     from sglib.core.config import profile_config
     from sglib.session import depth_settings, trainer_settings
@@ -120,9 +123,8 @@ def config_from_args(args: argparse.Namespace, **overrides):
     if getattr(args, "road_root", None):
         data["road_root"] = args.road_root
     if "depth_backend" in args:
-        data.update(depth_settings(args.depth_backend, args.dpt_weights))
-    if "precision" in args and "accelerator" not in args:  # sglib depth, data build: DPT's forward
-        data["dpt_precision"] = args.precision
+        dpt_precision = args.precision if "precision" in args and "accelerator" not in args else None
+        data.update(depth_settings(args.depth_backend, args.dpt_weights, dpt_precision))  # depth, data build: DPT's
     if data:
         overrides["data"] = data
     if "precision" in args and "accelerator" in args:

@@ -23,15 +23,28 @@ ACCELERATORS = ("cpu", "gpu", "auto")
 PRECISIONS = ("32", "16-mixed", "bf16-mixed")
 DEPTH_BACKENDS = ("auto", "files", "estimated", "dpt", "ground")
 WEIGHTS_VARIABLE = "SGLIB_DPT_WEIGHTS"
+DPT_PRECISION_VARIABLE = "SGLIB_DPT_PRECISION"
 
 
-def depth_settings(depth_backend: str = "auto", dpt_weights: str | None = None) -> dict:
-    """The data overrides that choose depth: ``depth_backend`` and the DPT weights folder
-    (``dpt_weights``, else the SGLIB_DPT_WEIGHTS variable, else none)."""
+def depth_settings(
+    depth_backend: str = "auto", dpt_weights: str | None = None, dpt_precision: str | None = None
+) -> dict:
+    """The data overrides that choose depth: ``depth_backend``, the DPT weights folder
+    (``dpt_weights``, else the SGLIB_DPT_WEIGHTS variable, else none) and the precision of
+    DPT's RIDs to read (``dpt_precision``, else SGLIB_DPT_PRECISION, else 32: the shards
+    ``sglib depth --precision`` wrote; docs/distributed.md)."""
     if depth_backend not in DEPTH_BACKENDS:
         raise InputError(f"unknown depth backend {depth_backend!r} (choose from {', '.join(DEPTH_BACKENDS)})")
     weights = dpt_weights or os.environ.get(WEIGHTS_VARIABLE) or None
-    return {"depth_backend": depth_backend, **({"dpt_weights": str(Path(weights).expanduser())} if weights else {})}
+    precision = dpt_precision or os.environ.get(DPT_PRECISION_VARIABLE) or "32"
+    if precision not in PRECISIONS:
+        choices = ", ".join(PRECISIONS)
+        raise InputError(f"{DPT_PRECISION_VARIABLE}: unknown precision {precision!r} (choose from {choices})")
+    return {
+        "depth_backend": depth_backend,
+        **({"dpt_weights": str(Path(weights).expanduser())} if weights else {}),
+        "dpt_precision": precision,
+    }
 
 
 def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str = "32") -> dict:

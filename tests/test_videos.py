@@ -10,8 +10,10 @@ import json
 import pytest
 
 from sglib import cli
+from sglib.core.errors import InputError
 from sglib.data import rids
 from sglib.data.depth import DptDepth
+from sglib.session import depth_settings
 from test_depth import offline, tiny_dpt  # noqa: F401 (fixtures)
 from test_depth_engine import depth_args, road, road_videos, with_boxes  # noqa: F401 (fixtures)
 
@@ -54,6 +56,12 @@ def test_data_build_precision_reads_the_shards_of_that_precision(road_videos, ti
     mixed = DptDepth(tiny_dpt, precision="bf16-mixed")
     rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed), ann, "dpt/bf16-mixed")
     assert done[with_boxes(ann, rows)].all() and "windows of" in built
+    monkeypatch.setenv("SGLIB_DPT_PRECISION", "bf16-mixed")  # what reproduce's notebooks read (session.setup)
+    assert depth_settings()["dpt_precision"] == "bf16-mixed"
+    assert cli.main(build_args(root, tiny_dpt)) == 0 and capsys.readouterr().out == built  # the same dataset
+    monkeypatch.setenv("SGLIB_DPT_PRECISION", "16")
+    with pytest.raises(InputError, match="SGLIB_DPT_PRECISION: unknown precision '16'"):
+        depth_settings()
 
 
 def test_a_build_with_jpegs_and_no_shards_names_sglib_depth(road, tiny_dpt, offline, capsys, monkeypatch):

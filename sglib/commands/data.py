@@ -80,8 +80,9 @@ def _cmd_depth(args: argparse.Namespace) -> int:
 
     config = options.config_from_args(args)
     options.store_for(config)  # announces a flat-ground depth
-    engine = ("device", "devices", "strategy", "num_nodes", "batch_size", "precision", "workers", "progress_every")
-    rank_zero_only(print)(fill_cache(config, **{name: getattr(args, name) for name in engine}))
+    engine = ("device", "devices", "strategy", "num_nodes", "batch_size", "workers", "progress_every")
+    engine = {name: getattr(args, name) for name in engine}
+    rank_zero_only(print)(fill_cache(config, precision=config.data.dpt_precision, **engine))
     return 0
 
 
