@@ -52,14 +52,21 @@ def test_the_bash_blocks_run_on_the_cpu(road_copy, tmp_path, monkeypatch, offlin
         write_jpg(ann.image_path(r), 24, 32, seed=i)
     weights = save_tiny_dpt(tmp_path / "dpt-large")
     commands = [line for block in blocks("bash") for line in block.splitlines() if line.strip()]
-    assert {shlex.split(c)[1] for c in commands} == {"depth", "data", "reproduce", "train"}
+    assert {shlex.split(c.split("sglib ", 1)[1])[0] for c in commands} == {"depth", "data", "reproduce", "train"}
     for command in commands:
         for pattern, cpu in ON_THE_CPU:
             command = re.sub(pattern, cpu, command)
         argv = shlex.split(command.replace("~/road", str(road_copy)).replace("~/weights/dpt-large", str(weights)))
+        variables = {}
+        while "=" in argv[0]:  # VARIABLE=value before the command (SGLIB_DPT_PRECISION): for it only
+            name, value = argv.pop(0).split("=", 1)
+            variables[name] = "bf16-mixed" if value == "16-mixed" else value
         assert argv[0] == "sglib"
         argv = [*argv[1:], "--profile", "smoke", *(["--only", "02"] if argv[1] == "reproduce" else [])]
-        assert cli.main(argv) == 0, (command, capsys.readouterr().err[-2000:])
+        with monkeypatch.context() as patch:
+            for name, value in variables.items():
+                patch.setenv(name, value)
+            assert cli.main(argv) == 0, (command, capsys.readouterr().err[-2000:])
     assert "FLAT-GROUND" not in capsys.readouterr().err  # the weights reached every command
 
 
