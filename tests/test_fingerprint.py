@@ -43,7 +43,7 @@ def test_a_key_follows_the_code_a_run_can_execute(package):
     before = {kind: code_fingerprint(kind, package) for kind in CODE_STAGES}
     _edit(package / "data" / "dataset.py", '"""', '"""Reworded. ')  # the module docstring
     (package / "data" / "engine.py").write_text("def run():\n    return 1\n")  # imported by nothing
-    with open(package / "learn" / "distributed.py", "a") as handle:  # imported by no training module
+    with open(package / "learn" / "depth_engine.py", "a") as handle:  # imported by no training module
         handle.write("\nUNUSED_BY_TRAINING = 1\n")
     assert {kind: code_fingerprint(kind, package) for kind in CODE_STAGES} == before
     _edit(

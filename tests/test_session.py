@@ -27,7 +27,7 @@ def outputs(tmp_path, monkeypatch):
 
 
 def test_every_real_road_run_names_its_depth(road_copy, outputs, tmp_path):
-    from sglib.data.depth import weights_digest
+    from sglib.data.dpt_settings import weights_digest
     from test_depth import save_tiny_dpt
 
     root = str(road_copy)

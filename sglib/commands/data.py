@@ -45,14 +45,16 @@ def _add_data_commands(commands) -> None:
     build = data_commands.add_parser(
         "build",
         help="build the scene graphs of a ROAD folder into the cache (after sglib depth), or generate mini-ROAD",
-        parents=[options.shared("profile", "road-root", "seed", "depth", seed_help="mini-ROAD generator seed")],
+        parents=[
+            options.shared("profile", "road-root", "seed", "depth", "precision", seed_help="mini-ROAD generator seed")
+        ],
     )
     build.set_defaults(func=_cmd_data_build)
 
 
 def _cmd_data_build(args: argparse.Namespace) -> int:
-    """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills; else
-    mini-ROAD."""
+    """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills
+    (DPT's at --precision); else mini-ROAD."""
     from sglib.data.dataset import load_sequences
     from sglib.learn.depth_engine import require_rids
     from sglib.synth import ensure_dataset
@@ -61,7 +63,7 @@ def _cmd_data_build(args: argparse.Namespace) -> int:
         print(ensure_dataset(args.profile, args.seed))
         return 0
     config = options.config_from_args(args, seed=0)
-    require_rids(config)  # frames only as videos/: `sglib depth` first
+    require_rids(config)  # DPT's RIDs missing: `sglib depth` first (no silent DPT pass)
     options.store_for(config)  # announces a flat-ground depth
     dataset = load_sequences(config)
     print(
@@ -78,8 +80,9 @@ def _cmd_depth(args: argparse.Namespace) -> int:
 
     config = options.config_from_args(args)
     options.store_for(config)  # announces a flat-ground depth
-    engine = ("device", "devices", "strategy", "num_nodes", "batch_size", "precision", "workers", "progress_every")
-    rank_zero_only(print)(fill_cache(config, **{name: getattr(args, name) for name in engine}))
+    engine = ("device", "devices", "strategy", "num_nodes", "batch_size", "workers", "progress_every")
+    engine = {name: getattr(args, name) for name in engine}
+    rank_zero_only(print)(fill_cache(config, precision=config.data.dpt_precision, **engine))
     return 0
 
 

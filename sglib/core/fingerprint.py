@@ -29,7 +29,7 @@ CODE_STAGES = {
     "mini_road": ("core", "synth"),  # the generator of the embedded dataset (its recipe key)
 }
 #: The modules each kind of run starts from: its key covers them and what they import.
-_TRAINING = ("sglib.data.dataset", "sglib.data.datamodule", "sglib.learn.modules")
+_TRAINING = ("sglib.data.dataset", "sglib.data.datamodule", "sglib.learn.modules", "sglib.learn.distributed")
 CODE_ROOTS = {"pretrain": _TRAINING, "downstream": _TRAINING, "mini_road": ("sglib.synth.build",)}
 
 _index: dict[str, str] | None = None  # this process's copy of <cache>/digests.json

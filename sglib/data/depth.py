@@ -28,23 +28,22 @@ from __future__ import annotations
 
 import json
 import sys
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
 
 from sglib.core.errors import InputError
 from sglib.core.fingerprint import tree_digest
-from sglib.data.device_median import medians_in_boxes
 from sglib.data.estimate import ERROR_SCALE, frame_rng, simulate_estimate
 from sglib.data.rids import imap_frame_rids, map_frame_rids
-from sglib.data.video import frames_digest
+from sglib.data.device_median import medians_in_boxes
+from sglib.data.dpt_settings import check_precision, precision_tag, torch_device, weights_digest
+from sglib.data.video import frame_images, frame_name, frames_digest
 
 BACKENDS = ("files", "estimated", "ground", "dpt")
 DEFAULT_HORIZON = 0.5  # image row of the horizon, as a fraction of the height
-#: DPT's arithmetic: fp32, or a forward under torch.autocast (Lightning's precision names).
-PRECISIONS = ("32", "16-mixed", "bf16-mixed")
 MINI_ROAD_META = "MINI_ROAD.json"  # sglib.synth.build.META_FILE
-DEVICES = ("auto", "cpu", "cuda")
 
 
 def normalise_rid(
@@ -141,20 +140,23 @@ def _frame_label(ann, row: int) -> str:
     return f"video {ann.videos[ann.frames.video[row]]} frame {int(ann.frames.frame[row])}"
 
 
-def _frame_name(ann, row: int) -> str:
-    """The image of FrameTable ``row`` and its video and frame, for errors."""
-    return f"{ann.image_path(row)} ({_frame_label(ann, row)})"
+def frame_key(ann, row: int) -> tuple[str, int]:
+    """The (video, frame) of FrameTable ``row``."""
+    return ann.videos[int(ann.frames.video[row])], int(ann.frames.frame[row])
+
+
+def frame_source_name(ann, row: int) -> str:
+    """Where FrameTable ``row`` is read from (its JPEG, or its video) and its video and frame, for errors."""
+    return f"{frame_name(ann.root, *frame_key(ann, row))} ({_frame_label(ann, row)})"
 
 
 def load_rgb(ann, row: int) -> np.ndarray:
-    """The RGB image of FrameTable ``row``; a missing image is an InputError naming it."""
-    import cv2
-
-    path = ann.image_path(row)
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise InputError(f"{path}: missing or unreadable image for {_frame_label(ann, row)}")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    """The RGB image of FrameTable ``row``, wherever it is (:func:`sglib.data.video.frame_images`);
+    a missing image is an InputError naming it."""
+    try:
+        return next(frame_images(ann.root, [frame_key(ann, row)]))
+    except InputError as error:
+        raise InputError(f"{error} ({_frame_label(ann, row)})") from None
 
 
 class FileDepth(PerFrameBackend):
@@ -179,42 +181,6 @@ class FileDepth(PerFrameBackend):
                 " not a single-channel uint16 PNG (RID * 65535)"
             )
         return normalise_rid(stored.astype(np.float32) / 65535.0, where=f"{path} ({_frame_label(ann, row)})")
-
-
-def weights_digest(weights: str | Path) -> str:
-    """Content digest of a DPT weights folder (computed once per path, size and mtime, and
-    cached like the annotations' digest); a folder without ``config.json`` is an InputError."""
-    folder = Path(weights).expanduser()
-    if not (folder / "config.json").is_file():
-        raise InputError(f"{folder}: no DPT weights here (expected config.json and model weights)")
-    return tree_digest(folder)
-
-
-def torch_device(device: str) -> str:
-    """``auto`` -> ``cuda`` where CUDA is present, else ``cpu``; ``cuda`` without CUDA is an InputError."""
-    import torch
-
-    if device not in DEVICES:
-        raise InputError(f"unknown device {device!r} (choose from {', '.join(DEVICES)})")
-    if device == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if device == "cuda" and not torch.cuda.is_available():
-        raise InputError(
-            "device cuda asked for, but torch finds no CUDA GPU on this machine (use --device cpu or auto)"
-        )
-    return device
-
-
-def precision_tag(precision: str = "32") -> str:
-    """The cache tag of DPT at ``precision``: ``dpt`` at fp32 (what a data build computes),
-    ``dpt/<precision>`` under autocast."""
-    return "dpt" if str(precision) == "32" else f"dpt/{precision}"
-
-
-def check_precision(precision: str) -> str:
-    if str(precision) not in PRECISIONS:
-        raise InputError(f"unknown precision {precision!r} (choose from {', '.join(PRECISIONS)})")
-    return str(precision)
 
 
 class DptDepth(Backend):
@@ -293,7 +259,7 @@ class DptDepth(Backend):
         return [rid_map.cpu().numpy() for rid_map in maps]
 
     def rid_map(self, ann, row: int) -> np.ndarray:
-        return self.rid_maps([load_rgb(ann, row)], [_frame_name(ann, row)])[0]
+        return self.rid_maps([load_rgb(ann, row)], [frame_source_name(ann, row)])[0]
 
     def frame_rids(self, ann, rows: np.ndarray) -> list[np.ndarray]:
         """Box RIDs per row; frames without boxes need neither their image nor the model."""
@@ -301,11 +267,12 @@ class DptDepth(Backend):
         rows = np.asarray(rows)
         out = [np.empty(0, dtype=np.float32) for _ in rows]
         with_boxes = np.flatnonzero(ptr[rows + 1] > ptr[rows])
+        frames = frame_images(ann.root, [frame_key(ann, rows[i]) for i in with_boxes])  # one pass per video
         for start in range(0, len(with_boxes), self.batch_size):
             chunk = with_boxes[start : start + self.batch_size]
-            images = [load_rgb(ann, rows[i]) for i in chunk]
+            images = list(islice(frames, len(chunk)))
             boxes = [ann.boxes.box[ptr[rows[i]] : ptr[rows[i] + 1]] for i in chunk]
-            names = [_frame_name(ann, rows[i]) for i in chunk]
+            names = [frame_source_name(ann, rows[i]) for i in chunk]
             values = self.box_rids(self.predict(self.preprocess(images)), [i.shape[:2] for i in images], boxes, names)
             for i, v in zip(chunk, values):
                 out[i] = v
@@ -372,18 +339,21 @@ def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
     return name
 
 
-def resolved_backend_tag(name: str, seed: int) -> str:
-    """The cache tag of backend ``name`` (not ``auto``) on the dataset of ``seed``: what a
-    dataset cache key should hold besides the inputs' digests."""
+def resolved_backend_tag(name: str, seed: int, precision: str = "32") -> str:
+    """The cache tag of backend ``name`` (not ``auto``) on the dataset of ``seed`` (DPT's at
+    ``precision``, :func:`precision_tag`): what a dataset cache key should hold besides the
+    inputs' digests."""
     if name == "estimated":
         return EstimatedDepth.tag(seed)
+    if name == "dpt":
+        return precision_tag(check_precision(precision))
     return FileDepth.cache_tag if name == "files" else name
 
 
-def backend_tag(name: str, ann, dpt_weights: str | None = None) -> str:
+def backend_tag(name: str, ann, dpt_weights: str | None = None, precision: str = "32") -> str:
     """:func:`resolved_backend_tag` of the backend ``name`` resolves to, without building it
     (only ``ann.root`` is read)."""
-    return resolved_backend_tag(resolve_backend(name, ann, dpt_weights), dataset_seed(ann))
+    return resolved_backend_tag(resolve_backend(name, ann, dpt_weights), dataset_seed(ann), precision)
 
 
 def make_backend(

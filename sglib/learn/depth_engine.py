@@ -26,6 +26,7 @@ import warnings
 from contextlib import contextmanager
 from itertools import islice
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Iterator
 
 import numpy as np
@@ -34,26 +35,10 @@ from torch.utils.data import DataLoader, Dataset, IterableDataset, get_worker_in
 
 from sglib.core.config import Config, TrainerConfig
 from sglib.core.errors import InputError
-from sglib.data import depth, rids, video
+from sglib.data import depth, dpt_settings, rids, video
+from sglib.data.video import read_jpeg
 from sglib.learn.cuda import no_cuda_hint
 from sglib.learn.modules import device_options
-
-
-def read_jpeg(path: Path) -> np.ndarray:
-    """The RGB image of the JPEG ``path``, checked before decoding: a missing or truncated
-    file (no end-of-image marker) or one OpenCV cannot decode is an InputError naming it."""
-    import cv2
-
-    try:
-        data = Path(path).read_bytes()
-    except OSError as error:
-        raise InputError(f"{path}: cannot read this frame ({error.strerror})") from None
-    if not data.rstrip(b"\0").endswith(b"\xff\xd9"):
-        raise InputError(f"{path}: truncated JPEG (no end-of-image marker): extract this frame again")
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise InputError(f"{path}: not a JPEG OpenCV can decode")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 class _Batches:
@@ -316,6 +301,7 @@ def window_frames(config: Config, **options) -> tuple:
         bar = transformers_logging.is_progress_bar_enabled()
         transformers_logging.disable_progress_bar()  # "Loading weights"
         try:
+            options = {"precision": d.dpt_precision, **options}
             backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, **options)
         finally:
             if bar:
@@ -324,29 +310,34 @@ def window_frames(config: Config, **options) -> tuple:
 
 
 def require_rids(config: Config) -> None:
-    """Before ``sglib data build`` on a real ROAD folder: one without frames, or with frames
-    only as ``videos/`` (which the build cannot read) and box RIDs the cache lacks, is an
-    InputError naming the folder, and for videos the ``sglib depth`` command to run first."""
+    """Before ``sglib data build`` on a real ROAD folder, no silent DPT pass: one without frames
+    is an InputError naming it, and one whose DPT box RIDs (at ``data.dpt_precision``) the cache
+    lacks for some window frame is an InputError naming the ``sglib depth`` command that computes
+    them (on its devices, with progress, resumably); other backends need no model and go on."""
     from sglib.data.dataset import dataset_root
 
     root = dataset_root(config.data)
-    if depth.is_mini_road(root) or video.frame_source(root) == video.IMAGES:
+    if depth.is_mini_road(root):
+        return
+    video.frame_source(root)
+    d = config.data
+    if depth.resolve_backend(d.depth_backend, SimpleNamespace(root=root), d.dpt_weights) != "dpt":
         return
     ann, rows, backend, folder = window_frames(config, device="cpu")
     if not all(plan(ann, rows, folder, rids.backend_tag(backend))[1]):
-        d = config.data
         options = "".join(
             f" {flag} {value}"
             for flag, value, default in (
                 ("--profile", config.profile, "paper"),
                 ("--depth-backend", d.depth_backend, "auto"),
                 ("--dpt-weights", d.dpt_weights, None),
+                ("--precision", d.dpt_precision, "32"),
             )
             if value != default
         )
         raise InputError(
-            f"{root}: frames only as {video.VIDEOS}/ (data build reads {video.IMAGES}/) and box RIDs not "
-            f"cached for all of them: run `sglib depth --road-root {root}{options}` first"
+            f"{root}: DPT box RIDs ({rids.backend_tag(backend)}) not cached for every window frame: "
+            f"run `sglib depth --road-root {root}{options}` first"
         )
 
 
@@ -372,7 +363,7 @@ def fill_cache(
     started = time.perf_counter()
     if device == "cuda" and not torch.cuda.is_available():
         raise InputError(f"device cuda asked for, but torch finds no CUDA GPU on this machine: {no_cuda_hint()}")
-    accelerator = "gpu" if depth.torch_device(device) == "cuda" else "cpu"
+    accelerator = "gpu" if dpt_settings.torch_device(device) == "cuda" else "cpu"
     options = {"precision": precision, "device": "cpu", "batch_size": batch_size}  # Lightning moves DPT to each device
     ann, rows, backend, folder = window_frames(config, **options)
     shards, full = plan(ann, rows, folder, rids.backend_tag(backend))

@@ -95,7 +95,7 @@ def depth_note(data: DataConfig) -> str | None:
     committed results' depth). Reads the ROAD folder's listing and the weights' cached digest."""
     from types import SimpleNamespace
 
-    from sglib.data import depth
+    from sglib.data import depth, dpt_settings
     from sglib.data.dataset import dataset_location
 
     if not data.road_root:
@@ -103,7 +103,7 @@ def depth_note(data: DataConfig) -> str | None:
         return FLAT_GROUND_NOTE if name == "ground" else None
     name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=dataset_location(data)), data.dpt_weights)
     if name == "dpt" and data.dpt_weights:
-        return f"depth: DPT, weights {depth.weights_digest(data.dpt_weights)[:12]}"
+        return f"depth: DPT, weights {dpt_settings.weights_digest(data.dpt_weights)[:12]}"
     return {"ground": FLAT_GROUND_NOTE, "files": "depth: the dataset's own maps (depth/)"}.get(name, f"depth: {name}")
 
 
