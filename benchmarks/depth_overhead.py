@@ -153,7 +153,7 @@ def timed_engine(ann, backend, folder: Path, trainer, workers: int = 0, rows=Non
         "steady_frames_per_s": round(sum(n for _, n in batches[1:]) / (batches[-1][0] - batches[0][0]), 1)
         if len(batches) > 1
         else None,
-        "rids": rids.read_shards(folder, ann, rids.backend_tag(backend))[0],
+        "rids": rids.read_shards(folder, ann, rids.cache_tag(backend))[0],
     }
 
 

@@ -58,7 +58,7 @@ def depth_args(root, weights, *extra, device: str = "cpu") -> list[str]:
 
 def cached(ann, weights) -> tuple[np.ndarray, np.ndarray]:
     backend = DptDepth(weights)
-    return rids.read_shards(rids.rid_cache_dir(ann, backend), ann, rids.backend_tag(backend))
+    return rids.read_shards(rids.rid_cache_dir(ann, backend), ann, rids.cache_tag(backend))
 
 
 def with_boxes(ann, rows) -> np.ndarray:
@@ -175,7 +175,7 @@ def test_precision_is_keyed_and_a_default_build_never_takes_bf16_rids(road, tiny
     assert cli.main(depth_args(root, tiny_dpt, "--precision", "bf16-mixed")) == 0
     assert f"{frames} frame(s) in" in capsys.readouterr().out
     mixed = DptDepth(tiny_dpt, precision="bf16-mixed")
-    assert rids.backend_tag(mixed) == "dpt/bf16-mixed"
+    assert rids.cache_tag(mixed) == "dpt/bf16-mixed"
     assert rids.rid_cache_dir(ann, mixed) != rids.rid_cache_dir(ann, DptDepth(tiny_dpt))
     rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed), ann, "dpt/bf16-mixed")
     assert done[with_boxes(ann, rows)].all() and not np.array_equal(np.nan_to_num(rid), np.nan_to_num(fp32))

@@ -144,7 +144,7 @@ def _serial_rids(backend, ann, rows: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def backend_tag(backend) -> str:
+def cache_tag(backend) -> str:
     """What a backend's RIDs depend on besides its inputs: its ``cache_tag``, else its name."""
     return str(getattr(backend, "cache_tag", backend.name))
 
@@ -224,7 +224,7 @@ def box_rids(ann, rows: np.ndarray, backend, cache: Path | None = None) -> np.nd
     backend's ``shard_rids``), each shard written as soon as it is done. Frames without boxes
     need nothing.
     """
-    tag = backend_tag(backend)
+    tag = cache_tag(backend)
     rows = np.unique(np.asarray(rows, dtype=np.int64))
     ptr = ann.frames.box_ptr
     if cache is not None:
@@ -267,7 +267,7 @@ def rid_cache_dir(ann, backend) -> Path:
     :func:`sglib.data.dataset.load_sequences` and ``sglib depth`` name it."""
     key = {
         "source": {"sha256": file_digest(ann.path)},
-        "tag": backend_tag(backend),
+        "tag": cache_tag(backend),
         "inputs": backend.input_digest(ann),
         "format": CACHE_FORMAT,
     }

@@ -250,7 +250,7 @@ def predict_rids(
     shards through ``Trainer.predict`` on the devices of ``trainer`` (the forward's precision is
     the backend's). Returns the frames and shards this process computed and its seconds."""
     started = time.perf_counter()
-    tag = rids.backend_tag(backend)
+    tag = rids.cache_tag(backend)
     data = ShardData(ann, [], backend.processor, backend.batch_size, workers)
     writer = ShardWriter(folder, ann, {}, tag)
     with warnings.catch_warnings(), _quiet("pytorch_lightning"):  # its device lines and tip
@@ -324,7 +324,7 @@ def require_rids(config: Config) -> None:
     if depth.resolve_backend(d.depth_backend, SimpleNamespace(root=root), d.dpt_weights) != "dpt":
         return
     ann, rows, backend, folder = window_frames(config, device="cpu")
-    if not all(plan(ann, rows, folder, rids.backend_tag(backend))[1]):
+    if not all(plan(ann, rows, folder, rids.cache_tag(backend))[1]):
         options = "".join(
             f" {flag} {value}"
             for flag, value, default in (
@@ -336,7 +336,7 @@ def require_rids(config: Config) -> None:
             if value != default
         )
         raise InputError(
-            f"{root}: DPT box RIDs ({rids.backend_tag(backend)}) not cached for every window frame: "
+            f"{root}: DPT box RIDs ({rids.cache_tag(backend)}) not cached for every window frame: "
             f"run `sglib depth --road-root {root}{options}` first"
         )
 
@@ -366,7 +366,7 @@ def fill_cache(
     accelerator = "gpu" if dpt_settings.torch_device(device) == "cuda" else "cpu"
     options = {"precision": precision, "device": "cpu", "batch_size": batch_size}  # Lightning moves DPT to each device
     ann, rows, backend, folder = window_frames(config, **options)
-    shards, full = plan(ann, rows, folder, rids.backend_tag(backend))
+    shards, full = plan(ann, rows, folder, rids.cache_tag(backend))
     reused = f"{sum(len(s) for s, f in zip(shards, full) if f)} frame(s) in {sum(full)} shard(s) reused"
     if all(full):
         return f"{folder}: nothing to compute ({backend.name}), {reused}, {time.perf_counter() - started:.1f} s"
