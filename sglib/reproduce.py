@@ -233,6 +233,10 @@ def run(
         check_parameters(notebook, parameters)
     total = time.perf_counter()
     config, store = session.setup(profile, road_root, **settings)
+    if road_root:  # no silent DPT pass in a notebook: its RIDs come from `sglib depth`
+        from sglib.learn.depth_engine import require_rids
+
+        require_rids(config)
     out_dir = paths.build_dir() / "notebooks" / (output_label(config) or paths.CANONICAL_PROFILE)
     out_dir.mkdir(parents=True, exist_ok=True)
     numbers = [notebook_number(p) for p in chosen]

@@ -64,10 +64,17 @@ def test_data_build_precision_reads_the_shards_of_that_precision(road_videos, ti
         depth_settings()
 
 
-def test_a_build_with_jpegs_and_no_shards_names_sglib_depth(road, tiny_dpt, offline, capsys, monkeypatch):
-    """No silent DPT pass from rgb-images/ either: the build stops naming the command that runs it."""
+@pytest.mark.parametrize(
+    "command", [["data", "build"], ["train", "pretrain"], ["sweep", "--trials", "1"], ["reproduce", "--only", "01"]]
+)
+def test_no_command_runs_dpt_silently(command, road, tiny_dpt, offline, tmp_path, capsys, monkeypatch):
+    """No silent DPT pass from rgb-images/ either: building, training, sweeping or reproducing stops naming
+    the command that runs DPT (on its devices, with progress)."""
     root, _, _ = road
-    monkeypatch.setattr(DptDepth, "shard_rids", lambda self, ann, shards: pytest.fail("DPT ran in the build"))
-    assert cli.main(build_args(root, tiny_dpt)) == 2
+    for variable in ("SGLIB_RESULTS", "SGLIB_FIGURES", "SGLIB_BUILD"):
+        monkeypatch.setenv(variable, str(tmp_path / variable.lower()))
+    monkeypatch.setattr(DptDepth, "shard_rids", lambda self, ann, shards: pytest.fail("DPT ran silently"))
+    where = ["--profile", "smoke", "--road-root", str(root), "--dpt-weights", str(tiny_dpt)]
+    assert cli.main([*command, *where]) == 2
     err = capsys.readouterr().err.strip()
     assert f"sglib depth --road-root {root} --profile smoke --dpt-weights {tiny_dpt}`" in err and "\n" not in err

@@ -14,6 +14,7 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
     from pytorch_lightning.utilities import rank_zero_only
 
     from sglib.data.dataset import load_sequences
+    from sglib.learn.depth_engine import require_rids
     from sglib.learn.distributed import per_process_batch
     from sglib.runs.execution import experiments
 
@@ -22,6 +23,7 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
         args.batch_size,
     )
     store = options.store_for(config)
+    require_rids(config)  # DPT's RIDs come from `sglib depth`, never from a silent pass here
     dataset = load_sequences(config)
     name = experiments.pretrain(store, config, dataset, force=args.force)
     rank_zero_only(print)(store.run_dir(name))
@@ -51,11 +53,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import optuna
 
     from sglib.data.dataset import load_sequences
+    from sglib.learn.depth_engine import require_rids
     from sglib.report.tables import write_sweep_table
     from sglib.runs.execution.sweep import run_sweep
 
     config = options.config_from_args(args)
     store = options.store_for(config)
+    require_rids(config)
     study = run_sweep(
         store,
         config,
