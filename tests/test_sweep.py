@@ -184,3 +184,7 @@ def test_complete_sweep_runs_only_missing_trials(workspace):
     assert [t.params for t in again.trials] == first, "a complete sweep is a cache hit"
     forced = sweep.complete_sweep(store, config, ds, force=True)
     assert len(forced.trials) == sweep.PROFILE_TRIALS["smoke"]
+    other = config.override(pretrain={"weight_decay": config.pretrain.weight_decay * 2})  # other settings
+    assert sweep.pending_trials(store, other, ds.key) == sweep.PROFILE_TRIALS["smoke"]
+    rebuilt = sweep.complete_sweep(store, other, ds)  # the profile's study is derived: rebuilt, not refused
+    assert len(rebuilt.trials) == sweep.PROFILE_TRIALS["smoke"] and sweep.pending_trials(store, other, ds.key) == 0

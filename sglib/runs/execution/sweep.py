@@ -193,27 +193,34 @@ def run_sweep(
 PROFILE_TRIALS = {"paper": TRIALS, "smoke": 2}
 
 
-def pending_trials(store: ResultsStore, config: Config, dataset_key: str) -> int:
-    """Trials :func:`complete_sweep` would run for ``config`` without ``force`` (all of them
-    when the stored study is missing or was made for other data or settings); no training."""
-    name, trials = profile_study(config), for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
+def _current_study(store: ResultsStore, config: Config, dataset_key: str):
+    """The profile's stored study where it was made for this data and these settings, else None."""
+    name = profile_study(config)
     if not (store.sweeps_dir / f"{name}.db").is_file():
-        return trials
+        return None
     try:
         study = _optuna().load_study(study_name=name, storage=default_storage(store, name))
     except KeyError:
-        return trials
-    if study.user_attrs.get("base_key") != _base_key(config, dataset_key):
-        return trials
-    return max(trials - len(study.get_trials(deepcopy=False)), 0)
+        return None
+    return study if study.user_attrs.get("base_key") == _base_key(config, dataset_key) else None
+
+
+def pending_trials(store: ResultsStore, config: Config, dataset_key: str) -> int:
+    """Trials :func:`complete_sweep` would run for ``config`` without ``force`` (all of them
+    when the stored study is missing or was made for other data or settings); no training."""
+    trials = for_profile(PROFILE_TRIALS, config.profile, "sweep trials")
+    study = _current_study(store, config, dataset_key)
+    return trials if study is None else max(trials - len(study.get_trials(deepcopy=False)), 0)
 
 
 def complete_sweep(store: ResultsStore, config: Config, dataset, *, force: bool = False) -> optuna.Study:
     """The profile's sweep in the default storage, running only the trials it still lacks
-    (``force`` deletes the study first and runs them all); what notebook 14 calls."""
+    (``force``, or a stored study made for other data or settings, deletes it first: it is this
+    profile's derived result, rebuilt like a stale run); what notebook 14 calls."""
     name, storage = profile_study(config), default_storage(store, profile_study(config))
     optuna = _optuna()
-    if force and name in (optuna.get_all_study_names(storage) if (store.sweeps_dir / f"{name}.db").is_file() else []):
+    stored = optuna.get_all_study_names(storage) if (store.sweeps_dir / f"{name}.db").is_file() else []
+    if name in stored and (force or _current_study(store, config, dataset.key) is None):
         optuna.delete_study(study_name=name, storage=storage)
     study = open_study(store, config, dataset, study_name=name)
     missing = for_profile(PROFILE_TRIALS, config.profile, "sweep trials") - len(study.get_trials(deepcopy=False))
