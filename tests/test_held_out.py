@@ -81,3 +81,21 @@ def test_counterfactual_scenes_hold_every_seed_and_explainer_to_the_world(traine
     assert len(specificity) == len(cells) * len(FAMILIES["counterfactual_specificity"].pairs) == 6, "per kind"
     model, cells = compared["counterfactual_explainers_model"]
     assert {cell for _, _, cell in model} == set(cells) and len(cells) == 3
+
+
+def test_a_refusal_of_another_key_is_forgotten_and_the_seconds_are_kept_per_studies(trained):
+    """A refusal the data or code since fixed leaves refused.json; each studies' seconds keep their own entry."""
+    import json
+
+    config, store = trained
+    folder = store.root / held_out.TEST_SPLIT_DIR
+    current = {"key": held_out._references_key(config, 0), "error": "still refused"}
+    (folder / held_out.REFUSED).write_text(json.dumps({"0": current, "2": {"key": "old", "error": "fixed since"}}))
+    held_out.test_predictions(store, config)
+    assert json.loads((folder / held_out.REFUSED).read_text()) == {"0": current}
+    (folder / held_out.REFUSED).write_text(json.dumps({"2": {"key": "old", "error": "fixed since"}}))
+    held_out.test_predictions(store, config, held_out.STUDIES, force=True)
+    held_out.test_predictions(store, config, force=True)
+    assert not (folder / held_out.REFUSED).exists()
+    seconds = json.loads((folder / "seconds.json").read_text())
+    assert {"seeds/0", "seeds+ssl_map/0", "seeds+ssl_map/1"} <= set(seconds)

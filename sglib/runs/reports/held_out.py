@@ -149,6 +149,19 @@ def refused_levels(store: ResultsStore, config: Config) -> dict[int, str]:
     }
 
 
+def _forget_stale_refusals(store: ResultsStore, config: Config) -> dict[int, str]:
+    """:func:`refused_levels`, after dropping from ``refused.json`` every entry of another key (a
+    refusal the data or code since fixed); the file goes when nothing is left."""
+    path = store.root / TEST_SPLIT_DIR / REFUSED
+    current = refused_levels(store, config)
+    if path.is_file() and len(json.loads(path.read_text())) != len(current):
+        if current:
+            write_json(path, {str(lv): {"key": _references_key(config, lv), "error": e} for lv, e in current.items()})
+        else:
+            path.unlink()
+    return current
+
+
 def _refuse(store: ResultsStore, config: Config, level: int, error: str) -> None:
     """Record ``error`` for ``level``, the machine's cache folder written ``<cache>`` (no machine path is committed)."""
     error = error.replace(str(paths.cache_dir()), "<cache>")
@@ -175,7 +188,8 @@ def test_predictions(
 
     by_level = runs_by_level(config, studies)
     seconds_file = store.root / TEST_SPLIT_DIR / "seconds.json"
-    refused = {} if force else refused_levels(store, config)
+    refused = _forget_stale_refusals(store, config)
+    refused = {} if force else refused
     for level, runs in by_level.items():
         if level in refused:
             continue
@@ -212,7 +226,7 @@ def test_predictions(
             )
         seconds = time.perf_counter() - started
         recorded = json.loads(seconds_file.read_text()) if seconds_file.is_file() else {}
-        write_json(seconds_file, {**recorded, str(level): round(seconds, 1)})
+        write_json(seconds_file, {**recorded, f"{'+'.join(studies)}/{level}": round(seconds, 1)})
         progress.report(
             f"test predictions of {len(stale)} run(s) at level {level} ({len(index)} windows) in {seconds:.1f} s"
         )

@@ -75,7 +75,7 @@ def least_training_seconds(runs: RecordedRuns, workers: int) -> float:
 
 def report_seconds(store: ResultsStore) -> dict[str, float]:
     """Inference seconds the store's reports recorded: each explanation report (its ``seconds`` per
-    run and explainer) and the test split's predictions (``test_split/seconds.json``, per level)."""
+    run and explainer) and the test split's predictions (``test_split/seconds.json``, per studies and level)."""
     out = {}
     for path in sorted(store.explanations_dir.glob("*.json")):
         try:
