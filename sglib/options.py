@@ -124,7 +124,8 @@ def config_from_args(args: argparse.Namespace, **overrides):
         data["road_root"] = args.road_root
     if "depth_backend" in args:
         dpt_precision = args.precision if "precision" in args and "accelerator" not in args else None
-        data.update(depth_settings(args.depth_backend, args.dpt_weights, dpt_precision))  # depth, data build: DPT's
+        road_root = getattr(args, "road_root", None)
+        data.update(depth_settings(args.depth_backend, args.dpt_weights, dpt_precision, road_root=road_root))
     if data:
         overrides["data"] = data
     if "precision" in args and "accelerator" in args:

@@ -28,12 +28,18 @@ DPT_PRECISION_VARIABLE = "SGLIB_DPT_PRECISION"
 
 
 def depth_settings(
-    depth_backend: str = "auto", dpt_weights: str | None = None, dpt_precision: str | None = None
+    depth_backend: str = "auto",
+    dpt_weights: str | None = None,
+    dpt_precision: str | None = None,
+    *,
+    road_root: str | None = None,
 ) -> dict:
     """The data overrides that choose depth: ``depth_backend``, the DPT weights folder
-    (``dpt_weights``, else the SGLIB_DPT_WEIGHTS variable, else none) and the precision of
-    DPT's RIDs to read (``dpt_precision``, else SGLIB_DPT_PRECISION, else 32: the shards
-    ``sglib depth --precision`` wrote; docs/distributed.md)."""
+    (``dpt_weights``, else the SGLIB_DPT_WEIGHTS variable, else none) and, on a real ROAD
+    folder ``road_root`` or with ``dpt`` named, the precision of DPT's RIDs to read
+    (``dpt_precision``, else SGLIB_DPT_PRECISION, else 32: the shards ``sglib depth
+    --precision`` wrote; docs/distributed.md). Mini-ROAD's configs never carry it, so the
+    variable set in a shell changes no committed run's key."""
     if depth_backend not in DEPTH_BACKENDS:
         raise InputError(f"unknown depth backend {depth_backend!r} (choose from {', '.join(DEPTH_BACKENDS)})")
     weights = dpt_weights or os.environ.get(WEIGHTS_VARIABLE) or None
@@ -44,7 +50,7 @@ def depth_settings(
     return {
         "depth_backend": depth_backend,
         **({"dpt_weights": str(Path(weights).expanduser())} if weights else {}),
-        "dpt_precision": precision,
+        **({"dpt_precision": precision} if road_root or depth_backend == "dpt" else {}),
     }
 
 
@@ -103,7 +109,10 @@ def setup(
     ground depth is announced on stdout (:func:`announce_depth`): in a notebook, in its first
     cell's output; under ``sglib reproduce``, once on the console (papermill streams the
     notebooks' stderr only)."""
-    data = {**({"road_root": road_root} if road_root else {}), **depth_settings(depth_backend, dpt_weights)}
+    data = {
+        **({"road_root": road_root} if road_root else {}),
+        **depth_settings(depth_backend, dpt_weights, road_root=road_root),
+    }
     config = profile_config(profile, data=data, trainer=trainer_settings(accelerator, devices, precision))
     store = ResultsStore.for_config(config)
     announce_depth(store.depth_note, sys.stdout)

@@ -195,11 +195,13 @@ def verify(
 ) -> int:
     """Retrain into a temporary folder and :func:`report`; returns the exit status."""
     from sglib.data.dataset import load_sequences
+    from sglib.learn.depth_engine import require_rids
     from sglib.report import tables
     from sglib.runs.execution import experiments
 
     if config is None:
         config = profile_config(profile, **({"data": {"road_root": road_root}} if road_root else {}))
+    require_rids(config)  # DPT's RIDs come from `sglib depth`, never from a silent pass here
     committed = Path(committed) if committed else paths.results_dir(output_label(config))
     require_committed(committed, run_names(config))
     scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))

@@ -113,3 +113,11 @@ def test_every_table_caption_and_figure_title_names_the_fallback(tmp_path):
             assert (untitled._suptitle.get_text() if untitled._suptitle else None) == note
         finally:
             plt.close(untitled)
+
+
+def test_dpt_precision_enters_only_the_configs_that_read_dpt(monkeypatch, tmp_path):
+    """SGLIB_DPT_PRECISION set in a shell leaves every mini-ROAD config (and key) as it is."""
+    monkeypatch.setenv("SGLIB_DPT_PRECISION", "16-mixed")
+    assert "dpt_precision" not in session.depth_settings()
+    assert session.depth_settings(road_root=str(tmp_path))["dpt_precision"] == "16-mixed"
+    assert session.depth_settings("dpt")["dpt_precision"] == "16-mixed"

@@ -383,15 +383,19 @@ def _bus_ahead(gap: float):
     return world
 
 
-def test_an_agent_filling_the_whole_image_is_not_annotated_and_the_depth_map_keeps_the_road():
-    from sglib.synth.camera import observe
+def test_an_agent_filling_the_whole_image_is_not_annotated_and_the_depth_map_keeps_the_road(monkeypatch):
+    from sglib.synth import camera
     from sglib.synth.render import render_frame
 
     near, far = _bus_ahead(1.5), _bus_ahead(2.0)
     bus = len(near.tracks) - 1
-    seen_far = observe(far)
+    seen_far = camera.observe(far)
     assert (seen_far.track == bus).sum() == 5  # 2 m ahead it is a box inside the image
-    seen = observe(near)
+    with monkeypatch.context() as patch:  # the rule, and nothing else, drops the bus 1.5 m ahead
+        patch.setattr(camera, "_fills_view", lambda box: np.zeros(len(box), dtype=bool))
+        filling = camera.observe(near)
+    assert (filling.box[filling.track == bus] == [0, 0, camera.WIDTH, camera.HEIGHT]).all()
+    seen = camera.observe(near)
     assert not (seen.track == bus).any()
     _, rid = render_frame(near, seen, np.flatnonzero(seen.frame == 102), 102)
     assert rid.min() < rid.max()

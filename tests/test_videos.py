@@ -57,7 +57,7 @@ def test_data_build_precision_reads_the_shards_of_that_precision(road_videos, ti
     rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed), ann, "dpt/bf16-mixed")
     assert done[with_boxes(ann, rows)].all() and "windows of" in built
     monkeypatch.setenv("SGLIB_DPT_PRECISION", "bf16-mixed")  # what reproduce's notebooks read (session.setup)
-    assert depth_settings()["dpt_precision"] == "bf16-mixed"
+    assert depth_settings(road_root=str(root))["dpt_precision"] == "bf16-mixed"
     assert cli.main(build_args(root, tiny_dpt)) == 0 and capsys.readouterr().out == built  # the same dataset
     monkeypatch.setenv("SGLIB_DPT_PRECISION", "16")
     with pytest.raises(InputError, match="SGLIB_DPT_PRECISION: unknown precision '16'"):
@@ -65,7 +65,8 @@ def test_data_build_precision_reads_the_shards_of_that_precision(road_videos, ti
 
 
 @pytest.mark.parametrize(
-    "command", [["data", "build"], ["train", "pretrain"], ["sweep", "--trials", "1"], ["reproduce", "--only", "01"]]
+    "command",
+    [["data", "build"], ["train", "pretrain"], ["sweep", "--trials", "1"], ["reproduce", "--only", "01"], ["verify"]],
 )
 def test_no_command_runs_dpt_silently(command, road, tiny_dpt, offline, tmp_path, capsys, monkeypatch):
     """No silent DPT pass from rgb-images/ either: building, training, sweeping or reproducing stops naming

@@ -10,7 +10,10 @@ Data Preprocessing), on one device or several with Lightning's ``Trainer.predict
   and DPT's preprocessing done in a DataLoader worker (``workers``), the batches exactly those
   of :meth:`sglib.data.depth.DptDepth.frame_rids`, so the RIDs are the same. Without
   ``rgb-images/``, :class:`VideoBatches` gives the same batches from ``videos/``, each video
-  decoded once, in order, by one worker. A frame that fails is one error line naming it.
+  decoded once, in order, by one worker (their decoding, :func:`sglib.data.video.read_jpeg` and
+  ``read_frames``). A frame that fails is one error line naming it.
+- **No silent pass elsewhere.** :func:`require_rids` stops every other command on a real ROAD
+  folder whose DPT RIDs are not all cached, naming the ``sglib depth`` command to run.
 - **Devices.** Under DDP every process takes whole shards, round-robin (:func:`shards_of`);
   :class:`DepthModule` runs the model on its device, :class:`ShardWriter` (a
   ``BasePredictionWriter``) writes each shard atomically once its last batch is in, and
@@ -310,19 +313,20 @@ def window_frames(config: Config, **options) -> tuple:
 
 
 def require_rids(config: Config) -> None:
-    """Before ``sglib data build`` on a real ROAD folder, no silent DPT pass: one without frames
-    is an InputError naming it, and one whose DPT box RIDs (at ``data.dpt_precision``) the cache
-    lacks for some window frame is an InputError naming the ``sglib depth`` command that computes
-    them (on its devices, with progress, resumably); other backends need no model and go on."""
+    """Before any command loads a real ROAD folder (``data build``, ``train pretrain``, ``sweep``,
+    ``reproduce``, ``verify``), no silent DPT pass: with the ``dpt`` backend, a folder without
+    frames is an InputError naming it, and one whose DPT box RIDs (at ``data.dpt_precision``) the
+    cache lacks for some window frame is an InputError naming the ``sglib depth`` command that
+    computes them (on its devices, with progress, resumably); other backends read no frame and go on."""
     from sglib.data.dataset import dataset_root
 
     root = dataset_root(config.data)
     if depth.is_mini_road(root):
         return
-    video.frame_source(root)
     d = config.data
     if depth.resolve_backend(d.depth_backend, SimpleNamespace(root=root), d.dpt_weights) != "dpt":
         return
+    video.frame_source(root)
     ann, rows, backend, folder = window_frames(config, device="cpu")
     if not all(plan(ann, rows, folder, rids.cache_tag(backend))[1]):
         options = "".join(

@@ -56,8 +56,8 @@ def train_trial(store: ResultsStore, config: Config, dataset, trial: optuna.Tria
     name = trial_run_name(trial.study.study_name, trial.number)
     trial.set_user_attr("run", name)
     key = stable_hash({"dataset": dataset.key, "config": config.to_dict()})
+    module, trainer, data = pretraining_setup(config, dataset, store.staging_dir(name))  # checks before writing
     folder = store.start_run(name, key, {**config.to_dict(), "study": trial.study.study_name, "trial": trial.number})
-    module, trainer, data = pretraining_setup(config, dataset, folder)
     pruning = ValLossPruning(trial)
     trainer.callbacks.append(pruning)
     started = time.perf_counter()
