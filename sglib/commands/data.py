@@ -55,7 +55,8 @@ def _add_data_commands(commands) -> None:
 def _cmd_data_build(args: argparse.Namespace) -> int:
     """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills
     (DPT's at --precision); else mini-ROAD."""
-    from sglib.data.dataset import load_sequences
+    from sglib.data import video
+    from sglib.data.dataset import dataset_root, load_sequences
     from sglib.learn.depth_engine import require_rids
     from sglib.synth import ensure_dataset
 
@@ -63,6 +64,7 @@ def _cmd_data_build(args: argparse.Namespace) -> int:
         print(ensure_dataset(args.profile, args.seed))
         return 0
     config = options.config_from_args(args, seed=0)
+    video.frame_source(dataset_root(config.data))  # no frames: one line naming the folder (notebooks draw them)
     require_rids(config)  # DPT's RIDs missing: `sglib depth` first (no silent DPT pass)
     options.store_for(config)  # announces a flat-ground depth
     dataset = load_sequences(config)
