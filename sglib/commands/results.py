@@ -28,7 +28,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from sglib import reproduce
 
     extra = dict(_parse_assignment(p) for p in args.parameter)
-    config = options.config_from_args(args)  # checks the depth and trainer options, reads SGLIB_DPT_WEIGHTS
+    config = options.config_from_args(args)  # checks the depth and trainer options, reads SGLIB_DPT_WEIGHTS/_PRECISION
     settings = {
         "depth_backend": config.data.depth_backend,
         "dpt_weights": config.data.dpt_weights,

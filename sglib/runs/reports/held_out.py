@@ -137,29 +137,31 @@ def saved_references(store: ResultsStore, level: int) -> dict[str, np.ndarray]:
         return {name: saved[name] for name in saved.files if name != "key"}
 
 
+def _refusals(store: ResultsStore, config: Config) -> tuple[dict, dict]:
+    """``refused.json`` as recorded, and its entries under the levels' current keys."""
+    path = store.root / TEST_SPLIT_DIR / REFUSED
+    recorded = json.loads(path.read_text()) if path.is_file() else {}
+    current = {level: e for level, e in recorded.items() if e["key"] == _references_key(config, int(level))}
+    return recorded, current
+
+
 def refused_levels(store: ResultsStore, config: Config) -> dict[int, str]:
     """The levels whose test split the pipeline refused to load under their current key, with the
     one-line error (e.g. a degenerate frame the depth check rejects): recorded, never skipped silently."""
-    path = store.root / TEST_SPLIT_DIR / REFUSED
-    recorded = json.loads(path.read_text()) if path.is_file() else {}
-    return {
-        int(level): entry["error"]
-        for level, entry in recorded.items()
-        if entry["key"] == _references_key(config, int(level))
-    }
+    return {int(level): entry["error"] for level, entry in _refusals(store, config)[1].items()}
 
 
 def _forget_stale_refusals(store: ResultsStore, config: Config) -> dict[int, str]:
     """:func:`refused_levels`, after dropping from ``refused.json`` every entry of another key (a
     refusal the data or code since fixed); the file goes when nothing is left."""
     path = store.root / TEST_SPLIT_DIR / REFUSED
-    current = refused_levels(store, config)
-    if path.is_file() and len(json.loads(path.read_text())) != len(current):
+    recorded, current = _refusals(store, config)
+    if current != recorded:
         if current:
-            write_json(path, {str(lv): {"key": _references_key(config, lv), "error": e} for lv, e in current.items()})
+            write_json(path, current)
         else:
             path.unlink()
-    return current
+    return {int(level): entry["error"] for level, entry in current.items()}
 
 
 def _refuse(store: ResultsStore, config: Config, level: int, error: str) -> None:

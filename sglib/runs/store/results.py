@@ -8,8 +8,10 @@ file is written atomically and ``metrics.json`` is written last: it marks the ru
 so an interrupted run is never trusted as a cache hit.
 
 An entry point (a CLI command, a notebook's :func:`sglib.session.setup`, ``sglib verify``)
-decides the store once, through the guard (:meth:`ResultsStore.for_config`), and passes it
-down; no module reads the destination from a global.
+decides the store once, through the guard (:meth:`ResultsStore.for_config`, for the run's
+:func:`output_label`: one build folder per profile and, on real ROAD, per depth source), and
+passes it down; no module reads the destination from a global. Every table of a store goes
+through :meth:`ResultsStore.write_table`, which adds the run's depth note (:func:`with_depth_note`).
 """
 
 from __future__ import annotations
@@ -165,7 +167,7 @@ class ResultsStore:
         source (:func:`depth_note`). ``config`` is a :class:`~sglib.core.config.Config` or its
         ``to_dict()``."""
         data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
-        label = output_label(config)
+        label = None if root and figures else output_label(config)  # digests a ROAD folder's depth inputs
         return cls(
             Path(root) if root else paths.results_dir(label),
             Path(figures) if figures else paths.figures_dir(label),
