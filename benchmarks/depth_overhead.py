@@ -30,7 +30,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-FIXTURE = Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "road_mini" / "road_trainval_v1.0.json"
+from sglib.core.road_layout import ANNOTATION_FILE, frame_image_path  # noqa: E402 (after the path insert)
+
+FIXTURE = Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "road_mini" / ANNOTATION_FILE
 VIDEO = "2099-01-01-00-00-00_synthetic"
 
 
@@ -58,7 +60,7 @@ def synthetic_road(root: Path, frames: int, height: int, width: int, seed: int =
         }
         db[str(f)] = {"annotated": 1, "rgb_image_id": f, "input_image_id": f, "width": width, "height": height}
         db[str(f)].update(av_action_ids=[0], annos=annos)
-        path = root / "rgb-images" / VIDEO / f"{f:05d}.jpg"
+        path = frame_image_path(root, VIDEO, f)
         path.parent.mkdir(parents=True, exist_ok=True)
         coarse = rng.integers(0, 232, (max(1, height // 24), max(1, width // 24), 3), dtype=np.uint8)
         noise = rng.integers(0, 24, (height, width, 3), dtype=np.uint8)
@@ -66,7 +68,7 @@ def synthetic_road(root: Path, frames: int, height: int, width: int, seed: int =
     video = {"split_ids": ["train_1", "train_2", "train_3"], "numf": frames, "frames": db, "frame_labels": []}
     video.update({f"{t}_tubes": [] for t in ("agent", "action", "loc", "duplex", "triplet", "av_action")})
     meta["db"] = {VIDEO: video}
-    (root / "road_trainval_v1.0.json").write_text(json.dumps(meta))
+    (root / ANNOTATION_FILE).write_text(json.dumps(meta))
 
 
 def former_box_rids(backend, predicted, shapes, boxes, names=None) -> list[np.ndarray]:

@@ -33,6 +33,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from sglib.core.cache import Cache
+
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -43,7 +45,7 @@ def _dataset(profile: str):
     from sglib.data.dataset import load_sequences
 
     config = profile_config(profile)
-    return config, load_sequences(config)
+    return config, load_sequences(config, Cache.from_environment())
 
 
 def bench_pretraining(profile: str, rounds: int, threads: int, batch_size: int = 256) -> dict:
@@ -122,7 +124,7 @@ def bench_graph_building(profile: str, rounds: int, threads: int) -> dict:
     from sglib.data.graphs import build_scene_graphs
     from sglib.core.proximity import proximity_from_rid
 
-    path = dataset_root(profile_config(profile).data) / road.ANNOTATION_FILE
+    path = dataset_root(profile_config(profile).data, Cache.from_environment()) / road.ANNOTATION_FILE
     started = time.perf_counter()
     with open(path) as handle:
         raw = json.load(handle)
@@ -201,7 +203,9 @@ def bench_study_runner(profile: str, rounds: int, threads: int, runs: int = 12, 
         with tempfile.TemporaryDirectory() as folder:
             started = time.perf_counter()
             run_jobs(
-                ResultsStore.for_config(config, Path(folder) / "results", Path(folder) / "figures"),
+                ResultsStore.for_config(
+                    config, Cache.from_environment(), Path(folder) / "results", Path(folder) / "figures"
+                ),
                 jobs,
                 workers=workers,
             )
@@ -245,7 +249,8 @@ def bench_depth(
         tmp = Path(tmp)
         root = tmp / "road"
         root.mkdir()
-        shutil.copy(dataset_root(profile_config(profile).data) / road.ANNOTATION_FILE, root / road.ANNOTATION_FILE)
+        annotations = dataset_root(profile_config(profile).data, Cache.from_environment()) / road.ANNOTATION_FILE
+        shutil.copy(annotations, root / road.ANNOTATION_FILE)
         ann = road.load_annotations(root)
         rows = np.unique(make_windows(ann).rows)
         rows = rows[np.diff(ann.frames.box_ptr)[rows] > 0][:frames]

@@ -47,7 +47,8 @@ def shared(
     --precision, "precision": --precision only (DPT's, data build), "trainer": --accelerator, --devices and
     --precision, "ddp": --strategy and --num-nodes); ``profile_default`` None
     means SGLIB_PROFILE, else paper."""
-    from sglib.session import ACCELERATORS, DEPTH_BACKENDS, DPT_PRECISION_VARIABLE, PRECISIONS, WEIGHTS_VARIABLE
+    from sglib.data.dpt_settings import PRECISIONS
+    from sglib.session import ACCELERATORS, DEPTH_BACKENDS, DPT_PRECISION_VARIABLE, WEIGHTS_VARIABLE
 
     parser = argparse.ArgumentParser(add_help=False)
     if "profile" in names:
@@ -137,11 +138,13 @@ def config_from_args(args: argparse.Namespace, **overrides):
 
 
 def store_for(config, results: str | None = None):
-    """The results store of a command, decided once by the guard (``--results DIR``: that folder);
-    a flat-ground depth is announced here, once (:func:`sglib.session.announce_depth`)."""
+    """The results store of a command, decided once by the guard (``--results DIR``: that folder),
+    with the machine's cache (:meth:`sglib.core.cache.Cache.from_environment`: the command line is an
+    entry point); a flat-ground depth is announced here, once (:func:`sglib.session.announce_depth`)."""
+    from sglib.core.cache import Cache
     from sglib.runs.store.results import ResultsStore
     from sglib.session import announce_depth
 
-    store = ResultsStore.for_config(config, results)
+    store = ResultsStore.for_config(config, Cache.from_environment(), results)
     announce_depth(store.depth_note)
     return store

@@ -212,7 +212,7 @@ def run(
 
     from sglib import executed, session
     from sglib.runs.studies import plan
-    from sglib.data.rids import pool_workers
+    from sglib.core.workers import pool_workers
     from sglib.runs.store.results import output_label
 
     chosen = select(only, start_from)
@@ -236,8 +236,8 @@ def run(
     if road_root:  # no silent DPT pass in a notebook: its RIDs come from `sglib depth`
         from sglib.learn.depth_engine import require_rids
 
-        require_rids(config)
-    out_dir = paths.build_dir() / "notebooks" / (output_label(config) or paths.CANONICAL_PROFILE)
+        require_rids(config, store.cache)
+    out_dir = paths.build_dir() / "notebooks" / (output_label(config, store.cache) or paths.CANONICAL_PROFILE)
     out_dir.mkdir(parents=True, exist_ok=True)
     numbers = [notebook_number(p) for p in chosen]
     models = stale_report_models(store, config, numbers)

@@ -13,10 +13,11 @@ import os
 import sys
 from pathlib import Path
 
+from sglib.core.cache import Cache
 from sglib.core.config import Config, profile_config
 from sglib.core.errors import InputError
 from sglib.data.depth import BACKENDS, mini_road_backend
-from sglib.data.dpt_settings import PRECISIONS
+from sglib.data.dpt_settings import check_precision
 from sglib.learn.cuda import no_cuda_hint
 from sglib.report.ledger import data_name
 from sglib.runs.store.results import FLAT_GROUND_NOTE, ResultsStore
@@ -43,10 +44,7 @@ def depth_settings(
     if depth_backend not in DEPTH_BACKENDS:
         raise InputError(f"unknown depth backend {depth_backend!r} (choose from {', '.join(DEPTH_BACKENDS)})")
     weights = dpt_weights or os.environ.get(WEIGHTS_VARIABLE) or None
-    precision = dpt_precision or os.environ.get(DPT_PRECISION_VARIABLE) or "32"
-    if precision not in PRECISIONS:
-        choices = ", ".join(PRECISIONS)
-        raise InputError(f"{DPT_PRECISION_VARIABLE}: unknown precision {precision!r} (choose from {choices})")
+    precision = check_precision(dpt_precision or os.environ.get(DPT_PRECISION_VARIABLE) or "32", DPT_PRECISION_VARIABLE)
     return {
         "depth_backend": depth_backend,
         **({"dpt_weights": str(Path(weights).expanduser())} if weights else {}),
@@ -60,8 +58,7 @@ def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str 
     one-line InputError instead of a Lightning traceback."""
     if accelerator not in ACCELERATORS:
         raise InputError(f"unknown accelerator {accelerator!r} (choose from {', '.join(ACCELERATORS)})")
-    if str(precision) not in PRECISIONS:
-        raise InputError(f"unknown precision {precision!r} (choose from {', '.join(PRECISIONS)})")
+    precision = check_precision(precision)
     if not isinstance(devices, int) or devices < 1:
         raise InputError(f"devices must be a positive count, got {devices!r}")
     if accelerator == "gpu":
@@ -76,7 +73,7 @@ def trainer_settings(accelerator: str = "cpu", devices: int = 1, precision: str 
             )
     if accelerator == "cpu" and precision == "16-mixed":
         raise InputError("precision 16-mixed needs a GPU; on the CPU use 32 or bf16-mixed")
-    return {"accelerator": accelerator, "devices": devices, "precision": str(precision)}
+    return {"accelerator": accelerator, "devices": devices, "precision": precision}
 
 
 def announce_depth(note: str | None, stream=None) -> None:
@@ -105,7 +102,8 @@ def setup(
 ) -> tuple[Config, ResultsStore]:
     """The run config of a notebook (``profile`` or SGLIB_PROFILE, default ``paper``) with its
     depth source (:func:`depth_settings`) and training devices (:func:`trainer_settings`), and
-    its results store, decided once by the guard (:meth:`ResultsStore.for_config`). A flat-
+    its results store, decided once by the guard (:meth:`ResultsStore.for_config`), with the
+    machine's cache (a notebook is an entry point: :meth:`~sglib.core.cache.Cache.from_environment`). A flat-
     ground depth is announced on stdout (:func:`announce_depth`): in a notebook, in its first
     cell's output; under ``sglib reproduce``, once on the console (papermill streams the
     notebooks' stderr only)."""
@@ -114,7 +112,7 @@ def setup(
         **depth_settings(depth_backend, dpt_weights, road_root=road_root),
     }
     config = profile_config(profile, data=data, trainer=trainer_settings(accelerator, devices, precision))
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, Cache.from_environment())
     announce_depth(store.depth_note, sys.stdout)
     return config, store
 

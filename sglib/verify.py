@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sglib.core import paths
 from sglib.core.atomic import write_json
+from sglib.core.cache import Cache
 from sglib.core.config import MODES, Config, profile_config
 from sglib.core.errors import InputError
-from sglib.runs.store.results import ENVIRONMENT, MARKER, PREDICTIONS, ResultsStore, output_label, run_name, run_names
+from sglib.runs.store.results import ENVIRONMENT, MARKER, PREDICTIONS, ResultsStore, run_name, run_names
 from sglib.session import announce_depth
 
 TABLE = "table_f1_seed0.md"
@@ -144,7 +144,7 @@ def report(
     from sglib.runs.store.provenance import cpu_kind
 
     require_committed(committed, runs)
-    rows = compare_runs(fresh, ResultsStore.for_config(config, committed), config, runs)
+    rows = compare_runs(fresh, ResultsStore.for_config(config, fresh.cache, committed), config, runs)
     for line in format_rows(rows):
         log(line)
     a, b = fresh.root / TABLE, committed / TABLE
@@ -186,6 +186,7 @@ def report(
 def verify(
     profile: str = "paper",
     *,
+    cache: Cache,
     committed: Path | None = None,
     road_root: str | None = None,
     config: Config | None = None,
@@ -193,7 +194,7 @@ def verify(
     json_path: Path | None = None,
     log=print,
 ) -> int:
-    """Retrain into a temporary folder and :func:`report`; returns the exit status."""
+    """Retrain into a temporary folder (the data from ``cache``) and :func:`report`; returns the exit status."""
     from sglib.data.dataset import load_sequences
     from sglib.learn.depth_engine import require_rids
     from sglib.report import tables
@@ -201,14 +202,14 @@ def verify(
 
     if config is None:
         config = profile_config(profile, **({"data": {"road_root": road_root}} if road_root else {}))
-    require_rids(config)  # DPT's RIDs come from `sglib depth`, never from a silent pass here
-    committed = Path(committed) if committed else paths.results_dir(output_label(config))
+    require_rids(config, cache)  # DPT's RIDs come from `sglib depth`, never from a silent pass here
+    committed = Path(committed) if committed else ResultsStore.for_config(config, cache).root
     require_committed(committed, run_names(config))
     scratch = Path(tempfile.mkdtemp(prefix="sglib-verify-"))
-    store = ResultsStore.for_config(config, scratch / "results", scratch / "figures")
+    store = ResultsStore.for_config(config, cache, scratch / "results", scratch / "figures")
     announce_depth(store.depth_note)
     try:
-        runs = experiments.paper_runs(store, config, load_sequences(config), force=True)
+        runs = experiments.paper_runs(store, config, load_sequences(config, cache), force=True)
         label = "real ROAD" if config.data.road_root else f"mini-ROAD ({config.profile} profile)"
         tables.write_f1_table(store, runs, dataset_label=label)
         return report(store, committed, config, runs, exact=exact, json_path=json_path, log=log)

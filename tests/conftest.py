@@ -38,19 +38,28 @@ def road_copy(tmp_path) -> Path:
     return root
 
 
+@pytest.fixture
+def cache(tmp_path):
+    """An empty cache under tmp_path (:class:`sglib.core.cache.Cache`), as an entry point passes it down."""
+    from sglib.core.cache import Cache
+
+    return Cache(tmp_path / "cache")
+
+
 @pytest.fixture()
-def fixture_workspace(road_copy, tmp_path, monkeypatch):
+def fixture_workspace(road_copy, tmp_path, cache, monkeypatch):
     """``build(**overrides) -> (config, dataset)``: the smoke profile on a copy of road_mini,
-    with SGLIB_CACHE and SGLIB_RESULTS inside tmp_path; ``data`` overrides are merged."""
+    with the ``cache`` fixture's folder (also as SGLIB_CACHE, for entry points) and SGLIB_RESULTS
+    inside tmp_path; ``data`` overrides are merged."""
     from sglib.core.config import profile_config
     from sglib.data.dataset import load_sequences
 
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("SGLIB_CACHE", str(cache.root))
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
 
     def build(**overrides):
         data = {"road_root": str(road_copy), **overrides.pop("data", {})}
         config = profile_config("smoke", data=data, **overrides)
-        return config, load_sequences(config)
+        return config, load_sequences(config, cache)
 
     return build

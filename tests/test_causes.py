@@ -213,23 +213,21 @@ def test_sidecar_changes_no_other_file(smoke, smoke_off):
     }
 
 
-def test_ensure_dataset_adds_the_sidecar_to_an_older_build(smoke, smoke_off, tmp_path, monkeypatch):
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path))
-    old = synth.mini_road_folder("smoke", 0)
+def test_ensure_dataset_adds_the_sidecar_to_an_older_build(smoke, smoke_off, cache):
+    old = synth.mini_road_folder(cache, "smoke", 0)
     old.mkdir(parents=True)
     for name in (synth.ANNOTATION_FILE, synth.META_FILE):  # a build from before the sidecar
         shutil.copy(smoke_off / name, old / name)
     before = (old / synth.ANNOTATION_FILE).read_bytes()
-    assert synth.ensure_dataset("smoke", 0) == old
+    assert synth.ensure_dataset(cache, "smoke", 0) == old
     assert (old / CAUSES_FILE).read_bytes() == (smoke / CAUSES_FILE).read_bytes()
     assert (old / synth.ANNOTATION_FILE).read_bytes() == before
     assert json.loads((old / synth.META_FILE).read_text())["causes"] == CAUSES_FILE
     assert sorted(p.name for p in old.iterdir()) == sorted([CAUSES_FILE, synth.ANNOTATION_FILE, synth.META_FILE])
 
 
-def test_ensure_dataset_rewrites_a_sidecar_of_another_version(smoke, tmp_path, monkeypatch):
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path))
-    old = synth.mini_road_folder("smoke", 0)
+def test_ensure_dataset_rewrites_a_sidecar_of_another_version(smoke, cache):
+    old = synth.mini_road_folder(cache, "smoke", 0)
     old.mkdir(parents=True)
     for name in (synth.ANNOTATION_FILE, CAUSES_FILE):
         shutil.copy(smoke / name, old / name)
@@ -241,20 +239,19 @@ def test_ensure_dataset_rewrites_a_sidecar_of_another_version(smoke, tmp_path, m
         for v, f in load_causes(smoke).items()
     }
     (old / CAUSES_FILE).write_text(json.dumps(stale))  # a version-1 sidecar: no actions
-    synth.ensure_dataset("smoke", 0)
+    assert synth.ensure_dataset(cache, "smoke", 0) == old
     assert (old / CAUSES_FILE).read_bytes() == (smoke / CAUSES_FILE).read_bytes()
     assert json.loads((old / synth.META_FILE).read_text())["causes_version"] == CAUSES_VERSION
 
 
-def test_adding_the_sidecar_refuses_a_build_of_another_generator(smoke_off, tmp_path, monkeypatch):
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path))
-    old = synth.mini_road_folder("smoke", 0)
+def test_adding_the_sidecar_refuses_a_build_of_another_generator(smoke_off, cache):
+    old = synth.mini_road_folder(cache, "smoke", 0)
     old.mkdir(parents=True)
     meta = json.loads((smoke_off / synth.META_FILE).read_text())
     next(iter(meta["per_video"].values()))["boxes"] += 1
     (old / synth.META_FILE).write_text(json.dumps(meta))
     with pytest.raises(InputError, match="delete the folder"):
-        synth.ensure_dataset("smoke", 0)
+        synth.ensure_dataset(cache, "smoke", 0)
     assert not (old / CAUSES_FILE).exists()
 
 

@@ -75,7 +75,7 @@ def test_every_subcommand_takes_the_shared_options_from_the_parent():
         assert {GIVEN[f][0]: str(given[GIVEN[f][0]]) for f in flags} == {GIVEN[f][0]: GIVEN[f][1] for f in flags}
 
 
-def test_one_config_builder(monkeypatch):
+def test_one_config_builder(monkeypatch, cache):
     parser = cli.build_parser()
     config = options.config_from_args(
         parser.parse_args(["sweep", "--profile", "smoke", "--road-root", "/r", "--seed", "3"])
@@ -90,7 +90,9 @@ def test_one_config_builder(monkeypatch):
     monkeypatch.setattr(
         "sglib.verify.verify", lambda committed, config, **options: seen.update(config=config, **options) or 0
     )
+    monkeypatch.setenv("SGLIB_CACHE", str(cache.root))
     assert cli.main(["verify", "--profile", "smoke", "--road-root", "/r"]) == 0
+    assert seen["cache"].root == cache.root  # the command line passes the environment's cache down
     assert (seen["config"].profile, seen["config"].data.road_root) == ("smoke", "/r")
     assert seen["exact"] is False and seen["json_path"] is None  # --exact and --json reach verify
 
@@ -124,13 +126,13 @@ def test_depth_and_trainer_options_reach_the_config(monkeypatch, capsys):
     assert "16-mixed needs a GPU" in capsys.readouterr().err
 
 
-def test_save_to_a_path_checks_the_format(tmp_path, monkeypatch):
+def test_save_to_a_path_checks_the_format(tmp_path, cache, monkeypatch):
     from sglib.core.config import profile_config
     from sglib.runs.store.results import ResultsStore
 
     monkeypatch.setenv("SGLIB_FIGURES", str(tmp_path / "figures"))
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
-    store = ResultsStore.for_config(profile_config("smoke"))
+    store = ResultsStore.for_config(profile_config("smoke"), cache)
     fig = plt.figure()
     try:
         assert figures.save(store, fig, "x") == [tmp_path / "figures" / "x.png", tmp_path / "figures" / "x.pdf"]

@@ -16,7 +16,7 @@ def _save_run(results, name: str, seconds: float) -> None:
     (results / name / "metrics.json").write_text(json.dumps({"seconds": seconds}))
 
 
-def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
+def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, cache, capsys):
     results = tmp_path / "results"
     _save_run(results, "pretrain", 70.0)  # planned by the pretraining, the seeds and the ablations
     _save_run(results, "pf", 20.0)
@@ -26,7 +26,7 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     (results / "sweeps" / "pretrain-paper.json").write_text(json.dumps([{"duration_s": 3.0}, {"duration_s": None}]))
 
     config = profile_config("paper")
-    store = ResultsStore(results, tmp_path / "figures")
+    store = ResultsStore(results, tmp_path / "figures", cache)
     rows = {row["study"]: row for row in study_costs(recorded_runs(store, config))}
     assert list(rows) == list(plan.planners())
     assert rows["pretrain"] == {"study": "pretrain", "runs": 1, "saved": 1, "seconds": 70.0}
@@ -45,14 +45,14 @@ def test_costs_sum_the_saved_runs_of_each_study_once(tmp_path, capsys):
     assert "ssl_map" not in {row["study"] for row in on_road}
 
 
-def test_least_training_time_is_the_larger_of_the_shared_out_work_and_the_longest_chain(tmp_path, capsys):
+def test_least_training_time_is_the_larger_of_the_shared_out_work_and_the_longest_chain(tmp_path, cache, capsys):
     results = tmp_path / "results"
     _save_run(results, "pretrain", 70.0)
     _save_run(results, "pf", 20.0)  # fine-tunes the pretraining: starts after it
     _save_run(results, "url", 10.0)
     _save_run(results, "baseline_aug", 50.0)  # independent
     config = profile_config("paper")
-    store = ResultsStore(results, tmp_path / "figures")
+    store = ResultsStore(results, tmp_path / "figures", cache)
 
     assert (
         least_training_seconds(recorded_runs(store, config, ["seeds"]), workers=1) == 150.0

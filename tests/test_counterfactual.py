@@ -167,13 +167,12 @@ def folders(tmp_path_factory):
     return factual, build_counterfactuals("smoke", 0, 0, out / "cf", videos=[1], kinds=("causes", "decoys"))
 
 
-def test_the_folder_loads_through_the_pipeline(folders, tmp_path, monkeypatch):
+def test_the_folder_loads_through_the_pipeline(folders, cache):
     """Outside the intervened windows the graphs are the factual build's; inside every one differs."""
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
     factual, cf = folders
     base = profile_config("smoke")
-    f = load_sequences(base.override(data={"road_root": str(factual)}))
-    c = load_sequences(base.override(data={"road_root": str(cf["causes"])}))
+    f = load_sequences(base.override(data={"road_root": str(factual)}), cache)
+    c = load_sequences(base.override(data={"road_root": str(cf["causes"])}), cache)
 
     def key(ds, i):
         return ds.ann.videos[int(ds.windows.video[i])], tuple(int(ds.ann.frames.frame[r]) for r in ds.windows.rows[i])

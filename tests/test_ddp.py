@@ -34,6 +34,7 @@ import pytest
 import torch
 
 from sglib.runs.execution import experiments
+from sglib.core.cache import Cache
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.data import rids as rid_cache
@@ -53,6 +54,7 @@ RANK_SCRIPT = """
 import json, os, sys
 from pathlib import Path
 import numpy as np
+from sglib.core.cache import Cache
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.data.depth import DptDepth
@@ -63,7 +65,7 @@ from test_ddp import DATA, STEPS
 root, out, weights = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
 config = profile_config("smoke", data={**DATA, "road_root": root}, pretrain={"batch_size": 4},
                         trainer={"accelerator": "cpu", "devices": 2, "strategy": "ddp"})
-dataset = load_sequences(config)
+dataset = load_sequences(config, Cache.from_environment())  # a launched script: an entry point
 record_steps(config, dataset, np.arange(8), STEPS, out)
 done = predict_rids(dataset.ann, np.unique(dataset.windows.rows), DptDepth(weights, batch_size=2), out / "rids",
                     config.trainer, workers=0)
@@ -84,12 +86,11 @@ def _copy_fixture(root: Path) -> Path:
 
 
 @pytest.fixture()
-def workspace(tmp_path, monkeypatch):
+def workspace(tmp_path, cache, monkeypatch):
     root = _copy_fixture(tmp_path / "road")
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     config = profile_config("smoke", data={**DATA, "road_root": str(root)}, pretrain={"batch_size": 4})
-    dataset = load_sequences(config)
+    dataset = load_sequences(config, cache)
     assert len(dataset) == 10
     return config, dataset
 
@@ -112,9 +113,8 @@ def two_ranks(tmp_path_factory) -> Path:
         "NODE_RANK": "0",
         "WORLD_SIZE": "2",
     }
-    with pytest.MonkeyPatch.context() as patch:  # build the ranks' dataset cache once
-        patch.setenv("SGLIB_CACHE", env["SGLIB_CACHE"])
-        load_sequences(profile_config("smoke", data={**DATA, "road_root": str(root)}))
+    # build the ranks' dataset cache once (they find it through SGLIB_CACHE)
+    load_sequences(profile_config("smoke", data={**DATA, "road_root": str(root)}), Cache(env["SGLIB_CACHE"]))
     ranks = [
         subprocess.Popen(
             [sys.executable, "-c", RANK_SCRIPT, str(root), str(out), str(weights)],
@@ -170,7 +170,7 @@ def test_train_pretrain_command(monkeypatch, capsys, tmp_path):
         ]
     )
     seen = {}
-    monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config: "dataset")
+    monkeypatch.setattr("sglib.data.dataset.load_sequences", lambda config, cache: "dataset")
     monkeypatch.setattr(
         experiments,
         "pretrain",

@@ -430,38 +430,39 @@ def test_dpt_precision_and_device(tiny_dpt, offline):
             DptDepth(tiny_dpt, device="cuda")
 
 
-def test_dpt_cache_follows_the_weights_content(road_copy, tmp_path, offline, monkeypatch):
+def test_dpt_cache_follows_the_weights_content(road_copy, tmp_path, cache, offline, monkeypatch):
     """Weights replaced under the same path: recomputed; moved with the same content: reused."""
     from sglib.core.config import DataConfig
     from sglib.data.dataset import depth_fingerprint
 
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
-    ann = load_annotations(road_copy)
+    ann, digests = load_annotations(road_copy), cache.digests
     rows = np.array([row_of(ann, A, f) for f in (1, 6)])
     for seed, r in enumerate(rows):
         write_jpg(ann.image_path(r), 24, 40, seed)
     weights = save_tiny_dpt(tmp_path / "weights", seed=0)
     backend = DptDepth(weights)
-    first = box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
-    key = depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(weights)), road_copy)
+    first = box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend, cache))
+    key = depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(weights)), road_copy, digests)
 
     moved = tmp_path / "moved"
     weights.rename(moved)
     reused = DptDepth(moved)
-    assert rids.rid_cache_dir(ann, reused) == rids.rid_cache_dir(ann, backend)
+    folder = rids.rid_cache_dir(ann, backend, cache)  # the loaded model's key, its weights since moved
+    assert rids.rid_cache_dir(ann, reused, cache) == folder
     monkeypatch.setattr(reused, "shard_rids", lambda ann, shards: pytest.fail("recomputed with the same weights"))
-    np.testing.assert_array_equal(box_rids(ann, rows, reused, rids.rid_cache_dir(ann, reused)), first)
-    assert depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(moved)), road_copy) == key
+    np.testing.assert_array_equal(box_rids(ann, rows, reused, rids.rid_cache_dir(ann, reused, cache)), first)
+    assert depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(moved)), road_copy, digests) == key
 
     shutil.rmtree(moved)
     save_tiny_dpt(moved, seed=1)  # other weights under the same path
     replaced = DptDepth(moved)
-    assert rids.rid_cache_dir(ann, replaced) != rids.rid_cache_dir(ann, backend)
-    again = box_rids(ann, rows, replaced, rids.rid_cache_dir(ann, replaced))
+    assert rids.rid_cache_dir(ann, replaced, cache) != folder
+    assert rids.rid_cache_dir(ann, backend, cache) == folder  # a loaded model keeps the key of what it loaded
+    again = box_rids(ann, rows, replaced, rids.rid_cache_dir(ann, replaced, cache))
     assert not np.allclose(again[boxes_in(ann, rows)], first[boxes_in(ann, rows)])
-    assert depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(moved)), road_copy) != key
+    assert depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(moved)), road_copy, digests) != key
     with pytest.raises(InputError, match="no DPT weights"):
-        depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(tmp_path / "absent")), road_copy)
+        depth_fingerprint(DataConfig(depth_backend="dpt", dpt_weights=str(tmp_path / "absent")), road_copy, digests)
 
 
 # --- make_backend --------------------------------------------------------------------------
@@ -541,7 +542,7 @@ class CountingBackend(depth.Backend):
         ptr = ann.frames.box_ptr
         return [np.full(ptr[r + 1] - ptr[r], self.value, dtype=np.float32) for r in rows]
 
-    def input_digest(self, ann):
+    def input_digest(self, ann, digests):
         return None
 
 
@@ -661,19 +662,19 @@ def test_interrupted_shard_write_leaves_no_partial_file(road_ann, tmp_path, monk
     assert retry.calls == [rows] and len(shard_files(folder)) == 1
 
 
-def test_rid_cache_dir_is_keyed_by_content_never_by_path(road_copy, tmp_path, monkeypatch):
+def test_rid_cache_dir_is_keyed_by_content_never_by_path(road_copy, tmp_path, cache):
     """Maps replaced under the same path: another cache; the same maps in another folder: the same."""
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
     ann = load_annotations(road_copy)
     write_depth_pngs(ann, seed=0)
-    first = rids.rid_cache_dir(ann, FileDepth())
-    assert rids.rid_cache_dir(ann, FileDepth()) == first
-    assert rids.rid_cache_dir(ann, GroundDepth()) != first
+    first = rids.rid_cache_dir(ann, FileDepth(), cache)
+    assert first.parent == cache.root / "depth"
+    assert rids.rid_cache_dir(ann, FileDepth(), cache) == first
+    assert rids.rid_cache_dir(ann, GroundDepth(), cache) != first
     copy = tmp_path / "elsewhere"
     shutil.copytree(road_copy, copy)
-    assert rids.rid_cache_dir(load_annotations(copy), FileDepth()) == first
+    assert rids.rid_cache_dir(load_annotations(copy), FileDepth(), cache) == first
     write_depth_pngs(ann, seed=1)
-    assert rids.rid_cache_dir(ann, FileDepth()) != first
+    assert rids.rid_cache_dir(ann, FileDepth(), cache) != first
 
 
 # --- estimated backend: the calibrated error model ----------------------------------------

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from sglib import cli
+from sglib.core.cache import Cache
 from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.data import depth, rids, video
@@ -24,12 +25,13 @@ HEIGHT, WIDTH = 24, 32  # small frames: the pipeline does not depend on the size
 
 
 @pytest.fixture
-def road(road_copy, tmp_path, monkeypatch):
-    """road_mini with a JPEG for every window frame, and a cache in tmp_path."""
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+def road(road_copy, cache, monkeypatch):
+    """road_mini with a JPEG for every window frame, and the ``cache`` fixture's folder (also as
+    SGLIB_CACHE, for the commands)."""
+    monkeypatch.setenv("SGLIB_CACHE", str(cache.root))
     monkeypatch.delenv("SGLIB_DPT_WEIGHTS", raising=False)
     config = profile_config("smoke", data={"road_root": str(road_copy)})
-    ann, _ = load_annotations(config.data)
+    ann, _ = load_annotations(config.data, cache)
     rows = np.unique(make_windows(ann).rows)
     for i, r in enumerate(rows):
         write_jpg(ann.image_path(r), HEIGHT, WIDTH, seed=i)
@@ -56,9 +58,10 @@ def depth_args(root, weights, *extra, device: str = "cpu") -> list[str]:
     ]
 
 
-def cached(ann, weights) -> tuple[np.ndarray, np.ndarray]:
+def cached(ann, weights, cache: Cache) -> tuple[np.ndarray, np.ndarray]:
+    """The fp32 DPT box RIDs of ``weights`` in ``cache``, and per frame row whether they are there."""
     backend = DptDepth(weights)
-    return rids.read_shards(rids.rid_cache_dir(ann, backend), ann, rids.cache_tag(backend))
+    return rids.read_shards(rids.rid_cache_dir(ann, backend, cache), ann, rids.cache_tag(backend))
 
 
 def with_boxes(ann, rows) -> np.ndarray:
@@ -66,11 +69,11 @@ def with_boxes(ann, rows) -> np.ndarray:
     return rows[ptr[rows + 1] > ptr[rows]]
 
 
-def test_sglib_depth_gives_the_rids_of_dpt_frame_rids(road, tiny_dpt, offline, capsys, monkeypatch):
+def test_sglib_depth_gives_the_rids_of_dpt_frame_rids(road, cache, tiny_dpt, offline, capsys, monkeypatch):
     root, ann, rows = road
     assert cli.main(depth_args(root, tiny_dpt, "--workers", "2")) == 0
     assert "frame(s) in" in capsys.readouterr().out
-    rid, done = cached(ann, tiny_dpt)
+    rid, done = cached(ann, tiny_dpt, cache)
     frames = with_boxes(ann, rows)
     assert done[frames].all() and not done[np.setdiff1d(rows, frames)].any()
     ptr = ann.frames.box_ptr
@@ -87,7 +90,7 @@ def test_sglib_depth_gives_the_rids_of_dpt_frame_rids(road, tiny_dpt, offline, c
     assert "windows of" in capsys.readouterr().out
 
 
-def test_interrupted_then_rerun_computes_only_the_missing_shards(road, tiny_dpt, tmp_path, offline, monkeypatch):
+def test_interrupted_then_rerun_computes_only_the_missing_shards(road, cache, tiny_dpt, tmp_path, offline, monkeypatch):
     root, ann, rows = road
     monkeypatch.setattr(rids, "SHARD_FRAMES", 3)
     shards = rids.plan_shards(ann, with_boxes(ann, rows))
@@ -105,27 +108,27 @@ def test_interrupted_then_rerun_computes_only_the_missing_shards(road, tiny_dpt,
         patch.setattr(DptDepth, "predict", breaks_in_the_second_shard)
         with pytest.raises(RuntimeError, match="power cut"):
             cli.main(depth_args(root, tiny_dpt))
-    _, done = cached(ann, tiny_dpt)
+    _, done = cached(ann, tiny_dpt, cache)
     assert done.sum() == len(shards[0]) and done[shards[0]].all()  # the first shard survived, nothing else
 
     counted = []
     monkeypatch.setattr(DptDepth, "predict", lambda self, x: counted.append(len(x)) or forward(self, x))
     assert cli.main(depth_args(root, tiny_dpt)) == 0
     assert sum(counted) == sum(len(s) for s in shards[1:])  # only the missing shards
-    resumed = cached(ann, tiny_dpt)
+    resumed = cached(ann, tiny_dpt, cache)
     counted.clear()
     monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "uninterrupted"))
     assert cli.main(depth_args(root, tiny_dpt)) == 0
-    whole = cached(ann, tiny_dpt)
+    whole = cached(ann, tiny_dpt, Cache(tmp_path / "uninterrupted"))
     np.testing.assert_array_equal(resumed[0], whole[0])
     np.testing.assert_array_equal(resumed[1], whole[1])
 
 
-def test_weights_replaced_recompute_and_moved_weights_reuse(road, tmp_path, offline, monkeypatch):
+def test_weights_replaced_recompute_and_moved_weights_reuse(road, cache, tmp_path, offline, monkeypatch):
     root, ann, rows = road
     weights = save_tiny_dpt(tmp_path / "weights", seed=0)
     assert cli.main(depth_args(root, weights)) == 0
-    first = cached(ann, weights)[0]
+    first = cached(ann, weights, cache)[0]
     counted = []
     forward = DptDepth.predict
     monkeypatch.setattr(DptDepth, "predict", lambda self, x: counted.append(len(x)) or forward(self, x))
@@ -138,16 +141,16 @@ def test_weights_replaced_recompute_and_moved_weights_reuse(road, tmp_path, offl
     save_tiny_dpt(moved, seed=1)
     assert cli.main(depth_args(root, moved)) == 0
     assert sum(counted) == len(with_boxes(ann, rows))  # other weights under the same path: recomputed
-    assert not np.allclose(np.nan_to_num(cached(ann, moved)[0]), np.nan_to_num(first))
+    assert not np.allclose(np.nan_to_num(cached(ann, moved, cache)[0]), np.nan_to_num(first))
 
 
-def test_other_backends_fill_the_same_cache(road, capsys):
+def test_other_backends_fill_the_same_cache(road, cache, capsys):
     root, ann, rows = road
     assert cli.main(["depth", "--profile", "smoke", "--road-root", str(root), "--device", "cpu"]) == 0
     out = capsys.readouterr()
     assert "(ground)" in out.out and "FLAT-GROUND" in out.err  # no weights, no maps: the fallback, announced
     backend = depth.GroundDepth()
-    rid, done = rids.read_shards(rids.rid_cache_dir(ann, backend), ann, "ground")
+    rid, done = rids.read_shards(rids.rid_cache_dir(ann, backend, cache), ann, "ground")
     assert done[with_boxes(ann, rows)].all()
     np.testing.assert_array_equal(rid, rids.box_rids(ann, rows, backend))
 
@@ -164,27 +167,27 @@ def test_depth_cuda_without_a_gpu_is_one_line(road, tiny_dpt, offline, capsys):
     assert "torch.version.cuda" in err and "CUDA wheel of torch 2.13.0 from the PyTorch index" in err  # what to do
 
 
-def test_precision_is_keyed_and_a_default_build_never_takes_bf16_rids(road, tiny_dpt, offline, capsys, monkeypatch):
+def test_precision_is_keyed_and_a_default_build_never_takes_bf16_rids(road, cache, tiny_dpt, offline, capsys):
     """``--precision bf16-mixed`` over an fp32 cache computes every frame into its own cache;
     the same precision again reuses it; the fp32 cache and its RIDs stay as they were."""
     root, ann, rows = road
     frames = len(with_boxes(ann, rows))
     assert cli.main(depth_args(root, tiny_dpt)) == 0
-    fp32 = cached(ann, tiny_dpt)[0]
+    fp32 = cached(ann, tiny_dpt, cache)[0]
     capsys.readouterr()
     assert cli.main(depth_args(root, tiny_dpt, "--precision", "bf16-mixed")) == 0
     assert f"{frames} frame(s) in" in capsys.readouterr().out
     mixed = DptDepth(tiny_dpt, precision="bf16-mixed")
     assert rids.cache_tag(mixed) == "dpt/bf16-mixed"
-    assert rids.rid_cache_dir(ann, mixed) != rids.rid_cache_dir(ann, DptDepth(tiny_dpt))
-    rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed), ann, "dpt/bf16-mixed")
+    assert rids.rid_cache_dir(ann, mixed, cache) != rids.rid_cache_dir(ann, DptDepth(tiny_dpt), cache)
+    rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed, cache), ann, "dpt/bf16-mixed")
     assert done[with_boxes(ann, rows)].all() and not np.array_equal(np.nan_to_num(rid), np.nan_to_num(fp32))
-    np.testing.assert_array_equal(cached(ann, tiny_dpt)[0], fp32)
+    np.testing.assert_array_equal(cached(ann, tiny_dpt, cache)[0], fp32)
     assert cli.main(depth_args(root, tiny_dpt, "--precision", "bf16-mixed")) == 0
     assert "nothing to compute" in capsys.readouterr().out
 
 
-def test_a_changed_frame_is_keyed_and_recomputed(road, tiny_dpt, offline, capsys, monkeypatch):
+def test_a_changed_frame_is_keyed_and_recomputed(road, cache, tiny_dpt, offline, capsys, monkeypatch):
     """A re-extracted JPEG gives another cache key (its frames computed again); the same frames the same key."""
     from sglib.core.config import DataConfig
     from sglib.data.dataset import depth_fingerprint
@@ -192,10 +195,12 @@ def test_a_changed_frame_is_keyed_and_recomputed(road, tiny_dpt, offline, capsys
     root, ann, rows = road
     data = DataConfig(road_root=str(root), depth_backend="dpt", dpt_weights=str(tiny_dpt))
     assert cli.main(depth_args(root, tiny_dpt)) == 0
-    first, key = rids.rid_cache_dir(ann, DptDepth(tiny_dpt)), depth_fingerprint(data, root)
-    assert rids.rid_cache_dir(ann, DptDepth(tiny_dpt)) == first and depth_fingerprint(data, root) == key
+    first, key = rids.rid_cache_dir(ann, DptDepth(tiny_dpt), cache), depth_fingerprint(data, root, cache.digests)
+    assert rids.rid_cache_dir(ann, DptDepth(tiny_dpt), cache) == first
+    assert depth_fingerprint(data, root, cache.digests) == key
     write_jpg(ann.image_path(with_boxes(ann, rows)[0]), HEIGHT, WIDTH, seed=99)  # the frame repaired
-    assert rids.rid_cache_dir(ann, DptDepth(tiny_dpt)) != first and depth_fingerprint(data, root) != key
+    assert rids.rid_cache_dir(ann, DptDepth(tiny_dpt), cache) != first
+    assert depth_fingerprint(data, root, cache.digests) != key
     capsys.readouterr()
     assert cli.main(depth_args(root, tiny_dpt)) == 0
     assert f"{len(with_boxes(ann, rows))} frame(s) in" in capsys.readouterr().out
@@ -223,15 +228,17 @@ def write_videos(root, ann, frames: int | None = None) -> dict[str, list[np.ndar
 
 
 @pytest.fixture
-def road_videos(road_copy, tmp_path, monkeypatch):
-    """road_mini as ROAD ships it: videos/<video>.mp4 and no rgb-images/."""
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+def road_videos(road_copy, cache, monkeypatch):
+    """road_mini as ROAD ships it: videos/<video>.mp4 and no rgb-images/ (the cache as in :func:`road`)."""
+    monkeypatch.setenv("SGLIB_CACHE", str(cache.root))
     monkeypatch.delenv("SGLIB_DPT_WEIGHTS", raising=False)
-    ann, _ = load_annotations(profile_config("smoke", data={"road_root": str(road_copy)}).data)
+    ann, _ = load_annotations(profile_config("smoke", data={"road_root": str(road_copy)}).data, cache)
     return road_copy, ann, np.unique(make_windows(ann).rows), write_videos(road_copy, ann)
 
 
-def test_depth_from_videos_gives_the_rids_of_the_decoded_frames(road_videos, tiny_dpt, offline, capsys, monkeypatch):
+def test_depth_from_videos_gives_the_rids_of_the_decoded_frames(
+    road_videos, cache, tiny_dpt, offline, capsys, monkeypatch
+):
     root, ann, rows, decoded = road_videos
     build = ["data", "build", "--profile", "smoke", "--road-root", str(root), "--dpt-weights", str(tiny_dpt)]
     assert cli.main(build) == 2  # no silent DPT pass in the build: `sglib depth` first
@@ -239,7 +246,7 @@ def test_depth_from_videos_gives_the_rids_of_the_decoded_frames(road_videos, tin
     assert f"sglib depth --road-root {root} --profile smoke --dpt-weights {tiny_dpt}" in err and "\n" not in err
 
     assert cli.main(depth_args(root, tiny_dpt, "--workers", "2")) == 0
-    rid, done = cached(ann, tiny_dpt)
+    rid, done = cached(ann, tiny_dpt, cache)
     frames = with_boxes(ann, rows)
     assert done[frames].all()
     ptr, reference = ann.frames.box_ptr, DptDepth(tiny_dpt, batch_size=2)
@@ -278,7 +285,9 @@ def test_no_frames_at_all_is_one_line_naming_the_folder(road_copy, tmp_path, tin
         assert f"{road_copy}: no frames here" in err and "videos/" in err and "\n" not in err
 
 
-def test_a_truncated_jpeg_is_an_error_naming_it_and_nothing_is_cached(road, tiny_dpt, offline, capsys, monkeypatch):
+def test_a_truncated_jpeg_is_an_error_naming_it_and_nothing_is_cached(
+    road, cache, tiny_dpt, offline, capsys, monkeypatch
+):
     root, ann, rows = road
     monkeypatch.setattr(rids, "SHARD_FRAMES", 1)  # the other frames' shards are written
     bad = with_boxes(ann, rows)[1]
@@ -287,7 +296,7 @@ def test_a_truncated_jpeg_is_an_error_naming_it_and_nothing_is_cached(road, tiny
     assert cli.main(depth_args(root, tiny_dpt)) == 2
     err = capsys.readouterr().err.strip()
     assert f"{path}: truncated JPEG" in err and "\n" not in err
-    _, done = cached(ann, tiny_dpt)
+    _, done = cached(ann, tiny_dpt, cache)
     assert done[with_boxes(ann, rows)[0]] and not done[bad]
 
 

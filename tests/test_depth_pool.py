@@ -51,24 +51,27 @@ def test_few_rows_stay_in_one_process(smoke_ann, monkeypatch):
     assert len(depth.make_backend("files", smoke_ann).frame_rids(smoke_ann, image_rows(smoke_ann, 3))) == 3
 
 
-def test_proximity_confusion_reuses_the_cached_rids(smoke_ann, tmp_path, monkeypatch):
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+def test_proximity_confusion_reuses_the_cached_rids(smoke_ann, cache, monkeypatch):
     rows = image_rows(smoke_ann, 16)
     exact, estimated = depth.make_backend("files", smoke_ann), depth.make_backend("estimated", smoke_ann)
     fresh = rids.proximity_confusion(smoke_ann, rows, exact, estimated)
     assert fresh.sum() == sum(smoke_ann.frames.box_ptr[r + 1] - smoke_ann.frames.box_ptr[r] for r in rows)
-    np.testing.assert_array_equal(rids.proximity_confusion(smoke_ann, rows, exact, estimated, cached=True), fresh)
-    assert rids.rid_cache_dir(smoke_ann, exact).is_dir() and rids.rid_cache_dir(smoke_ann, estimated).is_dir()
-    assert rids.rid_cache_dir(smoke_ann, exact) != rids.rid_cache_dir(smoke_ann, estimated)
+    assert not (cache.root / "depth").exists()  # without a cache, nothing is kept
+    np.testing.assert_array_equal(rids.proximity_confusion(smoke_ann, rows, exact, estimated, cache), fresh)
+    assert (
+        rids.rid_cache_dir(smoke_ann, exact, cache).is_dir()
+        and rids.rid_cache_dir(smoke_ann, estimated, cache).is_dir()
+    )
+    assert rids.rid_cache_dir(smoke_ann, exact, cache) != rids.rid_cache_dir(smoke_ann, estimated, cache)
     for backend in (exact, estimated):
         monkeypatch.setattr(backend, "shard_rids", lambda ann, shards: pytest.fail("recomputed cached frames"))
-    np.testing.assert_array_equal(rids.proximity_confusion(smoke_ann, rows[::-1], exact, estimated, cached=True), fresh)
+    np.testing.assert_array_equal(rids.proximity_confusion(smoke_ann, rows[::-1], exact, estimated, cache), fresh)
 
 
-def test_rid_cache_dir_is_the_cache_load_sequences_fills(fixture_workspace, monkeypatch):
-    config, ds = fixture_workspace()
+def test_rid_cache_dir_is_the_cache_load_sequences_fills(fixture_workspace, cache, monkeypatch):
+    config, ds = fixture_workspace()  # loaded from ``cache``
     backend = depth.make_backend(config.data.depth_backend, ds.ann, config.data.dpt_weights)
-    assert rids.rid_cache_dir(ds.ann, backend).is_dir()
+    assert rids.rid_cache_dir(ds.ann, backend, cache).is_dir()
     monkeypatch.setattr(backend, "shard_rids", lambda ann, shards: pytest.fail("recomputed cached frames"))
-    rid = rids.box_rids(ds.ann, np.unique(ds.windows.rows), backend, rids.rid_cache_dir(ds.ann, backend))
+    rid = rids.box_rids(ds.ann, np.unique(ds.windows.rows), backend, rids.rid_cache_dir(ds.ann, backend, cache))
     assert np.isfinite(rid[ds.box_proximity() >= 0]).all()

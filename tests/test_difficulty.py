@@ -78,14 +78,14 @@ def test_shift_boundaries_moves_each_boundary_within_its_limits():
     assert np.array_equal(shift_boundaries(labels, 0, np.random.default_rng(0)), labels)
 
 
-def test_cache_folder_names_and_config():
-    assert synth.mini_road_folder("smoke", 3).name == f"smoke-seed3-v{GENERATOR_VERSION}"
-    assert synth.mini_road_folder("smoke", 3, 2).name == f"smoke-seed3-level2-v{GENERATOR_VERSION}"
+def test_cache_folder_names_and_config(cache):
+    assert synth.mini_road_folder(cache, "smoke", 3) == cache.root / "mini-road" / f"smoke-seed3-v{GENERATOR_VERSION}"
+    assert synth.mini_road_folder(cache, "smoke", 3, 2).name == f"smoke-seed3-level2-v{GENERATOR_VERSION}"
     assert (
-        dataset_location(DataConfig(synth_profile="smoke", synth_level=1)).name
+        dataset_location(DataConfig(synth_profile="smoke", synth_level=1), cache).name
         == f"smoke-seed0-level1-v{GENERATOR_VERSION}"
     )
     assert DataConfig().synth_level == 0
     for bad in (3, -1, 1.0):
         with pytest.raises(InputError):
-            synth.mini_road_folder("smoke", 0, bad)
+            synth.mini_road_folder(cache, "smoke", 0, bad)

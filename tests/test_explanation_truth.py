@@ -58,9 +58,9 @@ def mann_whitney(score: np.ndarray, cause: np.ndarray) -> float:
     return float(((diff > 0) + 0.5 * (diff == 0)).mean())
 
 
-def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspace, road_copy):
+def test_report_scores_the_causes_of_the_true_action_over_seeds(fixture_workspace, road_copy, cache):
     config, ds = fixture_workspace(data=VAL_A, downstream={"epochs": 1, "baseline_epochs": 1})
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     runs = tuple(experiments.downstream(store, c, ds, "baseline_no_aug") for c in (config, config.override(seed=1)))
     explainers = ("sagpool", "nearest", "random")
     plain = explanation_truth(store, config, ds, {"baseline_no_aug": runs}, explainers=explainers)

@@ -109,12 +109,12 @@ class FakeCell:
         return self._values
 
 
-def test_ablation_differences_are_relative_to_the_default(tmp_path):
+def test_ablation_differences_are_relative_to_the_default(tmp_path, cache):
     from sglib.report.figures.studies import ablation_differences, ablation_bars
     from sglib.report.tables import ONE_SEED
     from sglib.runs.store.results import ResultsStore
 
-    store = ResultsStore(tmp_path / "results", tmp_path / "figures")
+    store = ResultsStore(tmp_path / "results", tmp_path / "figures", cache)
 
     cells = [
         FakeCell("conv", "mrgin", True, [0.8, 0.9]),
@@ -138,7 +138,7 @@ def test_ablation_differences_are_relative_to_the_default(tmp_path):
 def test_encoder_architecture_is_traced_from_a_forward_pass():
     from sglib.models.encoder import SceneGraphEncoder
     from sglib.report.figures.architecture import encoder_architecture, trace_layers
-    from tests.test_models import F_IN, make_batch
+    from test_models import F_IN, make_batch
 
     batch = make_batch(num_sequences=2, seq_len=3, agents=3)
     encoder = SceneGraphEncoder(F_IN, hidden_channels=64, embedding_size=20, num_layers=2)

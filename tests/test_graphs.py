@@ -10,7 +10,6 @@ import pytest
 import torch
 
 from sglib.data import dataset as dataset_module
-from sglib.core import paths
 from sglib.core.config import profile_config
 from sglib.core.errors import InputError
 from sglib.data.graphs import build_scene_graphs, collate, feature_names
@@ -296,13 +295,12 @@ def test_proximity_out_of_range_for_a_used_box(road_ann, bad):
 
 
 @pytest.fixture
-def smoke_config(road_copy, tmp_path, monkeypatch):
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+def smoke_config(road_copy):
     return profile_config("smoke", data={"road_root": str(road_copy)})
 
 
-def test_load_sequences_builds_then_hits_the_cache(smoke_config, road_copy, tmp_path, monkeypatch):
-    ds = dataset_module.load_sequences(smoke_config)
+def test_load_sequences_builds_then_hits_the_cache(smoke_config, road_copy, tmp_path, cache, monkeypatch):
+    ds = dataset_module.load_sequences(smoke_config, cache)
     ann = load_annotations(road_copy)
     d = smoke_config.data
     windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
@@ -311,7 +309,7 @@ def test_load_sequences_builds_then_hits_the_cache(smoke_config, road_copy, tmp_
     assert ds.frames.shape == (3, 5) and int(ds.frames.min()) >= 0
     assert torch.equal(ds.labels, torch.from_numpy(windows.label))
     np.testing.assert_array_equal(ds.store.frame_row.numpy()[ds.frames.numpy()], windows.rows)
-    assert paths.cache_dir() == (tmp_path / "cache").resolve()
+    assert cache.root == (tmp_path / "cache").resolve()
     assert len(list((tmp_path / "cache" / "graphs").glob("*.pt"))) == 1
 
     def never(*args, **kwargs):
@@ -319,7 +317,7 @@ def test_load_sequences_builds_then_hits_the_cache(smoke_config, road_copy, tmp_
 
     monkeypatch.setattr(dataset_module, "build_scene_graphs", never)
     monkeypatch.setattr(dataset_module.depth.GroundDepth, "shard_rids", never)  # RIDs read from their shards
-    again = dataset_module.load_sequences(smoke_config)
+    again = dataset_module.load_sequences(smoke_config, cache)
     assert again.key == ds.key and len(again) == len(ds)
     for field in dataclasses.fields(ds.store):
         first, second = getattr(ds.store, field.name), getattr(again.store, field.name)
@@ -327,8 +325,8 @@ def test_load_sequences_builds_then_hits_the_cache(smoke_config, road_copy, tmp_
     assert torch.equal(again.frames, ds.frames) and torch.equal(again.labels, ds.labels)
 
 
-def test_window_is_a_pyg_batch_of_t_graphs(smoke_config, road_copy):
-    ds = dataset_module.load_sequences(smoke_config)
+def test_window_is_a_pyg_batch_of_t_graphs(smoke_config, road_copy, cache):
+    ds = dataset_module.load_sequences(smoke_config, cache)
     ann = ds.ann
     for i in range(len(ds)):
         window = ds.window(i)
@@ -345,8 +343,8 @@ def test_window_is_a_pyg_batch_of_t_graphs(smoke_config, road_copy):
     assert ds.window(2).video == ann.videos[C]
 
 
-def test_box_proximity_covers_exactly_the_window_boxes(smoke_config):
-    ds = dataset_module.load_sequences(smoke_config)
+def test_box_proximity_covers_exactly_the_window_boxes(smoke_config, cache):
+    ds = dataset_module.load_sequences(smoke_config, cache)
     ann = ds.ann
     in_windows = np.zeros(len(ann.boxes.box), dtype=bool)
     for r in np.unique(ds.windows.rows):
@@ -359,41 +357,43 @@ def test_box_proximity_covers_exactly_the_window_boxes(smoke_config):
     assert got == {"A01b1": 1, "A06b1": 1, "A06b2": 2, "A11b1": 2, "A21b1": 1, "A21b2": 0, "C01b1": 1}
 
 
-def test_annotation_cache_holds_no_path_and_follows_a_moved_folder(road_copy, tmp_path, monkeypatch):
+def test_annotation_cache_holds_no_path_and_follows_a_moved_folder(road_copy, tmp_path, cache, monkeypatch):
     """``mv road road_moved``: the parsed tables are reused, and point at the new folder."""
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
-    first, source = dataset_module.load_annotations(profile_config("smoke", data={"road_root": str(road_copy)}).data)
+    data = profile_config("smoke", data={"road_root": str(road_copy)}).data
+    first, source = dataset_module.load_annotations(data, cache)
     assert first.root == road_copy.resolve()
     cached = list((tmp_path / "cache" / "annotations").glob("*.pkl"))
     assert len(cached) == 1 and str(road_copy).encode() not in cached[0].read_bytes()
     moved = road_copy.rename(tmp_path / "road_moved")
     monkeypatch.setattr(dataset_module.road, "load_annotations", lambda *a, **k: pytest.fail("parsed again"))
     data = profile_config("smoke", data={"road_root": str(moved)}).data
-    ann, again = dataset_module.load_annotations(data)
+    ann, again = dataset_module.load_annotations(data, cache)
     assert again == source and ann.path == moved.resolve() / "road_trainval_v1.0.json"
     assert ann.root == moved.resolve() and ann.image_path(0).is_relative_to(moved.resolve())
     np.testing.assert_array_equal(ann.boxes.box, first.boxes.box)
     assert list((tmp_path / "cache" / "annotations").glob("*.pkl")) == cached
 
 
-def test_graphs_follow_the_rid_shards_they_are_built_from(smoke_config, tmp_path, monkeypatch):
+def test_graphs_follow_the_rid_shards_they_are_built_from(smoke_config, tmp_path, cache, monkeypatch):
     """Other RIDs in the shards (a restored backup, another precision): the graphs are built
     again from them; the first shards back: the first graphs come back from the cache."""
     from sglib.data import rids
 
-    ds = dataset_module.load_sequences(smoke_config)
+    ds = dataset_module.load_sequences(smoke_config, cache)
     ann, rows = ds.ann, np.unique(ds.windows.rows)
     backend = dataset_module.depth.GroundDepth()
-    folder = rids.rid_cache_dir(ann, backend)
+    folder = rids.rid_cache_dir(ann, backend, cache)
     shards = rids.plan_shards(ann, rows[ann.frames.box_ptr[rows + 1] > ann.frames.box_ptr[rows]])
     original = [backend.frame_rids(ann, shard) for shard in shards]
     for shard, values in zip(shards, original):
         rids.write_shard(folder, ann, shard, [1.0 - v for v in values], "ground")
-    other = dataset_module.load_sequences(smoke_config)
+    other = dataset_module.load_sequences(smoke_config, cache)
     assert other.key == ds.key  # the run key names the inputs; the graph cache, the RIDs too
     assert not np.array_equal(other.box_proximity(), ds.box_proximity())
     assert len(list((tmp_path / "cache" / "graphs").glob("*.pt"))) == 2
     for shard, values in zip(shards, original):
         rids.write_shard(folder, ann, shard, values, "ground")
     monkeypatch.setattr(dataset_module, "build_scene_graphs", lambda *a, **k: pytest.fail("graphs built again"))
-    np.testing.assert_array_equal(dataset_module.load_sequences(smoke_config).box_proximity(), ds.box_proximity())
+    np.testing.assert_array_equal(
+        dataset_module.load_sequences(smoke_config, cache).box_proximity(), ds.box_proximity()
+    )

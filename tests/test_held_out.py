@@ -36,7 +36,7 @@ def test_every_run_predicts_the_test_split_once_and_is_kept_by_its_identity(trai
     assert set(by_level) == {0, 1}, "the smoke SSL map's levels"
     assert held_out.is_cached(store, config, both) and not held_out.models_read(store, config, both)
     saved = store.load_arrays(by_level[1][0], TEST_PREDICTIONS)
-    assert len(saved["index"]) == window_counts(split_folder("smoke", 0, 1))["all"]["windows"]
+    assert len(saved["index"]) == window_counts(split_folder(store.cache, "smoke", 0, 1))["all"]["windows"]
     assert sorted(saved["parts"].tolist()) == ["test_dense", "test_like_training"]
     assert np.array_equal(saved["y_pred"], saved["probs"].argmax(1))
     # a run whose validation predictions change (a retrain on another kernel) predicts the test split again
@@ -89,7 +89,7 @@ def test_a_refusal_of_another_key_is_forgotten_and_the_seconds_are_kept_per_stud
 
     config, store = trained
     folder = store.root / held_out.TEST_SPLIT_DIR
-    current = {"key": held_out._references_key(config, 0), "error": "still refused"}
+    current = {"key": held_out._references_key(store, config, 0), "error": "still refused"}
     (folder / held_out.REFUSED).write_text(json.dumps({"0": current, "2": {"key": "old", "error": "fixed since"}}))
     held_out.test_predictions(store, config)
     assert json.loads((folder / held_out.REFUSED).read_text()) == {"0": current}

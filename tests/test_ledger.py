@@ -16,9 +16,10 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
-def committed():
-    """The paper profile's committed store and its ledger rows, with no dataset loaded."""
+def committed(tmp_path_factory):
+    """The paper profile's committed store (with an empty cache) and its ledger rows, with no dataset loaded."""
     import sglib.data.dataset as dataset
+    from sglib.core.cache import Cache
     from sglib.runs.reports import counterfactual_scenes, held_out
 
     def refuse(*args, **kwargs):
@@ -28,7 +29,7 @@ def committed():
         for module in (dataset, held_out, counterfactual_scenes):
             patch.setattr(module, "load_sequences", refuse)
         config = profile_config("paper")
-        store = ResultsStore.for_config(config)
+        store = ResultsStore.for_config(config, Cache(tmp_path_factory.mktemp("cache")))
         yield config, store, ledger.ledger(store, config)
 
 
@@ -131,7 +132,7 @@ def test_a_store_without_tables_or_causes_decides_what_its_runs_hold(committed, 
             (tmp_path / run).mkdir()
             for name in ("metrics.json", "predictions.npz", "config.json"):
                 shutil.copy(store.run_dir(run) / name, tmp_path / run / name)
-    rows = ledger.ledger(ResultsStore.for_config(config, root=tmp_path, figures=tmp_path), config)
+    rows = ledger.ledger(ResultsStore.for_config(config, store.cache, root=tmp_path, figures=tmp_path), config)
     assert {r["claim"] for r in rows} == {"ssl_beats_supervised", "pf_beats_url", "augmentation_alone"}  # no embeddings
     page = ledger.claims_page(rows, "runs only")
     assert "Not tested on this store: the SAGPool and LSTM attention scores explain the predictions." in page

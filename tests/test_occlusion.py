@@ -213,9 +213,9 @@ def test_contrastivity_against_hand_computed_jaccard_distances():
     assert pairs[0, 0, 0] == 0 and pairs[0, 0, 1] == 2
 
 
-def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, monkeypatch):
+def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, cache, monkeypatch):
     config, ds = workspace
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     run = experiments.downstream(store, config, ds, "baseline_no_aug")
     runs = {"baseline_no_aug": run}
     report = explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50)

@@ -68,9 +68,9 @@ def test_priorities_put_the_longest_chain_first():
     )
 
 
-def test_jobs_to_train_follow_their_pretraining(fixture_workspace):
+def test_jobs_to_train_follow_their_pretraining(fixture_workspace, cache):
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     jobs = [
         Job("pretrain", config, "pretrain"),
         Job("pf", config, "pf", "pretrain"),
@@ -89,15 +89,14 @@ def test_jobs_to_train_follow_their_pretraining(fixture_workspace):
     assert names(jobs_to_train(store, changed)) == ["pf", "pretrain"]
 
 
-def test_mini_road_runs_are_keyed_by_recipe_without_generating(tmp_path, monkeypatch):
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
+def test_mini_road_runs_are_keyed_by_recipe_without_generating(cache, monkeypatch):
     config = profile_config("paper")
-    inputs = dataset.data_inputs(config)
-    assert not mini_road_folder("paper", 0, 0).exists()  # nothing was generated to key it
+    inputs = dataset.data_inputs(config, cache)
+    assert not mini_road_folder(cache, "paper", 0, 0).exists()  # nothing was generated to key it
     assert inputs["annotations"]["mini_road"]["profile"] == "paper"
     assert inputs["depth"] == {"backend": "estimated", "tag": "estimated-v1/seed0/k0.1022"}
     keys = {
-        dataset.data_inputs(c)["dataset"]
+        dataset.data_inputs(c, cache)["dataset"]
         for c in (
             config,
             config.override(data={"synth_level": 1}),
@@ -107,4 +106,4 @@ def test_mini_road_runs_are_keyed_by_recipe_without_generating(tmp_path, monkeyp
     }
     assert len(keys) == 4
     monkeypatch.setattr(dataset, "code_fingerprint", lambda kind: "another generator")
-    assert dataset.data_inputs(config)["dataset"] != inputs["dataset"]  # a generator change makes its runs stale
+    assert dataset.data_inputs(config, cache)["dataset"] != inputs["dataset"]  # a generator change makes its runs stale

@@ -79,16 +79,17 @@ def test_bootstrap_helpers_are_seeded():
 
 
 @pytest.fixture()
-def fake_run(tmp_path, monkeypatch):
+def fake_run(tmp_path, cache, monkeypatch):
     """Run 'pf' of the smoke profile on road_mini: windows 0 (video A, frames 1-21, next
     action TurRht), 1 (A, 26-46, Mov), 2 (C, 1-21, Stop); validation queries = windows 1, 2.
     Returns (its store, the run name)."""
     root = tmp_path / "road"
     shutil.copytree(FIXTURE, root)
-    for name in ("SGLIB_CACHE", "SGLIB_RESULTS", "SGLIB_FIGURES"):
+    monkeypatch.setenv("SGLIB_CACHE", str(cache.root))  # for ``sglib retrieve`` (an entry point)
+    for name in ("SGLIB_RESULTS", "SGLIB_FIGURES"):
         monkeypatch.setenv(name, str(tmp_path / name.lower()))
     config = profile_config("smoke", data={"road_root": str(root)})
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     folder = store.run_dir("pf")
     write_json(folder / "config.json", {"key": "k", **config.to_dict(), "mode": "pf"})
     results.save_arrays(
@@ -168,13 +169,13 @@ def test_cli_retrieve_prints_neighbours_and_rejects_bad_input(fake_run, capsys, 
         assert status == 2 and message in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_the_embedding_family_compares_each_methods_neighbour_share_with_chance_seed_by_seed(tmp_path):
+def test_the_embedding_family_compares_each_methods_neighbour_share_with_chance_seed_by_seed(tmp_path, cache):
     """Two seeds whose validation windows sit exactly on training windows of their own action:
     every nearest neighbour shares it (share 1), against chance = the share of training windows
     with that action; the family decides it, method by method."""
     from sglib.report import findings
 
-    store = ResultsStore.for_config(profile_config("smoke"), tmp_path / "results", tmp_path / "figures")
+    store = ResultsStore.for_config(profile_config("smoke"), cache, tmp_path / "results", tmp_path / "figures")
     train_label = np.array([0] * 15 + [1] * 5)
     train = np.stack([np.eye(20)[label] + 0.01 * np.arange(20)[i % 20] for i, label in enumerate(train_label)])
     for name in ("pf", "pf-seed1"):

@@ -23,14 +23,14 @@ def _jobs(config):
     ]
 
 
-def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, capsys):
+def test_pool_and_serial_runs_are_identical(fixture_workspace, cache, tmp_path, monkeypatch, capsys):
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
+    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "elsewhere"))  # the workers get the cache with the store
     saved = {}
     for workers in (1, 2):
         folder = tmp_path / f"results-{workers}"
-        store = ResultsStore(
-            folder, tmp_path / f"figures-{workers}"
-        )  # not SGLIB_RESULTS: the workers write where the parent decided
+        # not SGLIB_RESULTS nor SGLIB_CACHE: the workers write where the parent decided
+        store = ResultsStore(folder, tmp_path / f"figures-{workers}", cache)
         run_jobs(store, _jobs(config), workers=workers)
         saved[workers] = {
             run: (folder / run / "predictions.npz").read_bytes() for run in ("baseline_no_aug", "pf-seed1")
@@ -38,6 +38,7 @@ def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, capsys)
         assert store.is_complete("pretrain-seed1", store.load_config("pretrain-seed1")["key"])
     assert saved[1] == saved[2]
     assert not (tmp_path / "results").exists(), "a worker wrote to the environment's folder, not the store it was given"
+    assert not (tmp_path / "elsewhere").exists(), "a worker used the environment's cache, not the store's"
     err = capsys.readouterr().err
     assert "[3/3]" in err and "left" in err
     run_jobs(store, _jobs(config), workers=2)  # everything cached: nothing to train, no output
@@ -45,7 +46,7 @@ def test_pool_and_serial_runs_are_identical(fixture_workspace, tmp_path, capsys)
     assert np.load(tmp_path / "results-2" / "pf-seed1" / "predictions.npz")["y_pred"].shape[0] > 0
 
 
-def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path):
+def test_dask_cluster_gives_the_same_runs(fixture_workspace, cache, tmp_path):
     """The same jobs on joblib's Dask backend (a local dask.distributed cluster stands in for
     a SLURM or cloud cluster, docs/distributed.md) give byte-identical runs."""
     from dask.distributed import Client, LocalCluster
@@ -55,7 +56,7 @@ def test_dask_cluster_gives_the_same_runs(fixture_workspace, tmp_path):
     saved = {}
     for backend in ("loky", "dask"):
         folder = tmp_path / f"results-{backend}"
-        store = ResultsStore(folder, tmp_path / f"figures-{backend}")
+        store = ResultsStore(folder, tmp_path / f"figures-{backend}", cache)
         if backend == "dask":
             with (
                 LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
@@ -84,22 +85,23 @@ def test_where_the_declared_graph_keeps_each_runs_checkpoint():
     assert graph.checkpoint_home("ablation-conv-rgcn-pf", "downstream") == "discarded"
 
 
-def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, tmp_path):
+def test_only_the_paper_runs_keep_a_checkpoint(fixture_workspace, cache, tmp_path):
     """A pretraining other than the main one, and a method of the headline on another seed,
     keep their checkpoint in the cache (by key); a PF/URL run that must retrain after that cached
     checkpoint is gone brings its pretraining back into the plan, and a run whose model a stale
     report needs is trained again when its cached checkpoint is gone, to the same bytes."""
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     jobs = _jobs(config)
     run_jobs(store, jobs, workers=1)
     assert store.root == tmp_path / "results"
 
-    cached = results.cached_checkpoint(store.run_key("pretrain-seed1"))
+    cached = store.cached_checkpoint(store.run_key("pretrain-seed1"))
+    assert cached.is_relative_to(cache.root), "a cached checkpoint lives in the store's cache"
     assert not (store.run_dir("pretrain-seed1") / results.CHECKPOINT).exists()
     assert cached.is_file() and store.checkpoint("pretrain-seed1") == cached
     assert not (store.run_dir("pf-seed1") / results.CHECKPOINT).exists()
-    assert store.checkpoint("pf-seed1") == results.cached_checkpoint(store.run_key("pf-seed1"))
+    assert store.checkpoint("pf-seed1") == store.cached_checkpoint(store.run_key("pf-seed1"))
     assert (store.run_dir("baseline_no_aug") / results.CHECKPOINT).is_file()  # one of the paper's five
     assert jobs_to_train(store, jobs) == []
 

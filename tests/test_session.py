@@ -19,28 +19,29 @@ from sglib.runs.store.results import FLAT_GROUND_NOTE, ResultsStore, depth_note
 
 
 @pytest.fixture
-def outputs(tmp_path, monkeypatch):
+def outputs(tmp_path, cache, monkeypatch):
+    monkeypatch.setenv("SGLIB_CACHE", str(cache.root))  # what an entry point (session.setup) passes down
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     monkeypatch.setenv("SGLIB_FIGURES", str(tmp_path / "figures"))
     monkeypatch.delenv("SGLIB_DPT_WEIGHTS", raising=False)
     return tmp_path
 
 
-def test_every_real_road_run_names_its_depth(road_copy, outputs, tmp_path):
+def test_every_real_road_run_names_its_depth(road_copy, outputs, cache, tmp_path):
     from sglib.data.dpt_settings import weights_digest
     from test_depth import save_tiny_dpt
 
     root = str(road_copy)
-    assert depth_note(DataConfig(road_root=root)) == FLAT_GROUND_NOTE  # real ROAD, no weights, no maps
+    assert depth_note(DataConfig(road_root=root), cache) == FLAT_GROUND_NOTE  # real ROAD, no weights, no maps
     weights = save_tiny_dpt(tmp_path / "weights")
     assert (
-        depth_note(DataConfig(road_root=root, dpt_weights=str(weights)))
-        == f"depth: DPT, weights {weights_digest(weights)[:12]}"
+        depth_note(DataConfig(road_root=root, dpt_weights=str(weights)), cache)
+        == f"depth: DPT, weights {weights_digest(weights, cache.digests)[:12]}"
     )
-    assert depth_note(DataConfig()) is None  # the embedded mini-ROAD: estimated, as the committed results
-    assert depth_note(DataConfig(depth_backend="ground")) == FLAT_GROUND_NOTE
+    assert depth_note(DataConfig(), cache) is None  # the embedded mini-ROAD: estimated, as the committed results
+    assert depth_note(DataConfig(depth_backend="ground"), cache) == FLAT_GROUND_NOTE
     (road_copy / "depth").mkdir()
-    assert depth_note(DataConfig(road_root=root)) == "depth: the dataset's own maps (depth/)"
+    assert depth_note(DataConfig(road_root=root), cache) == "depth: the dataset's own maps (depth/)"
 
 
 def test_setup_announces_the_fallback_once_and_reads_the_weights_variable(road_copy, outputs, monkeypatch, capsys):
@@ -59,9 +60,10 @@ def test_setup_announces_the_fallback_once_and_reads_the_weights_variable(road_c
     assert session.setup("smoke", str(road_copy), dpt_weights=str(given))[0].data.dpt_weights == str(given)
 
 
-def test_defaults_leave_the_config_as_before(outputs):
+def test_defaults_leave_the_config_as_before(outputs, cache):
     config, store = session.setup("smoke")
     assert config == profile_config("smoke") and store.depth_note is None
+    assert store.cache.root == cache.root  # the environment's cache, passed down with the store
 
 
 def test_a_gpu_where_none_exists_is_one_line(monkeypatch):
@@ -87,11 +89,11 @@ def test_a_gpu_where_none_exists_is_one_line(monkeypatch):
         session.trainer_settings("cpu", 1, "64")
 
 
-def test_every_table_caption_and_figure_title_names_the_fallback(tmp_path):
+def test_every_table_caption_and_figure_title_names_the_fallback(tmp_path, cache):
     from sglib.runs.studies.designs import SeedTable
 
     for note in (FLAT_GROUND_NOTE, None):
-        store = ResultsStore(tmp_path / str(note), tmp_path / str(note) / "figures", depth_note=note)
+        store = ResultsStore(tmp_path / str(note), tmp_path / str(note) / "figures", cache, depth_note=note)
         markdown = tables.write_seed_table(
             store, SeedTable("t", "A study", ("method",), ("F1",), [(("PF",), np.ones((2, 1)))], ())
         )

@@ -92,9 +92,9 @@ def test_cell_differences_hand_made():
         ssl_map.cell_differences([pf], [{**base, "index": np.arange(1, 9)}], last, 2)
 
 
-def test_study_reuses_main_runs_and_writes_table(fixture_workspace, tmp_path):
+def test_study_reuses_main_runs_and_writes_table(fixture_workspace, cache, tmp_path):
     config, ds = fixture_workspace(pretrain={"epochs": 1}, downstream={"epochs": 1, "baseline_epochs": 1})
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     folder = store.root
     assert folder == tmp_path / "results"
     pretrained = experiments.pretrain(store, config, ds)

@@ -15,6 +15,7 @@ from sglib.runs.execution.runner import run_jobs
 from sglib.runs.studies import ablations, designs, headline, plan
 from sglib.runs.store import results
 from sglib.runs.store.results import DEPTH_COLUMN, ResultsStore
+from sglib.core.cache import Cache
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences, split_indices, subsample_labels
 from sglib.core.config import F1_COLUMNS as COLUMNS
@@ -31,8 +32,8 @@ def workspace(tmp_path_factory):
     """One results store for the module, so the studies share the main runs as in a notebook."""
     tmp = tmp_path_factory.mktemp("studies")
     shutil.copytree(FIXTURE, tmp / "road")
+    cache = Cache(tmp / "cache")
     with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("SGLIB_CACHE", str(tmp / "cache"))
         patch.setenv("SGLIB_RESULTS", str(tmp / "results"))
         config = profile_config(
             "smoke",
@@ -40,9 +41,9 @@ def workspace(tmp_path_factory):
             pretrain={"epochs": 1},
             downstream={"epochs": 1, "baseline_epochs": 1},
         )
-        store = ResultsStore.for_config(config)
+        store = ResultsStore.for_config(config, cache)
         assert store.root == tmp / "results"
-        yield config, load_sequences(config), store
+        yield config, load_sequences(config, cache), store
 
 
 def _csv(folder: Path, stem: str) -> list[dict]:
@@ -94,7 +95,7 @@ def test_ablation_default_cell_reuses_main_pf_run(workspace):
     assert store.load_config("ablation-conv-rgcn-pf")["pretrained"] == "ablation-conv-rgcn-pretrain"
     # study runs keep no checkpoint in their folder: the pretraining's lives in the cache, by key
     assert not (folder / "ablation-conv-rgcn-pretrain" / results.CHECKPOINT).exists()
-    assert store.checkpoint("ablation-conv-rgcn-pretrain") == results.cached_checkpoint(
+    assert store.checkpoint("ablation-conv-rgcn-pretrain") == store.cached_checkpoint(
         store.run_key("ablation-conv-rgcn-pretrain")
     )
     assert not (folder / "ablation-conv-rgcn-pf" / results.CHECKPOINT).exists()

@@ -27,9 +27,9 @@ DONE = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
 
 
 @pytest.fixture()
-def workspace(fixture_workspace):
+def workspace(fixture_workspace, cache):
     config, dataset = fixture_workspace(data={"stride": 1})  # 10 windows: 8 train, 2 validation
-    return config, dataset, ResultsStore.for_config(config)
+    return config, dataset, ResultsStore.for_config(config, cache)
 
 
 def _write_table(store):
@@ -110,7 +110,7 @@ def test_pruning_callback_reports_and_stops():
         assert callback.history == [{"epoch": 3, "train_loss": 2.0, "val_loss": 1.5}]
 
 
-def test_sweep_command_and_names(monkeypatch, tmp_path):
+def test_sweep_command_and_names(monkeypatch, tmp_path, cache):
     parser = cli.build_parser()
     args = parser.parse_args(
         [
@@ -136,7 +136,7 @@ def test_sweep_command_and_names(monkeypatch, tmp_path):
     )
     assert parser.parse_args(["sweep"]).trials == 13
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path))
-    store = ResultsStore.for_config(profile_config("smoke"))
+    store = ResultsStore.for_config(profile_config("smoke"), cache)
     assert store.sweeps_dir == tmp_path / "sweeps"
     assert sweep.default_storage(store, "s1") == f"sqlite:///{tmp_path / 'sweeps' / 's1.db'}"
     with pytest.raises(InputError, match="study name"):
@@ -144,14 +144,14 @@ def test_sweep_command_and_names(monkeypatch, tmp_path):
     assert not store.sweeps_dir.exists()
 
 
-def test_sweep_needs_two_validation_sequences(tmp_path, monkeypatch):
+def test_sweep_needs_two_validation_sequences(tmp_path, cache, monkeypatch):
     root = tmp_path / "road"
     shutil.copytree(FIXTURE, root)
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("SGLIB_RESULTS", str(tmp_path / "results"))
     config = profile_config("smoke", data={"road_root": str(root)})  # 3 windows: 1 for validation
+    store = ResultsStore.for_config(config, cache)
     with pytest.raises(InputError, match="at least 2"):
-        sweep.run_sweep(ResultsStore.for_config(config), config, load_sequences(config), trials=1, study_name="tiny")
+        sweep.run_sweep(store, config, load_sequences(config, cache), trials=1, study_name="tiny")
     assert not (tmp_path / "results" / "sweeps" / "tiny.db").exists()
 
 

@@ -192,13 +192,12 @@ def test_splits_are_road_style(data):
 # --- determinism and the API ----------------------------------------------------------------
 
 
-def test_ensure_dataset_caches_the_same_bytes(root, tmp_path, monkeypatch):
-    monkeypatch.setenv("SGLIB_CACHE", str(tmp_path))
-    cached = synth.ensure_dataset("smoke", 0)
-    assert cached == tmp_path / "mini-road" / f"smoke-seed0-v{synth.GENERATOR_VERSION}"
+def test_ensure_dataset_caches_the_same_bytes(root, cache):
+    cached = synth.ensure_dataset(cache, "smoke", 0)
+    assert cached == cache.root / "mini-road" / f"smoke-seed0-v{synth.GENERATOR_VERSION}"
     assert (cached / synth.ANNOTATION_FILE).read_bytes() == (root / synth.ANNOTATION_FILE).read_bytes()
     stamp = (cached / synth.META_FILE).stat().st_mtime_ns
-    assert synth.ensure_dataset("smoke", 0) == cached
+    assert synth.ensure_dataset(cache, "smoke", 0) == cached
     assert (cached / synth.META_FILE).stat().st_mtime_ns == stamp  # not rebuilt
     assert [p.name for p in cached.parent.iterdir()] == [cached.name]  # no temporary folder left
 
@@ -208,11 +207,11 @@ def test_another_seed_gives_another_dataset(root, tmp_path):
     assert (other / synth.ANNOTATION_FILE).read_bytes() != (root / synth.ANNOTATION_FILE).read_bytes()
 
 
-def test_bad_arguments_raise_input_error(tmp_path):
+def test_bad_arguments_raise_input_error(tmp_path, cache):
     with pytest.raises(InputError, match="profile"):
         synth.generate(tmp_path / "x", profile="huge")
     with pytest.raises(InputError, match="seed"):
-        synth.ensure_dataset("smoke", seed=-1)
+        synth.ensure_dataset(cache, "smoke", seed=-1)
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "keep.txt").write_text("mine")
     with pytest.raises(InputError, match="empty"):

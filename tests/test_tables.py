@@ -30,9 +30,9 @@ def _fake_runs(tmp_path, monkeypatch):
     return runs
 
 
-def test_f1_table_layout_and_reference_values(tmp_path, monkeypatch):
+def test_f1_table_layout_and_reference_values(tmp_path, cache, monkeypatch):
     runs = _fake_runs(tmp_path, monkeypatch)
-    store = ResultsStore(tmp_path, tmp_path / "figures")
+    store = ResultsStore(tmp_path, tmp_path / "figures", cache)
     out = tables.write_f1_table(store, runs, dataset_label="test data")
     rows = list(csv.DictReader(open(tmp_path / "table_f1_seed0.csv")))
     ours = [r for r in rows if r["source"].startswith("sglib")]
@@ -55,7 +55,7 @@ def test_interval_formats_values_and_missing_intervals():
     assert interval(float("nan"), None) == "n/a"
 
 
-def test_every_table_of_a_run_with_a_depth_note_carries_it(tmp_path, monkeypatch):
+def test_every_table_of_a_run_with_a_depth_note_carries_it(tmp_path, cache, monkeypatch):
     """One rule, in the one writer (ResultsStore.write_table): on real ROAD (a depth note) every
     markdown and LaTeX table opens with the note and every CSV row holds it in a last ``depth``
     column; on the canonical run (no note) the tables are as before."""
@@ -67,7 +67,7 @@ def test_every_table_of_a_run_with_a_depth_note_carries_it(tmp_path, monkeypatch
     runs = _fake_runs(tmp_path, monkeypatch)
     note = "depth: DPT, weights 0123456789ab"
     for folder, depth in ((tmp_path / "road", note), (tmp_path / "mini", None)):
-        store = ResultsStore(folder, folder / "figures", depth_note=depth)
+        store = ResultsStore(folder, folder / "figures", cache, depth_note=depth)
         folder.mkdir()
         for mode in runs:
             (folder / mode).symlink_to(tmp_path / mode)

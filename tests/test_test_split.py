@@ -10,6 +10,7 @@ import pytest
 
 from sglib.analysis.test_counts import MIN_PER_CLASS, MIN_TRANSITIONS, planned_counts, window_counts
 from sglib.analysis.transitions import last_frame_actions, transition_masks
+from sglib.core.cache import Cache
 from sglib.core.config import profile_config
 from sglib.data.dataset import load_sequences
 from sglib.data.depth import resolve_backend
@@ -19,16 +20,13 @@ from sglib.synth.test_split import DENSE, LIKE, ensure_test_split, generate_test
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
-    monkeypatch = pytest.MonkeyPatch()
-    root = tmp_path_factory.mktemp("cache")
-    monkeypatch.setenv("SGLIB_CACHE", str(root))
-    yield root
-    monkeypatch.undo()
+    """One cache for the module (the conftest's is per test): the split is built once."""
+    return Cache(tmp_path_factory.mktemp("cache"))
 
 
 @pytest.fixture(scope="module")
 def folder(cache):
-    return ensure_test_split("smoke", 0)
+    return ensure_test_split(cache, "smoke", 0)
 
 
 def _files(root):
@@ -46,12 +44,12 @@ def test_no_video_is_shared_with_the_training_build(level):
 
 
 def test_the_test_folder_is_a_mini_road_build_and_loads_like_the_training_data(folder, cache):
-    assert folder == split_folder("smoke", 0) and folder.parent == cache / "mini-road"
-    assert ensure_test_split("smoke", 0) == folder  # found, not rebuilt
+    assert folder == split_folder(cache, "smoke", 0) and folder.parent == cache.root / "mini-road"
+    assert ensure_test_split(cache, "smoke", 0) == folder  # found, not rebuilt
     meta = json.loads((folder / META_FILE).read_text())
     assert meta["seed"] == 0 and meta["split"] == "test" and set(meta["parts"]) == {LIKE, DENSE}
     config = profile_config("smoke").override(data={"road_root": str(folder)})
-    dataset = load_sequences(config)
+    dataset = load_sequences(config, cache)
     assert resolve_backend(config.data.depth_backend, dataset.ann) == "estimated"
     assert len(dataset) > 0 and dataset.store.num_frames > 0
     assert (folder / "causes.json").is_file() and (folder / "depth").is_dir() and (folder / "rgb-images").is_dir()
@@ -66,9 +64,9 @@ def test_bytes_are_deterministic(folder, tmp_path):
             assert filecmp.cmp(folder / name, again / name, shallow=False), name
 
 
-def test_counts_agree_with_the_datasets_own_windows(folder):
+def test_counts_agree_with_the_datasets_own_windows(folder, cache):
     counts = window_counts(folder)
-    dataset = load_sequences(profile_config("smoke").override(data={"road_root": str(folder)}))
+    dataset = load_sequences(profile_config("smoke").override(data={"road_root": str(folder)}), cache)
     labels = dataset.labels.numpy()
     transition, steady = transition_masks(labels, last_frame_actions(dataset))
     total = counts["all"]

@@ -126,9 +126,9 @@ def test_checkpoint_round_trip_gives_identical_outputs(workspace, tmp_path, kind
             assert torch.equal(module(batch)[0], loaded(batch)[0])
 
 
-def test_runs_are_cached_and_deterministic(workspace):
+def test_runs_are_cached_and_deterministic(workspace, cache):
     config, ds = workspace
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     runs = experiments.paper_runs(store, config, ds)
     metrics = {m: store.load_metrics(r) for m, r in runs.items()}
     stamp = (store.run_dir(runs["pf"]) / "metrics.json").stat().st_mtime_ns
@@ -153,11 +153,11 @@ def test_runs_are_cached_and_deterministic(workspace):
     assert env["cpu"] == provenance.cpu_kind(), "a run records the CPU kind it was made on"
 
 
-def test_umap_maps_only_for_the_papers_runs(workspace):
+def test_umap_maps_only_for_the_papers_runs(workspace, cache):
     """The paper's downstream runs carry the 2-d UMAP map the UMAP figure draws; a study run
     under its own name and every pretraining keep the 20-d embeddings only."""
     config, ds = workspace
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     runs = experiments.paper_runs(store, config, ds)
     study = experiments.downstream(store, config, ds, "baseline_no_aug", name="labels-1.00-baseline_no_aug")
     for mode in MODES:
@@ -171,9 +171,9 @@ def test_umap_maps_only_for_the_papers_runs(workspace):
     assert not experiments.has_umap_map("pf", "pf", config.override(seed=2))
 
 
-def test_interrupted_run_is_not_trusted(workspace):
+def test_interrupted_run_is_not_trusted(workspace, cache):
     config, ds = workspace
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     name = experiments.pretrain(store, config, ds)
     key = store.load_config(name)["key"]
     assert store.is_complete(name, key)

@@ -24,13 +24,13 @@ from sglib.runs.studies.plan import planned_configs
 
 
 @pytest.fixture
-def committed_runs(fixture_workspace, tmp_path):
+def committed_runs(fixture_workspace, cache, tmp_path):
     """The smoke paper runs trained into SGLIB_RESULTS (the default dispatch), copied to
     tmp_path/committed: ``(config, dataset, store, runs, committed)``."""
     from sglib.report import tables
 
     config, ds = fixture_workspace()
-    store = ResultsStore.for_config(config)
+    store = ResultsStore.for_config(config, cache)
     runs = experiments.paper_runs(store, config, ds)
     tables.write_f1_table(store, runs, dataset_label="real ROAD")  # what verify labels a road_root run
     committed = tmp_path / "committed"
@@ -47,7 +47,9 @@ def test_verify_identical_and_tampered(committed_runs, tmp_path):
     config, ds, store, runs, committed = committed_runs
     lines = []
     out = tmp_path / "verify.json"
-    assert verify_mod.verify(config=config, committed=committed, json_path=out, log=lines.append) == 0, "\n".join(lines)
+    assert (
+        verify_mod.verify(config=config, cache=store.cache, committed=committed, json_path=out, log=lines.append) == 0
+    ), "\n".join(lines)
     rows = _rows(lines)
     assert sorted(rows) == sorted(MODES) and all(r[-1] == "identical" and r[4] == "100.0%" for r in rows.values()), (
         lines
@@ -67,7 +69,7 @@ def test_verify_identical_and_tampered(committed_runs, tmp_path):
     assert written["cpu_kind"] == provenance.cpu_kind() == written["committed_cpu_kind"] and written["exit_status"] == 0
     assert all(r["tolerance"] == verify_mod.TOLERANCE_MIN for r in written["runs"])  # one committed seed
     with pytest.raises(InputError, match=str(tmp_path / "empty")):
-        verify_mod.verify(config=config, committed=tmp_path / "empty", log=lines.append)
+        verify_mod.verify(config=config, cache=store.cache, committed=tmp_path / "empty", log=lines.append)
 
     pf = committed / runs["pf"] / "predictions.npz"
     data = bytearray(pf.read_bytes())
@@ -140,7 +142,7 @@ def test_verify_doctored_committed_files(committed_runs):
     assert all(rows[m][-1] == "identical" for m in MODES if m != "baseline_aug"), lines
     write_json(metrics, saved)
 
-    committed_store = ResultsStore(committed, committed)
+    committed_store = ResultsStore(committed, committed, store.cache)
     arrays = committed_store.load_arrays(runs["pf"], "predictions.npz")
     arrays["y_pred"][0] = (arrays["y_pred"][0] + 1) % arrays["probs"].shape[1]
     save_arrays(committed / runs["pf"] / "predictions.npz", **arrays)
@@ -158,9 +160,9 @@ def test_verify_doctored_committed_files(committed_runs):
         verify_mod.report(store, committed, config, runs, log=lines.append)
 
 
-def test_tolerance_from_the_committed_seed_spread(tmp_path):
+def test_tolerance_from_the_committed_seed_spread(tmp_path, cache):
     config = profile_config("smoke")  # 2 seeds: baseline_no_aug, baseline_no_aug-seed1
-    store = ResultsStore(tmp_path, tmp_path)
+    store = ResultsStore(tmp_path, tmp_path, cache)
     write_json(tmp_path / "baseline_no_aug" / results.MARKER, {"weighted_f1": 0.50})
     assert verify_mod.tolerance(store, config, "baseline_no_aug") == verify_mod.TOLERANCE_MIN
     write_json(tmp_path / "baseline_no_aug-seed1" / results.MARKER, {"weighted_f1": 0.60})

@@ -40,7 +40,9 @@ def test_depth_build_and_reproduce_run_from_videos(road_videos, tiny_dpt, offlin
     assert errors == [] and not (root / "rgb-images").exists()  # frames decoded, nothing extracted to disk
 
 
-def test_data_build_precision_reads_the_shards_of_that_precision(road_videos, tiny_dpt, offline, capsys, monkeypatch):
+def test_data_build_precision_reads_the_shards_of_that_precision(
+    road_videos, cache, tiny_dpt, offline, capsys, monkeypatch
+):
     root, ann, rows, _ = road_videos
     assert cli.main(build_args(root, tiny_dpt, "--precision", "bf16-mixed")) == 2
     err = capsys.readouterr().err.strip()
@@ -54,7 +56,7 @@ def test_data_build_precision_reads_the_shards_of_that_precision(road_videos, ti
     assert cli.main(build_args(root, tiny_dpt, "--precision", "bf16-mixed")) == 0
     built = capsys.readouterr().out
     mixed = DptDepth(tiny_dpt, precision="bf16-mixed")
-    rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed), ann, "dpt/bf16-mixed")
+    rid, done = rids.read_shards(rids.rid_cache_dir(ann, mixed, cache), ann, "dpt/bf16-mixed")
     assert done[with_boxes(ann, rows)].all() and "windows of" in built
     monkeypatch.setenv("SGLIB_DPT_PRECISION", "bf16-mixed")  # what reproduce's notebooks read (session.setup)
     assert depth_settings(road_root=str(root))["dpt_precision"] == "bf16-mixed"

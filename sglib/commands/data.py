@@ -55,19 +55,21 @@ def _add_data_commands(commands) -> None:
 def _cmd_data_build(args: argparse.Namespace) -> int:
     """--road-root: build (or find cached) its scene graphs, box RIDs from the cache ``sglib depth`` fills
     (DPT's at --precision); else mini-ROAD."""
+    from sglib.core.cache import Cache
     from sglib.data import video
     from sglib.data.dataset import dataset_root, load_sequences
     from sglib.learn.depth_engine import require_rids
     from sglib.synth import ensure_dataset
 
     if not args.road_root:
-        print(ensure_dataset(args.profile, args.seed))
+        print(ensure_dataset(Cache.from_environment(), args.profile, args.seed))
         return 0
     config = options.config_from_args(args, seed=0)
-    video.frame_source(dataset_root(config.data))  # no frames: one line naming the folder (notebooks draw them)
-    require_rids(config)  # DPT's RIDs missing: `sglib depth` first (no silent DPT pass)
+    cache = Cache.from_environment()
+    video.frame_source(dataset_root(config.data, cache))  # no frames: one line naming the folder (notebooks draw them)
+    require_rids(config, cache)  # DPT's RIDs missing: `sglib depth` first (no silent DPT pass)
     options.store_for(config)  # announces a flat-ground depth
-    dataset = load_sequences(config)
+    dataset = load_sequences(config, cache)
     print(
         f"{dataset.ann.root}: {len(dataset)} windows of {dataset.store.num_frames} frame graphs (dataset {dataset.key})"
     )
@@ -81,10 +83,10 @@ def _cmd_depth(args: argparse.Namespace) -> int:
     from sglib.learn.depth_engine import fill_cache
 
     config = options.config_from_args(args)
-    options.store_for(config)  # announces a flat-ground depth
+    cache = options.store_for(config).cache  # announces a flat-ground depth
     engine = ("device", "devices", "strategy", "num_nodes", "batch_size", "workers", "progress_every")
     engine = {name: getattr(args, name) for name in engine}
-    rank_zero_only(print)(fill_cache(config, precision=config.data.dpt_precision, **engine))
+    rank_zero_only(print)(fill_cache(config, cache, precision=config.data.dpt_precision, **engine))
     return 0
 
 

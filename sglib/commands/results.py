@@ -202,9 +202,11 @@ def _add_status_command(commands) -> None:
 
 def _cmd_verify(args: argparse.Namespace) -> int:
     """Retrain the paper's five runs into a temporary folder and compare with the committed ones."""
+    from sglib.core.cache import Cache
     from sglib.verify import verify
 
     return verify(
+        cache=Cache.from_environment(),
         committed=Path(args.committed) if args.committed else None,
         config=options.config_from_args(args),
         exact=args.exact,

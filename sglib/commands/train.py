@@ -23,8 +23,8 @@ def _cmd_train_pretrain(args: argparse.Namespace) -> int:
         args.batch_size,
     )
     store = options.store_for(config)
-    require_rids(config)  # DPT's RIDs come from `sglib depth`, never from a silent pass here
-    dataset = load_sequences(config)
+    require_rids(config, store.cache)  # DPT's RIDs come from `sglib depth`, never from a silent pass here
+    dataset = load_sequences(config, store.cache)
     name = experiments.pretrain(store, config, dataset, force=args.force)
     rank_zero_only(print)(store.run_dir(name))
     return 0
@@ -59,11 +59,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     config = options.config_from_args(args)
     store = options.store_for(config)
-    require_rids(config)
+    require_rids(config, store.cache)
     study = run_sweep(
         store,
         config,
-        load_sequences(config),
+        load_sequences(config, store.cache),
         trials=args.trials,
         storage=args.storage,
         study_name=args.study_name,

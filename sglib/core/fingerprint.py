@@ -5,8 +5,8 @@ a fresh clone computes the same keys: data enters as the sha256 of its bytes, co
 the sha256 of the sglib sources a run can execute (:func:`code_fingerprint`): the modules
 its entry points import, directly or not, anywhere in their text, within the stages it
 depends on, each without its comments and docstrings (editing prose retrains nothing).
-Hashing a big file takes a while, so each file's digest is remembered in
-``<cache>/digests.json`` under its path, size and mtime (a lookup aid, never part of a key).
+Hashing a big file takes a while, so each file's digest is remembered by a
+:class:`DigestIndex` under its path, size and mtime (a lookup aid, never part of a key).
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ CODE_STAGES = {
 _TRAINING = ("sglib.data.dataset", "sglib.data.datamodule", "sglib.learn.modules", "sglib.learn.distributed")
 CODE_ROOTS = {"pretrain": _TRAINING, "downstream": _TRAINING, "mini_road": ("sglib.synth.build",)}
 
-_index: dict[str, str] | None = None  # this process's copy of <cache>/digests.json
 _code_digests: dict[tuple, str] = {}  # this process's code fingerprints, by kind and the stat of its stages' sources
 
 
@@ -44,64 +43,64 @@ def _digest_file(path: Path) -> str:
     return h.hexdigest()
 
 
-def _index_path() -> Path:
-    return paths.cache_dir() / "digests.json"
+class DigestIndex:
+    """The sha256 of files and trees, each remembered in the JSON file ``path`` under its path,
+    size and mtime (read on first use, written after each new digest; a read-only cache only
+    costs a re-hash; ``path`` None: remembered by this object only).
+    :class:`sglib.core.cache.Cache` keeps one as ``<cache>/digests.json``."""
 
+    def __init__(self, path: Path | None):
+        self.path = None if path is None else Path(path)
+        self._known: dict[str, str] | None = None if path is not None else {}
 
-def _known() -> dict[str, str]:
-    """The digest index, read once per process."""
-    global _index
-    if _index is None:
+    def _lookup(self, stamp: str) -> str | None:
+        if self._known is None:
+            try:
+                self._known = json.loads(self.path.read_text())
+            except (OSError, ValueError):
+                self._known = {}
+        return self._known.get(stamp)
+
+    def _remember(self, stamp: str, digest: str) -> None:
+        prefix = stamp.rsplit("|", 2)[0] + "|"
+        for old in [k for k in self._known if k.startswith(prefix)]:
+            del self._known[old]
+        self._known[stamp] = digest
+        if self.path is None:
+            return
         try:
-            _index = json.loads(_index_path().read_text())
-        except (OSError, ValueError):
-            _index = {}
-    return _index
+            write_json(self.path, self._known)
+        except OSError:
+            pass
 
+    def file(self, path: str | os.PathLike) -> str:
+        """sha256 of a file's bytes, computed once per (path, size, mtime)."""
+        path = Path(path).resolve()
+        stat = path.stat()
+        stamp = f"{path}|{stat.st_size}|{stat.st_mtime_ns}"
+        digest = self._lookup(stamp)
+        if digest is None:
+            digest = _digest_file(path)
+            self._remember(stamp, digest)
+        return digest
 
-def _remember(stamp: str, digest: str) -> None:
-    """Add one digest to the index and write it (a read-only cache only costs a re-hash)."""
-    index = _known()
-    prefix = stamp.rsplit("|", 2)[0] + "|"
-    for old in [k for k in index if k.startswith(prefix)]:
-        del index[old]
-    index[stamp] = digest
-    try:
-        write_json(_index_path(), index)
-    except OSError:
-        pass
-
-
-def file_digest(path: str | os.PathLike) -> str:
-    """sha256 of a file's bytes, computed once per (path, size, mtime) and cached on disk."""
-    path = Path(path).resolve()
-    stat = path.stat()
-    stamp = f"{path}|{stat.st_size}|{stat.st_mtime_ns}"
-    digest = _known().get(stamp)
-    if digest is None:
-        digest = _digest_file(path)
-        _remember(stamp, digest)
-    return digest
-
-
-def tree_digest(folder: str | os.PathLike, pattern: str = "**/*") -> str:
-    """sha256 over the files of ``folder`` (relative path and byte digest, sorted by path).
-
-    Cached as one index entry under the folder's path, file count, total size and newest
-    mtime, so a tree of many small files (mini-ROAD's depth maps) is hashed once."""
-    folder = Path(folder).resolve()
-    files = sorted(p for p in folder.glob(pattern) if p.is_file() and "__pycache__" not in p.parts)
-    stats = [p.stat() for p in files]
-    newest = max((s.st_mtime_ns for s in stats), default=0)
-    stamp = f"{folder}/{pattern}|{len(files)}:{sum(s.st_size for s in stats)}|{newest}"
-    digest = _known().get(stamp)
-    if digest is None:
-        h = hashlib.sha256()
-        for path in files:
-            h.update(path.relative_to(folder).as_posix().encode() + b"\0" + _digest_file(path).encode() + b"\n")
-        digest = h.hexdigest()
-        _remember(stamp, digest)
-    return digest
+    def tree(self, folder: str | os.PathLike, pattern: str = "**/*") -> str:
+        """sha256 over the files of ``folder`` (relative path and byte digest, sorted by path),
+        remembered as one entry under the folder's path, file count, total size and newest
+        mtime, so a tree of many small files (mini-ROAD's depth maps) is hashed once."""
+        folder = Path(folder).resolve()
+        files = sorted(p for p in folder.glob(pattern) if p.is_file() and "__pycache__" not in p.parts)
+        stats = [p.stat() for p in files]
+        newest = max((s.st_mtime_ns for s in stats), default=0)
+        stamp = f"{folder}/{pattern}|{len(files)}:{sum(s.st_size for s in stats)}|{newest}"
+        digest = self._lookup(stamp)
+        if digest is None:
+            h = hashlib.sha256()
+            for path in files:
+                h.update(path.relative_to(folder).as_posix().encode() + b"\0" + _digest_file(path).encode() + b"\n")
+            digest = h.hexdigest()
+            self._remember(stamp, digest)
+        return digest
 
 
 def _module_file(package: Path, module: str) -> Path | None:

@@ -21,57 +21,58 @@ from torch import Tensor
 
 from sglib.synth import GENERATOR_VERSION, ensure_dataset, mini_road_folder
 from sglib.data import depth, dpt_settings, rids, road, video
-from sglib.core import paths
 from sglib.core.atomic import atomic_path
-from sglib.core.fingerprint import code_fingerprint, file_digest
+from sglib.core.cache import ANNOTATIONS, GRAPHS, Cache
+from sglib.core.fingerprint import DigestIndex, code_fingerprint
 from sglib.data.batch import SequenceBatch
 from sglib.core.config import Config, DataConfig, stable_hash
 from sglib.core.errors import InputError
 from sglib.data.graphs import SceneGraphStore, build_scene_graphs, collate
 from sglib.data.windows import Windows, make_windows, split_windows
 from sglib.core.proximity import proximity_from_rid
+from sglib.core.road_layout import DEPTH_MAPS
 
 
-def dataset_location(data: DataConfig) -> Path:
-    """Where the ROAD folder of a data config is (``road_root``, or the mini-ROAD cache
-    folder), without building anything: what figures use to find frame images."""
+def dataset_location(data: DataConfig, cache: Cache) -> Path:
+    """Where the ROAD folder of a data config is (``road_root``, or the mini-ROAD build's
+    folder in ``cache``), without building anything: what figures use to find frame images."""
     if data.road_root:
         return Path(data.road_root).expanduser().resolve()
-    return mini_road_folder(data.synth_profile, data.synth_seed, data.synth_level)
+    return mini_road_folder(cache, data.synth_profile, data.synth_seed, data.synth_level)
 
 
-def dataset_root(data: DataConfig) -> Path:
-    """The ROAD folder of a data config: ``road_root``, or the cached mini-ROAD build (built
-    on first use)."""
+def dataset_root(data: DataConfig, cache: Cache) -> Path:
+    """The ROAD folder of a data config: ``road_root``, or the mini-ROAD build in ``cache``
+    (built on first use)."""
     if data.road_root:
-        return dataset_location(data)
-    return ensure_dataset(data.synth_profile, data.synth_seed, data.synth_level)
+        return dataset_location(data, cache)
+    return ensure_dataset(cache, data.synth_profile, data.synth_seed, data.synth_level)
 
 
-def file_fingerprint(path: Path) -> dict:
+def file_fingerprint(path: Path, digests: DigestIndex) -> dict:
     """The content of an input file as it enters cache keys: its sha256 (never its path or
     mtime, so a fresh clone computes the same keys)."""
-    return {"sha256": file_digest(path)}
+    return {"sha256": digests.file(path)}
 
 
-def annotation_file(data: DataConfig, build: bool = True) -> Path:
-    root = dataset_root(data) if build else dataset_location(data)
+def annotation_file(data: DataConfig, cache: Cache, build: bool = True) -> Path:
+    root = dataset_root(data, cache) if build else dataset_location(data, cache)
     return root / road.ANNOTATION_FILE if root.is_dir() else root
 
 
-def depth_fingerprint(data: DataConfig, root: Path) -> dict:
+def depth_fingerprint(data: DataConfig, root: Path, digests: DigestIndex) -> dict:
     """What the depth of a data config depends on: the backend it resolves to, its tag and the
     content digest of its inputs (the depth maps, or the DPT weights and the frames; never
-    their path)."""
+    their path), from the cache's ``digests``."""
     where = SimpleNamespace(root=root)
     name = depth.resolve_backend(data.depth_backend, where, data.dpt_weights)
     tag = depth.backend_tag(data.depth_backend, where, data.dpt_weights, data.dpt_precision)
     out: dict = {"backend": name, "tag": tag}
-    if name in ("files", "estimated") and (root / "depth").is_dir():
-        out["files"] = depth.maps_digest(root)
+    if name in ("files", "estimated") and (root / DEPTH_MAPS).is_dir():
+        out["files"] = depth.maps_digest(root, digests)
     if name == "dpt" and data.dpt_weights:
-        out["weights"] = dpt_settings.weights_digest(data.dpt_weights)
-    if name == "dpt" and (frames := video.frames_digest(root)) is not None:
+        out["weights"] = dpt_settings.weights_digest(data.dpt_weights, digests)
+    if name == "dpt" and (frames := video.frames_digest(root, digests)) is not None:
         out["frames"] = frames  # DPT's RIDs are a function of the frames' bytes
     return out
 
@@ -113,27 +114,27 @@ def _mini_road_depth(data: DataConfig) -> dict | None:
     return None
 
 
-def data_inputs(config: Config, build: bool = True) -> dict:
-    """The data part of a run key, cheap to recompute (no parsing): on real ROAD the cached
-    digests of the annotation file and of the depth inputs; on the embedded mini-ROAD its
+def data_inputs(config: Config, cache: Cache, build: bool = True) -> dict:
+    """The data part of a run key, cheap to recompute (no parsing): on real ROAD the digests of
+    the annotation file and of the depth inputs (remembered in ``cache``); on the embedded mini-ROAD its
     :func:`mini_road_recipe` (and the depth backend's tag), so nothing is generated to key
     a run. Returns those parts and the dataset key they give."""
     recipe_depth = None if config.data.road_root else _mini_road_depth(config.data)
     if recipe_depth is not None:
         source, depth_part = {"mini_road": mini_road_recipe(config.data)}, recipe_depth
     else:
-        path = annotation_file(config.data, build)
-        source = file_fingerprint(path) if path.is_file() else None
-        depth_part = depth_fingerprint(config.data, path.parent if path.is_file() else path)
+        path = annotation_file(config.data, cache, build)
+        source = file_fingerprint(path, cache.digests) if path.is_file() else None
+        depth_part = depth_fingerprint(config.data, path.parent if path.is_file() else path, cache.digests)
     return {"annotations": source, "depth": depth_part, "dataset": dataset_key(config, source, depth_part)}
 
 
-def depth_source(config: Config) -> str:
+def depth_source(config: Config, cache: Cache) -> str:
     """The depth source of a real ROAD config as a folder name: its backend, and but for the flat
     ground (``ground``, no inputs) 8 hex of the digest of its depth fingerprint (:func:`data_inputs`:
-    the maps, or the DPT weights and frames; file digests cached in ``<cache>/digests.json``),
+    the maps, or the DPT weights and frames; file digests remembered in ``cache``),
     e.g. ``dpt-1a2b3c4d``: what keeps two depth sources' outputs apart (docs/distributed.md)."""
-    part = data_inputs(config, build=False)["depth"]
+    part = data_inputs(config, cache, build=False)["depth"]
     return part["backend"] if part["backend"] == "ground" else f"{part['backend']}-{stable_hash(part, 8)}"
 
 
@@ -197,32 +198,26 @@ class SequenceDataset(torch.utils.data.Dataset):
         return out
 
 
-def _cache_file(kind: str, key: str, suffix: str) -> Path:
-    return paths.cache_dir() / kind / f"{key}{suffix}"
-
-
-def load_annotations(data: DataConfig) -> tuple[road.RoadAnnotations, dict]:
+def load_annotations(data: DataConfig, cache: Cache) -> tuple[road.RoadAnnotations, dict]:
     """The parsed annotations of a data config and the fingerprint of their file.
 
-    Parsing ROAD-sized JSON takes seconds; the parsed tables are cached (pickle of our
-    own arrays) under a key of the file's content (sha256). The cache holds no path: the
+    Parsing ROAD-sized JSON takes seconds; the parsed tables are kept in ``cache`` (pickle of
+    our own arrays) under a key of the file's content (sha256). The entry holds no path: the
     file's current place is attached on loading, so a moved ROAD folder reads its own frames.
     """
-    root = dataset_root(data)
-    path = annotation_file(data)
-    source = file_fingerprint(path) if path.is_file() else None
+    root = dataset_root(data, cache)
+    path = annotation_file(data, cache)
+    source = file_fingerprint(path, cache.digests) if path.is_file() else None
     if source is None:
         return road.load_annotations(root, skip_bad_boxes=data.skip_bad_boxes), {}
-    cache = _cache_file(
-        "annotations", stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 2}), ".pkl"
-    )
+    kept = cache.path(ANNOTATIONS, stable_hash({"source": source, "skip": data.skip_bad_boxes, "format": 2}) + ".pkl")
     path = path.resolve()
-    if cache.is_file():
-        with open(cache, "rb") as handle:
+    if kept.is_file():
+        with open(kept, "rb") as handle:
             return road.RoadAnnotations(path=path, root=path.parent, **pickle.load(handle)), source
     ann = road.load_annotations(path, skip_bad_boxes=data.skip_bad_boxes)
     tables = {f.name: getattr(ann, f.name) for f in fields(ann) if f.name not in ("path", "root")}
-    with atomic_path(cache) as tmp:
+    with atomic_path(kept) as tmp:
         with open(tmp, "wb") as handle:
             pickle.dump(tables, handle, protocol=pickle.HIGHEST_PROTOCOL)
     return ann, source
@@ -238,23 +233,23 @@ def graph_key(key: str, ann: road.RoadAnnotations, rows: np.ndarray, rid: np.nda
     return stable_hash({"dataset": key, "rids": digest})
 
 
-def load_sequences(config: Config) -> SequenceDataset:
-    """Load (or build and cache) the sequence dataset of ``config``: the box RIDs from their
-    cache (:func:`sglib.data.rids.box_rids`), the graphs from theirs (:func:`graph_key`)."""
-    ann, source = load_annotations(config.data)
+def load_sequences(config: Config, cache: Cache) -> SequenceDataset:
+    """Load (or build and keep in ``cache``) the sequence dataset of ``config``: the box RIDs
+    from their shards (:func:`sglib.data.rids.box_rids`), the graphs from theirs (:func:`graph_key`)."""
+    ann, source = load_annotations(config.data, cache)
     d = config.data
     windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
-    key = data_inputs(config)["dataset"]
+    key = data_inputs(config, cache)["dataset"]
     rows = np.unique(windows.rows)
-    backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, precision=d.dpt_precision)
-    rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend))
-    cache = _cache_file("graphs", graph_key(key, ann, rows, rid), ".pt")
-    if cache.is_file():
-        store = SceneGraphStore(**torch.load(cache, weights_only=True)["store"])
+    backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, precision=d.dpt_precision, digests=cache.digests)
+    rid = rids.box_rids(ann, rows, backend, rids.rid_cache_dir(ann, backend, cache))
+    kept = cache.path(GRAPHS, graph_key(key, ann, rows, rid) + ".pt")
+    if kept.is_file():
+        store = SceneGraphStore(**torch.load(kept, weights_only=True)["store"])
     else:
         proximity = np.where(np.isnan(rid), -1, proximity_from_rid(np.nan_to_num(rid)))
         store = build_scene_graphs(ann, rows, proximity, config.graph.relations)
-        with atomic_path(cache) as tmp:
+        with atomic_path(kept) as tmp:
             torch.save({"store": {f.name: getattr(store, f.name) for f in fields(store)}}, tmp)
     graph_of_row = np.full(len(ann.frames.frame), -1, dtype=np.int64)
     graph_of_row[store.frame_row.numpy()] = np.arange(store.num_frames)

@@ -34,11 +34,12 @@ from pathlib import Path
 import numpy as np
 
 from sglib.core.errors import InputError
-from sglib.core.fingerprint import tree_digest
+from sglib.core.fingerprint import DigestIndex
+from sglib.core.road_layout import DEPTH_MAPS, depth_map_path
 from sglib.data.estimate import ERROR_SCALE, frame_rng, simulate_estimate
 from sglib.data.rids import imap_frame_rids, map_frame_rids
 from sglib.data.device_median import medians_in_boxes
-from sglib.data.dpt_settings import check_precision, precision_tag, torch_device, weights_digest
+from sglib.data.dpt_settings import check_precision, check_weights, precision_tag, torch_device, weights_digest
 from sglib.data.video import frame_images, frame_name, frames_digest
 
 BACKENDS = ("files", "estimated", "ground", "dpt")
@@ -72,10 +73,11 @@ def normalise_rid(
 class Backend:
     """What :func:`sglib.data.rids.box_rids` asks of a backend: ``name`` (and ``cache_tag``
     where its RIDs depend on more than its name), ``frame_rids(ann, rows)``, the content
-    digest of what it reads besides the images (``input_digest(ann)``), that of the images
-    where its RIDs depend on them (``frames_digest(ann)``) and ``shard_rids``."""
+    digest of what it reads besides the images (``input_digest(ann, digests)``), that of the
+    images where its RIDs depend on them (``frames_digest(ann, digests)``) and ``shard_rids``;
+    ``digests`` is the cache's :class:`~sglib.core.fingerprint.DigestIndex`."""
 
-    def frames_digest(self, ann) -> str | None:
+    def frames_digest(self, ann, digests: DigestIndex) -> str | None:
         """None: the RIDs depend on no frame's pixels (maps, boxes)."""
         return None
 
@@ -93,14 +95,14 @@ class PerFrameBackend(Backend):
     def shard_rids(self, ann, shards: list[np.ndarray]):
         return imap_frame_rids(self, ann, shards)
 
-    def input_digest(self, ann) -> str:
-        """The content digest of the maps under ``<root>/depth`` (cached, :func:`tree_digest`)."""
-        return maps_digest(ann.root)
+    def input_digest(self, ann, digests: DigestIndex) -> str:
+        """The content digest of the maps under ``<root>/depth`` (:func:`maps_digest`)."""
+        return maps_digest(ann.root, digests)
 
 
-def maps_digest(root: Path) -> str:
+def maps_digest(root: Path, digests: DigestIndex) -> str:
     """Content digest of the depth maps of the ROAD folder ``root`` (its ``depth/`` tree)."""
-    return tree_digest(Path(root) / "depth")
+    return digests.tree(Path(root) / DEPTH_MAPS)
 
 
 class GroundDepth(Backend):
@@ -131,7 +133,7 @@ class GroundDepth(Backend):
         ptr = ann.frames.box_ptr
         return [np.clip(self._normalised(ann.boxes.box[ptr[r] : ptr[r + 1], 3]), 0.0, 1.0) for r in rows]
 
-    def input_digest(self, ann) -> None:
+    def input_digest(self, ann, digests: DigestIndex) -> None:
         """Nothing but the boxes: the annotation file's digest names them."""
         return None
 
@@ -166,7 +168,7 @@ class FileDepth(PerFrameBackend):
     cache_tag = "files/minmax"
 
     def depth_path(self, ann, row: int) -> Path:
-        return ann.root / "depth" / ann.videos[ann.frames.video[row]] / f"{int(ann.frames.frame[row]):05d}.png"
+        return depth_map_path(ann.root, ann.videos[ann.frames.video[row]], int(ann.frames.frame[row]))
 
     def rid_map(self, ann, row: int) -> np.ndarray:
         import cv2
@@ -196,11 +198,18 @@ class DptDepth(Backend):
 
     name = "dpt"
 
-    def __init__(self, weights: str | Path, batch_size: int = 4, device: str = "cpu", precision: str = "32"):
+    def __init__(
+        self,
+        weights: str | Path,
+        batch_size: int = 4,
+        device: str = "cpu",
+        precision: str = "32",
+        digests: DigestIndex | None = None,
+    ):
         from transformers import DPTForDepthEstimation, DPTImageProcessor
 
-        folder = Path(weights).expanduser()
-        self.weights_digest = weights_digest(folder)
+        folder = check_weights(weights)
+        self.weights_digest = weights_digest(folder, digests or DigestIndex(None))  # of the weights loaded here
         self.precision = check_precision(precision)
         self.cache_tag = precision_tag(self.precision)
         self.device = torch_device(device)
@@ -213,13 +222,13 @@ class DptDepth(Backend):
             raise InputError(f"{folder}: cannot load DPT weights ({str(error).splitlines()[0]})") from None
         self.batch_size = batch_size
 
-    def input_digest(self, ann) -> str:
-        """The weights' content digest."""
+    def input_digest(self, ann, digests: DigestIndex) -> str:
+        """The content digest of the weights the model was loaded from (taken when loading)."""
         return self.weights_digest
 
-    def frames_digest(self, ann) -> str | None:
+    def frames_digest(self, ann, digests: DigestIndex) -> str | None:
         """The content digest of the frames DPT reads (:func:`sglib.data.video.frames_digest`)."""
-        return frames_digest(ann.root)
+        return frames_digest(ann.root, digests)
 
     def preprocess(self, images: list[np.ndarray]):
         """DPT's input tensor (N, 3, h, w) of RGB images, on the CPU."""
@@ -328,7 +337,7 @@ def resolve_backend(name: str, ann, dpt_weights: str | None = None) -> str:
     if name == "auto":
         if is_mini_road(root):
             return mini_road_backend(name)
-        return "files" if (root / "depth").is_dir() else ("dpt" if dpt_weights else "ground")
+        return "files" if (root / DEPTH_MAPS).is_dir() else ("dpt" if dpt_weights else "ground")
     if name == "estimated" and not is_mini_road(root):
         raise InputError(
             f"{root}: depth backend 'estimated' simulates DPT's error on mini-ROAD's exact depth and is for "
@@ -357,20 +366,28 @@ def backend_tag(name: str, ann, dpt_weights: str | None = None, precision: str =
 
 
 def make_backend(
-    name: str, ann, dpt_weights: str | None = None, *, precision: str = "32", device: str = "auto", batch_size: int = 4
+    name: str,
+    ann,
+    dpt_weights: str | None = None,
+    *,
+    precision: str = "32",
+    device: str = "auto",
+    batch_size: int = 4,
+    digests: DigestIndex | None = None,
 ):
     """Build a backend by name (see :func:`resolve_backend` for ``auto``); ``estimated`` is
     seeded with the dataset's seed; ``dpt`` runs at ``precision`` on ``device`` (``auto``:
-    CUDA where present) in batches of ``batch_size``."""
+    CUDA where present) in batches of ``batch_size``, its weights digested through the cache's
+    ``digests`` (None: hashed again)."""
     name = resolve_backend(name, ann, dpt_weights)
     if name == "files":
         return FileDepth()
     if name == "estimated":
-        if not (ann.root / "depth").is_dir():
-            raise InputError(f"{ann.root / 'depth'}: depth backend 'estimated' needs the exact RID maps (mini-ROAD)")
+        if not (ann.root / DEPTH_MAPS).is_dir():
+            raise InputError(f"{ann.root / DEPTH_MAPS}: depth backend 'estimated' needs the exact RID maps (mini-ROAD)")
         return EstimatedDepth(seed=dataset_seed(ann))
     if name == "ground":
         return GroundDepth()
     if not dpt_weights:
         raise InputError("depth backend 'dpt' needs dpt_weights: a local folder with Intel/dpt-large weights")
-    return DptDepth(dpt_weights, batch_size=batch_size, device=device, precision=precision)
+    return DptDepth(dpt_weights, batch_size=batch_size, device=device, precision=precision, digests=digests)

@@ -8,20 +8,24 @@ from __future__ import annotations
 from pathlib import Path
 
 from sglib.core.errors import InputError
-from sglib.core.fingerprint import tree_digest
+from sglib.core.fingerprint import DigestIndex
 
 #: DPT's arithmetic: fp32, or a forward under torch.autocast (Lightning's precision names).
 PRECISIONS = ("32", "16-mixed", "bf16-mixed")
 DEVICES = ("auto", "cpu", "cuda")
 
 
-def weights_digest(weights: str | Path) -> str:
-    """Content digest of a DPT weights folder (computed once per path, size and mtime, and
-    cached like the annotations' digest); a folder without ``config.json`` is an InputError."""
+def check_weights(weights: str | Path) -> Path:
+    """The DPT weights folder ``weights``; one without ``config.json`` is an InputError."""
     folder = Path(weights).expanduser()
     if not (folder / "config.json").is_file():
         raise InputError(f"{folder}: no DPT weights here (expected config.json and model weights)")
-    return tree_digest(folder)
+    return folder
+
+
+def weights_digest(weights: str | Path, digests: DigestIndex) -> str:
+    """Content digest of a DPT weights folder (:func:`check_weights`), from the cache's ``digests``."""
+    return digests.tree(check_weights(weights))
 
 
 def torch_device(device: str) -> str:
@@ -45,7 +49,10 @@ def precision_tag(precision: str = "32") -> str:
     return "dpt" if str(precision) == "32" else f"dpt/{precision}"
 
 
-def check_precision(precision: str) -> str:
+def check_precision(precision: str, source: str | None = None) -> str:
+    """``precision`` as a string, one of :data:`PRECISIONS`, else an InputError (opened by
+    ``source``, where the value came from, e.g. a variable's name)."""
     if str(precision) not in PRECISIONS:
-        raise InputError(f"unknown precision {precision!r} (choose from {', '.join(PRECISIONS)})")
+        where = f"{source}: " if source else ""
+        raise InputError(f"{where}unknown precision {precision!r} (choose from {', '.join(PRECISIONS)})")
     return str(precision)

@@ -16,18 +16,17 @@ RIDs only where its boxes are the annotation's (``skip_bad_boxes`` may drop some
 from __future__ import annotations
 
 import multiprocessing
-import os
 import zipfile
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
-from sglib.core import paths
 from sglib.core.atomic import atomic_path
+from sglib.core.cache import DEPTH, Cache
 from sglib.core.config import stable_hash
-from sglib.core.fingerprint import file_digest
 from sglib.core.proximity import NUM_PROXIMITY, proximity_from_rid
+from sglib.core.workers import pool_workers
 
 _EDGE_TOLERANCE = 1e-3  # pixels; float32 box coordinates err by < 1e-4 pixel on 4k images
 _ROWS_PER_WORKER = 64  # fewer rows per process than this run in one: a pool starts in ~0.4 s
@@ -112,12 +111,6 @@ def imap_frame_rids(backend, ann, shards: list[np.ndarray]):
         for _ in range(current, len(shards)):
             yield [v for part in parts for v in part]
             parts = []
-
-
-def pool_workers() -> int:
-    """Processes of each of sglib's pools (depth, training runs, reports): SGLIB_WORKERS, else the
-    machine's cores."""
-    return int(os.environ.get("SGLIB_WORKERS") or os.cpu_count() or 1)
 
 
 def _worker_init(backend, ann) -> None:
@@ -241,10 +234,10 @@ def box_rids(ann, rows: np.ndarray, backend, cache: Path | None = None) -> np.nd
     return rid
 
 
-def proximity_confusion(ann, rows, exact_backend, estimated_backend, cached: bool = False) -> np.ndarray:
+def proximity_confusion(ann, rows, exact_backend, estimated_backend, cache: Cache | None = None) -> np.ndarray:
     """(3, 3) box counts over the frames ``rows``: exact proximity on rows, estimated on columns.
 
-    With ``cached``, each backend's box RIDs come from (and go to) the cache that
+    With a ``cache``, each backend's box RIDs come from (and go to) its folder that
     :func:`sglib.data.dataset.load_sequences` fills, :func:`rid_cache_dir`.
     """
     rows = np.unique(np.asarray(rows, dtype=np.int64))
@@ -252,26 +245,26 @@ def proximity_confusion(ann, rows, exact_backend, estimated_backend, cached: boo
     in_rows[rows] = True
     boxes = np.repeat(in_rows, np.diff(ann.frames.box_ptr))
     exact, estimated = (
-        box_rids(ann, rows, b, rid_cache_dir(ann, b) if cached else None)[boxes]
+        box_rids(ann, rows, b, None if cache is None else rid_cache_dir(ann, b, cache))[boxes]
         for b in (exact_backend, estimated_backend)
     )
     flat = proximity_from_rid(exact) * NUM_PROXIMITY + proximity_from_rid(estimated)
     return np.bincount(flat, minlength=NUM_PROXIMITY**2).reshape(NUM_PROXIMITY, NUM_PROXIMITY)
 
 
-def rid_cache_dir(ann, backend) -> Path:
+def rid_cache_dir(ann, backend, cache: Cache) -> Path:
     """The sharded box-RID cache of ``backend`` on the annotation file ``ann.path``:
-    ``cache_dir()/depth/<key>/``, keyed by the file's content, the backend's tag (DPT's
+    ``<cache>/depth/<key>/``, keyed by the file's content, the backend's tag (DPT's
     precision), the content digest of its inputs (``backend.input_digest(ann)``) and, where
     its RIDs depend on the frames' pixels, theirs (``backend.frames_digest(ann)``), as
     :func:`sglib.data.dataset.load_sequences` and ``sglib depth`` name it."""
     key = {
-        "source": {"sha256": file_digest(ann.path)},
+        "source": {"sha256": cache.digests.file(ann.path)},
         "tag": cache_tag(backend),
-        "inputs": backend.input_digest(ann),
+        "inputs": backend.input_digest(ann, cache.digests),
         "format": CACHE_FORMAT,
     }
-    frames = backend.frames_digest(ann) if hasattr(backend, "frames_digest") else None
+    frames = backend.frames_digest(ann, cache.digests) if hasattr(backend, "frames_digest") else None
     if frames is not None:  # DPT: the content of the JPEGs or videos it reads
         key["frames"] = frames
-    return paths.cache_dir() / "depth" / stable_hash(key)
+    return cache.path(DEPTH, stable_hash(key))

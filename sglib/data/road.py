@@ -17,20 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from sglib.core.errors import InputError
+from sglib.core.road_layout import ANNOTATION_FILE, frame_image_path
 
-ANNOTATION_FILE = "road_trainval_v1.0.json"
 LABEL_TYPES = ("agent", "action", "loc")
 EGO_TYPE = "av_action"
 #: Box coordinates are normalised to [0, 1]; values up to this bound occur and are clamped.
 BOX_VALUE_MAX = 1.01
 
 _NUMBER_TYPES = (int, float)
-
-
-def frame_image_path(root: Path | str, video: str, frame: int) -> Path:
-    """The image of frame ``frame`` (1-based) of ``video`` in the ROAD folder ``root``:
-    root/rgb-images/<video>/<frame:05d>.jpg (docs/road_format.md)."""
-    return Path(root) / "rgb-images" / video / f"{int(frame):05d}.jpg"
 
 
 @dataclass

@@ -11,14 +11,8 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from sglib.core.errors import InputError
-from sglib.data.road import frame_image_path
-
-IMAGES, VIDEOS = "rgb-images", "videos"
-
-
-def video_path(root: Path | str, video: str) -> Path:
-    """``<root>/videos/<video>.mp4``."""
-    return Path(root) / VIDEOS / f"{video}.mp4"
+from sglib.core.fingerprint import DigestIndex
+from sglib.core.road_layout import IMAGES, VIDEOS, frame_image_path, video_path
 
 
 def frame_source(root: Path | str) -> str:
@@ -117,20 +111,18 @@ def frame_image(root: Path | str, video: str, frame: int) -> np.ndarray | None:
         return None
 
 
-def frames_digest(root: Path | str) -> str | None:
+def frames_digest(root: Path | str, digests: DigestIndex) -> str | None:
     """Content digest of the frames of the ROAD folder ``root`` where :func:`frame_source`
     finds them: each ``rgb-images/<video>/`` tree of JPEGs, or each ``videos/<video>.mp4``
-    (each digest computed once per path, size and mtime, :mod:`sglib.core.fingerprint`).
-    None where the folder holds neither: DPT's RIDs are a function of these bytes."""
-    from sglib.core.fingerprint import file_digest, tree_digest
-
+    (each from the cache's ``digests``). None where the folder holds neither: DPT's RIDs are a
+    function of these bytes."""
     try:
         source = frame_source(root)
     except InputError:
         return None
     folder = Path(root) / source
     if source == IMAGES:
-        parts = [(p.name, tree_digest(p, "*.jpg")) for p in sorted(folder.iterdir()) if p.is_dir()]
+        parts = [(p.name, digests.tree(p, "*.jpg")) for p in sorted(folder.iterdir()) if p.is_dir()]
     else:
-        parts = [(p.name, file_digest(p)) for p in sorted(folder.glob("*.mp4")) if p.is_file()]
+        parts = [(p.name, digests.file(p)) for p in sorted(folder.glob("*.mp4")) if p.is_file()]
     return hashlib.sha256("".join(f"{name}\0{digest}\n" for name, digest in parts).encode()).hexdigest()

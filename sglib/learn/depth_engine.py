@@ -36,6 +36,7 @@ import numpy as np
 import pytorch_lightning as pl
 from torch.utils.data import DataLoader, Dataset, IterableDataset, get_worker_info
 
+from sglib.core.cache import Cache
 from sglib.core.config import Config, TrainerConfig
 from sglib.core.errors import InputError
 from sglib.data import depth, dpt_settings, rids, video
@@ -286,15 +287,15 @@ def _quiet(name: str, level: int = logging.WARNING):
         logger.setLevel(before)
 
 
-def window_frames(config: Config, **options) -> tuple:
+def window_frames(config: Config, cache: Cache, **options) -> tuple:
     """The annotations of ``config``'s dataset, its window frame rows, its depth backend (built
-    with ``options``) and that backend's RID cache folder. A real ROAD folder (not mini-ROAD)
+    with ``options``) and that backend's RID folder in ``cache``. A real ROAD folder (not mini-ROAD)
     without frames is an InputError naming it (:func:`sglib.data.video.frame_source`)."""
     from sglib.data.dataset import load_annotations
     from sglib.data.windows import make_windows
 
     d = config.data
-    ann, _ = load_annotations(d)
+    ann, _ = load_annotations(d, cache)
     if not depth.is_mini_road(ann.root):
         video.frame_source(ann.root)
     rows = np.unique(make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride).rows)
@@ -304,30 +305,30 @@ def window_frames(config: Config, **options) -> tuple:
         bar = transformers_logging.is_progress_bar_enabled()
         transformers_logging.disable_progress_bar()  # "Loading weights"
         try:
-            options = {"precision": d.dpt_precision, **options}
+            options = {"precision": d.dpt_precision, "digests": cache.digests, **options}
             backend = depth.make_backend(d.depth_backend, ann, d.dpt_weights, **options)
         finally:
             if bar:
                 transformers_logging.enable_progress_bar()
-    return ann, rows, backend, rids.rid_cache_dir(ann, backend)
+    return ann, rows, backend, rids.rid_cache_dir(ann, backend, cache)
 
 
-def require_rids(config: Config) -> None:
+def require_rids(config: Config, cache: Cache) -> None:
     """Before any command loads a real ROAD folder (``data build``, ``train pretrain``, ``sweep``,
     ``reproduce``, ``verify``), no silent DPT pass: with the ``dpt`` backend, a folder without
     frames is an InputError naming it, and one whose DPT box RIDs (at ``data.dpt_precision``) the
-    cache lacks for some window frame is an InputError naming the ``sglib depth`` command that
+    ``cache`` lacks for some window frame is an InputError naming the ``sglib depth`` command that
     computes them (on its devices, with progress, resumably); other backends read no frame and go on."""
     from sglib.data.dataset import dataset_root
 
-    root = dataset_root(config.data)
+    root = dataset_root(config.data, cache)
     if depth.is_mini_road(root):
         return
     d = config.data
     if depth.resolve_backend(d.depth_backend, SimpleNamespace(root=root), d.dpt_weights) != "dpt":
         return
     video.frame_source(root)
-    ann, rows, backend, folder = window_frames(config, device="cpu")
+    ann, rows, backend, folder = window_frames(config, cache, device="cpu")
     if not all(plan(ann, rows, folder, rids.cache_tag(backend))[1]):
         options = "".join(
             f" {flag} {value}"
@@ -347,6 +348,7 @@ def require_rids(config: Config) -> None:
 
 def fill_cache(
     config: Config,
+    cache: Cache,
     *,
     device: str = "auto",
     devices: int = 1,
@@ -357,8 +359,8 @@ def fill_cache(
     workers: int = 2,
     progress_every: float = 10.0,
 ) -> str:
-    """``sglib depth``: the box RIDs of every window frame of ``config``'s dataset into its depth
-    cache (the one :func:`sglib.data.dataset.load_sequences` reads); DPT through
+    """``sglib depth``: the box RIDs of every window frame of ``config``'s dataset into its RID
+    folder in ``cache`` (the one :func:`sglib.data.dataset.load_sequences` reads); DPT through
     :func:`predict_rids` on ``devices`` x ``num_nodes`` processes of ``device``, any other
     backend in this process (:func:`sglib.data.rids.box_rids`). Returns one line to print:
     what was computed and reused, and the seconds."""
@@ -369,7 +371,7 @@ def fill_cache(
         raise InputError(f"device cuda asked for, but torch finds no CUDA GPU on this machine: {no_cuda_hint()}")
     accelerator = "gpu" if dpt_settings.torch_device(device) == "cuda" else "cpu"
     options = {"precision": precision, "device": "cpu", "batch_size": batch_size}  # Lightning moves DPT to each device
-    ann, rows, backend, folder = window_frames(config, **options)
+    ann, rows, backend, folder = window_frames(config, cache, **options)
     shards, full = plan(ann, rows, folder, rids.cache_tag(backend))
     reused = f"{sum(len(s) for s, f in zip(shards, full) if f)} frame(s) in {sum(full)} shard(s) reused"
     if all(full):

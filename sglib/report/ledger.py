@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from sglib.analysis.families import split_family
+from sglib.core.cache import Cache
 from sglib.core.config import MODE_TITLES, MODES, Config, DataConfig, profile_config
 from sglib.core.paths import REPO_ROOT
 from sglib.runs.store.results import ResultsStore
@@ -379,7 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="write nothing; exit 1 if the page is stale")
     args = parser.parse_args(argv)
     config = profile_config(args.profile, **({"data": {"road_root": args.road_root}} if args.road_root else {}))
-    text = claims_page(ledger(ResultsStore.for_config(config), config), data_name(config.data))
+    store = ResultsStore.for_config(config, Cache.from_environment())  # a command line: an entry point
+    text = claims_page(ledger(store, config), data_name(config.data))
     return write_generated(args.out, text, args.check)
 
 

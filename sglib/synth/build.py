@@ -25,10 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sglib.core import paths
+from sglib.core.cache import MINI_ROAD, Cache
 from sglib.synth import vocab as V
 from sglib.core.atomic import atomic_folder, atomic_path, write_json
 from sglib.core.errors import InputError
+from sglib.core.road_layout import ANNOTATION_FILE
 from sglib.core.proximity import NUM_PROXIMITY, PROXIMITY_CLASSES, proximity_from_rid
 from sglib.synth.annotations import annotated_mask, annotator_labels, video_record
 from sglib.synth.camera import HEIGHT, WIDTH, observe
@@ -44,13 +45,13 @@ from sglib.synth.difficulty import (
     shift_boundaries,
     stream,
 )
-from sglib.synth.pool import map_jobs, worker_count
+from sglib.core.workers import worker_count
+from sglib.synth.pool import map_jobs
 from sglib.synth.render import KEEP_EVERY, render_video
 from sglib.synth.params import DECOY_RATE, FPS, MOVLFT, MOVRHT, OVTAK, STOP, TURLFT, TURRHT
 from sglib.synth.world import World, episode_frames
 
 GENERATOR_VERSION = 2  # 2: no box fills the whole image (synth.camera._fills_view)
-ANNOTATION_FILE = "road_trainval_v1.0.json"
 META_FILE = "MINI_ROAD.json"
 
 #: ROAD trainval (18 videos): annotated frames and runs (AV-action tubes) per ego action.
@@ -344,20 +345,20 @@ def _named(counts: dict) -> dict:
     return {key: dict(zip(names[key], value)) if key in names else value for key, value in counts.items()}
 
 
-def mini_road_folder(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
-    """The cache folder of the (profile, seed, level) build, whether or not it is built yet:
+def mini_road_folder(cache: Cache, profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
+    """The ``cache`` folder of the (profile, seed, level) build, whether or not it is built yet:
     ``<profile>-seed<seed>-v<version>`` at level 0, ``<profile>-seed<seed>-level<L>-v<version>`` above."""
     _profile(profile)
     _check_seed(seed)
     tag = f"-level{check_level(level)}" if level else ""
-    return paths.cache_dir() / "mini-road" / f"{profile}-seed{seed}{tag}-v{GENERATOR_VERSION}"
+    return cache.path(MINI_ROAD, f"{profile}-seed{seed}{tag}-v{GENERATOR_VERSION}")
 
 
-def ensure_dataset(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
-    """The cached build of (profile, seed) under cache_dir()/mini-road, generated on first use
+def ensure_dataset(cache: Cache, profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
+    """The build of (profile, seed) in ``cache`` (:func:`mini_road_folder`), generated on first use
     (:func:`sglib.core.atomic.atomic_folder`); a complete build without the causes sidecar, or with
     one of another :data:`~sglib.synth.causes.CAUSES_VERSION`, gets it (re)written."""
-    final = mini_road_folder(profile, seed, level)
+    final = mini_road_folder(cache, profile, seed, level)
     if (final / META_FILE).is_file():
         if not (final / CAUSES_FILE).is_file() or _causes_version(final) != CAUSES_VERSION:
             add_causes(final, profile, seed, level)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from sglib.core.atomic import atomic_folder, atomic_path, write_json
+from sglib.core.cache import Cache
 from sglib.core.errors import InputError
 from sglib.synth import vocab as V
 from sglib.synth.annotations import box_id, video_record
@@ -203,14 +204,15 @@ def load_counterfactuals(root) -> dict:
         raise InputError(f"{path}: not a readable counterfactual sidecar ({exc})") from None
 
 
-def counterfactual_folder(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
-    """The cache folder of the test split's counterfactual scenes: the test split's name plus ``-counterfactual<v>``."""
-    test = split_folder(profile, seed, level)
+def counterfactual_folder(cache: Cache, profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
+    """The ``cache`` folder of the test split's counterfactual scenes: the test split's name plus
+    ``-counterfactual<v>``."""
+    test = split_folder(cache, profile, seed, level)
     return test.with_name(f"{test.name}-counterfactual{COUNTERFACTUAL_VERSION}")
 
 
-def ensure_counterfactuals(profile: str = "paper", seed: int = 0, level: int = 0) -> dict[str, Path]:
-    """The cached counterfactual folders (one per kind) of the (profile, seed, level) test split's part drawn like
+def ensure_counterfactuals(cache: Cache, profile: str = "paper", seed: int = 0, level: int = 0) -> dict[str, Path]:
+    """The counterfactual folders in ``cache`` (one per kind) of the (profile, seed, level) test split's part drawn like
     training, built on first use into a temporary sibling renamed into place when complete."""
     done = "kinds.json"  # written last: every kind's folder is complete
 
@@ -218,5 +220,5 @@ def ensure_counterfactuals(profile: str = "paper", seed: int = 0, level: int = 0
         build_counterfactuals(profile, seed, level, tmp, split="test")
         write_json(tmp / done, {"kinds": list(KINDS), "version": COUNTERFACTUAL_VERSION})
 
-    final = atomic_folder(counterfactual_folder(profile, seed, level), build, done)
+    final = atomic_folder(counterfactual_folder(cache, profile, seed, level), build, done)
     return {kind: final / kind for kind in KINDS}

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import multiprocessing
-import os
 
 
 def _worker_init() -> None:
@@ -18,8 +17,3 @@ def map_jobs(func, args: list[tuple], workers: int) -> list:
         with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
             return pool.starmap(func, args, chunksize=1)
     return [func(*a) for a in args]
-
-
-def worker_count(wanted: int | None, jobs: int) -> int:
-    """``wanted`` processes (None: one per core), never more than there are jobs."""
-    return min(jobs, wanted or os.cpu_count() or 1)

@@ -15,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from sglib.core.road_layout import depth_map_path, frame_image_path
 from sglib.synth.camera import CAM_H, CX, CY, FOCAL, HEIGHT, WIDTH, Observation
 from sglib.synth.vocab import ACTION_BIT as A
 from sglib.synth.world import World
@@ -110,16 +111,15 @@ def render_frame(world: World, obs: Observation, rows: np.ndarray, t: int) -> tu
 
 
 def render_video(root: Path, video: str, world: World, obs: Observation) -> int:
-    """Write rgb-images/<video>/NNNNN.jpg and depth/<video>/NNNNN.png of frames 1, 6, 11, ...; returns the count."""
-    rgb_dir, depth_dir = root / "rgb-images" / video, root / "depth" / video
-    rgb_dir.mkdir(parents=True, exist_ok=True)
-    depth_dir.mkdir(parents=True, exist_ok=True)
+    """Write rgb-images/<video>/NNNNN.jpg and depth/<video>/NNNNN.png of frames 1, 6, 11, ...
+    (:mod:`sglib.core.road_layout`); returns the count."""
+    frame_image_path(root, video, 1).parent.mkdir(parents=True, exist_ok=True)
+    depth_map_path(root, video, 1).parent.mkdir(parents=True, exist_ok=True)
     kept = np.arange(0, world.n, KEEP_EVERY)
     first = np.searchsorted(obs.frame, kept)
     last = np.searchsorted(obs.frame, kept, side="right")
     for t, lo, hi in zip(kept, first, last):
         image, rid = render_frame(world, obs, np.arange(lo, hi), int(t))
-        name = f"{t + 1:05d}"
-        cv2.imwrite(str(rgb_dir / f"{name}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        cv2.imwrite(str(depth_dir / f"{name}.png"), rid, PNG_OPTIONS)
+        cv2.imwrite(str(frame_image_path(root, video, t + 1)), image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        cv2.imwrite(str(depth_map_path(root, video, t + 1)), rid, PNG_OPTIONS)
     return len(kept)

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from sglib.core.atomic import atomic_folder, atomic_path, write_json
+from sglib.core.cache import Cache
 from sglib.core.errors import InputError
 from sglib.synth import vocab as V
 from sglib.synth.annotations import video_record
@@ -181,15 +182,16 @@ def generate_test_split(root, profile: str = "paper", seed: int = 0, level: int 
     return root
 
 
-def split_folder(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
-    """The cache folder of the (profile, seed, level) test split: the training build's folder name plus ``-test<v>``."""
-    train = mini_road_folder(profile, seed, level)
+def split_folder(cache: Cache, profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
+    """The ``cache`` folder of the (profile, seed, level) test split: the training build's folder name
+    plus ``-test<v>``."""
+    train = mini_road_folder(cache, profile, seed, level)
     return train.with_name(f"{train.name}-test{TEST_VERSION}")
 
 
-def ensure_test_split(profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
-    """The cached test split of (profile, seed, level), generated on first use (in a temporary sibling renamed into
-    place when complete: :func:`sglib.core.atomic.atomic_folder`)."""
+def ensure_test_split(cache: Cache, profile: str = "paper", seed: int = 0, level: int = 0) -> Path:
+    """The test split in ``cache`` of (profile, seed, level), generated on first use (in a temporary
+    sibling renamed into place when complete: :func:`sglib.core.atomic.atomic_folder`)."""
     return atomic_folder(
-        split_folder(profile, seed, level), lambda tmp: generate_test_split(tmp, profile, seed, level), META_FILE
+        split_folder(cache, profile, seed, level), lambda tmp: generate_test_split(tmp, profile, seed, level), META_FILE
     )

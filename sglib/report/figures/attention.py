@@ -125,7 +125,7 @@ class SavedAttention:
 
     @classmethod
     def load(cls, store: ResultsStore, run: str, *, with_images: bool = True) -> "SavedAttention":
-        root = dataset_location(store.load_data_config(run)) if with_images else None
+        root = dataset_location(store.load_data_config(run), store.cache) if with_images else None
         return cls(
             predictions=store.load_arrays(run, PREDICTIONS),
             attention=store.load_arrays(run, ATTENTION),

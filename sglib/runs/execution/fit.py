@@ -97,7 +97,7 @@ def pretrain(store: ResultsStore, config: Config, dataset: SequenceDataset, name
     folder = store.staging_dir(name)
     inputs = {
         "dataset": dataset.key,
-        "data": data_inputs(config),
+        "data": data_inputs(config, store.cache),
         "code": code,
         "seed": config.seed,
         "kind": "pretrain",
@@ -156,7 +156,7 @@ def downstream(
     folder = store.staging_dir(name)
     inputs = {
         "dataset": dataset.key,
-        "data": data_inputs(config),
+        "data": data_inputs(config, store.cache),
         "code": code,
         "seed": config.seed,
         "kind": "downstream",

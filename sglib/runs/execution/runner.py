@@ -21,10 +21,11 @@ import os
 import time
 from dataclasses import dataclass
 
+from sglib.core.cache import Cache
 from sglib.core.config import Config, for_profile
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
-from sglib.data.rids import pool_workers
+from sglib.core.workers import pool_workers
 from sglib.runs.execution import experiments, progress, sweep
 from sglib.runs.store import keys
 from sglib.runs.store.results import ResultsStore
@@ -44,19 +45,19 @@ class Job:
     pretrained: str | None = None
 
 
-def job_dataset_key(config: Config, memo: dict | None = None) -> str:
-    """The dataset part of a run key for ``config`` (cached file digests; no dataset is
-    built or loaded), remembered in ``memo`` per data/graph config."""
+def job_dataset_key(config: Config, cache: Cache, memo: dict | None = None) -> str:
+    """The dataset part of a run key for ``config`` (file digests remembered in ``cache``; no
+    dataset is built or loaded), remembered in ``memo`` per data/graph config."""
     memo = {} if memo is None else memo
     which = (config.data, config.graph)
     if which not in memo:
-        memo[which] = data_inputs(config)["dataset"]
+        memo[which] = data_inputs(config, cache)["dataset"]
     return memo[which]
 
 
 def is_cached(store: ResultsStore, job: Job, memo: dict | None = None) -> bool:
     """Whether a complete run with the job's current cache key exists in ``store`` (no training)."""
-    key_of_data = job_dataset_key(job.config, memo)
+    key_of_data = job_dataset_key(job.config, store.cache, memo)
     if job.mode == "sweep":
         return sweep.pending_trials(store, job.config, key_of_data) == 0
     if job.mode == "pretrain":
@@ -115,18 +116,19 @@ _datasets: dict = {}  # per worker process: the dataset of each data/graph confi
 
 
 def _environment() -> dict[str, str]:
-    """The parent's SGLIB_* variables (cache and build folders) that loky sets in its workers; a
+    """The parent's SGLIB_* variables (worker count, build folder) that loky sets in its workers (the
+    cache travels with the store, :class:`~sglib.runs.store.results.ResultsStore`); a
     changed set starts new workers (a pooled process may have served another study before)."""
     return {k: v for k, v in os.environ.items() if k.startswith("SGLIB_")}
 
 
-def _dataset(config: Config):
-    """The dataset of ``config``, loaded once per process."""
+def _dataset(config: Config, cache: Cache):
+    """The dataset of ``config`` from ``cache``, loaded once per process."""
     from sglib.data.dataset import load_sequences
 
-    memo = (config.data, config.graph)
+    memo = (config.data, config.graph, cache.root)
     if memo not in _datasets:
-        _datasets[memo] = load_sequences(config)
+        _datasets[memo] = load_sequences(config, cache)
     return _datasets[memo]
 
 
@@ -134,7 +136,7 @@ def _train(store: ResultsStore, job: Job, force: bool) -> tuple[str, float]:
     """Train one job into ``store`` in a worker (``force``: even if cached, as for a run whose
     checkpoint is needed and gone: a cache hit would not bring it back); returns (name, seconds)."""
     started = time.perf_counter()
-    dataset = _dataset(job.config)
+    dataset = _dataset(job.config, store.cache)
     if job.mode == "sweep":
         sweep.complete_sweep(store, job.config, dataset, force=force)
     elif job.mode == "pretrain":
@@ -277,7 +279,7 @@ def run_jobs(
     if not todo:
         return
     for job in todo:  # built here, once: workers then only read the caches (and start no process pool of their own)
-        _dataset(job.config)
+        _dataset(job.config, store.cache)
     executor, slots = _executor(backend, min(workers, len(todo)), job_gpus(todo))
     progress.report(f"{len(todo)} of {len(jobs)} run(s) to train on up to {slots} worker(s) ({backend})")
     priority = priorities(todo)

@@ -28,6 +28,7 @@ from sglib.analysis.families import FAMILIES
 from sglib.analysis.counterfactual_effects import effect, explainer_agreement, model_measures, outcome
 from sglib.analysis.explainers import EXPLAINERS, MODEL_FREE, explain_windows
 from sglib.analysis.groundtruth import node_keys
+from sglib.core.cache import Cache
 from sglib.core.config import MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.data.dataset import load_sequences
@@ -92,14 +93,14 @@ def window_positions(dataset, entries: list[dict]) -> np.ndarray:
         raise InputError(f"counterfactual window {missing} is not a window of the factual test split") from None
 
 
-def _scenes(config: Config) -> tuple[object, dict]:
-    """The factual test split and, per kind, its entries with outcome, positions and twin dataset."""
-    factual = load_sequences(test_config(config, LEVEL))
+def _scenes(config: Config, cache: Cache) -> tuple[object, dict]:
+    """The factual test split and, per kind, its entries with outcome, positions and twin dataset (from ``cache``)."""
+    factual = load_sequences(test_config(config, LEVEL, cache), cache)
     scenes = {}
-    folders = ensure_counterfactuals(config.data.synth_profile, config.data.synth_seed, LEVEL)
+    folders = ensure_counterfactuals(cache, config.data.synth_profile, config.data.synth_seed, LEVEL)
     for k, kind in enumerate(KINDS):
         entries = load_counterfactuals(folders[kind])["windows"]
-        twin = load_sequences(config.override(data={"road_root": str(folders[kind]), "synth_level": LEVEL}))
+        twin = load_sequences(config.override(data={"road_root": str(folders[kind]), "synth_level": LEVEL}), cache)
         outcomes = np.array([outcome(e["factual"], e["action"], UNDEFINED) for e in entries])
         defined = np.flatnonzero(outcomes != UNDEFINED)
         drawn = np.random.default_rng([config.seed, LEVEL, k]).permutation(defined)[:EXPLAINED_PER_KIND]
@@ -161,7 +162,7 @@ def counterfactual_scenes(store: ResultsStore, config: Config, *, force: bool = 
     key = report_key(store, config, runs)
     if not force and (cached := store.cached_report(REPORT, key, FRAMES)):
         return cached
-    factual, scenes = _scenes(config)
+    factual, scenes = _scenes(config, store.cache)
     seeds = len(runs[modes[0]])
     models, agreement = defaultdict(dict), defaultdict(dict)
     report = {"key": key, "params": _params(), "runs": {m: list(runs[m]) for m in modes}, "seeds": seeds}
@@ -220,8 +221,10 @@ def _save_frames(store: ResultsStore, config: Config, example: dict | None) -> N
     frames = {}
     if example is not None:
         roots = {
-            "factual": test_config(config, LEVEL).data.road_root,
-            "counterfactual": counterfactual_folder(config.data.synth_profile, config.data.synth_seed, LEVEL)
+            "factual": test_config(config, LEVEL, store.cache).data.road_root,
+            "counterfactual": counterfactual_folder(
+                store.cache, config.data.synth_profile, config.data.synth_seed, LEVEL
+            )
             / "causes",
         }
         for name, root in roots.items():

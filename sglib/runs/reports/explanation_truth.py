@@ -38,7 +38,6 @@ from sglib.analysis.families import declared
 from sglib.analysis.groundtruth import COUNTS, METRICS, groundtruth_summary, label_nodes_by_window, node_keys
 from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
-from sglib.core.fingerprint import file_digest
 from sglib.data.dataset import dataset_location
 from sglib.runs.store.results import ATTENTION, PREDICTIONS, ResultsStore
 from sglib.runs.studies.designs import PlannedRuns, plan_seeds
@@ -206,13 +205,13 @@ def _params(explainers) -> dict:
 def report_key(store: ResultsStore, config: Config, runs: dict[str, tuple[str, ...]], explainers=EXPLAINERS) -> str:
     """The report's cache key: every run's identity, the parameters and the causes sidecar's
     digest (no model is loaded; :func:`is_cached` asks it before anything trains)."""
-    sidecar = dataset_location(config.data) / CAUSES_FILE
+    sidecar = dataset_location(config.data, store.cache) / CAUSES_FILE
     return stable_hash(
         {
             "runs": {m: [store.run_identity(r) for r in runs[m]] for m in MODES if m in runs},
             "params": _params(explainers),
             "format": FORMAT,
-            "causes": file_digest(sidecar) if sidecar.is_file() else None,
+            "causes": store.cache.digests.file(sidecar) if sidecar.is_file() else None,
         }
     )
 
@@ -248,7 +247,7 @@ def explanation_truth(
     key = report_key(store, config, runs, explainers)
     if not force and (cached := store.cached_report(REPORT, key)):
         return cached
-    causes = load_causes(dataset_location(config.data))
+    causes = load_causes(dataset_location(config.data, store.cache))
     names = dataset.class_names
     truth, faithful = defaultdict(dict), defaultdict(dict)
     report = {

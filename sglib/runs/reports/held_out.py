@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from sglib.analysis.transitions import last_frame_actions, transition_scores
-from sglib.core import paths
+from sglib.core.cache import Cache
 from sglib.core.atomic import write_json
 from sglib.core.config import Config, stable_hash
 from sglib.core.errors import InputError
@@ -59,11 +59,11 @@ def runs_by_level(config: Config, studies=("seeds",)) -> dict[int, list[str]]:
     return {level: list(runs) for level, runs in sorted(by_level.items())}
 
 
-def test_config(config: Config, level: int) -> Config:
-    """``config`` reading the (profile, seed, ``level``) test split (built on first use)."""
+def test_config(config: Config, level: int, cache: Cache) -> Config:
+    """``config`` reading the (profile, seed, ``level``) test split in ``cache`` (built on first use)."""
     d = config.data
     return config.override(
-        data={"road_root": str(ensure_test_split(d.synth_profile, d.synth_seed, level)), "synth_level": level}
+        data={"road_root": str(ensure_test_split(cache, d.synth_profile, d.synth_seed, level)), "synth_level": level}
     )
 
 
@@ -97,7 +97,7 @@ def is_cached(store: ResultsStore, config: Config, studies=("seeds",)) -> bool:
     """Whether every run of :func:`runs_by_level` and every level's references have current test predictions."""
     refused = refused_levels(store, config)
     levels = [level for level in runs_by_level(config, studies) if level not in refused]
-    fitted = all(_saved_key(references_path(store, level)) == _references_key(config, level) for level in levels)
+    fitted = all(_saved_key(references_path(store, level)) == _references_key(store, config, level) for level in levels)
     return fitted and not models_read(store, config, studies)
 
 
@@ -106,8 +106,8 @@ def references_path(store: ResultsStore, level: int) -> Path:
     return store.root / TEST_SPLIT_DIR / f"references-level{level}.npz"
 
 
-def _references_key(config: Config, level: int) -> str:
-    training = data_inputs(level_config(config, level))["dataset"]
+def _references_key(store: ResultsStore, config: Config, level: int) -> str:
+    training = data_inputs(level_config(config, level), store.cache)["dataset"]
     return stable_hash({"training": training, "test": _recipe(config), "seed": config.seed, "format": FORMAT})
 
 
@@ -122,10 +122,10 @@ def save_references(store: ResultsStore, config: Config, level: int, test) -> No
     """The reference predictors (:mod:`sglib.analysis.reference`) fitted on the training windows of
     ``level``'s split and predicting every window of its test split ``test``."""
     training_config = level_config(config, level)
-    training = load_sequences(training_config)
+    training = load_sequences(training_config, store.cache)
     train, _ = split_indices(training_config, training)
     predictions = reference_predictions(training, train, np.arange(len(test.labels)), config.seed, evaluated=test)
-    save_arrays(references_path(store, level), **predictions, key=np.array(_references_key(config, level)))
+    save_arrays(references_path(store, level), **predictions, key=np.array(_references_key(store, config, level)))
 
 
 def saved_references(store: ResultsStore, level: int) -> dict[str, np.ndarray]:
@@ -141,7 +141,7 @@ def _refusals(store: ResultsStore, config: Config) -> tuple[dict, dict]:
     """``refused.json`` as recorded, and its entries under the levels' current keys."""
     path = store.root / TEST_SPLIT_DIR / REFUSED
     recorded = json.loads(path.read_text()) if path.is_file() else {}
-    current = {level: e for level, e in recorded.items() if e["key"] == _references_key(config, int(level))}
+    current = {level: e for level, e in recorded.items() if e["key"] == _references_key(store, config, int(level))}
     return recorded, current
 
 
@@ -166,10 +166,10 @@ def _forget_stale_refusals(store: ResultsStore, config: Config) -> dict[int, str
 
 def _refuse(store: ResultsStore, config: Config, level: int, error: str) -> None:
     """Record ``error`` for ``level``, the machine's cache folder written ``<cache>`` (no machine path is committed)."""
-    error = error.replace(str(paths.cache_dir()), "<cache>")
+    error = error.replace(str(store.cache.root), "<cache>")
     path = store.root / TEST_SPLIT_DIR / REFUSED
     recorded = json.loads(path.read_text()) if path.is_file() else {}
-    write_json(path, {**recorded, str(level): {"key": _references_key(config, level), "error": error}})
+    write_json(path, {**recorded, str(level): {"key": _references_key(store, config, level), "error": error}})
 
 
 def window_parts(dataset) -> tuple[np.ndarray, list[str]]:
@@ -196,12 +196,12 @@ def test_predictions(
         if level in refused:
             continue
         stale = [run for run in runs if force or not is_current(store, config, run)]
-        refit = force or _saved_key(references_path(store, level)) != _references_key(config, level)
+        refit = force or _saved_key(references_path(store, level)) != _references_key(store, config, level)
         if not (stale or refit):
             continue
         started = time.perf_counter()
         try:
-            dataset = load_sequences(test_config(config, level))
+            dataset = load_sequences(test_config(config, level, store.cache), store.cache)
         except InputError as refused:
             _refuse(store, config, level, str(refused))
             progress.report(f"test split of level {level} refused, no test predictions there: {refused}")

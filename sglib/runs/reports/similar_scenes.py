@@ -100,14 +100,14 @@ def _embeddings(store: ResultsStore, run: str) -> dict[str, np.ndarray]:
 def image_root(store: ResultsStore, run: str) -> Path:
     """The ROAD folder the run was trained on (its ``rgb-images/`` hold the frames); found
     from the run's saved config, never built."""
-    return dataset_location(store.load_data_config(run))
+    return dataset_location(store.load_data_config(run), store.cache)
 
 
 def _windows(store: ResultsStore, run: str):
     """The run's annotations and windows, checked against its saved embeddings."""
     e = _embeddings(store, run)
     d = store.load_data_config(run)
-    ann, _ = load_annotations(d)
+    ann, _ = load_annotations(d, store.cache)
     windows = make_windows(ann, downsample=d.downsample, seq_len=d.seq_len, stride=d.stride)
     for part in ("train", "val"):
         index = e[f"{part}_index"]

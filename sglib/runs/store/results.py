@@ -29,9 +29,9 @@ import numpy as np
 
 from sglib.core import paths
 from sglib.core.atomic import atomic_path, write_json, write_text
+from sglib.core.cache import CHECKPOINTS, Cache
 from sglib.core.config import MODES, Config, DataConfig, section_from_dict
 from sglib.core.errors import InputError
-from sglib.core.fingerprint import file_digest
 from sglib.runs.store.graph import checkpoint_home
 from sglib.runs.store.provenance import environment, uncommitted_code
 
@@ -90,11 +90,11 @@ def _pid_alive(pid: str) -> bool:
 FLAT_GROUND_NOTE = "depth: flat-ground estimate, not DPT"
 
 
-def depth_note(data: DataConfig) -> str | None:
+def depth_note(data: DataConfig, cache: Cache) -> str | None:
     """The depth source every table (:meth:`ResultsStore.write_table`) and figure title of a run names: on real ROAD
     always (:data:`FLAT_GROUND_NOTE`, DPT with its weights' digest, or the folder's own maps),
     on the embedded mini-ROAD only a flat ground asked for (its ``auto`` is ``estimated``, the
-    committed results' depth). Reads the ROAD folder's listing and the weights' cached digest."""
+    committed results' depth). Reads the ROAD folder's listing and the weights' digest (``cache``)."""
     from types import SimpleNamespace
 
     from sglib.data import depth, dpt_settings
@@ -103,24 +103,25 @@ def depth_note(data: DataConfig) -> str | None:
     if not data.road_root:
         name = depth.mini_road_backend(data.depth_backend)
         return FLAT_GROUND_NOTE if name == "ground" else None
-    name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=dataset_location(data)), data.dpt_weights)
+    root = dataset_location(data, cache)
+    name = depth.resolve_backend(data.depth_backend, SimpleNamespace(root=root), data.dpt_weights)
     if name == "dpt" and data.dpt_weights:
-        return f"depth: DPT, weights {dpt_settings.weights_digest(data.dpt_weights)[:12]}"
+        return f"depth: DPT, weights {dpt_settings.weights_digest(data.dpt_weights, cache.digests)[:12]}"
     return {"ground": FLAT_GROUND_NOTE, "files": "depth: the dataset's own maps (depth/)"}.get(name, f"depth: {name}")
 
 
-def output_label(config) -> str | None:
+def output_label(config, cache: Cache) -> str | None:
     """None for the canonical run, else its build label (:mod:`sglib.core.paths`, the guard): the
     profile on mini-ROAD, or on real ROAD ``road-<profile>-<depth source>``
     (:func:`sglib.data.dataset.depth_source`), so two depth sources never share a folder.
-    ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``."""
+    ``config`` is a :class:`~sglib.core.config.Config` or its ``to_dict()``; ``cache`` remembers the digests."""
     from sglib.data.dataset import depth_source
 
     if isinstance(config, dict):
         data = section_from_dict(DataConfig, config.get("data") or {})
         config = Config(profile=config.get("profile", paths.CANONICAL_PROFILE), data=data)
     if config.data.road_root:
-        return f"road-{config.profile}-{depth_source(config)}"
+        return f"road-{config.profile}-{depth_source(config, cache)}"
     return None if config.profile == paths.CANONICAL_PROFILE else config.profile
 
 
@@ -151,15 +152,18 @@ def with_depth_note(text: str, suffix: str, note: str | None) -> str:
 @dataclass(frozen=True)
 class ResultsStore:
     """One results folder (``root``) and its figures folder: where each run lives, what a run
-    keeps, staging and swap, completeness, and reading a saved run back."""
+    keeps, staging and swap, completeness, and reading a saved run back; ``cache`` is the
+    machine's cache the entry point chose (:class:`~sglib.core.cache.Cache`: the datasets and
+    the checkpoints a run keeps there), passed down with the store."""
 
     root: Path
     figures: Path
+    cache: Cache
     token: str = field(default_factory=default_token)
     depth_note: str | None = None  # named in every table and figure title (:func:`depth_note`)
 
     @classmethod
-    def for_config(cls, config, root: Path | None = None, figures: Path | None = None) -> "ResultsStore":
+    def for_config(cls, config, cache: Cache, root: Path | None = None, figures: Path | None = None) -> "ResultsStore":
         """The store of ``config``'s outputs, the one way a store is made: as the guard decides for
         its :func:`output_label` (:func:`sglib.core.paths.results_dir`: paper_results/ for the
         canonical run only), or in the folders an entry point chose (``root``: ``--results DIR``, the scratch store of
@@ -167,11 +171,12 @@ class ResultsStore:
         source (:func:`depth_note`). ``config`` is a :class:`~sglib.core.config.Config` or its
         ``to_dict()``."""
         data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
-        label = None if root and figures else output_label(config)  # digests a ROAD folder's depth inputs
+        label = None if root and figures else output_label(config, cache)  # digests a ROAD folder's depth inputs
         return cls(
             Path(root) if root else paths.results_dir(label),
             Path(figures) if figures else paths.figures_dir(label),
-            depth_note=depth_note(data),
+            cache,
+            depth_note=depth_note(data, cache),
         )
 
     def write_table(self, path: Path, text: str) -> str:
@@ -293,7 +298,7 @@ class ResultsStore:
             return
         drop_callback_states(checkpoint)
         if home == "cache":
-            cached = cached_checkpoint(saved["key"])
+            cached = self.cached_checkpoint(saved["key"])
             cached.parent.mkdir(parents=True, exist_ok=True)
             os.replace(checkpoint, cached)
 
@@ -303,10 +308,14 @@ class ResultsStore:
         if here.is_file():
             return here
         try:
-            cached = cached_checkpoint(self.load_config(name)["key"])
+            cached = self.cached_checkpoint(self.load_config(name)["key"])
         except (OSError, ValueError, KeyError):
             return None
         return cached if cached.is_file() else None
+
+    def cached_checkpoint(self, key: str) -> Path:
+        """Where the checkpoint of a run that does not keep one in its folder lives: the cache, by key."""
+        return self.cache.path(CHECKPOINTS, f"{key}.ckpt")
 
     def cached_report(self, name: str, key: str, *beside: str) -> dict | None:
         """The report ``explanations/<name>.json`` when it was computed under ``key`` (and the
@@ -333,7 +342,7 @@ class ResultsStore:
         sha256 of its ``predictions.npz``. A retrain under the same key (``--force``, another
         CPU kind) that changes the model's outputs changes the identity; one that reproduces
         them byte for byte keeps it."""
-        return [name, self.run_key(name), file_digest(self.run_dir(name) / PREDICTIONS)]
+        return [name, self.run_key(name), self.cache.digests.file(self.run_dir(name) / PREDICTIONS)]
 
     def run_key(self, name: str) -> str:
         """The cache key of the complete run ``name``."""
@@ -380,8 +389,3 @@ def drop_callback_states(checkpoint: Path) -> None:
             torch.save(
                 state, handle
             )  # a file object: the archive's records are named "archive/", not after the temporary file
-
-
-def cached_checkpoint(key: str) -> Path:
-    """Where the checkpoint of a run that does not keep one in its folder lives: the machine's cache, by key."""
-    return paths.cache_dir() / "checkpoints" / f"{key}.ckpt"

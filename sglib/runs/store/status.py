@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 from sglib.core import config as cfg
+from sglib.core.cache import Cache
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data.dataset import data_inputs
 from sglib.runs.store import keys, results
@@ -45,7 +46,9 @@ def _key_of(config: cfg.Config, inputs: dict, saved: dict) -> str:
     return keys.downstream_key(config, inputs["dataset"], inputs["code"], saved["mode"], inputs.get("pretrained_key"))
 
 
-def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | None = None) -> tuple[str, str]:
+def run_status(
+    folder: Path, cache: Cache, expected: cfg.Config | None = None, seen: dict | None = None
+) -> tuple[str, str]:
     """(state, reason) of one run folder: fresh, stale (naming the changed input) or incomplete."""
     try:
         saved = json.loads((folder / results.CONFIG).read_text())
@@ -64,7 +67,7 @@ def run_status(folder: Path, expected: cfg.Config | None = None, seen: dict | No
         changed = [s for s in KEYED[inputs["kind"]] if want.get(s) != saved.get(s)]
         if changed:
             return "stale", f"config ({', '.join(changed)} differ from the profile's)"
-    now = data_inputs(config, build=True)  # real ROAD: cached digests; mini-ROAD: its recipe
+    now = data_inputs(config, cache, build=True)  # real ROAD: the digests; mini-ROAD: its recipe
     if now["dataset"] != inputs["dataset"]:
         part = "annotations" if now["annotations"] != inputs["data"].get("annotations") else "depth"
         return "stale", f"data ({part} changed)"
@@ -106,7 +109,7 @@ def status(store: results.ResultsStore, planned: dict[str, cfg.Config], profile:
     )
     seen: dict[str, tuple[str, str]] = {}
     for folder in folders:
-        seen[folder.name] = run_status(folder, planned.get(folder.name), seen)
+        seen[folder.name] = run_status(folder, store.cache, planned.get(folder.name), seen)
     rows = [{"run": n, "state": s, "reason": r} for n, (s, r) in sorted(seen.items())]
     rows += [
         {"run": n, "state": "missing", "reason": f"planned by the {profile} profile's notebooks"}

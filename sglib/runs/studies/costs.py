@@ -13,7 +13,7 @@ import json
 
 from sglib.core.config import Config
 from sglib.runs.execution import sweep
-from sglib.data.rids import pool_workers
+from sglib.core.workers import pool_workers
 from sglib.runs.execution.runner import Job
 from sglib.runs.store.results import TEST_SPLIT_DIR, ResultsStore
 from sglib.runs.studies import plan
