@@ -24,8 +24,8 @@ from sglib.runs.reports.explanation_truth import (
     choose_examples,
     explainer_comparisons,
     explanation_truth,
-    over_seeds,
 )
+from sglib.runs.reports.seed_cells import SeedMeasure, over_seeds
 from sglib.runs.store.results import ResultsStore
 
 VIDEO_A = "2014-06-25-16-45-34_stereo_centre_02"
@@ -141,6 +141,7 @@ def test_over_seeds_is_the_t_interval_of_the_seeds_values_and_counts_missing_see
     assert cell["seeds"] == 3 and cell["auroc"] == pytest.approx(0.8) and cell["n"] == [10, 12, 0, 3, 9]
     assert cell["auroc_ci"] == pytest.approx(scipy.stats.t.interval(0.95, 2, loc=0.8, scale=scipy.stats.sem(values)))
     assert np.isnan(cell["auroc_per_seed"][2]) and np.isnan(cell["auroc_per_seed"][3])
+    assert SeedMeasure.from_json(cell, "auroc").to_json("auroc") == {k: cell[k] for k in cell if "auroc" in k}
     assert all(np.isnan(over_seeds([{"auroc": 0.7, "n": 1}], ("auroc",), ("n",))["auroc_ci"]))  # one seed: no interval
 
 
@@ -150,8 +151,7 @@ def _cell(mode: str, explainer: str, values, target: str = "true") -> dict:
         "class": "all",
         "mode": mode,
         "explainer": explainer,
-        "auroc": float(np.mean(values)),
-        "auroc_per_seed": list(values),
+        **SeedMeasure(float(np.mean(values)), [float("nan")] * 2, list(values)).to_json("auroc"),
     }
 
 

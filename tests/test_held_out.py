@@ -51,9 +51,9 @@ def test_the_headline_on_the_test_split_reads_saved_predictions_only(trained):
     config, store = trained
     held_out.test_predictions(store, config, held_out.STUDIES)
     h = held_out.test_headline(store, config)
-    assert set(h["references"]) == {"majority", "continue", "boosted_tree", "boosted_tree_weighted"}
-    assert h["validation_windows"] == sum(part["windows"] for part in h["parts"].values())
-    continued = h["references"]["continue"]
+    assert set(h.references) == {"majority", "continue", "boosted_tree", "boosted_tree_weighted"}
+    assert h.validation_windows == sum(part["windows"] for part in h.parts.values())
+    continued = h.references["continue"]
     assert continued["transition"][0, -1] == 0.0, "copying the current action never gets a transition right"
     rows = held_out.test_ssl_map(store, config)
     assert {r["level"] for r in rows} == {0, 1}

@@ -193,19 +193,19 @@ def test_headline_tables_over_seeds(workspace):
     _trained(store, config, designs.plan_seeds)
     study = designs.seeds_table(store, config)
     summary = headline.headline(store, config, ds, study["cells"])
-    pf = summary["methods"]["pf"]
-    assert summary["seeds"] == 2 and pf["rows"]["all"].shape == (2, 8) and pf["stability"].shape == (2,)
-    assert pf["n"]["transition"] + pf["n"]["steady"] <= summary["validation_windows"]
-    assert set(summary["paired"]) == {"baseline_no_aug", "baseline_aug", "url"}
-    assert set(summary["references"]) == {"majority", "continue", "boosted_tree", "boosted_tree_weighted"}
-    vs_majority = summary["against_references"]["pf"]["majority"]["all"]  # the reference's one value on every seed
-    assert vs_majority["b"] == [summary["references"]["majority"]["all"][0, -1]] * 2
-    weighted = {m: summary["methods"][m]["rows"]["all"][:, -1] for m in ("pf", "url")}
-    pf_url = summary["paired"]["url"]["all"]  # seed by seed: the per-seed differences of the weighted F1
+    pf, compared = summary.methods["pf"], summary.comparisons
+    assert summary.seeds == 2 and pf.rows["all"].shape == (2, 8) and pf.stability.shape == (2,)
+    assert pf.n["transition"] + pf.n["steady"] <= summary.validation_windows
+    assert set(compared.paired) == {"baseline_no_aug", "baseline_aug", "url"}
+    assert set(summary.references) == {"majority", "continue", "boosted_tree", "boosted_tree_weighted"}
+    vs_majority = compared.against_references["pf"]["majority"]["all"]  # the reference's one value on every seed
+    assert vs_majority["b"] == [summary.references["majority"]["all"][0, -1]] * 2
+    weighted = {m: summary.methods[m].weighted("all") for m in ("pf", "url")}
+    pf_url = compared.paired["url"]["all"]  # seed by seed: the per-seed differences of the weighted F1
     assert pf_url["differences"] == pytest.approx((weighted["pf"] - weighted["url"]).tolist()) and pf_url["n"] == 2
     markdown = tables.write_headline_tables(store, summary, "test data", floor=0.01)
     assert "PF - Baseline (No Aug.), all windows" in markdown and "oracle reference" in markdown
-    decided = {(r["family"], r["a"], r["b"]): r for r in findings.headline_findings(summary, 0.01)}
+    decided = {(r["family"], r["a"], r["b"]): r for r in findings.headline_findings(compared, 0.01)}
     assert len(decided) == 2 * 3 + 3 + 2 * 16  # headline and references on all and transition windows; paper_pairs
     row = decided[("headline", "pf", "url")]
     assert row["comparison"]["differences"] == pytest.approx(pf_url["differences"])
@@ -219,9 +219,8 @@ def test_headline_tables_over_seeds(workspace):
 
 
 def test_every_method_is_held_against_each_reference_whose_value_is_that_of_every_seed():
-    methods = {
-        "pf": {"rows": {"all": np.array([[0.1, 0.80], [0.2, 0.90]]), "transition": np.array([[0.0, 0.5], [0.0, 0.7]])}}
-    }
+    rows = {"all": np.array([[0.1, 0.80], [0.2, 0.90]]), "transition": np.array([[0.0, 0.5], [0.0, 0.7]])}
+    methods = {"pf": headline.MethodScores(("pf", "pf-seed1"), rows, {"all": 2, "transition": 1}, np.zeros(2))}
     references = {"continue": {"all": np.array([[0.3, 0.95]]), "transition": np.array([[0.0, 0.0]])}}
     d = headline.against_references(methods, references)["pf"]["continue"]
     assert set(d) == set(headline.COMPARED)

@@ -13,16 +13,11 @@ from sglib.analysis.families import EXPLAINER_TITLES
 from sglib.core.config import MODE_TITLES
 from sglib.core.stats import ci_table
 from sglib.report import findings
-from sglib.report.explanation_tables import count_text
-from sglib.report.numbers import interval
+from sglib.report.explanation_tables import count_text, measure_interval
 from sglib.runs.store.results import ResultsStore
 
 MODEL_COLUMNS = ("sensitivity", "follows", "drops", "specificity")
 AGREEMENT_COLUMNS = ("effect_rank", "world_auroc")
-
-
-def _cell(row: dict, measure: str) -> str:
-    return interval(row[measure], row[f"{measure}_ci"])
 
 
 def _models_markdown(report: dict, rows: list[dict]) -> list[str]:
@@ -37,7 +32,7 @@ def _models_markdown(report: dict, rows: list[dict]) -> list[str]:
         if r["scope_type"] == "class" or (r["scope_type"] == "episode" and r["kind"] != "causes"):
             continue  # in the CSV
         counts = f"{count_text(r['n_changed'])} / {count_text(r['n_unchanged'])}"
-        cells = " | ".join(_cell(r, m) for m in MODEL_COLUMNS)
+        cells = " | ".join(measure_interval(r, m) for m in MODEL_COLUMNS)
         lines.append(f"| {r['kind']} | {r['scope']} | {MODE_TITLES[r['mode']]} | {cells} | {counts} |")
     return lines
 
@@ -55,7 +50,7 @@ def _explainers_markdown(report: dict, rows: list[dict]) -> list[str]:
         counts = f"{count_text(r['n_effect_rank'])} / {count_text(r['n_world_auroc'])}"
         lines.append(
             f"| {r['kind']} | {MODE_TITLES[r['mode']]} | {EXPLAINER_TITLES[r['explainer']]} | "
-            f"{_cell(r, 'effect_rank')} | {_cell(r, 'world_auroc')} | {counts} |"
+            f"{measure_interval(r, 'effect_rank')} | {measure_interval(r, 'world_auroc')} | {counts} |"
         )
     return lines
 

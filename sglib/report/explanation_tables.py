@@ -7,7 +7,8 @@ from __future__ import annotations
 from sglib.core.atomic import write_json
 from sglib.core.stats import CONFIDENCE, ci_table
 from sglib.report import findings
-from sglib.report.numbers import interval
+from sglib.report.numbers import formatted, interval
+from sglib.runs.reports.seed_cells import SeedMeasure
 from sglib.runs.store.results import ResultsStore
 
 
@@ -18,7 +19,14 @@ def count_text(per_seed) -> str:
 
 
 def _seed_values(values) -> str:
-    return " ".join("n/a" if v is None or v != v else f"{v:.4f}" for v in values)
+    return " ".join(formatted(v, ".4f") for v in values)
+
+
+def measure_interval(row: dict, name: str) -> str:
+    """Measure ``name`` of a report row over seeds (:class:`~sglib.runs.reports.seed_cells.SeedMeasure`):
+    its mean [t-interval]."""
+    m = SeedMeasure.from_json(row, name)
+    return interval(m.mean, m.ci)
 
 
 #: The window counts of a ground-truth cell as the tables name them (sglib.analysis.groundtruth.COUNTS).
@@ -37,7 +45,7 @@ def _seed_rows(rows: list[dict], measures, counts) -> list[dict]:
         {
             **r,
             **{n: count_text(r[n]) for n in counts},
-            **{f"{m}_per_seed": _seed_values(r[f"{m}_per_seed"]) for m in measures},
+            **{f"{m}_per_seed": _seed_values(SeedMeasure.from_json(r, m).per_seed) for m in measures},
         }
         for r in rows
     ]
@@ -65,9 +73,9 @@ def _truth_markdown(report: dict, floor: float | None) -> str:
         ]
         lines += [
             f"| {r['method']} | {EXPLAINER_TITLES.get(r['explainer'], r['explainer'])} | {r['seeds']} | "
-            f"{interval(r['auroc'], r['auroc_ci'])} | {_seed_values(r['auroc_per_seed'])} | "
-            f"{interval(r['precision@1'], r['precision@1_ci'])} | {interval(r['decoy_first'], r['decoy_first_ci'])} | "
-            f"{interval(r['chance_precision'], r['chance_precision_ci'])} | "
+            f"{measure_interval(r, 'auroc')} | {_seed_values(SeedMeasure.from_json(r, 'auroc').per_seed)} | "
+            f"{measure_interval(r, 'precision@1')} | {measure_interval(r, 'decoy_first')} | "
+            f"{measure_interval(r, 'chance_precision')} | "
             f"{'; '.join(count_text(r[n]) for n in TRUTH_COUNTS)} |"
             for r in rows
         ]

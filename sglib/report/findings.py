@@ -10,13 +10,17 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sglib.core import paths
 from sglib.core.config import Config
-from sglib.report.numbers import interval
+from sglib.report.numbers import formatted, interval
 from sglib.runs.store.results import EMBEDDINGS, ResultsStore
+
+if TYPE_CHECKING:  # the module imports torch
+    from sglib.runs.studies.headline import Comparisons
 
 #: Titles of the reference predictors (sglib.analysis.reference) in the headline tables.
 REFERENCE_TITLES = {
@@ -63,29 +67,24 @@ def family_floor(family: str, floor: float | None) -> float:
     return measured_noise_floor(FLOOR_OF.get((spec.metric, spec.subset), "weighted_f1")) if floor is None else floor
 
 
-def headline_findings(h: dict, floor: float | None = None, split: str = "validation") -> list[dict]:
-    """The headline's declared families (:data:`sglib.analysis.families.FAMILIES`: ``headline``,
-    ``headline_transitions``, ``paper_pairs``, ``references``, ``references_transitions``) on
+def headline_findings(h: Comparisons, floor: float | None = None, split: str = "validation") -> list[dict]:
+    """The headline's comparisons ``h`` in its declared families (:data:`sglib.analysis.families.FAMILIES`:
+    ``headline``, ``headline_transitions``, ``paper_pairs``, ``references``, ``references_transitions``) on
     ``split``, each adjusted and decided by :func:`sglib.analysis.families.decide` (``floor``:
     :func:`measured_noise_floor`); rows of :func:`sglib.analysis.evidence.findings_markdown`."""
     from sglib.analysis.families import decide
 
-    rows = decide("paper_pairs", h["pairs"], family_floor("paper_pairs", floor), split=split)
+    rows = decide("paper_pairs", h.pairs, family_floor("paper_pairs", floor), split=split)
     for suffix, subset in (("", "all"), ("_transitions", "transition")):
-        paired = {("pf", m, ""): d[subset] for m, d in h["paired"].items()}
+        paired = {("pf", m, ""): d[subset] for m, d in h.paired.items()}
         rows += decide(f"headline{suffix}", paired, family_floor(f"headline{suffix}", floor), split=split)
         rows += decide(
             f"references{suffix}",
-            {(m, r, ""): d[subset] for m, refs in h["against_references"].items() for r, d in refs.items()},
+            {(m, r, ""): d[subset] for m, refs in h.against_references.items() for r, d in refs.items()},
             family_floor(f"references{suffix}", floor),
             split=split,
         )
     return rows
-
-
-def _number(p: float, spec: str = ".3f") -> str:
-    """A number of the comparison table (``n/a`` for NaN)."""
-    return "n/a" if p != p else f"{p:{spec}}"
 
 
 def comparisons_markdown(rows: list[dict]) -> str:
@@ -105,9 +104,9 @@ def comparisons_markdown(rows: list[dict]) -> str:
         adjusted = "[no interval]" if lo != lo or hi != hi else f"[{lo:+.3f}, {hi:+.3f}]"
         lines.append(
             f"| {r['family']} | {r['name_a']} - {r['name_b']} | {r['where']} | {c['n']} | "
-            f"{_number(c['difference'], '+.3f')} | "
+            f"{formatted(c['difference'], '+.3f')} | "
             f"{adjusted} ({100 * c['adjusted_confidence']:.1f} %, m = {c['family_size']}) | "
-            f"{_number(c['p_adjusted'])} | {improvement} | {r['floor']:.3f} | {r['margin']:.3f} | "
+            f"{formatted(c['p_adjusted'], '.3f')} | {improvement} | {r['floor']:.3f} | {r['margin']:.3f} | "
             f"**{r['verdict']}** |"
         )
     return "\n".join(lines)
@@ -253,6 +252,6 @@ def held_out_findings(store: ResultsStore, config: Config, runs: dict, floor: fl
     level = config.data.synth_level
     tested = runs and all((store.run_dir(x) / TEST_PREDICTIONS).is_file() for r in runs.values() for x in r)
     if tested and held_out.references_path(store, level).is_file():
-        rows += headline_findings(held_out.test_headline(store, config), floor, split="test")
+        rows += headline_findings(held_out.test_headline(store, config).comparisons, floor, split="test")
     path = store.explanations_dir / "counterfactual.json"
     return rows + (counterfactual_findings(json.loads(path.read_text()), floor) if path.is_file() else [])

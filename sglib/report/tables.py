@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,8 +16,11 @@ from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
 from sglib.core.stats import ci_table
 from sglib.report import findings
 from sglib.report.findings import REFERENCE_TITLES
-from sglib.report.numbers import interval
+from sglib.report.numbers import MISSING, formatted, interval
 from sglib.runs.store.results import ResultsStore
+
+if TYPE_CHECKING:  # the module imports torch
+    from sglib.runs.studies.headline import Headline
 
 
 #: What a table or figure of one seed per cell says of itself (docs/statistics.md).
@@ -45,7 +49,7 @@ def table_rows(store: ResultsStore, runs: dict[str, str]) -> list[tuple[str, tup
 
 
 def _cell(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.3f}"
+    return formatted(value, ".3f")
 
 
 def _csv(rows) -> str:
@@ -101,7 +105,7 @@ def mean_std(per_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _fmt(mean: float, std: float) -> str:
     if np.isnan(mean):
-        return "n/a"
+        return MISSING
     return f"{mean:.3f}" if np.isnan(std) else f"{mean:.3f} ± {std:.3f}"
 
 
@@ -151,8 +155,8 @@ def write_seed_table(store: ResultsStore, table) -> str:
 SUBSET_TITLES = {"all": "all windows", "transition": "transition windows", "steady": "steady windows"}
 
 
-def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floor: float | None = None) -> str:
-    """The headline table (:func:`sglib.runs.studies.headline.headline`) as paper_results/table_f1.{csv,md,tex}
+def write_headline_tables(store: ResultsStore, h: Headline, dataset_label: str, floor: float | None = None) -> str:
+    """The headline table (:class:`sglib.runs.studies.headline.Headline`) as paper_results/table_f1.{csv,md,tex}
     (per-class and weighted F1, mean ± std over seeds, with each seed's values in the CSV,
     the stability column and the reference predictors, PF against each method and the declared
     comparisons with their verdicts under it (:func:`sglib.report.findings.decision_notes`), the
@@ -162,17 +166,17 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     )  # here, not at the top: they import torch (0.14 -> 2 s to import this module)
     from sglib.runs.studies.designs import SeedTable
 
-    methods, seeds = h["methods"], h["seeds"]
+    methods, seeds = h.methods, h.seeds
     stability = f"stability (last {STABILITY_EPOCHS} epochs)"
     rows = [
-        ((MODE_TITLES[m],), np.column_stack([methods[m]["rows"]["all"], methods[m]["stability"]]))
+        ((MODE_TITLES[m],), np.column_stack([methods[m].rows["all"], methods[m].stability]))
         for m in MODES
         if m in methods
     ]
-    rows += [((REFERENCE_TITLES[name],), np.column_stack([r["all"], [np.nan]])) for name, r in h["references"].items()]
-    n = methods["pf"]["n"] if "pf" in methods else next(iter(methods.values()))["n"]
+    rows += [((REFERENCE_TITLES[name],), np.column_stack([r["all"], [np.nan]])) for name, r in h.references.items()]
+    n = h.counts
     notes = [
-        f"Last epoch of every run (no model selection on validation); {h['validation_windows']} validation windows, "
+        f"Last epoch of every run (no model selection on validation); {h.validation_windows} validation windows, "
         f"{n['transition']} of them transitions. Stability: max - min of the validation weighted F1 over a run's last "
         f"{STABILITY_EPOCHS} epochs, mean over seeds. References: one fit on the training windows of the "
         "same split, the value of every seed (docs/statistics.md, References and chance).",
@@ -185,10 +189,10 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
         f"- PF - {MODE_TITLES[m]}, {SUBSET_TITLES[s]}: {_per_seed(d)}; "
         f"{interval(d['difference'], d['ci'], signed=True)}; "
         f"P(improvement) {d['probability_of_improvement']:.2f}"
-        for m, paired in h["paired"].items()
+        for m, paired in h.comparisons.paired.items()
         for s, d in paired.items()
     ]
-    notes += findings.decision_notes(findings.headline_findings(h, floor))
+    notes += findings.decision_notes(findings.headline_findings(h.comparisons, floor))
     title = f"sglib on {dataset_label} (validation split), mean ± std over {seeds} seeds"
     markdown = write_seed_table(
         store, SeedTable("table_f1", title, ("method",), (*COLUMNS, stability), rows, tuple(notes))
@@ -198,7 +202,7 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     folder = store.root
     store.write_table(folder / "table_f1.md", markdown + "\n" + paper_markdown)
     means = [
-        (MODE_TITLES[m], tuple(None if np.isnan(v) else float(v) for v in methods[m]["rows"]["all"].mean(0)))
+        (MODE_TITLES[m], tuple(None if np.isnan(v) else float(v) for v in methods[m].rows["all"].mean(0)))
         for m in MODES
         if m in methods
     ]
@@ -207,7 +211,7 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
         _latex(means, title) + "\n" + _latex(paper, "Published in the paper (real ROAD)"),
     )
     transitions = [
-        ((SUBSET_TITLES[s], MODE_TITLES[m]), methods[m]["rows"][s])
+        ((SUBSET_TITLES[s], MODE_TITLES[m]), methods[m].rows[s])
         for s in ("transition", "steady", "all")
         for m in MODES
         if m in methods
@@ -215,7 +219,7 @@ def write_headline_tables(store: ResultsStore, h: dict, dataset_label: str, floo
     transitions += [
         ((SUBSET_TITLES[s], REFERENCE_TITLES[name]), r[s])
         for s in ("transition", "steady", "all")
-        for name, r in h["references"].items()
+        for name, r in h.references.items()
     ]
     counts = ", ".join(f"{SUBSET_TITLES[s]}: {n[s]}" for s in ("transition", "steady", "all"))
     write_seed_table(

@@ -7,6 +7,7 @@ import numpy as np
 
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS
+from sglib.runs.reports.seed_cells import SeedMeasure
 
 
 def _frame(ax, image: np.ndarray, title: str) -> None:
@@ -49,13 +50,12 @@ def model_bars(report: dict):
     fig, axes = plt.subplots(1, len(cells), figsize=(DOUBLE_COLUMN, 2.0), sharey=True)
     for ax, (kind, measure) in zip(axes, cells):
         for i, mode in enumerate(m for m in MODES if (m, kind) in rows):
-            r = rows[(mode, kind)]
-            lo, hi = r[f"{measure}_ci"]
-            mean = r[measure]
+            m = SeedMeasure.from_json(rows[(mode, kind)], measure)
+            (lo, hi), mean = m.ci, m.mean
             ax.bar(i, mean, color=MODE_COLOURS[mode], label=MODE_TITLES[mode])
             if lo == lo and hi == hi:
                 ax.errorbar(i, mean, yerr=[[mean - lo], [hi - mean]], color="black", capsize=2, linewidth=0.8)
-            ax.scatter(np.full(len(r[f"{measure}_per_seed"]), i), r[f"{measure}_per_seed"], s=5, color="black")
+            ax.scatter(np.full(len(m.per_seed), i), m.per_seed, s=5, color="black")
         ax.set_xticks([])
         ax.set_ylim(0, 1)
         ax.set_title(f"{measure}\n({kind} removed)")

@@ -12,9 +12,9 @@ from sglib.analysis.families import EXPLAINER_TITLES
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.data.video import frame_image
 from sglib.report.figures import DOUBLE_COLUMN, MODE_COLOURS, short_name
-from sglib.report.numbers import interval
-from sglib.report.explanation_tables import count_text
+from sglib.report.explanation_tables import count_text, measure_interval
 from sglib.runs.reports.explanation_truth import TARGETS
+from sglib.runs.reports.seed_cells import SeedMeasure
 
 
 def explainer_bars(report: dict, metrics=("auroc", "precision@1"), target: str = "true"):
@@ -28,11 +28,9 @@ def explainer_bars(report: dict, metrics=("auroc", "precision@1"), target: str =
     width = 0.8 / len(modes)
     for ax, metric in zip(axes[0], metrics):
         for j, mode in enumerate(modes):
-            got = {r["explainer"]: r for r in rows if r["mode"] == mode}
-            values = np.array(
-                [got[e][metric] if e in got and got[e][metric] is not None else np.nan for e in explainers]
-            )
-            ci = np.array([got[e][f"{metric}_ci"] if e in got else [np.nan, np.nan] for e in explainers], dtype=float)
+            got = {r["explainer"]: SeedMeasure.from_json(r, metric) for r in rows if r["mode"] == mode}
+            values = np.array([got[e].mean if e in got and got[e].mean is not None else np.nan for e in explainers])
+            ci = np.array([got[e].ci if e in got else [np.nan, np.nan] for e in explainers], dtype=float)
             err = np.abs(np.vstack([values - ci[:, 0], ci[:, 1] - values]))
             x = np.arange(len(explainers)) + (j - (len(modes) - 1) / 2) * width
             ax.bar(
@@ -46,7 +44,7 @@ def explainer_bars(report: dict, metrics=("auroc", "precision@1"), target: str =
                 error_kw={"linewidth": 0.6},
             )
             for xi, e in zip(x, explainers):
-                seeds = np.array(got[e][f"{metric}_per_seed"] if e in got else [], dtype=float)
+                seeds = np.array(got[e].per_seed if e in got else [], dtype=float)
                 ax.plot(np.full(len(seeds), xi), seeds, ".", color="0.15", markersize=2)
         chance = 0.5 if metric == "auroc" else np.nanmean([r["chance_precision"] for r in rows])
         ax.axhline(chance, color="0.3", linestyle="--", linewidth=0.8)
@@ -131,7 +129,7 @@ def per_class_table(report: dict, metric: str = "auroc", target: str = "true"):
                 "method": r["method"],
                 "explainer": EXPLAINER_TITLES.get(r["explainer"], r["explainer"]),
                 "class": short_name(r["class"]) if r["class"] != "all" else "all",
-                metric: f"{interval(r[metric], r[f'{metric}_ci'])} n = {count_text(r['windows_scored'])}",
+                metric: f"{measure_interval(r, metric)} n = {count_text(r['windows_scored'])}",
             }
             for r in rows
         ]

@@ -7,6 +7,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from sglib.report.figures import DOUBLE_COLUMN
+from sglib.report.numbers import MISSING
 
 SUBSET_TITLES = {"all": "all windows", "transition": "transition windows"}
 LEVEL_COLOURS = ("#0072B2", "#E69F00", "#D55E00")  # Okabe-Ito; one per level
@@ -38,7 +39,7 @@ def heatmap(rows: list[dict]):
         image = ax.imshow(value, cmap="RdBu", vmin=-bound, vmax=bound, aspect="auto", origin="lower")
         for i in range(len(levels)):
             for j in range(len(fractions)):
-                text = "n/a" if np.isnan(value[i, j]) else f"{value[i, j]:+.3f}\n[{lo[i, j]:+.2f}, {hi[i, j]:+.2f}]"
+                text = MISSING if np.isnan(value[i, j]) else f"{value[i, j]:+.3f}\n[{lo[i, j]:+.2f}, {hi[i, j]:+.2f}]"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(fractions)), [f"{f:g}" for f in fractions])
         ax.set_yticks(range(len(levels)), [str(level) for level in levels])

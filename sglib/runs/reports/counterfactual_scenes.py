@@ -31,8 +31,9 @@ from sglib.analysis.groundtruth import node_keys
 from sglib.core.config import MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.data.dataset import load_sequences
-from sglib.runs.reports.explanation_truth import over_seeds, seed_runs
+from sglib.runs.reports.explanation_truth import seed_runs
 from sglib.runs.reports.held_out import test_config
+from sglib.runs.reports.seed_cells import SeedMeasure, over_seeds
 from sglib.runs.store.results import ResultsStore, save_arrays
 from sglib.synth import vocab as V
 from sglib.synth.counterfactual import COUNTERFACTUAL_VERSION, UNDEFINED, ensure_counterfactuals, load_counterfactuals
@@ -266,7 +267,8 @@ def counterfactual_comparisons(report: dict) -> dict[str, tuple[dict, tuple[str,
         cells = tuple(KIND_CELLS[k] for k in kinds) if per_cell else ()
         compared = {
             (a, b, KIND_CELLS[kind] if per_cell else ""): seed_comparison(
-                rows[(a, kind)][f"{measure}_per_seed"], rows[(b, kind)][f"{measure}_per_seed"]
+                SeedMeasure.from_json(rows[(a, kind)], measure).per_seed,
+                SeedMeasure.from_json(rows[(b, kind)], measure).per_seed,
             )
             for kind in kinds
             for a, b in FAMILIES[family].pairs

@@ -40,6 +40,7 @@ from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.core.fingerprint import file_digest
 from sglib.data.dataset import dataset_location
+from sglib.runs.reports.seed_cells import SeedMeasure, over_seeds
 from sglib.runs.store.results import ATTENTION, PREDICTIONS, ResultsStore
 from sglib.runs.studies.designs import PlannedRuns, plan_seeds
 from sglib.synth.causes import CAUSES_FILE, load_causes, window_causes
@@ -164,24 +165,6 @@ def _truth_cells(score: np.ndarray, keys: dict, labels: dict, targets: dict, any
             window = np.searchsorted(positions, keys["window"][nodes])
             summary = groundtruth_summary(score[nodes], cause[nodes], decoy[nodes], window, len(positions))
             yield (target, scope), {**summary, "windows_other_action": int((mask & any_cause & ~has_cause).sum())}
-
-
-def over_seeds(per_seed: list[dict | None], measures, counts) -> dict:
-    """One cell from its per-seed figures (None: the seed had no window in the cell), seeds in
-    run order: each of ``measures`` as the mean over the seeds where it is defined, its
-    t-interval over them (``<m>_ci``, that of :func:`sglib.analysis.evidence.seed_comparison`
-    against 0; NaN under 2 seeds) and every seed's value (``<m>_per_seed``, NaN where
-    undefined); each of ``counts`` as its per-seed list; ``seeds``: the seeds defining the
-    first measure."""
-    out = {}
-    for i, m in enumerate(measures):
-        values = [float("nan") if s is None else float(s[m]) for s in per_seed]
-        c = seed_comparison(values, np.zeros(len(values)))
-        out.update({m: c["mean_a"], f"{m}_ci": list(c["ci"]), f"{m}_per_seed": values})
-        if i == 0:
-            out["seeds"] = c["n"]
-    out.update({n: [0 if s is None else int(s[n]) for s in per_seed] for n in counts})
-    return out
 
 
 def _aggregate(cells: dict, seeds: int, fields: tuple[str, ...], measures, counts) -> list[dict]:
@@ -346,7 +329,9 @@ def explainer_comparisons(report: dict, metric: str = "auroc", target: str = "tr
     }
     return {
         family: {
-            (a, b, cell): seed_comparison(cells[a][f"{metric}_per_seed"], cells[b][f"{metric}_per_seed"])
+            (a, b, cell): seed_comparison(
+                SeedMeasure.from_json(cells[a], metric).per_seed, SeedMeasure.from_json(cells[b], metric).per_seed
+            )
             for a, b, cell in declared(family)
             if a in cells and b in cells
         }

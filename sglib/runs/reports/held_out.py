@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from sglib.runs.studies import ssl_map
 from sglib.runs.studies.ssl_map import level_config
 from sglib.runs.studies.designs import PlannedRuns, plan_seeds
 from sglib.synth.test_split import PARTS, TEST_VERSION, ensure_test_split
+
+if TYPE_CHECKING:
+    from sglib.runs.studies.headline import Headline
 
 FORMAT = 1
 REFUSED = "refused.json"  # in test_split/: the levels whose test split could not be loaded, and why
@@ -235,12 +239,12 @@ def test_predictions(
     return by_level
 
 
-def test_headline(store: ResultsStore, config: Config) -> dict:
-    """The headline (:func:`sglib.runs.studies.headline.headline`'s keys) on the test split: every
+def test_headline(store: ResultsStore, config: Config) -> Headline:
+    """The headline (:class:`sglib.runs.studies.headline.Headline`) on the test split: every
     method's seeds and the reference predictors on its windows, from the saved test predictions alone,
-    plus ``parts``: per part, each method's and reference's per-seed weighted F1 and the part's windows."""
+    with its ``parts``."""
     from sglib.learn.metrics import f1_scores
-    from sglib.runs.studies.headline import SUBSETS, comparisons, method_scores, scores_row
+    from sglib.runs.studies.headline import SUBSETS, Headline, comparisons, method_scores, scores_row
 
     runs = {c.labels["mode"]: c.runs for c in plan_seeds(config, PlannedRuns())}
     first = store.load_arrays(next(iter(runs.values()))[0], TEST_PREDICTIONS)
@@ -264,15 +268,15 @@ def test_headline(store: ResultsStore, config: Config) -> dict:
             **{m: [weighted(store.load_arrays(r, TEST_PREDICTIONS)["y_pred"]) for r in runs[m]] for m in methods},
             **{name: [weighted(pred)] for name, pred in predicted.items()},
         }
-    return {
-        "methods": methods,
-        "references": references,
-        **comparisons(methods, references),
-        "seeds": len(next(iter(runs.values()))),
-        "validation_windows": int(len(first["y_true"])),
-        "classes": classes,
-        "parts": parts,
-    }
+    return Headline(
+        methods=methods,
+        references=references,
+        comparisons=comparisons(methods, references),
+        seeds=len(next(iter(runs.values()))),
+        validation_windows=int(len(first["y_true"])),
+        classes=classes,
+        parts=parts,
+    )
 
 
 def test_ssl_map(store: ResultsStore, config: Config) -> list[dict]:

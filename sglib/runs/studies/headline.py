@@ -14,6 +14,8 @@ probability of improvement (:func:`sglib.analysis.evidence.seed_comparison`), wh
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from sglib.analysis.evidence import seed_comparison
@@ -42,10 +44,59 @@ def scores_row(scores: dict) -> list[float]:
     return [*f1, scores["weighted_f1"]]
 
 
-def method_scores(store: ResultsStore, runs: dict, num_classes: int, val=None, file: str = PREDICTIONS) -> dict:
-    """Per method (``runs``: mode -> its runs, one per seed) the per-seed F1 rows on every subset
-    of :data:`SUBSETS`, the window counts and each run's stability, from the runs' predictions
-    ``file`` alone (labels, predictions and the ego action of each window's last frame; the
+@dataclass(frozen=True)
+class MethodScores:
+    """One method's seeds: its runs, per subset of :data:`SUBSETS` the per-seed F1 rows ((seeds, classes + 1):
+    per-class F1, then weighted F1), the subset's windows and each run's :func:`stability`."""
+
+    runs: tuple[str, ...]
+    rows: dict[str, np.ndarray]
+    n: dict[str, int]
+    stability: np.ndarray
+
+    def weighted(self, subset: str) -> np.ndarray:
+        """The per-seed weighted F1 on ``subset``."""
+        return self.rows[subset][:, -1]
+
+
+@dataclass(frozen=True)
+class Comparisons:
+    """The seed-by-seed comparisons of the declared headline families, each a
+    :func:`~sglib.analysis.evidence.seed_comparison`: ``paired`` {mode: {subset: PF against the mode}} on
+    :data:`COMPARED`, ``pairs`` (the ``paper_pairs`` family: {(a, b, ""): on all windows}) and
+    ``against_references`` (:func:`against_references`)."""
+
+    paired: dict[str, dict[str, dict]]
+    pairs: dict[tuple[str, str, str], dict]
+    against_references: dict[str, dict[str, dict[str, dict]]]
+
+
+@dataclass(frozen=True)
+class Headline:
+    """Everything the headline tables show: the methods' scores, the references' ((1, classes + 1) rows per
+    subset), their comparisons, seeds per method, the windows scored, the class names and, on the test
+    split (:func:`sglib.runs.reports.held_out.test_headline`), ``parts``: per part, each method's and
+    reference's per-seed weighted F1 and the part's windows."""
+
+    methods: dict[str, MethodScores]
+    references: dict[str, dict[str, np.ndarray]]
+    comparisons: Comparisons
+    seeds: int
+    validation_windows: int
+    classes: list[str]
+    parts: dict[str, dict] | None = None
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Windows per subset (PF's, else the first method's: every method is scored on the same windows)."""
+        return self.methods.get("pf", next(iter(self.methods.values()))).n
+
+
+def method_scores(
+    store: ResultsStore, runs: dict, num_classes: int, val=None, file: str = PREDICTIONS
+) -> dict[str, MethodScores]:
+    """Per method (``runs``: mode -> its runs, one per seed) its :class:`MethodScores` from the runs'
+    predictions ``file`` alone (labels, predictions and the ego action of each window's last frame; the
     validation split's, or ``test_predictions.npz``): no dataset is loaded. ``val``: the
     validation windows every run must have been validated on."""
     methods = {}
@@ -55,38 +106,32 @@ def method_scores(store: ResultsStore, runs: dict, num_classes: int, val=None, f
             if val is not None and not np.array_equal(p["index"], val):
                 raise ValueError(f"run {run!r} was validated on other windows than the split of its config")
         per_seed = [transition_scores(p["y_true"], p["y_pred"], p["last_action"], num_classes) for p in saved]
-        methods[mode] = {
-            "runs": list(runs[mode]),
-            "rows": {s: np.array([scores_row(scores[s]) for scores in per_seed]) for s in SUBSETS},
-            "n": {s: per_seed[0][s]["n"] for s in SUBSETS},
-            "stability": np.array([stability(store, run) for run in runs[mode]]),
-        }
+        methods[mode] = MethodScores(
+            runs=tuple(runs[mode]),
+            rows={s: np.array([scores_row(scores[s]) for scores in per_seed]) for s in SUBSETS},
+            n={s: per_seed[0][s]["n"] for s in SUBSETS},
+            stability=np.array([stability(store, run) for run in runs[mode]]),
+        )
     return methods
 
 
-def _weighted(methods: dict, mode: str, subset: str) -> np.ndarray:
-    return methods[mode]["rows"][subset][:, -1]
-
-
-def comparisons(methods: dict, references: dict) -> dict:
-    """The seed-by-seed comparisons of the declared headline families: ``paired`` (PF against each
-    other method on :data:`COMPARED`), ``pairs`` (the ``paper_pairs`` family: (a, b, "") ->
-    comparison on all windows) and ``against_references`` (:func:`against_references`)."""
+def comparisons(methods: dict[str, MethodScores], references: dict) -> Comparisons:
+    """The seed-by-seed comparisons of the declared headline families (:class:`Comparisons`)."""
     paired = {
-        mode: {s: seed_comparison(_weighted(methods, "pf", s), _weighted(methods, mode, s)) for s in COMPARED}
+        mode: {s: seed_comparison(methods["pf"].weighted(s), methods[mode].weighted(s)) for s in COMPARED}
         for mode in MODES
         if mode != "pf" and mode in methods and "pf" in methods
     }
     pairs = {
-        (a, b, ""): seed_comparison(_weighted(methods, a, "all"), _weighted(methods, b, "all"))
+        (a, b, ""): seed_comparison(methods[a].weighted("all"), methods[b].weighted("all"))
         for a, b in FAMILIES["paper_pairs"].pairs
         if a in methods and b in methods
     }
-    return {"paired": paired, "pairs": pairs, "against_references": against_references(methods, references)}
+    return Comparisons(paired, pairs, against_references(methods, references))
 
 
-def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cells: list) -> dict:
-    """Everything the headline tables show; ``cells`` are the seeds table's cells (one per
+def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cells: list) -> Headline:
+    """The headline on the validation split; ``cells`` are the seeds table's cells (one per
     mode, its runs one per seed)."""
     train, val = split_indices(config, dataset)
     methods = method_scores(store, {c.labels["mode"]: c.runs for c in cells}, len(dataset.class_names), val)
@@ -94,25 +139,23 @@ def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cell
         name: {s: np.array([scores_row(scores[s])]) for s in SUBSETS}
         for name, scores in reference_scores(dataset, train, val, config.seed).items()
     }
-    return {
-        "methods": methods,
-        "references": references,
-        **comparisons(methods, references),
-        "seeds": len(cells[0].runs),
-        "validation_windows": int(len(val)),
-        "classes": dataset.class_names,
-    }
+    return Headline(
+        methods=methods,
+        references=references,
+        comparisons=comparisons(methods, references),
+        seeds=len(cells[0].runs),
+        validation_windows=int(len(val)),
+        classes=dataset.class_names,
+    )
 
 
-def against_references(methods: dict, references: dict) -> dict:
+def against_references(methods: dict[str, MethodScores], references: dict) -> dict:
     """{mode: {reference: {subset: seed_comparison}}}: each method's per-seed weighted F1 against
     the reference's, which is the same for every seed (a deterministic fit: docs/statistics.md,
     "References and chance"), on each of :data:`COMPARED`."""
     return {
         mode: {
-            name: {
-                s: seed_comparison(m["rows"][s][:, -1], np.repeat(ref[s][0, -1], len(m["rows"][s]))) for s in COMPARED
-            }
+            name: {s: seed_comparison(m.weighted(s), np.repeat(ref[s][0, -1], len(m.weighted(s)))) for s in COMPARED}
             for name, ref in references.items()
         }
         for mode, m in methods.items()
