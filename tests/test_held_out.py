@@ -91,7 +91,10 @@ def test_a_refusal_of_another_key_is_forgotten_and_the_seconds_are_kept_per_stud
     folder = store.root / held_out.TEST_SPLIT_DIR
     current = {"key": held_out._references_key(store, config, 0), "error": "still refused"}
     (folder / held_out.REFUSED).write_text(json.dumps({"0": current, "2": {"key": "old", "error": "fixed since"}}))
+    recorded = json.loads((folder / "seconds.json").read_text())
+    (folder / "seconds.json").write_text(json.dumps({**recorded, "0": 99.0}))  # by level only: an older format
     held_out.test_predictions(store, config)
+    assert json.loads((folder / "seconds.json").read_text()) == recorded
     assert json.loads((folder / held_out.REFUSED).read_text()) == {"0": current}
     (folder / held_out.REFUSED).write_text(json.dumps({"2": {"key": "old", "error": "fixed since"}}))
     held_out.test_predictions(store, config, held_out.STUDIES, force=True)

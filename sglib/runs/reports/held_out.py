@@ -184,6 +184,15 @@ def window_parts(dataset) -> tuple[np.ndarray, list[str]]:
     return of_video[dataset.windows.video], parts
 
 
+def _record_seconds(path: Path, entry: dict[str, float]) -> None:
+    """Add ``entry`` to the test predictions' seconds, keyed ``<studies>/<level>``; an entry of
+    another form (an older format's, by level only) is forgotten; written only when it changes."""
+    recorded = json.loads(path.read_text()) if path.is_file() else {}
+    current = {**{k: v for k, v in recorded.items() if "/" in k}, **entry}
+    if current != recorded:
+        write_json(path, current)
+
+
 def test_predictions(
     store: ResultsStore, config: Config, studies=("seeds",), *, force: bool = False
 ) -> dict[int, list[str]]:
@@ -194,6 +203,7 @@ def test_predictions(
 
     by_level = runs_by_level(config, studies)
     seconds_file = store.root / TEST_SPLIT_DIR / "seconds.json"
+    _record_seconds(seconds_file, {})
     refused = _forget_stale_refusals(store, config)
     refused = {} if force else refused
     for level, runs in by_level.items():
@@ -231,8 +241,7 @@ def test_predictions(
                 key=np.array(prediction_key(store, config, run)),
             )
         seconds = time.perf_counter() - started
-        recorded = json.loads(seconds_file.read_text()) if seconds_file.is_file() else {}
-        write_json(seconds_file, {**recorded, f"{'+'.join(studies)}/{level}": round(seconds, 1)})
+        _record_seconds(seconds_file, {f"{'+'.join(studies)}/{level}": round(seconds, 1)})
         progress.report(
             f"test predictions of {len(stale)} run(s) at level {level} ({len(index)} windows) in {seconds:.1f} s"
         )
