@@ -27,6 +27,7 @@ from sglib.analysis.evidence import noise_floor  # noqa: E402
 from sglib.analysis.transitions import transition_scores  # noqa: E402
 from sglib.core.config import MODES, profile_config  # noqa: E402
 from sglib.runs.reports.explanation_truth import seed_runs  # noqa: E402
+from sglib.runs.reports.seed_cells import SeedMeasure  # noqa: E402
 
 
 def _f1(folder: Path, run: str) -> dict[str, float]:
@@ -39,7 +40,7 @@ def _f1(folder: Path, run: str) -> dict[str, float]:
 def _auroc(folder: Path) -> dict[tuple[str, str], list[float]]:
     report = json.loads((folder / "explanations" / "groundtruth.json").read_text())
     return {
-        (r["mode"], r["explainer"]): r["auroc_per_seed"]
+        (r["mode"], r["explainer"]): SeedMeasure.from_json(r, "auroc").per_seed
         for r in report["groundtruth"]
         if r["target"] == "true" and r["class"] == "all"
     }

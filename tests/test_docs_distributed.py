@@ -48,7 +48,9 @@ def test_the_bash_blocks_run_on_the_cpu(road_copy, tmp_path, monkeypatch, offlin
     monkeypatch.setenv("SGLIB_BUILD", str(tmp_path / "build"))
     monkeypatch.setenv("SGLIB_WORKERS", "1")
     monkeypatch.delenv("SGLIB_DPT_WEIGHTS", raising=False)
-    ann, _ = load_annotations(profile_config("smoke", data={"road_root": str(road_copy)}).data, Cache(tmp_path / "cache"))
+    ann, _ = load_annotations(
+        profile_config("smoke", data={"road_root": str(road_copy)}).data, Cache(tmp_path / "cache")
+    )
     for i, r in enumerate(np.unique(make_windows(ann).rows)):
         write_jpg(ann.image_path(r), 24, 32, seed=i)
     weights = save_tiny_dpt(tmp_path / "dpt-large")

@@ -11,6 +11,8 @@ import scipy.stats
 from sglib.analysis.evidence import (
     NOISE_FLOOR_MIN,
     VERDICTS,
+    AdjustedComparison,
+    SeedComparison,
     adjust_family,
     finding,
     findings_markdown,
@@ -33,21 +35,21 @@ def test_the_interval_is_the_textbook_t_interval_over_paired_differences():
     t = (2 * p - 1) / math.sqrt(2 * p * (1 - p))
     half = t * 0.02 / math.sqrt(3)
     assert t == pytest.approx(4.3027, abs=5e-5)  # the printed table's t_{0.975, 2}
-    assert c["differences"] == pytest.approx([0.02, 0.04, 0.06], abs=1e-12)
-    assert c["difference"] == pytest.approx(0.04, abs=1e-12)
-    assert c["ci"] == pytest.approx((0.04 - half, 0.04 + half), abs=1e-12)
-    assert c["n"] == 3 and c["dropped"] == []
-    assert (c["mean_a"], c["mean_b"]) == pytest.approx((0.72333333333, 0.68333333333), abs=1e-9)
+    assert c.differences == pytest.approx([0.02, 0.04, 0.06], abs=1e-12)
+    assert c.difference == pytest.approx(0.04, abs=1e-12)
+    assert c.ci == pytest.approx((0.04 - half, 0.04 + half), abs=1e-12)
+    assert c.n == 3 and c.dropped == []
+    assert (c.mean_a, c.mean_b) == pytest.approx((0.72333333333, 0.68333333333), abs=1e-9)
 
 
 def test_the_interval_follows_the_confidence():
     c = seed_comparison([0.02, 0.04, 0.06], [0, 0, 0], confidence=0.9)
     t = 0.9 / math.sqrt(2 * 0.95 * 0.05)  # (2p - 1) / sqrt(2p(1 - p)) with p = 0.95
-    assert c["ci"] == pytest.approx((0.04 - t * 0.02 / math.sqrt(3), 0.04 + t * 0.02 / math.sqrt(3)), abs=1e-12)
+    assert c.ci == pytest.approx((0.04 - t * 0.02 / math.sqrt(3), 0.04 + t * 0.02 / math.sqrt(3)), abs=1e-12)
 
 
 def test_no_spread_over_seeds_gives_a_point_interval():
-    assert seed_comparison([0.5, 0.6], [0.4, 0.5])["ci"] == pytest.approx((0.1, 0.1), abs=1e-12)
+    assert seed_comparison([0.5, 0.6], [0.4, 0.5]).ci == pytest.approx((0.1, 0.1), abs=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -63,16 +65,16 @@ def test_no_spread_over_seeds_gives_a_point_interval():
 def test_probability_of_improvement_counts_ties_as_half(a, b, expected):
     assert probability_of_improvement(a, b) == expected
     if len(a) == len(b):
-        assert seed_comparison(a, b)["probability_of_improvement"] == expected
+        assert seed_comparison(a, b).probability_of_improvement == expected
 
 
 def test_nan_seeds_are_dropped_and_named():
     c = seed_comparison([0.7, float("nan"), 0.8, 0.9], [0.6, 0.5, float("nan"), 0.7])
-    assert c["dropped"] == [1, 2]
-    assert c["a"] == [0.7, 0.9] and c["b"] == [0.6, 0.7] and c["n"] == 2
-    assert c["difference"] == pytest.approx(0.15, abs=1e-12)
+    assert c.dropped == [1, 2]
+    assert c.a == [0.7, 0.9] and c.b == [0.6, 0.7] and c.n == 2
+    assert c.difference == pytest.approx(0.15, abs=1e-12)
     # over the kept seeds: 0.7 > 0.6 (1), 0.7 = 0.7 (1/2), 0.9 > 0.6 (1), 0.9 > 0.7 (1) -> 3.5 / 4
-    assert c["probability_of_improvement"] == 0.875
+    assert c.probability_of_improvement == 0.875
 
 
 def test_seeds_are_paired_by_position():
@@ -80,7 +82,7 @@ def test_seeds_are_paired_by_position():
         seed_comparison([0.1, 0.2, 0.3], [0.1, 0.2])
 
 
-def alone(c: dict) -> dict:
+def alone(c: SeedComparison) -> AdjustedComparison:
     """A comparison in a family of one: its adjusted interval is its unadjusted one."""
     return adjust_family([c])[0]
 
@@ -102,7 +104,7 @@ def test_four_verdicts(case):
 
 def test_the_floor_is_held_against_the_interval_bound_not_the_mean():
     c = alone(verdict_cases()["better"])  # mean +0.060, lower bound +0.035
-    assert c["adjusted_ci"][0] == pytest.approx(0.06 - 4.302653 * 0.01 / math.sqrt(3), abs=1e-6)
+    assert c.adjusted_ci[0] == pytest.approx(0.06 - 4.302653 * 0.01 / math.sqrt(3), abs=1e-6)
     assert verdict(c, 0.03, 0.01) == "better"
     assert verdict(c, 0.04, 0.01) == "inconclusive"  # the mean exceeds 0.04, the interval does not
     assert verdict(alone(verdict_cases()["worse"]), 0.04, 0.01) == "inconclusive"
@@ -119,7 +121,7 @@ def test_equivalent_needs_the_whole_interval_inside_the_margin():
 
 def test_one_seed_is_inconclusive_however_large_the_difference():
     c = alone(seed_comparison([0.9], [0.1]))
-    assert c["n"] == 1 and all(math.isnan(x) for x in c["adjusted_ci"]) and math.isnan(c["p_adjusted"])
+    assert c.n == 1 and all(math.isnan(x) for x in c.adjusted_ci) and math.isnan(c.p_adjusted)
     assert verdict(c, 0.01, 0.01) == "inconclusive"
     text = finding("PF", "Baseline", c, 0.01, 0.01)
     assert text.startswith("PF against Baseline is inconclusive in weighted F1: +0.800 [no interval] over 1 seed")
@@ -139,18 +141,18 @@ def test_an_adjusted_interval_excludes_0_exactly_when_holm_rejects():
     rng = np.random.default_rng(0)
     means = (0.0, 0.01, 0.02, 0.03, 0.05, 0.08)
     family = adjust_family([seed_comparison(rng.normal(mu, 0.02, 5), np.zeros(5)) for mu in means])
-    assert all(c["family_size"] == 6 for c in family)
+    assert all(c.family_size == 6 for c in family)
     for c in family:
-        lo, hi = c["adjusted_ci"]
-        assert (lo > 0 or hi < 0) == (c["p_adjusted"] < 0.05)
-        assert c["ci"][0] >= lo and c["ci"][1] <= hi  # never narrower than the unadjusted interval
+        lo, hi = c.adjusted_ci
+        assert (lo > 0 or hi < 0) == (c.p_adjusted < 0.05)
+        assert c.ci[0] >= lo and c.ci[1] <= hi  # never narrower than the unadjusted interval
 
 
 def test_the_family_widens_the_interval():
     c = verdict_cases()["better"]
     assert verdict(alone(c), 0.02, 0.01) == "better"
     family = adjust_family([c, verdict_cases()["inconclusive"], seed_comparison([0.01, -0.01, 0.0], [0, 0, 0])])
-    assert family[0]["adjusted_confidence"] == pytest.approx(1 - 0.05 / 3)  # the smallest p: Holm's first step
+    assert family[0].adjusted_confidence == pytest.approx(1 - 0.05 / 3)  # the smallest p: Holm's first step
     assert verdict(family[0], 0.02, 0.01) == "inconclusive"  # [+0.016, +0.104]: inside the floor once adjusted
 
 
@@ -161,24 +163,24 @@ def test_probability_of_improvement_interval_is_the_stratified_bootstrap():
     assert probability_of_improvement_interval([0, 1], [0.5, 0.5], confidence=0.2) == (0.5, 0.5)
     assert all(math.isnan(x) for x in probability_of_improvement_interval([1], [0, 0]))
     c = seed_comparison([0.7, 0.8, 0.9], [0.6, 0.85, 0.5])
-    assert c["probability_of_improvement_ci"] == probability_of_improvement_interval(c["a"], c["b"])
-    lo, hi = c["probability_of_improvement_ci"]
-    assert lo <= c["probability_of_improvement"] <= hi
+    assert c.probability_of_improvement_ci == probability_of_improvement_interval(c.a, c.b)
+    lo, hi = c.probability_of_improvement_ci
+    assert lo <= c.probability_of_improvement <= hi
 
 
 def test_the_p_value_is_the_paired_t_test_the_interval_inverts():
     c = seed_comparison([0.72, 0.75, 0.70], [0.70, 0.71, 0.64])
-    assert c["p"] == pytest.approx(scipy.stats.ttest_rel([0.72, 0.75, 0.70], [0.70, 0.71, 0.64]).pvalue)
-    at_p = seed_comparison([0.72, 0.75, 0.70], [0.70, 0.71, 0.64], confidence=1 - c["p"])
-    assert at_p["ci"][0] == pytest.approx(0, abs=1e-12)  # the interval at 1 - p touches 0
-    assert seed_comparison([0.5, 0.6], [0.4, 0.5])["p"] == 0.0 and math.isnan(seed_comparison([0.5], [0.4])["p"])
+    assert c.p == pytest.approx(scipy.stats.ttest_rel([0.72, 0.75, 0.70], [0.70, 0.71, 0.64]).pvalue)
+    at_p = seed_comparison([0.72, 0.75, 0.70], [0.70, 0.71, 0.64], confidence=1 - c.p)
+    assert at_p.ci[0] == pytest.approx(0, abs=1e-12)  # the interval at 1 - p touches 0
+    assert seed_comparison([0.5, 0.6], [0.4, 0.5]).p == 0.0 and math.isnan(seed_comparison([0.5], [0.4]).p)
 
 
 def test_finding_sentences():
     c = alone(verdict_cases()["better"])
     assert finding("PF", "Baseline (No Aug.)", c, 0.01, 0.01, where="on all windows") == (
         "PF is better than Baseline (No Aug.) in weighted F1 on all windows: +0.060 [+0.035, +0.085] over 3 seeds "
-        f"(95.0 % interval, Holm over 1; adjusted p {c['p_adjusted']:.3f}; P(improvement) 1.00 [1.00, 1.00]; "
+        f"(95.0 % interval, Holm over 1; adjusted p {c.p_adjusted:.3f}; P(improvement) 1.00 [1.00, 1.00]; "
         "noise floor 0.010; margin 0.010)."
     )
     assert finding("PF", "B", alone(verdict_cases()["worse"]), 0.01, 0.01, metric="F1 (Stop)").startswith(
@@ -257,7 +259,7 @@ def test_decide_adjusts_over_the_declared_comparisons_the_design_ran_in_declarat
     compared = {("pf", "url", ""): cases["better"], ("pf", "baseline_no_aug", ""): cases["inconclusive"]}
     rows = decide("headline", compared, 0.02)
     assert [(r["a"], r["b"]) for r in rows] == [("pf", "baseline_no_aug"), ("pf", "url")]
-    assert all(r["comparison"]["family_size"] == 2 for r in rows) and rows[0]["margin"] == 0.02
+    assert all(r["comparison"].family_size == 2 for r in rows) and rows[0]["margin"] == 0.02
     assert rows[1]["verdict"] == verdict(rows[1]["comparison"], 0.02, 0.02)
     assert rows[1]["name_a"] == "PF" and rows[1]["name_b"] == "URL" and rows[1]["where"] == "on all windows"
     assert describe("pf/sagpool", "pf/random") == ("SAGPool x attention", "random", "for PF")

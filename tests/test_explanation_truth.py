@@ -186,7 +186,7 @@ def test_the_explainer_comparisons_are_the_declared_ones_whatever_their_values()
         assert list(pairs) == ran
     assert len(compared["explainers_chance"]) == 10 and len(compared["explainers_paper"]) == 4
     pf_baseline = compared["explainers_paper"][("pf/sagpool", "baseline_no_aug/sagpool", "")]
-    assert pf_baseline["differences"] == pytest.approx([0.1] * 5)
+    assert pf_baseline.differences == pytest.approx([0.1] * 5)
     reversed_means = {k: [1 - x for x in v] for k, v in KNOWN.items()}  # every ranking turned over
     reversed_pairs = {f: list(p) for f, p in explainer_comparisons(_report(reversed_means)).items()}
     assert reversed_pairs == {f: list(p) for f, p in compared.items()}
@@ -195,7 +195,7 @@ def test_the_explainer_comparisons_are_the_declared_ones_whatever_their_values()
 def test_the_rule_words_the_declared_comparisons_adjusted_within_each_family():
     rows = findings.explanation_findings(_report(KNOWN), floor=0.01)
     assert len(rows) == 14 and all(r["metric"] == "AUROC against the causes of the true next action" for r in rows)
-    assert {r["comparison"]["family_size"] for r in rows if r["family"] == "explainers_chance"} == {10}
+    assert {r["comparison"].family_size for r in rows if r["family"] == "explainers_chance"} == {10}
     by_pair = {(r["a"], r["b"]): r for r in rows}
     assert by_pair[("pf/sagpool", "pf/nearest")]["verdict"] == "inconclusive"  # its interval includes 0
     assert by_pair[("pf/sagpool", "pf/gnnexplainer")]["verdict"] == "better"

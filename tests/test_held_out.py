@@ -56,7 +56,7 @@ def test_the_headline_on_the_test_split_reads_saved_predictions_only(trained):
     continued = h.references["continue"]
     assert continued["transition"][0, -1] == 0.0, "copying the current action never gets a transition right"
     rows = held_out.test_ssl_map(store, config)
-    assert {r["level"] for r in rows} == {0, 1}
+    assert {r.level for r in rows} == {0, 1}
 
 
 def test_counterfactual_scenes_hold_every_seed_and_explainer_to_the_world(trained):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from sglib.analysis.evidence import adjust_family, seed_comparison
 from sglib.core.config import profile_config
 from sglib.report import ledger
 from sglib.runs.store.results import ResultsStore
@@ -80,9 +81,8 @@ def test_the_paper_number_is_the_published_weighted_f1():
 
 
 def _decided(family: str, verdicts: list[str]) -> list[dict]:
-    return [
-        {"family": family, "cell": f"cell {i}", "verdict": v, "comparison": {"n": 5}} for i, v in enumerate(verdicts)
-    ]
+    five = adjust_family([seed_comparison([0.1] * 5, [0.0] * 5)])[0]  # only its n (seeds) is read
+    return [{"family": family, "cell": f"cell {i}", "verdict": v, "comparison": five} for i, v in enumerate(verdicts)]
 
 
 def test_no_sentence_is_repeated_across_chapters(committed):

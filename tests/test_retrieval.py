@@ -191,8 +191,8 @@ def test_the_embedding_family_compares_each_methods_neighbour_share_with_chance_
         write_json(folder / results.MARKER, {})
     compared = similar_scenes.neighbour_comparisons(store, {"pf": ("pf", "pf-seed1")}, k=5)
     c = compared[("pf", "chance", "")]
-    assert c["a"] == pytest.approx([1.0, 1.0]) and c["b"] == pytest.approx([(0.75 + 0.25) / 2] * 2)
+    assert c.a == pytest.approx([1.0, 1.0]) and c.b == pytest.approx([(0.75 + 0.25) / 2] * 2)
     rows = findings.embedding_findings(store, {"pf": ("pf", "pf-seed1")}, floor=0.025)
-    assert [(r["a"], r["b"], r["comparison"]["family_size"]) for r in rows] == [("pf", "chance", 1)]
+    assert [(r["a"], r["b"], r["comparison"].family_size) for r in rows] == [("pf", "chance", 1)]
     # a gallery smaller than the declared k (a tiny fixture) decides nothing, and says nothing
     assert similar_scenes.neighbour_comparisons(store, {"pf": ("pf", "pf-seed1")}, k=21) == {}

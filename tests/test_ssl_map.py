@@ -73,19 +73,19 @@ def test_cell_differences_hand_made():
     last = np.array([1, 1, 1, 1, 0, 0, 0, 1])
     pf = {"index": np.arange(8), "y_true": y, "y_pred": y.copy()}  # perfect
     base = {"index": np.arange(8), "y_true": y, "y_pred": np.array([1, 1, 1, 1, 0, 0, 0, 1])}  # carries `last` forward
-    d = ssl_map.cell_differences([pf], [base], last, 2)
+    d, windows = ssl_map.cell_differences([pf], [base], last, 2)
     expected_all = 1.0 - f1_scores(y, base["y_pred"], 2)["weighted_f1"]
-    assert d["all"]["difference"] == pytest.approx(expected_all) and d["all"]["windows"] == 8
-    assert d["transition"]["windows"] == 3 and d["all"]["n"] == 1  # one seed
-    assert d["transition"]["difference"] == pytest.approx(1.0)  # the baseline misses every transition
-    assert np.isnan(d["all"]["ci"]).all()  # one seed: no interval over seeds
+    assert d["all"].difference == pytest.approx(expected_all) and windows == {"all": 8, "transition": 3}
+    assert d["all"].n == 1  # one seed
+    assert d["transition"].difference == pytest.approx(1.0)  # the baseline misses every transition
+    assert np.isnan(d["all"].ci).all()  # one seed: no interval over seeds
     # two seeds: the per-seed differences, their mean and the t-interval over them
-    d2 = ssl_map.cell_differences([pf, pf], [base, pf], last, 2)
-    assert d2["all"]["differences"] == pytest.approx([expected_all, 0.0]) and d2["all"]["n"] == 2
-    assert d2["all"]["difference"] == pytest.approx(expected_all / 2)
+    d2, _ = ssl_map.cell_differences([pf, pf], [base, pf], last, 2)
+    assert d2["all"].differences == pytest.approx([expected_all, 0.0]) and d2["all"].n == 2
+    assert d2["all"].difference == pytest.approx(expected_all / 2)
     half = expected_all / 2 * 12.706204736174707  # t_{0.975, 1} x the standard error of two values a apart (a / 2)
-    assert d2["all"]["ci"] == (pytest.approx(expected_all / 2 - half), pytest.approx(expected_all / 2 + half))
-    assert d2["all"]["probability_of_improvement"] == pytest.approx(
+    assert d2["all"].ci == (pytest.approx(expected_all / 2 - half), pytest.approx(expected_all / 2 + half))
+    assert d2["all"].probability_of_improvement == pytest.approx(
         0.75
     )  # PF 1.0 twice against (w < 1, 1.0): wins 2 pairs, ties 2
     with pytest.raises(ValueError):
@@ -113,21 +113,23 @@ def test_study_reuses_main_runs_and_writes_table(fixture_workspace, cache, tmp_p
     run_jobs(store, list(runner.jobs.values()), workers=1)
     study = ssl_map.ssl_map(store, config, sizes=ONE_LEVEL)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
-    assert [(r["level"], r["fraction"], r["sampling"]) for r in study["rows"]] == [
+    assert [(r.level, r.fraction, r.sampling) for r in study["rows"]] == [
         (0, 0.25, "weighted"),
         (0, 1.0, "weighted"),
         (0, 1.0, "plain"),
     ]
     main = study["rows"][1]
-    assert main["pf_runs"] == "pf" and main["baseline_runs"] == "baseline_no_aug"
-    assert main["pf_all"] == pytest.approx(store.load_metrics("pf")["weighted_f1"])
-    assert main["diff_all"] == pytest.approx(main["pf_all"] - main["baseline_all"])
+    assert main.pf_runs == ("pf",) and main.baseline_runs == ("baseline_no_aug",)
+    assert main.comparisons["all"].mean_a == pytest.approx(store.load_metrics("pf")["weighted_f1"])
+    assert main.comparisons["all"].difference == pytest.approx(
+        main.comparisons["all"].mean_a - main.comparisons["all"].mean_b
+    )
     assert not store.load_config("sslmap-level0-plain-pf")["downstream"]["class_weighted_sampling"]
     assert not (folder / "sslmap-level0-plain-pf" / results.CHECKPOINT).exists()  # a study run keeps no checkpoint
     again = ssl_map.differences(store, study["cells"])  # from the saved predictions alone, no training
     np.testing.assert_equal(
-        [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in again],
-        [(r["pf_runs"], r["n_all"], r["diff_all"], r["diff_all_ci"]) for r in study["rows"]],
+        [(r.pf_runs, r.windows, r.comparisons["all"].difference, r.comparisons["all"].ci) for r in again],
+        [(r.pf_runs, r.windows, r.comparisons["all"].difference, r.comparisons["all"].ci) for r in study["rows"]],
     )  # NaN equals NaN
     markdown = tables.write_ssl_map_table(store, study["rows"])
     assert markdown.count("**inconclusive**") == 6  # each cell on all and on transition windows, one seed: no interval

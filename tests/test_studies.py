@@ -200,17 +200,17 @@ def test_headline_tables_over_seeds(workspace):
     assert set(compared.paired) == {"baseline_no_aug", "baseline_aug", "url"}
     assert set(summary.references) == {"majority", "continue", "boosted_tree", "boosted_tree_weighted"}
     vs_majority = compared.against_references["pf"]["majority"]["all"]  # the reference's one value on every seed
-    assert vs_majority["b"] == [summary.references["majority"]["all"][0, -1]] * 2
+    assert vs_majority.b == [summary.references["majority"]["all"][0, -1]] * 2
     weighted = {m: summary.methods[m].weighted("all") for m in ("pf", "url")}
     pf_url = compared.paired["url"]["all"]  # seed by seed: the per-seed differences of the weighted F1
-    assert pf_url["differences"] == pytest.approx((weighted["pf"] - weighted["url"]).tolist()) and pf_url["n"] == 2
+    assert pf_url.differences == pytest.approx((weighted["pf"] - weighted["url"]).tolist()) and pf_url.n == 2
     markdown = tables.write_headline_tables(store, summary, "test data", floor=0.01)
     assert "PF - Baseline (No Aug.), all windows" in markdown and "oracle reference" in markdown
     decided = {(r["family"], r["a"], r["b"]): r for r in findings.headline_findings(compared, 0.01)}
     assert len(decided) == 2 * 3 + 3 + 2 * 16  # headline and references on all and transition windows; paper_pairs
     row = decided[("headline", "pf", "url")]
-    assert row["comparison"]["differences"] == pytest.approx(pf_url["differences"])
-    assert row["comparison"]["family_size"] == 3
+    assert row["comparison"].differences == pytest.approx(pf_url.differences)
+    assert row["comparison"].family_size == 3
     assert "| headline | PF - URL | on all windows | 2 |" in markdown and f"**{row['verdict']}**" in markdown
     rows = _csv(folder, "table_f1")
     assert [r["method"] for r in rows][:4] == ["Baseline (No Aug.)", "Baseline (Aug.)", "URL", "PF"] and len(rows) == 8
@@ -225,8 +225,8 @@ def test_every_method_is_held_against_each_reference_whose_value_is_that_of_ever
     references = {"continue": {"all": np.array([[0.3, 0.95]]), "transition": np.array([[0.0, 0.0]])}}
     d = headline.against_references(methods, references)["pf"]["continue"]
     assert set(d) == set(headline.COMPARED)
-    assert d["all"]["b"] == [0.95, 0.95] and d["all"]["differences"] == pytest.approx([-0.15, -0.05])
-    assert d["transition"]["differences"] == pytest.approx([0.5, 0.7])  # copying scores 0 on transitions
+    assert d["all"].b == [0.95, 0.95] and d["all"].differences == pytest.approx([-0.15, -0.05])
+    assert d["transition"].differences == pytest.approx([0.5, 0.7])  # copying scores 0 on transitions
 
 
 def test_video_split_keeps_each_video_on_one_side(workspace):

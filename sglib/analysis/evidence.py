@@ -16,6 +16,7 @@ floor, equivalent needs it inside the margin, anything else is inconclusive.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.stats
@@ -89,15 +90,56 @@ def t_p_value(differences) -> float:
     return float(scipy.stats.ttest_1samp(d, 0.0).pvalue)
 
 
-def seed_comparison(a, b, *, confidence: float = CONFIDENCE) -> dict:
-    """Compare per-seed values ``a`` and ``b`` of one metric, paired by position (seed i of both
-    was trained with the same seed on the same split).
+@dataclass(frozen=True)
+class SeedComparison:
+    """Per-seed values ``a`` and ``b`` of one metric compared, paired by position (:func:`seed_comparison`).
 
-    Positions where either value is NaN are left out and listed in ``dropped``; ``a``, ``b`` and
-    ``differences`` (a_i - b_i) hold the kept seeds, ``n`` counts them. ``ci`` is the unadjusted
-    :func:`t_interval`, ``p`` its :func:`t_p_value`; ``probability_of_improvement`` comes with
-    its stratified bootstrap interval ``probability_of_improvement_ci``.
-    """
+    ``a``, ``b`` and ``differences`` (a_i - b_i) hold the kept seeds, ``n`` counts them, ``dropped`` lists the
+    positions left out for NaN; ``ci`` is the unadjusted :func:`t_interval` at ``confidence``, ``p`` its
+    :func:`t_p_value`; ``probability_of_improvement`` comes with its stratified bootstrap interval."""
+
+    a: list[float]
+    b: list[float]
+    differences: list[float]
+    n: int
+    mean_a: float
+    mean_b: float
+    difference: float
+    ci: tuple[float, float]
+    confidence: float
+    p: float
+    probability_of_improvement: float
+    probability_of_improvement_ci: tuple[float, float]
+    dropped: list[int]
+
+    def adjusted(self, p_adjusted: float, confidence: float, family_size: int) -> AdjustedComparison:
+        """This comparison within a family of ``family_size`` (:func:`adjust_family`): Holm's ``p_adjusted`` and
+        the t-interval at the ``confidence`` Holm tests it at."""
+        return AdjustedComparison(
+            **vars(self),
+            p_adjusted=p_adjusted,
+            adjusted_confidence=confidence,
+            adjusted_ci=t_interval(self.differences, confidence),
+            family_size=family_size,
+        )
+
+
+@dataclass(frozen=True)
+class AdjustedComparison(SeedComparison):
+    """A :class:`SeedComparison` adjusted within its declared family (:func:`adjust_family`): ``p_adjusted``
+    (:func:`holm`), ``adjusted_confidence`` (:func:`holm_confidences`), ``adjusted_ci`` (the t-interval at that
+    confidence) and ``family_size`` (m)."""
+
+    p_adjusted: float
+    adjusted_confidence: float
+    adjusted_ci: tuple[float, float]
+    family_size: int
+
+
+def seed_comparison(a, b, *, confidence: float = CONFIDENCE) -> SeedComparison:
+    """Compare per-seed values ``a`` and ``b`` of one metric, paired by position (seed i of both
+    was trained with the same seed on the same split): a :class:`SeedComparison`, NaN positions of
+    either side left out."""
     a, b = np.asarray(a, dtype=np.float64).ravel(), np.asarray(b, dtype=np.float64).ravel()
     if a.shape != b.shape:
         raise ValueError(f"seed_comparison pairs seeds by position: {a.size} values against {b.size}")
@@ -105,21 +147,21 @@ def seed_comparison(a, b, *, confidence: float = CONFIDENCE) -> dict:
     a, b = a[keep], b[keep]
     differences = a - b
     n = int(differences.size)
-    return {
-        "a": a.tolist(),
-        "b": b.tolist(),
-        "differences": differences.tolist(),
-        "n": n,
-        "mean_a": float(a.mean()) if n else float("nan"),
-        "mean_b": float(b.mean()) if n else float("nan"),
-        "difference": float(differences.mean()) if n else float("nan"),
-        "ci": t_interval(differences, confidence),
-        "confidence": confidence,
-        "p": t_p_value(differences),
-        "probability_of_improvement": probability_of_improvement(a, b),
-        "probability_of_improvement_ci": probability_of_improvement_interval(a, b, confidence=confidence),
-        "dropped": np.flatnonzero(~keep).tolist(),
-    }
+    return SeedComparison(
+        a=a.tolist(),
+        b=b.tolist(),
+        differences=differences.tolist(),
+        n=n,
+        mean_a=float(a.mean()) if n else float("nan"),
+        mean_b=float(b.mean()) if n else float("nan"),
+        difference=float(differences.mean()) if n else float("nan"),
+        ci=t_interval(differences, confidence),
+        confidence=confidence,
+        p=t_p_value(differences),
+        probability_of_improvement=probability_of_improvement(a, b),
+        probability_of_improvement_ci=probability_of_improvement_interval(a, b, confidence=confidence),
+        dropped=np.flatnonzero(~keep).tolist(),
+    )
 
 
 def holm(p_values) -> np.ndarray:
@@ -150,19 +192,12 @@ def holm_confidences(p_values, confidence: float = CONFIDENCE) -> np.ndarray:
     return out
 
 
-def adjust_family(comparisons: list[dict], confidence: float = CONFIDENCE) -> list[dict]:
-    """Each :func:`seed_comparison` of one declared family with ``p_adjusted`` (:func:`holm`),
-    ``adjusted_confidence`` (:func:`holm_confidences`), ``adjusted_ci`` (the t-interval at that
-    confidence) and ``family_size`` (m)."""
-    p = [c["p"] for c in comparisons]
+def adjust_family(comparisons: list[SeedComparison], confidence: float = CONFIDENCE) -> list[AdjustedComparison]:
+    """Each :func:`seed_comparison` of one declared family adjusted within it (:meth:`SeedComparison.adjusted`):
+    ``p_adjusted`` by :func:`holm`, the interval at the confidence of :func:`holm_confidences`."""
+    p = [c.p for c in comparisons]
     return [
-        {
-            **c,
-            "p_adjusted": float(q),
-            "adjusted_confidence": float(level),
-            "adjusted_ci": t_interval(c["differences"], float(level)),
-            "family_size": len(comparisons),
-        }
+        c.adjusted(float(q), float(level), len(comparisons))
         for c, q, level in zip(comparisons, holm(p), holm_confidences(p, confidence))
     ]
 
@@ -177,12 +212,12 @@ def noise_floor(deltas: list[float]) -> float:
     return float(max(values.max(initial=0.0), NOISE_FLOOR_MIN))
 
 
-def verdict(comparison: dict, floor: float, margin: float) -> str:
+def verdict(comparison: AdjustedComparison, floor: float, margin: float) -> str:
     """One of :data:`VERDICTS` from the family-adjusted interval of :func:`adjust_family`:
     "better" when its lower bound is above 0 and above ``floor``, "worse" when its upper bound is
     below 0 and below -``floor``, "equivalent" when it lies inside (-``margin``, ``margin``) (two
     one-sided tests), else "inconclusive" (no interval included)."""
-    lo, hi = comparison["adjusted_ci"]
+    lo, hi = comparison.adjusted_ci
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return "inconclusive"
     if lo > max(floor, 0.0):
@@ -204,7 +239,7 @@ def _why_inconclusive(lo: float, hi: float, floor: float) -> str:
 def finding(
     name_a: str,
     name_b: str,
-    comparison: dict,
+    comparison: AdjustedComparison,
     floor: float,
     margin: float,
     *,
@@ -214,24 +249,24 @@ def finding(
     """One Markdown sentence from an adjusted comparison's numbers and its :func:`verdict`; the
     only place where a comparison is put into words."""
     word = verdict(comparison, floor, margin)
-    lo, hi = comparison["adjusted_ci"]
-    n = comparison["n"]
+    lo, hi = comparison.adjusted_ci
+    n = comparison.n
     defined = math.isfinite(lo) and math.isfinite(hi)
     interval = f"[{lo:+.3f}, {hi:+.3f}]" if defined else "[no interval]"
-    p_lo, p_hi = comparison["probability_of_improvement_ci"]
-    improvement = f"P(improvement) {comparison['probability_of_improvement']:.2f}" + (
+    p_lo, p_hi = comparison.probability_of_improvement_ci
+    improvement = f"P(improvement) {comparison.probability_of_improvement:.2f}" + (
         f" [{p_lo:.2f}, {p_hi:.2f}]" if math.isfinite(p_lo) else ""
     )
-    p_adjusted = comparison["p_adjusted"]
+    p_adjusted = comparison.p_adjusted
     details = [
-        f"{100 * comparison['adjusted_confidence']:.1f} % interval, Holm over {comparison['family_size']}",
+        f"{100 * comparison.adjusted_confidence:.1f} % interval, Holm over {comparison.family_size}",
         f"adjusted p {p_adjusted:.3f}" if math.isfinite(p_adjusted) else "no p",
         improvement,
         f"noise floor {floor:.3f}",
         f"margin {margin:.3f}",
     ]
-    if comparison.get("dropped"):
-        details.append(f"{len(comparison['dropped'])} seed(s) dropped for NaN")
+    if comparison.dropped:
+        details.append(f"{len(comparison.dropped)} seed(s) dropped for NaN")
     if word == "equivalent":
         details.append(f"{interval} lies inside +-{margin:.3f}: two one-sided tests")
     if word == "inconclusive":
@@ -244,7 +279,7 @@ def finding(
         "inconclusive": f"{name_a} against {name_b} is inconclusive",
     }[word]
     return (
-        f"{head}{scope}: {comparison['difference']:+.3f} {interval} over {n} seed{'' if n == 1 else 's'}"
+        f"{head}{scope}: {comparison.difference:+.3f} {interval} over {n} seed{'' if n == 1 else 's'}"
         f" ({'; '.join(details)})."
     )
 

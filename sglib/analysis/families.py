@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from sglib.analysis.evidence import adjust_family, verdict
+from sglib.analysis.evidence import SeedComparison, adjust_family, verdict
 from sglib.core.config import MODE_TITLES, MODES
 
 #: The reference predictors the methods are held against (the label-count tree with and
@@ -204,7 +204,7 @@ def split_family(family: str, split: str) -> str:
 
 def decide(
     family: str,
-    compared: Mapping[tuple[str, str, str], dict],
+    compared: Mapping[tuple[str, str, str], SeedComparison],
     floor: float,
     margin: float | None = None,
     cells=(),

@@ -21,6 +21,7 @@ from sglib.runs.store.results import EMBEDDINGS, ResultsStore
 
 if TYPE_CHECKING:  # the module imports torch
     from sglib.runs.studies.headline import Comparisons
+    from sglib.runs.studies.ssl_map import SslMapCell
 
 #: Titles of the reference predictors (sglib.analysis.reference) in the headline tables.
 REFERENCE_TITLES = {
@@ -99,14 +100,14 @@ def comparisons_markdown(rows: list[dict]) -> str:
     ]
     for r in rows:
         c = r["comparison"]
-        improvement = interval(c["probability_of_improvement"], c["probability_of_improvement_ci"])
-        lo, hi = c["adjusted_ci"]
+        improvement = interval(c.probability_of_improvement, c.probability_of_improvement_ci)
+        lo, hi = c.adjusted_ci
         adjusted = "[no interval]" if lo != lo or hi != hi else f"[{lo:+.3f}, {hi:+.3f}]"
         lines.append(
-            f"| {r['family']} | {r['name_a']} - {r['name_b']} | {r['where']} | {c['n']} | "
-            f"{formatted(c['difference'], '+.3f')} | "
-            f"{adjusted} ({100 * c['adjusted_confidence']:.1f} %, m = {c['family_size']}) | "
-            f"{formatted(c['p_adjusted'], '.3f')} | {improvement} | {r['floor']:.3f} | {r['margin']:.3f} | "
+            f"| {r['family']} | {r['name_a']} - {r['name_b']} | {r['where']} | {c.n} | "
+            f"{formatted(c.difference, '+.3f')} | "
+            f"{adjusted} ({100 * c.adjusted_confidence:.1f} %, m = {c.family_size}) | "
+            f"{formatted(c.p_adjusted, '.3f')} | {improvement} | {r['floor']:.3f} | {r['margin']:.3f} | "
             f"**{r['verdict']}** |"
         )
     return "\n".join(lines)
@@ -130,12 +131,12 @@ def decision_notes(rows: list[dict]) -> list[str]:
     ]
 
 
-def ssl_map_cell(row: dict) -> str:
+def ssl_map_cell(row: SslMapCell) -> str:
     """The cell of an SSL-map row as its comparisons name it (the declared grid's cell)."""
-    return f"at level {row['level']}, label fraction {row['fraction']:g}, {row['sampling']} sampling"
+    return f"at level {row.level}, label fraction {row.fraction:g}, {row.sampling} sampling"
 
 
-def ssl_map_findings(rows: list[dict], floor: float | None = None, split: str = "validation") -> list[dict]:
+def ssl_map_findings(rows: list[SslMapCell], floor: float | None = None, split: str = "validation") -> list[dict]:
     """The SSL map's declared families (``ssl_map``, ``ssl_map_transitions``) over the cells of
     the study's grid on ``split``, decided as :func:`headline_findings`."""
     from sglib.analysis.families import decide
@@ -147,7 +148,7 @@ def ssl_map_findings(rows: list[dict], floor: float | None = None, split: str = 
         for family, subset in families
         for row in decide(
             family,
-            {("pf", "baseline_no_aug", c): r[f"comparison_{subset}"] for c, r in zip(cells, rows)},
+            {("pf", "baseline_no_aug", c): r.comparisons[subset] for c, r in zip(cells, rows)},
             family_floor(family, floor),
             cells=cells,
             split=split,

@@ -166,12 +166,12 @@ def ledger(store: ResultsStore, config: Config, floor: float | None = None) -> l
                     "paper": paper_number(*key),
                     "verdict": r["verdict"],
                     "status": status(r["verdict"], claim.expected),
-                    "difference": c["difference"],
-                    "adjusted_ci": tuple(c["adjusted_ci"]),
-                    "confidence": c["adjusted_confidence"],
-                    "n": c["n"],
+                    "difference": c.difference,
+                    "adjusted_ci": tuple(c.adjusted_ci),
+                    "confidence": c.adjusted_confidence,
+                    "n": c.n,
                     "family": r["family"],
-                    "family_size": c["family_size"],
+                    "family_size": c.family_size,
                     "chapter": claim.chapter,
                 }
             )
@@ -251,7 +251,7 @@ def ssl_map_sentences(decided: list[dict], data: str) -> list[str]:
             reading = "no cell, neither harder scenes nor fewer labels, shows the paper's advantage of self-supervision"
         else:
             reading = (
-                f"{rows[0]['comparison']['n']} seeds per cell are too few to say whether harder scenes or fewer "
+                f"{rows[0]['comparison'].n} seeds per cell are too few to say whether harder scenes or fewer "
                 "labels bring out the paper's advantage of self-supervision"
             )
         tally = ", ".join(f"{v} {counts[v]}" for v in ("better", "worse", "equivalent") if counts[v]) or "none decided"

@@ -13,6 +13,7 @@ import numpy as np
 
 from sglib.core.atomic import write_text
 from sglib.core.config import F1_COLUMNS as COLUMNS, MODE_TITLES, MODES
+from sglib.analysis.evidence import SeedComparison
 from sglib.core.stats import ci_table
 from sglib.report import findings
 from sglib.report.findings import REFERENCE_TITLES
@@ -21,6 +22,7 @@ from sglib.runs.store.results import ResultsStore
 
 if TYPE_CHECKING:  # the module imports torch
     from sglib.runs.studies.headline import Headline
+    from sglib.runs.studies.ssl_map import SslMapCell
 
 
 #: What a table or figure of one seed per cell says of itself (docs/statistics.md).
@@ -187,8 +189,8 @@ def write_headline_tables(store: ResultsStore, h: Headline, dataset_label: str, 
     ]
     notes += [
         f"- PF - {MODE_TITLES[m]}, {SUBSET_TITLES[s]}: {_per_seed(d)}; "
-        f"{interval(d['difference'], d['ci'], signed=True)}; "
-        f"P(improvement) {d['probability_of_improvement']:.2f}"
+        f"{interval(d.difference, d.ci, signed=True)}; "
+        f"P(improvement) {d.probability_of_improvement:.2f}"
         for m, paired in h.comparisons.paired.items()
         for s, d in paired.items()
     ]
@@ -270,8 +272,24 @@ def write_proximity_confusion(store: ResultsStore, counts, frames: int):
     return table.assign(**{"share kept": np.diag(shares)})
 
 
-def _per_seed(d: dict) -> str:
-    return ", ".join(f"{x:+.3f}" for x in d["differences"])
+def _per_seed(d: SeedComparison) -> str:
+    return ", ".join(f"{x:+.3f}" for x in d.differences)
+
+
+def _ssl_map_columns(cell: SslMapCell) -> dict:
+    """The flat columns of ``cell`` in table_ssl_map.csv: per subset its windows, each method's mean, the difference
+    with its interval and P(improvement), and each seed's difference on all windows."""
+    row = {"level": cell.level, "fraction": cell.fraction, "sampling": cell.sampling, "seeds": cell.seeds}
+    for subset, c in cell.comparisons.items():
+        row |= {
+            f"n_{subset}": cell.windows[subset],
+            f"pf_{subset}": c.mean_a,
+            f"baseline_{subset}": c.mean_b,
+            f"diff_{subset}": c.difference,
+            f"diff_{subset}_ci": c.ci,
+            f"p_improvement_{subset}": c.probability_of_improvement,
+        }
+    return row | {"seeds_diff_all": " ".join(f"{x:.4f}" for x in cell.comparisons["all"].differences)}
 
 
 SSL_MAP_TITLE = "Where SSL helps: PF minus Baseline (No Aug.) weighted F1, seed by seed [95 % t-interval over seeds]"
@@ -279,7 +297,7 @@ SSL_MAP_TITLE = "Where SSL helps: PF minus Baseline (No Aug.) weighted F1, seed 
 
 def write_ssl_map_table(
     store: ResultsStore,
-    rows: list[dict],
+    rows: list[SslMapCell],
     floor: float | None = None,
     stem: str = "table_ssl_map",
     split: str = "validation",
@@ -303,8 +321,9 @@ def write_ssl_map_table(
         "p_improvement_all",
         "p_improvement_transition",
     )
-    csv_rows = [{**r, "seeds_diff_all": " ".join(f"{x:.4f}" for x in r["diff_all_per_seed"])} for r in rows]
-    csv_text = ci_table(csv_rows, (*plain, "seeds_diff_all"), ("diff_all", "diff_transition"))
+    csv_text = ci_table(
+        [_ssl_map_columns(r) for r in rows], (*plain, "seeds_diff_all"), ("diff_all", "diff_transition")
+    )
     lines = [
         f"**{SSL_MAP_TITLE}**",
         "",
@@ -314,13 +333,11 @@ def write_ssl_map_table(
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        d, t = r["comparison_all"], r["comparison_transition"]
+        d, t = r.comparisons["all"], r.comparisons["transition"]
         lines.append(
-            f"| {r['level']} | {r['fraction']:g} | {r['sampling']} | {r['seeds']} | "
-            f"{r['pf_all']:.3f} / {r['baseline_all']:.3f} | "
-            f"{interval(d['difference'], d['ci'], signed=True)} | {_per_seed(d)} | "
-            f"{d['probability_of_improvement']:.2f} | "
-            f"{interval(t['difference'], t['ci'], signed=True)} ({r['n_transition']}) |"
+            f"| {r.level} | {r.fraction:g} | {r.sampling} | {r.seeds} | {d.mean_a:.3f} / {d.mean_b:.3f} | "
+            f"{interval(d.difference, d.ci, signed=True)} | {_per_seed(d)} | {d.probability_of_improvement:.2f} | "
+            f"{interval(t.difference, t.ci, signed=True)} ({r.windows['transition']}) |"
         )
     lines += [
         "",

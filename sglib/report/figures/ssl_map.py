@@ -3,31 +3,36 @@ weighted F1 over difficulty level and share of labels, from the study's rows."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import matplotlib.pyplot as plt
 import numpy as np
 
 from sglib.report.figures import DOUBLE_COLUMN
 from sglib.report.numbers import MISSING
 
+if TYPE_CHECKING:
+    from sglib.runs.studies.ssl_map import SslMapCell
+
 SUBSET_TITLES = {"all": "all windows", "transition": "transition windows"}
 LEVEL_COLOURS = ("#0072B2", "#E69F00", "#D55E00")  # Okabe-Ito; one per level
 
 
-def _grid(rows: list[dict], subset: str, sampling: str = "weighted"):
+def _grid(rows: list[SslMapCell], subset: str, sampling: str = "weighted"):
     """(levels, fractions, values, lows, highs) of the class-weighted cells."""
-    rows = [r for r in rows if r["sampling"] == sampling]
-    levels = sorted({r["level"] for r in rows})
-    fractions = sorted({r["fraction"] for r in rows})
+    rows = [r for r in rows if r.sampling == sampling]
+    levels = sorted({r.level for r in rows})
+    fractions = sorted({r.fraction for r in rows})
     shape = (len(levels), len(fractions))
     value, lo, hi = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape, np.nan)
     for r in rows:
-        i, j = levels.index(r["level"]), fractions.index(r["fraction"])
-        value[i, j] = r[f"diff_{subset}"]
-        lo[i, j], hi[i, j] = r[f"diff_{subset}_ci"]
+        i, j = levels.index(r.level), fractions.index(r.fraction)
+        value[i, j] = r.comparisons[subset].difference
+        lo[i, j], hi[i, j] = r.comparisons[subset].ci
     return levels, fractions, value, lo, hi
 
 
-def heatmap(rows: list[dict]):
+def heatmap(rows: list[SslMapCell]):
     """PF - baseline per (level, label fraction), all windows and transition windows side by
     side; each cell shows the difference and its 95 % paired bootstrap interval."""
     fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.8), layout="constrained")
@@ -50,7 +55,7 @@ def heatmap(rows: list[dict]):
     return fig
 
 
-def lines(rows: list[dict]):
+def lines(rows: list[SslMapCell]):
     """PF - baseline against the share of labels (log x), one line per level with its interval
     band, for all and transition windows; hollow markers: plain sampling at fraction 1."""
     fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.6), sharey=False)
@@ -60,13 +65,14 @@ def lines(rows: list[dict]):
             colour = LEVEL_COLOURS[i % len(LEVEL_COLOURS)]
             ax.plot(fractions, value[i], marker="o", ms=3, color=colour, label=f"level {level}")
             ax.fill_between(fractions, lo[i], hi[i], color=colour, alpha=0.2, lw=0)
-            plain = [r for r in rows if r["sampling"] == "plain" and r["level"] == level]
+            plain = [r for r in rows if r.sampling == "plain" and r.level == level]
             for r in plain:
-                low, high = r[f"diff_{subset}_ci"]
+                c = r.comparisons[subset]
+                low, high = c.ci
                 ax.errorbar(
-                    [r["fraction"] * 1.08],
-                    [r[f"diff_{subset}"]],
-                    yerr=[[r[f"diff_{subset}"] - low], [high - r[f"diff_{subset}"]]],
+                    [r.fraction * 1.08],
+                    [c.difference],
+                    yerr=[[c.difference - low], [high - c.difference]],
                     marker="o",
                     ms=4,
                     mfc="white",

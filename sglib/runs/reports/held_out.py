@@ -279,8 +279,8 @@ def test_headline(store: ResultsStore, config: Config) -> Headline:
     )
 
 
-def test_ssl_map(store: ResultsStore, config: Config) -> list[dict]:
-    """The SSL map's rows (:func:`sglib.runs.studies.ssl_map.differences`) on each level's test split
+def test_ssl_map(store: ResultsStore, config: Config) -> list[ssl_map.SslMapCell]:
+    """The SSL map's cells (:func:`sglib.runs.studies.ssl_map.differences`) on each level's test split
     (the levels of :func:`refused_levels` have none)."""
     refused = refused_levels(store, config)
     cells = [c for c in ssl_map.plan(config, PlannedRuns()) if c.labels["level"] not in refused]

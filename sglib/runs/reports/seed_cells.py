@@ -39,8 +39,8 @@ def over_seeds(per_seed: list[dict | None], measures, counts) -> dict:
     for i, m in enumerate(measures):
         values = [float("nan") if s is None else float(s[m]) for s in per_seed]
         c = seed_comparison(values, np.zeros(len(values)))
-        out.update(SeedMeasure(c["mean_a"], list(c["ci"]), values).to_json(m))
+        out.update(SeedMeasure(c.mean_a, list(c.ci), values).to_json(m))
         if i == 0:
-            out["seeds"] = c["n"]
+            out["seeds"] = c.n
     out.update({n: [0 if s is None else int(s[n]) for s in per_seed] for n in counts})
     return out

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sglib.analysis.evidence import seed_comparison
+from sglib.analysis.evidence import SeedComparison, seed_comparison
 from sglib.analysis.families import FAMILIES
 from sglib.analysis.reference import reference_scores
 from sglib.analysis.transitions import transition_scores
@@ -66,9 +66,9 @@ class Comparisons:
     :data:`COMPARED`, ``pairs`` (the ``paper_pairs`` family: {(a, b, ""): on all windows}) and
     ``against_references`` (:func:`against_references`)."""
 
-    paired: dict[str, dict[str, dict]]
-    pairs: dict[tuple[str, str, str], dict]
-    against_references: dict[str, dict[str, dict[str, dict]]]
+    paired: dict[str, dict[str, SeedComparison]]
+    pairs: dict[tuple[str, str, str], SeedComparison]
+    against_references: dict[str, dict[str, dict[str, SeedComparison]]]
 
 
 @dataclass(frozen=True)

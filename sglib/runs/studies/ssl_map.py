@@ -25,9 +25,11 @@ cells are named ``sslmap-level<L>-...`` (seeds add ``-seedN``). The table is pap
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from sglib.analysis.evidence import seed_comparison
+from sglib.analysis.evidence import SeedComparison, seed_comparison
 from sglib.analysis.transitions import transition_masks
 from sglib.core.config import Config, for_profile
 from sglib.core.errors import InputError
@@ -112,16 +114,36 @@ def plan(config: Config, runner: PlannedRuns, sizes: dict | None = None) -> list
     return cells
 
 
+@dataclass(frozen=True)
+class SslMapCell:
+    """One cell of the map, a row of its table: the cell's level, label fraction and sampling, the runs of each
+    method (one per seed, paired by position) and, per subset of :data:`MAP_WINDOWS`, the windows scored and PF
+    against the baseline (:func:`cell_differences`)."""
+
+    level: int
+    fraction: float
+    sampling: str
+    pf_runs: tuple[str, ...]
+    baseline_runs: tuple[str, ...]
+    windows: dict[str, int]
+    comparisons: dict[str, SeedComparison]
+
+    @property
+    def seeds(self) -> int:
+        """Seeds of the cell: PF's runs."""
+        return len(self.pf_runs)
+
+
 def cell_differences(
     pf_predictions: list[dict], base_predictions: list[dict], last_actions: np.ndarray, num_classes: int
-) -> dict:
+) -> tuple[dict[str, SeedComparison], dict[str, int]]:
     """PF minus baseline weighted F1 on all and on transition windows, seed by seed.
 
     ``*_predictions``: per seed (paired by position), the arrays of predictions.npz
     (``index``, ``y_true``, ``y_pred``) on the same validation windows; ``last_actions``: the
     ego action of each validation window's last frame. Returns per subset the
-    :func:`~sglib.analysis.evidence.seed_comparison` of the per-seed weighted F1 (its ``n``: seeds)
-    plus ``windows`` (validation windows in the subset).
+    :func:`~sglib.analysis.evidence.seed_comparison` of the per-seed weighted F1 (its ``n``: seeds),
+    and per subset its validation windows.
     """
     y_true = np.asarray(pf_predictions[0]["y_true"])
     masks = {"all": np.ones(len(y_true), bool), "transition": transition_masks(y_true, last_actions)[0]}
@@ -141,17 +163,15 @@ def cell_differences(
             for p in saved
         ]
 
-    return {
-        subset: {
-            **seed_comparison(per_seed(pf_predictions, mask), per_seed(base_predictions, mask)),
-            "windows": int(mask.sum()),
-        }
+    compared = {
+        subset: seed_comparison(per_seed(pf_predictions, mask), per_seed(base_predictions, mask))
         for subset, mask in masks.items()
     }
+    return compared, {subset: int(mask.sum()) for subset, mask in masks.items()}
 
 
-def differences(store: ResultsStore, cells: list[Cell], file: str = PREDICTIONS) -> list[dict]:
-    """One row per (level, fraction, sampling): the differences of :func:`cell_differences`,
+def differences(store: ResultsStore, cells: list[Cell], file: str = PREDICTIONS) -> list[SslMapCell]:
+    """One :class:`SslMapCell` per (level, fraction, sampling): the differences of :func:`cell_differences`,
     from the runs' predictions ``file`` alone (the validation windows' or ``test_predictions.npz``:
     labels and the ego action of each window's last frame), so no dataset is loaded."""
     rows = []
@@ -165,31 +185,26 @@ def differences(store: ResultsStore, cells: list[Cell], file: str = PREDICTIONS)
         saved = {m: [store.load_arrays(run, file) for run in pair[m].runs] for m in SSL_MAP_MODES}
         first = saved["pf"][0]
         num_classes = len(store.load_metrics(pair["pf"].runs[0])["classes"])
-        d = cell_differences(saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes)
-        row = {
-            "level": level,
-            "fraction": fraction,
-            "sampling": sampling,
-            "seeds": len(pair["pf"].runs),
-            "pf_runs": " ".join(pair["pf"].runs),
-            "baseline_runs": " ".join(pair["baseline_no_aug"].runs),
-        }
-        for subset in MAP_WINDOWS:
-            row[f"n_{subset}"] = d[subset]["windows"]
-            row[f"pf_{subset}"] = d[subset]["mean_a"]
-            row[f"baseline_{subset}"] = d[subset]["mean_b"]
-            row[f"diff_{subset}"] = d[subset]["difference"]
-            row[f"diff_{subset}_ci"] = d[subset]["ci"]
-            row[f"diff_{subset}_per_seed"] = d[subset]["differences"]
-            row[f"p_improvement_{subset}"] = d[subset]["probability_of_improvement"]
-            row[f"comparison_{subset}"] = d[subset]
-        rows.append(row)
+        compared, windows = cell_differences(
+            saved["pf"], saved["baseline_no_aug"], np.asarray(first["last_action"]), num_classes
+        )
+        rows.append(
+            SslMapCell(
+                level=level,
+                fraction=fraction,
+                sampling=sampling,
+                pf_runs=tuple(pair["pf"].runs),
+                baseline_runs=tuple(pair["baseline_no_aug"].runs),
+                windows=windows,
+                comparisons=compared,
+            )
+        )
     return rows
 
 
 def ssl_map(store: ResultsStore, config: Config, sizes: dict | None = None) -> dict:
     """The map from the trained runs (:func:`sglib.runs.studies.plan.train_studies` trains all
-    levels on one pool; this trains nothing); returns ``cells``, ``rows`` (:func:`differences`)
+    levels on one pool; this trains nothing); returns ``cells``, ``rows`` (:func:`differences`: :class:`SslMapCell`)
     and ``sizes``."""
     sizes = sizes or ssl_map_sizes(config)
     cells = plan(config, PlannedRuns(), sizes)
