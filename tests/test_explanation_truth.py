@@ -218,3 +218,17 @@ def test_examples_prefer_a_window_with_a_decoy_and_fall_back_to_one_with_a_cause
     assert choose_examples(probs, classes, names, cause, decoy) == [1, 3]
     assert choose_examples(probs, classes, names, cause, np.zeros(4, bool)) == [0, 3]
     assert choose_examples(probs, classes, names, np.zeros(4, bool), decoy) == []
+
+
+def test_a_fresh_clone_keys_the_mini_road_report_without_the_build(road_copy, tmp_path, cache):
+    """On mini-ROAD the causes enter the key through the runs' recipe, not the sidecar's bytes, so an empty cache
+    (a fresh clone) keys the committed report as the machine that made it; a ROAD folder's sidecar is digested."""
+    from sglib.core.config import profile_config
+    from sglib.runs.reports.explanation_truth import _causes_digest
+
+    store = ResultsStore.for_config(profile_config("smoke"), cache, tmp_path / "results", tmp_path / "figures")
+    assert _causes_digest(store, profile_config("smoke")) is None and not cache.root.exists()
+    on_road = profile_config("smoke", data={"road_root": str(road_copy)})
+    assert _causes_digest(store, on_road) is None
+    (road_copy / "causes.json").write_text(json.dumps({"A": {}}))
+    assert _causes_digest(store, on_road) == cache.digests.file(road_copy / "causes.json")

@@ -19,7 +19,8 @@ the decision rule adjusts and words them (:func:`sglib.report.findings.explanati
 On real ROAD there is no ``causes.json``: only the ground-truth-free measures are computed.
 The report is cached in the store as ``explanations/groundtruth.json``, keyed by every run's
 identity (name, cache key, predictions' digest: :meth:`ResultsStore.run_identity`), the
-parameters and the sidecar; its tables are
+parameters and, on a ROAD folder, the sidecar (on mini-ROAD the run keys hold the build's recipe,
+so a fresh clone finds the report current); its tables are
 :func:`sglib.report.explanation_tables.write_explanation_tables`.
 """
 
@@ -185,16 +186,25 @@ def _params(explainers) -> dict:
     return {"explainers": list(explainers), "size": EXPLANATION_SIZE, "targets": list(TARGETS)}
 
 
-def report_key(store: ResultsStore, config: Config, runs: dict[str, tuple[str, ...]], explainers=EXPLAINERS) -> str:
-    """The report's cache key: every run's identity, the parameters and the causes sidecar's
-    digest (no model is loaded; :func:`is_cached` asks it before anything trains)."""
+def _causes_digest(store: ResultsStore, config: Config) -> str | None:
+    """What the ground truth adds to the key: on mini-ROAD nothing, since its causes sidecar is a
+    function of the build's recipe, which every run key holds (so a fresh clone keys the report
+    without generating the build); on a ROAD folder, the digest of a ``causes.json`` put there."""
+    if not config.data.road_root:
+        return None
     sidecar = dataset_location(config.data, store.cache) / CAUSES_FILE
+    return store.cache.digests.file(sidecar) if sidecar.is_file() else None
+
+
+def report_key(store: ResultsStore, config: Config, runs: dict[str, tuple[str, ...]], explainers=EXPLAINERS) -> str:
+    """The report's cache key: every run's identity, the parameters and the causes sidecar
+    (:func:`_causes_digest`); no model is loaded (:func:`is_cached` asks it before anything trains)."""
     return stable_hash(
         {
             "runs": {m: [store.run_identity(r) for r in runs[m]] for m in MODES if m in runs},
             "params": _params(explainers),
             "format": FORMAT,
-            "causes": store.cache.digests.file(sidecar) if sidecar.is_file() else None,
+            "causes": _causes_digest(store, config),
         }
     )
 
