@@ -255,8 +255,8 @@ def proximity_confusion(ann, rows, exact_backend, estimated_backend, cache: Cach
 def rid_cache_dir(ann, backend, cache: Cache) -> Path:
     """The sharded box-RID cache of ``backend`` on the annotation file ``ann.path``:
     ``<cache>/depth/<key>/``, keyed by the file's content, the backend's tag (DPT's
-    precision), the content digest of its inputs (``backend.input_digest(ann)``) and, where
-    its RIDs depend on the frames' pixels, theirs (``backend.frames_digest(ann)``), as
+    precision), the content digest of its inputs (``backend.input_digest(ann, cache.digests)``) and, where
+    its RIDs depend on the frames' pixels, theirs (``backend.frames_digest(ann, cache.digests)``), as
     :func:`sglib.data.dataset.load_sequences` and ``sglib depth`` name it."""
     key = {
         "source": {"sha256": cache.digests.file(ann.path)},
