@@ -137,14 +137,15 @@ def config_from_args(args: argparse.Namespace, **overrides):
     return profile_config(getattr(args, "profile", None), **overrides)
 
 
-def store_for(config, results: str | None = None):
+def store_for(config, results: str | None = None, cache=None):
     """The results store of a command, decided once by the guard (``--results DIR``: that folder),
-    with the machine's cache (:meth:`sglib.core.cache.Cache.from_environment`: the command line is an
-    entry point); a flat-ground depth is announced here, once (:func:`sglib.session.announce_depth`)."""
+    with the command's ``cache`` (None: the machine's, :meth:`sglib.core.cache.Cache.from_environment`:
+    the command line is an entry point); a flat-ground depth is announced here, once
+    (:func:`sglib.session.announce_depth`)."""
     from sglib.core.cache import Cache
     from sglib.runs.store.results import ResultsStore
     from sglib.session import announce_depth
 
-    store = ResultsStore.for_config(config, Cache.from_environment(), results)
+    store = ResultsStore.for_config(config, cache or Cache.from_environment(), results)
     announce_depth(store.depth_note)
     return store

@@ -68,7 +68,7 @@ def _cmd_data_build(args: argparse.Namespace) -> int:
     cache = Cache.from_environment()
     video.frame_source(dataset_root(config.data, cache))  # no frames: one line naming the folder (notebooks draw them)
     require_rids(config, cache)  # DPT's RIDs missing: `sglib depth` first (no silent DPT pass)
-    options.store_for(config)  # announces a flat-ground depth
+    options.store_for(config, cache=cache)  # announces a flat-ground depth
     dataset = load_sequences(config, cache)
     print(
         f"{dataset.ann.root}: {len(dataset)} windows of {dataset.store.num_frames} frame graphs (dataset {dataset.key})"
