@@ -57,6 +57,22 @@ def test_ties_keep_gallery_order_and_queries_without_relevant_items_are_left_out
     assert summary["mAP"] == pytest.approx(s["ap"][0])
 
 
+def test_precision_at_one_k_equals_the_full_ranking_ties_included():
+    rng = np.random.default_rng(3)
+    distance = rng.integers(0, 4, size=(40, 30)) / 4.0  # four distinct values: ties everywhere
+    query_labels, gallery_labels = rng.integers(0, 3, 40), rng.integers(0, 3, 30)
+    for k in (1, 5, 10, 30):
+        full = retrieval.ranking_scores(distance, query_labels, gallery_labels, ks=(k,))
+        fast = retrieval.precision_at(distance, query_labels, gallery_labels, k)
+        np.testing.assert_array_equal(fast["precision"], full["precision"][:, 0])
+        np.testing.assert_array_equal(fast["relevant"], full["relevant"])
+        np.testing.assert_array_equal(fast["chance"], full["chance"])
+    tied = retrieval.precision_at(np.zeros((1, 3)), np.array([1]), np.array([0, 1, 1]), 1)
+    assert tied["precision"][0] == 0  # equal distances: the gallery's first item ranks first
+    with pytest.raises(InputError, match="exceeds the gallery"):
+        retrieval.precision_at(distance, query_labels, gallery_labels, 31)
+
+
 def test_leave_one_out_never_retrieves_the_query_itself():
     points, labels = _angles(0, 5, 50, 55), np.array([0, 1, 1, 0])
     s = retrieval.ranking_scores(

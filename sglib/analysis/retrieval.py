@@ -80,6 +80,24 @@ def ranking_scores(
     return {"precision": precision, "ap": ap, "relevant": count, "chance": count / size}
 
 
+def precision_at(distance: np.ndarray, query_labels: np.ndarray, gallery_labels: np.ndarray, k: int) -> dict:
+    """Per-query precision@k ``(Q,)``, relevant count ``(Q,)`` and chance ``(Q,)``: the values of
+    :func:`ranking_scores` for one ``k`` without sorting whole rows. The first ``k`` of the stable
+    ranking are the items nearer than the k-th smallest distance, then the items at that distance in
+    gallery order, so a partial partition gives exactly the ranking's ties (finite distances)."""
+    distance = np.asarray(distance, dtype=np.float64)
+    size = distance.shape[1]
+    if k > size:
+        raise InputError(f"k = {k} exceeds the gallery of {size} scenes")
+    relevant = np.asarray(query_labels)[:, None] == np.asarray(gallery_labels)[None, :]
+    kth = np.partition(distance, k - 1, axis=1)[:, k - 1 : k]
+    nearer, level = distance < kth, distance == kth
+    room = k - nearer.sum(1, keepdims=True)
+    first = nearer | (level & (np.cumsum(level, axis=1) <= room))
+    count = relevant.sum(1)
+    return {"precision": (first & relevant).sum(1) / k, "relevant": count, "chance": count / size}
+
+
 def summarise(
     scores: dict[str, np.ndarray], query_labels: np.ndarray, ks=CUTOFFS, *, n_boot: int = BOOTSTRAP, seed: int = 0
 ) -> dict:

@@ -156,8 +156,6 @@ def _agreement(model, seed: int, factual, scene: dict, model_effect: np.ndarray,
 
 def counterfactual_scenes(store: ResultsStore, config: Config, *, force: bool = False) -> dict:
     """Every method's models and every explainer on the counterfactual scenes (cached: module docstring)."""
-    from sglib.learn.modules import predict
-
     runs = seed_runs(config)
     modes = [m for m in MODES if m in runs]
     key = report_key(store, config, runs)
@@ -172,6 +170,8 @@ def counterfactual_scenes(store: ResultsStore, config: Config, *, force: bool = 
     }
     report["explained"] = {kind: int(len(s["explained"])) for kind, s in scenes.items()}
     report["seconds"], report["example"] = {}, None
+    from sglib.learn.modules import predict  # here, not above: a cached report never imports Lightning
+
     for mode in modes:
         for position, run in enumerate(runs[mode]):
             started = time.perf_counter()

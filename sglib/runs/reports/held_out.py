@@ -198,9 +198,7 @@ def test_predictions(
 ) -> dict[int, list[str]]:
     """Write the test predictions of every run of :func:`runs_by_level` that lacks current ones
     (all with ``force``); returns the runs by level. Each level's test split is loaded only when
-    one of its runs needs it."""
-    from sglib.learn.modules import predict
-
+    one of its runs needs it (and Lightning is imported only then: a cached call stays cheap)."""
     by_level = runs_by_level(config, studies)
     seconds_file = store.root / TEST_SPLIT_DIR / "seconds.json"
     _record_seconds(seconds_file, {})
@@ -231,6 +229,8 @@ def test_predictions(
         }
         if refit:
             save_references(store, config, level, dataset)
+        from sglib.learn.modules import predict
+
         for run in stale:
             probs = predict(store.load_model(run), dataset, index)["probs"]
             save_arrays(

@@ -12,7 +12,15 @@ import numpy as np
 
 from sglib.analysis.evidence import seed_comparison
 from sglib.analysis.families import NEIGHBOURS
-from sglib.analysis.retrieval import CUTOFFS, METRIC, VARIANTS, cosine_distances, ranking_scores, summarise
+from sglib.analysis.retrieval import (
+    CUTOFFS,
+    METRIC,
+    VARIANTS,
+    cosine_distances,
+    precision_at,
+    ranking_scores,
+    summarise,
+)
 from sglib.core.config import MODE_TITLES, MODES
 from sglib.core.errors import InputError
 from sglib.core.stats import BOOTSTRAP
@@ -68,11 +76,11 @@ def neighbour_comparisons(store: ResultsStore, runs: dict[str, tuple[str, ...]],
         if any(len(e["train_label"]) < k for e in embeddings):
             continue
         for e in embeddings:
-            scores = ranking_scores(
-                cosine_distances(e["val_embedding"], e["train_embedding"]), e["val_label"], e["train_label"], (k,)
+            scores = precision_at(
+                cosine_distances(e["val_embedding"], e["train_embedding"]), e["val_label"], e["train_label"], k
             )
             valid = scores["relevant"] > 0
-            shares.append(float(scores["precision"][valid, 0].mean()))
+            shares.append(float(scores["precision"][valid].mean()))
             chance.append(float(scores["chance"][valid].mean()))
         out[(mode, "chance", "")] = seed_comparison(shares, chance)
     return out
