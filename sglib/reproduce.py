@@ -3,8 +3,9 @@
 First every run the chosen notebooks use and that is missing or stale (every run with
 ``force``) is trained on one pool (:func:`sglib.runs.studies.plan.train_studies`); the
 notebooks then find their runs cached and tabulate and plot, two at a time (one lane per
-worker, SGLIB_WORKERS): notebook 01 builds the dataset, so the others wait for it, except those
-that read saved runs only, which run beside it (what each notebook reads is declared once, in
+worker, SGLIB_WORKERS). The dataset (mini-ROAD's build, its box RIDs and graphs) is prepared
+once, in a process of its own: the notebooks that read it start when it is ready, and those
+that read saved runs only run beside it (what each notebook reads is declared once, in
 :mod:`sglib.runs.store.graph`). Each
 notebook runs with kernel python3 and the repository root as working directory; executed
 copies go to ``build/notebooks/<profile>/``; the canonical run (the committed store: profile
@@ -85,16 +86,26 @@ def notebook_number(notebook: Path) -> str:
 
 
 def execution_order(chosen: list[Path]) -> list[Path]:
-    """The order notebooks start in: the dataset's builder, then those that read saved runs
-    only (they run beside it: its pools leave a core idle between phases), then those whose
-    report loads models (the longest when it is not cached), then the rest, each group in
-    notebook order (all from the declared graph, :mod:`sglib.runs.store.graph`)."""
+    """The order notebooks start in: those that read saved runs only (they run while the dataset
+    is prepared), then those whose report loads models (the longest when it is not cached), then
+    the rest, each group in notebook order (all from the declared graph, :mod:`sglib.runs.store.graph`)."""
 
-    def rank(notebook: Path) -> tuple[bool, bool, bool]:
+    def rank(notebook: Path) -> tuple[bool, bool]:
         number = notebook_number(notebook)
-        return number != graph.dataset_builder(), graph.reads_dataset(number), not graph.loads_models(number)
+        return graph.reads_dataset(number), not graph.loads_models(number)
 
     return sorted(chosen, key=rank)
+
+
+def prepare_dataset(config, cache) -> float:
+    """The declared ``dataset`` result (:func:`sglib.data.dataset.load_sequences`: mini-ROAD's build,
+    the box RIDs and the graphs, each cached), made once before the notebooks that read it, so no
+    two of them build it at once; returns its seconds."""
+    from sglib.data.dataset import load_sequences
+
+    started = time.perf_counter()
+    load_sequences(config, cache)
+    return time.perf_counter() - started
 
 
 def stale_report_models(store, config, numbers: list[str]) -> frozenset[str]:
@@ -201,8 +212,8 @@ def run(
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks ``lanes`` at a
     time (default: the runner's workers) in :func:`execution_order`; one that reads the dataset
-    starts once the dataset's builder (:func:`sglib.runs.store.graph.dataset_builder`) finished
-    (they only read cached runs, so their order does not matter otherwise). ``settings`` are
+    starts once :func:`prepare_dataset` finished, in a process beside the lanes (the notebooks only
+    read cached results, so their order does not matter otherwise). ``settings`` are
     :func:`sglib.session.setup`'s depth and trainer keywords (depth_backend, dpt_weights,
     accelerator, devices, precision), passed to every notebook as its upper-case parameter where
     not the default. Returns (name, seconds) per
@@ -261,30 +272,34 @@ def run(
         return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
 
     waiting = execution_order(chosen)
-    building = [p for p in chosen if notebook_number(p) == graph.dataset_builder()]
+    reading = any(graph.reads_dataset(notebook_number(p)) for p in chosen)
 
-    def ready(notebook: Path) -> bool:  # the dataset is built, or the notebook does not read it
-        return (
-            notebook in building
-            or not graph.reads_dataset(notebook_number(notebook))
-            or all(p in seconds for p in building)
-        )
+    def prepared(seconds: float) -> None:
+        log(f"dataset ready in {seconds:.1f} s")
 
     lanes = min(lanes or pool_workers(), len(chosen))
     if lanes <= 1:
+        if reading:
+            prepared(prepare_dataset(config, store.cache))
         for notebook in waiting:
             finished(notebook, _execute(*arguments(notebook)))
     elif waiting:
-        with ProcessPoolExecutor(lanes, mp_context=multiprocessing.get_context("spawn")) as pool:
+        spawn = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(lanes, mp_context=spawn) as pool, ProcessPoolExecutor(1, mp_context=spawn) as data:
+            preparing = data.submit(prepare_dataset, config, store.cache) if reading else None
             running = {}
             try:
                 while waiting or running:
-                    startable = [p for p in waiting if ready(p)]
+                    ready = preparing is None or preparing.done()
+                    if preparing is not None and ready:
+                        prepared(preparing.result())
+                        preparing = None
+                    startable = [p for p in waiting if ready or not graph.reads_dataset(notebook_number(p))]
                     for notebook in startable[: lanes - len(running)]:
                         waiting.remove(notebook)
                         running[pool.submit(_execute, *arguments(notebook))] = notebook
-                    done, _ = wait(running, return_when=FIRST_COMPLETED)
-                    for future in sorted(done, key=lambda f: running[f].name):
+                    done, _ = wait([*running, *([preparing] if preparing else [])], return_when=FIRST_COMPLETED)
+                    for future in sorted(done - {preparing}, key=lambda f: running[f].name):
                         finished(running.pop(future), future.result())
             except BaseException:
                 waiting.clear()  # no new notebook starts; the running ones finish

@@ -4,6 +4,7 @@ small notebooks (a passing one and a failing one)."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import nbformat
 import pytest
@@ -33,6 +34,8 @@ def notebook_dir(tmp_path, monkeypatch):
     folder.mkdir()
     monkeypatch.setattr(paths, "notebooks_dir", lambda: folder)
     monkeypatch.setenv("SGLIB_BUILD", str(tmp_path / "build"))
+    own = {f"notebook:0{n}": graph.Result(f"notebook:0{n}", "notebook", "-", "-", "committed") for n in (1, 2, 3)}
+    monkeypatch.setattr(graph, "BY_NAME", {**graph.BY_NAME, **own})  # the test's notebooks read nothing declared
     return folder
 
 
@@ -82,7 +85,7 @@ def test_runs_in_order_and_reports_each_notebook(notebook_dir, tmp_path, capfd):
     for i in (1, 2):
         _notebook(notebook_dir / f"0{i}_step.ipynb", f"open({str(marker)!r}, 'a').write(f'{i}:{{PROFILE}};')")
     lines = []
-    timings = reproduce.run("smoke", log=lines.append)
+    timings = reproduce.run("smoke", lanes=1, log=lines.append)
     assert [name for name, _ in timings] == ["01_step", "02_step"]
     assert marker.read_text() == "1:smoke;2:smoke;"
     assert lines[0].startswith("[1/2] 01_step:") and lines[-1].startswith("done: 2 notebook(s)")
@@ -102,36 +105,52 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
             r"\(ValueError: broken on purpose\)"
         ),
     ):
-        reproduce.run("smoke", log=lambda _: None)
+        reproduce.run("smoke", lanes=1, log=lambda _: None)
     assert not marker.exists()
     assert main(["reproduce", "--profile", "smoke"]) == 1
     assert "01_fails.ipynb failed in cell" in capsys.readouterr().err
 
 
-def test_notebooks_that_read_runs_only_run_beside_the_dataset_build(notebook_dir, tmp_path, monkeypatch):
-    """A notebook the graph declares reading saved runs only starts while notebook 01 still
-    runs; the others wait for 01."""
+def test_notebooks_that_read_runs_only_run_beside_the_dataset_preparation(notebook_dir, tmp_path, monkeypatch):
+    """The dataset is prepared once, in a process of its own: a notebook the graph declares reading
+    saved runs only runs while it is prepared; those reading the dataset start when it is ready."""
     declared = {
         f"notebook:{n}": graph.Result(f"notebook:{n}", "notebook", "-", "-", "committed", reads)
         for n, reads in (("01", ("dataset",)), ("02", ("dataset",)), ("03", ("study:seeds",)))
     }
     monkeypatch.setattr(graph, "BY_NAME", {**graph.BY_NAME, **declared})
-    beside, built = tmp_path / "03-started", tmp_path / "01-done"
-    _notebook(
-        notebook_dir / "01_build.ipynb",
-        f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(beside)!r}).exists(): break\n"
-        "    time.sleep(0.1)\n"
-        f"pathlib.Path({str(built)!r}).write_text(str(pathlib.Path({str(beside)!r}).exists()))",
-    )
-    _notebook(notebook_dir / "02_reads_data.ipynb", f"assert open({str(built)!r}).read() == 'True'")
+    beside, prepared = tmp_path / "03-ran", tmp_path / "prepared"
+    monkeypatch.setenv("PREPARED_MARKER", str(prepared))
+    monkeypatch.setenv("BESIDE_MARKER", str(beside))
+    monkeypatch.setattr(reproduce, "prepare_dataset", _slow_preparation)
+    for name in ("01_reads_data", "02_reads_data"):
+        _notebook(notebook_dir / f"{name}.ipynb", f"assert open({str(prepared)!r}).read() == 'True'")
     _notebook(notebook_dir / "03_reads_runs.ipynb", f"open({str(beside)!r}, 'w')")
     assert [p.stem for p in reproduce.execution_order(reproduce.select())] == [
-        "01_build",
         "03_reads_runs",
+        "01_reads_data",
         "02_reads_data",
     ]
-    reproduce.run("smoke", lanes=2, log=lambda _: None)
-    assert built.read_text() == "True"
+    lines = []
+    reproduce.run("smoke", lanes=2, log=lines.append)
+    assert prepared.read_text() == "True"  # notebook 03 ran while the dataset was prepared
+    readers = [i for i, line in enumerate(lines) if "_reads_data:" in line]
+    assert len(readers) == 2 and lines.index("dataset ready in 0.0 s") < min(readers)
+
+
+def _slow_preparation(config, cache) -> float:
+    """A stand-in for :func:`reproduce.prepare_dataset` (spawned: importable at module level) that
+    waits until the runs-only notebook ran, then marks the dataset prepared."""
+    import os
+    import time
+
+    beside = Path(os.environ["BESIDE_MARKER"])
+    for _ in range(600):
+        if beside.exists():
+            break
+        time.sleep(0.1)
+    Path(os.environ["PREPARED_MARKER"]).write_text(str(beside.exists()))
+    return 0.0
 
 
 def test_every_notebook_is_declared_in_the_graph_and_every_declared_notebook_exists():

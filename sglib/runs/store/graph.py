@@ -377,14 +377,6 @@ def reads_dataset(number: str) -> bool:
     return "dataset" in notebook_result(number).reads
 
 
-def dataset_builder() -> str | None:
-    """The first declared notebook that reads the dataset: it builds it, and the others that read
-    it wait (concurrent builds are safe, only wasteful: :func:`sglib.synth.build.ensure_dataset`
-    writes atomic cache files)."""
-    readers = (name.split(":", 1)[1] for name, r in BY_NAME.items() if r.kind == "notebook" and "dataset" in r.reads)
-    return next(readers, None)
-
-
 def loads_models(number: str) -> bool:
     """Whether notebook ``number`` reads a report that loads models (its slowest case)."""
     return any(BY_NAME[r].models for r in notebook_result(number).reads if r in BY_NAME)
