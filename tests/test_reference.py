@@ -140,7 +140,8 @@ def test_reference_predictions_and_scores_on_the_toy_split():
     assert all(len(p) == len(val) for p in preds.values())
     assert (preds["majority"] == np.bincount(y[train]).argmax()).all()
     np.testing.assert_array_equal(preds["continue"], ds.ann.frames.ego_action[ds.windows.rows[val, -1]])
-    scores = reference_scores(ds, train, val, seed=0)
+    last = ds.ann.frames.ego_action[ds.windows.rows[val, -1]]
+    scores = reference_scores(preds, y[val], last, len(ds.class_names))
     cont = scores["continue"]
     assert cont["transition"]["n"] == change[val].sum() and cont["steady"]["n"] == (~change[val]).sum()
     assert cont["transition"]["weighted_f1"] == 0.0 and cont["steady"]["weighted_f1"] == 1.0

@@ -12,6 +12,7 @@ import pytest
 
 from sglib.runs.execution import experiments
 from sglib.runs.execution.runner import run_jobs
+from sglib.runs.studies import references
 from sglib.runs.studies import ablations, designs, headline, plan
 from sglib.runs.store import results
 from sglib.runs.store.results import DEPTH_COLUMN, ResultsStore
@@ -193,7 +194,23 @@ def test_headline_tables_over_seeds(workspace):
     folder = store.root
     _trained(store, config, designs.plan_seeds)
     study = designs.seeds_table(store, config)
-    summary = headline.headline(store, config, ds, study["cells"])
+    summary = headline.headline(store, config, study["cells"])
+    saved = store.root / results.REFERENCES  # the references' fit, kept: read again, never refitted
+    fitted = saved.stat().st_mtime_ns
+    assert references.is_cached(store, config) and references.models_read(store, config) == frozenset()
+    again = headline.headline(store, config, study["cells"])
+    assert saved.stat().st_mtime_ns == fitted and again.references.keys() == summary.references.keys()
+    assert all(
+        np.array_equal(again.references[n][s], summary.references[n][s], equal_nan=True)
+        for n in summary.references
+        for s in headline.SUBSETS
+    )
+    _, val = split_indices(config, ds)
+    assert summary.validation_windows == len(val) and summary.classes == ds.class_names
+    results.save_arrays(saved, key=np.array("another fit"))  # stale: fitted again on the dataset
+    assert not references.is_cached(store, config)
+    headline.headline(store, config, study["cells"])
+    assert results.saved_key(saved) == references.references_key(store, config)
     pf, compared = summary.methods["pf"], summary.comparisons
     assert summary.seeds == 2 and pf.rows["all"].shape == (2, 8) and pf.stability.shape == (2,)
     assert pf.n["transition"] + pf.n["steady"] <= summary.validation_windows

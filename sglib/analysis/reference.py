@@ -21,8 +21,8 @@ With default parameters and fewer than 10 000 training windows the tree stops on
 split, so its seed draws nothing: one fit gives the value of every training seed
 (docs/statistics.md, "References and chance").
 
-:func:`reference_scores` gives their F1 (via sglib.learn.metrics) on all validation
-windows and on the transition and steady ones (:mod:`sglib.analysis.transitions`).
+:func:`reference_scores` gives their F1 (via sglib.learn.metrics) on all windows and on the
+transition and steady ones (:mod:`sglib.analysis.transitions`).
 """
 
 from __future__ import annotations
@@ -109,13 +109,8 @@ def reference_predictions(dataset, train_idx, val_idx, seed: int = 0, evaluated=
     }
 
 
-def reference_scores(dataset, train_idx, val_idx, seed: int = 0) -> dict[str, dict]:
-    """Per predictor, :func:`~sglib.analysis.transitions.transition_scores` on the validation
-    windows: per-class and weighted F1 on all, transition and steady windows."""
-    y_val = dataset.labels.numpy()[np.asarray(val_idx, dtype=np.int64)]
-    last = last_frame_actions(dataset, val_idx)
-    num_classes = len(dataset.class_names)
-    return {
-        name: transition_scores(y_val, pred, last, num_classes)
-        for name, pred in reference_predictions(dataset, train_idx, val_idx, seed).items()
-    }
+def reference_scores(predictions: dict[str, np.ndarray], y_true, last_actions, num_classes: int) -> dict[str, dict]:
+    """Per predictor, :func:`~sglib.analysis.transitions.transition_scores` of its ``predictions``
+    of windows whose next actions are ``y_true``: per-class and weighted F1 on all, transition and
+    steady windows."""
+    return {name: transition_scores(y_true, pred, last_actions, num_classes) for name, pred in predictions.items()}

@@ -22,15 +22,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sglib.analysis.transitions import last_frame_actions, transition_scores
+from sglib.analysis.transitions import last_frame_actions
 from sglib.core.cache import Cache
 from sglib.core.atomic import write_json
 from sglib.core.config import Config, stable_hash
 from sglib.core.errors import InputError
-from sglib.analysis.reference import reference_predictions
+from sglib.analysis.reference import reference_predictions, reference_scores
 from sglib.data.dataset import data_inputs, load_sequences, split_indices
 from sglib.runs.execution import progress
-from sglib.runs.store.results import TEST_PREDICTIONS, TEST_SPLIT_DIR, ResultsStore, save_arrays
+from sglib.runs.store.results import TEST_PREDICTIONS, TEST_SPLIT_DIR, ResultsStore, save_arrays, saved_key
 from sglib.runs.studies import ssl_map
 from sglib.runs.studies.ssl_map import level_config
 from sglib.runs.studies.designs import PlannedRuns, plan_seeds
@@ -101,7 +101,7 @@ def is_cached(store: ResultsStore, config: Config, studies=("seeds",)) -> bool:
     """Whether every run of :func:`runs_by_level` and every level's references have current test predictions."""
     refused = refused_levels(store, config)
     levels = [level for level in runs_by_level(config, studies) if level not in refused]
-    fitted = all(_saved_key(references_path(store, level)) == _references_key(store, config, level) for level in levels)
+    fitted = all(saved_key(references_path(store, level)) == _references_key(store, config, level) for level in levels)
     return fitted and not models_read(store, config, studies)
 
 
@@ -113,13 +113,6 @@ def references_path(store: ResultsStore, level: int) -> Path:
 def _references_key(store: ResultsStore, config: Config, level: int) -> str:
     training = data_inputs(level_config(config, level), store.cache)["dataset"]
     return stable_hash({"training": training, "test": _recipe(config), "seed": config.seed, "format": FORMAT})
-
-
-def _saved_key(path: Path) -> str | None:
-    if not path.is_file():
-        return None
-    with np.load(path, allow_pickle=False) as saved:
-        return str(saved["key"])
 
 
 def save_references(store: ResultsStore, config: Config, level: int, test) -> None:
@@ -208,7 +201,7 @@ def test_predictions(
         if level in refused:
             continue
         stale = [run for run in runs if force or not is_current(store, config, run)]
-        refit = force or _saved_key(references_path(store, level)) != _references_key(store, config, level)
+        refit = force or saved_key(references_path(store, level)) != _references_key(store, config, level)
         if not (stale or refit):
             continue
         started = time.perf_counter()
@@ -260,10 +253,7 @@ def test_headline(store: ResultsStore, config: Config) -> Headline:
     classes = store.load_metrics(next(iter(runs.values()))[0])["classes"]
     methods = method_scores(store, runs, len(classes), file=TEST_PREDICTIONS)
     predicted = saved_references(store, config.data.synth_level)
-    scored = {
-        name: transition_scores(first["y_true"], pred, first["last_action"], len(classes))
-        for name, pred in predicted.items()
-    }
+    scored = reference_scores(predicted, first["y_true"], first["last_action"], len(classes))
     references = {name: {s: np.array([scores_row(sc[s])]) for s in SUBSETS} for name, sc in scored.items()}
     parts = {}
     for i, part in enumerate(first["parts"].tolist()):

@@ -166,6 +166,15 @@ RESULTS: tuple[Result, ...] = (
         before_notebooks=True,
     ),
     Result(
+        "report:references",
+        "report",
+        "sglib.runs.studies.references.validation_references",
+        "the training data's key, the split's settings and the seed",
+        "committed",
+        ("dataset",),
+        before_notebooks=True,
+    ),
+    Result(
         "report:counterfactual",
         "report",
         "sglib.runs.reports.counterfactual_scenes.counterfactual_scenes",
@@ -239,7 +248,7 @@ RESULTS: tuple[Result, ...] = (
         "notebooks/05_pf_url_baselines.ipynb",
         "none: executed again",
         "committed",
-        ("study:seeds", "report:test_split", "dataset"),
+        ("study:seeds", "report:test_split", "report:references"),
     ),
     Result(
         "notebook:06",

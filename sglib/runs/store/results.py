@@ -42,6 +42,7 @@ CHECKPOINT = "model.ckpt"
 PREDICTIONS = "predictions.npz"
 TEST_PREDICTIONS = "test_predictions.npz"  # on mini-ROAD's test split (sglib.runs.reports.held_out)
 TEST_SPLIT_DIR = "test_split"  # the reference predictors' test predictions
+REFERENCES = "references.npz"  # their validation predictions (sglib.runs.studies.references)
 EMBEDDINGS = "embeddings.npz"
 ATTENTION = "attention.npz"
 ENVIRONMENT = "environment.json"
@@ -74,6 +75,14 @@ def save_arrays(path: Path, **arrays) -> None:
                 info.compress_type = zipfile.ZIP_DEFLATED
                 with archive.open(info, "w", force_zip64=True) as member:
                     np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+
+
+def saved_key(path: Path) -> str | None:
+    """The ``key`` array of a saved .npz result, None where there is no file."""
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as saved:
+        return str(saved["key"])
 
 
 def _pid_alive(pid: str) -> bool:

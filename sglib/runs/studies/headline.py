@@ -20,11 +20,11 @@ import numpy as np
 
 from sglib.analysis.evidence import SeedComparison, seed_comparison
 from sglib.analysis.families import FAMILIES
-from sglib.analysis.reference import reference_scores
+from sglib.analysis.reference import PREDICTORS, reference_scores
 from sglib.analysis.transitions import transition_scores
 from sglib.core.config import MODES, Config
-from sglib.data.dataset import SequenceDataset, split_indices
 from sglib.runs.store.results import PREDICTIONS, ResultsStore
+from sglib.runs.studies.references import validation_references
 
 STABILITY_EPOCHS = 5
 SUBSETS = ("all", "transition", "steady")
@@ -130,22 +130,26 @@ def comparisons(methods: dict[str, MethodScores], references: dict) -> Compariso
     return Comparisons(paired, pairs, against_references(methods, references))
 
 
-def headline(store: ResultsStore, config: Config, dataset: SequenceDataset, cells: list) -> Headline:
+def headline(store: ResultsStore, config: Config, cells: list) -> Headline:
     """The headline on the validation split; ``cells`` are the seeds table's cells (one per
-    mode, its runs one per seed)."""
-    train, val = split_indices(config, dataset)
-    methods = method_scores(store, {c.labels["mode"]: c.runs for c in cells}, len(dataset.class_names), val)
+    mode, its runs one per seed). The reference predictors' predictions come from the store
+    (:func:`sglib.runs.studies.references.validation_references`), so no dataset is loaded
+    where they are current."""
+    saved = validation_references(store, config)
+    classes = store.load_metrics(cells[0].runs[0])["classes"]
+    methods = method_scores(store, {c.labels["mode"]: c.runs for c in cells}, len(classes), saved["index"])
+    predictions = {name: saved[name] for name in PREDICTORS}
     references = {
         name: {s: np.array([scores_row(scores[s])]) for s in SUBSETS}
-        for name, scores in reference_scores(dataset, train, val, config.seed).items()
+        for name, scores in reference_scores(predictions, saved["y_true"], saved["last_action"], len(classes)).items()
     }
     return Headline(
         methods=methods,
         references=references,
         comparisons=comparisons(methods, references),
         seeds=len(cells[0].runs),
-        validation_windows=int(len(val)),
-        classes=dataset.class_names,
+        validation_windows=int(len(saved["index"])),
+        classes=classes,
     )
 
 
