@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import functools
 import inspect
-import os
 import sys
 import time
 from pathlib import Path
@@ -96,16 +95,6 @@ def execution_order(chosen: list[Path]) -> list[Path]:
         return graph.reads_dataset(number), not graph.loads_models(number)
 
     return sorted(chosen, key=rank)
-
-
-#: Niceness of the notebook lanes (and their kernels) when the dataset is prepared beside them: the
-#: notebooks that read it wait for it, so it takes the cores first and the runs-only notebooks fill
-#: the rest (once it is ready the lanes run alone, where niceness changes nothing).
-LANE_NICENESS = 5
-
-
-def _yield_to_the_dataset() -> None:
-    os.nice(LANE_NICENESS)
 
 
 def prepare_dataset(config, cache) -> float:
@@ -296,8 +285,7 @@ def run(
             finished(notebook, _execute(*arguments(notebook)))
     elif waiting:
         spawn = multiprocessing.get_context("spawn")
-        lane_pool = ProcessPoolExecutor(lanes, mp_context=spawn, initializer=_yield_to_the_dataset if reading else None)
-        with lane_pool as pool, ProcessPoolExecutor(1, mp_context=spawn) as data:
+        with ProcessPoolExecutor(lanes, mp_context=spawn) as pool, ProcessPoolExecutor(1, mp_context=spawn) as data:
             preparing = data.submit(prepare_dataset, config, store.cache) if reading else None
             running = {}
             try:
