@@ -153,6 +153,25 @@ def _slow_preparation(config, cache) -> float:
     return 0.0
 
 
+def test_the_dataset_prepared_in_a_spawned_process_is_the_one_the_notebooks_load(road_copy, cache):
+    """:func:`reproduce.prepare_dataset` as ``sglib reproduce`` runs it (config and cache pickled to a
+    spawned process) fills the cache; loading the dataset afterwards rewrites nothing."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from sglib.core.cache import GRAPHS
+    from sglib.core.config import profile_config
+    from sglib.data.dataset import load_sequences
+
+    config = profile_config("smoke", data={"road_root": str(road_copy)})
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as data:
+        assert data.submit(reproduce.prepare_dataset, config, cache).result() > 0
+    graphs = {p: p.stat().st_mtime_ns for p in (cache.root / GRAPHS).rglob("*") if p.is_file()}
+    assert graphs
+    assert len(load_sequences(config, cache)) > 0
+    assert {p: p.stat().st_mtime_ns for p in graphs} == graphs
+
+
 def test_every_notebook_is_declared_in_the_graph_and_every_declared_notebook_exists():
     numbers = [reproduce.notebook_number(p) for p in reproduce.notebooks()]
     declared = [r.name.split(":")[1] for r in graph.RESULTS if r.kind == "notebook"]
