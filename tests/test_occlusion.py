@@ -218,7 +218,7 @@ def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, cach
     store = ResultsStore.for_config(config, cache)
     run = experiments.downstream(store, config, ds, "baseline_no_aug")
     runs = {"baseline_no_aug": run}
-    report = explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50)
+    report = explanation_report.explanation_report(store, config, runs, ks=(1,), draws=2, n_boot=50)
     assert report["checks"]["baseline_no_aug"]["max_prob_difference_to_saved"] < 1e-5
     assert {(r["kind"], r["measure"]) for r in report["fidelity"]} == {
         (k, m) for k in ("spatial", "temporal", "temporal_matched") for m in occlusion.MEASURES
@@ -234,10 +234,10 @@ def test_report_on_a_trained_run_is_cached_until_the_run_changes(workspace, cach
         raise AssertionError("recomputed")
 
     monkeypatch.setattr(explanation_report, "run_occlusions", no_recompute)
-    assert explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50) == report
+    assert explanation_report.explanation_report(store, config, runs, ks=(1,), draws=2, n_boot=50) == report
     with pytest.raises(AssertionError, match="recomputed"):
-        explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50, force=True)
+        explanation_report.explanation_report(store, config, runs, ks=(1,), draws=2, n_boot=50, force=True)
     saved = store.load_config(run)
     (store.run_dir(run) / "config.json").write_text(json.dumps({**saved, "key": "retrained"}))
     with pytest.raises(AssertionError, match="recomputed"):
-        explanation_report.explanation_report(store, config, ds, runs, ks=(1,), draws=2, n_boot=50)
+        explanation_report.explanation_report(store, config, runs, ks=(1,), draws=2, n_boot=50)

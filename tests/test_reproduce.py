@@ -190,7 +190,7 @@ def test_notebooks_the_graph_says_read_runs_only_do_not_load_the_dataset():
         for p in reproduce.notebooks()
         if not graph.reads_dataset(reproduce.notebook_number(p))
     ]
-    assert runs_only == ["05", "06", "07", "11", "12", "16"]
+    assert runs_only == ["05", "06", "07", "09", "11", "12", "16", "17"]
     for notebook in reproduce.select(only=runs_only):
         source = "\n".join(
             "".join(c["source"]) for c in json.loads(notebook.read_text())["cells"] if c["cell_type"] == "code"

@@ -25,6 +25,7 @@ from sglib.core.config import MODE_TITLES, MODES, Config, stable_hash
 from sglib.core.errors import InputError
 from sglib.core.proximity import PROXIMITY_CLASSES
 from sglib.core.stats import BOOTSTRAP, CONFIDENCE
+from sglib.data.dataset import load_sequences
 from sglib.runs.store.results import PREDICTIONS, ResultsStore, run_names, save_arrays
 
 REPORT = "fidelity"  # explanations/fidelity.json and .npz
@@ -81,7 +82,6 @@ def models_read(store: ResultsStore, config: Config) -> set[str]:
 def explanation_report(
     store: ResultsStore,
     config: Config,
-    dataset,
     runs: dict[str, str],
     *,
     ks=OCCLUDED_AGENTS,
@@ -91,12 +91,14 @@ def explanation_report(
 ) -> dict:
     """Fidelity and contrastivity of PF, URL and both baselines (those of :data:`MODES` in
     ``runs``) on their validation sequences; cached in ``store``'s explanations/ (``fidelity.json``
-    and ``.npz``; its tables: :func:`sglib.report.explanation_tables.write_explanation_tables`)."""
+    and ``.npz``; its tables: :func:`sglib.report.explanation_tables.write_explanation_tables`). The
+    dataset is loaded only when the report is computed."""
     modes = [m for m in MODES if m in runs]
     params = _params(config, ks, draws, n_boot)
     key = report_key(store, config, runs, ks, draws, n_boot)
     if not force and (cached := store.cached_report(REPORT, key, f"{REPORT}.npz")):
         return cached
+    dataset = load_sequences(config, store.cache)
     num_classes, num_agents = len(dataset.class_names), _num_agent_classes(dataset)
     report = {
         "key": key,

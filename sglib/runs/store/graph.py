@@ -273,7 +273,7 @@ RESULTS: tuple[Result, ...] = (
         "notebooks/09_explanation_metrics.ipynb",
         "none: executed again",
         "committed",
-        ("report:fidelity", "dataset"),
+        ("report:fidelity",),
     ),
     Result(
         "notebook:10",
@@ -337,7 +337,7 @@ RESULTS: tuple[Result, ...] = (
         "notebooks/17_counterfactual_scenes.ipynb",
         "none: executed again",
         "committed",
-        ("report:counterfactual", "report:test_split", "dataset"),
+        ("report:counterfactual", "report:test_split"),
     ),
 )
 
