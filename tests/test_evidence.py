@@ -22,6 +22,8 @@ from sglib.analysis.evidence import (
     probability_of_improvement,
     probability_of_improvement_interval,
     seed_comparison,
+    t_interval,
+    t_p_value,
     verdict,
 )
 from sglib.analysis.families import FAMILIES, METRICS, REFERENCES, decide, declared, describe
@@ -174,6 +176,18 @@ def test_the_p_value_is_the_paired_t_test_the_interval_inverts():
     at_p = seed_comparison([0.72, 0.75, 0.70], [0.70, 0.71, 0.64], confidence=1 - c.p)
     assert at_p.ci[0] == pytest.approx(0, abs=1e-12)  # the interval at 1 - p touches 0
     assert seed_comparison([0.5, 0.6], [0.4, 0.5]).p == 0.0 and math.isnan(seed_comparison([0.5], [0.4]).p)
+
+
+def test_interval_and_p_value_are_scipy_stats_to_the_bit():
+    # the module computes them from scipy.special; the committed findings keep scipy.stats' bits
+    rng = np.random.default_rng(0)
+    for n in range(2, 12):
+        for confidence in (0.95, 1 - 0.05 / 7):
+            d = rng.normal(0.01, 0.03, n)
+            mean, sem = float(d.mean()), float(scipy.stats.sem(d))
+            expected = tuple(map(float, scipy.stats.t.interval(confidence, n - 1, loc=mean, scale=sem)))
+            assert t_interval(d, confidence) == expected
+            assert t_p_value(d) == float(scipy.stats.ttest_1samp(d, 0.0).pvalue)
 
 
 def test_finding_sentences():

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.stats
+from scipy.special import stdtr, stdtrit
 
 CONFIDENCE = 0.95
 #: The smallest noise floor, whatever the retrained runs measured.
@@ -60,34 +60,46 @@ def probability_of_improvement_interval(
     return float(lo), float(hi)
 
 
+def _standard_error(d: np.ndarray) -> float:
+    """s / sqrt(n) with the n - 1 standard deviation, the same bits as ``scipy.stats.sem``."""
+    return float(np.std(d, ddof=1) / np.sqrt(d.size))
+
+
 def _no_spread(d: np.ndarray) -> bool:
     """The differences are equal up to rounding (their standard error below 1e-12 of their size)."""
-    return float(scipy.stats.sem(d)) <= 1e-12 * max(1.0, float(np.abs(d).max()))
+    return _standard_error(d) <= 1e-12 * max(1.0, float(np.abs(d).max()))
 
 
 def t_interval(differences, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """mean +- t_{(1+confidence)/2, n-1} s / sqrt(n) over ``differences``; NaN for n < 2, the
-    point (mean, mean) when they do not spread (``scipy.stats.t.interval`` gives NaN there)."""
+    point (mean, mean) when they do not spread (``scipy.stats.t.interval`` gives NaN there).
+    The t quantiles are ``scipy.special.stdtrit``'s, as ``scipy.stats.t`` computes them (the same
+    bits; importing scipy.stats would cost every notebook's kernel most of a second)."""
     d = np.asarray(differences, dtype=np.float64)
     if d.size < 2:
         return float("nan"), float("nan")
-    mean, sem = float(d.mean()), float(scipy.stats.sem(d))
+    mean, sem = float(d.mean()), _standard_error(d)
     if _no_spread(d):
         return mean, mean
-    lo, hi = scipy.stats.t.interval(confidence, d.size - 1, loc=mean, scale=sem)
+    lo, hi = (stdtrit(d.size - 1, q) * sem + mean for q in ((1.0 - confidence) / 2, (1.0 + confidence) / 2))
     return float(lo), float(hi)
 
 
 def t_p_value(differences) -> float:
     """Two-sided p of the paired t-test of mean 0 (the test :func:`t_interval` inverts: the
     interval at confidence 1 - a excludes 0 exactly when p < a); NaN for n < 2, 0 or 1 for
-    differences that do not spread (a non-zero or a zero mean)."""
+    differences that do not spread (a non-zero or a zero mean). Computed as
+    ``scipy.stats.ttest_1samp(d, 0).pvalue`` is (the central second moment times n / (n - 1) as the
+    variance, the tail from ``scipy.special.stdtr``), to the same bits."""
     d = np.asarray(differences, dtype=np.float64)
     if d.size < 2:
         return float("nan")
     if _no_spread(d):
         return 0.0 if d.mean() != 0 else 1.0
-    return float(scipy.stats.ttest_1samp(d, 0.0).pvalue)
+    n = float(d.size)
+    variance = np.mean((d - d.mean(keepdims=True)) ** 2) * (n / (n - 1.0))
+    t = d.mean() / np.sqrt(variance / n)
+    return float(2 * stdtr(n - 1.0, -abs(t)))
 
 
 @dataclass(frozen=True)

@@ -73,6 +73,13 @@ def _study_model(name: str, kind: str | None) -> bool:
     return kind == "downstream" and name.startswith(("sslmap-", "labels-"))
 
 
+def _notebook(stem: str, *reads: str) -> Result:
+    """The numbered notebook ``stem`` (``01_data_and_depth``): executed again each time, its output committed."""
+    return Result(
+        f"notebook:{stem[:2]}", "notebook", f"notebooks/{stem}.ipynb", "none: executed again", "committed", reads
+    )
+
+
 _RUN_KEY = "its data, the config sections it uses, its seed, its code and (PF, URL) its pretraining's key"
 _TEST_KEY = "per run: its identity and the test split's recipe; per level: the training data's key and the recipe"
 _REPORT_KEY = "the identity of every run it reads (name, key, digest of predictions.npz) and its parameters"
@@ -202,6 +209,14 @@ RESULTS: tuple[Result, ...] = (
         models="seeds",
     ),
     Result(
+        "report:proximity_confusion",
+        "report",
+        "sglib.runs.reports.proximity_confusion.proximity_confusion",
+        "the dataset's key and the data code",
+        "committed",
+        ("dataset",),
+    ),
+    Result(
         "tables",
         "tables",
         "sglib.report.tables",
@@ -217,128 +232,23 @@ RESULTS: tuple[Result, ...] = (
         "committed",
         ("study:seeds",),
     ),
-    Result(
-        "notebook:01",
-        "notebook",
-        "notebooks/01_data_and_depth.ipynb",
-        "none: executed again",
-        "committed",
-        ("dataset",),
-    ),
-    Result(
-        "notebook:02",
-        "notebook",
-        "notebooks/02_graph_building.ipynb",
-        "none: executed again",
-        "committed",
-        ("dataset",),
-    ),
-    Result("notebook:03", "notebook", "notebooks/03_encoder.ipynb", "none: executed again", "committed", ("dataset",)),
-    Result(
-        "notebook:04",
-        "notebook",
-        "notebooks/04_pretraining.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:pretrain", "dataset"),
-    ),
-    Result(
-        "notebook:05",
-        "notebook",
-        "notebooks/05_pf_url_baselines.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:seeds", "report:test_split", "report:references"),
-    ),
-    Result(
-        "notebook:06",
-        "notebook",
-        "notebooks/06_confusion_matrices.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:seeds",),
-    ),
-    Result("notebook:07", "notebook", "notebooks/07_umap.ipynb", "none: executed again", "committed", ("study:seeds",)),
-    Result(
-        "notebook:08",
-        "notebook",
-        "notebooks/08_attention_figures.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:seeds", "dataset"),
-    ),
-    Result(
-        "notebook:09",
-        "notebook",
-        "notebooks/09_explanation_metrics.ipynb",
-        "none: executed again",
-        "committed",
-        ("report:fidelity",),
-    ),
-    Result(
-        "notebook:10",
-        "notebook",
-        "notebooks/10_retrieval.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:seeds", "dataset"),
-    ),
-    Result(
-        "notebook:11",
-        "notebook",
-        "notebooks/11_ablations.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:ablations",),
-    ),
-    Result(
-        "notebook:12",
-        "notebook",
-        "notebooks/12_label_efficiency.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:label_efficiency",),
-    ),
-    Result(
-        "notebook:13",
-        "notebook",
-        "notebooks/13_seeds_and_splits.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:seeds", "study:video_split", "dataset"),
-    ),
-    Result(
-        "notebook:14",
-        "notebook",
-        "notebooks/14_sweep.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:sweep", "dataset"),
-    ),
-    Result(
-        "notebook:15",
-        "notebook",
-        "notebooks/15_explanations_vs_ground_truth.ipynb",
-        "none: executed again",
-        "committed",
-        ("report:groundtruth", "dataset"),
-    ),
-    Result(
-        "notebook:16",
-        "notebook",
-        "notebooks/16_where_ssl_helps.ipynb",
-        "none: executed again",
-        "committed",
-        ("study:ssl_map", "report:test_split", "report:test_split_ssl_map"),
-    ),
-    Result(
-        "notebook:17",
-        "notebook",
-        "notebooks/17_counterfactual_scenes.ipynb",
-        "none: executed again",
-        "committed",
-        ("report:counterfactual", "report:test_split"),
-    ),
+    _notebook("01_data_and_depth", "dataset", "report:proximity_confusion"),
+    _notebook("02_graph_building", "dataset"),
+    _notebook("03_encoder", "dataset"),
+    _notebook("04_pretraining", "study:pretrain", "dataset"),
+    _notebook("05_pf_url_baselines", "study:seeds", "report:test_split", "report:references"),
+    _notebook("06_confusion_matrices", "study:seeds"),
+    _notebook("07_umap", "study:seeds"),
+    _notebook("08_attention_figures", "study:seeds", "dataset"),
+    _notebook("09_explanation_metrics", "report:fidelity"),
+    _notebook("10_retrieval", "study:seeds", "dataset"),
+    _notebook("11_ablations", "study:ablations"),
+    _notebook("12_label_efficiency", "study:label_efficiency"),
+    _notebook("13_seeds_and_splits", "study:seeds", "study:video_split", "dataset"),
+    _notebook("14_sweep", "study:sweep", "dataset"),
+    _notebook("15_explanations_vs_ground_truth", "report:groundtruth", "dataset"),
+    _notebook("16_where_ssl_helps", "study:ssl_map", "report:test_split", "report:test_split_ssl_map"),
+    _notebook("17_counterfactual_scenes", "report:counterfactual", "report:test_split"),
 )
 
 BY_NAME = {result.name: result for result in RESULTS}

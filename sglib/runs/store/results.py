@@ -4,8 +4,7 @@ one training run leaves behind (docs/design.md, Results layout).
 A run folder holds ``config.json`` (with the cache key), ``predictions.npz``,
 ``embeddings.npz``, ``attention.npz``, ``environment.json``, CSV logs, ``metrics.json`` and,
 where the declared graph keeps it there (:func:`sglib.runs.store.graph.checkpoint_home`), ``model.ckpt``. Every
-file is written atomically and ``metrics.json`` is written last: it marks the run complete,
-so an interrupted run is never trusted as a cache hit.
+file is written atomically and ``metrics.json`` last: it marks the run complete (an interrupted run is no cache hit).
 
 An entry point (a CLI command, a notebook's :func:`sglib.session.setup`, ``sglib verify``)
 decides the store once, through the guard (:meth:`ResultsStore.for_config`, for the run's
@@ -43,6 +42,7 @@ PREDICTIONS = "predictions.npz"
 TEST_PREDICTIONS = "test_predictions.npz"  # on mini-ROAD's test split (sglib.runs.reports.held_out)
 TEST_SPLIT_DIR = "test_split"  # the reference predictors' test predictions
 REFERENCES = "references.npz"  # their validation predictions (sglib.runs.studies.references)
+PROXIMITY_CONFUSION = "proximity_confusion.npz"  # exact against estimated proximity (notebook 01)
 EMBEDDINGS = "embeddings.npz"
 ATTENTION = "attention.npz"
 ENVIRONMENT = "environment.json"
