@@ -3,10 +3,10 @@
 First every run the chosen notebooks use and that is missing or stale (every run with
 ``force``) is trained on one pool (:func:`sglib.runs.studies.plan.train_studies`); the
 notebooks then find their runs cached and tabulate and plot, two at a time (one lane per
-worker, SGLIB_WORKERS). The dataset (mini-ROAD's build, its box RIDs and graphs) is prepared
-once, in a process of its own: the notebooks that read it start when it is ready, and those
-that read saved runs only run beside it (what each notebook reads is declared once, in
-:mod:`sglib.runs.store.graph`). Each
+worker, SGLIB_WORKERS; one thread per numerical library in each, :func:`one_thread_per_library`).
+The dataset (mini-ROAD's build, its box RIDs and graphs) is prepared once, in a process of its
+own: the notebooks that read it start when it is ready, and those that read saved runs only run
+beside it (what each notebook reads is declared once, in :mod:`sglib.runs.store.graph`). Each
 notebook runs with kernel python3 and the repository root as working directory; executed
 copies go to ``build/notebooks/<profile>/``; the canonical run (the committed store: profile
 ``paper`` on mini-ROAD) also writes each one back into ``notebooks/`` in its deterministic form
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import os
 import sys
 import time
 from pathlib import Path
@@ -153,6 +154,19 @@ def kernel_manager_class() -> type:
     return NotebookKernelManager
 
 
+#: The numerical libraries' thread counts (OpenMP: torch; OpenBLAS: numpy), read when they load.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_thread_per_library() -> None:
+    """The initializer of every process ``sglib reproduce`` runs beside another (the lanes, whose
+    kernels inherit it, and the dataset's preparation): one thread per numerical library where the
+    user set no count. The processes already take every core, and a kernel's idle library threads
+    would spin while the other lane computes (``benchmarks/reproduce_threads.py`` measures it)."""
+    for name in THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) -> dict:
     """Run one notebook with papermill (in a lane's process); returns its seconds, or the
     failing cell and error as plain values."""
@@ -285,7 +299,8 @@ def run(
             finished(notebook, _execute(*arguments(notebook)))
     elif waiting:
         spawn = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(lanes, mp_context=spawn) as pool, ProcessPoolExecutor(1, mp_context=spawn) as data:
+        apart = {"mp_context": spawn, "initializer": one_thread_per_library}
+        with ProcessPoolExecutor(lanes, **apart) as pool, ProcessPoolExecutor(1, **apart) as data:
             preparing = data.submit(prepare_dataset, config, store.cache) if reading else None
             running = {}
             try:

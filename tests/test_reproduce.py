@@ -125,7 +125,11 @@ def test_notebooks_that_read_runs_only_run_beside_the_dataset_preparation(notebo
     monkeypatch.setattr(reproduce, "prepare_dataset", _slow_preparation)
     for name in ("01_reads_data", "02_reads_data"):
         _notebook(notebook_dir / f"{name}.ipynb", f"assert open({str(prepared)!r}).read() == 'True'")
-    _notebook(notebook_dir / "03_reads_runs.ipynb", f"open({str(beside)!r}, 'w')")
+    counts = "os.environ['OMP_NUM_THREADS'] + ',' + os.environ['OPENBLAS_NUM_THREADS']"
+    threads = "import os; open({!r}, 'w').write(" + counts + ")"
+    _notebook(notebook_dir / "03_reads_runs.ipynb", threads.format(str(beside)))
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # a count the user set is kept
     assert [p.stem for p in reproduce.execution_order(reproduce.select())] == [
         "03_reads_runs",
         "01_reads_data",
@@ -134,6 +138,7 @@ def test_notebooks_that_read_runs_only_run_beside_the_dataset_preparation(notebo
     lines = []
     reproduce.run("smoke", lanes=2, log=lines.append)
     assert prepared.read_text() == "True"  # notebook 03 ran while the dataset was prepared
+    assert beside.read_text() == "1,3"  # a lane's kernel: one thread per library unless the user set one
     readers = [i for i, line in enumerate(lines) if "_reads_data:" in line]
     assert len(readers) == 2 and lines.index("dataset ready in 0.0 s") < min(readers)
 
