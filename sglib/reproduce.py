@@ -6,7 +6,8 @@ notebooks then find their runs cached and tabulate and plot, two at a time (one 
 worker, SGLIB_WORKERS; one thread per numerical library in each, :func:`one_thread_per_library`).
 The dataset (mini-ROAD's build, its box RIDs and graphs) is prepared once, in a process of its
 own: the notebooks that read it start when it is ready, and those that read saved runs only run
-beside it (what each notebook reads is declared once, in :mod:`sglib.runs.store.graph`). Each
+beside it, on one lane fewer (its pools take a lane's cores; what each notebook reads is declared
+once, in :mod:`sglib.runs.store.graph`). Each
 notebook runs with kernel python3 and the repository root as working directory; executed
 copies go to ``build/notebooks/<profile>/``; the canonical run (the committed store: profile
 ``paper`` on mini-ROAD) also writes each one back into ``notebooks/`` in its deterministic form
@@ -226,7 +227,7 @@ def run(
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks ``lanes`` at a
     time (default: the runner's workers) in :func:`execution_order`; one that reads the dataset
-    starts once :func:`prepare_dataset` finished, in a process beside the lanes (the notebooks only
+    starts once :func:`prepare_dataset` finished, in a process beside one lane fewer (the notebooks only
     read cached results, so their order does not matter otherwise). ``settings`` are
     :func:`sglib.session.setup`'s depth and trainer keywords (depth_backend, dpt_weights,
     accelerator, devices, precision), passed to every notebook as its upper-case parameter where
@@ -310,7 +311,8 @@ def run(
                         prepared(preparing.result())
                         preparing = None
                     startable = [p for p in waiting if ready or not graph.reads_dataset(notebook_number(p))]
-                    for notebook in startable[: lanes - len(running)]:
+                    free = (lanes if ready else lanes - 1) - len(running)  # its pools take a lane's cores
+                    for notebook in startable[: max(free, 0)]:
                         waiting.remove(notebook)
                         running[pool.submit(_execute, *arguments(notebook))] = notebook
                     done, _ = wait([*running, *([preparing] if preparing else [])], return_when=FIRST_COMPLETED)

@@ -112,49 +112,50 @@ def test_failing_notebook_stops_the_run_and_names_the_cell(notebook_dir, tmp_pat
 
 
 def test_notebooks_that_read_runs_only_run_beside_the_dataset_preparation(notebook_dir, tmp_path, monkeypatch):
-    """The dataset is prepared once, in a process of its own: a notebook the graph declares reading
-    saved runs only runs while it is prepared; those reading the dataset start when it is ready."""
+    """The dataset is prepared once, in a process of its own: the notebooks the graph declares reading
+    saved runs only run while it is prepared, on one lane fewer (its pools take a lane's cores);
+    those reading the dataset start when it is ready."""
     declared = {
         f"notebook:{n}": graph.Result(f"notebook:{n}", "notebook", "-", "-", "committed", reads)
-        for n, reads in (("01", ("dataset",)), ("02", ("dataset",)), ("03", ("study:seeds",)))
-    }
+        for n, reads in (("01", ("dataset",)), ("02", ("dataset",)), ("03", ()), ("04", ()), ("05", ()))
+    }  # 03-05 read no dataset (nothing to train either)
     monkeypatch.setattr(graph, "BY_NAME", {**graph.BY_NAME, **declared})
-    beside, prepared = tmp_path / "03-ran", tmp_path / "prepared"
+    beside, prepared, threads = tmp_path / "beside.log", tmp_path / "prepared", tmp_path / "threads"
     monkeypatch.setenv("PREPARED_MARKER", str(prepared))
     monkeypatch.setenv("BESIDE_MARKER", str(beside))
     monkeypatch.setattr(reproduce, "prepare_dataset", _slow_preparation)
     for name in ("01_reads_data", "02_reads_data"):
         _notebook(notebook_dir / f"{name}.ipynb", f"assert open({str(prepared)!r}).read() == 'True'")
+    for n in ("03", "04"):
+        ran = f"import time; open({str(beside)!r}, 'a').write('start {n}\\n'); time.sleep(0.5)"
+        _notebook(notebook_dir / f"{n}_reads_runs.ipynb", ran, f"open({str(beside)!r}, 'a').write('end {n}\\n')")
     counts = "os.environ['OMP_NUM_THREADS'] + ',' + os.environ['OPENBLAS_NUM_THREADS']"
-    threads = "import os; open({!r}, 'w').write(" + counts + ")"
-    _notebook(notebook_dir / "03_reads_runs.ipynb", threads.format(str(beside)))
+    _notebook(notebook_dir / "05_reads_runs.ipynb", f"import os; open({str(threads)!r}, 'w').write({counts})")
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # a count the user set is kept
-    assert [p.stem for p in reproduce.execution_order(reproduce.select())] == [
-        "03_reads_runs",
-        "01_reads_data",
-        "02_reads_data",
-    ]
+    order = [p.stem for p in reproduce.execution_order(reproduce.select())]
+    assert order[:2] == ["03_reads_runs", "04_reads_runs"] and order[-2:] == ["01_reads_data", "02_reads_data"]
     lines = []
     reproduce.run("smoke", lanes=2, log=lines.append)
-    assert prepared.read_text() == "True"  # notebook 03 ran while the dataset was prepared
-    assert beside.read_text() == "1,3"  # a lane's kernel: one thread per library unless the user set one
+    assert prepared.read_text() == "True"  # notebooks 03 and 04 ran while the dataset was prepared
+    assert beside.read_text().split() == ["start", "03", "end", "03", "start", "04", "end", "04"]  # one at a time
+    assert threads.read_text() == "1,3"  # a lane's kernel: one thread per library unless the user set one
     readers = [i for i, line in enumerate(lines) if "_reads_data:" in line]
     assert len(readers) == 2 and lines.index("dataset ready in 0.0 s") < min(readers)
 
 
 def _slow_preparation(config, cache) -> float:
     """A stand-in for :func:`reproduce.prepare_dataset` (spawned: importable at module level) that
-    waits until the runs-only notebook ran, then marks the dataset prepared."""
+    waits until both runs-only notebooks ran, then marks the dataset prepared."""
     import os
     import time
 
     beside = Path(os.environ["BESIDE_MARKER"])
     for _ in range(600):
-        if beside.exists():
+        if beside.exists() and beside.read_text().count("end") == 2:
             break
         time.sleep(0.1)
-    Path(os.environ["PREPARED_MARKER"]).write_text(str(beside.exists()))
+    Path(os.environ["PREPARED_MARKER"]).write_text(str(beside.exists() and beside.read_text().count("end") == 2))
     return 0.0
 
 
