@@ -18,10 +18,8 @@ failing notebook stops the run and names its failing cell. Parameters a notebook
 
 from __future__ import annotations
 
-import ast
 import functools
 import inspect
-import json
 import os
 import sys
 import time
@@ -60,25 +58,17 @@ def select(only: list[str] | None = None, start_from: str | None = None) -> list
     return available
 
 
-def _parameters_cell(notebook: Path) -> tuple[int, str]:
-    """The index and source of the cell tagged ``parameters`` (read as JSON: the process that only
-    checks a notebook never imports papermill or nbformat, a few seconds of start-up)."""
-    cells = json.loads(notebook.read_text())["cells"]
-    index = next(i for i, c in enumerate(cells) if "parameters" in c.get("metadata", {}).get("tags", []))
-    source = cells[index]["source"]
-    return index, source if isinstance(source, str) else "".join(source)
+def _parameters_cell(notebook: Path) -> int:
+    import nbformat
 
-
-def declared_parameters(notebook: Path) -> set[str]:
-    """The names the ``parameters`` cell assigns at its top level: the parameters papermill sets."""
-    body = ast.parse(_parameters_cell(notebook)[1]).body
-    targets = [t for node in body if isinstance(node, ast.Assign) for t in node.targets]
-    targets += [node.target for node in body if isinstance(node, ast.AnnAssign)]
-    return {t.id for t in targets if isinstance(t, ast.Name)}
+    cells = nbformat.read(str(notebook), as_version=4).cells
+    return next(i for i, c in enumerate(cells) if "parameters" in c.metadata.get("tags", []))
 
 
 def check_parameters(notebook: Path, parameters: dict) -> None:
-    declared = declared_parameters(notebook)
+    import papermill
+
+    declared = set(papermill.inspect_notebook(str(notebook)))
     unknown = set(parameters) - declared
     if unknown:
         raise InputError(
@@ -120,41 +110,18 @@ def prepare_dataset(config, cache) -> float:
     return time.perf_counter() - started
 
 
-def stale_reports(store, config, numbers: list[str]) -> list:
-    """The declared reports of notebooks ``numbers`` (:func:`sglib.runs.store.graph.reports_of`)
-    not cached under their current key, each with its producer's module."""
+def stale_report_models(store, config, numbers: list[str]) -> frozenset[str]:
+    """The runs whose models the reports of notebooks ``numbers`` will load: those of every
+    declared report (:func:`sglib.runs.store.graph.reports_of`) not cached under its current
+    key. The planner rebuilds those whose checkpoint is gone (a clone without the machine's cache)."""
     import importlib
 
-    reports = [(r, importlib.import_module(r.producer.rpartition(".")[0])) for r in graph.reports_of(numbers)]
-    return [(report, module) for report, module in reports if not module.is_cached(store, config)]
-
-
-def report_models(store, config, stale: list) -> frozenset[str]:
-    """The runs whose models the ``stale`` reports (:func:`stale_reports`) will load. The planner
-    rebuilds those whose checkpoint is gone (a clone without the machine's cache)."""
-    return frozenset().union(*(module.models_read(store, config) for _, module in stale))
-
-
-class Preparation:
-    """The declared ``dataset`` (:func:`prepare_dataset`) made in a spawned process of its own from
-    the moment its config is known, beside the planning and the notebooks that read runs only;
-    what loads the dataset in this process (training, a stale report) waits for it first (:meth:`wait`),
-    so nothing builds it beside it."""
-
-    def __init__(self, log) -> None:
-        self.future, self.log = None, log
-
-    def start(self, executor, config, cache) -> None:
-        self.future = executor.submit(prepare_dataset, config, cache)
-
-    def ready(self) -> bool:
-        return self.future is None or self.future.done()
-
-    def wait(self) -> None:
-        """Block until the dataset is made (at once when it is not being made); logs its seconds."""
-        if self.future is not None:
-            self.log(f"dataset ready in {self.future.result():.1f} s")
-            self.future = None
+    models: set[str] = set()
+    for report in graph.reports_of(numbers):
+        module = importlib.import_module(report.producer.rpartition(".")[0])
+        if not module.is_cached(store, config):
+            models |= module.models_read(store, config)
+    return frozenset(models)
 
 
 @functools.cache
@@ -236,7 +203,7 @@ def _execute(notebook: str, output: str, parameters: dict, cell_timeout: int) ->
 def _failure(notebook: Path, output: Path, failed: dict) -> NotebookFailed:
     # papermill inserts one cell of injected parameters after the tagged cell
     index = failed["cell_index"]
-    cell = index if index <= _parameters_cell(notebook)[0] else index - 1
+    cell = index if index <= _parameters_cell(notebook) else index - 1
     source = failed["source"].strip()
     first_line = source.splitlines()[0] if source else ""
     return NotebookFailed(
@@ -266,14 +233,12 @@ def run(
     accelerator, devices, precision), passed to every notebook as its upper-case parameter where
     not the default. Returns (name, seconds) per
     notebook in notebook order; the first failure stops the run (no new notebook starts)."""
-    import contextlib
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     from sglib import executed, session
     from sglib.runs.studies import plan
     from sglib.core.workers import pool_workers
-    from sglib.runs.execution.runner import run_jobs
     from sglib.runs.store.results import output_label
 
     chosen = select(only, start_from)
@@ -301,9 +266,13 @@ def run(
     out_dir = paths.build_dir() / "notebooks" / (output_label(config, store.cache) or paths.CANONICAL_PROFILE)
     out_dir.mkdir(parents=True, exist_ok=True)
     numbers = [notebook_number(p) for p in chosen]
-    reading = any(graph.reads_dataset(number) for number in numbers)
-    lanes = min(lanes or pool_workers(), len(chosen))
-    apart = {"mp_context": multiprocessing.get_context("spawn"), "initializer": one_thread_per_library}
+    models = stale_report_models(store, config, numbers)
+    trained = plan.train_studies(store, config, studies_of(numbers), force=force, models=models)
+    if trained:
+        log(f"trained {len(trained)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
+    for report in graph.reports_of(numbers):
+        if report.before_notebooks:  # several notebooks read it: computed once, not by each of them
+            report.resolve()(store, config)
     seconds: dict[Path, float] = {}
 
     def finished(notebook: Path, result: dict) -> None:
@@ -317,44 +286,37 @@ def run(
     def arguments(notebook: Path) -> tuple:
         return str(notebook), str(out_dir / notebook.name), parameters, cell_timeout
 
-    with contextlib.ExitStack() as stack:
-        dataset = Preparation(log)
-        if reading and lanes > 1:
-            dataset.start(stack.enter_context(ProcessPoolExecutor(1, **apart)), config, store.cache)
-        stale = stale_reports(store, config, numbers)
-        models = report_models(store, config, stale)
-        todo = plan.stale_jobs(store, config, studies_of(numbers), force=force, models=models)
-        if todo:
-            dataset.wait()
-            run_jobs(store, todo, force=force, models=models)
-            log(f"trained {len(todo)} run(s) for these notebooks in {time.perf_counter() - total:.1f} s")
-        if any(report.before_notebooks for report, _ in stale):  # its producer may load the dataset
-            dataset.wait()
-        for report in graph.reports_of(numbers):
-            if report.before_notebooks:  # several notebooks read it: computed once, not by each of them
-                report.resolve()(store, config)
-        waiting = execution_order(chosen)
-        if lanes <= 1:
-            if reading:
-                log(f"dataset ready in {prepare_dataset(config, store.cache):.1f} s")
-            for notebook in waiting:
-                finished(notebook, _execute(*arguments(notebook)))
-        elif waiting:
-            pool = stack.enter_context(ProcessPoolExecutor(lanes, **apart))
+    waiting = execution_order(chosen)
+    reading = any(graph.reads_dataset(notebook_number(p)) for p in chosen)
+
+    def prepared(seconds: float) -> None:
+        log(f"dataset ready in {seconds:.1f} s")
+
+    lanes = min(lanes or pool_workers(), len(chosen))
+    if lanes <= 1:
+        if reading:
+            prepared(prepare_dataset(config, store.cache))
+        for notebook in waiting:
+            finished(notebook, _execute(*arguments(notebook)))
+    elif waiting:
+        spawn = multiprocessing.get_context("spawn")
+        apart = {"mp_context": spawn, "initializer": one_thread_per_library}
+        with ProcessPoolExecutor(lanes, **apart) as pool, ProcessPoolExecutor(1, **apart) as data:
+            preparing = data.submit(prepare_dataset, config, store.cache) if reading else None
             running = {}
             try:
                 while waiting or running:
-                    ready = dataset.ready()
-                    if ready:
-                        dataset.wait()
+                    ready = preparing is None or preparing.done()
+                    if preparing is not None and ready:
+                        prepared(preparing.result())
+                        preparing = None
                     startable = [p for p in waiting if ready or not graph.reads_dataset(notebook_number(p))]
                     free = (lanes if ready else lanes - 1) - len(running)  # its pools take a lane's cores
                     for notebook in startable[: max(free, 0)]:
                         waiting.remove(notebook)
                         running[pool.submit(_execute, *arguments(notebook))] = notebook
-                    making = [] if dataset.future is None else [dataset.future]
-                    done, _ = wait([*running, *making], return_when=FIRST_COMPLETED)
-                    for future in sorted(done - set(making), key=lambda f: running[f].name):
+                    done, _ = wait([*running, *([preparing] if preparing else [])], return_when=FIRST_COMPLETED)
+                    for future in sorted(done - {preparing}, key=lambda f: running[f].name):
                         finished(running.pop(future), future.result())
             except BaseException:
                 waiting.clear()  # no new notebook starts; the running ones finish

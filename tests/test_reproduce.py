@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 import nbformat
-import papermill
 import pytest
 
 from sglib.core import paths
@@ -54,7 +53,6 @@ def test_repository_notebooks_are_numbered_and_declare_the_parameters():
     ]
     for notebook in reproduce.notebooks():
         reproduce.check_parameters(notebook, {"PROFILE": "smoke", "ROAD_ROOT": None, "FORCE": False})
-        assert reproduce.declared_parameters(notebook) == set(papermill.inspect_notebook(str(notebook)))
         nb = json.loads(notebook.read_text())
         assert nb["metadata"]["kernelspec"]["name"] == "python3"
         assert sum("parameters" in c["metadata"].get("tags", []) for c in nb["cells"]) == 1
@@ -161,38 +159,6 @@ def _slow_preparation(config, cache) -> float:
     return 0.0
 
 
-def _marking_preparation(config, cache) -> float:
-    """A stand-in for :func:`reproduce.prepare_dataset` that takes a second, then marks the dataset made."""
-    import os
-    import time
-
-    time.sleep(1.0)
-    Path(os.environ["PREPARED_MARKER"]).write_text("made")
-    return 1.0
-
-
-def test_training_waits_for_the_dataset_preparation_and_never_runs_beside_it(notebook_dir, tmp_path, monkeypatch):
-    """The preparation starts once the config is known; training (it loads the dataset too) waits for it."""
-    from sglib.runs.execution import runner
-    from sglib.runs.studies import plan
-
-    declared = {"notebook:01": graph.Result("notebook:01", "notebook", "-", "-", "committed", ("dataset",))}
-    monkeypatch.setattr(graph, "BY_NAME", {**graph.BY_NAME, **declared})
-    prepared = tmp_path / "prepared"
-    monkeypatch.setenv("PREPARED_MARKER", str(prepared))
-    monkeypatch.setattr(reproduce, "prepare_dataset", _marking_preparation)
-    monkeypatch.setattr(plan, "stale_jobs", lambda *args, **kwargs: ["a stale run"])
-    trained = []
-    monkeypatch.setattr(runner, "run_jobs", lambda store, jobs, **kwargs: trained.append((jobs, prepared.exists())))
-    _notebook(notebook_dir / "01_reads_data.ipynb", "x = 1")
-    _notebook(notebook_dir / "02_reads_runs.ipynb", "x = 2")
-    lines = []
-    reproduce.run("smoke", lanes=2, log=lines.append)
-    assert trained == [(["a stale run"], True)]
-    trained_line = next(i for i, line in enumerate(lines) if line.startswith("trained 1"))
-    assert lines.index("dataset ready in 1.0 s") < trained_line
-
-
 def test_the_dataset_prepared_in_a_spawned_process_is_the_one_the_notebooks_load(road_copy, cache):
     """:func:`reproduce.prepare_dataset` as ``sglib reproduce`` runs it (config and cache pickled to a
     spawned process) fills the cache; loading the dataset afterwards rewrites nothing."""
@@ -263,7 +229,7 @@ def test_a_report_whose_models_are_gone_is_rebuilt_by_reproduce(tmp_path, monkey
     assert gone and all(store.checkpoint(run) is None for run in gone)
     jobs = plan.planned_jobs(config, ["seeds"])
     assert jobs_to_train(store, jobs) == [], "every run is cached: without a stale report nothing is retrained"
-    models = reproduce.report_models(store, config, reproduce.stale_reports(store, config, ["15"]))
+    models = reproduce.stale_report_models(store, config, ["15"])
     assert models == explanation_truth.models_read(store, config)
     assert {job.name for job in jobs_to_train(store, jobs, models=models)} == gone
     reproduce.run("smoke", only=["15"], lanes=1, log=lambda _: None)

@@ -63,20 +63,6 @@ def planned_studies(config: Config, studies: list[str] | None = None) -> list[st
     ]
 
 
-def stale_jobs(
-    store: ResultsStore,
-    config: Config,
-    studies: list[str] | None = None,
-    *,
-    force: bool = False,
-    models: frozenset[str] = frozenset(),
-) -> list[Job]:
-    """Every run of ``studies`` (None: all) that is missing or stale in ``store`` (all of them with
-    ``force``), and those of ``models`` (runs whose model a stale report will load) that have no
-    checkpoint: what :func:`train_studies` trains, planned without training."""
-    return jobs_to_train(store, planned_jobs(config, studies), force, models)
-
-
 def train_studies(
     store: ResultsStore,
     config: Config,
@@ -86,7 +72,9 @@ def train_studies(
     workers: int | None = None,
     models: frozenset[str] = frozenset(),
 ) -> list[Job]:
-    """Train the :func:`stale_jobs` on one pool; returns them."""
-    todo = stale_jobs(store, config, studies, force=force, models=models)
+    """Train every run of ``studies`` (None: all) that is missing or stale in ``store`` (all of
+    them with ``force``) on one pool, and those of ``models`` (runs whose model a stale report
+    will load) that have no checkpoint; returns the jobs it trained."""
+    todo = jobs_to_train(store, planned_jobs(config, studies), force, models)
     run_jobs(store, todo, force=force, workers=workers, models=models)
     return todo
