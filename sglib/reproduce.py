@@ -163,7 +163,8 @@ def one_thread_per_library() -> None:
     """The initializer of every process ``sglib reproduce`` runs beside another (the lanes, whose
     kernels inherit it, and the dataset's preparation): one thread per numerical library where the
     user set no count. The processes already take every core, and a kernel's idle library threads
-    would spin while the other lane computes (``benchmarks/reproduce_threads.py`` measures it)."""
+    would spin while the other lane computes (``benchmarks/fresh_reproduce.py --threads-as-cores``
+    measures it)."""
     for name in THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
 
@@ -227,8 +228,8 @@ def run(
 ) -> list[tuple[str, float]]:
     """Train the runs the selected notebooks use, then execute the notebooks ``lanes`` at a
     time (default: the runner's workers) in :func:`execution_order`; one that reads the dataset
-    starts once :func:`prepare_dataset` finished, in a process beside one lane fewer (the notebooks only
-    read cached results, so their order does not matter otherwise). ``settings`` are
+    starts once :func:`prepare_dataset` finished (in a process of its own, beside one lane fewer);
+    the notebooks only read cached results, so their order does not matter otherwise. ``settings`` are
     :func:`sglib.session.setup`'s depth and trainer keywords (depth_backend, dpt_weights,
     accelerator, devices, precision), passed to every notebook as its upper-case parameter where
     not the default. Returns (name, seconds) per
@@ -312,7 +313,7 @@ def run(
                         preparing = None
                     startable = [p for p in waiting if ready or not graph.reads_dataset(notebook_number(p))]
                     free = (lanes if ready else lanes - 1) - len(running)  # its pools take a lane's cores
-                    for notebook in startable[: max(free, 0)]:
+                    for notebook in startable[:free]:
                         waiting.remove(notebook)
                         running[pool.submit(_execute, *arguments(notebook))] = notebook
                     done, _ = wait([*running, *([preparing] if preparing else [])], return_when=FIRST_COMPLETED)
