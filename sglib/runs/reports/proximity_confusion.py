@@ -25,8 +25,9 @@ FORMAT = 1
 
 
 def confusion_key(store: ResultsStore, config: Config) -> str:
-    """What the counts read: the dataset's key and the code that turns maps into classes (the
-    data stage's, as a run key holds it)."""
+    """What the counts read: the dataset's key and the code that turns maps into classes, held as
+    a downstream run's key holds its code (``code_fingerprint("downstream")``: the data stage's and
+    more, so a change there counts them again)."""
     dataset = data_inputs(config, store.cache)["dataset"]
     return stable_hash({"dataset": dataset, "code": code_fingerprint("downstream"), "format": FORMAT})
 
