@@ -19,7 +19,7 @@ from sglib.core.config import Config, stable_hash
 from sglib.core.fingerprint import code_fingerprint
 from sglib.data import depth, rids
 from sglib.data.dataset import data_inputs, load_sequences
-from sglib.runs.store.results import PROXIMITY_CONFUSION, ResultsStore, save_arrays, saved_key
+from sglib.runs.store.results import PROXIMITY_CONFUSION, ResultsStore, keyed_arrays, saved_key
 
 FORMAT = 1
 
@@ -57,14 +57,16 @@ def proximity_confusion(store: ResultsStore, config: Config) -> tuple[np.ndarray
     estimate against (:func:`has_exact_maps`)."""
     if not has_exact_maps(config):
         return None
-    path = store.root / PROXIMITY_CONFUSION
-    key = confusion_key(store, config)
-    if saved_key(path) != key:
+
+    def count() -> dict[str, np.ndarray]:
         dataset = load_sequences(config, store.cache)
         ann = dataset.ann
         frames = np.unique(dataset.windows.rows)  # the frames the windows use
         exact, estimated = (depth.make_backend(name, ann) for name in ("files", "estimated"))
-        counts = rids.proximity_confusion(ann, frames, exact, estimated, cache=store.cache)
-        save_arrays(path, counts=counts, frames=np.array(len(frames)), key=np.array(key))
-    with np.load(path, allow_pickle=False) as saved:
-        return saved["counts"], int(saved["frames"])
+        return {
+            "counts": rids.proximity_confusion(ann, frames, exact, estimated, cache=store.cache),
+            "frames": np.array(len(frames)),
+        }
+
+    saved = keyed_arrays(store.root / PROXIMITY_CONFUSION, confusion_key(store, config), count)
+    return saved["counts"], int(saved["frames"])

@@ -85,6 +85,15 @@ def saved_key(path: Path) -> str | None:
         return str(saved["key"])
 
 
+def keyed_arrays(path: Path, key: str, compute) -> dict[str, np.ndarray]:
+    """The arrays of the .npz result ``path`` kept under ``key`` (beside them): those of ``compute()``,
+    saved first where the file holds another key or none."""
+    if saved_key(path) != key:
+        save_arrays(path, **compute(), key=np.array(key))
+    with np.load(path, allow_pickle=False) as saved:
+        return {name: saved[name] for name in saved.files if name != "key"}
+
+
 def _pid_alive(pid: str) -> bool:
     try:
         os.kill(int(pid), 0)
@@ -173,12 +182,11 @@ class ResultsStore:
 
     @classmethod
     def for_config(cls, config, cache: Cache, root: Path | None = None, figures: Path | None = None) -> "ResultsStore":
-        """The store of ``config``'s outputs, the one way a store is made: as the guard decides for
-        its :func:`output_label` (:func:`sglib.core.paths.results_dir`: paper_results/ for the
-        canonical run only), or in the folders an entry point chose (``root``: ``--results DIR``, the scratch store of
-        ``sglib verify``; ``figures``, else the guard's); its tables and figures name the depth
-        source (:func:`depth_note`). ``config`` is a :class:`~sglib.core.config.Config` or its
-        ``to_dict()``."""
+        """The store of ``config``'s outputs (a :class:`~sglib.core.config.Config` or its ``to_dict()``), the one
+        way a store is made: as the guard decides for its :func:`output_label` (:func:`sglib.core.paths.results_dir`:
+        paper_results/ for the canonical run only), or in the folders an entry point chose (``root``: ``--results
+        DIR``, ``sglib verify``'s scratch store; ``figures``, else the guard's); its tables and figures name the
+        depth source (:func:`depth_note`)."""
         data = config.data if isinstance(config, Config) else section_from_dict(DataConfig, config.get("data", {}))
         label = None if root and figures else output_label(config, cache)  # digests a ROAD folder's depth inputs
         return cls(
@@ -239,9 +247,8 @@ class ResultsStore:
         return names
 
     def leftovers(self, name: str = "*") -> list[Path]:
-        """Staging and trash folders (of run ``name``; default: of every run) that a dead
-        process left: a training killed before :meth:`finish_run`. ``sglib status`` lists them;
-        the next training of the run removes them (:meth:`start_run`)."""
+        """Staging and trash folders (of run ``name``; default: of every run) that a dead process left: a
+        training killed before :meth:`finish_run`; ``sglib status`` lists them, the run's next training removes them."""
         if not self.root.is_dir():
             return []
         own = {f"{STAGING}{self.token}", f"{TRASH}{self.token}"}
@@ -253,12 +260,10 @@ class ResultsStore:
         )
 
     def start_run(self, name: str, key: str, config: dict, inputs: dict | None = None) -> Path:
-        """A fresh staging folder for run ``name`` holding its config (with the cache ``key``
-        and the key's ``inputs``, what ``sglib status`` re-checks); the previous run stays
-        untouched until :meth:`finish_run` replaces it.
-
-        The committed results come from committed code only: a run into them while the code
-        it depends on has uncommitted changes is refused (:func:`uncommitted_code`)."""
+        """A fresh staging folder for run ``name`` holding its config (with the cache ``key`` and the
+        key's ``inputs``, what ``sglib status`` re-checks); the previous run stays untouched until
+        :meth:`finish_run` replaces it. The committed results come from committed code only: a run
+        into them while the code it depends on has uncommitted changes is refused (:func:`uncommitted_code`)."""
         if self.committed and (changed := uncommitted_code()):
             raise paths.OutputGuardError(
                 f"{self.run_dir(name)}: the committed results are trained from committed code only; "
@@ -273,12 +278,10 @@ class ResultsStore:
         return folder
 
     def finish_run(self, folder: Path, metrics: dict, seed: int) -> Path:
-        """Keep what the run's kind keeps (:meth:`keep_checkpoint`), write the environment and
-        the marker, then swap the staging folder in by rename (old run -> trash name, staging
-        -> final, trash deleted); returns the run folder."""
-        final = folder.with_name(
-            folder.name.split(STAGING)[0]
-        )  # beside its staging folder: a name may hold folders (sweeps/<study>/trial-NNN)
+        """Keep what the run's kind keeps (:meth:`keep_checkpoint`), write the environment and the marker, then swap
+        the staging folder in by rename (old run -> trash, staging -> final, trash deleted); returns the run folder."""
+        # beside its staging folder: a name may hold folders (sweeps/<study>/trial-NNN)
+        final = folder.with_name(folder.name.split(STAGING)[0])
         self.keep_checkpoint(folder, final.relative_to(self.root).as_posix())
         write_json(folder / ENVIRONMENT, environment(seed))
         write_json(folder / MARKER, metrics)
@@ -327,8 +330,7 @@ class ResultsStore:
         return self.cache.path(CHECKPOINTS, f"{key}.ckpt")
 
     def cached_report(self, name: str, key: str, *beside: str) -> dict | None:
-        """The report ``explanations/<name>.json`` when it was computed under ``key`` (and the
-        files ``beside`` it exist); None when it must be computed again."""
+        """``explanations/<name>.json`` if computed under ``key`` (and the files ``beside`` it exist), else None."""
         folder = self.explanations_dir
         try:
             cached = json.loads((folder / f"{name}.json").read_text())
@@ -386,15 +388,13 @@ class ResultsStore:
 
 
 def drop_callback_states(checkpoint: Path) -> None:
-    """Rewrite a Lightning checkpoint without its callback states. ModelCheckpoint's records
-    the staging folder (with the writing process's id), so two byte-identical trainings would
-    leave checkpoints that differ; loading a model (:meth:`ResultsStore.load_model`, a PF run's
-    pretrained encoder) never reads them."""
+    """Rewrite a Lightning checkpoint without its callback states. ModelCheckpoint's records the staging folder
+    (with the writing process's id), so two byte-identical trainings would leave checkpoints that differ;
+    loading a model (:meth:`ResultsStore.load_model`, a PF run's pretrained encoder) never reads them."""
     import torch
 
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
     if state.pop("callbacks", None) is not None:
         with atomic_path(checkpoint) as tmp, open(tmp, "wb") as handle:
-            torch.save(
-                state, handle
-            )  # a file object: the archive's records are named "archive/", not after the temporary file
+            # a file object: the archive's records are named "archive/", not after the temporary file
+            torch.save(state, handle)

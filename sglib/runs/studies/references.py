@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from sglib.analysis.reference import PREDICTORS, reference_predictions
+from sglib.analysis.reference import reference_predictions
 from sglib.analysis.transitions import last_frame_actions
 from sglib.core.config import Config, stable_hash
 from sglib.data.dataset import data_inputs, load_sequences, split_indices
-from sglib.runs.store.results import REFERENCES, ResultsStore, save_arrays, saved_key
+from sglib.runs.store.results import REFERENCES, ResultsStore, keyed_arrays, saved_key
 
 FORMAT = 1
 WINDOWS = ("index", "y_true", "last_action")  # beside the predictions: the windows they are of
@@ -45,13 +45,11 @@ def models_read(store: ResultsStore, config: Config) -> frozenset[str]:
 def validation_references(store: ResultsStore, config: Config) -> dict[str, np.ndarray]:
     """Each of :data:`~sglib.analysis.reference.PREDICTORS`' predictions on the validation windows,
     and the windows' :data:`WINDOWS`; fitted on the training windows and saved first when stale."""
-    path = store.root / REFERENCES
-    key = references_key(store, config)
-    if saved_key(path) != key:
+
+    def fit() -> dict[str, np.ndarray]:
         dataset = load_sequences(config, store.cache)
         train, val = split_indices(config, dataset)
-        predictions = reference_predictions(dataset, train, val, config.seed)
         windows = (val, dataset.labels.numpy()[val], last_frame_actions(dataset, val))
-        save_arrays(path, **dict(zip(WINDOWS, windows)), **predictions, key=np.array(key))
-    with np.load(path, allow_pickle=False) as saved:
-        return {name: saved[name] for name in (*WINDOWS, *PREDICTORS)}
+        return {**dict(zip(WINDOWS, windows)), **reference_predictions(dataset, train, val, config.seed)}
+
+    return keyed_arrays(store.root / REFERENCES, references_key(store, config), fit)
